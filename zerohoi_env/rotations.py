@@ -163,8 +163,7 @@ def from_scipy(r: Rotation | np.ndarray) -> np.ndarray:
 
 def between_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation taking direction ``a`` onto direction ``b`` (..., 3) -> (..., 4)."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
     a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), _EPS)
     b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), _EPS)
     axis = np.cross(a, b)
