@@ -64,7 +64,9 @@ def _check_quats(name: str, q: np.ndarray) -> np.ndarray:
         raise MotionFormatError(
             f"{name}: non-unit quaternion at frame {f} (norm off by {err[f]:.3g}); expected unit wxyz quaternions"
         )
-    return rot.normalize(q)
+    # Values already unit to float32 precision are kept bit for bit, so that a save/load round
+    # trip reproduces the same file bytes.
+    return q if err.max() <= 1e-6 else rot.normalize(q)
 
 
 class HOIMotion:

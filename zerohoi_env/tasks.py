@@ -1,0 +1,307 @@
+"""``TaskBundle``: what should happen (a 30 fps reference, its milestones, the object, the contact
+labels), as a folder on disk, and the registry of bundles.
+
+Folder layout::
+
+    task.json        name, prompt, object category/scale/symmetry, contact labels, hand flags,
+                     milestone frames, provenance of every stage, schema_version
+    reference.npz    HOIMotion at 30 fps (human + object pose)
+    milestones.npz   HOIMotion of the sparse keyframes before interpolation
+    object.obj       visual mesh (watertight, remeshed), vertex colours when textured
+    collision/       hull_00.obj ... convex hulls (at most 12)
+    build_log.json   optional: timings, host, versions (not part of the bundle's identity)
+
+Bundles are found in the package's ``zerohoi_env/data/tasks/`` and in every folder listed in
+``ZEROHOI_TASK_PATH`` (``os.pathsep``-separated). Saving is atomic (a temp folder, then a rename) and
+deterministic, so the same bundle always has the same ``content_hash()``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from zerohoi_env.motion import HOIMotion, MotionFormatError
+from zerohoi_env.objects import ObjectMeshError, convex_decomposition, mesh_hash, watertight_problems
+from zerohoi_env.skeleton import LABEL_PARTS
+
+SCHEMA_VERSION = 1
+REFERENCE_FPS = 30.0
+TASK_PATH_ENV = "ZEROHOI_TASK_PATH"
+_IDENTITY_FILES = ("task.json", "reference.npz", "milestones.npz", "object.obj")
+
+
+class TaskFormatError(ValueError):
+    """A task bundle is missing a file or holds invalid content; the message says which."""
+
+
+def _obj_bytes(mesh: trimesh.Trimesh) -> bytes:
+    """A minimal, deterministic OBJ (``v x y z [r g b]`` and ``f``), vertex colours kept."""
+    lines = []
+    colors = None
+    if getattr(mesh.visual, "kind", None) == "vertex":
+        colors = np.asarray(mesh.visual.vertex_colors)[:, :3] / 255.0
+    # float32 values printed with 9 significant digits parse back to the same float32, so a loaded
+    # bundle serialises to the same bytes (and hash) as the one that was saved.
+    for i, v in enumerate(np.asarray(mesh.vertices, dtype=np.float32)):
+        xyz = f"v {v[0]:.9g} {v[1]:.9g} {v[2]:.9g}"
+        lines.append(xyz if colors is None else xyz + " {:.4f} {:.4f} {:.4f}".format(*colors[i]))
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in np.asarray(mesh.faces)]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def _load_obj(path: Path) -> trimesh.Trimesh:
+    if not path.is_file():
+        raise TaskFormatError(f"{path}: missing")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise TaskFormatError(f"{path}: unreadable mesh ({type(exc).__name__}: {exc})") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise TaskFormatError(f"{path}: holds no triangle geometry")
+    return mesh
+
+
+@dataclass
+class TaskBundle:
+    """One HOI task: a reference to track, its object and contact labels, and their provenance."""
+
+    name: str
+    prompt: str
+    object_category: str
+    reference: HOIMotion
+    milestones: HOIMotion
+    milestone_frames: np.ndarray
+    object_mesh: trimesh.Trimesh
+    collision: list[trimesh.Trimesh]
+    contact: list[str] = field(default_factory=list)
+    separate: list[str] = field(default_factory=list)
+    hand_contact: dict[str, bool] = field(default_factory=lambda: {"left": True, "right": True})
+    object_scale: float = 1.0
+    symmetry: dict[str, Any] = field(default_factory=lambda: {"type": "none"})
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.milestone_frames = np.asarray(self.milestone_frames, dtype=np.int64)
+        self.validate()
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> None:
+        if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
+            raise TaskFormatError(f"name: expected letters, digits, '-' or '_', got {self.name!r}")
+        for key in ("contact", "separate"):
+            unknown = [p for p in getattr(self, key) if p not in LABEL_PARTS]
+            if unknown:
+                raise TaskFormatError(f"{key}: unknown body parts {unknown}; labelled parts are {', '.join(LABEL_PARTS)}")
+        both = sorted(set(self.contact) & set(self.separate))
+        if both:
+            raise TaskFormatError(f"contact/separate: parts labelled both ways: {both}")
+        if set(self.hand_contact) != {"left", "right"} or not all(isinstance(v, bool) for v in self.hand_contact.values()):
+            raise TaskFormatError(f"hand_contact: expected {{'left': bool, 'right': bool}}, got {self.hand_contact!r}")
+        if abs(self.reference.fps - REFERENCE_FPS) > 1e-9:
+            raise TaskFormatError(f"reference: expected {REFERENCE_FPS:g} fps, got {self.reference.fps:g}")
+        if not self.reference.has_rotations or not self.reference.has_object:
+            raise TaskFormatError("reference: needs body rotations and an object pose")
+        frames = self.milestone_frames
+        if frames.ndim != 1 or len(frames) != self.milestones.num_frames:
+            raise TaskFormatError(f"milestone_frames: expected {self.milestones.num_frames} frame indices, got shape {frames.shape}")
+        if len(frames) and (frames.min() < 0 or frames.max() >= self.reference.num_frames or np.any(np.diff(frames) <= 0)):
+            raise TaskFormatError(f"milestone_frames: must increase within 0..{self.reference.num_frames - 1}, got {frames.tolist()}")
+        problems = watertight_problems(self.object_mesh)
+        if problems:
+            raise TaskFormatError(f"object.obj: not watertight ({'; '.join(problems)})")
+        if not 1 <= len(self.collision) <= 12:
+            raise TaskFormatError(f"collision: expected 1 to 12 convex hulls, got {len(self.collision)}")
+
+    # ------------------------------------------------------------------ serialisation
+    def task_json(self) -> dict[str, Any]:
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "name": self.name,
+            "prompt": self.prompt,
+            "object": {
+                "category": self.object_category,
+                "scale": float(self.object_scale),
+                "symmetry": self.symmetry,
+                "mesh_hash": mesh_hash(self.object_mesh),
+                "num_hulls": len(self.collision),
+            },
+            "contact": list(self.contact),
+            "separate": list(self.separate),
+            "hand_contact": dict(self.hand_contact),
+            "fps": self.reference.fps,
+            "num_frames": self.reference.num_frames,
+            "milestone_frames": self.milestone_frames.tolist(),
+            "provenance": self.provenance,
+        }
+
+    def files(self) -> dict[str, bytes]:
+        """Every identity file of the bundle, relative path -> bytes, as ``save`` writes them."""
+        out = {
+            "task.json": (json.dumps(self.task_json(), indent=2, sort_keys=True) + "\n").encode(),
+            "reference.npz": self.reference.to_bytes(),
+            "milestones.npz": self.milestones.to_bytes(),
+            "object.obj": _obj_bytes(self.object_mesh),
+        }
+        for i, hull in enumerate(self.collision):
+            out[f"collision/hull_{i:02d}.obj"] = _obj_bytes(hull)
+        return out
+
+    def content_hash(self) -> str:
+        """SHA-256 over the bundle's identity files (everything but ``build_log.json``)."""
+        h = hashlib.sha256()
+        for rel, data in sorted(self.files().items()):
+            h.update(rel.encode() + b"\0" + hashlib.sha256(data).digest())
+        return h.hexdigest()[:32]
+
+    def save(self, path: str | os.PathLike, build_log: dict | None = None) -> Path:
+        """Write the bundle folder atomically (temp folder + rename); replaces an existing bundle."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+        tmp.chmod(0o755)
+        try:
+            for rel, data in self.files().items():
+                target = tmp / rel
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(data)
+            if build_log is not None:
+                (tmp / "build_log.json").write_text(json.dumps(build_log, indent=2, sort_keys=True) + "\n")
+            old = None
+            if path.exists():
+                old = path.with_name(f".{path.name}.old-{os.getpid()}")
+                os.replace(path, old)
+            os.replace(tmp, path)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path_or_name: str | os.PathLike) -> "TaskBundle":
+        """Load and validate a bundle from a folder or a registered task name."""
+        path = find_task(path_or_name)
+        task_file = path / "task.json"
+        try:
+            meta = json.loads(task_file.read_text())
+        except FileNotFoundError:
+            raise TaskFormatError(f"{task_file}: missing") from None
+        except json.JSONDecodeError as exc:
+            raise TaskFormatError(f"{task_file}: invalid JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise TaskFormatError(f"{task_file}: expected a JSON object")
+        if meta.get("schema_version") != SCHEMA_VERSION:
+            raise TaskFormatError(f"{task_file}: schema_version: unknown version {meta.get('schema_version')!r} (this zerohoi reads {SCHEMA_VERSION})")
+        missing = [k for k in ("name", "prompt", "object", "contact", "separate", "hand_contact", "milestone_frames") if k not in meta]
+        if missing:
+            raise TaskFormatError(f"{task_file}: missing keys {missing}")
+        motions = {}
+        for key in ("reference", "milestones"):
+            try:
+                motions[key] = HOIMotion.load(path / f"{key}.npz")
+            except MotionFormatError as exc:
+                raise TaskFormatError(str(exc)) from None
+        hull_files = sorted((path / "collision").glob("hull_*.obj"))
+        if not hull_files:
+            raise TaskFormatError(f"{path / 'collision'}: no convex hulls (hull_00.obj ...)")
+        obj = meta["object"]
+        try:
+            return cls(
+                name=meta["name"], prompt=meta["prompt"], object_category=obj.get("category", "unknown"),
+                reference=motions["reference"], milestones=motions["milestones"],
+                milestone_frames=np.asarray(meta["milestone_frames"], dtype=np.int64),
+                object_mesh=_load_obj(path / "object.obj"), collision=[_load_obj(f) for f in hull_files],
+                contact=list(meta["contact"]), separate=list(meta["separate"]),
+                hand_contact=dict(meta["hand_contact"]), object_scale=float(obj.get("scale", 1.0)),
+                symmetry=obj.get("symmetry", {"type": "none"}), provenance=meta.get("provenance", {}),
+            )
+        except TaskFormatError as exc:
+            raise TaskFormatError(f"{path}: {exc}") from None
+
+
+def builtin_tasks_dir() -> Path:
+    return Path(__file__).parent / "data" / "tasks"
+
+
+def task_search_path() -> list[Path]:
+    """The built-in folder, then each folder of ``ZEROHOI_TASK_PATH``."""
+    extra = [Path(p) for p in os.environ.get(TASK_PATH_ENV, "").split(os.pathsep) if p]
+    return [builtin_tasks_dir()] + extra
+
+
+def list_tasks() -> dict[str, Path]:
+    """Registered task names (folder names) and their folders; earlier search-path entries win."""
+    found: dict[str, Path] = {}
+    for root in task_search_path():
+        if not root.is_dir():
+            continue
+        for folder in sorted(root.iterdir()):
+            if (folder / "task.json").is_file() and not folder.name.startswith("."):
+                found.setdefault(folder.name, folder)
+    return found
+
+
+def find_task(path_or_name: str | os.PathLike) -> Path:
+    """The folder of a bundle given as a path or a registered name."""
+    path = Path(path_or_name)
+    if (path / "task.json").is_file():
+        return path
+    tasks = list_tasks()
+    if str(path_or_name) in tasks:
+        return tasks[str(path_or_name)]
+    known = ", ".join(sorted(tasks)) or "none"
+    raise TaskFormatError(
+        f"no task bundle {str(path_or_name)!r}: not a folder with task.json, nor a registered name (known: {known}; "
+        f"add folders to {TASK_PATH_ENV})"
+    )
+
+
+def load_task(path_or_name: str | os.PathLike) -> TaskBundle:
+    return TaskBundle.load(path_or_name)
+
+
+def make_procedural_bundle(
+    name: str,
+    prompt: str,
+    reference: HOIMotion,
+    object_mesh: trimesh.Trimesh,
+    object_category: str,
+    contact: list[str],
+    separate: list[str],
+    hand_contact: dict[str, bool],
+    num_milestones: int = 4,
+    symmetry: dict[str, Any] | None = None,
+    provenance: dict[str, Any] | None = None,
+) -> TaskBundle:
+    """A bundle from a procedural reference and a primitive object (for tests and examples).
+
+    The milestones are ``num_milestones`` frames sampled uniformly from the reference; the hulls
+    come from :func:`zerohoi_env.objects.convex_decomposition`.
+    """
+    if watertight_problems(object_mesh):
+        raise ObjectMeshError(f"object_mesh: not watertight ({'; '.join(watertight_problems(object_mesh))})")
+    frames = np.unique(np.linspace(0, reference.num_frames - 1, max(2, num_milestones)).round().astype(np.int64))
+    milestones = HOIMotion(
+        fps=reference.fps * (len(frames) - 1) / max(frames[-1] - frames[0], 1),
+        root_pos=reference.root_pos[frames], local_rot=reference.local_rot[frames],
+        object_pos=reference.object_pos[frames], object_rot=reference.object_rot[frames],
+        meta={"kind": "milestones"},
+    )
+    return TaskBundle(
+        name=name, prompt=prompt, object_category=object_category, reference=reference,
+        milestones=milestones, milestone_frames=frames, object_mesh=object_mesh,
+        collision=convex_decomposition(object_mesh), contact=contact, separate=separate,
+        hand_contact=hand_contact, symmetry=symmetry or {"type": "none"},
+        provenance=provenance or {"motion": {"backend": "procedural"}, "object": {"backend": "primitive"}},
+    )
