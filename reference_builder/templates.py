@@ -1,0 +1,333 @@
+"""Procedural object templates at metric scale, and user meshes scaled to their category.
+
+Every template is built from trimesh primitives united with manifold3d into one watertight solid,
+remeshed to edges of at most ``max_edge_m`` (1 cm by default, so vertex-based contact tests such
+as CHOIS's CP are meaningful) and coloured per vertex with a procedural texture: Voronoi cells of
+random shades of the category's colour with dark borders, so that the 6-DoF matcher's SIFT finds
+stable features on every side.
+
+Local frame of every template (stated once): metres, origin at the centre of the axis-aligned
+bounding box, +z is the object's "up" where it has one, and the axes below per category.
+
+| category   | size (metres)                                   | local axes                           | symmetry |
+|------------|-------------------------------------------------|--------------------------------------|----------|
+| guitar     | 1.03 long, body 0.38 wide, 0.10 thick           | neck towards +x, top face +z         | none |
+| barbell    | bar 1.80 x dia 0.03, plates dia 0.36 x 0.06     | bar along x                          | axial x + flip |
+| umbrella   | 0.90 tall, canopy dia 0.85                      | shaft along z, canopy at +z          | axial z |
+| microphone | 0.22 long, head dia 0.06                        | handle along z, head at +z           | axial z |
+| chair      | 0.46 x 0.46 seat at 0.45 m, back to 0.90 m      | sitter faces +x, backrest at -x      | none |
+| yoga_ball  | dia 0.55                                        |                                      | spherical |
+| wooden_box | 0.45 x 0.35 x 0.30                              | longest side along x                 | D2 (4) |
+| flag       | pole 1.50 x dia 0.03, cloth 0.60 x 0.40 at top  | pole along z, cloth towards +x       | none |
+| mop        | pole 1.30 x dia 0.025, head 0.35 x 0.12 x 0.06  | pole along z, head at -z             | C2 about z |
+| camera     | body 0.07 x 0.13 x 0.09, lens dia 0.07          | lens towards +x, width along y       | none |
+| volleyball | dia 0.21                                        |                                      | spherical |
+| box        | 0.30 cube                                       |                                      | octahedral (24) |
+| cylinder   | dia 0.20 x 0.30                                 | axis along z                         | axial z + flip |
+| sphere     | dia 0.30                                        |                                      | spherical |
+
+``mesh.metadata["symmetry"]`` is a dict: ``kind`` is ``"none"``, ``"axial"``, ``"discrete"`` or
+``"spherical"``; ``axis`` (3,) is the continuous rotation axis of an axial object; ``rotations`` is
+the list of wxyz quaternions of the finite group of proper rotations that map the shape onto itself
+(identity first; for an axial object, the rotations besides those about ``axis``, such as the
+half-turn flip of a barbell). The texture is not symmetric; symmetry here is geometric, which is
+what symmetry-aware pose errors need. ``mesh.metadata["size_m"]`` is the bounding-box extent and
+``mesh.metadata["category"]`` the category name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from zerohoi_env import objects
+from zerohoi_env import rotations as rot
+
+CATEGORIES: tuple[str, ...] = (
+    "guitar", "barbell", "umbrella", "microphone", "chair", "yoga_ball", "wooden_box", "flag",
+    "mop", "camera", "volleyball", "box", "cylinder", "sphere",
+)
+
+_COLOURS: dict[str, tuple[int, int, int]] = {
+    "guitar": (176, 112, 52), "barbell": (150, 150, 160), "umbrella": (40, 70, 170),
+    "microphone": (110, 110, 125), "chair": (150, 100, 60), "yoga_ball": (90, 160, 200),
+    "wooden_box": (190, 140, 80), "flag": (200, 40, 40), "mop": (120, 160, 90),
+    "camera": (110, 105, 120), "volleyball": (230, 220, 120), "box": (180, 120, 70),
+    "cylinder": (120, 140, 200), "sphere": (200, 120, 160),
+}
+
+
+class TemplateError(ValueError):
+    """An unknown category or a user mesh that cannot serve as a template."""
+
+
+@dataclass(frozen=True)
+class Symmetry:
+    kind: str
+    axis: tuple[float, float, float] | None = None
+    rotations: tuple[tuple[float, float, float, float], ...] = ((1.0, 0.0, 0.0, 0.0),)
+
+    def as_dict(self) -> dict:
+        out: dict = {"kind": self.kind, "rotations": [list(q) for q in self.rotations]}
+        if self.axis is not None:
+            out["axis"] = list(self.axis)
+        return out
+
+
+def _half_turn(axis: tuple[float, float, float]) -> tuple[float, float, float, float]:
+    q = rot.from_axis_angle(np.pi * np.asarray(axis, dtype=float))
+    return tuple(float(x) for x in rot.positive_w(q))
+
+
+_IDENTITY = (1.0, 0.0, 0.0, 0.0)
+_D2 = (_IDENTITY, _half_turn((1, 0, 0)), _half_turn((0, 1, 0)), _half_turn((0, 0, 1)))
+
+
+def octahedral_rotations() -> np.ndarray:
+    """The 24 proper rotations of the cube as (24, 4) wxyz quaternions (identity first)."""
+    mats = []
+    for perm in ((0, 1, 2), (1, 2, 0), (2, 0, 1), (1, 0, 2), (0, 2, 1), (2, 1, 0)):
+        for signs in np.ndindex(2, 2, 2):
+            m = np.zeros((3, 3))
+            for row, col in enumerate(perm):
+                m[row, col] = 1.0 if signs[row] == 0 else -1.0
+            if np.linalg.det(m) > 0:
+                mats.append(m)
+    return rot.positive_w(rot.from_matrix(np.array(mats)))
+
+
+_SYMMETRY: dict[str, Symmetry] = {
+    "guitar": Symmetry("none"),
+    "barbell": Symmetry("axial", (1.0, 0.0, 0.0), (_IDENTITY, _half_turn((0, 0, 1)))),
+    "umbrella": Symmetry("axial", (0.0, 0.0, 1.0)),
+    "microphone": Symmetry("axial", (0.0, 0.0, 1.0)),
+    "chair": Symmetry("none"),
+    "yoga_ball": Symmetry("spherical"),
+    "wooden_box": Symmetry("discrete", None, _D2),
+    "flag": Symmetry("none"),
+    "mop": Symmetry("discrete", None, (_IDENTITY, _half_turn((0, 0, 1)))),
+    "camera": Symmetry("none"),
+    "volleyball": Symmetry("spherical"),
+    "box": Symmetry("discrete", None, tuple(tuple(float(x) for x in q) for q in octahedral_rotations())),
+    "cylinder": Symmetry("axial", (0.0, 0.0, 1.0), (_IDENTITY, _half_turn((1, 0, 0)))),
+    "sphere": Symmetry("spherical"),
+}
+
+
+def _box(extents, center=(0, 0, 0)) -> trimesh.Trimesh:
+    return trimesh.creation.box(extents=extents, transform=trimesh.transformations.translation_matrix(center))
+
+
+def _cylinder(radius, height, center=(0, 0, 0), axis="z", sections=48) -> trimesh.Trimesh:
+    mesh = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
+    return _orient(mesh, axis, center)
+
+
+def _cone(radius, height, base_z, sections=48) -> trimesh.Trimesh:
+    mesh = trimesh.creation.cone(radius=radius, height=height, sections=sections)
+    mesh.apply_translation((0.0, 0.0, base_z))
+    return mesh
+
+
+def _orient(mesh: trimesh.Trimesh, axis: str, center) -> trimesh.Trimesh:
+    if axis == "x":
+        mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0, 1, 0)))
+    elif axis == "y":
+        mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (1, 0, 0)))
+    mesh.apply_translation(center)
+    return mesh
+
+
+def _sphere(radius, center=(0, 0, 0), subdivisions=3) -> trimesh.Trimesh:
+    mesh = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    mesh.apply_translation(center)
+    return mesh
+
+
+def _union(parts: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    if len(parts) == 1:
+        return parts[0]
+    return trimesh.boolean.union(parts, engine="manifold")
+
+
+def _guitar() -> trimesh.Trimesh:
+    thick = 0.10
+    lower = _cylinder(0.19, thick, (-0.25, 0.0, 0.0))
+    upper = _cylinder(0.145, thick, (-0.02, 0.0, 0.0))
+    neck = _box((0.36, 0.05, 0.035), (0.27, 0.0, 0.0))
+    head = _box((0.14, 0.085, 0.025), (0.52, 0.0, 0.0))
+    return _union([lower, upper, neck, head])
+
+
+def _barbell() -> trimesh.Trimesh:
+    parts = [_cylinder(0.015, 1.80, axis="x")]
+    for x in (-0.68, -0.62, 0.62, 0.68):
+        parts.append(_cylinder(0.18 if abs(x) < 0.65 else 0.14, 0.06, (x, 0.0, 0.0), axis="x"))
+    return _union(parts)
+
+
+def _umbrella() -> trimesh.Trimesh:
+    # The canopy is a thin spherical dome (a 1.5 cm shell), so the umbrella has the mass of fabric
+    # and ribs rather than of a solid.
+    outer = _sphere(0.55, (0.0, 0.0, -0.2), subdivisions=4)
+    inner = _sphere(0.535, (0.0, 0.0, -0.2), subdivisions=4)
+    shell = trimesh.boolean.difference([outer, inner], engine="manifold")
+    canopy = trimesh.boolean.intersection([shell, _box((1.2, 1.2, 0.4), (0.0, 0.0, 0.35))], engine="manifold")
+    shaft = _cylinder(0.01, 0.90, (0.0, 0.0, -0.1), sections=16)
+    grip = _cylinder(0.018, 0.14, (0.0, 0.0, -0.48), sections=16)
+    return _union([canopy, shaft, grip])
+
+
+def _microphone() -> trimesh.Trimesh:
+    handle = trimesh.creation.cone(radius=0.022, height=0.30, sections=40)
+    handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi, (1, 0, 0)))
+    handle.apply_translation((0.0, 0.0, 0.10))
+    handle = trimesh.boolean.intersection([handle, _box((0.1, 0.1, 0.18), (0.0, 0.0, 0.01))], engine="manifold")
+    head = _sphere(0.03, (0.0, 0.0, 0.11))
+    return _union([handle, head])
+
+
+def _chair() -> trimesh.Trimesh:
+    parts = [_box((0.46, 0.46, 0.04), (0.0, 0.0, 0.43))]
+    for x in (-0.2, 0.2):
+        for y in (-0.2, 0.2):
+            parts.append(_box((0.035, 0.035, 0.43), (x, y, 0.215)))
+    parts.append(_box((0.035, 0.46, 0.45), (-0.2125, 0.0, 0.675)))
+    return _union(parts)
+
+
+def _flag() -> trimesh.Trimesh:
+    pole = _cylinder(0.015, 1.50, (0.0, 0.0, 0.75))
+    cloth = _box((0.60, 0.006, 0.40), (0.31, 0.0, 1.27))
+    return _union([pole, cloth])
+
+
+def _mop() -> trimesh.Trimesh:
+    pole = _cylinder(0.0125, 1.30, (0.0, 0.0, 0.70))
+    head = _box((0.35, 0.12, 0.06), (0.0, 0.0, 0.03))
+    return _union([pole, head])
+
+
+def _camera() -> trimesh.Trimesh:
+    body = _box((0.07, 0.13, 0.09))
+    lens = _cylinder(0.035, 0.08, (0.07, 0.02, 0.0), axis="x")
+    grip = _box((0.03, 0.035, 0.09), (0.045, -0.05, 0.0))
+    return _union([body, lens, grip])
+
+
+_BUILDERS = {
+    "guitar": _guitar,
+    "barbell": _barbell,
+    "umbrella": _umbrella,
+    "microphone": _microphone,
+    "chair": _chair,
+    "yoga_ball": lambda: _sphere(0.275, subdivisions=4),
+    "wooden_box": lambda: _box((0.45, 0.35, 0.30)),
+    "flag": _flag,
+    "mop": _mop,
+    "camera": _camera,
+    "volleyball": lambda: _sphere(0.105, subdivisions=3),
+    "box": lambda: _box((0.30, 0.30, 0.30)),
+    "cylinder": lambda: _cylinder(0.10, 0.30),
+    "sphere": lambda: _sphere(0.15, subdivisions=3),
+}
+
+
+def procedural_colours(vertices: np.ndarray, base_rgb: tuple[int, int, int], seed: int,
+                       cell_m: float | None = None) -> np.ndarray:
+    """(V, 4) uint8 RGBA: Voronoi cells of random shades of ``base_rgb`` with dark borders.
+
+    Cell sites are drawn uniformly in the vertices' bounding box (padded by one cell) at about one
+    site per ``cell_m``^3 (default: a twelfth of the largest extent, between 1.5 and 4 cm, so small
+    objects get features too); the shades are seeded, so a category always looks the same.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    if cell_m is None:
+        cell_m = float(np.clip(np.ptp(vertices, axis=0).max() / 12.0, 0.015, 0.04))
+    rng = np.random.default_rng(seed)
+    lo = vertices.min(axis=0) - cell_m
+    hi = vertices.max(axis=0) + cell_m
+    num_sites = int(np.clip(np.prod((hi - lo) / cell_m), 16, 20000))
+    sites = rng.uniform(lo, hi, size=(num_sites, 3))
+    shades = rng.uniform(0.35, 1.15, size=(num_sites, 1))
+    hues = rng.normal(0.0, 25.0, size=(num_sites, 3))
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(sites).query(vertices, k=2)
+    colour = np.asarray(base_rgb, dtype=np.float64)[None] * shades[idx[:, 0]] + hues[idx[:, 0]]
+    border = (dist[:, 1] - dist[:, 0]) < 0.12 * cell_m
+    colour[border] *= 0.25
+    rgba = np.empty((len(vertices), 4), dtype=np.uint8)
+    rgba[:, :3] = np.clip(colour, 0, 255).astype(np.uint8)
+    rgba[:, 3] = 255
+    return rgba
+
+
+def _category_seed(category: str) -> int:
+    return int.from_bytes(category.encode("utf-8")[:8].ljust(8, b"\0"), "little") % (2**32)
+
+
+def _refine(mesh: trimesh.Trimesh, max_edge_m: float) -> trimesh.Trimesh:
+    """Split long edges with manifold3d first: the primitives' long sliver triangles (a 1.8 m bar
+    side) would otherwise be split 4-to-1 over and over by ``objects.remesh`` (hundreds of
+    thousands of faces); manifold's edge refinement grows linearly with the edge length."""
+    import manifold3d
+
+    solid = manifold3d.Manifold(manifold3d.Mesh(vert_properties=np.asarray(mesh.vertices, dtype=np.float32),
+                                                tri_verts=np.asarray(mesh.faces, dtype=np.uint32)))
+    out = solid.refine_to_length(max_edge_m).to_mesh()
+    return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3].astype(np.float64), np.asarray(out.tri_verts), process=False)
+
+
+def _finish(mesh: trimesh.Trimesh, category: str, max_edge_m: float) -> trimesh.Trimesh:
+    """Centre on the bounding box, remesh, colour and attach the metadata."""
+    mesh = trimesh.Trimesh(vertices=np.asarray(mesh.vertices, dtype=np.float64), faces=mesh.faces, process=False)
+    mesh.apply_translation(-mesh.bounds.mean(axis=0))
+    mesh = objects.remesh(_refine(mesh, max_edge_m), max_edge_m=max_edge_m)
+    colours = procedural_colours(mesh.vertices, _COLOURS.get(category, (160, 160, 160)), _category_seed(category))
+    mesh.visual = trimesh.visual.ColorVisuals(mesh=mesh, vertex_colors=colours)
+    mesh.metadata["category"] = category
+    mesh.metadata["symmetry"] = _SYMMETRY.get(category, Symmetry("none")).as_dict()
+    mesh.metadata["size_m"] = [float(x) for x in mesh.extents]
+    return mesh
+
+
+def make_template(category: str, max_edge_m: float = 0.01) -> trimesh.Trimesh:
+    """The procedural template of ``category`` (see the module table), watertight and textured."""
+    if category not in _BUILDERS:
+        raise TemplateError(f"unknown object category {category!r}; known categories: {', '.join(CATEGORIES)}")
+    if not max_edge_m > 0:
+        raise TemplateError(f"max_edge_m must be > 0, got {max_edge_m}")
+    mesh = _BUILDERS[category]()
+    if not mesh.is_watertight:
+        raise TemplateError(f"internal error: the {category} template is not watertight")
+    return _finish(mesh, category, max_edge_m)
+
+
+def category_size_m(category: str) -> float:
+    """The documented largest extent of a category's template, metres (bounding-box diagonal rule:
+    a user mesh is scaled so that its largest extent matches this)."""
+    if category not in _BUILDERS:
+        raise TemplateError(f"unknown object category {category!r}; known categories: {', '.join(CATEGORIES)}")
+    return float(max(_BUILDERS[category]().extents))
+
+
+def load_user_template(path: str, category: str | None = None, keep_scale: bool = False,
+                       max_edge_m: float = 0.01) -> trimesh.Trimesh:
+    """A user mesh as a template: repaired by ``objects.load_mesh``, scaled so that its largest
+    extent matches its category's template (unless ``keep_scale``), centred, remeshed and given the
+    procedural texture (remeshing moves vertices, so the file's own colours would not survive)."""
+    try:
+        mesh = objects.load_mesh(path)
+    except objects.ObjectMeshError as exc:
+        raise TemplateError(f"cannot use {path} as an object template: {exc}") from None
+    except (OSError, ValueError) as exc:
+        raise TemplateError(f"cannot read object mesh {path}: {exc}") from None
+    if category is not None and not keep_scale:
+        target = category_size_m(category)
+        mesh.apply_scale(target / float(max(mesh.extents)))
+    finished = _finish(mesh, category or "user", max_edge_m)
+    finished.metadata["source"] = str(path)
+    return finished
