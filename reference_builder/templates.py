@@ -26,7 +26,7 @@ bounding box, +z is the object's "up" where it has one, and the axes below per c
 | cylinder   | dia 0.20 x 0.30                                 | axis along z                         | axial z + flip |
 | sphere     | dia 0.30                                        |                                      | spherical |
 
-``mesh.metadata["symmetry"]`` is a dict: ``kind`` is ``"none"``, ``"axial"``, ``"discrete"`` or
+``mesh.metadata["symmetry"]`` is a dict (the TaskBundle's ``symmetry`` field): ``type`` is ``"none"``, ``"axial"``, ``"discrete"`` or
 ``"spherical"``; ``axis`` (3,) is the continuous rotation axis of an axial object; ``rotations`` is
 the list of wxyz quaternions of the finite group of proper rotations that map the shape onto itself
 (identity first; for an axial object, the rotations besides those about ``axis``, such as the
@@ -65,14 +65,17 @@ class TemplateError(ValueError):
 
 @dataclass(frozen=True)
 class Symmetry:
-    kind: str
+    type: str
     axis: tuple[float, float, float] | None = None
     rotations: tuple[tuple[float, float, float, float], ...] = ((1.0, 0.0, 0.0, 0.0),)
+    group: str | None = None
 
     def as_dict(self) -> dict:
-        out: dict = {"kind": self.kind, "rotations": [list(q) for q in self.rotations]}
+        out: dict = {"type": self.type, "rotations": [list(q) for q in self.rotations]}
         if self.axis is not None:
             out["axis"] = list(self.axis)
+        if self.group is not None:
+            out["group"] = self.group
         return out
 
 
@@ -100,18 +103,18 @@ def octahedral_rotations() -> np.ndarray:
 
 _SYMMETRY: dict[str, Symmetry] = {
     "guitar": Symmetry("none"),
-    "barbell": Symmetry("axial", (1.0, 0.0, 0.0), (_IDENTITY, _half_turn((0, 0, 1)))),
-    "umbrella": Symmetry("axial", (0.0, 0.0, 1.0)),
-    "microphone": Symmetry("axial", (0.0, 0.0, 1.0)),
+    "barbell": Symmetry("axial", (1.0, 0.0, 0.0), (_IDENTITY, _half_turn((0, 0, 1))), "Dinf"),
+    "umbrella": Symmetry("axial", (0.0, 0.0, 1.0), group="Cinf"),
+    "microphone": Symmetry("axial", (0.0, 0.0, 1.0), group="Cinf"),
     "chair": Symmetry("none"),
     "yoga_ball": Symmetry("spherical"),
-    "wooden_box": Symmetry("discrete", None, _D2),
+    "wooden_box": Symmetry("discrete", None, _D2, "D2"),
     "flag": Symmetry("none"),
-    "mop": Symmetry("discrete", None, (_IDENTITY, _half_turn((0, 0, 1)))),
+    "mop": Symmetry("discrete", None, (_IDENTITY, _half_turn((0, 0, 1))), "C2"),
     "camera": Symmetry("none"),
     "volleyball": Symmetry("spherical"),
-    "box": Symmetry("discrete", None, tuple(tuple(float(x) for x in q) for q in octahedral_rotations())),
-    "cylinder": Symmetry("axial", (0.0, 0.0, 1.0), (_IDENTITY, _half_turn((1, 0, 0)))),
+    "box": Symmetry("discrete", None, tuple(tuple(float(x) for x in q) for q in octahedral_rotations()), "O"),
+    "cylinder": Symmetry("axial", (0.0, 0.0, 1.0), (_IDENTITY, _half_turn((1, 0, 0))), "Dinf"),
     "sphere": Symmetry("spherical"),
 }
 

@@ -55,13 +55,13 @@ def test_symmetry_metadata_maps_the_shape_onto_itself(all_templates, category):
     pts = mesh.vertices[rng.choice(len(mesh.vertices), 150, replace=False)]
     quats = [np.asarray(q) for q in sym["rotations"]]
     assert np.allclose(quats[0], [1, 0, 0, 0])
-    if sym["kind"] == "axial":
+    if sym["type"] == "axial":
         quats += [rot.from_axis_angle(np.asarray(sym["axis"]) * a) for a in (0.7, 2.1)]
-    if sym["kind"] == "spherical":
+    if sym["type"] == "spherical":
         quats += [rot.normalize(rng.normal(size=4)) for _ in range(2)]
     for q in quats[1:]:
         assert _surface_distance(mesh, rot.rotate(q, pts)).max() < 0.003
-    if sym["kind"] == "none":
+    if sym["type"] == "none":
         # A half-turn about z moves an asymmetric object's surface away from itself.
         moved = rot.rotate(rot.from_axis_angle(np.array([0.0, 0.0, np.pi])), pts)
         assert _surface_distance(mesh, moved).max() > 0.02
