@@ -102,7 +102,7 @@ MIGRATIONS: tuple[str, ...] = (
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
-class StoreError(Exception):
+class StoreError(ValueError):
     """The database cannot be used: not a zerohoi store, corrupt, newer schema, or bad input."""
 
 

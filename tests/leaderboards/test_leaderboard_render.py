@@ -1,0 +1,125 @@
+import shutil
+
+import pytest
+
+from leaderboards import aggregate, render
+from leaderboards.store import ResultRow
+
+CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def _rows():
+    out = []
+
+    def add(method, task, seed, fs, iv, cp, bundle="hash-" + "0" * 12):
+        out.extend([ResultRow(1, method, task, seed, "FS", fs, "mm/frame", "FS@chois-v1", False, bundle),
+                    ResultRow(1, method, task, seed, "IV", iv, "cm^3", "IV@zerohoi-hand-v1", False, bundle),
+                    ResultRow(1, method, task, seed, "CP", cp, "%", "CP@chois-v1", True, bundle),
+                    ResultRow(1, method, task, seed, "MPJPE", 10.0, "mm", "MPJPE@zerohoi-v1", False, bundle)])
+
+    add("kinematic", "BoxHold", 0, 1.0, None, 80.0)
+    add("kinematic", "BoxHold", 1, 3.0, None, 90.0)
+    add("kinematic", "Lift", 0, 2.0, None, 100.0)
+    add("kinematic", "Lift", 1, 4.0, None, 100.0)
+    add("pd-playback", "BoxHold", 0, 0.5, 0.25, 95.0)
+    add("pd-playback", "BoxHold", 1, 0.5, 0.75, 95.0)
+    add("pd-playback", "Lift", 0, 1.5, 0.5, 85.0)
+    add("pd-playback", "Lift", 1, 1.5, 0.5, 85.0)
+    add("kinematic", "Walk", 0, 9.0, None, 0.0)
+    return out
+
+
+def test_overall_is_over_common_tasks_with_seed_std():
+    board = aggregate.build(_rows())
+    assert board.common_tasks == ["BoxHold", "Lift"] and board.tasks == ["BoxHold", "Lift", "Walk"]
+    assert board.metric_names == ["FS", "IV", "CP", "MPJPE"]
+    # kinematic FS: per-seed means over BoxHold and Lift are (1+2)/2 = 1.5 and (3+4)/2 = 3.5.
+    fs = board.overall[("kinematic", "FS")]
+    assert fs.mean == pytest.approx(2.5) and fs.std == pytest.approx(2 ** 0.5) and fs.n == 2
+    assert board.per_task[("kinematic", "BoxHold", "CP")].mean == pytest.approx(85.0)
+    assert board.per_task[("kinematic", "BoxHold", "CP")].std == pytest.approx(50 ** 0.5)
+    assert board.overall[("kinematic", "IV")].mean is None
+    assert board.overall[("pd-playback", "IV")].mean == pytest.approx(0.5)
+    # kinematic CP per seed: (80+100)/2 = 90 and (90+100)/2 = 95; pd-playback: 90 for both seeds.
+    cp = board.overall[("kinematic", "CP")]
+    assert cp.mean == pytest.approx(92.5) and cp.std == pytest.approx(12.5 ** 0.5)
+    assert board.best("FS") == {"pd-playback"} and board.best("CP") == {"kinematic"}
+    assert board.best("MPJPE") == {"kinematic", "pd-playback"}
+    assert board.best("IV") == set()  # only one method has IV: nothing to rank
+    assert board.best("FS", "Walk") == set()
+
+
+def test_markdown_separates_measured_and_reported_rows():
+    text = render.markdown(aggregate.build(_rows()), metrics=["FS", "IV", "CP"],
+                           failed_jobs=[{"method": "ppo", "task": "Lift", "seed": 0,
+                                         "error": "Traceback\nFileNotFoundError: policy"}])
+    measured, rest = text.split("## ZeroHOI paper, Table 1 (reported, not measured here)")
+    reported, per_task = rest.split("## Per task")
+    assert "Mean over the 2 task(s) that every listed method has results for: BoxHold, Lift" in measured
+    assert "Left out of the mean (not every method has them): Walk." in measured
+    assert "| kinematic | 2.50 ± 1.41 | n/a | **92.5 ± 3.54** |" in measured
+    assert "| pd-playback | **1.00 ± 0.00** | 0.50 ± 0.18 | 90.0 ± 0.00 |" in measured
+    assert "HOI-Diff" not in measured and "MPJPE" not in measured
+    assert "| HOI-Diff | 3.50 | 0.40 | 78.4 |" in reported and "| ZeroHOI | 1.12 | 0.15 | 98.6 |" in reported
+    assert "kinematic" not in reported
+    assert "### Walk (bundle hash-0000000)" in per_task
+    assert "ppo / Lift / seed 0: FileNotFoundError: policy" in per_task
+
+
+def test_mixed_bundle_versions_are_flagged():
+    rows = _rows() + [ResultRow(2, "ppo", "Lift", 0, "FS", 1.0, "mm/frame", "FS@chois-v1", False, "other-hash")]
+    board = aggregate.build(rows)
+    assert any("task Lift: results come from 2 different bundle versions" in w for w in board.warnings())
+    assert "> warning: task Lift" in render.markdown(board)
+
+
+def _browser():
+    executable = shutil.which("chromium")
+    if executable is None:
+        pytest.skip("Debian's chromium is not installed: run `apt-get install -y chromium` "
+                    "(.ci/run installs it) to test the HTML report in a headless browser")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright (test extra) not installed")
+    return executable, sync_api
+
+
+def test_html_report_loads_in_headless_chromium_without_errors(tmp_path):
+    executable, sync_api = _browser()
+    rows = _rows()
+    video = tmp_path / "videos" / "pd.mp4"
+    video.parent.mkdir()
+    video.write_bytes(b"\0")
+    artefacts = [{"kind": "video", "path": str(video), "method": "pd-playback", "task": "Lift", "seed": 0,
+                  "run_id": 1}]
+    runs = [{"id": 1, "status": "complete", "command": "zerohoi benchmark --tasks BoxHold,Lift",
+             "code_version": "0.1.0+gabc", "host": "h", "started_at": "t0", "finished_at": "t1",
+             "package_versions": {"mujoco": "4.0.1"}}]
+    paths = render.write_report(tmp_path / "report", aggregate.build(rows), runs, artefacts)
+    html = paths["html"].read_text()
+    assert "http://" not in html and "https://" not in html
+    errors = []
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=executable, args=CHROMIUM_FLAGS)
+        try:
+            page = browser.new_page()
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.on("requestfailed", lambda r: errors.append(f"request failed: {r.url}"))
+            page.goto(paths["html"].as_uri(), wait_until="load")
+            overall = page.locator("#overall tbody tr")
+            assert overall.count() == 2
+            assert overall.nth(0).locator("td").first.inner_text() == "kinematic"
+            best = overall.nth(1).locator("td.best").all_inner_texts()
+            assert best == ["1.00 ± 0.00", "10.0 ± 0.00"]  # FS, and MPJPE tied with kinematic
+            assert page.locator("#reported tbody tr").count() == 4
+            assert page.locator("#task-table-Walk tbody tr").count() == 1
+            images = page.locator("img")
+            assert images.count() == 8  # 4 bar charts + 4 heat maps
+            widths = images.evaluate_all("imgs => imgs.map(i => i.complete ? i.naturalWidth : 0)")
+            assert all(w > 100 for w in widths)
+            link = page.locator("#task-table-Lift a")
+            assert link.get_attribute("href") == "../videos/pd.mp4"
+            assert page.locator("#run-1 code").first.inner_text() == "zerohoi benchmark --tasks BoxHold,Lift"
+        finally:
+            browser.close()
+    assert errors == []
