@@ -1,0 +1,224 @@
+"""Run one method on one task with one seed: ``evaluate(task, method, seed, **options) -> EvalResult``.
+
+Method strings (``METHODS`` lists the built-in names):
+
+=================  ==========================================================================
+``kinematic``      the task's reference itself (no physics; ``outcome`` is ``{}``)
+``pd-playback``    the simulated humanoid with the reference pose as PD target: residual mode,
+                   zero action, no learning
+``ppo``            the shipped PPO policy of the task (``baselines/policies/<Task>.pt``)
+``zero-action``    absolute mode, zero action: PD targets at the action offset (the rest pose),
+                   ignoring the reference, a sanity floor
+``random``         residual mode, seeded uniform random actions in [-1, 1], a sanity floor
+``ppo:CHECKPOINT`` a stable-baselines3 PPO checkpoint (``.zip``) or policy-only weights (``.pt``)
+``chois:PATH``     a CHOIS result (one ``.npz`` or a folder); options ``object_mesh``, ``mesh_dir``,
+                   ``index`` (which sequence of a folder, default 0)
+``hoidiff:PATH``   a HOI-Diff ``results.npy``; options ``object_mesh``, ``mesh_dir``, ``fps``,
+                   ``index``
+``module:function``  any Python callable ``obs -> action`` (residual mode unless ``action_mode``)
+=================  ==========================================================================
+
+Physics methods run one episode of ``ZeroHOI/Track-v0`` from ``reset(seed=seed)``; with
+``init_noise`` > 0 the seed perturbs the initial state, otherwise every seed starts at the
+reference's first frame exactly (the paper's start). Tracking metrics compare the motion with the
+reference over the frames both have (a rollout that terminates early is compared on the frames it
+survived; its ``outcome`` says how long that was).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from zerohoi_env.motion import HOIMotion
+from zerohoi_env.tasks import TaskBundle, find_task, load_task
+
+METHODS: tuple[str, ...] = ("kinematic", "pd-playback", "ppo", "zero-action", "random")
+PREFIXED: tuple[str, ...] = ("ppo", "chois", "hoidiff")
+"""Method kinds that take an argument after a colon (``ppo:CHECKPOINT``, ``chois:PATH`` ...)."""
+PHYSICS_KINDS = ("pd-playback", "ppo", "zero-action", "random", "callable")
+
+
+@dataclass
+class EvalResult:
+    motion: HOIMotion
+    scores: dict
+    outcome: dict
+    seconds: float
+    method: str
+    task: str
+    seed: int
+
+    def to_json(self) -> dict[str, Any]:
+        """Everything but the motion, JSON-serialisable."""
+        return {
+            "task": self.task, "method": self.method, "seed": self.seed, "seconds": round(self.seconds, 4),
+            "outcome": self.outcome, "scores": self.scores, "frames": self.motion.num_frames,
+        }
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A parsed method string: its ``kind`` and the argument after the colon (or None)."""
+
+    kind: str
+    arg: str | None = None
+
+
+def parse_method(method: str) -> MethodSpec:
+    """``"ppo:runs/x.zip"`` -> ``MethodSpec("ppo", "runs/x.zip")``; ``"pkg.mod:fn"`` -> ``("callable", ...)``."""
+    if not isinstance(method, str) or not method.strip():
+        raise ValueError(f"method: expected a non-empty string, got {method!r}")
+    method = method.strip()
+    if method in METHODS:
+        return MethodSpec(method)
+    head, sep, tail = method.partition(":")
+    if sep and head in PREFIXED:
+        if not tail:
+            raise ValueError(f"method: {method!r} needs a path after '{head}:'")
+        return MethodSpec(head, tail)
+    if sep and head and tail and all(part.isidentifier() for part in head.split(".")) and tail.isidentifier():
+        return MethodSpec("callable", method)
+    raise ValueError(
+        f"method: unknown method {method!r}; expected one of {', '.join(METHODS)}, "
+        "ppo:CHECKPOINT, chois:PATH, hoidiff:PATH or module:function"
+    )
+
+
+@dataclass
+class EvalOptions:
+    """Options of :func:`evaluate` (each can also be given on the ``zerohoi eval`` command line).
+
+    Attributes:
+        init_noise: std of the seeded Gaussian perturbation of the initial joint angles (rad) and
+            velocities that ``reset(seed)`` applies; 0 is the paper's exact start.
+        action_mode: override of the method's action mode (``"residual"`` or ``"absolute"``).
+        deterministic: PPO policies act with their mean action (True) or sample.
+        video: path of an ``.mp4`` of the rollout with the reference ghost (physics methods only).
+        object_mesh, mesh_dir, fps, index: importer options (see the module docstring).
+    """
+
+    init_noise: float = 0.0
+    action_mode: str | None = None
+    deterministic: bool = True
+    video: str | None = None
+    object_mesh: str | None = None
+    mesh_dir: str | None = None
+    fps: float | None = None
+    index: int = 0
+
+    @classmethod
+    def from_kwargs(cls, options: dict[str, Any]) -> "EvalOptions":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(options) - known)
+        if unknown:
+            raise ValueError(f"options: unknown {unknown}; known options are {sorted(known)}")
+        opts = cls(**{k: v for k, v in options.items() if v is not None})
+        if not opts.init_noise >= 0.0:
+            raise ValueError(f"init_noise: expected a number >= 0, got {opts.init_noise!r}")
+        if opts.action_mode not in (None, "residual", "absolute"):
+            raise ValueError(f"action_mode: expected 'residual' or 'absolute', got {opts.action_mode!r}")
+        if opts.index < 0:
+            raise ValueError(f"index: expected a sequence index >= 0, got {opts.index}")
+        return opts
+
+
+def reference_for(motion: HOIMotion, reference: HOIMotion) -> HOIMotion | None:
+    """The reference cut to the frames ``motion`` shares with it (same fps), or None when the
+    rates differ (tracking errors are then not available)."""
+    if abs(motion.fps - reference.fps) > 1e-6:
+        return None
+    frames = min(motion.num_frames, reference.num_frames)
+    return reference.slice(0, frames) if frames < reference.num_frames else reference
+
+
+def score_motion(motion: HOIMotion, object_mesh, reference: HOIMotion | None) -> dict:
+    """``metrics.score`` of ``motion`` (cut to the reference's length when it is longer)."""
+    import metrics
+
+    if reference is not None:
+        ref = reference_for(motion, reference)
+        if ref is not None and motion.num_frames > ref.num_frames:
+            motion = motion.slice(0, ref.num_frames)
+        reference = ref
+    return metrics.score(motion, object_mesh=object_mesh, reference=reference)
+
+
+def _imported_motion(spec: MethodSpec, opts: EvalOptions) -> HOIMotion:
+    from baselines import importers
+
+    if spec.kind == "chois":
+        motions = importers.load_chois(spec.arg, object_mesh=opts.object_mesh, mesh_dir=opts.mesh_dir)
+    else:
+        motions = importers.load_hoidiff(
+            spec.arg, object_mesh=opts.object_mesh, mesh_dir=opts.mesh_dir, fps=opts.fps or importers.HOIDIFF_FPS
+        )
+    if opts.index >= len(motions):
+        raise ValueError(f"index: {spec.arg} holds {len(motions)} sequences, index {opts.index} is out of range")
+    return motions[opts.index]
+
+
+def _object_mesh_of(motion: HOIMotion):
+    """The trimesh a motion's ``object_mesh`` path names, or None (object metrics then say n/a)."""
+    if not motion.has_object or motion.object_mesh is None:
+        return None
+    from zerohoi_env.objects import load_mesh
+
+    return load_mesh(motion.object_mesh)
+
+
+def evaluate(task: str, method: str, seed: int = 0, **options: Any) -> EvalResult:
+    """Run ``method`` on ``task`` (a registered name or a bundle folder) and score the motion.
+
+    Returns an :class:`EvalResult`; ``outcome`` holds ``success``, ``episode_len`` and
+    ``label_agreement`` for physics methods and is ``{}`` for kinematic ones (the reference and
+    imported motions).
+    """
+    spec = parse_method(method)
+    opts = EvalOptions.from_kwargs(options)
+    if not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+    path = find_task(task)
+    bundle: TaskBundle = load_task(path)
+    start = time.perf_counter()
+    if spec.kind == "kinematic":
+        if opts.video:
+            raise ValueError("video: only physics methods record videos")
+        motion, outcome, object_mesh = _kinematic(bundle), {}, bundle.object_mesh
+    elif spec.kind in ("chois", "hoidiff"):
+        motion = _imported_motion(spec, opts)
+        outcome, object_mesh = {}, _object_mesh_of(motion)
+    else:
+        from baselines.rollout import make_policy, run_episode
+
+        policy, action_mode = make_policy(spec, path, seed=seed, deterministic=opts.deterministic)
+        episode = run_episode(
+            path, bundle, policy, seed=seed, action_mode=opts.action_mode or action_mode,
+            init_noise=opts.init_noise, video=opts.video,
+        )
+        motion, outcome, object_mesh = episode.motion, episode.outcome, bundle.object_mesh
+    meta = dict(motion.meta)
+    meta.update(method=method, task=bundle.name, seed=seed)
+    motion = motion.replace(meta=meta)
+    scores = score_motion(motion, object_mesh, bundle.reference)
+    return EvalResult(
+        motion=motion, scores=scores, outcome=outcome, seconds=time.perf_counter() - start,
+        method=method, task=bundle.name, seed=seed,
+    )
+
+
+def _kinematic(bundle: TaskBundle) -> HOIMotion:
+    from baselines.kinematic import kinematic_motion
+
+    return kinematic_motion(bundle)
+
+
+def default_motion_path(out_dir: str | Path, result: EvalResult) -> Path:
+    """Where ``zerohoi eval`` saves a result's motion: ``<out>/<task>__<method>__seed<S>.npz``."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in result.method)
+    return Path(out_dir) / f"{result.task}__{safe}__seed{result.seed}.npz"
+
+
+__all__ = ["EvalOptions", "EvalResult", "METHODS", "MethodSpec", "evaluate", "parse_method", "score_motion"]
