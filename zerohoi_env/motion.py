@@ -217,17 +217,21 @@ class HOIMotion:
                 fields[key] = fields[key][s]
         return HOIMotion(**fields)
 
-    def resample(self, fps: float, position_method: str = "cubic") -> "HOIMotion":
+    def resample(self, fps: float, method: str = "cubic") -> "HOIMotion":
         """The same motion at another frame rate over the same duration.
 
-        Rotations are slerped between neighbouring frames; positions (root, joints, object) use a
-        not-a-knot cubic spline (``"cubic"``, exact for smooth motions) or ``"linear"``
-        interpolation. The new frame count is ``floor(duration * fps) + 1``, starting at t = 0.
+        ``"cubic"`` (default) passes C2 splines through every frame: not-a-knot cubic splines for
+        positions (root, joints, object) and scipy's ``RotationSpline`` for rotations, so a 20 -> 30
+        -> 20 fps round trip of a smooth motion is exact to ~1e-5 m. ``"linear"`` interpolates
+        positions linearly and slerps rotations between neighbouring frames (no overshoot, but
+        velocity kinks at the frames). Contact forces are always linear. The new frame count is
+        ``floor(duration * fps) + 1``, starting at t = 0.
         """
         if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
             raise MotionFormatError(f"fps: expected a positive number, got {fps!r}")
-        if position_method not in ("cubic", "linear"):
-            raise ValueError(f"position_method: expected 'cubic' or 'linear', got {position_method!r}")
+        if method not in ("cubic", "linear"):
+            raise ValueError(f"method: expected 'cubic' or 'linear', got {method!r}")
+        cubic = method == "cubic" and self.num_frames >= 4
         num_new = int(math.floor(self.duration_s * fps + 1e-6)) + 1
         if num_new < 2:
             raise MotionFormatError(f"fps: {fps} leaves fewer than 2 frames of a {self.duration_s:.3f} s motion")
@@ -244,7 +248,7 @@ class HOIMotion:
             return x[i0] * (1.0 - w) + x[i0 + 1] * w
 
         def positions(x: np.ndarray | None) -> np.ndarray | None:
-            if x is not None and position_method == "cubic" and self.num_frames >= 4:
+            if x is not None and cubic:
                 from scipy.interpolate import CubicSpline
 
                 return CubicSpline(t_old, x, axis=0)(t_new)
@@ -253,6 +257,12 @@ class HOIMotion:
         def rotations(q: np.ndarray | None) -> np.ndarray | None:
             if q is None:
                 return None
+            if cubic:
+                from scipy.spatial.transform import RotationSpline
+
+                flat = q.reshape(self.num_frames, -1, 4)
+                out = [rot.from_scipy(RotationSpline(t_old, rot.to_scipy(flat[:, k]))(t_new)) for k in range(flat.shape[1])]
+                return rot.positive_w(np.stack(out, axis=1)).reshape((num_new,) + q.shape[1:])
             shape = (-1,) + (1,) * (q.ndim - 2)
             return rot.slerp(q[i0], q[i0 + 1], frac.reshape(shape))
 

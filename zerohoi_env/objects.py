@@ -70,7 +70,8 @@ def watertight_problems(mesh: trimesh.Trimesh) -> list[str]:
 
 
 def repair_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-    """Merge close vertices, drop duplicate faces, close holes and re-orient faces (pymeshlab)."""
+    """Merge close vertices, drop duplicate faces, fix non-manifold edges, close holes and
+    re-orient faces outwards (pymeshlab, then trimesh for what pymeshlab leaves open)."""
     import pymeshlab
 
     ms = pymeshlab.MeshSet()
@@ -78,12 +79,17 @@ def repair_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     ms.meshing_merge_close_vertices(threshold=pymeshlab.PercentageValue(0.01))
     ms.meshing_remove_duplicate_faces()
     ms.meshing_remove_unreferenced_vertices()
+    ms.meshing_repair_non_manifold_edges()
     ms.meshing_close_holes(maxholesize=max(30, len(mesh.faces) // 10))
-    ms.meshing_re_orient_faces_coherently()
+    try:
+        ms.meshing_re_orient_faces_coherently()
+    except pymeshlab.PyMeshLabException:
+        pass  # orientation needs a manifold mesh; trimesh's fix_normals below still tries
     out = ms.current_mesh()
     repaired = trimesh.Trimesh(out.vertex_matrix(), out.face_matrix(), process=True)
-    if repaired.volume < 0:
-        repaired.invert()
+    if not repaired.is_watertight:
+        trimesh.repair.fill_holes(repaired)
+    trimesh.repair.fix_normals(repaired)
     return repaired
 
 

@@ -1,0 +1,50 @@
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from zerohoi_env import rotations as rot
+
+
+def _random(n, seed=0):
+    return rot.from_scipy(Rotation.random(n, random_state=seed))
+
+
+def test_multiply_rotate_and_matrix_agree_with_scipy():
+    a, b = _random(50, 1), _random(50, 2)
+    v = np.random.default_rng(0).normal(size=(50, 3))
+    expected = (rot.to_scipy(a) * rot.to_scipy(b)).as_matrix()
+    np.testing.assert_allclose(rot.to_matrix(rot.multiply(a, b)), expected, atol=1e-12)
+    np.testing.assert_allclose(rot.rotate(a, v), rot.to_scipy(a).apply(v), atol=1e-12)
+    np.testing.assert_allclose(rot.to_matrix(rot.from_matrix(expected)), expected, atol=1e-12)
+
+
+def test_axis_angle_round_trip_and_small_angles():
+    aa = np.random.default_rng(3).normal(size=(40, 3))
+    aa /= np.maximum(1.0, np.linalg.norm(aa, axis=1, keepdims=True) / 3.0)
+    np.testing.assert_allclose(rot.to_axis_angle(rot.from_axis_angle(aa)), aa, atol=1e-9)
+    tiny = np.array([1e-10, 0.0, 0.0])
+    np.testing.assert_allclose(rot.from_axis_angle(tiny), [1.0, 5e-11, 0.0, 0.0], atol=1e-15)
+
+
+def test_slerp_midpoint_and_angle():
+    q0 = rot.identity()
+    q1 = rot.from_axis_angle(np.array([0.0, 0.0, 1.0]))
+    mid = rot.slerp(q0, q1, 0.5)
+    np.testing.assert_allclose(rot.to_axis_angle(mid), [0.0, 0.0, 0.5], atol=1e-12)
+    np.testing.assert_allclose(rot.angle_between(q0, q1), 1.0, atol=1e-12)
+    # the opposite hemisphere is the same rotation: slerp takes the short way
+    np.testing.assert_allclose(rot.angle_between(rot.slerp(q0, -q1, 0.5), mid), 0.0, atol=1e-6)
+
+
+def test_6d_round_trip_and_between_vectors():
+    q = _random(20, 4)
+    np.testing.assert_allclose(rot.matrix_from_6d(rot.to_6d(q)), rot.to_matrix(q), atol=1e-12)
+    a = np.random.default_rng(5).normal(size=(20, 3))
+    b = np.random.default_rng(6).normal(size=(20, 3))
+    moved = rot.rotate(rot.between_vectors(a, b), a)
+    np.testing.assert_allclose(moved / np.linalg.norm(moved, axis=1, keepdims=True), b / np.linalg.norm(b, axis=1, keepdims=True), atol=1e-12)
+    flipped = rot.rotate(rot.between_vectors([1.0, 0, 0], [-1.0, 0, 0]), [1.0, 0, 0])
+    np.testing.assert_allclose(flipped, [-1.0, 0, 0], atol=1e-12)
+
+
+def test_yaw():
+    np.testing.assert_allclose(rot.yaw(rot.from_yaw(np.array([0.3, -2.0]))), [0.3, -2.0], atol=1e-12)

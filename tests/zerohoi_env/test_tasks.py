@@ -1,0 +1,94 @@
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from zerohoi_env.procedural import box_hold_bundle
+from zerohoi_env.tasks import TaskBundle, TaskFormatError, builtin_tasks_dir, find_task, list_tasks
+
+
+@pytest.fixture(scope="module")
+def bundle():
+    return box_hold_bundle()
+
+
+def test_save_load_round_trip_keeps_content_hash(bundle, tmp_path):
+    bundle.save(tmp_path / "t")
+    back = TaskBundle.load(tmp_path / "t")
+    assert back.content_hash() == bundle.content_hash()
+    assert back.contact == bundle.contact and back.hand_contact == bundle.hand_contact
+    np.testing.assert_allclose(back.reference.joints, bundle.reference.joints, atol=1e-5)
+    np.testing.assert_array_equal(back.milestone_frames, bundle.milestone_frames)
+    assert back.reference.num_frames == 90 and back.reference.fps == 30.0
+
+
+def test_shipped_box_hold_is_current(bundle):
+    shipped = TaskBundle.load("BoxHold")
+    assert shipped.content_hash() == bundle.content_hash(), "rebuild with: python -m zerohoi_env.procedural"
+    assert "BoxHold" in list_tasks()
+    assert find_task("BoxHold") == builtin_tasks_dir() / "BoxHold"
+
+
+def test_registry_reads_the_task_path(bundle, tmp_path, monkeypatch):
+    bundle.save(tmp_path / "MyTask")
+    monkeypatch.setenv("ZEROHOI_TASK_PATH", str(tmp_path))
+    assert list_tasks()["MyTask"] == tmp_path / "MyTask"
+    assert TaskBundle.load("MyTask").name == "BoxHold"
+    with pytest.raises(TaskFormatError, match="known: .*BoxHold.*MyTask"):
+        find_task("NoSuchTask")
+
+
+def test_clear_errors_for_broken_bundles(bundle, tmp_path):
+    bundle.save(tmp_path / "t")
+    broken = tmp_path / "broken"
+
+    def fresh():
+        if broken.exists():
+            shutil.rmtree(broken)
+        shutil.copytree(tmp_path / "t", broken)
+
+    fresh()
+    (broken / "reference.npz").unlink()
+    with pytest.raises(TaskFormatError, match="reference.npz: no such file"):
+        TaskBundle.load(broken)
+
+    fresh()
+    (broken / "task.json").write_text("{not json")
+    with pytest.raises(TaskFormatError, match="invalid JSON"):
+        TaskBundle.load(broken)
+
+    fresh()
+    meta = json.loads((broken / "task.json").read_text())
+    meta["contact"].append("L_Finger")
+    (broken / "task.json").write_text(json.dumps(meta))
+    with pytest.raises(TaskFormatError, match=r"contact: unknown body parts \['L_Finger'\]"):
+        TaskBundle.load(broken)
+
+    fresh()
+    meta = json.loads((broken / "task.json").read_text())
+    meta["separate"].append("L_Wrist")
+    (broken / "task.json").write_text(json.dumps(meta))
+    with pytest.raises(TaskFormatError, match="labelled both ways"):
+        TaskBundle.load(broken)
+
+    fresh()
+    for hull in (broken / "collision").iterdir():
+        hull.unlink()
+    with pytest.raises(TaskFormatError, match="no convex hulls"):
+        TaskBundle.load(broken)
+
+
+def test_save_replaces_atomically(bundle, tmp_path, monkeypatch):
+    target = tmp_path / "t"
+    bundle.save(target)
+    before = sorted(p.name for p in target.rglob("*"))
+
+    def fail(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr("pathlib.Path.write_bytes", fail)
+    with pytest.raises(OSError):
+        bundle.save(target)
+    assert sorted(p.name for p in target.rglob("*")) == before
+    assert [p.name for p in tmp_path.iterdir()] == ["t"]
