@@ -34,7 +34,7 @@ def resample_joints(joints: np.ndarray, fps: float, target_fps: float = FS_FPS) 
     """
     if fps == target_fps:
         return joints
-    return HOIMotion(fps=fps, joints=joints).resample(target_fps, position_method="linear").joints
+    return HOIMotion(fps=fps, joints=joints).resample(target_fps, "linear").joints
 
 
 def floor_height(joints: np.ndarray) -> float:

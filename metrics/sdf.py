@@ -20,7 +20,6 @@ such points read as outside.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import tempfile
 from dataclasses import dataclass
@@ -29,6 +28,8 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import map_coordinates
 from scipy.spatial import cKDTree
+
+from zerohoi_env import objects
 
 GRID_SDF_VERSION = 1
 
@@ -48,18 +49,9 @@ def check_mesh(mesh, name: str = "object_mesh"):
     return mesh
 
 
-def mesh_key(mesh) -> str:
-    """Content hash of a mesh's geometry (vertices and faces), used as a cache key."""
-    h = hashlib.sha256()
-    h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
-    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
-    return h.hexdigest()[:32]
-
-
 def cache_dir() -> Path:
-    """Where metric caches live: ``$ZEROHOI_CACHE_DIR/metrics`` or ``~/.cache/zerohoi/metrics``."""
-    root = os.environ.get("ZEROHOI_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "zerohoi")
-    return Path(root) / "metrics"
+    """Where metric caches live: ``metrics/`` under the project's cache (:func:`objects.cache_dir`)."""
+    return objects.cache_dir() / "metrics"
 
 
 def atomic_save_npz(path: Path, **arrays: np.ndarray) -> None:
@@ -233,7 +225,7 @@ _MEMORY: dict[tuple, GridSDF] = {}
 
 def grid_sdf(mesh, config: SDFGridConfig = SDFGridConfig(), use_disk_cache: bool = True) -> GridSDF:
     """The grid SDF of ``mesh``, from memory, the disk cache (keyed by content hash) or built."""
-    key = (mesh_key(check_mesh(mesh)), config, GRID_SDF_VERSION)
+    key = (objects.mesh_hash(check_mesh(mesh)), config, GRID_SDF_VERSION)
     if key in _MEMORY:
         return _MEMORY[key]
     path = cache_dir() / f"sdf_v{GRID_SDF_VERSION}_{key[0]}_{config.spacing_m:g}_{config.max_nodes_per_axis}_{config.pad_cells}.npz"

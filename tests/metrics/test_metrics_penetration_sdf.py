@@ -1,0 +1,82 @@
+import numpy as np
+import pytest
+import trimesh
+
+from metrics import penetration as pen
+from metrics import sdf
+from zerohoi_env import body
+from zerohoi_env import rotations as rot
+from zerohoi_env.motion import HOIMotion
+from zerohoi_env.skeleton import rest_pose
+
+FINE = sdf.SDFGridConfig(spacing_m=0.005, max_nodes_per_axis=128)
+HALF = np.array([0.3, 0.05, 0.05])
+ROD = trimesh.creation.box(extents=2 * HALF)
+
+
+def test_exact_signed_distance_of_a_box_matches_the_analytic_box_distance():
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-0.4, 0.4, size=(3000, 3))
+    analytic = body.box_signed_distance(points, np.zeros((1, 3)), np.eye(3)[None], HALF[None])[:, 0]
+    np.testing.assert_allclose(sdf.signed_distance(ROD, points), analytic, atol=1e-12)
+
+
+def test_exact_signed_distance_agrees_with_trimesh_on_a_curved_mesh():
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.2)
+    points = np.random.default_rng(1).uniform(-0.25, 0.25, size=(300, 3))
+    # trimesh's sign convention is the opposite (positive inside)
+    np.testing.assert_allclose(sdf.signed_distance(mesh, points), -trimesh.proximity.signed_distance(mesh, points), atol=1e-9)
+
+
+def test_grid_sdf_interpolates_the_exact_distance():
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.2)
+    grid = sdf.GridSDF.build(mesh, sdf.SDFGridConfig(max_nodes_per_axis=40))
+    points = np.random.default_rng(2).uniform(-0.19, 0.19, size=(500, 3))
+    assert np.abs(grid(points) - sdf.signed_distance(mesh, points)).max() < grid.spacing_m / 2
+
+
+def rotated_rod_motion(object_rot):
+    """Zero pose; the rod, turned 30 degrees about z, passes through the left hand point 25 cm from
+    its centre along its long axis and 3 cm below the hand point."""
+    root, local = rest_pose(2)
+    m = HOIMotion(30.0, root_pos=root, local_rot=local)
+    q = rot.from_axis_angle(np.tile([0.0, 0.0, np.radians(30.0)], (2, 1)))
+    centre = m.joints[0, 22] - rot.to_matrix(q[0]) @ np.array([0.25, 0.0, 0.03])
+    return m.replace(object_pos=np.tile(centre, (2, 1)), object_rot=object_rot(q)), centre, rot.to_matrix(q[0])
+
+
+def test_penetration_with_a_rotated_object_uses_the_inverse_pose():
+    m, centre, r = rotated_rod_motion(lambda q: q)
+    points = pen.hand_surface_points(m.joints, m.global_rot)[0]
+    analytic = body.box_signed_distance(points, centre[None], r[None], HALF[None])[:, 0]
+    expected = np.abs(np.minimum(analytic, 0.0)).mean()
+    assert expected > 0.003
+    assert pen.penetration_depth(m, ROD, sdf_config=FINE) == pytest.approx(expected, abs=3e-4)
+    # Applying R instead of R^T is the same as posing the rod at the inverse rotation: the hand
+    # would then read as outside the rod.
+    wrong, _, _ = rotated_rod_motion(rot.conjugate)
+    assert pen.penetration_depth(wrong, ROD, sdf_config=FINE) == 0.0
+
+
+def test_penetration_is_zero_away_from_the_object():
+    m, centre, _ = rotated_rod_motion(lambda q: q)
+    far = m.replace(object_pos=m.object_pos + [0.0, 0.0, -0.5])
+    assert pen.penetration_depth(far, ROD, sdf_config=FINE) == 0.0
+
+
+def test_grid_sdf_is_cached_on_disk(monkeypatch, tmp_path):
+    monkeypatch.setenv("ZEROHOI_CACHE", str(tmp_path))
+    mesh = trimesh.creation.box(extents=(0.05, 0.06, 0.07))
+    config = sdf.SDFGridConfig(max_nodes_per_axis=16)
+    first = sdf.grid_sdf(mesh, config)
+    assert len(list((tmp_path / "metrics").glob("sdf_*.npz"))) == 1
+    sdf._MEMORY.clear()
+    monkeypatch.setattr(sdf.GridSDF, "build", classmethod(lambda *a, **k: pytest.fail("cache was not used")))
+    np.testing.assert_array_equal(sdf.grid_sdf(mesh, config).values, first.values)
+
+
+def test_open_mesh_is_refused():
+    mesh = trimesh.creation.box()
+    mesh.update_faces(np.arange(len(mesh.faces)) > 0)
+    with pytest.raises(ValueError, match="watertight"):
+        sdf.signed_distance(mesh, np.zeros((1, 3)))
