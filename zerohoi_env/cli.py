@@ -14,6 +14,8 @@ import sys
 SUBCOMMANDS: list[tuple[str, str, str]] = [
     ("info", "zerohoi_env.cli_core", "versions of Python, MuJoCo, torch, numpy and the offscreen GL backend"),
     ("motion", "zerohoi_env.cli_core", "inspect HOIMotion files"),
+    ("benchmark", "leaderboards.cli", "run the benchmark (tasks x methods x seeds), store the scores, print the leaderboard"),
+    ("leaderboard", "leaderboards.cli", "show, check (regression gate), export and import stored results"),
 ]
 
 

@@ -1,0 +1,209 @@
+"""``zerohoi benchmark``: run every (task, method, seed) job, store the scores, show the leaderboard.
+
+The embedded default is the built-in task suite with the shipped deterministic and sanity-floor
+baselines on the local process pool. Seeds: with one seed, physics methods start at the
+reference's first frame exactly (the paper's start, bit-reproducible, what the committed
+baseline holds); with ``--seeds N`` > 1 the seeds perturb the initial state with
+``SEEDED_INIT_NOISE_RAD`` unless ``--init-noise`` says otherwise, so mean ± std over seeds
+measures robustness. Kinematic methods do not depend on the seed at all.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+from dataclasses import asdict, dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Sequence, TextIO
+
+from leaderboards.jobs import Job, config_hash, run_job
+from leaderboards.store import JobRecord, Store
+
+DEFAULT_METHODS = ("kinematic", "pd-playback", "zero-action", "random")
+SEEDED_INIT_NOISE_RAD = 0.02
+VERSIONED_PACKAGES = ("zerohoi", "numpy", "scipy", "mujoco", "gymnasium", "torch", "stable-baselines3",
+                      "trimesh", "scikit-learn", "matplotlib", "ray")
+
+
+@dataclass
+class BenchmarkConfig:
+    tasks: Sequence[str] | str = "all"
+    methods: Sequence[str] = DEFAULT_METHODS
+    seeds: int = 1
+    executor: str = "local"
+    jobs: int = 1
+    address: str | None = None
+    db: str | os.PathLike = "results.sqlite"
+    out: str | os.PathLike | None = "report"
+    force: bool = False
+    init_noise: float | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    rollouts: bool = True
+    ray_isolate_home: bool = True
+
+    def validate(self) -> None:
+        if int(self.seeds) < 1:
+            raise ValueError(f"--seeds must be >= 1, got {self.seeds}")
+        if not self.methods:
+            raise ValueError("--methods: no method given")
+        if self.init_noise is not None and not self.init_noise >= 0:
+            raise ValueError(f"--init-noise must be >= 0, got {self.init_noise}")
+        from baselines.evaluate import parse_method
+
+        for m in self.methods:
+            parse_method(m)
+
+    @property
+    def effective_init_noise(self) -> float:
+        if self.init_noise is not None:
+            return float(self.init_noise)
+        return 0.0 if int(self.seeds) == 1 else SEEDED_INIT_NOISE_RAD
+
+
+@dataclass
+class BenchmarkOutcome:
+    run_id: int
+    jobs: list[Job]
+    skipped: list[Job]
+    records: list[JobRecord]
+
+    @property
+    def failed(self) -> list[JobRecord]:
+        return [r for r in self.records if not r.ok]
+
+
+def split_list(text: str) -> list[str]:
+    return [p.strip() for p in text.split(",") if p.strip()]
+
+
+def resolve_tasks(tasks: Sequence[str] | str) -> list[tuple[str, str, str]]:
+    """``(label, ref, content_hash)`` per task; ``"all"`` is every registered task."""
+    from zerohoi_env.tasks import TaskBundle, list_tasks
+
+    if isinstance(tasks, str):
+        refs = sorted(list_tasks()) if tasks == "all" else split_list(tasks)
+    else:
+        refs = list(tasks)
+    if not refs:
+        raise ValueError("--tasks: no task found (none registered; set ZEROHOI_TASK_PATH or pass folders)")
+    out, labels = [], {}
+    for ref in refs:
+        bundle = TaskBundle.load(ref)
+        if bundle.name in labels and labels[bundle.name] != ref:
+            raise ValueError(f"--tasks: {labels[bundle.name]!r} and {ref!r} are both named {bundle.name!r}")
+        labels[bundle.name] = ref
+        out.append((bundle.name, str(ref), bundle.content_hash()))
+    return out
+
+
+def metric_definitions() -> tuple[tuple[str, str], ...]:
+    """(metric, definition version) of every metric ``metrics.score`` computes."""
+    import metrics
+
+    out = []
+    for name, info in metrics.METRIC_INFO.items():
+        if isinstance(info, dict):
+            definition = info["definition"]
+        else:
+            definition = getattr(info, "definition", None) or info[1]
+        out.append((str(name), str(definition)))
+    return tuple(sorted(out))
+
+
+def _is_physics(method: str) -> bool:
+    from baselines.evaluate import PHYSICS_KINDS, parse_method
+
+    return parse_method(method).kind in PHYSICS_KINDS
+
+
+def make_jobs(cfg: BenchmarkConfig, tasks: Sequence[tuple[str, str, str]]) -> list[Job]:
+    definitions = metric_definitions()
+    rollout_dir = str(Path(cfg.out) / "rollouts") if (cfg.out is not None and cfg.rollouts) else None
+    jobs = []
+    for label, ref, bundle_hash in tasks:
+        for method in cfg.methods:
+            opts = dict(cfg.options)
+            if _is_physics(method):
+                opts.setdefault("init_noise", cfg.effective_init_noise)
+            for seed in range(int(cfg.seeds)):
+                jobs.append(Job(task=label, task_ref=ref, method=method, seed=seed, bundle_hash=bundle_hash,
+                                options=tuple(sorted(opts.items())), definitions=definitions,
+                                rollout_dir=rollout_dir))
+    return jobs
+
+
+def code_version() -> str:
+    """The distribution version plus the git commit (and ``-dirty``) when run from a checkout."""
+    try:
+        version = metadata.version("zerohoi")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    root = Path(__file__).resolve().parent.parent
+    if (root / ".git").exists():
+        try:
+            sha = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
+                                 capture_output=True, text=True, timeout=10).stdout.strip()
+            dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                   capture_output=True, text=True, timeout=10).stdout.strip()
+            if sha:
+                version += f"+g{sha}" + (".dirty" if dirty else "")
+        except (OSError, subprocess.SubprocessError):
+            pass
+    return version
+
+
+def package_versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name in VERSIONED_PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
+                  log: TextIO = sys.stderr) -> BenchmarkOutcome:
+    """Run the jobs not yet stored (all with ``force``) and record them in ``cfg.db``."""
+    from tqdm import tqdm
+
+    from leaderboards.executors import make_executor
+
+    cfg.validate()
+    tasks = resolve_tasks(cfg.tasks)
+    jobs = make_jobs(cfg, tasks)
+    executor = make_executor(cfg.executor, jobs=cfg.jobs, address=cfg.address,
+                             isolate_home=cfg.ray_isolate_home)
+    with Store(cfg.db) as store:
+        done = set() if cfg.force else store.done_config_hashes(j.config_hash for j in jobs)
+        todo = [j for j in jobs if j.config_hash not in done]
+        skipped = [j for j in jobs if j.config_hash in done]
+        run_config = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()
+                      if k not in ("db", "out", "force", "jobs", "executor", "address", "ray_isolate_home")}
+        run_config["tasks"] = [[label, h] for label, _, h in tasks]
+        run_config["init_noise"] = cfg.effective_init_noise
+        run_id = store.start_run(command, code_version(), package_versions(), run_config,
+                                 config_hash(run_config))
+        print(f"run {run_id}: {len(jobs)} jobs ({len(tasks)} tasks x {len(cfg.methods)} methods x "
+              f"{cfg.seeds} seeds), {len(skipped)} already stored, {len(todo)} to run on "
+              f"{executor.name} ({cfg.jobs} workers)", file=log)
+        records: list[JobRecord] = []
+        complete = False
+        try:
+            bar = tqdm(total=len(todo), desc="benchmark", unit="job", file=log, disable=not progress or not todo)
+            with bar:
+                for job, record, error in executor.run(run_job, todo):
+                    if record is None:
+                        record = JobRecord(job.method, job.task, job.seed, job.bundle_hash, job.config_hash,
+                                           error=error)
+                    store.record_job(run_id, record)
+                    records.append(record)
+                    bar.update(1)
+                    bar.set_postfix_str(f"failed={sum(not r.ok for r in records)} last={job.label}")
+            complete = True
+        finally:
+            store.finish_run(run_id, complete=complete)
+    return BenchmarkOutcome(run_id=run_id, jobs=jobs, skipped=skipped, records=records)

@@ -1,0 +1,97 @@
+"""Benchmark jobs: one (task, method, seed) evaluation, picklable, run by any executor.
+
+A job's *config hash* covers everything that decides its scores: method, task bundle content
+hash, seed, method options and the definition version of every metric. A stored ``ok`` job with
+the same hash is not run again (unless ``--force``), and a changed task bundle or metric
+definition gets a new hash, so it is never skipped in favour of a stale result.
+
+Besides the ``metrics.score`` entries, a job whose method reports an episode outcome (physics
+methods do) gets one more metric row, ``success`` (100 when the episode ran to the end of the
+reference without a termination, else 0; averaged over seeds it is a success rate in percent),
+so that the leaderboard and the regression gate see a tracker that starts falling over.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from leaderboards.store import JobRecord
+
+SUCCESS_METRIC = "success"
+SUCCESS_ENTRY = {"unit": "%", "definition": "success@zerohoi-track-v1", "higher_is_better": True}
+
+
+def config_hash(payload: Mapping) -> str:
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:32]
+
+
+@dataclass(frozen=True)
+class Job:
+    """``task`` is the label stored (the bundle's name); ``task_ref`` is what ``evaluate`` loads
+    (a registered name or a bundle folder)."""
+
+    task: str
+    task_ref: str
+    method: str
+    seed: int
+    bundle_hash: str
+    options: tuple[tuple[str, Any], ...] = ()
+    definitions: tuple[tuple[str, str], ...] = ()
+    rollout_dir: str | None = None
+    config_hash: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        payload = {"method": self.method, "task": self.task, "bundle_hash": self.bundle_hash,
+                   "seed": int(self.seed), "options": [list(kv) for kv in self.options],
+                   "definitions": [list(kv) for kv in self.definitions]}
+        object.__setattr__(self, "config_hash", config_hash(payload))
+
+    @property
+    def label(self) -> str:
+        return f"{self.method}/{self.task}/seed {self.seed}"
+
+    def rollout_path(self) -> Path | None:
+        if self.rollout_dir is None:
+            return None
+        safe_method = re.sub(r"[^A-Za-z0-9_.-]+", "_", self.method).strip("_") or "method"
+        return Path(self.rollout_dir) / self.task / f"{safe_method}-s{self.seed}.npz"
+
+
+def _record(job: Job, **fields) -> JobRecord:
+    return JobRecord(method=job.method, task=job.task, seed=job.seed, bundle_hash=job.bundle_hash,
+                     config_hash=job.config_hash, **fields)
+
+
+def with_success(scores: Mapping[str, Mapping], outcome: Mapping) -> dict[str, Mapping]:
+    """``scores`` plus the ``success`` row when ``outcome`` reports one."""
+    out = dict(scores)
+    if outcome and "success" in outcome and outcome["success"] is not None:
+        out[SUCCESS_METRIC] = {"value": 100.0 if bool(outcome["success"]) else 0.0, **SUCCESS_ENTRY}
+    return out
+
+
+def run_job(job: Job) -> JobRecord:
+    """Evaluate one job; never raises: a failure becomes a record carrying its traceback."""
+    start = time.perf_counter()
+    try:
+        from baselines.evaluate import evaluate
+
+        result = evaluate(job.task_ref, job.method, seed=job.seed, **dict(job.options))
+        outcome = dict(result.outcome or {})
+        artefacts = []
+        path = job.rollout_path()
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            result.motion.save(path)
+            artefacts.append(("rollout", str(path.resolve())))
+        return _record(job, scores=with_success(result.scores, outcome), outcome=outcome,
+                       seconds=time.perf_counter() - start, artefacts=tuple(artefacts))
+    except Exception:  # a failing job is recorded (its traceback ends with the error), the rest go on
+        return _record(job, error=traceback.format_exc(limit=8), seconds=time.perf_counter() - start)

@@ -1,0 +1,40 @@
+import os
+
+import pytest
+
+from leaderboards.executors import LocalExecutor, RayExecutor, make_executor, ray_environment
+from lb_helpers import square_or_die
+
+
+def test_in_process_and_pool_give_the_same_results():
+    items = [1, 2, 3, 4, 5]
+    serial = sorted((i, r) for i, r, e in LocalExecutor(1).run(square_or_die, items))
+    pooled = list(LocalExecutor(2).run(square_or_die, items))
+    assert all(e is None for _, _, e in pooled)
+    assert sorted((i, r) for i, r, _ in pooled) == serial == [(i, i * i) for i in items]
+
+
+def test_a_dying_worker_fails_only_its_own_item():
+    out = {i: (r, e) for i, r, e in LocalExecutor(2).run(square_or_die, [3, -1, 4])}
+    assert out[3] == (9, None) and out[4] == (16, None)
+    assert out[-1][0] is None and "worker process died" in out[-1][1]
+
+
+def test_bad_executor_arguments():
+    with pytest.raises(ValueError, match="--jobs must be >= 1"):
+        LocalExecutor(0)
+    with pytest.raises(ValueError, match="--executor must be 'local' or 'ray'"):
+        make_executor("slurm")
+    with pytest.raises(ValueError, match="--address only applies"):
+        make_executor("local", address="auto")
+
+
+def test_ray_environment_is_temporary():
+    home = os.environ.get("HOME")
+    with ray_environment() as _:
+        assert os.environ["RAY_USAGE_STATS_ENABLED"] == "0"
+        config = os.path.join(os.environ["HOME"], "ray_bootstrap_config.yaml")
+        assert os.environ["HOME"] != home
+        with open(config) as f:
+            assert f.read().strip() == "provider: {type: local}"
+    assert os.environ.get("HOME") == home and not os.path.exists(config)
