@@ -32,7 +32,9 @@ the list of wxyz quaternions of the finite group of proper rotations that map th
 (identity first; for an axial object, the rotations besides those about ``axis``, such as the
 half-turn flip of a barbell). The texture is not symmetric; symmetry here is geometric, which is
 what symmetry-aware pose errors need. ``mesh.metadata["size_m"]`` is the bounding-box extent and
-``mesh.metadata["category"]`` the category name.
+``mesh.metadata["category"]`` the category name; ``mesh.metadata["frame_offset_m"]`` is the
+translation from the builder's construction frame to the centred one (grasp points are written in
+the construction frame).
 """
 
 from __future__ import annotations
@@ -287,13 +289,15 @@ def _refine(mesh: trimesh.Trimesh, max_edge_m: float) -> trimesh.Trimesh:
 def _finish(mesh: trimesh.Trimesh, category: str, max_edge_m: float) -> trimesh.Trimesh:
     """Centre on the bounding box, remesh, colour and attach the metadata."""
     mesh = trimesh.Trimesh(vertices=np.asarray(mesh.vertices, dtype=np.float64), faces=mesh.faces, process=False)
-    mesh.apply_translation(-mesh.bounds.mean(axis=0))
+    offset = -mesh.bounds.mean(axis=0)
+    mesh.apply_translation(offset)
     mesh = objects.remesh(_refine(mesh, max_edge_m), max_edge_m=max_edge_m)
     colours = procedural_colours(mesh.vertices, _COLOURS.get(category, (160, 160, 160)), _category_seed(category))
     mesh.visual = trimesh.visual.ColorVisuals(mesh=mesh, vertex_colors=colours)
     mesh.metadata["category"] = category
     mesh.metadata["symmetry"] = _SYMMETRY.get(category, Symmetry("none")).as_dict()
     mesh.metadata["size_m"] = [float(x) for x in mesh.extents]
+    mesh.metadata["frame_offset_m"] = [float(x) for x in offset]
     return mesh
 
 

@@ -1,0 +1,81 @@
+"""Analytic two-bone inverse kinematics on the skeleton, batched over frames.
+
+Used by the motion primitives (feet on footsteps, palms on the object) and by foot locking. A
+chain is three bodies ``(a, b, c)`` (shoulder, elbow, wrist or hip, knee, ankle): the rotation of
+body ``a`` swings the bone a->b, that of ``b`` the bone b->c. The solution keeps the parent of
+``a`` fixed, bends the chain in the plane spanned by the target direction and a pole vector
+(elbows back and out, knees forward), and sets the global rotation of ``c`` (the hand or foot)
+to a requested orientation or keeps the one it had.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from zerohoi_env import rotations as rot
+from zerohoi_env.skeleton import PARENTS, forward_kinematics
+
+LEFT_ARM = (16, 18, 20)
+RIGHT_ARM = (17, 19, 21)
+LEFT_LEG = (1, 4, 7)
+RIGHT_LEG = (2, 5, 8)
+
+
+def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    fb = np.broadcast_to(fallback, v.shape)
+    return np.where(n > 1e-9, v / np.maximum(n, 1e-12), fb)
+
+
+def frame_rotation(primary: np.ndarray, secondary: np.ndarray, primary0: np.ndarray, secondary0: np.ndarray) -> np.ndarray:
+    """(T, 4) rotations taking the reference directions (primary0, secondary0) onto (primary,
+    secondary); ``secondary`` is orthogonalised against ``primary`` first."""
+    def basis(p, s):
+        p = _unit(p, np.array([1.0, 0.0, 0.0]))
+        s = s - np.sum(s * p, axis=-1, keepdims=True) * p
+        s = _unit(s, np.array([0.0, 0.0, 1.0]))
+        return np.stack([p, s, np.cross(p, s)], axis=-1)
+
+    primary, secondary = np.broadcast_arrays(np.asarray(primary, float), np.asarray(secondary, float))
+    b = basis(primary, secondary)
+    b0 = basis(np.broadcast_to(primary0, primary.shape), np.broadcast_to(secondary0, secondary.shape))
+    return rot.from_matrix(b @ np.swapaxes(b0, -1, -2))
+
+
+def two_bone_ik(root_pos: np.ndarray, local_rot: np.ndarray, chain: tuple[int, int, int], target: np.ndarray,
+                pole: np.ndarray, end_rot: np.ndarray | None = None) -> np.ndarray:
+    """Local rotations (T, 24, 4) with the end joint of ``chain`` on ``target`` (T, 3) where it is
+    reachable (else as close as the stretched chain allows, 0.1 % short of straight).
+
+    Args:
+        pole: (T, 3) or (3,) direction the middle joint bends towards.
+        end_rot: (T, 4) desired global rotation of body ``c``; None keeps its current global one.
+    """
+    a, b, c = chain
+    local = np.array(local_rot, dtype=np.float64, copy=True)
+    joints, grot = forward_kinematics(root_pos, local)
+    num = len(local)
+    target = np.broadcast_to(np.asarray(target, dtype=np.float64), (num, 3))
+    pole = np.broadcast_to(np.asarray(pole, dtype=np.float64), (num, 3))
+    pa, pb, pc = joints[:, a], joints[:, b], joints[:, c]
+    l1 = np.linalg.norm(pb - pa, axis=-1)
+    l2 = np.linalg.norm(pc - pb, axis=-1)
+    to_target = target - pa
+    u = _unit(to_target, np.array([0.0, 0.0, -1.0]))
+    d = np.clip(np.linalg.norm(to_target, axis=-1), np.abs(l1 - l2) + 1e-4, (l1 + l2) * 0.999)
+    w = pole - np.sum(pole * u, axis=-1, keepdims=True) * u
+    w = _unit(w, np.cross(u, np.array([0.0, 1.0, 0.0])))
+    cos_alpha = np.clip((l1**2 + d**2 - l2**2) / (2 * l1 * d), -1.0, 1.0)
+    alpha = np.arccos(cos_alpha)[:, None]
+    pb_new = pa + l1[:, None] * (np.cos(alpha) * u + np.sin(alpha) * w)
+    pc_new = pa + d[:, None] * u
+    dq_a = rot.between_vectors(pb - pa, pb_new - pa)
+    ga = rot.multiply(dq_a, grot[:, a])
+    pc_mid = pb_new + rot.rotate(dq_a, pc - pb)
+    dq_b = rot.between_vectors(pc_mid - pb_new, pc_new - pb_new)
+    gb = rot.multiply(dq_b, rot.multiply(dq_a, grot[:, b]))
+    gc = grot[:, c] if end_rot is None else np.broadcast_to(end_rot, (num, 4))
+    local[:, a] = rot.normalize(rot.multiply(rot.conjugate(grot[:, PARENTS[a]]), ga))
+    local[:, b] = rot.normalize(rot.multiply(rot.conjugate(ga), gb))
+    local[:, c] = rot.normalize(rot.multiply(rot.conjugate(gb), gc))
+    return local

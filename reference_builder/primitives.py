@@ -1,0 +1,436 @@
+"""Parametric motion primitives on the skeleton at 30 fps: the offline text-to-motion prior.
+
+A primitive is a body plan (pelvis path, trunk lean, footsteps) plus an object path; the palms of
+the holding hands are put on the object's grasp points (``grasp.py``) by two-bone IK, the feet on
+their footsteps, so a planted foot is exactly still (a standing primitive has zero kinematic foot
+sliding) and a held object moves rigidly with the hands. Free arms hang and swing.
+
+Conventions: the person starts at the origin facing +x (the skeleton's zero-pose direction) and
+walks along +x; heights are absolute (floor at z = 0). Every primitive takes the duration, the
+object template's category and frame offset, the hand flags, and a seed that varies small
+details (sway phase and amplitude), so the same seed gives the same motion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from zerohoi_env import rotations as rot
+from zerohoi_env.motion import HOIMotion
+from zerohoi_env.skeleton import ANKLE_HEIGHT_M, NUM_BODIES, REST_OFFSETS, rest_joints
+
+from reference_builder import grasp, ik
+
+FPS = 30.0
+_REST = rest_joints()
+_HIP_FROM_PELVIS = REST_OFFSETS[[1, 2]]
+STAND_PELVIS_Z = 0.935
+"""Standing pelvis height: 1.3 cm below the straight-leg height, so knees are never locked."""
+FOOT_REST = _REST[[7, 8]].copy()
+"""Standing ankle positions (left, right) with the pelvis over the origin."""
+SEAT_DEPTH_BELOW_PELVIS_M = 0.17
+"""Pelvis joint height above a seat surface when sitting (the thighs' capsules rest on it)."""
+
+
+class PrimitiveError(ValueError):
+    """A primitive asked for something it cannot do (unknown name, bad duration)."""
+
+
+@dataclass
+class PrimitiveResult:
+    motion: HOIMotion
+    """Human motion with the object path (object_pos/rot) of the primitive."""
+    primitive: str
+    params: dict
+
+
+def _ax(axis: str, angle) -> np.ndarray:
+    v = {"x": (1.0, 0, 0), "y": (0, 1.0, 0), "z": (0, 0, 1.0)}[axis]
+    angle = np.asarray(angle, dtype=np.float64)
+    return rot.from_axis_angle(angle[..., None] * np.asarray(v))
+
+
+def min_jerk(u: np.ndarray) -> np.ndarray:
+    """Minimum-jerk ease 0 -> 1 over u in [0, 1] (clipped outside)."""
+    u = np.clip(u, 0.0, 1.0)
+    return u**3 * (10 - 15 * u + 6 * u**2)
+
+
+def keyframe_path(times: np.ndarray, keys: list[tuple[float, np.ndarray]]) -> np.ndarray:
+    """Piecewise minimum-jerk interpolation through (time_s, value) keys; held outside them."""
+    out = np.empty((len(times),) + np.shape(keys[0][1]))
+    out[:] = keys[0][1]
+    for (t0, v0), (t1, v1) in zip(keys[:-1], keys[1:]):
+        s = min_jerk((times - t0) / max(t1 - t0, 1e-9))
+        sel = times >= t0
+        out[sel] = (np.asarray(v0) + s[sel, None] * (np.asarray(v1) - np.asarray(v0))).reshape(out[sel].shape)
+    return out
+
+
+@dataclass
+class BodyPlan:
+    times: np.ndarray
+    pelvis: np.ndarray              # (T, 3)
+    lean_rad: np.ndarray            # (T,) forward trunk lean (negative leans back)
+    feet: np.ndarray                # (T, 2, 3) ankle targets
+    arm_swing_rad: np.ndarray       # (T, 2) free-arm swing (forward positive)
+    head_pitch_rad: np.ndarray      # (T,) nod (positive looks down)
+
+
+def standing_plan(times: np.ndarray, rng: np.random.Generator, sway_m: float = 0.006) -> BodyPlan:
+    num = len(times)
+    phase = rng.uniform(0, 2 * np.pi)
+    pelvis = np.zeros((num, 3))
+    pelvis[:, 1] = sway_m * np.sin(2 * np.pi * 0.25 * times + phase)
+    pelvis[:, 2] = STAND_PELVIS_Z + 0.003 * np.sin(2 * np.pi * 0.3 * times + phase)
+    feet = np.broadcast_to(FOOT_REST, (num, 2, 3)).copy()
+    return BodyPlan(times, pelvis, np.zeros(num), feet, np.zeros((num, 2)), np.zeros(num))
+
+
+def walking_plan(times: np.ndarray, rng: np.random.Generator, speed_m_s: float = 0.9,
+                 step_s: float = 0.55, start_s: float = 0.3) -> BodyPlan:
+    """Footsteps along +x: a half step to start, full steps, a closing half step; feet are
+    exactly still in stance; the pelvis follows the mean of the feet with a lateral sway towards
+    the stance foot and a small vertical bob."""
+    num = len(times)
+    duration = times[-1]
+    swing_s = 0.8 * step_s
+    feet = np.broadcast_to(FOOT_REST, (num, 2, 3)).copy()
+    n_steps = max(2, int((duration - start_s - swing_s - 0.2) // step_s) + 1)
+    pos = FOOT_REST[:, 0].copy()
+    stride = speed_m_s * step_s
+    lift = 0.09 + rng.uniform(-0.01, 0.01)
+    support = np.zeros(num)  # +1 left stance, -1 right stance, 0 double
+    for k in range(n_steps):
+        foot = 1 - (k % 2)  # right first
+        other = 1 - foot
+        if k == n_steps - 1:
+            target = pos[other]
+        else:
+            target = pos[other] + stride
+        t0 = start_s + k * step_s
+        u = (times - t0) / swing_s
+        active = (u >= 0) & (u <= 1)
+        s = min_jerk(u)
+        feet[:, foot, 0] = np.where(times >= t0, pos[foot] + s * (target - pos[foot]), feet[:, foot, 0])
+        feet[active, foot, 2] = ANKLE_HEIGHT_M + lift * np.sin(np.pi * u[active]) ** 2
+        support[active] = 1.0 if other == 0 else -1.0
+        later = times > t0 + swing_s
+        feet[later, foot, 0] = target
+        pos[foot] = target
+    pelvis = np.zeros((num, 3))
+    mid = feet[:, :, 0].mean(axis=1) - FOOT_REST[:, 0].mean()
+    kernel = np.exp(-0.5 * (np.arange(-12, 13) / 5.0) ** 2)
+    kernel /= kernel.sum()
+    padded = np.pad(mid, 12, mode="edge")
+    pelvis[:, 0] = np.convolve(padded, kernel, mode="valid") + 0.04 * np.clip(np.gradient(mid, times), 0, None)
+    sway = np.convolve(np.pad(support, 12, mode="edge"), kernel, mode="valid")
+    pelvis[:, 1] = 0.025 * sway
+    moving = np.convolve(np.pad((support != 0).astype(float), 12, mode="edge"), kernel, mode="valid")
+    pelvis[:, 2] = STAND_PELVIS_Z - 0.02 * moving + 0.008 * np.abs(sway)
+    swing = np.zeros((num, 2))
+    rel = feet[:, 1, 0] - feet[:, 0, 0]
+    swing[:, 0] = 0.6 * rel
+    swing[:, 1] = -0.6 * rel
+    return BodyPlan(times, pelvis, 0.05 * moving, feet, swing, np.zeros(num))
+
+
+def _free_arm(local: np.ndarray, side: int, swing: np.ndarray) -> None:
+    s = 1.0 if side == 0 else -1.0
+    shoulder = 16 + side
+    elbow = 18 + side
+    local[:, shoulder] = rot.multiply(_ax("y", -swing), _ax("x", -s * np.radians(76.0) * np.ones(len(swing))))
+    local[:, elbow] = _ax("z", -s * np.radians(18.0) * np.ones(len(swing)))
+
+
+ARM_POLES = np.array([[-0.4, 0.7, -1.0], [-0.4, -0.7, -1.0]])
+LEG_POLE = np.array([1.0, 0.0, 0.0])
+
+
+def compose(plan: BodyPlan, palms: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """Root positions and local rotations from a plan and the palm poses of the holding hands."""
+    num = len(plan.times)
+    local = rot.identity((num, NUM_BODIES))
+    for body, share in ((3, 0.3), (6, 0.35), (9, 0.35)):
+        local[:, body] = _ax("y", share * plan.lean_rad)
+    local[:, 15] = _ax("y", plan.head_pitch_rad - plan.lean_rad * 0.5)
+    for side in (0, 1):
+        if side not in palms:
+            _free_arm(local, side, plan.arm_swing_rad[:, side])
+    root = plan.pelvis
+    for side, chain in ((0, ik.LEFT_LEG), (1, ik.RIGHT_LEG)):
+        local = ik.two_bone_ik(root, local, chain, plan.feet[:, side], LEG_POLE, end_rot=rot.identity((num,)))
+    for side, (point, normal, finger) in palms.items():
+        wrist, wrist_rot = grasp.wrist_pose_for_palm(point, normal, finger, side)
+        chain = ik.LEFT_ARM if side == 0 else ik.RIGHT_ARM
+        # Elbow away from the held surface (against the palm normal) as well as down and out,
+        # so the forearm leaves the object at an angle instead of lying along it.
+        pole = ARM_POLES[side] + 1.5 * -normal
+        local = ik.two_bone_ik(root, local, chain, wrist, pole, end_rot=wrist_rot)
+    return root, local
+
+
+def pose_from_anchor(anchor_world: np.ndarray, anchor_local: np.ndarray, object_rot: np.ndarray) -> np.ndarray:
+    """Object positions that put the local point ``anchor_local`` (centred frame) at ``anchor_world``."""
+    return anchor_world - rot.rotate(object_rot, np.broadcast_to(anchor_local, anchor_world.shape))
+
+
+# --------------------------------------------------------------------------- object paths
+# Base orientations of held objects (object frame -> world) for a person facing +x.
+_R_ACROSS = _ax("z", np.pi / 2)                       # local x across the body (left)
+_R_GUITAR = rot.multiply(_ax("x", np.radians(20.0)), rot.from_matrix(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])))
+
+
+@dataclass
+class Context:
+    times: np.ndarray
+    category: str
+    offset: np.ndarray                  # template frame offset (construction -> centred)
+    left: bool
+    right: bool
+    rng: np.random.Generator
+
+    def local(self, construction_point) -> np.ndarray:
+        return np.asarray(construction_point, dtype=np.float64) + self.offset
+
+
+def _held_in_front(ctx: Context, plan: BodyPlan, rel: np.ndarray, q: np.ndarray):
+    """Object centre at pelvis + rel (pelvis-yaw frame; the person faces +x)."""
+    return plan.pelvis + rel, np.broadcast_to(q, (len(ctx.times), 4)).copy()
+
+
+_FRONT_HOLD: dict[str, tuple[tuple[float, float, float], np.ndarray]] = {
+    "wooden_box": ((0.36, 0.0, 0.24), _R_ACROSS),
+    "box": ((0.33, 0.0, 0.24), rot.identity()),
+    "yoga_ball": ((0.45, 0.0, 0.2), rot.identity()),
+    "volleyball": ((0.33, 0.0, 0.2), rot.identity()),
+    "sphere": ((0.36, 0.0, 0.2), rot.identity()),
+    "cylinder": ((0.33, 0.0, 0.2), rot.identity()),
+    "barbell": ((0.33, 0.0, 0.27), _R_ACROSS),
+    "camera": ((0.30, 0.0, 0.2), rot.identity()),
+    "chair": ((0.45, 0.0, 0.0), rot.identity()),
+    "guitar": ((0.20, 0.12, 0.2), _R_GUITAR),
+}
+
+
+def _front_hold(ctx: Context, plan: BodyPlan):
+    if ctx.left != ctx.right:
+        # One hand: palm up under the object at the side of the body (a ball, a box), or a
+        # pole-like object upright in front of the holding hand.
+        s = 1.0 if ctx.left else -1.0
+        spec = grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right)
+        contact = next(iter(spec.values()))
+        q = rot.identity((len(ctx.times),))
+        if np.allclose(contact.normal, (0, 0, 1)):
+            palm_world = plan.pelvis + np.array([0.28, 0.22 * s, 0.2])
+        else:
+            palm_world = plan.pelvis + np.array([0.30, 0.18 * s, 0.12])
+        return pose_from_anchor(palm_world, ctx.local(contact.point), q), q
+    rel, q = _FRONT_HOLD.get(ctx.category, ((0.35, 0.0, 0.22), rot.identity()))
+    return _held_in_front(ctx, plan, np.asarray(rel), q)
+
+
+def _strum(ctx: Context, plan: BodyPlan):
+    return _front_hold(ctx, plan)
+
+
+def _barbell_lift(ctx: Context, plan: BodyPlan):
+    """Barbell front raise: from the hang in front of the thighs to chest height and back."""
+    t = ctx.times
+    d = t[-1]
+    hang = np.array([0.16, 0.0, -0.05])
+    top = np.array([0.33, 0.0, 0.27])
+    rel = keyframe_path(t, [(0.15 * d, hang), (0.45 * d, top), (0.7 * d, top), (0.95 * d, hang)])
+    q_hang = rot.multiply(_ax("y", -np.pi / 2), _R_ACROSS)
+    q_top = _R_ACROSS
+    s = keyframe_path(t, [(0.15 * d, np.array([0.0])), (0.45 * d, np.array([1.0])), (0.7 * d, np.array([1.0])), (0.95 * d, np.array([0.0]))])[:, 0]
+    q = rot.slerp(np.broadcast_to(q_hang, (len(t), 4)), np.broadcast_to(q_top, (len(t), 4)), s)
+    return plan.pelvis + rel, q
+
+
+def _lift(ctx: Context, plan: BodyPlan):
+    if ctx.category == "barbell":
+        return _barbell_lift(ctx, plan)
+    t = ctx.times
+    d = t[-1]
+    rel_top, q = _FRONT_HOLD.get(ctx.category, ((0.35, 0.0, 0.22), rot.identity()))
+    low = np.asarray(rel_top) + np.array([0.02, 0.0, -0.3])
+    rel = keyframe_path(t, [(0.15 * d, low), (0.5 * d, np.asarray(rel_top)), (0.75 * d, np.asarray(rel_top)), (0.95 * d, low)])
+    return plan.pelvis + rel, np.broadcast_to(q, (len(t), 4)).copy()
+
+
+def _raise(ctx: Context, plan: BodyPlan):
+    """Object from the chest to above the head and back, over the head rather than through it;
+    the trunk leans back a little while the object is up."""
+    t = ctx.times
+    d = t[-1]
+    rel_chest, q = _FRONT_HOLD.get(ctx.category, ((0.35, 0.0, 0.22), rot.identity()))
+    chest = np.asarray(rel_chest, dtype=float)
+    high_front = np.array([0.27, 0.0, 0.86])
+    over = np.array([0.0, 0.0, 0.96])
+    keys = [(0.1 * d, chest), (0.3 * d, high_front), (0.42 * d, over), (0.62 * d, over), (0.74 * d, high_front), (0.92 * d, chest)]
+    rel = keyframe_path(t, keys)
+    plan.lean_rad[:] = -np.radians(8.0) * keyframe_path(t, [(0.2 * d, np.array([0.0])), (0.42 * d, np.array([1.0])), (0.62 * d, np.array([1.0])), (0.84 * d, np.array([0.0]))])[:, 0]
+    return plan.pelvis + rel, np.broadcast_to(q, (len(t), 4)).copy()
+
+
+def _speak(ctx: Context, plan: BodyPlan):
+    """Microphone head in front of the mouth, tilted towards it; a gentle bob while speaking."""
+    t = ctx.times
+    d = t[-1]
+    q = np.broadcast_to(_ax("y", -np.radians(35.0)), (len(t), 4)).copy()
+    mouth = np.array([0.17, -0.01, 0.59])
+    rest = np.array([0.28, -0.14, 0.38])
+    s = keyframe_path(t, [(0.05 * d, np.array([0.0])), (0.3 * d, np.array([1.0]))])[:, 0]
+    rel = rest + s[:, None] * (mouth - rest) + np.array([0, 0, 0.008]) * np.sin(2 * np.pi * 1.5 * t)[:, None]
+    head = ctx.local((0.0, 0.0, 0.11))
+    plan.head_pitch_rad[:] = 0.05 * np.sin(2 * np.pi * 0.7 * t)
+    return pose_from_anchor(plan.pelvis + rel, head, q), q
+
+
+def _wave(ctx: Context, plan: BodyPlan):
+    """Pole held up in the hand, swung side to side about the forward axis."""
+    t = ctx.times
+    s = 1.0 if ctx.left and not ctx.right else -1.0
+    hand = plan.pelvis + np.array([0.28, 0.2 * s, 0.36])
+    angle = np.radians(22.0) * np.sin(2 * np.pi * 0.8 * t) * min_jerk(t / 0.6)[:] + np.radians(8.0) * -s
+    q = rot.multiply(_ax("x", angle), _ax("z", s * np.pi / 2))
+    contact = next(iter(grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right).values()))
+    return pose_from_anchor(hand, ctx.local(contact.point), q), q
+
+
+def _walk_hold(ctx: Context, plan: BodyPlan):
+    if ctx.category == "umbrella" or (ctx.left != ctx.right and ctx.category in ("flag", "microphone", "mop")):
+        s = 1.0 if ctx.left and not ctx.right else -1.0
+        q = rot.identity((len(ctx.times),))
+        hand = plan.pelvis + np.array([0.27, 0.17 * s, 0.2])
+        contact = next(iter(grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right).values()))
+        return pose_from_anchor(hand, ctx.local(contact.point), q), q
+    return _front_hold(ctx, plan)
+
+
+def _mop(ctx: Context, plan: BodyPlan):
+    """Mop head sliding side to side on the floor in front; the pole pivots near the chest."""
+    t = ctx.times
+    head = np.zeros((len(t), 3))
+    head[:, 0] = plan.pelvis[:, 0] + 0.55
+    head[:, 1] = 0.22 * np.sin(2 * np.pi * 0.6 * t) * min_jerk(t / 0.8)
+    pivot = plan.pelvis + np.array([0.12, -0.02, 0.48])
+    axis = pivot - head
+    q_tilt = rot.between_vectors(np.broadcast_to([0.0, 0.0, 1.0], axis.shape), axis)
+    q = q_tilt
+    plan.lean_rad[:] = np.radians(14.0)
+    plan.pelvis[:, 2] -= 0.03
+    base = ctx.local((0.0, 0.0, 0.0))
+    return pose_from_anchor(head, base, q), q
+
+
+def _photo(ctx: Context, plan: BodyPlan):
+    t = ctx.times
+    d = t[-1]
+    chest = np.array([0.30, 0.0, 0.2])
+    eye = np.array([0.20, 0.0, 0.64])
+    rel = keyframe_path(t, [(0.1 * d, chest), (0.4 * d, eye), (0.75 * d, eye), (0.95 * d, chest)])
+    return plan.pelvis + rel, rot.identity((len(t),))
+
+
+def _sit_support(ctx: Context, plan: BodyPlan):
+    return None
+
+
+PrimitiveFn = Callable[[Context, BodyPlan], tuple[np.ndarray, np.ndarray] | None]
+
+PRIMITIVES: dict[str, tuple[str, PrimitiveFn, float]] = {
+    # name: (body plan, object path, default duration in seconds)
+    "stand_hold": ("stand", _front_hold, 3.0),
+    "walk_hold": ("walk", _walk_hold, 4.0),
+    "carry": ("walk", _front_hold, 4.0),
+    "sit_down": ("sit", _sit_support, 3.5),
+    "lift": ("stand", _lift, 3.5),
+    "raise_overhead": ("stand", _raise, 4.0),
+    "strum_guitar": ("stand", _strum, 3.0),
+    "speak_microphone": ("stand", _speak, 3.0),
+    "mop": ("stand", _mop, 3.5),
+    "wave_flag": ("stand", _wave, 3.0),
+    "take_photo": ("stand", _photo, 3.5),
+}
+
+ACTION_PRIMITIVE: dict[str, str] = {
+    "sit": "sit_down", "raise": "raise_overhead", "lift": "lift", "play": "strum_guitar",
+    "speak": "speak_microphone", "mop": "mop", "wave": "wave_flag", "photo": "take_photo",
+    "bounce": "stand_hold", "carry": "carry", "walk": "walk_hold", "hold": "stand_hold",
+}
+"""The primitive each parsed action maps to (``bounce`` holds: intermittent contact is a failure
+case of the paper's tracker, so the suite holds the ball)."""
+
+
+def sitting_plan(times: np.ndarray, rng: np.random.Generator, seat_top_m: float, seat_x_m: float) -> BodyPlan:
+    """Stand, lower onto a seat behind the pelvis with the trunk leaning forward, sit upright."""
+    d = times[-1]
+    plan = standing_plan(times, rng, sway_m=0.002)
+    seated = np.array([seat_x_m, 0.0, seat_top_m + SEAT_DEPTH_BELOW_PELVIS_M])
+    start = np.array([0.0, 0.0, STAND_PELVIS_Z])
+    plan.pelvis[:] = keyframe_path(times, [(0.15 * d, start), (0.7 * d, seated)])
+    plan.lean_rad[:] = keyframe_path(times, [(0.15 * d, np.array([0.0])), (0.45 * d, np.array([np.radians(38.0)])),
+                                             (0.8 * d, np.array([np.radians(8.0)]))])[:, 0]
+    return plan
+
+
+def generate(name: str, category: str, frame_offset_m, size_m, left: bool, right: bool,
+             duration_s: float | None = None, seed: int = 0, speed_m_s: float = 0.9) -> PrimitiveResult:
+    """Run primitive ``name`` (see :data:`PRIMITIVES`) for an object of ``category`` whose
+    template has the given frame offset and bounding-box size (``mesh.metadata``)."""
+    if name not in PRIMITIVES:
+        raise PrimitiveError(f"unknown motion primitive {name!r}; primitives: {', '.join(PRIMITIVES)}")
+    body, path_fn, default_s = PRIMITIVES[name]
+    duration = float(default_s if duration_s is None else duration_s)
+    if not 0.5 <= duration <= 30.0:
+        raise PrimitiveError(f"duration_s must be within 0.5..30 s, got {duration}")
+    rng = np.random.default_rng(seed)
+    num = int(round(duration * FPS))
+    times = np.arange(num) / FPS
+    offset = np.asarray(frame_offset_m, dtype=np.float64)
+    size = np.asarray(size_m, dtype=np.float64)
+    ctx = Context(times, category, offset, bool(left), bool(right), rng)
+    params: dict = {"duration_s": duration, "seed": int(seed)}
+    if body == "walk":
+        plan = walking_plan(times, rng, speed_m_s=speed_m_s)
+        params["speed_m_s"] = speed_m_s
+    elif body == "sit":
+        spec = grasp.grasp_spec(category)
+        if spec.seat is None:
+            raise PrimitiveError(f"a {category} is not a seat; sit_down needs one of: "
+                                 f"{', '.join(c for c, g in grasp.GRASPS.items() if g.seat is not None)}")
+        seat_top = float(ctx.local(spec.seat)[2] + 0.5 * size[2])
+        plan = sitting_plan(times, rng, seat_top_m=seat_top, seat_x_m=-0.30)
+        params["seat_height_m"] = seat_top
+    else:
+        plan = standing_plan(times, rng)
+    path = path_fn(ctx, plan)
+    palms = {}
+    if path is None:
+        # A support object (a seat) stands on the floor under the seated pelvis.
+        spec = grasp.grasp_spec(category)
+        seat_local = ctx.local(spec.seat)
+        q = rot.identity((num,))
+        seat_world = np.array([plan.pelvis[-1, 0] - 0.03, 0.0, seat_local[2] + 0.5 * size[2]])
+        object_pos = pose_from_anchor(np.broadcast_to(seat_world, (num, 3)), seat_local, q)
+        object_rot = q
+        for side in (0, 1):
+            plan.arm_swing_rad[:, side] = 0.0
+    else:
+        object_pos, object_rot = path
+        object_rot = rot.normalize(object_rot)
+        for side, contact in grasp.contacts_for(grasp.grasp_spec(category), ctx.left, ctx.right).items():
+            point, normal, finger = grasp.palm_targets(object_pos, object_rot, contact, offset)
+            if name == "strum_guitar" and side == 1:
+                strum = 0.035 * np.sin(2 * np.pi * 2.0 * times)
+                point = point + strum[:, None] * rot.rotate(object_rot, np.broadcast_to([0.0, 1.0, 0.0], point.shape))
+            palms[side] = (point, normal, finger)
+    root, local = compose(plan, palms)
+    motion = HOIMotion(fps=FPS, root_pos=root, local_rot=local, object_pos=object_pos, object_rot=rot.positive_w(object_rot),
+                       meta={"kind": "motion_prior", "primitive": name})
+    return PrimitiveResult(motion, name, params)
