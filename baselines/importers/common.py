@@ -1,0 +1,69 @@
+"""Shared conversions of the importers: axis conventions, the two hand joints, mesh lookup."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from zerohoi_env.objects import MESH_SUFFIXES
+from zerohoi_env.skeleton import L_ELBOW, L_HAND, L_WRIST, NUM_BODIES, R_ELBOW, R_HAND, R_WRIST, REST_OFFSETS
+
+Y_UP_TO_Z_UP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+"""Rotation from the HumanML3D frame (y up, facing +z, +x the body's left) to ours (z up, facing
++x, +y left): ours = M @ theirs, i.e. (x, y, z) -> (z, x, y). A proper rotation (det +1)."""
+
+AXES = ("z", "y")
+"""Up-axis conventions the importers accept: ``z`` (ours, CHOIS) and ``y`` (HumanML3D / HOI-Diff)."""
+
+HAND_OFFSET_M = float(np.linalg.norm(REST_OFFSETS[L_HAND]))
+"""Wrist-to-hand-point distance of our skeleton (the base of the middle finger), metres."""
+
+
+def to_z_up(points: np.ndarray, up: str) -> np.ndarray:
+    """Points (..., 3) in the ``up`` convention to ours (z up)."""
+    if up not in AXES:
+        raise ValueError(f"up: expected one of {AXES}, got {up!r}")
+    points = np.asarray(points, dtype=np.float64)
+    return points if up == "z" else points @ Y_UP_TO_Z_UP.T
+
+
+def add_hand_joints(joints: np.ndarray) -> np.ndarray:
+    """(T, 22, 3) body joints to (T, 24, 3): the hand points 22/23 extend each forearm
+    (elbow -> wrist) beyond the wrist by our skeleton's hand offset (8.6 cm)."""
+    joints = np.asarray(joints, dtype=np.float64)
+    if joints.ndim != 3 or joints.shape[1:] != (22, 3):
+        raise ValueError(f"joints: expected shape (T, 22, 3), got {joints.shape}")
+    out = np.empty((joints.shape[0], NUM_BODIES, 3))
+    out[:, :22] = joints
+    for elbow, wrist, hand in ((L_ELBOW, L_WRIST, L_HAND), (R_ELBOW, R_WRIST, R_HAND)):
+        fore = joints[:, wrist] - joints[:, elbow]
+        length = np.linalg.norm(fore, axis=-1, keepdims=True)
+        if np.any(length < 1e-6):
+            raise ValueError(f"joints: zero-length forearm (joints {elbow} and {wrist} coincide) at frame {int(np.argmin(length))}")
+        out[:, hand] = joints[:, wrist] + fore / length * HAND_OFFSET_M
+    return out
+
+
+def as_24_joints(joints: np.ndarray, name: str = "joints") -> np.ndarray:
+    """(T, 24, 3) as given, or (T, 22, 3) completed with :func:`add_hand_joints`."""
+    joints = np.asarray(joints, dtype=np.float64)
+    if joints.ndim == 3 and joints.shape[1:] == (NUM_BODIES, 3):
+        return joints
+    if joints.ndim == 3 and joints.shape[1:] == (22, 3):
+        return add_hand_joints(joints)
+    raise ValueError(f"{name}: expected shape (T, 24, 3) or (T, 22, 3), got {joints.shape}")
+
+
+def find_mesh(mesh_dir: str | os.PathLike, name: str) -> Path:
+    """``mesh_dir/<name>.<ext>`` or ``mesh_dir/<name>/<name>.<ext>`` (BEHAVE's layout)."""
+    mesh_dir = Path(mesh_dir)
+    if not mesh_dir.is_dir():
+        raise FileNotFoundError(f"mesh_dir: {mesh_dir} is not a folder")
+    for folder in (mesh_dir, mesh_dir / name):
+        for suffix in MESH_SUFFIXES:
+            candidate = folder / f"{name}{suffix}"
+            if candidate.is_file():
+                return candidate
+    raise FileNotFoundError(f"mesh_dir: no mesh for object {name!r} in {mesh_dir} (looked for {name}.obj/.ply/... and {name}/{name}.*)")
