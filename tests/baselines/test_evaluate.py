@@ -31,3 +31,49 @@ def test_unknown_and_bad_options_name_the_option():
     with pytest.raises(ValueError, match="action_mode"):
         EvalOptions.from_kwargs({"action_mode": "torque"})
     assert EvalOptions.from_kwargs({"init_noise": 0.05, "video": None}).init_noise == 0.05
+
+
+def test_kinematic_eval_reproduces_metrics_score_of_the_reference_exactly():
+    import metrics
+    from baselines.evaluate import evaluate
+    from zerohoi_env.tasks import load_task
+
+    bundle = load_task("BoxHold")
+    res = evaluate("BoxHold", "kinematic", seed=3)
+    assert (res.task, res.method, res.seed, res.outcome) == ("BoxHold", "kinematic", 3, {})
+    assert res.scores == metrics.score(bundle.reference, object_mesh=bundle.object_mesh, reference=bundle.reference)
+    assert res.scores["MPJPE"]["value"] == 0.0 and res.seconds > 0.0
+    assert res.motion.meta["method"] == "kinematic"
+
+
+def test_chois_import_round_trip_matches_a_direct_score_on_the_same_arrays(tmp_path):
+    import numpy as np
+    import trimesh
+
+    import metrics
+    from baselines.evaluate import evaluate
+    from zerohoi_env import rotations as rot
+    from zerohoi_env.motion import HOIMotion
+    from zerohoi_env.tasks import load_task
+
+    bundle = load_task("BoxHold")
+    ref = bundle.reference.slice(0, 20)
+    joints = ref.joints.astype(np.float32)
+    np.savez(tmp_path / "seq.npz", global_jpos=joints)
+    mesh_dir = tmp_path / "meshes"
+    mesh_dir.mkdir()
+    verts = np.asarray(bundle.object_mesh.vertices)
+    for i in range(ref.num_frames):
+        posed = verts @ rot.to_matrix(ref.object_rot[i]).T + ref.object_pos[i]
+        trimesh.Trimesh(posed, bundle.object_mesh.faces, process=False).export(mesh_dir / f"{i:05d}_object.ply")
+    template = tmp_path / "box.ply"
+    bundle.object_mesh.export(template)
+    res = evaluate("BoxHold", f"chois:{tmp_path / 'seq.npz'}", mesh_dir=str(mesh_dir), object_mesh=str(template))
+    assert res.outcome == {}
+    direct = metrics.score(
+        HOIMotion(fps=30.0, joints=joints, object_pos=ref.object_pos, object_rot=ref.object_rot),
+        object_mesh=bundle.object_mesh, reference=ref,
+    )
+    assert set(res.scores) == set(direct)
+    for name in direct:
+        assert res.scores[name]["value"] == pytest.approx(direct[name]["value"], rel=1e-5, abs=1e-5), name
