@@ -1,0 +1,403 @@
+"""``HOITrackEnv``: a PD-controlled MuJoCo humanoid tracks a TaskBundle's human and object reference.
+
+The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v0", task=...)``
+or ``gymnasium.make("ZeroHOI/<Name>-v0")`` after ``import zerohoi_env.envs``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from zerohoi_env import rewards as rw
+from zerohoi_env.motion import HOIMotion
+from zerohoi_env.sim.contacts import object_forces_and_floor
+from zerohoi_env.sim.model import NUM_HINGES, SimConfig, build_task_model
+from zerohoi_env.sim.reference import hinges_to_local_rot, prepare_reference
+from zerohoi_env.skeleton import BODY_INDEX, FOOT_JOINTS, HEAD, L_HAND, L_WRIST, NUM_BODIES, R_HAND, R_WRIST
+from zerohoi_env.tasks import TaskBundle
+
+ACTION_MODES = ("residual", "absolute")
+KEY_BODIES = np.array([L_HAND, R_HAND, BODY_INDEX["L_Ankle"], BODY_INDEX["R_Ankle"], HEAD])
+
+# (name, size) of the observation slices, in order; see the class docstring.
+OBS_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("root_height", 1), ("root_rot6d", 6), ("root_linvel", 3), ("root_angvel", 3),
+    ("joint_angles", NUM_HINGES), ("joint_vel", NUM_HINGES), ("key_body_pos", 3 * len(KEY_BODIES)),
+    ("object_pos", 3), ("object_rot6d", 6), ("object_linvel", 3), ("object_angvel", 3),
+    ("hand_contact_force", 6), ("target_body_pos", 3 * NUM_BODIES), ("target_joint_angles", NUM_HINGES),
+    ("target_root_rot6d", 6), ("target_object_pos", 3), ("target_object_rot6d", 6), ("progress", 1),
+)
+OBS_SLICES: dict[str, slice] = {}
+_start = 0
+for _name, _size in OBS_LAYOUT:
+    OBS_SLICES[_name] = slice(_start, _start + _size)
+    _start += _size
+OBS_SIZE = _start
+
+TERMINATIONS = ("unstable", "fall", "body_deviation", "object_deviation")
+FOOT_BODIES = np.array(FOOT_JOINTS)
+_NON_FOOT = np.setdiff1d(np.arange(NUM_BODIES), FOOT_BODIES)
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    """Episode rules (paper values where it gives them)."""
+
+    residual_scale_rad: float = 0.5
+    absolute_scale_rad: float = math.pi
+    termination_distance_m: float = 0.5
+    termination_height_m: float = 0.3
+    object_termination_distance_m: float = 0.5
+    max_abs_qacc: float = 1e6
+
+
+def _rot6d(mat: np.ndarray) -> np.ndarray:
+    """First two columns of a rotation matrix, (3, 3) -> (6,)."""
+    return mat[:, :2].ravel()
+
+
+class HOITrackEnv(gym.Env):
+    """Track the human and object reference of a TaskBundle with a PD-controlled humanoid.
+
+    **Action** ``Box(-1, 1, (69,))``: one value per hinge, bodies 1..23 (SMPL order) x (x, y, z)
+    intrinsic Euler axes, mapped to the position actuators' targets each 30 Hz step:
+
+    * ``action_mode="residual"`` (default): target = reference hinge angles of the next frame
+      + ``residual_scale_rad`` (0.5) * a. The zero action plays the reference back through the
+      PD controllers (the ``pd-playback`` baseline), which gives PPO a sensible starting policy;
+      that is why it is the default.
+    * ``action_mode="absolute"`` (the paper's): target = ``absolute_scale_rad`` (pi) * a, i.e.
+      offset 0 (the zero pose) and scale pi, so any hinge angle is reachable.
+
+    **Observation** ``Box(-inf, inf, (344,), float32)``, SI units, vectors expressed in the
+    heading frame of the root (world z up, x along the root's horizontal facing direction); "6D"
+    is the first two columns of a rotation matrix; "target" values come from the reference's next
+    frame (the frame the current action aims at):
+
+    =====  =====================  ======================================================
+    index  name                   content
+    =====  =====================  ======================================================
+    0      root_height            pelvis height above the floor (m)
+    1-6    root_rot6d             root orientation in the heading frame (6D)
+    7-9    root_linvel            pelvis linear velocity (m/s)
+    10-12  root_angvel            pelvis angular velocity (rad/s)
+    13-81  joint_angles           the 69 hinge angles (rad), action order
+    82-150 joint_vel              the 69 hinge velocities (rad/s)
+    151-165 key_body_pos          L_Hand, R_Hand, L_Ankle, R_Ankle, Head minus pelvis (m)
+    166-168 object_pos            object position minus pelvis (m)
+    169-174 object_rot6d          object orientation in the heading frame (6D)
+    175-177 object_linvel         object linear velocity (m/s)
+    178-180 object_angvel         object angular velocity (rad/s)
+    181-186 hand_contact_force    force of the object on the left / right hand (wrist + hand bodies, N)
+    187-258 target_body_pos       reference body positions minus current ones, 24 x 3 (m)
+    259-327 target_joint_angles   reference hinge angles minus current ones (rad)
+    328-333 target_root_rot6d     reference root orientation relative to the current one (6D)
+    334-336 target_object_pos     reference object position minus current (m)
+    337-342 target_object_rot6d   reference object orientation relative to the current one (6D)
+    343    progress               current frame / last reference frame, in [0, 1]
+    =====  =====================  ======================================================
+
+    Body positions, rotations and angular velocities are MuJoCo's kinematics of the last physics
+    substep (as Gymnasium's MuJoCo envs read ``cvel``); body linear velocities are differences of
+    positions across the policy step, the same rule as the reference's.
+
+    **Reward**: :mod:`zerohoi_env.rewards` (``reward_mode`` "product", the default, or "sum").
+    ``info`` holds every term (``r_body``, ``r_obj``, ``r_reg``, ``r_contact``), the tracking
+    errors (``mpjpe_m``, ``object_pos_err_m``, ``object_rot_err_rad``), ``label_match``,
+    ``frame``, ``sim_unstable`` and ``termination``.
+
+    **Episode**: starts at the reference's first frame (root, hinge angles, finite-difference
+    velocities, object pose), as the paper does; ``random_start=True`` starts at a uniformly drawn
+    frame instead. ``init_noise`` > 0 adds seeded Gaussian noise (std ``init_noise`` in rad and
+    rad/s) to the initial hinge angles and velocities. It terminates when
+
+    * ``unstable``: MuJoCo flags a bad acceleration or |qacc| > 1e6 (``info["sim_unstable"]``);
+    * ``fall``: a body other than the feet (ankles, toes) is below 0.3 m while touching the floor
+      (the paper's termination height, read as physics-humanoid trackers apply it);
+    * ``body_deviation``: a body is more than 0.5 m from its reference (the paper's distance);
+    * ``object_deviation`` (our addition): the object is more than 0.5 m from its reference;
+
+    and truncates at the reference's last frame.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        task: str = "BoxHold",
+        action_mode: str = "residual",
+        init_noise: float = 0.0,
+        random_start: bool = False,
+        render_mode: str | None = None,
+        reward_mode: str = "product",
+        reward_weights: rw.RewardWeights | None = None,
+        sim_config: SimConfig | None = None,
+        track_config: TrackConfig | None = None,
+        width: int = 480,
+        height: int = 360,
+    ):
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode: expected one of {ACTION_MODES}, got {action_mode!r}")
+        if reward_mode not in rw.REWARD_MODES:
+            raise ValueError(f"reward_mode: expected one of {rw.REWARD_MODES}, got {reward_mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: expected None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if not (np.isfinite(init_noise) and init_noise >= 0):
+            raise ValueError(f"init_noise: expected a non-negative number, got {init_noise!r}")
+        self.bundle = task if isinstance(task, TaskBundle) else TaskBundle.load(task)
+        self.reference: HOIMotion = self.bundle.reference
+        if self.reference.num_frames < 2:
+            raise ValueError("task: the reference needs at least 2 frames")
+        self.action_mode = action_mode
+        self.init_noise = float(init_noise)
+        self.random_start = bool(random_start)
+        self.render_mode = render_mode
+        self.reward_mode = reward_mode
+        self.weights = reward_weights or rw.RewardWeights()
+        self.sim_config = sim_config or SimConfig()
+        self.track_config = track_config or TrackConfig()
+        self.width, self.height = int(width), int(height)
+
+        self.sim = build_task_model(self.bundle.collision, self.bundle.object_mesh, self.reference.object_pos[0], self.sim_config)
+        self.model = self.sim.model
+        self.data = mujoco.MjData(self.model)
+        self.ref = prepare_reference(self.reference, self.sim)
+        self.labels = rw.ContactLabels.from_lists(self.bundle.contact, self.bundle.separate)
+        self.metadata = dict(self.metadata, render_fps=self.ref.fps)
+
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (NUM_HINGES,), np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32)
+
+        s = self.sim
+        self._body_ids = s.body_ids
+        self._obj_body = s.object_body
+        self._hinge_qpos, self._hinge_dof = s.hinge_qpos, s.hinge_dof
+        self._obj_qpos, self._obj_dof = s.object_qpos, s.object_dof
+        self._nsub = s.substeps
+        self._fps = self.ref.fps
+        self._last = self.ref.num_frames - 1
+        self._lam_body = (self.weights.body_pos, self.weights.body_rot, self.weights.body_vel, self.weights.body_angvel)
+        self._lam_obj = (self.weights.obj_pos, self.weights.obj_rot, self.weights.obj_vel, self.weights.obj_angvel)
+        self._scale = self.track_config.residual_scale_rad if action_mode == "residual" else self.track_config.absolute_scale_rad
+        self._term_d2 = self.track_config.termination_distance_m**2
+        self._obj_term_d2 = self.track_config.object_termination_distance_m**2
+        self._forces = np.zeros((NUM_BODIES, 3))
+        self._floor = np.zeros(NUM_BODIES, dtype=bool)
+        self._vec = np.zeros((37, 3))
+        self._badqacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+        self._qpos_log = np.zeros((self.ref.num_frames, self.model.nq))
+        self._force_log = np.zeros((self.ref.num_frames, NUM_BODIES, 3))
+        self._renderer = None
+        self._ghost = None
+        self._seed: int | None = None
+        self._t = 0
+        self._n_log = 0
+        self._needs_reset = True
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._seed = int(seed)
+        m, d, ref = self.model, self.data, self.ref
+        start = int(self.np_random.integers(0, self._last)) if self.random_start else 0
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = ref.qpos[start]
+        d.qvel[:] = ref.qvel[start]
+        if self.init_noise > 0:
+            d.qpos[self._hinge_qpos] += self.np_random.normal(0.0, self.init_noise, NUM_HINGES)
+            d.qvel[self._hinge_dof] += self.np_random.normal(0.0, self.init_noise, NUM_HINGES)
+        d.ctrl[:] = d.qpos[self._hinge_qpos]
+        mujoco.mj_forward(m, d)
+        self._t = start
+        self._start = start
+        self._warn0 = self._badqacc.number
+        self._pos = d.xpos[self._body_ids]
+        self._vel = ref.body_vel[start].copy()
+        object_forces_and_floor(d, self.sim.geom_slot, self._forces, self._floor)
+        self._n_log = 0
+        self._log_state()
+        self._needs_reset = False
+        self._termination = ""
+        obs = self._observation()
+        self._last_obs = obs
+        return obs, {"frame": start, "termination": "", "sim_unstable": False}
+
+    def _log_state(self) -> None:
+        self._qpos_log[self._n_log] = self.data.qpos
+        self._force_log[self._n_log] = self._forces
+        self._n_log += 1
+
+    def step(self, action):
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("step() called before reset() or after the episode ended; call reset()")
+        m, d, ref = self.model, self.data, self.ref
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        t = self._t + 1
+        if self.action_mode == "residual":
+            d.ctrl[:] = ref.hinge[t] + self._scale * a
+        else:
+            d.ctrl[:] = self._scale * a
+        mujoco.mj_step(m, d, nstep=self._nsub)
+        self._t = t
+
+        if self._badqacc.number > self._warn0 or not (np.abs(d.qacc).max() < self.track_config.max_abs_qacc):
+            return self._unstable(t)
+
+        pos = d.xpos[self._body_ids]
+        vel = (pos - self._pos) * self._fps
+        quat = d.xquat[self._body_ids]
+        angvel = d.cvel[self._body_ids, :3]
+        dpos = pos - ref.body_pos[t]
+        r_body = rw.tracking_reward(pos, ref.body_pos[t], quat, ref.body_quat[t], vel, ref.body_vel[t], angvel, ref.body_angvel[t], self._lam_body)
+
+        opos = d.xpos[self._obj_body]
+        oquat = d.xquat[self._obj_body]
+        ovel = d.qvel[self._obj_dof[:3]]
+        oangvel = d.cvel[self._obj_body, :3]
+        r_obj = rw.tracking_reward(opos, ref.object_pos[t], oquat, ref.object_quat[t], ovel, ref.object_vel[t], oangvel, ref.object_angvel[t], self._lam_obj)
+        r_reg = rw.regularisation_reward(a, vel, self._vel, self.weights)
+
+        object_forces_and_floor(d, self.sim.geom_slot, self._forces, self._floor)
+        r_contact, label_match = rw.contact_reward(rw.part_force_norms(self._forces), self.labels, self.weights)
+        reward = rw.combine(r_body, r_obj, r_reg, r_contact, self.reward_mode, self.weights)
+
+        self._pos, self._vel = pos, vel
+        self._log_state()
+
+        d2 = np.sum(dpos * dpos, axis=1)
+        dobj = opos - ref.object_pos[t]
+        obj_d2 = float(np.dot(dobj, dobj))
+        termination = ""
+        low = pos[_NON_FOOT, 2] < self.track_config.termination_height_m
+        if low.any() and (low & self._floor[_NON_FOOT]).any():
+            termination = "fall"
+        elif d2.max() > self._term_d2:
+            termination = "body_deviation"
+        elif obj_d2 > self._obj_term_d2:
+            termination = "object_deviation"
+        terminated = termination != ""
+        truncated = not terminated and t >= self._last
+        self._needs_reset = terminated or truncated
+        self._termination = termination
+
+        obs = self._observation()
+        self._last_obs = obs
+        info = {
+            "r_body": r_body, "r_obj": r_obj, "r_reg": r_reg, "r_contact": r_contact,
+            "mpjpe_m": float(np.sqrt(d2).mean()), "object_pos_err_m": math.sqrt(obj_d2),
+            "object_rot_err_rad": float(rw.geodesic_angle(oquat, ref.object_quat[t])),
+            "label_match": label_match, "frame": t, "sim_unstable": False, "termination": termination,
+        }
+        return obs, reward, terminated, truncated, info
+
+    def _unstable(self, t: int):
+        """End the episode after a simulator blow-up: zero reward, the last good observation."""
+        self._needs_reset = True
+        self._termination = "unstable"
+        info = {
+            "r_body": 0.0, "r_obj": 0.0, "r_reg": 0.0, "r_contact": 0.0, "mpjpe_m": float("nan"),
+            "object_pos_err_m": float("nan"), "object_rot_err_rad": float("nan"), "label_match": 0.0,
+            "frame": t, "sim_unstable": True, "termination": "unstable",
+        }
+        return self._last_obs.copy(), 0.0, True, False, info
+
+    # ------------------------------------------------------------------ observation
+    def _observation(self) -> np.ndarray:
+        d, ref = self.data, self.ref
+        nxt = min(self._t + 1, self._last)
+        root_mat = d.xmat[self._body_ids[0]].reshape(3, 3)
+        yaw = math.atan2(root_mat[1, 0], root_mat[0, 0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # world <- heading frame
+        obj_mat = d.xmat[self._obj_body].reshape(3, 3)
+        pos = d.xpos[self._body_ids]
+        root = pos[0]
+        opos = d.xpos[self._obj_body]
+
+        v = self._vec
+        v[0] = d.qvel[0:3]
+        v[1] = d.cvel[self._body_ids[0], :3]
+        v[2:7] = pos[KEY_BODIES] - root
+        v[7] = opos - root
+        v[8] = d.qvel[self._obj_dof[:3]]
+        v[9] = d.cvel[self._obj_body, :3]
+        v[10] = self._forces[L_WRIST] + self._forces[L_HAND]
+        v[11] = self._forces[R_WRIST] + self._forces[R_HAND]
+        v[12:36] = ref.body_pos[nxt] - pos
+        v[36] = ref.object_pos[nxt] - opos
+        vh = v @ heading  # rows: heading^T @ vector
+
+        qpos = d.qpos
+        hinge = qpos[self._hinge_qpos]
+        return np.concatenate(
+            [
+                root[2:3], _rot6d(heading.T @ root_mat), vh[0], vh[1], hinge, d.qvel[self._hinge_dof],
+                vh[2:7].ravel(), vh[7], _rot6d(heading.T @ obj_mat), vh[8], vh[9], vh[10], vh[11],
+                vh[12:36].ravel(), ref.hinge[nxt] - hinge, _rot6d(root_mat.T @ ref.body_rotmat[nxt, 0]),
+                vh[36], _rot6d(obj_mat.T @ ref.object_rotmat[nxt]), [self._t / self._last],
+            ]
+        ).astype(np.float32)
+
+    # ------------------------------------------------------------------ rollout
+    def rollout_motion(self) -> HOIMotion:
+        """The episode so far (the reset state and every step) as an HOIMotion at the policy rate,
+        with the object's contact force on each body, ``contact_forces`` (T, 24, 3) in newtons."""
+        n = self._n_log
+        if n < 2:
+            raise ValueError("rollout_motion: the episode has fewer than 2 frames; call reset() and step() first")
+        q = self._qpos_log[:n]
+        rq = self.sim.root_qpos
+        local = hinges_to_local_rot(q[:, rq[3:]], q[:, self._hinge_qpos])
+        return HOIMotion(
+            fps=self._fps, root_pos=q[:, rq[:3]].copy(), local_rot=local,
+            object_pos=q[:, self._obj_qpos[:3]].copy(), object_rot=q[:, self._obj_qpos[3:]] / np.linalg.norm(q[:, self._obj_qpos[3:]], axis=1, keepdims=True),
+            contact_forces=self._force_log[:n].copy(),
+            meta={
+                "method": "simulation", "task": self.bundle.name, "seed": self._seed, "init_noise": self.init_noise,
+                "action_mode": self.action_mode, "start_frame": self._start, "termination": self._termination,
+                "simulator": f"mujoco {mujoco.__version__}",
+            },
+        )
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        """An RGB (H, W, 3) uint8 or depth (H, W) float32 metres image of the current state, with
+        the reference pose of the current frame as a translucent ghost. Needs an offscreen GL:
+        set ``MUJOCO_GL=egl`` (or ``osmesa``) before MuJoCo is first imported."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array' or 'depth_array' to make()")
+            return None
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+            self._ghost = mujoco.MjData(self.model)
+            self._camera = mujoco.MjvCamera()
+            self._camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            self._camera.trackbodyid = int(self._body_ids[0])
+            self._camera.distance, self._camera.azimuth, self._camera.elevation = 3.5, 120.0, -15.0
+        r = self._renderer
+        r.update_scene(self.data, self._camera)
+        if self.render_mode == "rgb_array":
+            self._ghost.qpos[:] = self.ref.qpos[self._t]
+            mujoco.mj_kinematics(self.model, self._ghost)
+            first = r.scene.ngeom
+            mujoco.mjv_addGeoms(self.model, self._ghost, mujoco.MjvOption(), mujoco.MjvPerturb(), mujoco.mjtCatBit.mjCAT_DYNAMIC, r.scene)
+            for i in range(first, r.scene.ngeom):
+                r.scene.geoms[i].rgba = (0.3, 0.8, 0.4, 0.3)
+            return r.render()
+        r.enable_depth_rendering()
+        try:
+            return r.render()
+        finally:
+            r.disable_depth_rendering()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()

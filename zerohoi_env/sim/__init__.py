@@ -1,0 +1,1 @@
+"""MuJoCo simulation of a task: model construction, reference preprocessing, contact readout."""

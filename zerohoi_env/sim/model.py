@@ -1,0 +1,276 @@
+"""The MuJoCo model of a task: the PD-controlled 24-body humanoid, the floor and the object.
+
+The humanoid is built from :mod:`zerohoi_env.skeleton` (bodies, parents, rest offsets) and
+:mod:`zerohoi_env.body` (the same capsules and boxes the metrics use, at 1000 kg/m^3, about
+70.8 kg). Every MuJoCo body frame equals the skeleton's body frame, so a body's local rotation is
+``q_x(a) * q_y(b) * q_z(c)`` of its three hinges (intrinsic x-y-z Euler angles), and the
+simulated ``xpos``/``xquat`` are directly the skeleton's joint positions and global rotations.
+
+Model choices (``SimConfig``) and why:
+
+* Free root, 3 hinges per non-root body (23 x 3 = 69 DoF), no joint limits: reference poses
+  come from generators whose angles we do not want to clip, and the PD targets keep joints near
+  the reference anyway.
+* One position actuator per hinge (MuJoCo's native PD: ``kp`` and ``kv``), gains per body group
+  from ``KP_KD`` (the physics-humanoid trackers' values), force limits ``FORCE_LIMIT_NM``.
+* ``implicitfast`` integration, which treats the large actuator damping implicitly, plus a
+  joint armature of 0.03 kg m^2: together they let a 1/150 s step (5 substeps per 30 Hz policy
+  step) stay stable where explicit Euler at 1/450 s is the usual choice. Measured on this
+  machine (``tests/zerohoi_env/test_sim.py`` repeats a short version): 20 episodes of 300 policy
+  steps under uniform random actions in both action modes gave no NaN and no MuJoCo
+  instability warning; 1/100 s (3 substeps) also held, 1/60 s went unstable.
+* Self-collision on, except between parent and child (MuJoCo's ``filterparent``) and the body
+  pairs of :func:`excluded_body_pairs` (trunk against upper arms, and the thighs). All geoms use condim 3 and friction 1.0,
+  no restitution (the paper's table). Friction cones are elliptic with ``impratio`` 10 (MuJoCo's
+  recommendation against slip): with the default pyramidal cones and impratio 1 a box clamped
+  between the palms slid out and fell within half a second of PD playback; with these it stays
+  in the hands.
+* The object is a free body whose collision geoms are the bundle's convex hulls (at most 12),
+  with its mass, centre of mass and inertia set explicitly from
+  :func:`zerohoi_env.objects.mass_properties` of the watertight visual mesh at 100 kg/m^3
+  (overlapping hulls would count their shared volume twice). The visual mesh is a separate geom
+  that does not collide.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+import trimesh
+
+from zerohoi_env import body as body_geom
+from zerohoi_env.objects import OBJECT_DENSITY_KG_M3, mass_properties
+from zerohoi_env.skeleton import BODY_NAMES, CHILDREN, NUM_BODIES, REST_OFFSETS, rest_joints
+
+HINGE_AXES = ("x", "y", "z")
+NUM_HINGES = 3 * (NUM_BODIES - 1)
+
+KP_KD: dict[str, tuple[float, float]] = {
+    "Hip": (800.0, 80.0), "Knee": (800.0, 80.0), "Ankle": (2000.0, 200.0), "Toe": (500.0, 50.0),
+    "Torso": (1000.0, 100.0), "Spine": (1000.0, 100.0), "Chest": (1000.0, 100.0),
+    "Neck": (500.0, 50.0), "Head": (500.0, 50.0),
+    "Thorax": (500.0, 50.0), "Shoulder": (500.0, 50.0), "Elbow": (500.0, 50.0),
+    "Wrist": (300.0, 30.0), "Hand": (300.0, 30.0),
+}
+"""(kp N m/rad, kd N m s/rad) per body group (``../shared/anchors/skeleton_offsets.md``)."""
+
+FORCE_LIMIT_FRACTION_RAD = 0.5
+"""Each actuator's torque limit is ``kp`` times this angle (e.g. 400 N m at the hips, 150 N m at
+the wrists): saturation starts at half a radian of tracking error."""
+
+FLOOR_SLOT = NUM_BODIES + 1
+OBJECT_SLOT = NUM_BODIES
+"""``geom_slot`` values: 0..23 humanoid bodies in SMPL order, 24 the object, 25 the floor."""
+
+
+def body_group(name: str) -> str:
+    return name.split("_", 1)[-1]
+
+
+def gains(name: str) -> tuple[float, float]:
+    return KP_KD[body_group(name)]
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Physics settings of the tracking model (see the module docstring for the reasons)."""
+
+    timestep_s: float = 1.0 / 150.0
+    policy_hz: float = 30.0
+    integrator: str = "implicit"
+    armature: float = 0.1
+    friction: float = 1.0
+    self_collision: bool = True
+    impratio: float = 10.0
+
+    @property
+    def substeps(self) -> int:
+        n = round(1.0 / (self.policy_hz * self.timestep_s))
+        if n < 1 or abs(n * self.timestep_s * self.policy_hz - 1.0) > 1e-6:
+            raise ValueError(f"timestep_s: 1/policy_hz must be a whole multiple of it, got {self.timestep_s} at {self.policy_hz} Hz")
+        return n
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{float(v):.9g}" for v in np.ravel(values))
+
+
+TRUNK_BODIES = ("Pelvis", "Torso", "Spine", "Chest")
+ARM_ROOT_BODIES = ("L_Thorax", "R_Thorax", "L_Shoulder", "R_Shoulder")
+
+
+@lru_cache(maxsize=1)
+def excluded_body_pairs() -> tuple[tuple[str, str], ...]:
+    """Non-parent-child body pairs kept out of self-collision.
+
+    Two kinds: every trunk body against the thoraxes and upper arms (our trunk capsules are wider
+    than a real torso's clearance, so an arm hanging at the side or reaching forward would
+    otherwise sit 3-4 cm inside the spine capsule and be pushed out at every step), and every pair
+    whose primitives already intersect in the zero pose (the two thighs).
+    """
+    model = mujoco.MjModel.from_xml_string(humanoid_xml(SimConfig(self_collision=True), exclude=False))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    pairs = {tuple(sorted((t, a))) for t in TRUNK_BODIES for a in ARM_ROOT_BODIES}
+    for g1, g2 in data.contact.geom[: data.ncon]:
+        b1, b2 = model.geom_bodyid[g1], model.geom_bodyid[g2]
+        if b1 and b2:
+            pairs.add(tuple(sorted((model.body(b1).name, model.body(b2).name))))
+    return tuple(sorted(pairs))
+
+
+def _body_xml(b: int, cfg: SimConfig, indent: str) -> list[str]:
+    name = BODY_NAMES[b]
+    pos = _fmt(REST_OFFSETS[b]) if b else _fmt([0.0, 0.0, rest_joints()[0, 2]])
+    lines = [f'{indent}<body name="{name}" pos="{pos}">']
+    inner = indent + "  "
+    if b == 0:
+        lines.append(f'{inner}<freejoint name="root"/>')
+    else:
+        for axis, vec in zip(HINGE_AXES, np.eye(3)):
+            lines.append(f'{inner}<joint name="{name}_{axis}" type="hinge" axis="{_fmt(vec)}" armature="{cfg.armature:g}"/>')
+    for k, cap in enumerate(body_geom.CAPSULES):
+        if cap.body == b:
+            lines.append(f'{inner}<geom name="{name}_cap{k}" type="capsule" fromto="{_fmt(cap.a + cap.b)}" size="{cap.radius_m:g}"/>')
+    for k, box in enumerate(body_geom.BOXES):
+        if box.body == b:
+            lines.append(f'{inner}<geom name="{name}_box{k}" type="box" pos="{_fmt(box.center)}" size="{_fmt(box.half_m)}"/>')
+    for child in CHILDREN[b]:
+        lines += _body_xml(child, cfg, inner)
+    lines.append(f"{indent}</body>")
+    return lines
+
+
+def _actuators_xml() -> list[str]:
+    lines = []
+    for b in range(1, NUM_BODIES):
+        name = BODY_NAMES[b]
+        kp, kd = gains(name)
+        limit = kp * FORCE_LIMIT_FRACTION_RAD
+        for axis in HINGE_AXES:
+            lines.append(
+                f'    <position name="{name}_{axis}" joint="{name}_{axis}" kp="{kp:g}" kv="{kd:g}" '
+                f'forcelimited="true" forcerange="{-limit:g} {limit:g}"/>'
+            )
+    return lines
+
+
+def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml: list[str] | None = None, exclude: bool = True) -> str:
+    """MJCF text of the humanoid on a floor, optionally with an object body and its mesh assets."""
+    # Humanoid geoms: contype 2, conaffinity 1|2 (self-collision when enabled); floor and object
+    # collide with everything.
+    body_affinity = 3 if cfg.self_collision else 1
+    excludes = []
+    if exclude and cfg.self_collision:
+        excludes = [f'    <exclude body1="{a}" body2="{b}"/>' for a, b in excluded_body_pairs()]
+    lines = [
+        '<mujoco model="zerohoi_humanoid">',
+        '  <compiler angle="radian" autolimits="true"/>',
+        f'  <option timestep="{cfg.timestep_s:.12g}" integrator="{cfg.integrator}" cone="elliptic" impratio="{cfg.impratio:g}"/>',
+        '  <visual><global offwidth="640" offheight="480"/><quality shadowsize="2048"/></visual>',
+        "  <default>",
+        f'    <geom condim="3" friction="{cfg.friction:g} 0.005 0.0001" solref="0.02 1" density="{body_geom.DENSITY_KG_M3:g}" '
+        f'contype="2" conaffinity="{body_affinity}" rgba="0.75 0.6 0.5 1"/>',
+        "  </default>",
+        "  <asset>",
+        '    <texture name="grid" type="2d" builtin="checker" rgb1="0.35 0.4 0.45" rgb2="0.25 0.3 0.35" width="256" height="256"/>',
+        '    <material name="grid" texture="grid" texrepeat="8 8" reflectance="0.1"/>',
+        *(assets_xml or []),
+        "  </asset>",
+        "  <worldbody>",
+        '    <light name="key" pos="2 -2 4" dir="-0.5 0.5 -1" directional="true"/>',
+        '    <geom name="floor" type="plane" size="0 0 0.05" material="grid" contype="1" conaffinity="3"/>',
+        '    <camera name="side" mode="targetbody" target="Pelvis" pos="0.5 -3.2 1.4"/>',
+        *_body_xml(0, cfg, "    "),
+        *(object_xml or []),
+        "  </worldbody>",
+        "  <actuator>",
+        *_actuators_xml(),
+        "  </actuator>",
+        "  <contact>",
+        *excludes,
+        "  </contact>",
+        "</mujoco>",
+    ]
+    return "\n".join(lines)
+
+
+def object_xml(collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, initial_pos: np.ndarray) -> tuple[list[str], list[str]]:
+    """(worldbody lines, asset lines) of the object as a free body with explicit inertia."""
+    if not 1 <= len(collision) <= 12:
+        raise ValueError(f"collision: expected 1 to 12 convex hulls, got {len(collision)}")
+    props = mass_properties(visual, OBJECT_DENSITY_KG_M3)
+    inertia = props.inertia
+    full = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+    assets = [f'    <mesh name="hull{i}" vertex="{_fmt(h.vertices)}"/>' for i, h in enumerate(collision)]
+    assets.append(f'    <mesh name="object_visual" vertex="{_fmt(visual.vertices)}" face="{" ".join(str(int(i)) for i in np.ravel(visual.faces))}"/>')
+    lines = [
+        f'    <body name="object" pos="{_fmt(initial_pos)}">',
+        '      <freejoint name="object_root"/>',
+        f'      <inertial pos="{_fmt(props.com)}" mass="{props.mass_kg:.9g}" fullinertia="{_fmt(full)}"/>',
+    ]
+    lines += [
+        f'      <geom name="object_hull{i}" type="mesh" mesh="hull{i}" contype="1" conaffinity="3" group="3" rgba="0.2 0.6 0.9 0.4"/>'
+        for i in range(len(collision))
+    ]
+    lines.append('      <geom name="object_visual" type="mesh" mesh="object_visual" contype="0" conaffinity="0" rgba="0.72 0.52 0.3 1"/>')
+    lines.append("    </body>")
+    return lines, assets
+
+
+class SimModel:
+    """A compiled task model and the index arrays the env's hot path needs.
+
+    Attributes (all in SMPL body order unless noted):
+        model: the compiled ``mujoco.MjModel``.
+        body_ids (24,): MuJoCo body id of each skeleton body; ``object_body`` the object's.
+        hinge_qpos (69,), hinge_dof (69,): qpos / qvel addresses of the hinges, body 1..23 x (x, y, z);
+            the actuators are in the same order, so ``ctrl[i]`` drives hinge ``i``.
+        root_qpos (7,), root_dof (6,), object_qpos (7,), object_dof (6,): free-joint addresses.
+        geom_slot (ngeom,): 0..23 the geom's SMPL body, ``OBJECT_SLOT`` the object, ``FLOOR_SLOT``
+            the floor (the contact readout maps contacts to bodies with it).
+    """
+
+    def __init__(self, xml: str, cfg: SimConfig, has_object: bool):
+        self.xml = xml
+        self.config = cfg
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        m = self.model
+        self.substeps = cfg.substeps
+        self.body_ids = np.array([m.body(name).id for name in BODY_NAMES])
+        hinge_joints = [m.joint(f"{BODY_NAMES[b]}_{a}").id for b in range(1, NUM_BODIES) for a in HINGE_AXES]
+        self.hinge_qpos = m.jnt_qposadr[hinge_joints].copy()
+        self.hinge_dof = m.jnt_dofadr[hinge_joints].copy()
+        root = m.joint("root").id
+        self.root_qpos = m.jnt_qposadr[root] + np.arange(7)
+        self.root_dof = m.jnt_dofadr[root] + np.arange(6)
+        self.has_object = has_object
+        slot_of_body = np.full(m.nbody, -1)
+        slot_of_body[self.body_ids] = np.arange(NUM_BODIES)
+        if has_object:
+            self.object_body = m.body("object").id
+            obj = m.joint("object_root").id
+            self.object_qpos = m.jnt_qposadr[obj] + np.arange(7)
+            self.object_dof = m.jnt_dofadr[obj] + np.arange(6)
+            slot_of_body[self.object_body] = OBJECT_SLOT
+        self.geom_slot = slot_of_body[m.geom_bodyid]
+        self.geom_slot[m.geom("floor").id] = FLOOR_SLOT
+        self.kp = m.actuator_gainprm[:, 0].copy()
+
+    @property
+    def object_mass_kg(self) -> float:
+        return float(self.model.body_mass[self.object_body]) if self.has_object else 0.0
+
+
+def build_humanoid(cfg: SimConfig = SimConfig()) -> SimModel:
+    """The humanoid and floor alone (no object)."""
+    return SimModel(humanoid_xml(cfg), cfg, has_object=False)
+
+
+def build_task_model(collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, object_pos: np.ndarray, cfg: SimConfig = SimConfig()) -> SimModel:
+    """The humanoid, the floor and the object of a task (hulls for collision, visual mesh apart)."""
+    body_lines, assets = object_xml(collision, visual, object_pos)
+    return SimModel(humanoid_xml(cfg, body_lines, assets), cfg, has_object=True)
