@@ -1,0 +1,387 @@
+"""The object 6-DoF estimator: coarse hypotheses, iterative render-match-solve, refinement.
+
+Per frame:
+1. Crop the object mask's neighbourhood; place the template on the viewing ray of the mask
+   centre at the observed depth (metric depth) or at the fitted human's hand depth (the human
+   depth prior, when depth is relative or missing).
+2. Texture-free search: hard renders of the decimated template in every rotation of
+   ``search_view_set``, each re-centred on the mask (and re-scaled to its area and depth), scored
+   by silhouette IoU times depth agreement; this path is what serves a template whose texture
+   differs from the image.
+3. Feature path: from the best views, render at the current estimate, match descriptors (mutual
+   nearest neighbours, optional homography filter), EPnP-RANSAC on the 2D-3D pairs lifted from
+   the render's depth, repeat at the new estimate. A solution counts only with ``min_inliers``
+   inliers and when its render explains the masks and depth better than before.
+4. Refine the best few hypotheses (and, in a sequence, the previous frame's fit) with the soft
+   rasteriser; keep the one whose hard render scores best.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import cv2
+import numpy as np
+import trimesh
+
+from reference_builder.pose6d import losses
+from reference_builder.pose6d.config import ObjectFit, ObjectObservation, Pose6DConfig
+from reference_builder.pose6d.features import make_backend, mutual_nearest_neighbours
+from reference_builder.pose6d.geometry import (CamPose, CropObs, crop_observation, decimate, from_world,
+                                               object_crop, render_depth, rotation_angle_deg, score_render,
+                                               to_world)
+from reference_builder.pose6d.refine import RefineContext, refine_pose
+from reference_builder.pose6d.views import view_rotations
+from reference_builder.render import Camera, RenderMesh, rasterize, render
+from zerohoi_env import body
+from zerohoi_env import rotations as rot
+
+_HAND_JOINTS = (20, 22, 21, 23)  # L_Wrist, L_Hand, R_Wrist, R_Hand
+
+
+class _Template:
+    """The template prepared once per call: full textured mesh and a decimated copy."""
+
+    def __init__(self, mesh: trimesh.Trimesh, cfg: Pose6DConfig):
+        self.vertices = np.asarray(mesh.vertices, np.float64)
+        self.faces = np.asarray(mesh.faces, np.int64)
+        colors = None
+        if getattr(mesh.visual, "kind", None) == "vertex":
+            colors = np.asarray(mesh.visual.vertex_colors)[:, :3].astype(np.uint8)
+        self.colors = colors
+        self.low_v, self.low_f = decimate(mesh, cfg.refine_faces)
+        self.radius_m = float(np.linalg.norm(self.vertices - self.vertices.mean(0), axis=1).max())
+
+
+def _validate(obs: ObjectObservation, i: int) -> None:
+    if not isinstance(obs, ObjectObservation):
+        raise TypeError(f"observations[{i}] must be an ObjectObservation, got {type(obs).__name__}")
+    H, W = obs.camera.height, obs.camera.width
+    rgb = np.asarray(obs.rgb)
+    if rgb.shape != (H, W, 3):
+        raise ValueError(f"observations[{i}].rgb must have shape ({H},{W},3) to match its camera, got {rgb.shape}")
+    for name in ("human_mask", "object_mask"):
+        if np.asarray(getattr(obs, name)).shape != (H, W):
+            raise ValueError(f"observations[{i}].{name} must have shape ({H},{W}), got {np.asarray(getattr(obs, name)).shape}")
+    if obs.depth is not None and np.asarray(obs.depth).shape != (H, W):
+        raise ValueError(f"observations[{i}].depth must have shape ({H},{W}) or be None")
+    if not 0.0 <= float(obs.object_mask_confidence) <= 1.0:
+        raise ValueError(f"observations[{i}].object_mask_confidence must be in [0, 1]")
+
+
+def _initial_translation(co: CropObs, depth_m: float) -> np.ndarray:
+    ys, xs = np.nonzero(co.obj_hard)
+    u, v = xs.mean(), ys.mean()
+    cam = co.camera
+    return np.array([(u - cam.cx) / cam.fx * depth_m, (v - cam.cy) / cam.fy * depth_m, depth_m])
+
+
+def _render_low(tpl: _Template, pose: CamPose, cam: Camera) -> np.ndarray:
+    pc = pose.transform(tpl.low_v)
+    return _depth_from_cam_points(pc, tpl.low_f, cam)
+
+
+def _depth_from_cam_points(pc: np.ndarray, faces: np.ndarray, cam: Camera) -> np.ndarray:
+    z = pc[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zs = np.where(z > 1e-3, z, np.nan)
+        uv = np.stack([cam.fx * pc[:, 0] / zs + cam.cx, cam.fy * pc[:, 1] / zs + cam.cy], 1)
+    frag = rasterize(uv, z, faces, cam.width, cam.height, np.ones(len(faces), bool))
+    out = np.zeros(cam.width * cam.height)
+    out[frag.pixel] = frag.depth
+    return out.reshape(cam.height, cam.width)
+
+
+def _align(tpl: _Template, pose: CamPose, co: CropObs, cfg: Pose6DConfig, metric: bool) -> CamPose:
+    """Re-centre a hypothesis on the object mask; match its area (scale) and its depth."""
+    d = _render_low(tpl, pose, co.camera)
+    vis = (d > 0) & (d < co.human_depth)
+    if np.count_nonzero(vis) < 4:
+        return pose
+    cam = co.camera
+    ys, xs = np.nonzero(vis)
+    oy, ox = np.nonzero(co.obj_hard)
+    z = pose.t[2]
+    t = pose.t.copy()
+    t[0] += (ox.mean() - xs.mean()) / cam.fx * z
+    t[1] += (oy.mean() - ys.mean()) / cam.fy * z
+    s = pose.s
+    if cfg.optimize_scale:
+        s = float(np.clip(s * np.sqrt(len(ox) / len(xs)), *cfg.scale_bounds))
+    if metric and co.depth is not None:
+        both = vis & co.obj_hard & (co.depth > 0)
+        if np.count_nonzero(both) >= 8:
+            dz = float(np.median(co.depth[both]) - np.median(d[both]))
+            t = t * (t[2] + dz) / t[2]  # slide along the viewing ray: the image position stays
+    return CamPose(pose.R, t, s)
+
+
+def _score(tpl: _Template, pose: CamPose, co: CropObs, metric: bool):
+    return score_render(_render_low(tpl, pose, co.camera), co, metric)
+
+
+def _search(tpl: _Template, co: CropObs, t0: np.ndarray, cfg: Pose6DConfig, metric: bool,
+            rotations: np.ndarray) -> list[tuple[float, CamPose]]:
+    """Texture-free render-and-compare over a rotation set; best first."""
+    out = []
+    for R in rotations:
+        pose = _align(tpl, CamPose(R, t0.copy(), 1.0), co, cfg, metric)
+        pose = _align(tpl, pose, co, cfg, metric)
+        out.append((_score(tpl, pose, co, metric).value, pose))
+    out.sort(key=lambda x: -x[0])
+    return out
+
+
+def _distinct(cands: list[tuple[float, CamPose]], k: int, min_deg: float = 25.0) -> list[tuple[float, CamPose]]:
+    keep: list[tuple[float, CamPose]] = []
+    for sc, p in cands:
+        if all(rotation_angle_deg(p.R, q.R) > min_deg or np.linalg.norm(p.t - q.t) > 0.05 for _, q in keep):
+            keep.append((sc, p))
+        if len(keep) >= k:
+            break
+    return keep
+
+
+class _FeaturePath:
+    """Iterative render-match-solve with a descriptor backend."""
+
+    def __init__(self, tpl: _Template, co: CropObs, backend, cfg: Pose6DConfig, metric: bool):
+        self.tpl, self.co, self.backend, self.cfg, self.metric = tpl, co, backend, cfg, metric
+        mask = co.obj_hard.astype(np.uint8)
+        self.obs_feat = backend.extract(co.rgb, mask)
+        self.inliers_seen = 0
+
+    def _render(self, pose: CamPose):
+        """The textured template at a camera-frame pose (so the camera's extrinsics are the identity)."""
+        cam = dataclasses.replace(self.co.camera, R_cw=np.eye(3), t_cw=np.zeros(3))
+        mesh = RenderMesh(pose.transform(self.tpl.vertices), self.tpl.faces, self.tpl.colors, 2, two_sided=False)
+        return render([mesh], cam, background=(0, 0, 0))
+
+    def solve_once(self, pose: CamPose) -> tuple[CamPose | None, int]:
+        cam = self.co.camera
+        out = self._render(pose)
+        feat = self.backend.extract(out.rgb, out.label > 0)
+        pairs = mutual_nearest_neighbours(self.obs_feat.descriptors, feat.descriptors)
+        if len(pairs) < self.cfg.min_inliers:
+            return None, len(pairs)
+        img_pts = self.obs_feat.keypoints[pairs[:, 0]]
+        ren_pts = feat.keypoints[pairs[:, 1]]
+        xi = np.clip(np.round(ren_pts[:, 0]).astype(int), 0, cam.width - 1)
+        yi = np.clip(np.round(ren_pts[:, 1]).astype(int), 0, cam.height - 1)
+        z = out.depth[yi, xi].astype(np.float64)
+        good = z > 0
+        if self.cfg.homography_filter and good.sum() >= 4:
+            _, hmask = cv2.findHomography(ren_pts[good], img_pts[good], cv2.RANSAC, self.cfg.pnp_reproj_px)
+            if hmask is not None:
+                g = np.nonzero(good)[0]
+                good[g[hmask.ravel() == 0]] = False
+        if good.sum() < self.cfg.min_inliers:
+            return None, int(good.sum())
+        pc = np.stack([(ren_pts[good, 0] - cam.cx) / cam.fx * z[good], (ren_pts[good, 1] - cam.cy) / cam.fy * z[good], z[good]], 1)
+        obj_pts = ((pc - pose.t) @ pose.R) / pose.s  # back to the template frame
+        obj_pts_scaled = obj_pts * pose.s
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(
+            obj_pts_scaled, img_pts[good], cam.K, None, flags=cv2.SOLVEPNP_EPNP,
+            reprojectionError=self.cfg.pnp_reproj_px, iterationsCount=200, confidence=0.999)
+        n_inl = 0 if inl is None else len(inl)
+        self.inliers_seen = max(self.inliers_seen, n_inl)
+        if not ok or n_inl < self.cfg.min_inliers:
+            return None, n_inl
+        idx = inl.ravel()
+        rvec, tvec = cv2.solvePnPRefineLM(obj_pts_scaled[idx], img_pts[good][idx], cam.K, None, rvec, tvec)
+        R, _ = cv2.Rodrigues(rvec)
+        t = tvec.ravel()
+        if t[2] <= 0:
+            return None, n_inl
+        return CamPose(R, t, pose.s), n_inl
+
+    def run(self, start: CamPose) -> list[CamPose]:
+        """Render-match-solve from ``start`` until the pose stops moving; every gated solution."""
+        if len(self.obs_feat.keypoints) < self.cfg.min_inliers:
+            return []
+        pose, found = start, []
+        for _ in range(self.cfg.pnp_iterations):
+            new, _ = self.solve_once(pose)
+            if new is None:
+                break
+            new = _depth_rescale(self.tpl, new, self.co, self.cfg, self.metric)
+            found.append(new)
+            if rotation_angle_deg(new.R, pose.R) < 1.0 and np.linalg.norm(new.t - pose.t) < 0.003:
+                break
+            pose = new
+        return found
+
+
+def _depth_rescale(tpl: _Template, pose: CamPose, co: CropObs, cfg: Pose6DConfig, metric: bool) -> CamPose:
+    """Resolve PnP's size-distance ambiguity with metric depth: (R, f t, f s) projects identically."""
+    if not (metric and cfg.optimize_scale and co.depth is not None):
+        return pose
+    d = _render_low(tpl, pose, co.camera)
+    both = (d > 0) & (d < co.human_depth) & co.obj_hard & (co.depth > 0)
+    if np.count_nonzero(both) < 8:
+        return pose
+    f = float(np.median(co.depth[both]) / np.median(d[both]))
+    f = float(np.clip(f * pose.s, *cfg.scale_bounds) / pose.s)
+    return CamPose(pose.R, pose.t * f, pose.s * f)
+
+
+def _phosa_starts(t0: np.ndarray, n: int, seed: int) -> list[CamPose]:
+    from scipy.spatial.transform import Rotation
+
+    Rs = Rotation.random(n, random_state=seed).as_matrix()
+    return [CamPose(R, t0.copy(), 1.0) for R in Rs]
+
+
+def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global_rot: np.ndarray,
+              hand_contact: tuple[bool, bool], cfg: Pose6DConfig, backend, previous: CamPose | None = None,
+              body_mesh: trimesh.Trimesh | None = None) -> tuple[ObjectFit, CamPose | None]:
+    t_start = time.perf_counter()
+    cam = obs.camera
+    mask = np.asarray(obs.object_mask, bool)
+    flags: list[str] = []
+    metric = bool(cfg.depth_is_metric and obs.depth is not None)
+    hand_cam = cam.to_camera(joints[list(_HAND_JOINTS)])
+    contact_hands = [k for k, on in zip((0, 0, 1, 1), (hand_contact[0],) * 2 + (hand_contact[1],) * 2) if on]
+    human_depth_m = float(hand_cam[:, 2].mean()) if not contact_hands else float(
+        np.mean([hand_cam[i, 2] for i, on in enumerate((hand_contact[0],) * 2 + (hand_contact[1],) * 2) if on]))
+
+    if mask.sum() < cfg.min_object_pixels:
+        pose = previous
+        if pose is None:
+            hands_w = joints[list(_HAND_JOINTS)].mean(0)
+            pose = CamPose(cam.R_cw.copy(), cam.R_cw @ hands_w + cam.t_cw, 1.0)
+        p, q, s = to_world(pose, cam)
+        return ObjectFit(p, q, s, 0.0, False, ("no_object_pixels",), "none",
+                         time.perf_counter() - t_start), None
+
+    crop = object_crop(mask, cfg.crop_margin, cfg.search_px)
+    co_s = crop_observation(obs, crop, body_mesh, with_rgb=False)
+    co_w = crop_observation(obs, crop.resized(cfg.work_px), body_mesh, with_rgb=False)
+    d0 = human_depth_m
+    if metric:
+        dm = np.asarray(obs.depth)[mask]
+        dm = dm[dm > 0]
+        if dm.size:
+            d0 = float(np.median(dm)) + 0.5 * tpl.radius_m
+    t0 = _initial_translation(co_s, d0)
+
+    candidates: list[tuple[float, CamPose, str]] = []
+    scores: dict = {}
+    if cfg.phosa_inits > 0:
+        starts = [_align(tpl, p, co_s, cfg, metric) for p in _phosa_starts(t0, cfg.phosa_inits, cfg.seed)]
+        candidates += [(0.0, p, "phosa") for p in starts]
+    if cfg.use_search and cfg.phosa_inits == 0:
+        found = _search(tpl, co_s, t0, cfg, metric, view_rotations(cfg.search_view_set))
+        for sc, p in _distinct(found, max(cfg.refine_candidates, cfg.feature_starts)):
+            candidates.append((sc, p, "search"))
+    co_m = None
+    if cfg.use_features and cfg.phosa_inits == 0:
+        co_m = crop_observation(obs, crop.resized(cfg.match_px), body_mesh, with_rgb=True)
+        fp = _FeaturePath(tpl, co_m, backend, cfg, metric)
+        if len(fp.obs_feat.keypoints) < cfg.min_inliers:
+            flags.append("no_features")
+        else:
+            starts = [p for _, p, _ in sorted(candidates, key=lambda c: -c[0])[:cfg.feature_starts]]
+            if not starts:
+                starts = [_align(tpl, CamPose(R, t0.copy(), 1.0), co_s, cfg, metric)
+                          for R in view_rotations(cfg.view_set)[:cfg.feature_starts]]
+            any_ok = False
+            for st in starts:
+                for p in fp.run(st):
+                    any_ok = True
+                    candidates.append((0.0, p, "features"))
+            scores["max_inliers"] = int(fp.inliers_seen)
+            if not any_ok:
+                flags.append("few_inliers")
+    if previous is not None:
+        prev = _align(tpl, previous, co_s, cfg, metric)
+        candidates.append((0.0, prev, "previous"))
+    if not candidates:
+        candidates.append((0.0, CamPose(np.eye(3), t0, 1.0), "centre"))
+
+    # the final choice is made at the matching resolution, among refined and unrefined hypotheses
+    co_f = co_m if co_m is not None else crop_observation(obs, crop.resized(cfg.match_px), body_mesh, with_rgb=False)
+    rescored = sorted(((_score(tpl, p, co_f, metric).value, p, src) for _, p, src in candidates), key=lambda c: -c[0])
+    coarse_sc, coarse, coarse_src = rescored[0]
+    best_sc, best, best_src = coarse_sc, coarse, coarse_src
+    if cfg.refine and sum(cfg.stage_iters) > 0:
+        sdf_cam = _camera_sdf(joints, global_rot, cam)
+        palm_cam = None
+        if any(hand_contact):
+            palm_cam = cam.to_camera(body.palm_points(joints, global_rot)[0].reshape(-1, 3)).reshape(2, -1, 3)
+        ctx = RefineContext(co_w, tpl.low_v, tpl.low_f, tpl.radius_m, metric, human_depth_m, palm_cam,
+                            hand_contact, sdf_cam, float(obs.object_mask_confidence))
+        src_of = {id(c[1]): c[2] for c in rescored}
+        pool = _distinct([(c[0], c[1]) for c in rescored], cfg.refine_candidates, min_deg=10.0)
+        if cfg.phosa_inits > 0:
+            best_sc = -np.inf
+        for sc, p in pool:
+            res = refine_pose(ctx, p, cfg, silhouette_only=cfg.phosa_inits > 0)
+            # PHOSA keeps the lowest silhouette loss; the full method the best hard render
+            rsc = -res.loss if cfg.phosa_inits > 0 else _score(tpl, res.pose, co_f, metric).value
+            if rsc > best_sc:
+                best_sc, best, best_src = rsc, res.pose, src_of.get(id(p), "search") + "+refine"
+                scores["refine_loss"] = res.loss
+                scores["refine_iterations"] = res.iterations
+    final = _score(tpl, best, co_f, metric)
+    scores.update(iou=final.iou, depth_err=final.depth_err, source=best_src)
+    if final.iou < cfg.iou_ok:
+        flags.append("low_iou")
+    p, q, s = to_world(best, cam)
+    cp, cq, cs = to_world(coarse, cam)
+    fit = ObjectFit(p, q, s, float(final.iou), final.iou >= cfg.iou_ok, tuple(flags),
+                    f"{backend.name if backend is not None else 'none'}:{best_src}",
+                    time.perf_counter() - t_start, scores, cp, cq, cs)
+    return fit, best
+
+
+def _camera_sdf(joints: np.ndarray, global_rot: np.ndarray, cam: Camera) -> losses.BodySDF:
+    """The body SDF expressed in the camera frame (a rigid change of frame keeps distances)."""
+    T = np.eye(4)
+    T[:3, :3] = cam.R_cw
+    T[:3, 3] = cam.t_cw
+    j_cam = joints @ cam.R_cw.T + cam.t_cw
+    q_cam = rot.multiply(rot.from_matrix(cam.R_cw)[None], global_rot)
+    return losses.BodySDF(j_cam, q_cam)
+
+
+def fit_object_poses(observations: list[ObjectObservation], template: trimesh.Trimesh,
+                     joints: np.ndarray, global_rot: np.ndarray,
+                     hand_contact: tuple[bool, bool] = (True, True),
+                     config: Pose6DConfig = Pose6DConfig()) -> list[ObjectFit]:
+    """Fit the template's world pose (and scale) in every milestone observation.
+
+    ``joints`` (K,24,3) and ``global_rot`` (K,24,4) are the fitted human per milestone. Frames that
+    cannot be fitted (no object pixels, no features, poor final silhouette) come back flagged with
+    ``ok=False``, never as an exception. Each frame starts from the coarse hypotheses and from the
+    previous frame's fit; the better explanation of the image wins.
+    """
+    if not isinstance(template, trimesh.Trimesh) or len(template.faces) == 0:
+        raise ValueError("template must be a non-empty trimesh.Trimesh")
+    joints = np.asarray(joints, np.float64)
+    global_rot = np.asarray(global_rot, np.float64)
+    K = len(observations)
+    if joints.shape != (K, 24, 3):
+        raise ValueError(f"joints must have shape ({K},24,3) (one human per observation), got {joints.shape}")
+    if global_rot.shape != (K, 24, 4):
+        raise ValueError(f"global_rot must have shape ({K},24,4), got {global_rot.shape}")
+    if len(hand_contact) != 2:
+        raise ValueError("hand_contact must be a (left, right) pair of bools")
+    for i, o in enumerate(observations):
+        _validate(o, i)
+    backend = make_backend(config.features, config.dinov2_checkpoint) if config.use_features else None
+    tpl = _Template(template, config)
+    fits: list[ObjectFit] = []
+    previous = None
+    prev_world = None
+    for k, obs in enumerate(observations):
+        body_mesh = body.body_mesh(joints[k], global_rot[k])
+        if prev_world is not None:
+            previous = from_world(*prev_world, obs.camera)
+        fit, _ = fit_frame(obs, tpl, joints[k], global_rot[k], tuple(bool(h) for h in hand_contact),
+                           config, backend, previous, body_mesh)
+        fits.append(fit)
+        if fit.ok:
+            prev_world = (fit.object_pos, fit.object_rot, fit.scale)
+    return fits
