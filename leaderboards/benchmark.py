@@ -103,14 +103,7 @@ def metric_definitions() -> tuple[tuple[str, str], ...]:
     """(metric, definition version) of every metric ``metrics.score`` computes."""
     import metrics
 
-    out = []
-    for name, info in metrics.METRIC_INFO.items():
-        if isinstance(info, dict):
-            definition = info["definition"]
-        else:
-            definition = getattr(info, "definition", None) or info[1]
-        out.append((str(name), str(definition)))
-    return tuple(sorted(out))
+    return tuple(sorted((name, str(info["definition"])) for name, info in metrics.METRIC_INFO.items()))
 
 
 def _is_physics(method: str) -> bool:
@@ -166,10 +159,12 @@ def package_versions() -> dict[str, str]:
 
 
 def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
-                  log: TextIO = sys.stderr) -> BenchmarkOutcome:
-    """Run the jobs not yet stored (all with ``force``) and record them in ``cfg.db``."""
+                  log: TextIO | None = None) -> BenchmarkOutcome:
+    """Run the jobs not yet stored (all with ``force``) and record them in ``cfg.db``;
+    progress and the plan go to ``log`` (default: stderr)."""
     from tqdm import tqdm
 
+    log = log if log is not None else sys.stderr
     from leaderboards.executors import make_executor
 
     cfg.validate()

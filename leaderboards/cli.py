@@ -33,8 +33,24 @@ def _option(text: str) -> tuple[str, object]:
     return key.strip(), parsed
 
 
-def _command_line() -> str:
-    return shlex.join(["zerohoi"] + sys.argv[1:]) if sys.argv and sys.argv[0] else "zerohoi"
+def _command_line(args: argparse.Namespace, *words: str) -> str:
+    """The command with every option spelled out (defaults included), so that it reproduces the
+    run whatever the defaults of a later version are."""
+    out = ["zerohoi", *words]
+    for key, value in sorted(vars(args).items()):
+        if key in ("command", "action", "_run") or value is None or value is False:
+            continue
+        flag = "--" + key.replace("_", "-")
+        if value is True:
+            out.append(flag)
+        elif key == "option":
+            for k, v in value:
+                out += [flag, f"{k}={json.dumps(v)}"]
+        elif isinstance(value, (list, tuple)):
+            out += [flag, ",".join(map(str, value))]
+        else:
+            out += [flag, str(value)]
+    return shlex.join(out)
 
 
 # -- zerohoi benchmark -------------------------------------------------------------------------
@@ -79,7 +95,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
                           force=args.force, init_noise=args.init_noise, options=dict(args.option),
                           rollouts=not args.no_rollouts, ray_isolate_home=not args.ray_keep_home)
     start = time.perf_counter()
-    outcome = run(cfg, _command_line(), progress=not args.no_progress)
+    outcome = run(cfg, _command_line(args, "benchmark"), progress=not args.no_progress)
     elapsed = time.perf_counter() - start
     tasks = sorted({j.task for j in outcome.jobs})
     with Store(cfg.db) as store:
@@ -165,7 +181,7 @@ def _check(args) -> int:
     if args.update:
         if not rows:
             raise regress.GateError(f"--update: {args.db} holds no results to write as the baseline")
-        doc = regress.baseline_document(rows, code_version(), _command_line())
+        doc = regress.baseline_document(rows, code_version(), _command_line(args, "leaderboard", "check"))
         regress.write_baseline(args.baseline, doc)
         print(f"wrote {len(doc['entries'])} baseline rows to {args.baseline}")
         return 0

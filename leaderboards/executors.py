@@ -126,7 +126,9 @@ class RayExecutor:
         if self.address:
             kwargs["address"] = self.address
         else:
-            kwargs["num_cpus"] = self.num_cpus
+            # A private instance binds to the loopback only: nothing of it is reachable from,
+            # or sends to, the network.
+            kwargs.update(num_cpus=self.num_cpus, _node_ip_address="127.0.0.1", logging_level="warning")
         return kwargs
 
     def run(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[Any, Any, str | None]]:

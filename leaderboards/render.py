@@ -13,7 +13,10 @@ import os
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from leaderboards.aggregate import Cell, Leaderboard
+from leaderboards.aggregate import HEADLINE_METRICS, Cell, Leaderboard
+
+#: Metrics drawn as charts in the HTML report (the tables hold every metric).
+CHART_METRICS = HEADLINE_METRICS + ("success",)
 from leaderboards.reported import REPORTED_METRICS, REPORTED_ROWS, SOURCE
 from leaderboards.store import write_text_atomic
 
@@ -191,12 +194,13 @@ def html_report(board: Leaderboard, runs: Sequence[Mapping] = (), artefacts: Seq
          for r in REPORTED_ROWS], css_class="reported"))
 
     if charts and board.methods:
+        chart_metrics = [m for m in CHART_METRICS if m in metrics]
         parts.append("<h2>Charts</h2><div class=\"charts\">")
-        for name in metrics:
+        for name in chart_metrics:
             png = charts_mod.bar_chart_png(board, name)
             if png:
                 parts.append(f'<img alt="{_e(name)} bar chart" src="data:image/png;base64,{png}">')
-        for name in metrics:
+        for name in chart_metrics:
             png = charts_mod.heatmap_png(board, name)
             if png:
                 parts.append(f'<img alt="{_e(name)} task x method heat map" '

@@ -114,7 +114,7 @@ def test_html_report_loads_in_headless_chromium_without_errors(tmp_path):
             assert page.locator("#reported tbody tr").count() == 4
             assert page.locator("#task-table-Walk tbody tr").count() == 1
             images = page.locator("img")
-            assert images.count() == 8  # 4 bar charts + 4 heat maps
+            assert images.count() == 6  # bar chart + heat map for FS, IV, CP (MPJPE: tables only)
             widths = images.evaluate_all("imgs => imgs.map(i => i.complete ? i.naturalWidth : 0)")
             assert all(w > 100 for w in widths)
             link = page.locator("#task-table-Lift a")

@@ -1,0 +1,116 @@
+import json
+
+import pytest
+
+import metrics
+from leaderboards.benchmark import BenchmarkConfig, run_benchmark
+from leaderboards.store import Store
+from zerohoi_env.cli import main
+from zerohoi_env.tasks import TaskBundle
+
+
+def _fs_of(task_ref):
+    """FS of a task's reference computed straight from the metrics package (what kinematic scores)."""
+    ref = TaskBundle.load(task_ref).reference
+    return metrics.foot_sliding(ref.joints, fps=ref.fps)
+
+
+def _cp_of(task_ref):
+    bundle = TaskBundle.load(task_ref)
+    ref = bundle.reference
+    vertices = ref.object_vertices(bundle.object_mesh.vertices)
+    return metrics.contact_percentage(ref.joints, vertices)
+
+
+def test_benchmark_end_to_end_two_tasks_two_methods(tmp_path, box_lift_task, capsys):
+    db, out = tmp_path / "r.sqlite", tmp_path / "report"
+    tasks = f"BoxHold,{box_lift_task}"
+    missing = f"chois:{tmp_path / 'missing.npz'}"
+    args = ["benchmark", "--tasks", tasks, "--methods", f"kinematic,{missing}", "--jobs", "1",
+            "--db", str(db), "--out", str(out), "--no-progress"]
+    # The CHOIS result file does not exist: those jobs fail, are recorded, and the others go on.
+    assert main(args) == 1
+    printed = capsys.readouterr().out
+    assert "Mean over the 2 task(s) that every listed method has results for: BoxHold, BoxLift" in printed
+    assert "## Failed jobs (2)" in printed
+    assert "4 jobs run in" in printed and "(2 failed)" in printed
+
+    with Store(db) as store:
+        jobs = store.jobs()
+        assert {(j["method"], j["task"], j["status"]) for j in jobs} == {
+            ("kinematic", "BoxHold", "ok"), ("kinematic", "BoxLift", "ok"),
+            (missing, "BoxHold", "failed"), (missing, "BoxLift", "failed")}
+        assert all("missing.npz: no such file" in j["error"] for j in jobs if j["status"] == "failed")
+        values = {(r.task, r.metric): r for r in store.latest_results()}
+        (run,) = store.runs()
+        assert run["status"] == "complete" and run["command"].startswith("zerohoi benchmark ")
+        assert f"--tasks {tasks}" in run["command"] and "--methods kinematic,chois:" in run["command"]
+        assert run["package_versions"]["mujoco"] == metrics_version("mujoco")
+        rollouts = [a["path"] for a in store.artefacts()]
+    for task, ref in (("BoxHold", "BoxHold"), ("BoxLift", box_lift_task)):
+        assert values[(task, "FS")].value == pytest.approx(_fs_of(ref), abs=1e-9)
+        assert values[(task, "CP")].value == pytest.approx(_cp_of(ref), abs=1e-9)
+        assert values[(task, "FS")].bundle_hash == TaskBundle.load(ref).content_hash()
+        assert values[(task, "FS")].definition == "FS@chois-v1"
+    assert len(rollouts) == 2 and all(p.endswith("kinematic-s0.npz") for p in rollouts)
+    assert "| kinematic |" in printed and "BoxLift" in printed
+    assert (out / "index.html").is_file() and "BoxLift" in (out / "leaderboard.md").read_text()
+
+    # A re-run skips the stored kinematic jobs and retries only the failed ones.
+    assert main(args) == 1
+    assert "2 jobs run in" in capsys.readouterr().out
+    assert main(args[:4] + ["kinematic", *args[5:]]) == 0
+    captured = capsys.readouterr()
+    assert "0 jobs run in" in captured.out and "2 already stored, 0 to run" in captured.err
+
+    # The gate: --update writes a baseline; unchanged results pass; a planted better baseline fails.
+    baseline = tmp_path / "baseline.json"
+    gate = ["leaderboard", "check", "--db", str(db), "--baseline", str(baseline)]
+    assert main(gate + ["--update", "--methods", "kinematic"]) == 0
+    assert main(gate) == 0
+    assert "PASS" in capsys.readouterr().out
+    doc = json.loads(baseline.read_text())
+    for e in doc["entries"]:
+        if e["metric"] == "CP" and e["task"] == "BoxLift":
+            e["value"] += 10.0
+    baseline.write_text(json.dumps(doc))
+    assert main(gate) == 1
+    text = capsys.readouterr().out
+    assert "FAIL worse" in text and "BoxLift" in text
+
+    # Export and import round trip through the CLI.
+    exported = tmp_path / "export.json"
+    assert main(["leaderboard", "export", "--db", str(db), "-o", str(exported)]) == 0
+    assert main(["leaderboard", "import", str(exported), "--db", str(tmp_path / "copy.sqlite")]) == 0
+    assert "imported 3 runs" in capsys.readouterr().out
+    with Store(tmp_path / "copy.sqlite") as copy, Store(db) as orig:
+        assert copy.export_json()["runs"] == orig.export_json()["runs"]
+    assert main(["leaderboard", "export", "--db", str(db), "--format", "csv", "--latest"]) == 0
+    csv_lines = capsys.readouterr().out.splitlines()
+    assert len(csv_lines) == 1 + 2 * len(metrics.METRIC_INFO)
+    assert main(["leaderboard", "show", "--db", str(tmp_path / "none.sqlite")]) == 2
+    assert "no such database" in capsys.readouterr().err
+
+
+def metrics_version(name):
+    from importlib.metadata import version
+
+    return version(name)
+
+
+def test_local_and_ray_executors_give_identical_results(tmp_path, box_lift_task):
+    pytest.importorskip("ray", reason="the ray extra is not installed")
+    common = dict(tasks=["BoxHold", str(box_lift_task)], methods=["kinematic"], out=None)
+    local = run_benchmark(BenchmarkConfig(db=tmp_path / "local.sqlite", executor="local", jobs=2, **common),
+                          "test local", progress=False)
+    ray = run_benchmark(BenchmarkConfig(db=tmp_path / "ray.sqlite", executor="ray", jobs=2, **common),
+                        "test ray", progress=False)
+    assert not local.failed and not ray.failed and len(ray.records) == 2
+
+    def scores(path):
+        with Store(path) as s:
+            return sorted((r.method, r.task, r.seed, r.metric, r.value, r.definition, r.bundle_hash)
+                          for r in s.results())
+
+    assert scores(tmp_path / "ray.sqlite") == scores(tmp_path / "local.sqlite")
+    assert len(scores(tmp_path / "local.sqlite")) == 2 * len(metrics.METRIC_INFO)
