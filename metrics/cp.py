@@ -15,7 +15,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from metrics._validate import finite_array, joints_array, positive
-from metrics.sdf import MeshDistance
+from metrics.sdf import mesh_distance
 from zerohoi_env import rotations as rot
 from zerohoi_env.skeleton import L_HAND, R_HAND
 
@@ -77,7 +77,7 @@ def hand_surface_signed_distance(joints: np.ndarray, object_mesh, object_pos: np
     joints = joints_array(joints)
     pos, q = object_pose_arrays(object_pos, object_rot, joints.shape[0])
     local = to_object_frame(joints[:, [L_HAND, R_HAND]], pos, q)
-    return MeshDistance(object_mesh).signed_distance(local.reshape(-1, 3)).reshape(-1, 2)
+    return mesh_distance(object_mesh).signed_distance(local.reshape(-1, 3)).reshape(-1, 2)
 
 
 def contact_frames(hand_distance: np.ndarray, threshold_m: float = CONTACT_THRESHOLD_M) -> np.ndarray:

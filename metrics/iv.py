@@ -15,22 +15,20 @@ the true overlap volume, and :func:`intersection_volume_exact_cm3` (a manifold3d
 exact cross-check used in the tests.
 
 For a sequence, the voxels are computed once per object in its own frame (cached in memory and on
-disk by content hash) and each frame's hand boxes are mapped into that frame; a KD-tree of the
-voxel centres proposes the candidates near each box, and the analytic box test decides. A voxel
+disk by content hash) and each frame's hand boxes are mapped into that frame; the voxel-lattice
+cells of each box's bounding box are the candidates, and the analytic box test decides. A voxel
 inside both the palm and the finger box of a hand, or inside both hands, counts once.
 """
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from metrics._validate import positive
 from metrics.cp import object_pose_arrays
-from metrics.sdf import atomic_save_npz, cache_dir, check_mesh
+from metrics.sdf import LRUCache, atomic_save_npz, cache_dir, check_mesh
 from zerohoi_env import body, objects
 from zerohoi_env import rotations as rot
 
@@ -81,7 +79,7 @@ def intersection_volume_exact_cm3(hand_mesh, object_mesh) -> float:
     return float(abs(overlap.volume) * _M3_TO_CM3)
 
 
-_VOXELS: dict[tuple, np.ndarray] = {}
+_VOXELS = LRUCache(maxsize=32)
 
 
 def object_voxels(object_mesh, pitch_m: float = IV_PITCH_M, filled: bool = False, use_disk_cache: bool = True) -> np.ndarray:
@@ -94,7 +92,7 @@ def object_voxels(object_mesh, pitch_m: float = IV_PITCH_M, filled: bool = False
     mesh = check_mesh(object_mesh)
     key = (objects.mesh_hash(mesh), float(pitch_m), bool(filled), VOXEL_CACHE_VERSION)
     if key in _VOXELS:
-        return _VOXELS[key]
+        return _VOXELS.get(key)
     path = cache_dir() / f"voxels_v{VOXEL_CACHE_VERSION}_{key[0]}_{pitch_m:g}_{'solid' if filled else 'surface'}.npz"
     points = None
     if use_disk_cache and path.exists():
@@ -108,31 +106,54 @@ def object_voxels(object_mesh, pitch_m: float = IV_PITCH_M, filled: bool = False
         points = np.asarray((grid.fill() if filled else grid).points, dtype=np.float64)
         if use_disk_cache:
             atomic_save_npz(path, points=points)
-    _VOXELS[key] = points
+    _VOXELS.put(key, points)
     return points
 
 
+def voxel_lattice(voxels_local: np.ndarray, pitch_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """A dense index of voxel centres that lie on a lattice of spacing ``pitch_m``.
+
+    Returns ``(origin (3,), grid)``: ``grid[i, j, k]`` is the row of ``voxels_local`` at
+    ``origin + pitch_m * (i, j, k)``, or -1 where the object has no voxel. Memory is 4 bytes per
+    cell of the object's bounding lattice (8 MB for a 0.5 m cube at 0.5 cm).
+    """
+    origin = voxels_local.min(axis=0)
+    idx = np.round((voxels_local - origin) / pitch_m).astype(np.int64)
+    if np.abs(origin + idx * pitch_m - voxels_local).max() > 1e-6 * pitch_m + 1e-12:
+        raise ValueError("voxels_local: voxel centres are not on a lattice of the given pitch")
+    grid = np.full(tuple(idx.max(axis=0) + 1), -1, dtype=np.int32)
+    grid[tuple(idx.T)] = np.arange(len(voxels_local), dtype=np.int32)
+    return origin, grid
+
+
 def voxels_in_hands_per_frame(voxels_local: np.ndarray, joints: np.ndarray, global_rot: np.ndarray | None,
-                              object_pos: np.ndarray, object_rot: np.ndarray) -> np.ndarray:
-    """(T,) number of object-frame voxel centres inside either hand volume in each frame."""
-    num_frames = joints.shape[0]
-    if len(voxels_local) == 0:
+                              object_pos: np.ndarray, object_rot: np.ndarray, pitch_m: float = IV_PITCH_M) -> np.ndarray:
+    """(T,) number of object-frame voxel centres inside either hand volume in each frame.
+
+    Each hand box is mapped into the object frame; the lattice cells of its bounding box there
+    are the candidates (a slice of :func:`voxel_lattice`'s grid), and the analytic box test of
+    :mod:`zerohoi_env.body` (inside when ``|R^T (p - c)| <= half`` on every axis) decides.
+    """
+    num_frames, num_voxels = joints.shape[0], len(voxels_local)
+    if num_voxels == 0:
         return np.zeros(num_frames, dtype=np.int64)
+    origin, grid = voxel_lattice(voxels_local, pitch_m)
     centers, rotations, half, _ = body.hand_boxes(joints, global_rot)  # (T, 4, 3), (T, 4, 3, 3), (4, 3)
-    r_obj = rot.to_matrix(object_rot)  # (T, 3, 3)
+    r_obj = rot.to_matrix(object_rot)
     c_local = np.einsum("tji,tkj->tki", r_obj, centers - object_pos[:, None])
     r_local = np.einsum("tji,tkjl->tkil", r_obj, rotations)  # box axes in the object frame
-    num_boxes = half.shape[0]
-    radius = np.tile(np.linalg.norm(half, axis=1), num_frames)
-    lists = cKDTree(voxels_local).query_ball_point(c_local.reshape(-1, 3), r=radius)
-    lengths = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
-    cand = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lengths.sum()))
-    query = np.repeat(np.arange(len(lists)), lengths)
-    frame, box = np.divmod(query, num_boxes)
-    in_box = np.einsum("nji,nj->ni", r_local.reshape(-1, 3, 3)[query], voxels_local[cand] - c_local.reshape(-1, 3)[query])
-    inside = np.all(np.abs(in_box) <= half[box], axis=1)
-    keys = np.unique(frame[inside] * len(voxels_local) + cand[inside])
-    return np.bincount(keys // len(voxels_local), minlength=num_frames)
+    extent = np.einsum("tkij,kj->tki", np.abs(r_local), half)  # half extents of each box's AABB
+    lo = np.maximum(np.ceil((c_local - extent - origin) / pitch_m - 1e-9).astype(np.int64), 0)
+    hi = np.minimum(np.floor((c_local + extent - origin) / pitch_m + 1e-9).astype(np.int64) + 1, grid.shape)
+    inside = np.zeros((num_frames, num_voxels), dtype=bool)  # a voxel in two boxes counts once
+    for t, k in zip(*np.nonzero(np.all(hi > lo, axis=-1))):
+        (a0, a1, a2), (b0, b1, b2) = lo[t, k], hi[t, k]
+        ids = grid[a0:b0, a1:b1, a2:b2].ravel()
+        ids = ids[ids >= 0]
+        if ids.size:
+            local = (voxels_local[ids] - c_local[t, k]) @ r_local[t, k]
+            inside[t, ids[np.all(np.abs(local) <= half[k], axis=1)]] = True
+    return inside.sum(axis=1)
 
 
 def _motion_pose(motion, object_pos, object_rot):
@@ -150,7 +171,7 @@ def iv_per_frame_cm3(motion, object_mesh, pitch_m: float = IV_PITCH_M, filled: b
     pose defaults to the motion's."""
     pos, q = _motion_pose(motion, object_pos, object_rot)
     voxels = object_voxels(object_mesh, pitch_m, filled)
-    counts = voxels_in_hands_per_frame(voxels, motion.joints, motion.global_rot, pos, q)
+    counts = voxels_in_hands_per_frame(voxels, motion.joints, motion.global_rot, pos, q, pitch_m)
     return counts * pitch_m**3 * _M3_TO_CM3
 
 

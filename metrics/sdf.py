@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,6 +53,37 @@ def check_mesh(mesh, name: str = "object_mesh"):
 def cache_dir() -> Path:
     """Where metric caches live: ``metrics/`` under the project's cache (:func:`objects.cache_dir`)."""
     return objects.cache_dir() / "metrics"
+
+
+_ALL_CACHES: list = []
+
+
+def clear_memory_caches() -> None:
+    """Forget every in-memory metric cache (voxels, grid SDFs, distance structures, loaded meshes);
+    the disk caches stay."""
+    for cache in _ALL_CACHES:
+        cache.clear()
+
+
+class LRUCache(OrderedDict):
+    """A small in-memory cache that forgets the least recently used entry beyond ``maxsize``."""
+
+    def __init__(self, maxsize: int = 32):
+        super().__init__()
+        self.maxsize = maxsize
+        _ALL_CACHES.append(self)
+
+    def get(self, key, default=None):
+        if key in self:
+            self.move_to_end(key)
+            return self[key]
+        return default
+
+    def put(self, key, value) -> None:
+        self[key] = value
+        self.move_to_end(key)
+        while len(self) > self.maxsize:
+            self.popitem(last=False)
 
 
 def atomic_save_npz(path: Path, **arrays: np.ndarray) -> None:
@@ -171,9 +203,25 @@ class MeshDistance:
         return result
 
 
+_DISTANCE = LRUCache(maxsize=16)
+
+
+def mesh_distance(mesh) -> MeshDistance:
+    """The :class:`MeshDistance` of ``mesh``, kept in memory by content hash."""
+    key = objects.mesh_hash(check_mesh(mesh))
+    found = _DISTANCE.get(key)
+    if found is None:
+        found = MeshDistance(mesh)
+        _DISTANCE.put(key, found)
+    return found
+
+
 def signed_distance(mesh, points: np.ndarray) -> np.ndarray:
     """Exact signed distances (N,) of points (N, 3) to a closed mesh, metres, negative inside."""
-    return MeshDistance(mesh).signed_distance(points)
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3 or not np.all(np.isfinite(points)):
+        raise ValueError(f"points must be a finite (N, 3) array, got shape {points.shape}")
+    return mesh_distance(mesh).signed_distance(points)
 
 
 # --------------------------------------------------------------------------- grid
@@ -220,14 +268,14 @@ class GridSDF:
         return cls(origin=origin, spacing_m=float(spacing), values=values)
 
 
-_MEMORY: dict[tuple, GridSDF] = {}
+_MEMORY = LRUCache(maxsize=32)
 
 
 def grid_sdf(mesh, config: SDFGridConfig = SDFGridConfig(), use_disk_cache: bool = True) -> GridSDF:
     """The grid SDF of ``mesh``, from memory, the disk cache (keyed by content hash) or built."""
     key = (objects.mesh_hash(check_mesh(mesh)), config, GRID_SDF_VERSION)
     if key in _MEMORY:
-        return _MEMORY[key]
+        return _MEMORY.get(key)
     path = cache_dir() / f"sdf_v{GRID_SDF_VERSION}_{key[0]}_{config.spacing_m:g}_{config.max_nodes_per_axis}_{config.pad_cells}.npz"
     sdf = None
     if use_disk_cache and path.exists():
@@ -240,5 +288,5 @@ def grid_sdf(mesh, config: SDFGridConfig = SDFGridConfig(), use_disk_cache: bool
         sdf = GridSDF.build(mesh, config)
         if use_disk_cache:
             atomic_save_npz(path, origin=sdf.origin, spacing_m=np.float64(sdf.spacing_m), values=sdf.values)
-    _MEMORY[key] = sdf
+    _MEMORY.put(key, sdf)
     return sdf

@@ -3,6 +3,7 @@ import pytest
 import trimesh
 
 from metrics import iv
+from metrics import sdf as sdf_mod
 from zerohoi_env import body
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
@@ -91,7 +92,7 @@ def test_fast_path_equals_brute_force_inside_test_on_random_poses():
     q = rot.normalize(rng.normal(size=(num, 4)))
     m = m.replace(object_pos=hand, object_rot=q)
     voxels = iv.object_voxels(mesh, PITCH)
-    counts = iv.voxels_in_hands_per_frame(voxels, m.joints, m.global_rot, m.object_pos, m.object_rot)
+    counts = iv.voxels_in_hands_per_frame(voxels, m.joints, m.global_rot, m.object_pos, m.object_rot, PITCH)
     world = m.object_vertices(voxels)
     brute = body.points_in_hands(world, m.joints, m.global_rot).sum(axis=1)
     assert counts.sum() > 0
@@ -104,7 +105,7 @@ def test_voxels_are_cached_on_disk_and_reloaded(monkeypatch, tmp_path):
     first = iv.object_voxels(mesh, 0.01)
     files = list((tmp_path / "metrics").glob("voxels_*surface.npz"))
     assert len(files) == 1
-    iv._VOXELS.clear()
+    sdf_mod.clear_memory_caches()
     monkeypatch.setattr(trimesh.Trimesh, "voxelized", lambda *a, **k: pytest.fail("cache was not used"))
     np.testing.assert_array_equal(iv.object_voxels(mesh, 0.01), first)
 

@@ -70,7 +70,7 @@ def test_grid_sdf_is_cached_on_disk(monkeypatch, tmp_path):
     config = sdf.SDFGridConfig(max_nodes_per_axis=16)
     first = sdf.grid_sdf(mesh, config)
     assert len(list((tmp_path / "metrics").glob("sdf_*.npz"))) == 1
-    sdf._MEMORY.clear()
+    sdf.clear_memory_caches()
     monkeypatch.setattr(sdf.GridSDF, "build", classmethod(lambda *a, **k: pytest.fail("cache was not used")))
     np.testing.assert_array_equal(sdf.grid_sdf(mesh, config).values, first.values)
 

@@ -1,0 +1,98 @@
+"""Time to score a 300-frame motion with a ~5,000-vertex object on one core.
+
+The motion is the built-in BoxHold reference stretched to 300 frames (a standing hold of a box,
+hands on the object), the object its box remeshed to about 5,000 vertices. Figures: the cold
+score (empty voxel and SDF caches, in memory and on disk), the warm score (median of 5) and IV
+alone (warm, median of 5), plus the other parts for scale. Targets: warm score < 0.3 s, IV < 0.1 s.
+
+    python benchmarks/metrics_speed.py
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import statistics  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+if hasattr(os, "sched_setaffinity"):
+    os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+
+import metrics  # noqa: E402
+from metrics import cp, iv, penetration  # noqa: E402
+from metrics.sdf import clear_memory_caches  # noqa: E402
+from zerohoi_env import objects  # noqa: E402
+from zerohoi_env.motion import HOIMotion  # noqa: E402
+from zerohoi_env.tasks import load_task  # noqa: E402
+
+NUM_FRAMES = 300
+TARGET_VERTICES = 5000
+
+
+def workload() -> tuple[HOIMotion, object]:
+    bundle = load_task("BoxHold")
+    ref = bundle.reference
+    stretched = ref.resample(ref.fps * (NUM_FRAMES - 1) / (ref.num_frames - 1))
+    motion = HOIMotion(fps=30.0, root_pos=stretched.root_pos[:NUM_FRAMES], local_rot=stretched.local_rot[:NUM_FRAMES],
+                       object_pos=stretched.object_pos[:NUM_FRAMES], object_rot=stretched.object_rot[:NUM_FRAMES])
+    mesh = bundle.object_mesh
+    edge = float(mesh.edges_unique_length.max())
+    while len(mesh.vertices) < TARGET_VERTICES:
+        edge *= 0.9
+        mesh = objects.remesh(bundle.object_mesh, max_edge_m=edge)
+    return motion, mesh
+
+
+def timed(fn, repeats: int = 5) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def main() -> None:
+    motion, mesh = workload()
+    print(f"motion: {motion.num_frames} frames at {motion.fps:g} fps; object: {len(mesh.vertices)} vertices, {len(mesh.faces)} faces")
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["ZEROHOI_CACHE"] = cache
+        clear_memory_caches()
+        t = time.perf_counter()
+        result = metrics.score(motion, mesh, reference=motion)
+        cold = time.perf_counter() - t
+        clear_memory_caches()
+        t = time.perf_counter()
+        metrics.score(motion, mesh, reference=motion)
+        disk = time.perf_counter() - t
+        warm = timed(lambda: metrics.score(motion, mesh, reference=motion))
+        iv_warm = timed(lambda: iv.interpenetration_volume(motion, mesh))
+        parts = {
+            "FS + floor": lambda: (metrics.foot_sliding(motion.joints, motion.fps), metrics.floor_height(motion.joints)),
+            "CP (vertex rule)": lambda: cp.hand_vertex_distance_posed(motion.joints, mesh.vertices, motion.object_pos, motion.object_rot),
+            "CP_surface (exact)": lambda: cp.hand_surface_signed_distance(motion.joints, mesh, motion.object_pos, motion.object_rot),
+            "penetration (grid SDF)": lambda: penetration.penetration_depth(motion, mesh),
+            "skating + jitter": lambda: (metrics.foot_skating_ratio(motion.joints), metrics.jitter(motion.joints)),
+            "CP brute force (CHOIS layout, T x V)": lambda: metrics.contact_percentage(motion.joints, motion.object_vertices(mesh.vertices)),
+        }
+        timings = {name: timed(fn) for name, fn in parts.items()}
+    print(f"score cold (empty caches): {cold:.3f} s")
+    print(f"score with disk caches only: {disk:.3f} s")
+    print(f"score warm (median of 5): {warm:.3f} s   target < 0.3 s")
+    print(f"IV alone warm (median of 5): {iv_warm:.4f} s   target < 0.1 s")
+    for name, value in timings.items():
+        print(f"  {name}: {value * 1000:.1f} ms")
+    print("values: " + ", ".join(f"{k}={v['value']:.4g}" for k, v in result.items() if v["value"] is not None))
+    print(f"RESULT score_warm_s={warm:.4f} score_cold_s={cold:.3f} score_disk_cache_s={disk:.3f} iv_warm_s={iv_warm:.4f} "
+          f"frames={motion.num_frames} object_vertices={len(mesh.vertices)} warm_ok={warm < 0.3} iv_ok={iv_warm < 0.1}")
+
+
+if __name__ == "__main__":
+    main()
