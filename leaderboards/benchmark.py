@@ -42,6 +42,7 @@ class BenchmarkConfig:
     init_noise: float | None = None
     options: dict[str, Any] = field(default_factory=dict)
     rollouts: bool = True
+    videos: bool = False
     ray_isolate_home: bool = True
 
     def validate(self) -> None:
@@ -114,17 +115,21 @@ def _is_physics(method: str) -> bool:
 
 def make_jobs(cfg: BenchmarkConfig, tasks: Sequence[tuple[str, str, str]]) -> list[Job]:
     definitions = metric_definitions()
+    if cfg.videos and cfg.out is None:
+        raise ValueError("--videos needs an --out folder to write them to")
     rollout_dir = str(Path(cfg.out) / "rollouts") if (cfg.out is not None and cfg.rollouts) else None
+    video_dir = str(Path(cfg.out) / "videos") if cfg.videos else None
     jobs = []
     for label, ref, bundle_hash in tasks:
         for method in cfg.methods:
             opts = dict(cfg.options)
-            if _is_physics(method):
+            physics = _is_physics(method)
+            if physics:
                 opts.setdefault("init_noise", cfg.effective_init_noise)
             for seed in range(int(cfg.seeds)):
                 jobs.append(Job(task=label, task_ref=ref, method=method, seed=seed, bundle_hash=bundle_hash,
                                 options=tuple(sorted(opts.items())), definitions=definitions,
-                                rollout_dir=rollout_dir))
+                                rollout_dir=rollout_dir, video_dir=video_dir if physics else None))
     return jobs
 
 
@@ -177,7 +182,8 @@ def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
         todo = [j for j in jobs if j.config_hash not in done]
         skipped = [j for j in jobs if j.config_hash in done]
         run_config = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()
-                      if k not in ("db", "out", "force", "jobs", "executor", "address", "ray_isolate_home")}
+                      if k not in ("db", "out", "force", "jobs", "executor", "address", "ray_isolate_home",
+                                   "videos", "rollouts")}
         run_config["tasks"] = [[label, h] for label, _, h in tasks]
         run_config["init_noise"] = cfg.effective_init_noise
         run_id = store.start_run(command, code_version(), package_versions(), run_config,

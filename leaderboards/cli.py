@@ -78,6 +78,8 @@ def register_benchmark(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="report", help="report folder: index.html, leaderboard.md, rollouts/ "
                                                    "(default report; '' for none)")
     p.add_argument("--no-rollouts", action="store_true", help="do not save rollout motions")
+    p.add_argument("--videos", action="store_true",
+                   help="record an mp4 of each physics rollout (needs MUJOCO_GL=egl or osmesa), linked from the report")
     p.add_argument("--force", action="store_true", help="re-run jobs already stored for the same config")
     p.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
                    help="an option passed to every evaluate() call (JSON values), e.g. deterministic=false")
@@ -93,7 +95,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
     cfg = BenchmarkConfig(tasks=args.tasks, methods=args.methods, seeds=args.seeds, executor=args.executor,
                           jobs=args.jobs, address=args.address, db=args.db, out=args.out or None,
                           force=args.force, init_noise=args.init_noise, options=dict(args.option),
-                          rollouts=not args.no_rollouts, ray_isolate_home=not args.ray_keep_home)
+                          rollouts=not args.no_rollouts, videos=args.videos,
+                          ray_isolate_home=not args.ray_keep_home)
     start = time.perf_counter()
     outcome = run(cfg, _command_line(args, "benchmark"), progress=not args.no_progress)
     elapsed = time.perf_counter() - start

@@ -45,6 +45,7 @@ class Job:
     options: tuple[tuple[str, Any], ...] = ()
     definitions: tuple[tuple[str, str], ...] = ()
     rollout_dir: str | None = None
+    video_dir: str | None = None
     config_hash: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -57,11 +58,18 @@ class Job:
     def label(self) -> str:
         return f"{self.method}/{self.task}/seed {self.seed}"
 
-    def rollout_path(self) -> Path | None:
-        if self.rollout_dir is None:
+    def _artefact_path(self, folder: str | None, suffix: str) -> Path | None:
+        if folder is None:
             return None
         safe_method = re.sub(r"[^A-Za-z0-9_.-]+", "_", self.method).strip("_") or "method"
-        return Path(self.rollout_dir) / self.task / f"{safe_method}-s{self.seed}.npz"
+        return Path(folder) / self.task / f"{safe_method}-s{self.seed}{suffix}"
+
+    def rollout_path(self) -> Path | None:
+        return self._artefact_path(self.rollout_dir, ".npz")
+
+    def video_path(self) -> Path | None:
+        """Where a physics method's rollout video goes (``video_dir`` is set for those only)."""
+        return self._artefact_path(self.video_dir, ".mp4")
 
 
 def _record(job: Job, **fields) -> JobRecord:
@@ -83,7 +91,12 @@ def run_job(job: Job) -> JobRecord:
     try:
         from baselines.evaluate import evaluate
 
-        result = evaluate(job.task_ref, job.method, seed=job.seed, **dict(job.options))
+        options = dict(job.options)
+        video = job.video_path()
+        if video is not None:
+            video.parent.mkdir(parents=True, exist_ok=True)
+            options["video"] = str(video)
+        result = evaluate(job.task_ref, job.method, seed=job.seed, **options)
         outcome = dict(result.outcome or {})
         artefacts = []
         path = job.rollout_path()
@@ -91,6 +104,8 @@ def run_job(job: Job) -> JobRecord:
             path.parent.mkdir(parents=True, exist_ok=True)
             result.motion.save(path)
             artefacts.append(("rollout", str(path.resolve())))
+        if video is not None and video.is_file():
+            artefacts.append(("video", str(video.resolve())))
         return _record(job, scores=with_success(result.scores, outcome), outcome=outcome,
                        seconds=time.perf_counter() - start, artefacts=tuple(artefacts))
     except Exception:  # a failing job is recorded (its traceback ends with the error), the rest go on
