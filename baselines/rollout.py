@@ -1,0 +1,172 @@
+"""Physics rollouts: a policy ``obs -> action`` in the tracking env, as an ``HOIMotion`` and an outcome.
+
+The built-in policies:
+
+- ``pd-playback``: residual mode, zero action, so the PD targets are the reference pose itself.
+- ``zero-action``: absolute mode, zero action, so the PD targets are the action offset (the rest
+  pose) whatever the reference does: a floor that shows what tracking adds.
+- ``random``: residual mode, uniform random actions in [-1, 1] from a generator seeded with the
+  episode's seed: a floor that shows what noise on the targets costs.
+- ``ppo`` / ``ppo:CHECKPOINT``: a trained policy (:mod:`baselines.ppo`).
+- ``module:function``: any importable callable ``obs -> action`` (residual mode).
+
+The outcome of an episode (the paper's physics-stage questions):
+
+- ``success``: the episode ran to the reference's end without early termination (nor a simulator
+  instability) and the object ends within ``SUCCESS_OBJECT_ERR_M`` (10 cm) of its reference.
+- ``episode_len``: policy steps before termination or truncation.
+- ``label_agreement``: over the labelled parts (``contact`` and ``separate``) and the simulated
+  frames, the share of part-frames whose object contact matches the label: a ``contact`` part
+  should touch the object, a ``separate`` part should not. A part touches the object in a frame
+  when the object's force on any of its bodies (:data:`zerohoi_env.skeleton.LABEL_PART_BODIES`)
+  exceeds ``CONTACT_FORCE_THRESHOLD_N``. None when the task has no labels.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from zerohoi_env.motion import HOIMotion
+from zerohoi_env.skeleton import BODY_INDEX, LABEL_PART_BODIES
+from zerohoi_env.tasks import TaskBundle
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+SUCCESS_OBJECT_ERR_M = 0.10
+CONTACT_FORCE_THRESHOLD_N = 1.0
+"""Object force on a body above which the body counts as touching the object (newtons)."""
+ENV_ID = "ZeroHOI/Track-v0"
+
+
+@dataclass
+class Episode:
+    motion: HOIMotion
+    outcome: dict
+    rewards: list[float] = field(default_factory=list)
+
+
+def make_env(task: str | Path, action_mode: str = "residual", init_noise: float = 0.0, render_mode: str | None = None, **kwargs):
+    """``gymnasium.make("ZeroHOI/Track-v0", ...)`` for a task name or bundle folder."""
+    import gymnasium
+
+    import zerohoi_env.envs  # noqa: F401  (registers the ZeroHOI ids)
+
+    return gymnasium.make(ENV_ID, task=str(task), action_mode=action_mode, init_noise=init_noise, render_mode=render_mode, **kwargs)
+
+
+def label_agreement(contact_forces: np.ndarray | None, contact: list[str], separate: list[str],
+                    threshold_n: float = CONTACT_FORCE_THRESHOLD_N) -> float | None:
+    """Share of labelled part-frames whose simulated object contact matches the labels (see the
+    module docstring); None without labels or without contact forces."""
+    if contact_forces is None or not (contact or separate):
+        return None
+    touching_body = np.linalg.norm(contact_forces, axis=-1) > threshold_n
+    agree = []
+    for part, wanted in [(p, True) for p in contact] + [(p, False) for p in separate]:
+        bodies = [BODY_INDEX[b] for b in LABEL_PART_BODIES[part]]
+        agree.append(touching_body[:, bodies].any(axis=1) == wanted)
+    return float(np.mean(agree))
+
+
+def _action_space_sampler(env, seed: int) -> Policy:
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    return lambda obs: rng.uniform(low, high).astype(env.action_space.dtype)
+
+
+def load_callable(spec: str) -> Policy:
+    """The callable named ``module:function``, with a clear error when it cannot be imported."""
+    module_name, _, attr = spec.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"method: cannot import module {module_name!r} ({exc})") from None
+    fn = getattr(module, attr, None)
+    if not callable(fn):
+        raise ValueError(f"method: {module_name!r} has no callable {attr!r}")
+    return fn
+
+
+def make_policy(spec, task_path: Path, seed: int = 0, deterministic: bool = True) -> tuple[Policy | str, str]:
+    """``(policy, action_mode)`` for a parsed method (:class:`baselines.evaluate.MethodSpec`).
+
+    ``random`` returns the marker ``"random"``: its sampler needs the env's action space and is
+    built in :func:`run_episode`.
+    """
+    if spec.kind == "pd-playback":
+        return (lambda obs: None), "residual"
+    if spec.kind == "zero-action":
+        return (lambda obs: None), "absolute"
+    if spec.kind == "random":
+        return "random", "residual"
+    if spec.kind == "callable":
+        return load_callable(spec.arg), "residual"
+    if spec.kind == "ppo":
+        from baselines import ppo
+
+        loaded = ppo.load_policy(spec.arg if spec.arg else ppo.shipped_policy_path(task_path), deterministic=deterministic)
+        return loaded.act, loaded.action_mode
+    raise ValueError(f"method: {spec.kind!r} is not a physics method")
+
+
+def _write_video(frames: list[np.ndarray], path: str | Path, fps: float) -> None:
+    import cv2
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    height, width = frames[0].shape[:2]
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+    if not writer.isOpened():
+        raise ValueError(f"video: OpenCV cannot write {path} (mp4v codec unavailable)")
+    for frame in frames:
+        writer.write(cv2.cvtColor(np.asarray(frame, dtype=np.uint8), cv2.COLOR_RGB2BGR))
+    writer.release()
+    tmp.replace(path)
+
+
+def run_episode(task_path: Path, bundle: TaskBundle, policy: Policy | str, seed: int = 0, action_mode: str = "residual",
+                init_noise: float = 0.0, video: str | None = None) -> Episode:
+    """One episode from ``reset(seed=seed)`` to termination or the reference's end."""
+    env = make_env(task_path, action_mode=action_mode, init_noise=init_noise, render_mode="rgb_array" if video else None)
+    try:
+        if policy == "random":
+            policy = _action_space_sampler(env, seed)
+        zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+        obs, info = env.reset(seed=seed)
+        frames = [env.render()] if video else []
+        rewards: list[float] = []
+        terminated = truncated = False
+        unstable = False
+        while not (terminated or truncated):
+            action = policy(obs)
+            action = zero if action is None else np.asarray(action, dtype=env.action_space.dtype).reshape(env.action_space.shape)
+            obs, reward, terminated, truncated, info = env.step(action)
+            rewards.append(float(reward))
+            unstable = unstable or bool(info.get("sim_unstable", False))
+            if video:
+                frames.append(env.render())
+        motion = env.unwrapped.rollout_motion()
+        if video:
+            _write_video(frames, video, float(env.metadata.get("render_fps", bundle.reference.fps)))
+    finally:
+        env.close()
+    object_err = float(info.get("object_pos_err_m", np.inf))
+    survived = bool(truncated and not terminated and not unstable)
+    outcome = {
+        "success": bool(survived and object_err < SUCCESS_OBJECT_ERR_M),
+        "episode_len": len(rewards),
+        "label_agreement": label_agreement(motion.contact_forces, bundle.contact, bundle.separate),
+        "terminated_early": bool(terminated),
+        "termination": info.get("termination"),
+        "sim_unstable": unstable,
+        "final_object_pos_err_m": object_err,
+        "return": float(np.sum(rewards)),
+        "reference_len": bundle.reference.num_frames - 1,
+    }
+    return Episode(motion=motion, outcome=outcome, rewards=rewards)
