@@ -26,7 +26,6 @@ from zerohoi_env.motion import HOIMotion
 
 METRIC_INFO: dict[str, dict] = {
     "FS": {"unit": "mm/frame", "definition": "FS@chois-v1", "higher_is_better": False},
-    "floor_height": {"unit": "m", "definition": "floor@chois-v1", "higher_is_better": False},
     "IV": {"unit": "cm^3", "definition": "IV@zerohoi-hand-v1", "higher_is_better": False},
     "IV_max": {"unit": "cm^3", "definition": "IV_max@zerohoi-hand-v1", "higher_is_better": False},
     "CP": {"unit": "%", "definition": "CP@chois-v1", "higher_is_better": True},
@@ -43,7 +42,6 @@ METRIC_INFO: dict[str, dict] = {
 
 METRIC_DESCRIPTIONS: dict[str, str] = {
     "FS": "foot sliding of ankles and toes near the estimated floor (CHOIS)",
-    "floor_height": "floor height estimated from static toe heights (CHOIS)",
     "IV": "mean hand-object interpenetration volume, object surface voxels inside the hands (ObMan rule)",
     "IV_max": "largest per-frame IV",
     "CP": "frames with a hand point within 5 cm of an object vertex (CHOIS)",
@@ -93,8 +91,8 @@ def evaluate(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = 
     """Summary values (every key of :data:`METRIC_INFO`) and per-frame arrays of a motion.
 
     Per-frame arrays have one row per frame of the motion (NaN where a metric has no value for
-    that frame, e.g. the last frame of the frame-pair metrics); FS and the floor, which CHOIS
-    defines on the 30 fps sequence as a whole, have no per-frame series.
+    that frame, e.g. the last frame of the frame-pair metrics); FS, which CHOIS defines on the
+    30 fps sequence as a whole, has no per-frame series.
     """
     if not isinstance(motion, HOIMotion):
         raise ValueError(f"motion must be an HOIMotion, got {type(motion).__name__}")
@@ -109,7 +107,6 @@ def evaluate(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = 
         return out
 
     values["FS"] = fs.foot_sliding(joints, motion.fps)
-    values["floor_height"] = fs.floor_height(fs.resample_joints(joints, motion.fps))
     skate = skating.skating_frames(joints, motion.fps)
     values["skating_ratio"] = float(skate.mean())
     frames["skating"] = padded(skate.astype(float))

@@ -1,0 +1,83 @@
+"""``zerohoi score MOTION.npz [--object MESH] [--reference REF.npz] [--json] [--per-frame CSV]``."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    p.add_argument("motion", help="HOIMotion .npz file to score")
+    p.add_argument("--object", metavar="MESH", help="object mesh (obj, ply, stl, glb, off); default: the motion's object_mesh path")
+    p.add_argument("--reference", metavar="REF.npz", help="reference HOIMotion: adds MPJPE, root and object tracking errors")
+    p.add_argument("--json", action="store_true", help="print machine-readable JSON instead of a table")
+    p.add_argument("--per-frame", metavar="CSV", help="also write per-frame values to this CSV file")
+
+
+def format_table(result: dict[str, dict]) -> str:
+    """The score as an aligned text table: metric, value, unit, better, definition."""
+    rows = [("metric", "value", "unit", "better", "definition")]
+    for name, entry in result.items():
+        value = "n/a" if entry["value"] is None else f"{entry['value']:.4g}"
+        rows.append((name, value, entry["unit"], "higher" if entry["higher_is_better"] else "lower", entry["definition"]))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(cell.ljust(w) if i != 1 else cell.rjust(w) for i, (cell, w) in enumerate(zip(row, widths))).rstrip() for row in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def per_frame_csv(frames: dict, fps: float, num_frames: int) -> str:
+    """CSV text: ``frame, time_s`` and one column per per-frame series (empty cell = no value)."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    names = list(frames)
+    writer.writerow(["frame", "time_s"] + names)
+    for t in range(num_frames):
+        cells = []
+        for name in names:
+            v = float(frames[name][t])
+            cells.append("" if math.isnan(v) else repr(v))
+        writer.writerow([t, repr(t / fps)] + cells)
+    return out.getvalue()
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def run(args: argparse.Namespace) -> int:
+    from metrics.scoring import METRIC_INFO, evaluate
+    from zerohoi_env.motion import HOIMotion
+
+    try:
+        motion = HOIMotion.load(args.motion)
+        reference = HOIMotion.load(args.reference) if args.reference else None
+        values, frames = evaluate(motion, args.object, reference)
+    except (ValueError, OSError) as exc:
+        print(f"zerohoi score: error: {exc}", file=sys.stderr)
+        return 2
+    result = {name: {"value": values[name], **info} for name, info in METRIC_INFO.items()}
+    if args.per_frame:
+        _atomic_write_text(Path(args.per_frame), per_frame_csv(frames, motion.fps, motion.num_frames))
+    if args.json:
+        print(json.dumps({"motion": str(args.motion), "frames": motion.num_frames, "fps": motion.fps, "metrics": result}, indent=2))
+    else:
+        print(f"{args.motion}: {motion.num_frames} frames at {motion.fps:g} fps")
+        print(format_table(result))
+    return 0

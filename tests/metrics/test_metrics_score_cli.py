@@ -1,0 +1,126 @@
+import csv
+import json
+import re
+
+import numpy as np
+import pytest
+import trimesh
+
+import metrics
+from metrics import skating
+from metrics_helpers import set_foot, sliding_xy
+from zerohoi_env import rotations as rot
+from zerohoi_env.cli import main
+from zerohoi_env.motion import HOIMotion
+from zerohoi_env.skeleton import forward_kinematics, rest_pose
+
+OBJECT_KEYS = ("IV", "IV_max", "CP", "CP_surface", "penetration_depth")
+REFERENCE_KEYS = ("MPJPE", "root_error", "object_pos_error", "object_rot_error")
+SMALL_BOX = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
+
+
+def hold_motion(num=12, object_offset=(0.0, 0.0, -0.04)):
+    """Zero pose with a 10 cm box under the left hand point, sunk 1 cm into the hand."""
+    root, local = rest_pose(num)
+    joints, _ = forward_kinematics(root, local)
+    pos = joints[:, 22] + np.array(object_offset)
+    return HOIMotion(30.0, root_pos=root, local_rot=local, object_pos=pos, object_rot=rot.identity((num,)))
+
+
+def test_every_metric_info_key_is_returned_with_the_contract_fields():
+    result = metrics.score(hold_motion(), SMALL_BOX)
+    assert list(result) == list(metrics.METRIC_INFO)
+    assert {"FS", "IV", "CP"} <= set(result)
+    for name, entry in result.items():
+        assert set(entry) == {"value", "unit", "definition", "higher_is_better"}
+        assert entry["value"] is None or isinstance(entry["value"], float)
+        assert re.fullmatch(r"[A-Za-z_]+@[a-z0-9-]+-v\d+", entry["definition"])
+        assert entry["unit"] == metrics.METRIC_INFO[name]["unit"]
+
+
+def test_values_are_the_functions_values():
+    m = hold_motion()
+    result = metrics.score(m, SMALL_BOX)
+    world = m.object_vertices(SMALL_BOX.vertices)
+    assert result["FS"]["value"] == metrics.foot_sliding(m.joints, m.fps)
+    assert result["CP"]["value"] == pytest.approx(metrics.contact_percentage(m.joints, world))
+    # The hand point is 1 cm inside the top face, 7.1 cm from the nearest corner: the vertex rule
+    # sees no contact, the surface rule does.
+    assert result["CP"]["value"] == 0.0
+    assert result["CP_surface"]["value"] == 100.0
+    assert result["IV"]["value"] == pytest.approx(metrics.interpenetration_volume(m, SMALL_BOX))
+    assert result["IV"]["value"] > 0.0
+    assert result["penetration_depth"]["value"] == pytest.approx(metrics.penetration_depth(m, SMALL_BOX))
+    assert result["jitter"]["value"] == 0.0 and result["skating_ratio"]["value"] == 0.0
+    assert all(result[k]["value"] is None for k in REFERENCE_KEYS)
+
+
+def test_object_metrics_are_none_without_object_pose_or_mesh():
+    m = hold_motion()
+    no_pose = m.replace(object_pos=None, object_rot=None)
+    for result in (metrics.score(no_pose, SMALL_BOX), metrics.score(m)):
+        assert all(result[k]["value"] is None for k in OBJECT_KEYS)
+        assert result["FS"]["value"] is not None
+
+
+def test_reference_errors_by_hand():
+    ref = hold_motion()
+    moved = ref.replace(root_pos=ref.root_pos + [0.0, 0.03, 0.04], object_pos=ref.object_pos + [0.02, 0.0, 0.0],
+                        object_rot=rot.from_axis_angle(np.tile([0.0, np.radians(10.0), 0.0], (ref.num_frames, 1))))
+    result = metrics.score(moved, SMALL_BOX, reference=ref)
+    assert result["MPJPE"]["value"] == pytest.approx(50.0)
+    assert result["root_error"]["value"] == pytest.approx(50.0)
+    assert result["object_pos_error"]["value"] == pytest.approx(2.0)
+    assert result["object_rot_error"]["value"] == pytest.approx(10.0)
+    # a rollout that ended early is scored on its frames; a 15 fps reference is resampled first
+    short = moved.slice(0, 6)
+    assert metrics.score(short, reference=ref)["MPJPE"]["value"] == pytest.approx(50.0)
+    slow = HOIMotion(15.0, root_pos=ref.root_pos[::2], local_rot=ref.local_rot[::2])
+    assert metrics.score(moved.slice(0, 11), reference=slow)["root_error"]["value"] == pytest.approx(50.0)
+
+
+def test_mesh_path_is_loaded_and_a_missing_one_is_a_clear_error(tmp_path):
+    path = tmp_path / "box.obj"
+    SMALL_BOX.export(path)
+    m = hold_motion().replace(object_mesh=str(path))
+    assert metrics.score(m)["IV"]["value"] == pytest.approx(metrics.score(m, SMALL_BOX)["IV"]["value"])
+    with pytest.raises(ValueError, match="object_mesh"):
+        metrics.score(m.replace(object_mesh=str(tmp_path / "gone.obj")))
+    with pytest.raises(ValueError, match="motion"):
+        metrics.score(m.joints)
+
+
+def walking_file(tmp_path):
+    num = 40
+    root, local = rest_pose(num)
+    joints, _ = forward_kinematics(root, local)
+    set_foot(joints, "L", sliding_xy(num, 30.0, 1.0, 0.1), 0.02, 0.06)
+    m = HOIMotion(30.0, joints=joints)
+    path = tmp_path / "walk.npz"
+    m.save(path)
+    return m, path
+
+
+def test_cli_json_table_and_per_frame_csv(tmp_path, capsys):
+    m, path = walking_file(tmp_path)
+    csv_path = tmp_path / "frames.csv"
+    assert main(["score", str(path), "--json", "--per-frame", str(csv_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["frames"] == 40
+    assert out["metrics"]["FS"]["value"] == pytest.approx(metrics.foot_sliding(m.joints))
+    assert out["metrics"]["IV"]["value"] is None
+    rows = list(csv.reader(csv_path.open()))
+    assert rows[0][:3] == ["frame", "time_s", "skating"] and len(rows) == 41
+    skate = [float(r[2]) for r in rows[1:40]]
+    assert skate == [float(x) for x in skating.skating_frames(m.joints)]
+    assert rows[40][2] == ""  # the last frame has no frame pair
+    assert main(["score", str(path)]) == 0
+    table = capsys.readouterr().out
+    assert "FS@chois-v1" in table and "n/a" in table
+
+
+def test_cli_bad_file_exits_2(tmp_path, capsys):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    assert main(["score", str(bad)]) == 2
+    assert "error" in capsys.readouterr().err
