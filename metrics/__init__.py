@@ -8,6 +8,7 @@ scikit-learn and trimesh.
 
 from metrics.cp import (
     contact_percentage,
+    contact_percentage_posed,
     contact_percentage_surface,
     hand_surface_signed_distance,
     hand_vertex_distance,
@@ -29,7 +30,7 @@ from metrics.skating import foot_skating_ratio
 from metrics.tracking import jitter, mpjpe_mm, object_position_error_cm, object_rotation_error_deg, root_error_mm
 
 __all__ = [
-    "METRIC_DESCRIPTIONS", "METRIC_INFO", "SDFGridConfig", "clear_memory_caches", "contact_percentage", "contact_percentage_surface",
+    "METRIC_DESCRIPTIONS", "METRIC_INFO", "SDFGridConfig", "clear_memory_caches", "contact_percentage", "contact_percentage_posed", "contact_percentage_surface",
     "evaluate", "floor_height", "foot_skating_ratio", "foot_sliding", "grid_sdf", "hand_surface_signed_distance",
     "hand_vertex_distance", "hand_vertex_distance_posed", "intersection_volume_cm3", "intersection_volume_exact_cm3",
     "interpenetration_volume", "interpenetration_volume_max", "iv_per_frame_cm3", "jitter", "mpjpe_mm",

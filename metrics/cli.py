@@ -61,6 +61,18 @@ def _atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
+def _object_mesh(args: argparse.Namespace, motion) -> str | None:
+    """``--object``, else the motion's own ``object_mesh`` path; a relative one is looked up next to
+    the motion file first (a TaskBundle's reference names ``object.obj`` beside it)."""
+    if args.object:
+        return args.object
+    if motion.object_mesh and not os.path.isabs(motion.object_mesh):
+        beside = Path(args.motion).parent / motion.object_mesh
+        if beside.is_file():
+            return str(beside)
+    return motion.object_mesh
+
+
 def run(args: argparse.Namespace) -> int:
     from metrics.scoring import METRIC_INFO, evaluate
     from zerohoi_env.motion import HOIMotion
@@ -68,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         motion = HOIMotion.load(args.motion)
         reference = HOIMotion.load(args.reference) if args.reference else None
-        values, frames = evaluate(motion, args.object, reference)
+        values, frames = evaluate(motion, _object_mesh(args, motion), reference)
     except (ValueError, OSError) as exc:
         print(f"zerohoi score: error: {exc}", file=sys.stderr)
         return 2

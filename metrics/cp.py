@@ -98,6 +98,13 @@ def contact_percentage(joints: np.ndarray, object_vertices: np.ndarray, threshol
     return float(100.0 * contact_frames(hand_vertex_distance(joints, object_vertices), threshold_m).mean())
 
 
+def contact_percentage_posed(joints: np.ndarray, vertices: np.ndarray, object_pos: np.ndarray, object_rot: np.ndarray,
+                             threshold_m: float = CONTACT_THRESHOLD_M) -> float:
+    """:func:`contact_percentage` from object-local vertices (V, 3) and the object poses (T, 3), (T, 4)."""
+    threshold_m = positive(threshold_m, "threshold_m")
+    return float(100.0 * contact_frames(hand_vertex_distance_posed(joints, vertices, object_pos, object_rot), threshold_m).mean())
+
+
 def contact_percentage_surface(joints: np.ndarray, object_mesh, object_pos: np.ndarray, object_rot: np.ndarray,
                                threshold_m: float = CONTACT_THRESHOLD_M) -> float:
     """CP's surface-distance variant, in percent: a frame is in contact when either hand point's

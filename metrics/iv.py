@@ -175,11 +175,12 @@ def iv_per_frame_cm3(motion, object_mesh, pitch_m: float = IV_PITCH_M, filled: b
     return counts * pitch_m**3 * _M3_TO_CM3
 
 
-def interpenetration_volume(motion, object_mesh, pitch_m: float = IV_PITCH_M) -> float:
-    """IV of a sequence: the mean over frames of :func:`iv_per_frame_cm3`, cm^3 (surface voxels)."""
-    return float(iv_per_frame_cm3(motion, object_mesh, pitch_m).mean())
+def interpenetration_volume(motion, object_mesh, pitch_m: float = IV_PITCH_M, *, filled: bool = False) -> float:
+    """IV of a sequence: the mean over frames of :func:`iv_per_frame_cm3`, cm^3 (surface voxels,
+    the field's rule; ``filled=True`` for the solid variant)."""
+    return float(iv_per_frame_cm3(motion, object_mesh, pitch_m, filled).mean())
 
 
-def interpenetration_volume_max(motion, object_mesh, pitch_m: float = IV_PITCH_M) -> float:
+def interpenetration_volume_max(motion, object_mesh, pitch_m: float = IV_PITCH_M, *, filled: bool = False) -> float:
     """The largest per-frame IV of a sequence, cm^3."""
-    return float(iv_per_frame_cm3(motion, object_mesh, pitch_m).max())
+    return float(iv_per_frame_cm3(motion, object_mesh, pitch_m, filled).max())

@@ -81,3 +81,13 @@ def test_bad_mesh_and_pose_raise_value_error():
         cp.contact_percentage_surface(j, trimesh.creation.box(), np.zeros((2, 3)), np.zeros((2, 4)))
     with pytest.raises(ValueError, match="threshold_m"):
         cp.contact_percentage(j, np.zeros((2, 4, 3)), threshold_m=-1.0)
+
+
+def test_posed_percentage_equals_world_percentage():
+    mesh = trimesh.creation.icosphere(subdivisions=1, radius=0.1)
+    pos = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [5.0, 0.0, 0.0]])
+    q = rot.identity((3,))
+    j = standing(3)
+    j[:, 22] = [0.0, 0.0, 1.14]
+    world = np.einsum("tij,vj->tvi", rot.to_matrix(q), mesh.vertices) + pos[:, None]
+    assert cp.contact_percentage_posed(j, mesh.vertices, pos, q) == cp.contact_percentage(j, world) == pytest.approx(200 / 3)

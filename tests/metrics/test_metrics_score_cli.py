@@ -124,3 +124,22 @@ def test_cli_bad_file_exits_2(tmp_path, capsys):
     bad.write_bytes(b"not a zip")
     assert main(["score", str(bad)]) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_cli_finds_a_relative_object_mesh_beside_the_motion(tmp_path, capsys, monkeypatch):
+    folder = tmp_path / "task"
+    folder.mkdir()
+    SMALL_BOX.export(folder / "object.obj")
+    hold_motion().replace(object_mesh="object.obj").save(folder / "reference.npz")
+    monkeypatch.chdir(tmp_path)
+    assert main(["score", str(folder / "reference.npz"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["metrics"]["IV"]["value"] > 0.0
+
+
+def test_metrics_import_no_simulator_or_torch():
+    import subprocess
+    import sys
+
+    code = ("import sys, metrics, metrics.cli; heavy = [m for m in ('torch', 'mujoco', 'gymnasium', 'zerohoi_env.envs', "
+            "'zerohoi_env.sim') if m in sys.modules]; assert not heavy, heavy")
+    subprocess.run([sys.executable, "-c", code], check=True)
