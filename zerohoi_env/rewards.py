@@ -63,33 +63,55 @@ def geodesic_angle(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
     return 2.0 * np.arccos(np.minimum(dot, 1.0))
 
 
-def _sq(x: np.ndarray) -> float:
-    flat = x.ravel()
-    return float(np.dot(flat, flat))
+def _row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("ij,ij->i", a, b)
 
 
-def tracking_reward(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref, lambdas: tuple[float, float, float, float]) -> float:
-    """``exp(λ_p Σ||Δp||² + λ_r Σθ² + λ_v Σ||Δv||² + λ_ω Σ||Δω||²)`` over the leading axis (or one body)."""
-    lp, lr, lv, lw = lambdas
-    theta = geodesic_angle(quat, quat_ref)
-    return float(np.exp(lp * _sq(pos - pos_ref) + lr * _sq(theta) + lv * _sq(vel - vel_ref) + lw * _sq(angvel - angvel_ref)))
+def squared_errors(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref) -> np.ndarray:
+    """(4, N) per-entity squared errors of N bodies (arrays (N, 3), quaternions (N, 4)): rows
+    ||Δp||² (m²), θ² (rad², geodesic), ||Δv||² ((m/s)²), ||Δω||² ((rad/s)²)."""
+    out = np.empty((4, len(pos)))
+    dp = pos - pos_ref
+    out[0] = _row_dot(dp, dp)
+    half = np.abs(_row_dot(quat, quat_ref))
+    np.arccos(np.minimum(half, 1.0, out=half), out=half)
+    out[1] = 4.0 * half * half
+    dv = vel - vel_ref
+    out[2] = _row_dot(dv, dv)
+    dw = angvel - angvel_ref
+    out[3] = _row_dot(dw, dw)
+    return out
+
+
+def tracking_reward(errors: np.ndarray, lambdas: tuple[float, float, float, float]) -> float:
+    """``exp(λ_p Σ||Δp||² + λ_r Σθ² + λ_v Σ||Δv||² + λ_ω Σ||Δω||²)`` from (4, N) ``squared_errors``."""
+    return float(np.exp(np.dot(lambdas, errors.sum(axis=1))))
+
+
+def body_lambdas(w: RewardWeights) -> tuple[float, float, float, float]:
+    return (w.body_pos, w.body_rot, w.body_vel, w.body_angvel)
+
+
+def object_lambdas(w: RewardWeights) -> tuple[float, float, float, float]:
+    return (w.obj_pos, w.obj_rot, w.obj_vel, w.obj_angvel)
 
 
 def body_reward(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref, w: RewardWeights = RewardWeights()) -> float:
     """R_body over the 24 bodies: arrays (24, 3) and (24, 4)."""
-    return tracking_reward(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref, (w.body_pos, w.body_rot, w.body_vel, w.body_angvel))
+    return tracking_reward(squared_errors(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref), body_lambdas(w))
 
 
 def object_reward(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref, w: RewardWeights = RewardWeights()) -> float:
     """R_obj of the object: arrays (3,) and (4,)."""
-    return tracking_reward(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref, (w.obj_pos, w.obj_rot, w.obj_vel, w.obj_angvel))
+    errors = squared_errors(*(np.asarray(x, dtype=np.float64)[None] for x in (pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref)))
+    return tracking_reward(errors, object_lambdas(w))
 
 
 def regularisation_reward(action: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, w: RewardWeights = RewardWeights()) -> float:
     """R_reg from the action (69,) and the body velocities (24, 3) of this and the previous step."""
     dv = vel - prev_vel
-    acc = np.sqrt(np.sum(dv * dv, axis=-1)).sum()
-    return float(np.exp(w.action * np.sqrt(_sq(action)) + w.acc * acc))
+    acc = np.sqrt(_row_dot(dv, dv)).sum()
+    return float(np.exp(w.action * np.sqrt(np.dot(action, action)) + w.acc * acc))
 
 
 def part_matrix() -> np.ndarray:
@@ -102,43 +124,37 @@ def part_matrix() -> np.ndarray:
 
 @dataclass(frozen=True)
 class ContactLabels:
-    """The labelled parts of a task as index arrays into ``LABEL_PARTS``."""
+    """The labelled parts of a task: which ``LABEL_PARTS`` rows, and ``L_j`` for each."""
 
-    parts: np.ndarray  # (P,) indices of labelled parts
+    parts: np.ndarray  # (P,) indices into LABEL_PARTS
     separate: np.ndarray  # (P,) L_j: 1.0 for "separate", 0.0 for "contact"
+    matrix: np.ndarray  # (P, 24) rows of part_matrix() for these parts
 
     @classmethod
     def from_lists(cls, contact: list[str], separate: list[str]) -> "ContactLabels":
         unknown = [p for p in list(contact) + list(separate) if p not in LABEL_PARTS]
         if unknown:
             raise ValueError(f"contact/separate: unknown body parts {unknown}; labelled parts are {', '.join(LABEL_PARTS)}")
-        names = list(contact) + list(separate)
-        return cls(
-            parts=np.array([LABEL_PARTS.index(p) for p in names], dtype=np.int64),
-            separate=np.array([0.0] * len(contact) + [1.0] * len(separate)),
-        )
+        parts = np.array([LABEL_PARTS.index(p) for p in list(contact) + list(separate)], dtype=np.int64)
+        return cls(parts=parts, separate=np.array([0.0] * len(contact) + [1.0] * len(separate)), matrix=part_matrix()[parts])
 
 
-_PART_MATRIX = part_matrix()
-
-
-def part_force_norms(body_forces: np.ndarray) -> np.ndarray:
-    """(17,) magnitude of the summed object force on each labelled part from (24, 3) body forces."""
-    f = _PART_MATRIX @ body_forces
-    return np.sqrt(np.sum(f * f, axis=-1))
+def labelled_part_forces(body_forces: np.ndarray, labels: ContactLabels) -> np.ndarray:
+    """(P,) magnitude of the summed object force (N) on each labelled part from (24, 3) body forces."""
+    f = labels.matrix @ body_forces
+    return np.sqrt(_row_dot(f, f))
 
 
 def contact_reward(part_forces_n: np.ndarray, labels: ContactLabels, w: RewardWeights = RewardWeights()) -> tuple[float, float]:
-    """``(R_contact, label_match)`` from the (17,) part force magnitudes.
+    """``(R_contact, label_match)`` from the (P,) labelled-part force magnitudes.
 
     ``label_match`` is the share of labelled parts whose simulated contact state agrees with the
     label (1.0 when no part is labelled).
     """
     if labels.parts.size == 0:
         return 1.0, 1.0
-    no_contact = (part_forces_n[labels.parts] < w.contact_threshold_n).astype(np.float64)
-    mismatch = np.abs(no_contact - labels.separate)
-    return float(np.exp(w.contact * mismatch.sum())), float(1.0 - mismatch.mean())
+    mismatch = np.count_nonzero((part_forces_n < w.contact_threshold_n) != (labels.separate > 0.5))
+    return float(np.exp(w.contact * mismatch)), 1.0 - mismatch / int(labels.parts.size)
 
 
 def combine(r_body: float, r_obj: float, r_reg: float, r_contact: float, mode: str = "product", w: RewardWeights = RewardWeights()) -> float:

@@ -15,7 +15,7 @@ import numpy as np
 
 from zerohoi_env import rewards as rw
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.sim.contacts import object_forces_and_floor
+from zerohoi_env.sim.contacts import floor_contacts, object_forces
 from zerohoi_env.sim.model import NUM_HINGES, SimConfig, build_task_model
 from zerohoi_env.sim.reference import hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import BODY_INDEX, FOOT_JOINTS, HEAD, L_HAND, L_WRIST, NUM_BODIES, R_HAND, R_WRIST
@@ -181,14 +181,28 @@ class HOITrackEnv(gym.Env):
         self._nsub = s.substeps
         self._fps = self.ref.fps
         self._last = self.ref.num_frames - 1
-        self._lam_body = (self.weights.body_pos, self.weights.body_rot, self.weights.body_vel, self.weights.body_angvel)
-        self._lam_obj = (self.weights.obj_pos, self.weights.obj_rot, self.weights.obj_vel, self.weights.obj_angvel)
+        # Bodies and object packed as 25 entities (24 bodies, then the object), so that one set of
+        # array operations scores both R_body and R_obj and the termination distances.
+        self._ids = np.append(s.body_ids, s.object_body)
+        ref = self.ref
+        self._ref_pos = np.concatenate([ref.body_pos, ref.object_pos[:, None]], axis=1)
+        self._ref_quat = np.concatenate([ref.body_quat, ref.object_quat[:, None]], axis=1)
+        self._ref_vel = np.concatenate([ref.body_vel, ref.object_vel[:, None]], axis=1)
+        self._ref_angvel = np.concatenate([ref.body_angvel, ref.object_angvel[:, None]], axis=1)
+        self._ref_mats = np.stack([ref.body_rotmat[:, 0], ref.object_rotmat], axis=1)  # (T, 2, 3, 3) root, object
+        lam = np.zeros((2, 4, NUM_BODIES + 1))
+        lam[0, :, :NUM_BODIES] = np.array(rw.body_lambdas(self.weights))[:, None]
+        lam[1, :, NUM_BODIES] = rw.object_lambdas(self.weights)
+        self._lam = lam.reshape(2, -1)
+        self._hand_matrix = np.zeros((2, NUM_BODIES))
+        self._hand_matrix[0, [L_WRIST, L_HAND]] = 1.0
+        self._hand_matrix[1, [R_WRIST, R_HAND]] = 1.0
+        self._obs_rows = np.append(KEY_BODIES, NUM_BODIES)
+        self._ref_hinge = ref.hinge
         self._scale = self.track_config.residual_scale_rad if action_mode == "residual" else self.track_config.absolute_scale_rad
         self._term_d2 = self.track_config.termination_distance_m**2
         self._obj_term_d2 = self.track_config.object_termination_distance_m**2
         self._forces = np.zeros((NUM_BODIES, 3))
-        self._floor = np.zeros(NUM_BODIES, dtype=bool)
-        self._vec = np.zeros((37, 3))
         self._badqacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
         self._qpos_log = np.zeros((self.ref.num_frames, self.model.nq))
         self._force_log = np.zeros((self.ref.num_frames, NUM_BODIES, 3))
@@ -217,14 +231,14 @@ class HOITrackEnv(gym.Env):
         self._t = start
         self._start = start
         self._warn0 = self._badqacc.number
-        self._pos = d.xpos[self._body_ids]
-        self._vel = ref.body_vel[start].copy()
-        object_forces_and_floor(d, self.sim.geom_slot, self._forces, self._floor)
+        self._pos = d.xpos[self._ids]
+        self._vel = self._ref_vel[start].copy()
+        object_forces(d, self.sim.geom_slot, self._forces)
         self._n_log = 0
         self._log_state()
         self._needs_reset = False
         self._termination = ""
-        obs = self._observation()
+        obs = self._observation(self._pos, self._vel, d.cvel[self._ids, :3])
         self._last_obs = obs
         return obs, {"frame": start, "termination": "", "sim_unstable": False}
 
@@ -249,50 +263,41 @@ class HOITrackEnv(gym.Env):
         if self._badqacc.number > self._warn0 or not (np.abs(d.qacc).max() < self.track_config.max_abs_qacc):
             return self._unstable(t)
 
-        pos = d.xpos[self._body_ids]
+        pos = d.xpos[self._ids]
+        quat = d.xquat[self._ids]
         vel = (pos - self._pos) * self._fps
-        quat = d.xquat[self._body_ids]
-        angvel = d.cvel[self._body_ids, :3]
-        dpos = pos - ref.body_pos[t]
-        r_body = rw.tracking_reward(pos, ref.body_pos[t], quat, ref.body_quat[t], vel, ref.body_vel[t], angvel, ref.body_angvel[t], self._lam_body)
-
-        opos = d.xpos[self._obj_body]
-        oquat = d.xquat[self._obj_body]
-        ovel = d.qvel[self._obj_dof[:3]]
-        oangvel = d.cvel[self._obj_body, :3]
-        r_obj = rw.tracking_reward(opos, ref.object_pos[t], oquat, ref.object_quat[t], ovel, ref.object_vel[t], oangvel, ref.object_angvel[t], self._lam_obj)
-        r_reg = rw.regularisation_reward(a, vel, self._vel, self.weights)
-
-        object_forces_and_floor(d, self.sim.geom_slot, self._forces, self._floor)
-        r_contact, label_match = rw.contact_reward(rw.part_force_norms(self._forces), self.labels, self.weights)
+        angvel = d.cvel[self._ids, :3]
+        err = rw.squared_errors(pos, self._ref_pos[t], quat, self._ref_quat[t], vel, self._ref_vel[t], angvel, self._ref_angvel[t])
+        r_body, r_obj = np.exp(self._lam @ err.ravel()).tolist()
+        r_reg = rw.regularisation_reward(a, vel[:NUM_BODIES], self._vel[:NUM_BODIES], self.weights)
+        object_forces(d, self.sim.geom_slot, self._forces)
+        r_contact, label_match = rw.contact_reward(rw.labelled_part_forces(self._forces, self.labels), self.labels, self.weights)
         reward = rw.combine(r_body, r_obj, r_reg, r_contact, self.reward_mode, self.weights)
 
         self._pos, self._vel = pos, vel
         self._log_state()
 
-        d2 = np.sum(dpos * dpos, axis=1)
-        dobj = opos - ref.object_pos[t]
-        obj_d2 = float(np.dot(dobj, dobj))
+        d2 = err[0]
         termination = ""
         low = pos[_NON_FOOT, 2] < self.track_config.termination_height_m
-        if low.any() and (low & self._floor[_NON_FOOT]).any():
+        if low.any() and floor_contacts(d, self.sim.geom_slot)[_NON_FOOT][low].any():
             termination = "fall"
-        elif d2.max() > self._term_d2:
+        elif d2[:NUM_BODIES].max() > self._term_d2:
             termination = "body_deviation"
-        elif obj_d2 > self._obj_term_d2:
+        elif d2[NUM_BODIES] > self._obj_term_d2:
             termination = "object_deviation"
         terminated = termination != ""
         truncated = not terminated and t >= self._last
         self._needs_reset = terminated or truncated
         self._termination = termination
 
-        obs = self._observation()
+        obs = self._observation(pos, vel, angvel)
         self._last_obs = obs
         info = {
             "r_body": r_body, "r_obj": r_obj, "r_reg": r_reg, "r_contact": r_contact,
-            "mpjpe_m": float(np.sqrt(d2).mean()), "object_pos_err_m": math.sqrt(obj_d2),
-            "object_rot_err_rad": float(rw.geodesic_angle(oquat, ref.object_quat[t])),
-            "label_match": label_match, "frame": t, "sim_unstable": False, "termination": termination,
+            "mpjpe_m": float(np.sqrt(d2[:NUM_BODIES]).mean()), "object_pos_err_m": math.sqrt(d2[NUM_BODIES]),
+            "object_rot_err_rad": math.sqrt(err[1, NUM_BODIES]), "label_match": label_match, "frame": t,
+            "sim_unstable": False, "termination": termination,
         }
         return obs, reward, terminated, truncated, info
 
@@ -308,40 +313,31 @@ class HOITrackEnv(gym.Env):
         return self._last_obs.copy(), 0.0, True, False, info
 
     # ------------------------------------------------------------------ observation
-    def _observation(self) -> np.ndarray:
-        d, ref = self.data, self.ref
+    def _observation(self, pos: np.ndarray, vel: np.ndarray, angvel: np.ndarray) -> np.ndarray:
+        """The observation vector (see the class docstring) from the packed 25-entity state."""
+        d = self.data
         nxt = min(self._t + 1, self._last)
-        root_mat = d.xmat[self._body_ids[0]].reshape(3, 3)
-        yaw = math.atan2(root_mat[1, 0], root_mat[0, 0])
-        c, s = math.cos(yaw), math.sin(yaw)
+        mats = d.xmat[self._ids[[0, NUM_BODIES]]].reshape(2, 3, 3)  # root, object
+        c, s = mats[0, 0, 0], mats[0, 1, 0]
+        norm = math.hypot(c, s) or 1.0
+        c, s = c / norm, s / norm
         heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # world <- heading frame
-        obj_mat = d.xmat[self._obj_body].reshape(3, 3)
-        pos = d.xpos[self._body_ids]
-        root = pos[0]
-        opos = d.xpos[self._obj_body]
-
-        v = self._vec
-        v[0] = d.qvel[0:3]
-        v[1] = d.cvel[self._body_ids[0], :3]
-        v[2:7] = pos[KEY_BODIES] - root
-        v[7] = opos - root
-        v[8] = d.qvel[self._obj_dof[:3]]
-        v[9] = d.cvel[self._obj_body, :3]
-        v[10] = self._forces[L_WRIST] + self._forces[L_HAND]
-        v[11] = self._forces[R_WRIST] + self._forces[R_HAND]
-        v[12:36] = ref.body_pos[nxt] - pos
-        v[36] = ref.object_pos[nxt] - opos
-        vh = v @ heading  # rows: heading^T @ vector
-
-        qpos = d.qpos
-        hinge = qpos[self._hinge_qpos]
+        vectors = np.concatenate(
+            (
+                vel[[0, NUM_BODIES]], angvel[[0, NUM_BODIES]], pos[self._obs_rows] - pos[0],
+                self._hand_matrix @ self._forces, self._ref_pos[nxt] - pos,
+            )
+        )
+        vh = vectors @ heading  # each row: heading^T @ vector
+        own = np.matmul(heading.T, mats)[:, :, :2].reshape(2, 6)
+        target = np.matmul(mats.transpose(0, 2, 1), self._ref_mats[nxt])[:, :, :2].reshape(2, 6)
+        hinge = d.qpos[self._hinge_qpos]
         return np.concatenate(
-            [
-                root[2:3], _rot6d(heading.T @ root_mat), vh[0], vh[1], hinge, d.qvel[self._hinge_dof],
-                vh[2:7].ravel(), vh[7], _rot6d(heading.T @ obj_mat), vh[8], vh[9], vh[10], vh[11],
-                vh[12:36].ravel(), ref.hinge[nxt] - hinge, _rot6d(root_mat.T @ ref.body_rotmat[nxt, 0]),
-                vh[36], _rot6d(obj_mat.T @ ref.object_rotmat[nxt]), [self._t / self._last],
-            ]
+            (
+                pos[0, 2:3], own[0], vh[0], vh[2], hinge, d.qvel[self._hinge_dof], vh[4:9].ravel(), vh[9], own[1],
+                vh[1], vh[3], vh[10:12].ravel(), vh[12:36].ravel(), self._ref_hinge[nxt] - hinge, target[0],
+                vh[36], target[1], (self._t / self._last,),
+            )
         ).astype(np.float32)
 
     # ------------------------------------------------------------------ rollout

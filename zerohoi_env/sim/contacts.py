@@ -18,30 +18,38 @@ from zerohoi_env.skeleton import NUM_BODIES
 _FORCE_ROWS = np.arange(3)
 
 
-def object_forces_and_floor(data, geom_slot: np.ndarray, forces_out: np.ndarray, floor_out: np.ndarray) -> None:
-    """Fill ``forces_out`` (24, 3) with the world force (N) the object exerts on each body and
-    ``floor_out`` (24,) with whether each body touches the floor, from the current contacts."""
-    forces_out[:] = 0.0
-    floor_out[:] = False
-    ncon = data.ncon
-    if ncon == 0:
+def object_forces(data, geom_slot: np.ndarray, out: np.ndarray) -> None:
+    """Fill ``out`` (24, 3) with the world force (N) the object exerts on each body."""
+    out[:] = 0.0
+    if data.ncon == 0:
         return
     con = data.contact
     slots = geom_slot[con.geom]
-    s1, s2 = slots[:, 0], slots[:, 1]
-    human1, human2 = s1 < NUM_BODIES, s2 < NUM_BODIES
-    floor_bodies = np.concatenate([s1[human1 & (s2 == FLOOR_SLOT)], s2[human2 & (s1 == FLOOR_SLOT)]])
-    floor_out[floor_bodies] = True
-    obj_first = (s1 == OBJECT_SLOT) & human2
-    obj_second = (s2 == OBJECT_SLOT) & human1
-    pick = np.flatnonzero((obj_first | obj_second) & (con.efc_address >= 0))
+    is_obj = slots == OBJECT_SLOT
+    pick = np.flatnonzero(is_obj[:, 0] | is_obj[:, 1])
+    if pick.size == 0:
+        return
+    # The object's hulls share one body, so exactly one side of each picked contact is the object.
+    other = slots[pick].sum(axis=1) - OBJECT_SLOT
+    keep = other < NUM_BODIES
+    pick, other = pick[keep], other[keep]
     if pick.size == 0:
         return
     local = data.efc_force[con.efc_address[pick, None] + _FORCE_ROWS]
     world = np.einsum("ci,cij->cj", local, con.frame[pick].reshape(-1, 3, 3))
     # Object as geom1: the force acts on the body (geom2) as is; object as geom2: the body (geom1)
     # feels the reaction.
-    first = obj_first[pick]
-    sign = np.where(first, 1.0, -1.0)
-    bodies = np.where(first, s2[pick], s1[pick])
-    np.add.at(forces_out, bodies, world * sign[:, None])
+    world[~is_obj[pick, 0]] *= -1.0
+    np.add.at(out, other, world)
+
+
+def floor_contacts(data, geom_slot: np.ndarray) -> np.ndarray:
+    """(24,) bool: which bodies touch the floor now."""
+    touching = np.zeros(NUM_BODIES, dtype=bool)
+    if data.ncon == 0:
+        return touching
+    slots = geom_slot[data.contact.geom]
+    on_floor = slots[(slots == FLOOR_SLOT).any(axis=1)]
+    bodies = on_floor.min(axis=1)  # the other side (a body index < 24, or the object's slot 24)
+    touching[bodies[bodies < NUM_BODIES]] = True
+    return touching
