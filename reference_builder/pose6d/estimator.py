@@ -196,6 +196,16 @@ class _FeaturePath:
             return None, n_inl
         return CamPose(R, t, pose.s), n_inl
 
+    def select_views(self, starts: list[CamPose], k: int) -> list[CamPose]:
+        """The paper's view selector with SIFT: the views whose render shares most mutual matches."""
+        counts = []
+        for pose in starts:
+            out = self._render(pose)
+            feat = self.backend.extract(out.rgb, out.label > 0)
+            counts.append(len(mutual_nearest_neighbours(self.obs_feat.descriptors, feat.descriptors)))
+        order = np.argsort(counts)[::-1][:k]
+        return [starts[i] for i in order]
+
     def run(self, start: CamPose) -> list[CamPose]:
         """Render-match-solve from ``start`` until the pose stops moving; every gated solution."""
         if len(self.obs_feat.keypoints) < self.cfg.min_inliers:
@@ -283,9 +293,8 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
             flags.append("no_features")
         else:
             starts = [p for _, p, _ in sorted(candidates, key=lambda c: -c[0])[:cfg.feature_starts]]
-            if not starts:
-                starts = [_align(tpl, CamPose(R, t0.copy(), 1.0), co_s, cfg, metric)
-                          for R in view_rotations(cfg.view_set)[:cfg.feature_starts]]
+            views = [_align(tpl, CamPose(R, t0.copy(), 1.0), co_s, cfg, metric) for R in view_rotations(cfg.view_set)]
+            starts += fp.select_views(views, cfg.feature_starts)
             any_ok = False
             for st in starts:
                 for p in fp.run(st):

@@ -1,0 +1,51 @@
+"""The whole fit on synthetic cases whose ground truth the estimator never sees."""
+
+import numpy as np
+import pytest
+
+from reference_builder import templates
+from reference_builder.pose6d import ObjectObservation, Pose6DConfig, fit_object_poses
+from reference_builder.pose6d.synthetic import evaluate, make_case
+
+FAST = Pose6DConfig(stage_iters=(15, 15, 10), search_view_set="cube24", refine_candidates=1)
+
+
+@pytest.fixture(scope="module")
+def camera_template():
+    return templates.make_template("camera")
+
+
+def test_exact_template_view_is_recovered(camera_template):
+    case = make_case(camera_template, "camera", "exact", np.random.default_rng(3))
+    fit = fit_object_poses([case.observation], camera_template, case.joints[None], case.global_rot[None],
+                           hand_contact=(False, False), config=FAST)[0]
+    err = evaluate(case, camera_template, fit, use_coarse=False)
+    assert err["rot_deg"] < 2.0 and err["trans_cm"] < 1.0, (err, fit.method, fit.flags)
+    assert fit.ok and fit.silhouette_iou > 0.9
+    assert np.isclose(np.linalg.norm(fit.object_rot), 1.0)
+
+
+def test_no_object_pixels_and_no_features_are_flagged_not_raised(camera_template):
+    case = make_case(camera_template, "camera", "exact", np.random.default_rng(4))
+    o = case.observation
+    empty = ObjectObservation(o.rgb, o.human_mask, np.zeros_like(o.object_mask), o.depth, o.camera)
+    grey = np.full_like(o.rgb, 128)  # a featureless image: no SIFT keypoint anywhere
+    flat = ObjectObservation(grey, o.human_mask, o.object_mask, o.depth, o.camera)
+    cfg = FAST.replace(stage_iters=(5, 0, 0), use_search=True)
+    fits = fit_object_poses([empty, flat], camera_template, np.stack([case.joints] * 2),
+                            np.stack([case.global_rot] * 2), hand_contact=(False, False), config=cfg)
+    assert not fits[0].ok and "no_object_pixels" in fits[0].flags and fits[0].method == "none"
+    assert "no_features" in fits[1].flags
+    assert np.all(np.isfinite(fits[1].object_pos))
+
+
+def test_bad_inputs_name_the_argument(camera_template):
+    case = make_case(camera_template, "camera", "exact", np.random.default_rng(5))
+    with pytest.raises(ValueError, match="joints"):
+        fit_object_poses([case.observation], camera_template, case.joints, case.global_rot[None])
+    o = case.observation
+    bad = ObjectObservation(o.rgb[:10], o.human_mask, o.object_mask, o.depth, o.camera)
+    with pytest.raises(ValueError, match="rgb"):
+        fit_object_poses([bad], camera_template, case.joints[None], case.global_rot[None])
+    with pytest.raises(ValueError, match="preset"):
+        Pose6DConfig(preset="fast")
