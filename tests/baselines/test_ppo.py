@@ -1,0 +1,73 @@
+"""PPO end to end: a 2,000-step run trains, saves, resumes, reloads and evaluates."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from baselines import ppo
+from baselines.evaluate import evaluate
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo") / "BoxHold"
+    config = ppo.preset("cpu", n_steps=256, batch_size=128, n_epochs=2, net_arch=[64, 64])
+    res = ppo.train("BoxHold", 1024, out, n_envs=2, seed=0, config=config, progress=False)
+    return out, config, res
+
+
+def test_training_writes_checkpoints_curve_and_policy_only_weights(run):
+    out, config, res = run
+    assert res.num_timesteps == 1024
+    for rel in ("config.json", "curve.json", "checkpoints/last.zip", "checkpoints/last.obsnorm.npz", "best.pt", "best.json", "last.pt"):
+        assert (out / rel).is_file(), rel
+    curve = json.loads((out / "curve.json").read_text())["rows"]
+    assert [r["timesteps"] for r in curve] == [512, 1024]
+    tensors = torch.load(out / "last.pt", weights_only=True)
+    assert not any(k.startswith(("mlp_extractor.value_net", "value_net")) for k in tensors)
+    assert tensors["mlp_extractor.policy_net.0.weight"].shape == (64, 344)
+
+
+def test_resume_continues_to_the_new_total(run):
+    out, config, _ = run
+    res = ppo.train("BoxHold", 2048, out, n_envs=2, seed=0, config=config, progress=False)
+    assert res.num_timesteps == 2048
+    assert [r["timesteps"] for r in res.curve] == [512, 1024, 1536, 2048]
+    with pytest.raises(ValueError, match="another configuration"):
+        ppo.train("BoxHold", 4096, out, config=ppo.preset("cpu"), progress=False)
+
+
+def test_exported_policy_acts_like_the_sb3_model(run):
+    from stable_baselines3 import PPO
+
+    out, _, _ = run
+    model = PPO.load(out / "checkpoints" / "last.zip", device="cpu")
+    loaded = ppo.load_policy(out / "last.pt")
+    norm = loaded.normalizer
+    obs = np.random.default_rng(0).normal(0.0, 1.0, (5, 344)).astype(np.float32)
+    want, _ = model.predict(norm(obs), deterministic=True)
+    got = np.stack([loaded.act(o) for o in obs])
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    from_zip = ppo.load_policy(out / "checkpoints" / "last.zip")
+    np.testing.assert_allclose(np.stack([from_zip.act(o) for o in obs]), want, atol=1e-5)
+
+
+def test_a_trained_checkpoint_evaluates(run):
+    out, _, _ = run
+    res = evaluate("BoxHold", f"ppo:{out / 'best.pt'}", seed=0)
+    assert res.outcome["episode_len"] >= 1 and res.motion.has_rotations
+    assert res.scores["MPJPE"]["value"] is not None
+
+
+def test_presets_hold_the_papers_numbers_and_bad_overrides_are_refused():
+    paper = ppo.PRESETS["paper"]
+    assert (paper.net_arch, paper.activation, paper.learning_rate, paper.gamma, paper.ent_coef, paper.clip_range, paper.learn_std) == \
+        ((1024, 512), "relu", 2e-5, 0.99, 0.01, 0.2, False)
+    with pytest.raises(ValueError, match="activation"):
+        ppo.preset("cpu", activation="sigmoid")
+    with pytest.raises(ValueError, match="preset"):
+        ppo.preset("gpu")
