@@ -1,0 +1,340 @@
+"""The whole build: prompt -> TaskBundle, stage by stage, with provenance, timings and checks.
+
+Stages (one module each): parse the prompt; label contacts; make the object template; generate
+the motion prior; produce K 2D milestones; uplift each milestone's keypoints to a skeleton pose;
+estimate the object's 6-DoF pose per milestone; interpolate to a dense 30 fps reference with foot
+locking and hand-attached objects; export the bundle (atomically, by ``TaskBundle.save``).
+
+Honesty note, recorded in ``task.json``: with the offline defaults the milestones are rendered from
+the motion prior, so pose uplift and the 6-DoF step recover what the renderer drew; that is a
+self-consistency check of the pipeline, not an independent observation. Only image or video input
+from a generator gives the paper's full zero-shot path.
+"""
+
+from __future__ import annotations
+
+import platform
+import re
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from zerohoi_env import objects
+from zerohoi_env import rotations as rot
+from zerohoi_env.motion import HOIMotion
+from zerohoi_env.tasks import TaskBundle
+
+from reference_builder import contacts, interpolate, milestones2d, motion_prior, pose_uplift, prompt, templates
+
+SELF_CONSISTENCY_NOTE = (
+    "offline build: the milestones are rendered from the motion prior, so pose uplift and the object "
+    "6-DoF step recover what the renderer drew (a self-consistency check of the pipeline, not an "
+    "independent observation); only image or video input from a generator gives the paper's full "
+    "zero-shot path"
+)
+STAGES = ("prompt", "contacts", "object", "motion", "milestones", "pose_uplift", "pose6d", "interpolation", "export")
+
+
+class BuildError(ValueError):
+    """A build input that cannot be used; the message is one line that says what to change."""
+
+
+@dataclass
+class BuildConfig:
+    out: str | None = None
+    name: str | None = None
+    object_mesh: str | None = None
+    category: str | None = None
+    keep_scale: bool = False
+    motion_file: str | None = None
+    motion_format: str | None = None
+    images: str | None = None
+    video: str | None = None
+    keypoints: str | None = None
+    masks: str | None = None
+    llm_url: str | None = None
+    llm_model: str = "gpt-4o"
+    llm_key_env: str = "OPENAI_API_KEY"
+    llm_cache: str | None = None
+    milestones: int = 8
+    seed: int = 0
+    duration_s: float | None = None
+    image_size: int = 512
+    max_edge_m: float = 0.01
+    pose6d: str = "auto"
+    """"gt" (the renderer's pose), "fit" (reference_builder.pose6d), "auto": fit when available."""
+    pose6d_preset: str = "default"
+    uplift_iterations: int = 300
+    foot_lock: bool = True
+    max_hulls: int = 12
+    preview: str | None = None
+    progress: bool = True
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class BuildResult:
+    bundle: TaskBundle
+    path: Path | None
+    timings_s: dict[str, float]
+    checks: dict
+    milestones: list = field(default_factory=list)
+
+    def summary(self) -> str:
+        b = self.bundle
+        lines = [
+            f"task      {b.name}  ({b.reference.num_frames} frames, {b.reference.duration_s:.1f} s at 30 fps)",
+            f"prompt    {b.prompt}",
+            f"object    {b.object_category}  ({len(b.object_mesh.vertices)} vertices, {len(b.collision)} hulls)",
+            f"contact   {', '.join(b.contact) or '-'}",
+            f"separate  {', '.join(b.separate) or '-'}",
+            f"hands     left={b.hand_contact['left']} right={b.hand_contact['right']}",
+            f"motion    {b.provenance['motion'].get('primitive', b.provenance['motion'].get('file', ''))} ({b.provenance['motion']['backend']})",
+            f"6-DoF     {b.provenance['pose6d']['backend']}",
+            "checks    " + "  ".join(f"{k}={v}" for k, v in self.checks.items()),
+            "time      " + "  ".join(f"{k}={v:.1f}s" for k, v in self.timings_s.items()),
+        ]
+        if self.path is not None:
+            lines.append(f"written   {self.path}")
+        return "\n".join(lines)
+
+
+def task_name_from(text: str) -> str:
+    """A CamelCase task name from a folder name or prompt ("tasks/barbell" -> "Barbell")."""
+    words = re.findall(r"[A-Za-z0-9]+", text)
+    name = "".join(w[:1].upper() + w[1:] for w in words)[:48]
+    return name or "Task"
+
+
+def _pose6d_available() -> bool:
+    try:
+        from reference_builder.pose6d import fit_object_poses  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class _Stages:
+    """Runs named stages with timings and one tqdm bar over them."""
+
+    def __init__(self, progress: bool):
+        from tqdm import tqdm
+
+        self.timings: dict[str, float] = {}
+        self.bar = tqdm(total=len(STAGES), desc="build", unit="stage", disable=not progress, leave=False)
+
+    def run(self, name: str, fn, *args, **kwargs):
+        self.bar.set_postfix_str(name)
+        t0 = time.perf_counter()
+        out = fn(*args, **kwargs)
+        self.timings[name] = round(time.perf_counter() - t0, 3)
+        self.bar.update(1)
+        return out
+
+    def close(self):
+        self.bar.close()
+
+
+def _template(cfg: BuildConfig, parsed: prompt.ParsedPrompt):
+    if cfg.object_mesh is not None:
+        mesh = templates.load_user_template(cfg.object_mesh, category=parsed.category, keep_scale=cfg.keep_scale,
+                                            max_edge_m=cfg.max_edge_m)
+        mesh.metadata["category"] = parsed.category
+        prov = {"backend": "mesh-file", "file": Path(cfg.object_mesh).name, "keep_scale": cfg.keep_scale,
+                "remesh_max_edge_m": cfg.max_edge_m, "mesh_hash": objects.mesh_hash(mesh)}
+    else:
+        mesh = templates.make_template(parsed.category, max_edge_m=cfg.max_edge_m)
+        prov = {"backend": "procedural", "category": parsed.category, "remesh_max_edge_m": cfg.max_edge_m,
+                "size_m": [round(x, 4) for x in mesh.metadata["size_m"]]}
+    return mesh, prov
+
+
+def _milestone_source(cfg: BuildConfig):
+    if cfg.images is not None or cfg.video is not None:
+        return milestones2d.make_milestone_source("images" if cfg.images else "video", images=cfg.images, video=cfg.video,
+                                                  keypoints=cfg.keypoints, masks=cfg.masks)
+    return milestones2d.make_milestone_source("render", image_size=cfg.image_size)
+
+
+def _uplift(ms, prior: HOIMotion, frames, cfg: BuildConfig):
+    kp = np.stack([m.keypoints for m in ms])
+    conf = np.stack([m.keypoint_conf for m in ms])
+    ucfg = pose_uplift.UpliftConfig(iterations=cfg.uplift_iterations, seed=cfg.seed)
+    res = pose_uplift.uplift(kp, conf, [m.camera for m in ms], prior.root_pos[frames], prior.local_rot[frames], ucfg)
+    prov = {"backend": "optimisation", "config": ucfg.as_dict(), "keypoints": "smpl24 (rendered)" if ms[0].object_pose_gt is not None else "import",
+            "reprojection_px_mean": round(float(np.mean(res.reprojection_px)), 3)}
+    return res, prov
+
+
+def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, cfg: BuildConfig):
+    mode = cfg.pose6d
+    if mode == "auto":
+        mode = "fit" if _pose6d_available() else "gt"
+    if mode == "gt":
+        if any(m.object_pose_gt is None for m in ms):
+            raise BuildError("--pose6d gt needs rendered milestones; generator images need --pose6d fit")
+        pos = np.stack([m.object_pose_gt[0] for m in ms])
+        q = np.stack([m.object_pose_gt[1] for m in ms])
+        return pos, q, {"backend": "ground-truth (the renderer's object pose)"}
+    if mode != "fit":
+        raise BuildError(f"--pose6d must be gt, fit or auto, got {cfg.pose6d!r}")
+    if not _pose6d_available():
+        raise BuildError("--pose6d fit needs reference_builder.pose6d, which is not installed in this checkout")
+    from reference_builder.pose6d import ObjectObservation, Pose6DConfig, fit_object_poses
+    from zerohoi_env.skeleton import forward_kinematics
+
+    joints, grot = forward_kinematics(uplifted_root, uplifted_rot)
+    obs = [ObjectObservation(rgb=m.rgb, human_mask=m.human_mask | m.object_mask, object_mask=m.object_mask,
+                             depth=m.depth, camera=m.camera) for m in ms]
+    p6 = Pose6DConfig.named(cfg.pose6d_preset)
+    fits = fit_object_poses(obs, mesh, joints, grot, hand_contact=(labels.left_hand, labels.right_hand), config=p6)
+    pos = np.stack([f.object_pos for f in fits])
+    q = rot.normalize(np.stack([f.object_rot for f in fits]))
+    prov = {"backend": "fit", "preset": cfg.pose6d_preset, "features": p6.features,
+            "ok": [bool(f.ok) for f in fits], "silhouette_iou": [round(float(f.silhouette_iou), 3) for f in fits],
+            "scale": [round(float(f.scale), 3) for f in fits]}
+    if ms[0].object_pose_gt is not None:
+        gt_pos = np.stack([m.object_pose_gt[0] for m in ms])
+        gt_rot = np.stack([m.object_pose_gt[1] for m in ms])
+        prov["error_vs_render_cm"] = [round(float(x), 2) for x in 100 * np.linalg.norm(pos - gt_pos, axis=-1)]
+        prov["error_vs_render_deg"] = [round(float(x), 2) for x in np.degrees(rot.angle_between(q, gt_rot))]
+        # A frame the fit flags as failed falls back to the rendered pose, recorded as such.
+        bad = [i for i, f in enumerate(fits) if not f.ok]
+        if bad:
+            pos[bad], q[bad] = gt_pos[bad], gt_rot[bad]
+            prov["fallback_to_render"] = bad
+    return pos, q, prov
+
+
+def _holding_hands(category: str, labels) -> tuple[int, ...]:
+    from reference_builder import grasp
+
+    contacts_ = grasp.contacts_for(grasp.grasp_spec(category), labels.left_hand, labels.right_hand)
+    spec = grasp.grasp_spec(category)
+    if spec.anchor != "both" and len(contacts_) == 2:
+        return (0,) if spec.anchor == "left" else (1,)
+    return tuple(sorted(contacts_))
+
+
+def _checks(reference: HOIMotion, mesh) -> dict:
+    import metrics
+
+    out = {"FS": round(float(metrics.foot_sliding(reference.joints, reference.fps)), 4)}
+    verts = reference.object_vertices(np.asarray(mesh.vertices))
+    out["CP_percent"] = round(float(metrics.contact_percentage(reference.joints, verts)), 2)
+    return out
+
+
+def build(text: str, config: BuildConfig | None = None) -> BuildResult:
+    """Build a TaskBundle from ``text``; writes it to ``config.out`` when given."""
+    cfg = config or BuildConfig()
+    if cfg.milestones < 2:
+        raise BuildError(f"--milestones must be at least 2, got {cfg.milestones}")
+    if cfg.object_mesh is not None and not Path(cfg.object_mesh).is_file():
+        raise BuildError(f"--object {cfg.object_mesh}: no such file")
+    st = _Stages(cfg.progress)
+    try:
+        return _build(text, cfg, st)
+    finally:
+        st.close()
+
+
+def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
+    parsed = st.run("prompt", prompt.parse_prompt, text, cfg.category)
+    labeller = contacts.make_labeller("llm" if cfg.llm_url else "rules", **(
+        {"url": cfg.llm_url, "model": cfg.llm_model, "api_key_env": cfg.llm_key_env, "cache_dir": cfg.llm_cache} if cfg.llm_url else {}))
+    labels = st.run("contacts", labeller.labels, parsed)
+    mesh, object_prov = st.run("object", _template, cfg, parsed)
+    prior_backend = motion_prior.make_prior("file", path=cfg.motion_file, fmt=cfg.motion_format) if cfg.motion_file else motion_prior.make_prior()
+    duration = cfg.duration_s if cfg.duration_s is not None else parsed.duration_s
+    prior_res = st.run("motion", prior_backend.generate, parsed, labels, mesh, duration, cfg.seed)
+    prior = prior_res.motion
+    frames = milestones2d.milestone_frames(prior.num_frames, cfg.milestones)
+    source = _milestone_source(cfg)
+    ms = st.run("milestones", source.milestones, prior, mesh, frames)
+    up, uplift_prov = st.run("pose_uplift", _uplift, ms, prior, frames, cfg)
+    root_keys = prior.root_pos[frames]
+    obj_pos_k, obj_rot_k, pose6d_prov = st.run("pose6d", _pose6d, ms, mesh, root_keys, up.local_rot, labels, cfg)
+
+    def dense():
+        from zerohoi_env.skeleton import forward_kinematics
+
+        root, local = interpolate.interpolate_human(frames, root_keys, up.local_rot, prior.num_frames, prior=prior)
+        lock = {}
+        if cfg.foot_lock:
+            local, lock = interpolate.lock_feet(root, local, prior.fps)
+        joints, grot = forward_kinematics(root, local)
+        hands = _holding_hands(parsed.category, labels)
+        pos, q = interpolate.interpolate_object(frames, obj_pos_k, obj_rot_k, joints, grot, hands)
+        ref = HOIMotion(fps=prior.fps, root_pos=root, local_rot=local, object_pos=pos, object_rot=rot.positive_w(q),
+                        object_mesh="object.obj", meta={"kind": "reference", "prompt": parsed.text, "seed": cfg.seed})
+        return ref, {"backend": "residual-slerp-spline" + ("+foot-lock" if cfg.foot_lock else ""),
+                     "object": "attached to hands " + str(list(hands)) if hands else "interpolated", "foot_lock": lock}
+
+    reference, interp_prov = st.run("interpolation", dense)
+
+    def export():
+        hulls = objects.convex_decomposition(mesh, max_hulls=cfg.max_hulls)
+        k = len(frames)
+        span = max(int(frames[-1] - frames[0]), 1)
+        milestones = HOIMotion(fps=prior.fps * (k - 1) / span, root_pos=root_keys, local_rot=up.local_rot,
+                               object_pos=obj_pos_k, object_rot=rot.positive_w(obj_rot_k), meta={"kind": "milestones"})
+        generated = cfg.images is not None or cfg.video is not None
+        provenance = {
+            "prompt": parsed.as_dict(),
+            "contacts": {"backend": labels.backend, **labels.details},
+            "object": object_prov,
+            "motion": prior_res.provenance,
+            "milestones": {"backend": source.name, "count": int(k), "frames": frames.tolist(),
+                           "image_size": int(ms[0].rgb.shape[1]),
+                           "camera": {"focal_px": milestones2d.FOCAL_PX * ms[0].rgb.shape[1] / milestones2d.IMAGE_SIZE,
+                                      "root_depth_m": milestones2d.ROOT_DEPTH_M, "height_m": milestones2d.CAMERA_HEIGHT_M}},
+            "pose_uplift": uplift_prov,
+            "pose6d": pose6d_prov,
+            "interpolation": interp_prov,
+            "seed": int(cfg.seed),
+            "note": "generator milestones: independent 2D observations" if generated else SELF_CONSISTENCY_NOTE,
+        }
+        checks = _checks(reference, mesh)
+        provenance["checks"] = checks
+        name = cfg.name or task_name_from(Path(cfg.out).name if cfg.out else parsed.text)
+        bundle = TaskBundle(name=name, prompt=parsed.text, object_category=parsed.category, reference=reference,
+                            milestones=milestones, milestone_frames=frames, object_mesh=mesh, collision=hulls,
+                            contact=list(labels.contact), separate=list(labels.separate), hand_contact=labels.hand_contact,
+                            object_scale=1.0, symmetry=mesh.metadata.get("symmetry", {"type": "none"}), provenance=provenance)
+        return bundle, checks
+
+    bundle, checks = st.run("export", export)
+    path = None
+    if cfg.out is not None:
+        log = {"timings_s": st.timings, "host": platform.node(), "platform": platform.platform(),
+               "python": sys.version.split()[0], "versions": _versions(), "config": cfg.as_dict()}
+        path = bundle.save(cfg.out, build_log=log)
+    if cfg.preview is not None:
+        outlines = [_object_outline(m, mesh, p, q) for m, p, q in zip(ms, obj_pos_k, obj_rot_k)]
+        milestones2d.write_preview(cfg.preview, milestones2d.contact_sheet(ms, outlines))
+    return BuildResult(bundle, path, dict(st.timings), checks, ms)
+
+
+def _object_outline(m, mesh, pos, q) -> np.ndarray:
+    from reference_builder.render import RenderMesh, render
+
+    verts = rot.rotate(q, np.asarray(mesh.vertices)) + pos
+    return render([RenderMesh(vertices=verts, faces=np.asarray(mesh.faces), label=2, two_sided=False)], m.camera).mask(2)
+
+
+def _versions() -> dict:
+    import importlib.metadata as md
+
+    out = {}
+    for pkg in ("zerohoi", "numpy", "scipy", "torch", "trimesh", "opencv-contrib-python-headless", "coacd"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = None
+    return out
