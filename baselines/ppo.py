@@ -12,7 +12,9 @@ Presets (:data:`PRESETS`):
   2 x 1,024 steps per rollout with minibatches of 256 and 5 epochs, a learned ``log_std`` started
   at -1.5 (std 0.22 of the residual range; std 1 throws the PD targets so far from the reference
   that the early episodes all fall within a few steps), no entropy bonus (it fights the small
-  initial std), and observation normalisation (the observation mixes metres, radians and rad/s).
+  initial std), observation normalisation (the observation mixes metres, radians and rad/s), and
+  the env's weighted-sum reward (the paper's product is ~0 whenever a labelled hand loses contact,
+  which leaves PPO almost no signal on a CPU budget; evaluation never uses the reward).
   These are the usual SB3 MuJoCo settings with the std and network adapted to the residual
   tracking task, not the result of a sweep: the CPU budget of this machine did not allow one.
 
@@ -63,6 +65,10 @@ class PPOConfig:
     learn_std: bool = True
     normalize_obs: bool = True
     action_mode: str = "residual"
+    reward_mode: str = "sum"
+    """The env's reward combination for training: the weighted sum (``cpu``) keeps a learning
+    signal when one term collapses (the product is ~0 as soon as a labelled hand loses contact,
+    which pd-playback does within a few steps); the paper's product for ``paper``."""
     init_noise: float = 0.02
     """Training episodes start with this seeded initial-state noise (robustness to the
     benchmark's ``init_noise`` seeds); evaluation uses whatever the caller asks."""
@@ -71,6 +77,8 @@ class PPOConfig:
     def validate(self) -> "PPOConfig":
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation: expected one of {ACTIVATIONS}, got {self.activation!r}")
+        if self.reward_mode not in ("sum", "product"):
+            raise ValueError(f"reward_mode: expected 'sum' or 'product', got {self.reward_mode!r}")
         if self.action_mode not in ("residual", "absolute"):
             raise ValueError(f"action_mode: expected 'residual' or 'absolute', got {self.action_mode!r}")
         for name in ("learning_rate", "n_steps", "batch_size", "n_epochs"):
@@ -86,7 +94,7 @@ PRESETS: dict[str, PPOConfig] = {
     "paper": PPOConfig(
         net_arch=(1024, 512), activation="relu", learning_rate=2e-5, gamma=0.99, ent_coef=0.01,
         clip_range=0.2, learn_std=False, log_std_init=-1.5, n_steps=32, batch_size=512, n_epochs=5,
-        action_mode="absolute",
+        action_mode="absolute", reward_mode="product",
     ),
 }
 """``paper`` keeps the paper's absolute action mode (actions are target rotations); ``cpu`` uses
@@ -124,7 +132,8 @@ def _env_factory(task: str, config: PPOConfig, seed: int, rank: int):
         torch.set_num_threads(1)
         from baselines.rollout import make_env
 
-        env = make_env(task, action_mode=config.action_mode, init_noise=config.init_noise, random_start=config.random_start)
+        env = make_env(task, action_mode=config.action_mode, init_noise=config.init_noise, random_start=config.random_start,
+                       reward_mode=config.reward_mode)
         env.reset(seed=seed + 1000 * rank)
         env.action_space.seed(seed + 1000 * rank)
         return env

@@ -32,14 +32,16 @@ from typing import Callable
 import numpy as np
 
 from zerohoi_env.motion import HOIMotion
+from zerohoi_env.rewards import RewardWeights
 from zerohoi_env.skeleton import BODY_INDEX, LABEL_PART_BODIES
 from zerohoi_env.tasks import TaskBundle
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
 SUCCESS_OBJECT_ERR_M = 0.10
-CONTACT_FORCE_THRESHOLD_N = 1.0
-"""Object force on a body above which the body counts as touching the object (newtons)."""
+CONTACT_FORCE_THRESHOLD_N = RewardWeights().contact_threshold_n
+"""Object force on a body above which the body counts as touching the object (newtons): the
+env's contact-reward threshold, so the outcome and the reward agree on what contact is."""
 ENV_ID = "ZeroHOI/Track-v0"
 
 
