@@ -90,8 +90,8 @@ class Leaderboard:
         cells = {m: (self.overall.get((m, metric)) if task is None
                      else self.per_task.get((m, task, metric))) for m in self.methods}
         means = {m: c.mean for m, c in cells.items() if c is not None and c.mean is not None}
-        if len(means) < 2:
-            return set()
+        if len(means) < 2 or len(set(means.values())) == 1:
+            return set()  # nothing to rank, or everyone tied
         target = max(means.values()) if meta.higher_is_better else min(means.values())
         return {m for m, v in means.items() if v == target}
 

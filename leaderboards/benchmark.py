@@ -101,10 +101,15 @@ def resolve_tasks(tasks: Sequence[str] | str) -> list[tuple[str, str, str]]:
 
 
 def metric_definitions() -> tuple[tuple[str, str], ...]:
-    """(metric, definition version) of every metric ``metrics.score`` computes."""
+    """(metric, definition version) of every metric a job stores: ``metrics.score``'s and the
+    outcome rows of :mod:`leaderboards.jobs`."""
     import metrics
 
-    return tuple(sorted((name, str(info["definition"])) for name, info in metrics.METRIC_INFO.items()))
+    from leaderboards.jobs import OUTCOME_METRICS
+
+    pairs = {name: str(info["definition"]) for name, info in metrics.METRIC_INFO.items()}
+    pairs.update(dict(OUTCOME_METRICS.values()))
+    return tuple(sorted(pairs.items()))
 
 
 def _is_physics(method: str) -> bool:

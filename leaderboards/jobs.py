@@ -6,9 +6,13 @@ the same hash is not run again (unless ``--force``), and a changed task bundle o
 definition gets a new hash, so it is never skipped in favour of a stale result.
 
 Besides the ``metrics.score`` entries, a job whose method reports an episode outcome (physics
-methods do) gets one more metric row, ``success`` (100 when the episode ran to the end of the
-reference without a termination, else 0; averaged over seeds it is a success rate in percent),
-so that the leaderboard and the regression gate see a tracker that starts falling over.
+methods do, see :mod:`baselines.rollout`) gets two more metric rows, so that the leaderboard and
+the regression gate see a tracker that starts falling over or losing its grip:
+
+- ``success`` (%): 100 when the outcome says ``success`` (the episode reached the reference's end
+  without termination and the object ended near its reference), else 0; over seeds, a rate;
+- ``label_agreement`` (%): 100 x the outcome's share of labelled part-frames whose simulated
+  object contact matches the task's contact labels.
 """
 
 from __future__ import annotations
@@ -24,8 +28,11 @@ from typing import Any, Mapping
 
 from leaderboards.store import JobRecord
 
-SUCCESS_METRIC = "success"
-SUCCESS_ENTRY = {"unit": "%", "definition": "success@zerohoi-track-v1", "higher_is_better": True}
+#: outcome key -> (metric name, definition version); values are turned into percent.
+OUTCOME_METRICS = {
+    "success": ("success", "success@zerohoi-rollout-v1"),
+    "label_agreement": ("label_agreement", "label_agreement@zerohoi-rollout-v1"),
+}
 
 
 def config_hash(payload: Mapping) -> str:
@@ -77,11 +84,15 @@ def _record(job: Job, **fields) -> JobRecord:
                      config_hash=job.config_hash, **fields)
 
 
-def with_success(scores: Mapping[str, Mapping], outcome: Mapping) -> dict[str, Mapping]:
-    """``scores`` plus the ``success`` row when ``outcome`` reports one."""
+def with_outcome_metrics(scores: Mapping[str, Mapping], outcome: Mapping) -> dict[str, Mapping]:
+    """``scores`` plus the ``success`` and ``label_agreement`` rows ``outcome`` reports."""
     out = dict(scores)
-    if outcome and "success" in outcome and outcome["success"] is not None:
-        out[SUCCESS_METRIC] = {"value": 100.0 if bool(outcome["success"]) else 0.0, **SUCCESS_ENTRY}
+    for key, (name, definition) in OUTCOME_METRICS.items():
+        value = (outcome or {}).get(key)
+        if value is None:
+            continue
+        percent = (100.0 if value else 0.0) if isinstance(value, bool) else 100.0 * float(value)
+        out[name] = {"value": percent, "unit": "%", "definition": definition, "higher_is_better": True}
     return out
 
 
@@ -106,7 +117,7 @@ def run_job(job: Job) -> JobRecord:
             artefacts.append(("rollout", str(path.resolve())))
         if video is not None and video.is_file():
             artefacts.append(("video", str(video.resolve())))
-        return _record(job, scores=with_success(result.scores, outcome), outcome=outcome,
+        return _record(job, scores=with_outcome_metrics(result.scores, outcome), outcome=outcome,
                        seconds=time.perf_counter() - start, artefacts=tuple(artefacts))
     except Exception:  # a failing job is recorded (its traceback ends with the error), the rest go on
         return _record(job, error=traceback.format_exc(limit=8), seconds=time.perf_counter() - start)

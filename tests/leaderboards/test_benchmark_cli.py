@@ -3,6 +3,7 @@ import json
 import pytest
 
 import metrics
+from leaderboards import aggregate, render
 from leaderboards.benchmark import BenchmarkConfig, run_benchmark
 from leaderboards.store import Store
 from zerohoi_env.cli import main
@@ -26,25 +27,28 @@ def test_benchmark_end_to_end_two_tasks_two_methods(tmp_path, box_lift_task, cap
     db, out = tmp_path / "r.sqlite", tmp_path / "report"
     tasks = f"BoxHold,{box_lift_task}"
     missing = f"chois:{tmp_path / 'missing.npz'}"
-    args = ["benchmark", "--tasks", tasks, "--methods", f"kinematic,{missing}", "--jobs", "1",
+    args = ["benchmark", "--tasks", tasks, "--methods", f"kinematic,pd-playback,{missing}", "--jobs", "1",
             "--db", str(db), "--out", str(out), "--no-progress"]
     # The CHOIS result file does not exist: those jobs fail, are recorded, and the others go on.
     assert main(args) == 1
     printed = capsys.readouterr().out
     assert "Mean over the 2 task(s) that every listed method has results for: BoxHold, BoxLift" in printed
     assert "## Failed jobs (2)" in printed
-    assert "4 jobs run in" in printed and "(2 failed)" in printed
+    assert "6 jobs run in" in printed and "(2 failed)" in printed
 
     with Store(db) as store:
         jobs = store.jobs()
         assert {(j["method"], j["task"], j["status"]) for j in jobs} == {
             ("kinematic", "BoxHold", "ok"), ("kinematic", "BoxLift", "ok"),
+            ("pd-playback", "BoxHold", "ok"), ("pd-playback", "BoxLift", "ok"),
             (missing, "BoxHold", "failed"), (missing, "BoxLift", "failed")}
         assert all("missing.npz: no such file" in j["error"] for j in jobs if j["status"] == "failed")
-        values = {(r.task, r.metric): r for r in store.latest_results()}
+        values = {(r.task, r.metric): r for r in store.latest_results(methods=["kinematic"])}
+        physics = {(r.task, r.metric): r.value for r in store.latest_results(methods=["pd-playback"])}
+        outcomes = {j["task"]: j["outcome"] for j in jobs if j["method"] == "pd-playback"}
         (run,) = store.runs()
         assert run["status"] == "complete" and run["command"].startswith("zerohoi benchmark ")
-        assert f"--tasks {tasks}" in run["command"] and "--methods kinematic,chois:" in run["command"]
+        assert f"--tasks {tasks}" in run["command"] and "--methods kinematic,pd-playback,chois:" in run["command"]
         assert run["package_versions"]["mujoco"] == metrics_version("mujoco")
         rollouts = [a["path"] for a in store.artefacts()]
     for task, ref in (("BoxHold", "BoxHold"), ("BoxLift", box_lift_task)):
@@ -52,26 +56,31 @@ def test_benchmark_end_to_end_two_tasks_two_methods(tmp_path, box_lift_task, cap
         assert values[(task, "CP")].value == pytest.approx(_cp_of(ref), abs=1e-9)
         assert values[(task, "FS")].bundle_hash == TaskBundle.load(ref).content_hash()
         assert values[(task, "FS")].definition == "FS@chois-v1"
-    assert len(rollouts) == 2 and all(p.endswith("kinematic-s0.npz") for p in rollouts)
+    for task, outcome in outcomes.items():
+        assert physics[(task, "success")] == (100.0 if outcome["success"] else 0.0)
+        assert physics[(task, "label_agreement")] == pytest.approx(100.0 * outcome["label_agreement"])
+        assert 0 < outcome["episode_len"] <= TaskBundle.load(task if task == "BoxHold" else box_lift_task).reference.num_frames
+    assert ("BoxHold", "success") not in values  # kinematic methods have no episode outcome
+    assert sorted(p.rsplit("/", 1)[1] for p in rollouts) == ["kinematic-s0.npz"] * 2 + ["pd-playback-s0.npz"] * 2
     assert "| kinematic |" in printed and "BoxLift" in printed
     assert (out / "index.html").is_file() and "BoxLift" in (out / "leaderboard.md").read_text()
 
     # A re-run skips the stored kinematic jobs and retries only the failed ones.
     assert main(args) == 1
     assert "2 jobs run in" in capsys.readouterr().out
-    assert main(args[:4] + ["kinematic", *args[5:]]) == 0
+    assert main(args[:4] + ["kinematic,pd-playback", *args[5:]]) == 0
     captured = capsys.readouterr()
-    assert "0 jobs run in" in captured.out and "2 already stored, 0 to run" in captured.err
+    assert "0 jobs run in" in captured.out and "4 already stored, 0 to run" in captured.err
 
     # The gate: --update writes a baseline; unchanged results pass; a planted better baseline fails.
     baseline = tmp_path / "baseline.json"
     gate = ["leaderboard", "check", "--db", str(db), "--baseline", str(baseline)]
-    assert main(gate + ["--update", "--methods", "kinematic"]) == 0
+    assert main(gate + ["--update", "--methods", "kinematic,pd-playback"]) == 0
     assert main(gate) == 0
     assert "PASS" in capsys.readouterr().out
     doc = json.loads(baseline.read_text())
     for e in doc["entries"]:
-        if e["metric"] == "CP" and e["task"] == "BoxLift":
+        if e["metric"] == "CP" and e["task"] == "BoxLift" and e["method"] == "kinematic":
             e["value"] += 10.0
     baseline.write_text(json.dumps(doc))
     assert main(gate) == 1
@@ -87,9 +96,27 @@ def test_benchmark_end_to_end_two_tasks_two_methods(tmp_path, box_lift_task, cap
         assert copy.export_json()["runs"] == orig.export_json()["runs"]
     assert main(["leaderboard", "export", "--db", str(db), "--format", "csv", "--latest"]) == 0
     csv_lines = capsys.readouterr().out.splitlines()
-    assert len(csv_lines) == 1 + 2 * len(metrics.METRIC_INFO)
+    assert len(csv_lines) == 1 + 4 * len(metrics.METRIC_INFO) + 2 * 2  # + success, label_agreement
     assert main(["leaderboard", "show", "--db", str(tmp_path / "none.sqlite")]) == 2
     assert "no such database" in capsys.readouterr().err
+
+
+def test_seeds_vary_the_initial_state_of_physics_methods(tmp_path, box_lift_task):
+    cfg = BenchmarkConfig(tasks=[str(box_lift_task)], methods=["kinematic", "pd-playback"], seeds=2,
+                          db=tmp_path / "r.sqlite", out=None)
+    outcome = run_benchmark(cfg, "test seeds", progress=False)
+    assert not outcome.failed and len(outcome.records) == 4
+    by_job = {(j.method, j.seed): dict(j.options) for j in outcome.jobs}
+    assert by_job[("pd-playback", 1)] == {"init_noise": cfg.effective_init_noise} and cfg.effective_init_noise > 0
+    assert by_job[("kinematic", 1)] == {}
+    with Store(cfg.db) as store:
+        mpjpe = {(r.method, r.seed): r.value for r in store.latest_results() if r.metric == "MPJPE"}
+        board_text = render.markdown(aggregate.build(store.latest_results()), metrics=["MPJPE"])
+    assert mpjpe[("kinematic", 0)] == mpjpe[("kinematic", 1)] == 0.0
+    assert mpjpe[("pd-playback", 0)] != mpjpe[("pd-playback", 1)]
+    mean = (mpjpe[("pd-playback", 0)] + mpjpe[("pd-playback", 1)]) / 2
+    std = abs(mpjpe[("pd-playback", 0)] - mpjpe[("pd-playback", 1)]) / 2 ** 0.5
+    assert f"| pd-playback | {render.fmt_value(mean)} ± {render.fmt_value(std)} |" in board_text
 
 
 def metrics_version(name):

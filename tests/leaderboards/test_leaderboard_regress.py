@@ -129,3 +129,14 @@ def test_seed_mean_is_compared(tmp_path):
     (fs,) = [e for e in load_baseline(path) if e.metric == "FS"]
     assert fs.value == 2.0 and fs.seeds == (0, 1)
     assert compare(load_baseline(path), rows(fs=2.0, seeds=(0, 1)), TOL).ok
+
+
+def test_outcome_metrics_in_percent():
+    from leaderboards.jobs import with_outcome_metrics
+
+    out = with_outcome_metrics({"FS": {"value": 1.0}}, {"success": True, "label_agreement": 0.75, "episode_len": 9})
+    assert out["success"]["value"] == 100.0 and out["label_agreement"]["value"] == 75.0
+    assert out["success"]["higher_is_better"] and out["label_agreement"]["unit"] == "%"
+    assert with_outcome_metrics({}, {"success": False, "label_agreement": None}) == {
+        "success": {"value": 0.0, "unit": "%", "definition": "success@zerohoi-rollout-v1", "higher_is_better": True}}
+    assert with_outcome_metrics({"FS": {}}, {}) == {"FS": {}}

@@ -45,7 +45,8 @@ def test_overall_is_over_common_tasks_with_seed_std():
     cp = board.overall[("kinematic", "CP")]
     assert cp.mean == pytest.approx(92.5) and cp.std == pytest.approx(12.5 ** 0.5)
     assert board.best("FS") == {"pd-playback"} and board.best("CP") == {"kinematic"}
-    assert board.best("MPJPE") == {"kinematic", "pd-playback"}
+    assert board.best("MPJPE") == set()  # everyone tied at 10 mm: nothing to mark
+    assert board.best("FS", "BoxHold") == {"pd-playback"}
     assert board.best("IV") == set()  # only one method has IV: nothing to rank
     assert board.best("FS", "Walk") == set()
 
@@ -110,7 +111,7 @@ def test_html_report_loads_in_headless_chromium_without_errors(tmp_path):
             assert overall.count() == 2
             assert overall.nth(0).locator("td").first.inner_text() == "kinematic"
             best = overall.nth(1).locator("td.best").all_inner_texts()
-            assert best == ["1.00 ± 0.00", "10.0 ± 0.00"]  # FS, and MPJPE tied with kinematic
+            assert best == ["1.00 ± 0.00"]  # FS only: IV has no rival, MPJPE is a tie
             assert page.locator("#reported tbody tr").count() == 4
             assert page.locator("#task-table-Walk tbody tr").count() == 1
             images = page.locator("img")
