@@ -188,6 +188,18 @@ def uplift(keypoints: np.ndarray, confidence: np.ndarray, cameras: list, root_po
         raise UpliftError("root_pos must be (K, 3) and init_local_rot (K, 24, 4) for the K milestones")
     if not (np.all(np.isfinite(keypoints)) and np.all(np.isfinite(confidence))):
         raise UpliftError("keypoints or confidences contain NaN or inf")
+    threads = torch.get_num_threads()
+    # One thread: torch's parallel reductions are not bit-reproducible across thread counts, and
+    # the same prompt and seed must give a byte-identical bundle.
+    torch.set_num_threads(1)
+    try:
+        return _fit(torch, keypoints, confidence, cameras, root_pos, init_local_rot, config)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _fit(torch, keypoints, confidence, cameras, root_pos, init_local_rot, config) -> UpliftResult:
+    k = len(cameras)
     torch.manual_seed(config.seed)
     dt = torch.float64
     R = torch.as_tensor(np.stack([c.R_cw for c in cameras]), dtype=dt)
