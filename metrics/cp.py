@@ -72,12 +72,15 @@ def hand_vertex_distance_posed(joints: np.ndarray, vertices: np.ndarray, object_
     return dist.reshape(-1, 2)
 
 
-def hand_surface_signed_distance(joints: np.ndarray, object_mesh, object_pos: np.ndarray, object_rot: np.ndarray) -> np.ndarray:
-    """(T, 2) exact signed distance of the hand points to the object surface (negative inside)."""
+def hand_surface_signed_distance(joints: np.ndarray, object_mesh, object_pos: np.ndarray, object_rot: np.ndarray,
+                                 exact_within_m: float = 2 * CONTACT_THRESHOLD_M) -> np.ndarray:
+    """(T, 2) signed distance of the hand points to the object surface (negative inside), exact
+    within ``exact_within_m`` of the surface (twice the contact threshold, so contact decisions
+    are exact), an upper bound with the right sign beyond."""
     joints = joints_array(joints)
     pos, q = object_pose_arrays(object_pos, object_rot, joints.shape[0])
     local = to_object_frame(joints[:, [L_HAND, R_HAND]], pos, q)
-    return mesh_distance(object_mesh).signed_distance(local.reshape(-1, 3)).reshape(-1, 2)
+    return mesh_distance(object_mesh).signed_distance(local.reshape(-1, 3), exact_within_m).reshape(-1, 2)
 
 
 def contact_frames(hand_distance: np.ndarray, threshold_m: float = CONTACT_THRESHOLD_M) -> np.ndarray:

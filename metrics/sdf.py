@@ -2,24 +2,27 @@
 
 Sign convention: negative inside the object, positive outside, metres, in the mesh's own frame.
 
-:func:`signed_distance` is exact for a closed, consistently oriented mesh: the nearest triangle is
-found among candidates from a KD-tree of triangle centroids, widening the candidate set until the
-answer is certified by the bound |p - centroid| - circumradius. Certification is required only
-within ``exact_band_m`` of the surface (3 cm by default, deeper than hands penetrate); farther
-out the best of the 16 nearest-centroid triangles is taken, which errs by at most the largest
-triangle circumradius and in practice by far less. The closest point on the triangle is
-classified as lying in a face, on an edge or on a vertex, and the sign comes from the matching
-angle-weighted pseudo-normal (Baerentzen & Aanaes, 2005), which is exact where a face normal alone
-fails at edges and corners. It is vectorised, but trimesh's ray-based inside test is far too slow
-for hundreds of frames; hence :class:`GridSDF`, the approach of CHOIS's penetration metric: the
-exact distances are sampled once per object on a regular grid, cached on disk by content hash,
-and looked up by trilinear interpolation. Outside the grid the border value is used (CHOIS's
+:func:`signed_distance` is exact for a closed, consistently oriented mesh wherever the point is
+within ``exact_within_m`` of the surface (3 cm by default, deeper than hands penetrate): the
+nearest triangle is found among the 8 with the nearest centroids (a KD-tree), and where the bound
+|p - centroid| - largest circumradius cannot rule out the others, among every triangle whose
+centroid lies within reach. Farther out the distance is the best of those 8 (an upper bound, off
+by at most the largest circumradius) and the sign comes from a solid voxelisation. Within range,
+the closest point on the triangle is classified as lying in a face, on an edge or on a vertex,
+and the sign comes from the matching angle-weighted pseudo-normal (Baerentzen & Aanaes, 2005),
+which is exact where a face normal alone fails at edges and corners.
+
+The query is vectorised, and trimesh's ray-based inside test is far too slow for hundreds of
+frames, but a few hundred thousand points still take seconds; hence :class:`GridSDF`, the
+approach of CHOIS's penetration metric: distances are sampled once per object on a regular grid,
+cached on disk by content hash, and looked up by trilinear interpolation. Outside the grid the border value is used (CHOIS's
 ``padding_mode='border'``); the grid is padded so that its border lies outside the object, hence
 such points read as outside.
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 import tempfile
 from collections import OrderedDict
@@ -30,6 +33,7 @@ import numpy as np
 from scipy.ndimage import map_coordinates
 from scipy.spatial import cKDTree
 
+from metrics._validate import positive
 from zerohoi_env import objects
 
 GRID_SDF_VERSION = 1
@@ -118,39 +122,40 @@ def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.nda
     vc = d1 * d4 - d3 * d2
     vb = d5 * d2 - d1 * d6
     va = d3 * d6 - d5 * d4
-
-    q = np.empty(np.broadcast_shapes(p.shape, a.shape))
-    feature = np.zeros(q.shape[:-1], dtype=np.int8)
-    done = np.zeros(q.shape[:-1], dtype=bool)
-
-    def assign(mask, point, code):
-        m = mask & ~done
-        q[m] = point[m] if point.shape == q.shape else np.broadcast_to(point, q.shape)[m]
-        feature[m] = code
-        done[m] = True
-
+    # Regions in Ericson's order of tests (np.select takes the first that holds); the closest
+    # point is a + v * ab + w * ac with (v, w) per region.
+    conditions = [
+        (d1 <= 0) & (d2 <= 0),                          # vertex a
+        (d3 >= 0) & (d4 <= d3),                         # vertex b
+        (vc <= 0) & (d1 >= 0) & (d3 <= 0),              # edge ab
+        (d6 >= 0) & (d5 <= d6),                         # vertex c
+        (vb <= 0) & (d2 >= 0) & (d6 <= 0),              # edge ca
+        (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0),  # edge bc
+    ]
     with np.errstate(divide="ignore", invalid="ignore"):
-        assign((d1 <= 0) & (d2 <= 0), a, 1)
-        assign((d3 >= 0) & (d4 <= d3), b, 2)
-        v = d1 / (d1 - d3)
-        assign((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + v[..., None] * ab, 4)
-        assign((d6 >= 0) & (d5 <= d6), c, 3)
-        w = d2 / (d2 - d6)
-        assign((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + w[..., None] * ac, 6)
-        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        assign((va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0), b + w[..., None] * (c - b), 5)
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
         denom = 1.0 / (va + vb + vc)
-        face = a + ab * (vb * denom)[..., None] + ac * (vc * denom)[..., None]
-    assign(np.ones_like(done), face, 0)
-    return q, feature
+        v = np.select(conditions, [0.0, 1.0, t_ab, 0.0, 0.0, 1.0 - t_bc], vb * denom)
+        w = np.select(conditions, [0.0, 0.0, 0.0, 1.0, t_ac, t_bc], vc * denom)
+    feature = np.select(conditions, [1, 2, 4, 3, 6, 5], 0).astype(np.int8)
+    return a + v[..., None] * ab + w[..., None] * ac, feature
 
 
 class MeshDistance:
-    """Exact signed distance queries against one closed mesh (its own frame, metres)."""
+    """Signed distance queries against one closed mesh (its own frame, metres).
 
-    def __init__(self, mesh, name: str = "object_mesh", exact_band_m: float = 0.03):
-        mesh = check_mesh(mesh, name)
-        self.exact_band_m = float(exact_band_m)
+    Exact (distance and sign) for every point whose distance to the surface is at most
+    ``exact_within_m``; farther points get an upper bound of their distance (the nearest of the 8
+    nearest-centroid triangles, off by at most the largest triangle circumradius) and their sign
+    from a solid voxelisation at a quarter of that range, which cannot misclassify a point so far
+    from the surface.
+    """
+
+    def __init__(self, mesh, name: str = "object_mesh", exact_within_m: float = 0.03):
+        self.mesh = check_mesh(mesh, name)
+        self.exact_within_m = positive(exact_within_m, "exact_within_m")
         self.triangles = np.asarray(mesh.triangles, dtype=np.float64)  # (F, 3, 3)
         faces = np.asarray(mesh.faces)
         normals = np.asarray(mesh.face_normals, dtype=np.float64)
@@ -168,39 +173,66 @@ class MeshDistance:
              edge_normals[edges[:, 0]], edge_normals[edges[:, 1]], edge_normals[edges[:, 2]]],
             axis=1,
         )
+        self._solid: dict[float, object] = {}
 
-    def signed_distance(self, points: np.ndarray, chunk: int = 8192) -> np.ndarray:
-        """(N,) signed distances of points (N, 3); negative inside."""
+    def signed_distance(self, points: np.ndarray, exact_within_m: float | None = None, chunk: int = 8192) -> np.ndarray:
+        """(N,) signed distances of points (N, 3); negative inside. ``exact_within_m`` overrides
+        the range of exact answers for this call."""
+        within = self.exact_within_m if exact_within_m is None else positive(exact_within_m, "exact_within_m")
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         out = np.empty(points.shape[0])
         for start in range(0, points.shape[0], chunk):
-            out[start:start + chunk] = self._chunk(points[start:start + chunk])
+            out[start:start + chunk] = self._chunk(points[start:start + chunk], within)
         return out
 
-    def _chunk(self, points: np.ndarray) -> np.ndarray:
+    def _nearest(self, points: np.ndarray, tri_idx: np.ndarray, owner: np.ndarray,
+                 per_point: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Signed and plain distance of each point to its nearest candidate triangle.
+
+        ``tri_idx`` and ``owner`` list (triangle, point) candidate pairs, grouped by point; every
+        point has at least one candidate.
+        """
+        p = points[owner]
+        tri = self.triangles[tri_idx]
+        q, feature = _closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2])
+        d = np.linalg.norm(p - q, axis=-1)
+        if per_point:  # a regular layout: ``per_point`` candidates for every point in turn
+            first = np.arange(0, len(d), per_point) + d.reshape(-1, per_point).argmin(axis=1)
+        else:
+            order = np.lexsort((d, owner))
+            first = order[np.flatnonzero(np.r_[True, owner[order][1:] != owner[order][:-1]])]
+        side = np.einsum("ni,ni->n", p[first] - q[first], self.pseudo[tri_idx[first], feature[first]])
+        return np.where(side < 0, -d[first], d[first]), d[first]
+
+    def _chunk(self, points: np.ndarray, within: float) -> np.ndarray:
         num_faces = self.triangles.shape[0]
-        result = np.empty(points.shape[0])
-        todo = np.arange(points.shape[0])
-        k = min(16, num_faces)
-        while todo.size:
-            dist_c, idx = self.tree.query(points[todo], k=k)
-            dist_c, idx = dist_c.reshape(todo.size, k), idx.reshape(todo.size, k)
-            p = points[todo][:, None, :]
-            tri = self.triangles[idx]
-            q, feature = _closest_on_triangles(p, tri[:, :, 0], tri[:, :, 1], tri[:, :, 2])
-            d = np.linalg.norm(p - q, axis=-1)
-            best = np.argmin(d, axis=1)
-            rows = np.arange(todo.size)
-            d_best = d[rows, best]
-            # No triangle outside the k candidates can be nearer than this bound.
-            certified = (k >= num_faces) | (dist_c[:, -1] - self.radius_max >= d_best) | (d_best > self.exact_band_m)
-            normal = self.pseudo[idx[rows, best], feature[rows, best]]
-            side = np.einsum("ni,ni->n", points[todo] - q[rows, best], normal)
-            sd = np.where(side < 0, -d_best, d_best)
-            result[todo[certified]] = sd[certified]
-            todo = todo[~certified]
-            k = min(4 * k, num_faces)
-        return result
+        k = min(8, num_faces)
+        dist_c, idx = self.tree.query(points, k=k)
+        dist_c, idx = dist_c.reshape(len(points), k), idx.reshape(len(points), k)
+        sd, dist = self._nearest(points, idx.ravel(), np.repeat(np.arange(len(points)), k), per_point=k)
+        # A triangle beyond the k nearest centroids is at least |p - c| - radius_max away. Where
+        # that bound leaves room for one nearer than both the best found and ``within``, search
+        # every triangle whose centroid lies within that reach.
+        reach = np.minimum(dist, within)
+        redo = np.flatnonzero((k < num_faces) & (dist_c[:, -1] - self.radius_max < reach))
+        if redo.size:
+            lists = self.tree.query_ball_point(points[redo], r=reach[redo] + self.radius_max)
+            lengths = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
+            flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lengths.sum()))
+            # Never empty: the k nearest centroids lie within the reach by the condition above.
+            sd[redo], dist[redo] = self._nearest(points[redo], flat, np.repeat(np.arange(redo.size), lengths))
+        far = dist > within
+        if far.any():
+            sd[far] = np.where(self._inside_solid(points[far], within), -dist[far], dist[far])
+        return sd
+
+    def _inside_solid(self, points: np.ndarray, within: float) -> np.ndarray:
+        """Inside test for points farther than ``within`` from the surface: a voxel of a quarter of
+        that size cannot straddle the surface there, so the filled voxelisation decides."""
+        pitch = within / 4.0
+        if pitch not in self._solid:
+            self._solid[pitch] = self.mesh.voxelized(pitch).fill()
+        return np.asarray(self._solid[pitch].is_filled(points), dtype=bool)
 
 
 _DISTANCE = LRUCache(maxsize=16)
@@ -216,12 +248,13 @@ def mesh_distance(mesh) -> MeshDistance:
     return found
 
 
-def signed_distance(mesh, points: np.ndarray) -> np.ndarray:
-    """Exact signed distances (N,) of points (N, 3) to a closed mesh, metres, negative inside."""
+def signed_distance(mesh, points: np.ndarray, exact_within_m: float = 0.03) -> np.ndarray:
+    """Signed distances (N,) of points (N, 3) to a closed mesh, metres, negative inside; exact for
+    points within ``exact_within_m`` of the surface (see :class:`MeshDistance`)."""
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3 or not np.all(np.isfinite(points)):
         raise ValueError(f"points must be a finite (N, 3) array, got shape {points.shape}")
-    return mesh_distance(mesh).signed_distance(points)
+    return mesh_distance(mesh).signed_distance(points, exact_within_m)
 
 
 # --------------------------------------------------------------------------- grid
@@ -264,7 +297,7 @@ class GridSDF:
         origin = lo - config.pad_cells * spacing
         axes = [origin[i] + spacing * np.arange(counts[i]) for i in range(3)]
         nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        values = MeshDistance(mesh).signed_distance(nodes).reshape(tuple(counts))
+        values = mesh_distance(mesh).signed_distance(nodes).reshape(tuple(counts))
         return cls(origin=origin, spacing_m=float(spacing), values=values)
 
 

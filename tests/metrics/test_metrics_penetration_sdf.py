@@ -28,6 +28,25 @@ def test_exact_signed_distance_agrees_with_trimesh_on_a_curved_mesh():
     np.testing.assert_allclose(sdf.signed_distance(mesh, points), -trimesh.proximity.signed_distance(mesh, points), atol=1e-9)
 
 
+def test_long_thin_triangles_exact_within_range_and_right_sign_beyond():
+    # Fan caps: the cap triangles' centroids lie far from the cap centre, so near the centre the
+    # nearest centroids belong to other triangles and only the certified search finds the cap.
+    mesh = trimesh.creation.cylinder(radius=0.1, height=0.3, sections=48)
+    rng = np.random.default_rng(4)
+    points = np.concatenate([rng.uniform(-0.2, 0.2, size=(300, 3)),
+                             np.c_[rng.normal(scale=0.01, size=(100, 2)), rng.uniform(0.13, 0.17, size=100)]])
+    # Brute force over every triangle for the distance (trimesh's signed_distance is off by a few
+    # micrometres here), trimesh's inside test for the sign.
+    _, dist, _ = trimesh.proximity.closest_point_naive(mesh, points)
+    exact = np.where(mesh.contains(points), -dist, dist)
+    ours = sdf.signed_distance(mesh, points, exact_within_m=0.03)
+    near = np.abs(exact) <= 0.03
+    assert near.sum() > 100 and (~near).sum() > 100
+    np.testing.assert_allclose(ours[near], exact[near], atol=1e-9)
+    np.testing.assert_array_equal(np.sign(ours[~near]), np.sign(exact[~near]))
+    assert np.all(np.abs(ours[~near]) >= np.abs(exact[~near]) - 1e-12)  # an upper bound beyond
+
+
 def test_grid_sdf_interpolates_the_exact_distance():
     mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.2)
     grid = sdf.GridSDF.build(mesh, sdf.SDFGridConfig(max_nodes_per_axis=40))
