@@ -32,7 +32,8 @@ def run_train(args: argparse.Namespace) -> int:
         init_noise=args.init_noise, net_arch=None if args.net_arch is None else [int(x) for x in args.net_arch.split(",")],
     )
     res = ppo.train(args.task, args.timesteps, args.out, n_envs=args.n_envs, seed=args.seed, config=config,
-                    checkpoint_every=args.checkpoint_every, progress=not args.no_progress)
+                    checkpoint_every=args.checkpoint_every, progress=not args.no_progress,
+                    command="zerohoi " + " ".join(sys.argv[1:]))
     last = res.curve[-1] if res.curve else {}
     print(f"trained {res.num_timesteps} steps in {res.wall_s:.0f} s; last rollout: return {last.get('ep_return_mean', float('nan')):.3f}, "
           f"episode length {last.get('ep_len_mean', float('nan')):.1f}")

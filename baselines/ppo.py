@@ -391,7 +391,8 @@ def _save_json(path: Path, data: Any) -> None:
 
 
 def train(task: str, timesteps: int, out: str | os.PathLike, n_envs: int = 2, seed: int = 0, preset_name: str = "cpu",
-          config: PPOConfig | None = None, checkpoint_every: int = 20_000, progress: bool = True) -> TrainResult:
+          config: PPOConfig | None = None, checkpoint_every: int = 20_000, progress: bool = True,
+          command: str | None = None) -> TrainResult:
     """Train (or resume) PPO on ``task`` until ``timesteps`` env steps in total.
 
     ``out`` receives ``config.json``, ``checkpoints/last.zip`` (+ ``last.obsnorm.npz``),
@@ -419,6 +420,8 @@ def train(task: str, timesteps: int, out: str | os.PathLike, n_envs: int = 2, se
     _save_json(config_path, {**asdict(config), "net_arch": list(config.net_arch)})
     curve_path = out / "curve.json"
     state = json.loads(curve_path.read_text()) if curve_path.is_file() else {"task": task, "seed": seed, "rows": [], "wall_s": 0.0, "best_return": None}
+    if command:
+        state.setdefault("commands", []).append(command)
 
     last_zip = out / "checkpoints" / "last.zip"
     venv = make_vec_env(task, config, n_envs, seed + len(state["rows"]))

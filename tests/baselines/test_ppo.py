@@ -34,9 +34,10 @@ def test_training_writes_checkpoints_curve_and_policy_only_weights(run):
 
 def test_resume_continues_to_the_new_total(run):
     out, config, _ = run
-    res = ppo.train("BoxHold", 2048, out, n_envs=2, seed=0, config=config, progress=False)
+    # One in-process worker here: the resumed total, not the worker count, is under test.
+    res = ppo.train("BoxHold", 2048, out, n_envs=1, seed=0, config=config, progress=False)
     assert res.num_timesteps == 2048
-    assert [r["timesteps"] for r in res.curve] == [512, 1024, 1536, 2048]
+    assert [r["timesteps"] for r in res.curve] == [512, 1024, 1280, 1536, 1792, 2048]
     with pytest.raises(ValueError, match="another configuration"):
         ppo.train("BoxHold", 4096, out, config=ppo.preset("cpu"), progress=False)
 
@@ -71,3 +72,21 @@ def test_presets_hold_the_papers_numbers_and_bad_overrides_are_refused():
         ppo.preset("cpu", activation="sigmoid")
     with pytest.raises(ValueError, match="preset"):
         ppo.preset("gpu")
+
+
+def test_ship_writes_weights_and_a_record_compared_with_pd_playback(run, tmp_path):
+    from baselines.ship import ship
+
+    out, _, _ = run
+    target = ship(out, "BoxHold", seeds=1, init_noise=0.02, command="zerohoi train --task BoxHold", dest=tmp_path)
+    record = json.loads(target.with_suffix(".json").read_text())
+    assert target.stat().st_size < 5 * 1024 * 1024
+    assert record["training"]["command"] == "zerohoi train --task BoxHold"
+    assert record["training"]["timesteps"] == record["training"]["curve"][-1]["timesteps"]
+    comp = record["comparison"]
+    assert set(comp["mean"]) == {"ppo", "pd-playback"} and comp["per_seed"]["pd-playback"][0]["seed"] == 0
+    pd = evaluate("BoxHold", "pd-playback", seed=0, init_noise=0.02)
+    assert comp["per_seed"]["pd-playback"][0]["MPJPE"] == pytest.approx(pd.scores["MPJPE"]["value"])
+    assert comp["beats_pd_playback"]["MPJPE"] == (comp["mean"]["ppo"]["MPJPE"] < comp["mean"]["pd-playback"]["MPJPE"])
+    with pytest.raises(ValueError, match="no shipped PPO policy"):
+        ppo.shipped_policy_path("NoSuchTask")
