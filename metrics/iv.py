@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from metrics._validate import positive
-from metrics.cp import object_pose_arrays
+from metrics._pose import object_pose_arrays
 from metrics.sdf import LRUCache, atomic_save_npz, cache_dir, check_mesh
 from zerohoi_env import body, objects
 from zerohoi_env import rotations as rot

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from metrics.cp import object_pose_arrays, to_object_frame
+from metrics._pose import object_pose_arrays, to_object_frame
 from metrics.sdf import SDFGridConfig, grid_sdf
 from zerohoi_env import body
 
