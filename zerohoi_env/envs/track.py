@@ -116,7 +116,7 @@ class HOITrackEnv(gym.Env):
     frame instead. ``init_noise`` > 0 adds seeded Gaussian noise (std ``init_noise`` in rad and
     rad/s) to the initial hinge angles and velocities. It terminates when
 
-    * ``unstable``: MuJoCo flags a bad acceleration or |qacc| > 1e6 (``info["sim_unstable"]``);
+    * ``unstable``: MuJoCo flags a bad position, velocity or acceleration, or |qacc| > 1e6 (``info["sim_unstable"]``);
     * ``fall``: a body other than the feet (ankles, toes) is below 0.3 m while touching the floor
       (the paper's termination height, read as physics-humanoid trackers apply it);
     * ``body_deviation``: a body is more than 0.5 m from its reference (the paper's distance);
@@ -203,7 +203,8 @@ class HOITrackEnv(gym.Env):
         self._term_d2 = self.track_config.termination_distance_m**2
         self._obj_term_d2 = self.track_config.object_termination_distance_m**2
         self._forces = np.zeros((NUM_BODIES, 3))
-        self._badqacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+        w = mujoco.mjtWarning
+        self._bad_state = tuple(self.data.warning[k] for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC))
         self._qpos_log = np.zeros((self.ref.num_frames, self.model.nq))
         self._force_log = np.zeros((self.ref.num_frames, NUM_BODIES, 3))
         self._renderer = None
@@ -230,7 +231,7 @@ class HOITrackEnv(gym.Env):
         mujoco.mj_forward(m, d)
         self._t = start
         self._start = start
-        self._warn0 = self._badqacc.number
+        self._warn0 = self._bad_state_count()
         self._pos = d.xpos[self._ids]
         self._vel = self._ref_vel[start].copy()
         object_forces(d, self.sim.geom_slot, self._forces)
@@ -260,7 +261,7 @@ class HOITrackEnv(gym.Env):
         mujoco.mj_step(m, d, nstep=self._nsub)
         self._t = t
 
-        if self._badqacc.number > self._warn0 or not (np.abs(d.qacc).max() < self.track_config.max_abs_qacc):
+        if self._bad_state_count() > self._warn0 or not (np.abs(d.qacc).max() < self.track_config.max_abs_qacc):
             return self._unstable(t)
 
         pos = d.xpos[self._ids]
@@ -300,6 +301,11 @@ class HOITrackEnv(gym.Env):
             "sim_unstable": False, "termination": termination,
         }
         return obs, reward, terminated, truncated, info
+
+    def _bad_state_count(self) -> int:
+        """How often MuJoCo has flagged a bad qpos, qvel or qacc (it then resets the state itself)."""
+        a, b, c = self._bad_state
+        return a.number + b.number + c.number
 
     def _unstable(self, t: int):
         """End the episode after a simulator blow-up: zero reward, the last good observation."""

@@ -12,19 +12,28 @@ Model choices (``SimConfig``) and why:
   come from generators whose angles we do not want to clip, and the PD targets keep joints near
   the reference anyway.
 * One position actuator per hinge (MuJoCo's native PD: ``kp`` and ``kv``), gains per body group
-  from ``KP_KD`` (the physics-humanoid trackers' values), force limits ``FORCE_LIMIT_NM``.
-* ``implicitfast`` integration, which treats the large actuator damping implicitly, plus a
-  joint armature of 0.03 kg m^2: together they let a 1/150 s step (5 substeps per 30 Hz policy
-  step) stay stable where explicit Euler at 1/450 s is the usual choice. Measured on this
-  machine (``tests/zerohoi_env/test_sim.py`` repeats a short version): 20 episodes of 300 policy
-  steps under uniform random actions in both action modes gave no NaN and no MuJoCo
-  instability warning; 1/100 s (3 substeps) also held, 1/60 s went unstable.
+  from ``KP_KD`` (the physics-humanoid trackers' values), force limits ``kp * FORCE_LIMIT_FRACTION_RAD``.
+* ``implicit`` integration (velocity derivatives of the actuator damping, the joint forces and
+  the Coriolis terms taken implicitly) at 1/150 s, 5 substeps per 30 Hz policy step, with a
+  joint armature of 0.1 kg m^2. Measured on this machine with the BoxHold model, 300 policy steps
+  per episode, uniform random actions (residual +-0.5 rad about the reference, or absolute
+  +-pi), no termination: ``implicit`` 1/150 s: 20 of 20 episodes stable (max |qvel| 95);
+  ``implicitfast`` 1/150 s: 5 of 10 absolute-mode episodes blew up (the free root spins up);
+  ``implicitfast`` 1/300 s: 10 of 10 stable but about as slow per policy step as ``implicit``
+  1/150 s; armature 0.03 went unstable at 1/150 s with either integrator; explicit-style
+  settings at 1/60 s went unstable within 3 steps. ``tests/zerohoi_env/test_sim.py`` repeats a
+  short version.
+* Ankle gains are 2000/200 rather than the trackers' 800/80: a 70 kg body leaning about its
+  ankles has a toppling stiffness m g h of about 650 N m/rad, so with 800 the zero-residual PD
+  playback of a standing hold with the arms forward tipped over within 2 s; 1500 was the least
+  that stood, 2000 leaves a margin.
 * Self-collision on, except between parent and child (MuJoCo's ``filterparent``) and the body
-  pairs of :func:`excluded_body_pairs` (trunk against upper arms, and the thighs). All geoms use condim 3 and friction 1.0,
-  no restitution (the paper's table). Friction cones are elliptic with ``impratio`` 10 (MuJoCo's
+  pairs of :func:`excluded_body_pairs` (trunk against upper arms, and the thighs). All geoms use
+  condim 3 and friction 1.0, no restitution (the paper's table). Friction cones are elliptic with ``impratio`` 10 (MuJoCo's
   recommendation against slip): with the default pyramidal cones and impratio 1 a box clamped
   between the palms slid out and fell within half a second of PD playback; with these it stays
-  in the hands.
+  between the arms (BoxHold's reference puts the forearms 8 mm inside the box, so the box is
+  squeezed back along them and settles about 0.2 m from its reference).
 * The object is a free body whose collision geoms are the bundle's convex hulls (at most 12),
   with its mass, centre of mass and inertia set explicitly from
   :func:`zerohoi_env.objects.mass_properties` of the watertight visual mesh at 100 kg/m^3

@@ -1,0 +1,294 @@
+"""HOITrackEnv: Gymnasium/SB3 conformance, PD playback, termination, contact rules, determinism,
+rollouts and the golden rollout."""
+
+import math
+import os
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+import trimesh
+
+import zerohoi_env.envs  # noqa: F401  (registers the ids)
+from zerohoi_env import rotations as rot
+from zerohoi_env.envs.track import OBS_SIZE, OBS_SLICES, HOITrackEnv
+from zerohoi_env.motion import HOIMotion
+from zerohoi_env.registration import TRACK_ID, task_env_id
+from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, forward_kinematics, rest_pose
+from zerohoi_env.tasks import TaskBundle, TaskFormatError, list_tasks, make_procedural_bundle
+
+GOLDEN = Path(__file__).parent / "golden" / "boxhold_30_steps.npz"
+INFO_FLOATS = ("r_body", "r_obj", "r_reg", "r_contact", "mpjpe_m", "object_pos_err_m", "object_rot_err_rad", "label_match")
+
+
+def _bundle(name, root_pos, local_rot, object_pos, object_extents, contact, separate, frames=30):
+    """A procedural bundle holding one pose for ``frames`` frames with a static box."""
+    motion = HOIMotion(
+        fps=30.0, root_pos=np.tile(root_pos, (frames, 1)), local_rot=np.tile(local_rot, (frames, 1, 1)),
+        object_pos=np.tile(object_pos, (frames, 1)), object_rot=rot.identity((frames,)),
+    )
+    box = trimesh.creation.box(extents=object_extents)
+    return make_procedural_bundle(name, "test", motion, box, "box", contact, separate, {"left": True, "right": False})
+
+
+def _hand_on_box_bundle(contact, separate):
+    """Standing, left arm hanging 20 degrees out with its fingertips 4 mm inside the top of a
+    heavy box that stands on the floor: the hand presses on the object, the feet on the floor."""
+    root, local = rest_pose(1)
+    local = local[0].copy()
+    local[BODY_INDEX["L_Shoulder"]] = rot.from_axis_angle(np.array([-math.radians(70.0), 0.0, 0.0]))
+    joints, global_rot = forward_kinematics(root[0], local)
+    from zerohoi_env.body import hand_boxes
+
+    centers, rotations, half, side = hand_boxes(joints, global_rot)
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    pts = np.concatenate([centers[0, k][:, None] + (rotations[0, k] * half[k]) @ corners.T for k in (0, 1)], axis=1).T
+    tip = pts[np.argmin(pts[:, 2])]
+    height = tip[2] + 0.004
+    return _bundle("HandOnBox", root[0], local, [tip[0], tip[1], height / 2], (0.2, 0.2, height), contact, separate)
+
+
+def _lying_bundle():
+    """The reference itself lies face down on the floor (pelvis joint 0.08 m up, its capsule
+    touching the floor); a box far away."""
+    local = rot.identity((NUM_BODIES,))
+    local[0] = rot.from_axis_angle(np.array([0.0, math.pi / 2, 0.0]))
+    return _bundle("Lying", np.array([0.0, 0.0, 0.08]), local, [2.0, 0.0, 0.1], (0.2, 0.2, 0.2), [], ["Pelvis"])
+
+
+@pytest.fixture(scope="module")
+def box_env():
+    env = gym.make("ZeroHOI/BoxHold-v0")
+    yield env
+    env.close()
+
+
+def test_ids_are_registered_for_every_task():
+    registry = gym.envs.registration.registry
+    assert TRACK_ID in registry
+    for name, path in list_tasks().items():
+        spec = registry[task_env_id(name)]
+        assert spec.kwargs["task"] == str(path)
+        assert spec.max_episode_steps == TaskBundle.load(path).reference.num_frames - 1
+
+
+@pytest.mark.parametrize("name", sorted(list_tasks()))
+def test_check_env_on_every_builtin_task(name):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(task_env_id(name))
+    with pytest.warns(UserWarning):  # only the unbounded-observation-space notices
+        check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(env.unwrapped, warn=False)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (OBS_SIZE,) and obs.dtype == np.float32
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert np.isfinite(obs).all() and np.isfinite(reward)
+    env.close()
+
+
+def test_track_id_takes_a_task_name_or_path_and_the_documented_options():
+    path = list_tasks()["BoxHold"]
+    env = gym.make(TRACK_ID, task=str(path), action_mode="absolute", init_noise=0.01, random_start=True, reward_mode="sum")
+    obs, info = env.reset(seed=1)
+    assert 0 <= info["frame"] < env.unwrapped.reference.num_frames - 1
+    assert obs[OBS_SLICES["progress"]][0] == pytest.approx(info["frame"] / (env.unwrapped.reference.num_frames - 1))
+    assert env.unwrapped.bundle.name == "BoxHold"
+    with pytest.raises(ValueError, match="action_mode"):
+        HOITrackEnv(task="BoxHold", action_mode="delta")
+    with pytest.raises(ValueError, match="reward_mode"):
+        HOITrackEnv(task="BoxHold", reward_mode="max")
+    with pytest.raises(TaskFormatError, match="NoSuchTask"):
+        HOITrackEnv(task="NoSuchTask")
+
+
+def test_pd_playback_of_the_standing_hold_stays_standing(box_env):
+    obs, _ = box_env.reset(seed=0)
+    ref = box_env.unwrapped.reference
+    steps = 0
+    while True:
+        obs, reward, terminated, truncated, info = box_env.step(np.zeros(69, np.float32))
+        steps += 1
+        assert not terminated, info["termination"]
+        assert abs(obs[OBS_SLICES["root_height"]][0] - ref.root_pos[info["frame"], 2]) < 0.05
+        assert info["mpjpe_m"] < 0.1
+        assert set(INFO_FLOATS) <= set(info) and all(isinstance(info[k], float) for k in INFO_FLOATS)
+        assert info["sim_unstable"] is False and info["termination"] == ""
+        if truncated:
+            break
+    assert steps == ref.num_frames - 1
+
+
+def test_observation_targets_are_zero_when_the_state_is_the_reference():
+    env = HOITrackEnv(task="BoxHold")
+    obs, _ = env.reset(seed=0)
+    # BoxHold stands still, so the next frame's reference equals the initial state.
+    for key in ("target_body_pos", "target_joint_angles", "target_object_pos"):
+        np.testing.assert_allclose(obs[OBS_SLICES[key]], 0.0, atol=1e-5)
+    np.testing.assert_allclose(obs[OBS_SLICES["target_root_rot6d"]], [1, 0, 0, 1, 0, 0], atol=1e-6)
+    assert obs[OBS_SLICES["root_height"]][0] == pytest.approx(env.reference.root_pos[0, 2], abs=1e-6)
+
+
+def test_hand_on_object_counts_and_foot_on_floor_does_not():
+    feet = ["L_Ankle", "R_Ankle", "L_Toe", "R_Toe"]
+    env = HOITrackEnv(task=_hand_on_box_bundle(contact=["L_Wrist"], separate=feet))
+    env.reset(seed=0)
+    for _ in range(20):
+        _, _, terminated, _, info = env.step(np.zeros(69, np.float32))
+        assert not terminated
+    forces = env.rollout_motion().contact_forces[-1]
+    hand = forces[BODY_INDEX["L_Wrist"]] + forces[BODY_INDEX["L_Hand"]]
+    assert hand[2] > 1.0  # the box holds the pressing hand up
+    assert np.abs(forces[[BODY_INDEX[f] for f in feet]]).max() == 0.0
+    assert info["r_contact"] == 1.0 and info["label_match"] == 1.0
+    # The same scene labelled "the left ankle touches the object": the floor contact is not it.
+    env2 = HOITrackEnv(task=_hand_on_box_bundle(contact=["L_Ankle"], separate=[]))
+    env2.reset(seed=0)
+    for _ in range(20):
+        _, _, _, _, info2 = env2.step(np.zeros(69, np.float32))
+    assert info2["r_contact"] == pytest.approx(math.exp(-3.0)) and info2["label_match"] == 0.0
+
+
+def _teleported_step(env, root_shift=(0.0, 0.0, 0.0), object_shift=(0.0, 0.0, 0.0)):
+    env.reset(seed=0)
+    d = env.unwrapped.data
+    d.qpos[env.unwrapped.sim.root_qpos[:3]] += root_shift
+    d.qpos[env.unwrapped.sim.object_qpos[:3]] += object_shift
+    mujoco.mj_forward(env.unwrapped.model, d)
+    return env.step(np.zeros(69, np.float32))
+
+
+def test_termination_at_half_a_metre_of_body_deviation():
+    env = HOITrackEnv(task="BoxHold")
+    *_, terminated, _, info = _teleported_step(env, root_shift=(0.0, 0.45, 0.0), object_shift=(0.0, 0.45, 0.0))
+    assert not terminated and 0.4 < info["mpjpe_m"] < 0.5
+    *_, terminated, _, info = _teleported_step(env, root_shift=(0.0, 0.55, 0.0), object_shift=(0.0, 0.55, 0.0))
+    assert terminated and info["termination"] == "body_deviation"
+
+
+def test_termination_when_the_object_leaves_its_reference():
+    env = HOITrackEnv(task="BoxHold")
+    *_, terminated, _, info = _teleported_step(env, object_shift=(0.6, 0.0, 0.0))
+    assert terminated and info["termination"] == "object_deviation" and info["object_pos_err_m"] > 0.5
+
+
+def test_fall_rule_low_body_touching_the_floor():
+    env = HOITrackEnv(task=_lying_bundle())
+    env.reset(seed=0)
+    *_, terminated, _, info = env.step(np.zeros(69, np.float32))
+    assert terminated and info["termination"] == "fall"
+    assert info["mpjpe_m"] < 0.1  # it is the fall rule, not the deviation rule, that fired
+
+
+def test_unstable_simulation_ends_the_episode_without_raising():
+    env = HOITrackEnv(task="BoxHold")
+    env.reset(seed=0)
+    env.data.qvel[6] = np.nan
+    obs, reward, terminated, truncated, info = env.step(np.zeros(69, np.float32))
+    assert terminated and info["sim_unstable"] is True and info["termination"] == "unstable"
+    assert np.isfinite(obs).all() and reward == 0.0
+
+
+def _run(env, actions, seed):
+    """Observations (n+1, 344), rewards (n,) and the float info terms (n, 8) of an episode."""
+    obs, _ = env.reset(seed=seed)
+    out, rewards, terms = [obs], [], []
+    for a in actions:
+        obs, r, terminated, truncated, info = env.step(a)
+        out.append(obs)
+        rewards.append(r)
+        terms.append([info[k] for k in INFO_FLOATS])
+        if terminated or truncated:
+            break
+    return np.array(out), np.array(rewards), np.array(terms)
+
+
+def test_same_seed_and_actions_are_bit_identical_and_the_seed_matters():
+    actions = (0.05 * np.random.default_rng(5).uniform(-1, 1, (12, 69))).astype(np.float32)
+    a = _run(HOITrackEnv(task="BoxHold", init_noise=0.02), actions, seed=7)
+    b = _run(HOITrackEnv(task="BoxHold", init_noise=0.02), actions, seed=7)
+    c = _run(HOITrackEnv(task="BoxHold", init_noise=0.02), actions, seed=8)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert not np.array_equal(a[0][0], c[0][0])
+
+
+def _golden_actions():
+    """A fixed 30-step sequence: small sinusoids on the leg hinges (arms still, since BoxHold's
+    box slips out of the PD-held hands at the slightest arm motion and the episode would end)."""
+    k = np.arange(30)[:, None]
+    j = np.arange(69)[None, :]
+    legs = np.zeros(69)
+    for b in ("L_Hip", "R_Hip", "L_Knee", "R_Knee", "L_Ankle", "R_Ankle", "L_Toe", "R_Toe"):
+        i = BODY_INDEX[b] - 1
+        legs[3 * i:3 * i + 3] = 1.0
+    return (0.03 * np.sin(0.2 * k + 0.7 * j) * legs).astype(np.float32)
+
+
+def test_golden_rollout_of_boxhold():
+    env = gym.make("ZeroHOI/BoxHold-v0")
+    obs, rewards, terms = _run(env, _golden_actions(), seed=0)
+    qpos = env.unwrapped.data.qpos.copy()
+    bundle_hash = env.unwrapped.bundle.content_hash()
+    if os.environ.get("ZEROHOI_UPDATE_GOLDEN") == "1":
+        GOLDEN.parent.mkdir(exist_ok=True)
+        np.savez(GOLDEN, obs=obs, rewards=rewards, terms=terms, qpos=qpos, bundle_hash=bundle_hash, mujoco=mujoco.__version__)
+    golden = np.load(GOLDEN)
+    assert str(golden["bundle_hash"]) == bundle_hash, "BoxHold changed: regenerate with ZEROHOI_UPDATE_GOLDEN=1 after review"
+    assert len(rewards) == 30
+    made_with = f"golden made with mujoco {golden['mujoco']}, running {mujoco.__version__}"
+    np.testing.assert_allclose(obs, golden["obs"], atol=1e-6, err_msg=made_with)
+    # The product reward is tiny here (the box has slipped), so compare it and its terms relatively.
+    np.testing.assert_allclose(rewards, golden["rewards"], rtol=1e-6, atol=1e-12, err_msg=made_with)
+    np.testing.assert_allclose(terms, golden["terms"], rtol=1e-6, atol=1e-9, err_msg=made_with)
+    np.testing.assert_allclose(qpos, golden["qpos"], atol=1e-6, err_msg=made_with)
+
+
+def test_rollout_motion_is_the_simulated_episode(box_env):
+    box_env.reset(seed=3)
+    for _ in range(10):
+        box_env.step(np.zeros(69, np.float32))
+    env = box_env.unwrapped
+    motion = env.rollout_motion()
+    assert motion.num_frames == 11 and motion.fps == 30.0
+    assert motion.contact_forces.shape == (11, NUM_BODIES, 3)
+    assert motion.meta["task"] == "BoxHold" and motion.meta["seed"] == 3 and motion.meta["init_noise"] == 0.0
+    d = mujoco.MjData(env.model)
+    d.qpos[:] = env.data.qpos
+    mujoco.mj_kinematics(env.model, d)
+    np.testing.assert_allclose(motion.joints[-1], d.xpos[env.sim.body_ids], atol=1e-9)
+    np.testing.assert_allclose(motion.object_pos[-1], d.xpos[env.sim.object_body], atol=1e-9)
+    assert np.linalg.norm(motion.contact_forces, axis=-1).max() > 1.0  # the arms touch the box
+    HOIMotion(**{k: getattr(motion, k) for k in ("fps", "root_pos", "local_rot", "object_pos", "object_rot")})
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_make_vec_runs_100_steps(mode):
+    envs = gym.make_vec("ZeroHOI/BoxHold-v0", num_envs=2, vectorization_mode=mode)
+    envs.reset(seed=0)
+    for _ in range(100):
+        obs, rewards, terminated, truncated, infos = envs.step(envs.action_space.sample())
+    assert obs.shape == (2, OBS_SIZE) and np.isfinite(obs).all()
+    envs.close()
+
+
+def _make_boxhold():
+    import zerohoi_env.envs  # noqa: F401  (a fresh worker process registers the ids itself)
+
+    return gym.make("ZeroHOI/BoxHold-v0")
+
+
+def test_sb3_subproc_vec_env_runs_100_steps():
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = SubprocVecEnv([_make_boxhold, _make_boxhold], start_method="fork")
+    venv.seed(0)
+    venv.reset()
+    for _ in range(100):
+        obs, rewards, dones, infos = venv.step(np.stack([venv.action_space.sample() for _ in range(2)]))
+    assert obs.shape == (2, OBS_SIZE) and np.isfinite(obs).all()
+    venv.close()

@@ -1,0 +1,169 @@
+"""The MuJoCo model: structure, kinematics against the skeleton, object inertia, contact readout,
+and stability under random actions."""
+
+import mujoco
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from zerohoi_env import body, rotations as rot
+from zerohoi_env.sim.contacts import floor_contacts, object_forces
+from zerohoi_env.sim.model import OBJECT_SLOT, SimConfig, build_humanoid, build_task_model, excluded_body_pairs
+from zerohoi_env.sim.reference import hinges_to_local_rot, local_rot_to_hinges, prepare_reference
+from zerohoi_env.skeleton import BODY_NAMES, NUM_BODIES, PARENTS, forward_kinematics, rest_pose
+from zerohoi_env.tasks import TaskBundle
+
+
+@pytest.fixture(scope="module")
+def box_hold():
+    return TaskBundle.load("BoxHold")
+
+
+@pytest.fixture(scope="module")
+def task_model(box_hold):
+    return build_task_model(box_hold.collision, box_hold.object_mesh, box_hold.reference.object_pos[0])
+
+
+def test_humanoid_structure_and_mass():
+    sim = build_humanoid()
+    m = sim.model
+    assert m.nu == 69 and len(sim.hinge_qpos) == 69
+    assert m.nq == 7 + 69 and m.nv == 6 + 69
+    masses = m.body_mass[sim.body_ids]
+    np.testing.assert_allclose(masses, body.body_masses_kg(), rtol=1e-9)
+    assert 60.0 < masses.sum() < 80.0
+    for b in range(1, NUM_BODIES):
+        assert m.body_parentid[sim.body_ids[b]] == sim.body_ids[PARENTS[b]]
+
+
+def test_gains_follow_the_body_groups():
+    m = build_humanoid().model
+    kp = {m.actuator(i).name: m.actuator_gainprm[i, 0] for i in range(m.nu)}
+    assert kp["L_Hip_x"] == 800 and kp["Chest_y"] == 1000 and kp["R_Wrist_z"] == 300 and kp["Neck_x"] == 500
+    limit = m.actuator_forcerange[m.actuator("L_Shoulder_x").id]
+    np.testing.assert_allclose(limit, [-250.0, 250.0])
+
+
+def test_hinge_kinematics_equal_skeleton_fk_on_random_poses():
+    sim = build_humanoid()
+    m, d = sim.model, mujoco.MjData(sim.model)
+    rng = np.random.default_rng(0)
+    local = rot.from_scipy(Rotation.random(5 * NUM_BODIES, random_state=1)).reshape(5, NUM_BODIES, 4)
+    root = rng.normal(size=(5, 3))
+    joints, global_rot = forward_kinematics(root, local)
+    hinge = local_rot_to_hinges(local)
+    np.testing.assert_allclose(np.abs(np.sum(hinges_to_local_rot(local[:, 0], hinge) * local, axis=-1)), 1.0, atol=1e-12)
+    for t in range(5):
+        d.qpos[:3], d.qpos[3:7], d.qpos[sim.hinge_qpos] = root[t], local[t, 0], hinge[t]
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(d.xpos[sim.body_ids], joints[t], atol=1e-12)
+        np.testing.assert_allclose(np.abs(np.sum(d.xquat[sim.body_ids] * global_rot[t], axis=-1)), 1.0, atol=1e-12)
+
+
+def test_rest_pose_stands_on_the_floor():
+    sim = build_humanoid()
+    d = mujoco.MjData(sim.model)
+    mujoco.mj_forward(sim.model, d)
+    lowest = min(d.geom_xpos[g, 2] - sim.model.geom_size[g, 2] for g in range(sim.model.ngeom) if sim.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX)
+    assert lowest == pytest.approx(0.0, abs=1e-6)
+
+
+def test_excluded_pairs_are_documented_kinds():
+    pairs = excluded_body_pairs()
+    assert ("L_Hip", "R_Hip") in pairs and ("L_Shoulder", "Spine") in pairs
+    assert all(a in BODY_NAMES and b in BODY_NAMES for a, b in pairs)
+
+
+def test_object_inertia_is_set_from_the_mesh_at_100_kg_m3():
+    box = trimesh.creation.box(extents=(0.2, 0.3, 0.4))
+    sim = build_task_model([box], box, np.array([1.0, 0.0, 0.5]))
+    m = sim.model
+    mass = 100.0 * 0.2 * 0.3 * 0.4
+    assert m.body_mass[sim.object_body] == pytest.approx(mass)
+    expected = sorted(mass / 12.0 * np.array([0.3**2 + 0.4**2, 0.2**2 + 0.4**2, 0.2**2 + 0.3**2]))
+    np.testing.assert_allclose(sorted(m.body_inertia[sim.object_body]), expected, rtol=1e-6)
+    assert sim.geom_slot[m.geom("object_hull0").id] == OBJECT_SLOT
+    assert m.geom_contype[m.geom("object_visual").id] == 0
+
+
+def test_reference_arrays_reproduce_the_motion(box_hold, task_model):
+    ref = prepare_reference(box_hold.reference, task_model)
+    # Equal up to the float32 storage of the reference quaternions (the Euler round trip normalises).
+    np.testing.assert_allclose(ref.body_pos, box_hold.reference.joints, atol=1e-6)
+    assert ref.qpos.shape == (box_hold.reference.num_frames, task_model.model.nq)
+    # A standing hold: all reference velocities vanish.
+    assert np.abs(ref.qvel).max() < 1e-9 and np.abs(ref.body_vel).max() < 1e-9
+
+
+def test_vectorised_contact_forces_equal_mj_contact_force(box_hold, task_model):
+    m = task_model.model
+    d = mujoco.MjData(m)
+    ref = prepare_reference(box_hold.reference, task_model)
+    d.qpos[:] = ref.qpos[0]
+    rng = np.random.default_rng(3)
+    checked = 0
+    for k in range(40):
+        d.ctrl[:] = ref.hinge[1] + 0.02 * rng.uniform(-1, 1, 69)
+        mujoco.mj_step(m, d, nstep=task_model.substeps)
+        fast = np.zeros((NUM_BODIES, 3))
+        object_forces(d, task_model.geom_slot, fast)
+        slow = np.zeros((NUM_BODIES, 3))
+        floor = np.zeros(NUM_BODIES, dtype=bool)
+        f6 = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            s1, s2 = task_model.geom_slot[c.geom[0]], task_model.geom_slot[c.geom[1]]
+            mujoco.mj_contactForce(m, d, i, f6)
+            world = c.frame.reshape(3, 3).T @ f6[:3]
+            if s1 == OBJECT_SLOT and s2 < NUM_BODIES:
+                slow[s2] += world
+            elif s2 == OBJECT_SLOT and s1 < NUM_BODIES:
+                slow[s1] -= world
+            for a, b in ((s1, s2), (s2, s1)):
+                if a == NUM_BODIES + 1 and b < NUM_BODIES:
+                    floor[b] = True
+        np.testing.assert_allclose(fast, slow, atol=1e-9)
+        np.testing.assert_array_equal(floor_contacts(d, task_model.geom_slot), floor)
+        checked += int(np.abs(slow).sum() > 0)
+    assert checked >= 5
+
+
+def test_force_direction_object_resting_on_the_floor_pushes_up_on_nothing_human():
+    """A box dropped beside the humanoid: no object force on any body, feet on the floor."""
+    box = trimesh.creation.box(extents=(0.2, 0.2, 0.2))
+    sim = build_task_model([box], box, np.array([1.0, 0.0, 0.1]))
+    d = mujoco.MjData(sim.model)
+    mujoco.mj_step(sim.model, d, nstep=50)
+    forces = np.zeros((NUM_BODIES, 3))
+    object_forces(d, sim.geom_slot, forces)
+    assert not forces.any()
+    touching = floor_contacts(d, sim.geom_slot)
+    assert set(np.flatnonzero(touching)) <= {7, 8, 10, 11} and touching[[7, 8]].all()
+
+
+@pytest.mark.parametrize("absolute", [False, True])
+def test_random_actions_never_produce_nan(box_hold, task_model, absolute):
+    m = task_model.model
+    d = mujoco.MjData(m)
+    ref = prepare_reference(box_hold.reference, task_model)
+    rng = np.random.default_rng(11)
+    d.qpos[:], d.qvel[:] = ref.qpos[0], ref.qvel[0]
+    warnings0 = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+    for k in range(150):
+        a = rng.uniform(-1, 1, 69)
+        d.ctrl[:] = np.pi * a if absolute else ref.hinge[min(k + 1, ref.num_frames - 1)] + 0.5 * a
+        mujoco.mj_step(m, d, nstep=task_model.substeps)
+        assert np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
+    assert d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number == warnings0
+
+
+def test_sim_config_rejects_a_timestep_that_does_not_divide_the_policy_step():
+    with pytest.raises(ValueError, match="timestep_s"):
+        SimConfig(timestep_s=0.01).substeps
+
+
+def test_rest_pose_helper_matches_model_zero_state():
+    root, local = rest_pose(1)
+    sim = build_humanoid()
+    np.testing.assert_allclose(sim.model.qpos0[:3], root[0], atol=1e-12)
