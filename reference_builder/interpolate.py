@@ -63,8 +63,11 @@ def spline_keys(frames: np.ndarray, keys: np.ndarray, num_frames: int) -> np.nda
     t = np.clip(np.arange(num_frames), frames[0], frames[-1])
     if len(frames) == 2:
         u = ((t - frames[0]) / (frames[1] - frames[0])).reshape((-1,) + (1,) * (keys.ndim - 1))
-        return keys[0] + u * (keys[1] - keys[0])
-    return CubicSpline(frames, keys, axis=0, bc_type="natural")(t)
+        out = keys[0] + u * (keys[1] - keys[0])
+    else:
+        out = CubicSpline(frames, keys, axis=0, bc_type="natural")(t)
+    out[frames] = keys  # exactly, not to the spline's rounding
+    return out
 
 
 def interpolate_human(frames: np.ndarray, root_keys: np.ndarray, rot_keys: np.ndarray, num_frames: int,

@@ -1,0 +1,104 @@
+"""IK, grasp placement and motion primitives against independently computed expectations."""
+
+import numpy as np
+import pytest
+
+import metrics
+from zerohoi_env import rotations as rot
+from zerohoi_env.skeleton import REST_OFFSETS, forward_kinematics, rest_pose
+from reference_builder import grasp, ik, primitives
+from reference_builder.templates import make_template
+
+
+def test_two_bone_ik_reaches_a_target_with_the_requested_end_orientation():
+    root, local = rest_pose(3)
+    target = np.array([[0.25, 0.35, 1.2], [0.3, 0.2, 1.5], [0.1, 0.45, 1.0]])
+    end = rot.from_axis_angle(np.array([[0.0, 0.0, 0.5], [0.3, 0.0, 0.0], [0.0, -0.4, 0.2]]))
+    out = ik.two_bone_ik(root, local, ik.LEFT_ARM, target, np.array([0.0, 0.0, -1.0]), end_rot=end)
+    joints, grot = forward_kinematics(root, out)
+    assert np.abs(joints[:, 20] - target).max() < 1e-9
+    assert rot.angle_between(grot[:, 20], end).max() < 1e-9
+    # Bone lengths are kept and the body above the shoulder is untouched.
+    rest_joints, _ = forward_kinematics(root, local)
+    assert np.allclose(np.linalg.norm(joints[:, 18] - joints[:, 16], axis=-1), np.linalg.norm(REST_OFFSETS[18]))
+    assert np.allclose(joints[:, :16], rest_joints[:, :16])
+    # The elbow bends towards the pole (down).
+    mid = 0.5 * (joints[:, 16] + joints[:, 20])
+    assert np.all(joints[:, 18, 2] < mid[:, 2])
+
+
+def test_unreachable_target_stretches_towards_it():
+    root, local = rest_pose(1)
+    target = np.array([[0.0, 2.0, 1.4]])
+    out = ik.two_bone_ik(root, local, ik.LEFT_ARM, target, np.array([0.0, 0.0, -1.0]))
+    joints, _ = forward_kinematics(root, out)
+    reach = np.linalg.norm(REST_OFFSETS[18]) + np.linalg.norm(REST_OFFSETS[20])
+    assert np.linalg.norm(joints[0, 20] - joints[0, 16]) == pytest.approx(0.999 * reach, rel=1e-6)
+
+
+def test_kabsch_recovers_a_known_transform():
+    rng = np.random.default_rng(0)
+    src = rng.normal(size=(6, 3))
+    q = rot.normalize(rng.normal(size=(4, 4)))
+    t = rng.normal(size=(4, 3))
+    dst = rot.rotate(q[:, None], src[None]) + t[:, None]
+    q2, t2 = grasp.kabsch(src, dst)
+    assert rot.angle_between(q, q2).max() < 1e-9 and np.abs(t - t2).max() < 1e-9
+
+
+@pytest.fixture(scope="module")
+def box():
+    return make_template("wooden_box", max_edge_m=0.05)
+
+
+def _run(name, category, left, right, mesh, **kw):
+    return primitives.generate(name, category, mesh.metadata["frame_offset_m"], mesh.metadata["size_m"], left, right, **kw).motion
+
+
+def test_standing_primitive_has_planted_feet_and_palms_on_the_grasp_points(box):
+    m = _run("stand_hold", "wooden_box", True, True, box)
+    assert m.num_frames == 90 and m.fps == 30.0
+    joints = m.joints
+    assert np.abs(joints[:, [7, 8, 10, 11]] - joints[:1, [7, 8, 10, 11]]).max() < 1e-9
+    assert metrics.foot_sliding(joints, 30.0) < 1e-6
+    points, normals, _ = grasp.palm_frames(joints, m.global_rot)
+    for side, contact in grasp.contacts_for(grasp.grasp_spec("wooden_box"), True, True).items():
+        target, normal, _ = grasp.palm_targets(m.object_pos, m.object_rot, contact, box.metadata["frame_offset_m"])
+        assert np.abs(points[:, side] - target).max() < 1e-6
+        assert np.abs(normals[:, side] - normal).max() < 1e-6
+    # The grasp heuristic, run on the posed hands, puts the object back where the primitive had it.
+    pos, q = grasp.place_object(joints, m.global_rot, "wooden_box", True, True, box.metadata["frame_offset_m"])
+    assert np.abs(pos - m.object_pos).max() < 1e-6 and rot.angle_between(q, m.object_rot).max() < 1e-6
+
+
+def test_walking_primitive_moves_forward_with_low_foot_sliding(box):
+    m = _run("carry", "wooden_box", True, True, box, duration_s=4.0)
+    joints = m.joints
+    assert joints[-1, 0, 0] - joints[0, 0, 0] > 1.5  # about 0.9 m/s for 4 s minus start and stop
+    assert metrics.foot_sliding(joints, 30.0) < 1.0
+    assert joints[:, [7, 8], 2].min() >= 0.08 - 1e-6  # soles never below the floor
+
+
+def test_sitting_primitive_puts_the_pelvis_on_the_seat():
+    chair = make_template("chair", max_edge_m=0.05)
+    m = _run("sit_down", "chair", False, False, chair)
+    seat_top = 0.45
+    assert m.joints[-1, 0, 2] == pytest.approx(seat_top + primitives.SEAT_DEPTH_BELOW_PELVIS_M, abs=1e-6)
+    assert m.object_pos[:, 2] == pytest.approx(np.full(m.num_frames, 0.45), abs=1e-6)  # chair on the floor
+    assert metrics.foot_sliding(m.joints, 30.0) < 1e-6
+
+
+def test_seed_varies_details_and_same_seed_repeats(box):
+    a = _run("stand_hold", "wooden_box", True, True, box, seed=1)
+    b = _run("stand_hold", "wooden_box", True, True, box, seed=1)
+    c = _run("stand_hold", "wooden_box", True, True, box, seed=2)
+    assert np.array_equal(a.local_rot, b.local_rot) and not np.allclose(a.root_pos, c.root_pos)
+
+
+def test_bad_primitive_inputs(box):
+    with pytest.raises(primitives.PrimitiveError, match="unknown motion primitive"):
+        _run("backflip", "wooden_box", True, True, box)
+    with pytest.raises(primitives.PrimitiveError, match="duration_s"):
+        _run("stand_hold", "wooden_box", True, True, box, duration_s=0.1)
+    with pytest.raises(primitives.PrimitiveError, match="not a seat"):
+        _run("sit_down", "flag", False, False, make_template("flag", max_edge_m=0.1))
