@@ -1,0 +1,51 @@
+"""Offscreen rendering of HOITrackEnv (tests/conftest.py sets MUJOCO_GL=egl before MuJoCo loads)."""
+
+import importlib.util
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import zerohoi_env.envs  # noqa: F401  (registers the ids)
+from zerohoi_env.envs.track import HOITrackEnv
+
+
+def test_rgb_array_shows_the_humanoid_and_the_green_reference_ghost():
+    env = HOITrackEnv(task="BoxHold", render_mode="rgb_array", width=160, height=120)
+    assert env.metadata["render_fps"] == 30.0
+    env.reset(seed=0)
+    for _ in range(15):
+        env.step(np.zeros(69, np.float32))
+    img = env.render()
+    env.close()
+    assert img.shape == (120, 160, 3) and img.dtype == np.uint8
+    r, g, b = (img[..., i].astype(int) for i in range(3))
+    ghost = (g > r + 25) & (g > b + 25)
+    assert ghost.sum() > 20  # the translucent reference overlays the body
+
+
+def test_depth_array_is_metres_to_the_scene():
+    env = HOITrackEnv(task="BoxHold", render_mode="depth_array", width=160, height=120)
+    env.reset(seed=0)
+    depth = env.render()
+    env.close()
+    assert depth.shape == (120, 160) and depth.dtype == np.float32
+    # The tracking camera sits 3.5 m from the pelvis, which is in the image centre.
+    assert 2.5 < float(depth[60, 80]) < 4.0
+
+
+def test_render_without_mode_warns_and_returns_none():
+    env = HOITrackEnv(task="BoxHold")
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
+
+
+@pytest.mark.skipif(importlib.util.find_spec("moviepy") is None, reason="Gymnasium's RecordVideo needs moviepy, which is not installed")
+def test_record_video_writes_a_file(tmp_path):
+    env = gym.wrappers.RecordVideo(gym.make("ZeroHOI/BoxHold-v0", render_mode="rgb_array", width=96, height=64), str(tmp_path))
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.zeros(69, np.float32))
+    env.close()
+    assert list(tmp_path.glob("*.mp4"))
