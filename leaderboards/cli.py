@@ -133,6 +133,7 @@ def register_leaderboard(p: argparse.ArgumentParser) -> None:
     check.add_argument("--strict", action="store_true",
                        help="also fail on baseline rows with no current result, changed bundles or definitions")
     check.add_argument("--update", action="store_true", help="write the current results as the baseline")
+    check.add_argument("--brief", action="store_true", help="list only the rows that did not plainly pass")
     check.add_argument("--methods", type=_csv, default=None, help="only these methods")
     check.add_argument("--tasks", type=_csv, default=None, help="only these tasks")
 
@@ -194,7 +195,7 @@ def _check(args) -> int:
     if args.tasks is not None:
         baseline = [b for b in baseline if b.task in args.tasks]
     report = regress.compare(baseline, rows, regress.load_tolerances(args.tolerance), strict=args.strict)
-    print(regress.format_report(report))
+    print(regress.format_report(report, brief=args.brief))
     return 0 if report.ok else 1
 
 

@@ -222,10 +222,13 @@ def _num(v: float | None) -> str:
     return "-" if v is None else f"{v:.6g}"
 
 
-def format_report(report: GateReport) -> str:
+def format_report(report: GateReport, brief: bool = False) -> str:
+    """The table of deltas with marks; ``brief`` leaves out the plain passes."""
     header = ["Method", "Task", "Metric", "Baseline", "Current", "Delta", "Allowed", "Status", "Note"]
     rows = []
     for c in report.comparisons:
+        if brief and c.status == "pass":
+            continue
         mark = "FAIL" if c.failed else ("WARN" if c.status.startswith("changed") or c.status == "absent"
                                         else "ok")
         delta = "-" if c.delta is None else f"{c.delta:+.6g}"

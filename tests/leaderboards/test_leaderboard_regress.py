@@ -54,6 +54,8 @@ def test_planted_worse_fs_fails(baseline_file):
     assert [(c.method, c.metric, c.status) for c in report.failed] == [("kinematic", "FS", "worse")]
     text = format_report(report)
     assert "FAIL worse" in text and "+0.03" in text and text.rstrip().endswith("rows failed")
+    brief = format_report(report, brief=True).splitlines()
+    assert len(brief) == 2 + 1 + 2 and "FAIL worse" in brief[2]  # header, rule, the failure, blank, verdict
 
 
 def test_changes_within_tolerance_and_improvements_pass(baseline_file):
