@@ -24,13 +24,13 @@ from metrics.iv import (
     object_voxels,
 )
 from metrics.penetration import penetration_depth, penetration_per_frame_m
-from metrics.scoring import METRIC_DESCRIPTIONS, METRIC_INFO, evaluate, score
+from metrics.scoring import METRIC_DESCRIPTIONS, METRIC_INFO, ScoreConfig, evaluate, metric_info, score
 from metrics.sdf import SDFGridConfig, clear_memory_caches, grid_sdf, signed_distance
 from metrics.skating import foot_skating_ratio
 from metrics.tracking import jitter, mpjpe_mm, object_position_error_cm, object_rotation_error_deg, root_error_mm
 
 __all__ = [
-    "METRIC_DESCRIPTIONS", "METRIC_INFO", "SDFGridConfig", "clear_memory_caches", "contact_percentage", "contact_percentage_posed", "contact_percentage_surface",
+    "METRIC_DESCRIPTIONS", "METRIC_INFO", "SDFGridConfig", "ScoreConfig", "metric_info", "clear_memory_caches", "contact_percentage", "contact_percentage_posed", "contact_percentage_surface",
     "evaluate", "floor_height", "foot_skating_ratio", "foot_sliding", "grid_sdf", "hand_surface_signed_distance",
     "hand_vertex_distance", "hand_vertex_distance_posed", "intersection_volume_cm3", "intersection_volume_exact_cm3",
     "interpenetration_volume", "interpenetration_volume_max", "iv_per_frame_cm3", "jitter", "mpjpe_mm",

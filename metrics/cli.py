@@ -19,6 +19,8 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reference", metavar="REF.npz", help="reference HOIMotion: adds MPJPE, root and object tracking errors")
     p.add_argument("--json", action="store_true", help="print machine-readable JSON instead of a table")
     p.add_argument("--per-frame", metavar="CSV", help="also write per-frame values to this CSV file")
+    p.add_argument("--iv-pitch-m", type=float, default=None, help="IV voxel pitch in metres (default 0.005, ObMan)")
+    p.add_argument("--contact-threshold-m", type=float, default=None, help="CP distance threshold in metres (default 0.05, CHOIS)")
 
 
 def format_table(result: dict[str, dict]) -> str:
@@ -74,17 +76,19 @@ def _object_mesh(args: argparse.Namespace, motion) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from metrics.scoring import METRIC_INFO, evaluate
+    from metrics.scoring import ScoreConfig, evaluate, metric_info
     from zerohoi_env.motion import HOIMotion
 
     try:
         motion = HOIMotion.load(args.motion)
         reference = HOIMotion.load(args.reference) if args.reference else None
-        values, frames = evaluate(motion, _object_mesh(args, motion), reference)
+        overrides = {k: v for k, v in (("iv_pitch_m", args.iv_pitch_m), ("contact_threshold_m", args.contact_threshold_m)) if v is not None}
+        config = ScoreConfig(**overrides)
+        values, frames = evaluate(motion, _object_mesh(args, motion), reference, config)
     except (ValueError, OSError) as exc:
         print(f"zerohoi score: error: {exc}", file=sys.stderr)
         return 2
-    result = {name: {"value": values[name], **info} for name, info in METRIC_INFO.items()}
+    result = {name: {"value": values[name], **info} for name, info in metric_info(config).items()}
     if args.per_frame:
         _atomic_write_text(Path(args.per_frame), per_frame_csv(frames, motion.fps, motion.num_frames))
     if args.json:

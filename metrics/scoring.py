@@ -16,12 +16,15 @@ resampled to the motion's.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
 from metrics import cp, fs, iv, penetration, skating, tracking
-from metrics.sdf import LRUCache
+from metrics.cp import CONTACT_THRESHOLD_M
+from metrics.iv import IV_PITCH_M
+from metrics.sdf import LRUCache, SDFGridConfig
 from zerohoi_env.motion import HOIMotion
 
 METRIC_INFO: dict[str, dict] = {
@@ -55,6 +58,41 @@ METRIC_DESCRIPTIONS: dict[str, str] = {
     "object_rot_error": "object orientation error against the reference",
 }
 
+
+
+@dataclass(frozen=True)
+class ScoreConfig:
+    """Parameters of the metrics; the defaults are the published definitions.
+
+    A non-default value is written into the definition of every metric it affects (e.g.
+    ``CP@chois-v1+contact_threshold_m=0.1``), so such numbers never pass for the standard ones.
+    """
+
+    iv_pitch_m: float = IV_PITCH_M
+    contact_threshold_m: float = CONTACT_THRESHOLD_M
+    sdf: SDFGridConfig = field(default_factory=SDFGridConfig)
+
+
+_AFFECTS = {
+    "iv_pitch_m": ("IV", "IV_max"),
+    "contact_threshold_m": ("CP", "CP_surface"),
+    "sdf": ("penetration_depth",),
+}
+
+
+def metric_info(config: ScoreConfig = ScoreConfig()) -> dict[str, dict]:
+    """:data:`METRIC_INFO` with the definitions that ``config`` gives."""
+    info = {name: dict(entry) for name, entry in METRIC_INFO.items()}
+    default = ScoreConfig()
+    for f in fields(ScoreConfig):
+        value = getattr(config, f.name)
+        if value != getattr(default, f.name):
+            text = f"{value:g}" if isinstance(value, float) else ",".join(f"{k.name}={getattr(value, k.name)}" for k in fields(value))
+            for name in _AFFECTS[f.name]:
+                info[name]["definition"] += f"+{f.name}={text}"
+    return info
+
+
 _LOADED = LRUCache(maxsize=16)
 
 
@@ -87,7 +125,8 @@ def _aligned_reference(motion: HOIMotion, reference: HOIMotion) -> tuple[HOIMoti
     return reference, min(motion.num_frames, reference.num_frames)
 
 
-def evaluate(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = None) -> tuple[dict[str, float | None], dict[str, np.ndarray]]:
+def evaluate(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = None,
+             config: ScoreConfig = ScoreConfig()) -> tuple[dict[str, float | None], dict[str, np.ndarray]]:
     """Summary values (every key of :data:`METRIC_INFO`) and per-frame arrays of a motion.
 
     Per-frame arrays have one row per frame of the motion (NaN where a metric has no value for
@@ -117,18 +156,19 @@ def evaluate(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = 
 
     mesh = resolve_object_mesh(motion, object_mesh)
     if motion.has_object and mesh is not None:
-        iv_frames = iv.iv_per_frame_cm3(motion, mesh)
+        iv_frames = iv.iv_per_frame_cm3(motion, mesh, config.iv_pitch_m)
         values["IV"], values["IV_max"] = float(iv_frames.mean()), float(iv_frames.max())
         frames["IV_cm3"] = iv_frames
         vertex_dist = cp.hand_vertex_distance_posed(joints, np.asarray(mesh.vertices), motion.object_pos, motion.object_rot)
-        contact = cp.contact_frames(vertex_dist)
+        contact = cp.contact_frames(vertex_dist, config.contact_threshold_m)
         values["CP"] = float(100.0 * contact.mean())
         frames["contact"] = contact.astype(float)
-        surface = cp.hand_surface_signed_distance(joints, mesh, motion.object_pos, motion.object_rot)
-        contact_surface = cp.contact_frames(surface)
+        surface = cp.hand_surface_signed_distance(joints, mesh, motion.object_pos, motion.object_rot,
+                                                  exact_within_m=max(2 * config.contact_threshold_m, 0.03))
+        contact_surface = cp.contact_frames(surface, config.contact_threshold_m)
         values["CP_surface"] = float(100.0 * contact_surface.mean())
         frames["contact_surface"] = contact_surface.astype(float)
-        depth = penetration.penetration_per_frame_m(motion, mesh)
+        depth = penetration.penetration_per_frame_m(motion, mesh, sdf_config=config.sdf)
         values["penetration_depth"] = float(depth.mean())
         frames["penetration_m"] = depth
 
@@ -146,7 +186,8 @@ def evaluate(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = 
     return values, frames
 
 
-def score(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = None) -> dict[str, dict]:
+def score(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = None,
+          config: ScoreConfig = ScoreConfig()) -> dict[str, dict]:
     """Every metric of ``motion``: ``{name: {"value", "unit", "definition", "higher_is_better"}}``.
 
     Args:
@@ -155,6 +196,7 @@ def score(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = Non
             motion's ``object_mesh`` path. Without a mesh or without an object pose the object
             metrics (IV, IV_max, CP, CP_surface, penetration_depth) are None.
         reference: the motion it should have followed; enables MPJPE, root and object errors.
+        config: metric parameters (defaults: the published definitions).
     """
-    values, _ = evaluate(motion, object_mesh, reference)
-    return {name: {"value": values[name], **info} for name, info in METRIC_INFO.items()}
+    values, _ = evaluate(motion, object_mesh, reference, config)
+    return {name: {"value": values[name], **info} for name, info in metric_info(config).items()}
