@@ -23,6 +23,7 @@ from leaderboards.jobs import Job, config_hash, run_job
 from leaderboards.store import JobRecord, Store
 
 DEFAULT_METHODS = ("kinematic", "pd-playback", "zero-action", "random")
+"""Methods run when none are named; ``ppo`` joins them when every selected task ships a policy."""
 SEEDED_INIT_NOISE_RAD = 0.02
 VERSIONED_PACKAGES = ("zerohoi", "numpy", "scipy", "mujoco", "gymnasium", "torch", "stable-baselines3",
                       "trimesh", "scikit-learn", "matplotlib", "ray")
@@ -31,7 +32,7 @@ VERSIONED_PACKAGES = ("zerohoi", "numpy", "scipy", "mujoco", "gymnasium", "torch
 @dataclass
 class BenchmarkConfig:
     tasks: Sequence[str] | str = "all"
-    methods: Sequence[str] = DEFAULT_METHODS
+    methods: Sequence[str] | None = None
     seeds: int = 1
     executor: str = "local"
     jobs: int = 1
@@ -48,13 +49,13 @@ class BenchmarkConfig:
     def validate(self) -> None:
         if int(self.seeds) < 1:
             raise ValueError(f"--seeds must be >= 1, got {self.seeds}")
-        if not self.methods:
+        if self.methods is not None and not self.methods:
             raise ValueError("--methods: no method given")
         if self.init_noise is not None and not self.init_noise >= 0:
             raise ValueError(f"--init-noise must be >= 0, got {self.init_noise}")
         from baselines.evaluate import parse_method
 
-        for m in self.methods:
+        for m in self.methods or ():
             parse_method(m)
 
     @property
@@ -67,6 +68,7 @@ class BenchmarkConfig:
 @dataclass
 class BenchmarkOutcome:
     run_id: int
+    methods: list[str]
     jobs: list[Job]
     skipped: list[Job]
     records: list[JobRecord]
@@ -118,7 +120,18 @@ def _is_physics(method: str) -> bool:
     return parse_method(method).kind in PHYSICS_KINDS
 
 
-def make_jobs(cfg: BenchmarkConfig, tasks: Sequence[tuple[str, str, str]]) -> list[Job]:
+def default_methods(task_labels: Sequence[str]) -> list[str]:
+    """``DEFAULT_METHODS``, plus ``ppo`` when a shipped policy exists for every task (a method
+    with fewer tasks would shrink the set of common tasks every mean is taken over)."""
+    from baselines.ppo import POLICY_DIR
+
+    methods = list(DEFAULT_METHODS)
+    if task_labels and all((Path(POLICY_DIR) / f"{label}.pt").is_file() for label in task_labels):
+        methods.append("ppo")
+    return methods
+
+
+def make_jobs(cfg: BenchmarkConfig, tasks: Sequence[tuple[str, str, str]], methods: Sequence[str]) -> list[Job]:
     definitions = metric_definitions()
     if cfg.videos and cfg.out is None:
         raise ValueError("--videos needs an --out folder to write them to")
@@ -126,7 +139,7 @@ def make_jobs(cfg: BenchmarkConfig, tasks: Sequence[tuple[str, str, str]]) -> li
     video_dir = str(Path(cfg.out) / "videos") if cfg.videos else None
     jobs = []
     for label, ref, bundle_hash in tasks:
-        for method in cfg.methods:
+        for method in methods:
             opts = dict(cfg.options)
             physics = _is_physics(method)
             if physics:
@@ -179,7 +192,8 @@ def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
 
     cfg.validate()
     tasks = resolve_tasks(cfg.tasks)
-    jobs = make_jobs(cfg, tasks)
+    methods = list(cfg.methods) if cfg.methods is not None else default_methods([t[0] for t in tasks])
+    jobs = make_jobs(cfg, tasks, methods)
     executor = make_executor(cfg.executor, jobs=cfg.jobs, address=cfg.address,
                              isolate_home=cfg.ray_isolate_home)
     with Store(cfg.db) as store:
@@ -190,10 +204,11 @@ def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
                       if k not in ("db", "out", "force", "jobs", "executor", "address", "ray_isolate_home",
                                    "videos", "rollouts")}
         run_config["tasks"] = [[label, h] for label, _, h in tasks]
+        run_config["methods"] = methods
         run_config["init_noise"] = cfg.effective_init_noise
         run_id = store.start_run(command, code_version(), package_versions(), run_config,
                                  config_hash(run_config))
-        print(f"run {run_id}: {len(jobs)} jobs ({len(tasks)} tasks x {len(cfg.methods)} methods x "
+        print(f"run {run_id}: {len(jobs)} jobs ({len(tasks)} tasks x {len(methods)} methods x "
               f"{cfg.seeds} seeds), {len(skipped)} already stored, {len(todo)} to run on "
               f"{executor.name} ({cfg.jobs} workers)", file=log)
         records: list[JobRecord] = []
@@ -212,4 +227,4 @@ def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
             complete = True
         finally:
             store.finish_run(run_id, complete=complete)
-    return BenchmarkOutcome(run_id=run_id, jobs=jobs, skipped=skipped, records=records)
+    return BenchmarkOutcome(run_id=run_id, methods=methods, jobs=jobs, skipped=skipped, records=records)

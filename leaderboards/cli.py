@@ -59,9 +59,9 @@ def register_benchmark(p: argparse.ArgumentParser) -> None:
     from leaderboards.benchmark import DEFAULT_METHODS, SEEDED_INIT_NOISE_RAD
 
     p.add_argument("--tasks", default="all", help="'all' (every registered task) or A,B,... names or bundle folders")
-    p.add_argument("--methods", type=_csv, default=list(DEFAULT_METHODS),
-                   help=f"comma-separated methods (default {','.join(DEFAULT_METHODS)}; also ppo, ppo:CKPT, "
-                        "chois:PATH, hoidiff:PATH, module:function)")
+    p.add_argument("--methods", type=_csv, default=None,
+                   help=f"comma-separated methods (default {','.join(DEFAULT_METHODS)}, plus ppo when every task "
+                        "ships a policy; also ppo:CKPT, chois:PATH, hoidiff:PATH, module:function)")
     p.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per (task, method) (default 1)")
     p.add_argument("--init-noise", type=float, default=None,
                    help=f"initial-state noise of physics methods, rad (default 0 for one seed, "
@@ -102,7 +102,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - start
     tasks = sorted({j.task for j in outcome.jobs})
     with Store(cfg.db) as store:
-        board = aggregate.build(store.latest_results(methods=cfg.methods, tasks=tasks), methods=cfg.methods)
+        board = aggregate.build(store.latest_results(methods=outcome.methods, tasks=tasks), methods=outcome.methods)
         failed = [j for j in store.jobs(outcome.run_id) if j["status"] == "failed"]
         if cfg.out is not None:
             paths = render.write_report(cfg.out, board, store.runs(), store.artefacts(), failed)

@@ -141,3 +141,14 @@ def test_local_and_ray_executors_give_identical_results(tmp_path, box_lift_task)
 
     assert scores(tmp_path / "ray.sqlite") == scores(tmp_path / "local.sqlite")
     assert len(scores(tmp_path / "local.sqlite")) == 2 * len(metrics.METRIC_INFO)
+
+
+def test_default_methods_add_ppo_only_when_every_task_ships_a_policy(tmp_path, monkeypatch):
+    import baselines.ppo
+
+    from leaderboards.benchmark import DEFAULT_METHODS, default_methods
+
+    monkeypatch.setattr(baselines.ppo, "POLICY_DIR", tmp_path)
+    (tmp_path / "BoxHold.pt").write_bytes(b"")
+    assert default_methods(["BoxHold"]) == [*DEFAULT_METHODS, "ppo"]
+    assert default_methods(["BoxHold", "BoxLift"]) == list(DEFAULT_METHODS)
