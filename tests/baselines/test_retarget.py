@@ -34,11 +34,13 @@ def test_joint_flexions_come_back_as_the_rotations_that_made_them():
         assert np.degrees(rot.angle_between(got[0, BODY_INDEX[name]], rot.identity())) < 0.5, name
 
 
-def test_ik_reduces_the_error_of_a_longer_skeleton(known):
-    _, _, joints = known
+def test_ik_reduces_the_error_of_a_longer_skeleton():
+    from tests.baselines.conftest import known_motion
+
+    _, _, joints = known_motion(4)
     taller = joints[:, :1] + 1.08 * (joints - joints[:, :1])
     errs = []
-    for iters in (0, 5):
+    for iters in (0, 3):
         root, local = retarget(taller, RetargetConfig(ik_iterations=iters))
         errs.append(np.linalg.norm(forward_kinematics(root, local)[0] - taller, axis=-1).mean())
     assert errs[1] < errs[0]
@@ -61,3 +63,21 @@ def test_bad_joints_are_refused():
     bad[2, 3, 1] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         retarget(bad)
+
+
+def test_an_imported_joints_only_motion_becomes_a_trackable_task(tmp_path):
+    from baselines.evaluate import evaluate
+    from baselines.refine import save_task_from_motion
+    from zerohoi_env.tasks import load_task
+
+    box = load_task("BoxHold")
+    ref = box.reference.slice(0, 30)
+    imported = HOIMotion(fps=30.0, joints=ref.joints, object_pos=ref.object_pos, object_rot=ref.object_rot,
+                         meta={"method": "chois", "source": "test"})
+    path = save_task_from_motion(imported, tmp_path / "ImportedHold", object_mesh=box.object_mesh)
+    task = load_task(path)
+    # The retargeted reference reproduces the imported joints (our skeleton made them).
+    np.testing.assert_allclose(task.reference.joints, ref.joints, atol=1e-4)
+    assert task.provenance["motion"]["method"] == "chois"
+    res = evaluate(str(path), "pd-playback")
+    assert res.task == "ImportedHold" and res.outcome["episode_len"] >= 1

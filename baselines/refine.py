@@ -1,0 +1,71 @@
+"""Imported motions as tracking tasks: physically refine CHOIS / HOI-Diff outputs with our tracker.
+
+Neither CHOIS nor HOI-Diff checks its output in a simulator. :func:`task_from_motion` turns any
+imported motion with an object into a :class:`~zerohoi_env.tasks.TaskBundle` (retargeted to
+skeleton rotations when it is joints-only, resampled to 30 fps), so that
+``evaluate(bundle_dir, "pd-playback")``, a trained PPO policy or ``gymnasium.make(
+"ZeroHOI/Track-v0", task=bundle_dir)`` can track it; the tracked rollout is the physically
+refined motion.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import trimesh
+
+from baselines.retarget import RetargetConfig, retarget_motion
+from zerohoi_env.motion import HOIMotion
+from zerohoi_env.objects import load_mesh, remesh
+from zerohoi_env.tasks import REFERENCE_FPS, TaskBundle, make_procedural_bundle
+
+
+def task_from_motion(
+    motion: HOIMotion,
+    name: str,
+    object_mesh: str | os.PathLike | trimesh.Trimesh | None = None,
+    prompt: str = "",
+    contact: tuple[str, ...] = ("L_Wrist", "R_Wrist"),
+    separate: tuple[str, ...] = (),
+    category: str = "imported",
+    retarget_config: RetargetConfig = RetargetConfig(),
+) -> TaskBundle:
+    """A tracking task whose reference is ``motion`` (which must carry an object pose).
+
+    Args:
+        object_mesh: the object (mesh or path); defaults to the motion's ``object_mesh`` path.
+        contact, separate: the contact labels (LABEL_PARTS names); by default both wrists touch.
+    """
+    if not motion.has_object:
+        raise ValueError("motion: has no object pose; a tracking task needs one (import it with its object meshes)")
+    mesh_source = object_mesh if object_mesh is not None else motion.object_mesh
+    if mesh_source is None:
+        raise ValueError("object_mesh: the motion names no object mesh; pass one")
+    mesh = mesh_source if isinstance(mesh_source, trimesh.Trimesh) else load_mesh(mesh_source)
+    if abs(motion.fps - REFERENCE_FPS) > 1e-9:
+        motion = motion.resample(REFERENCE_FPS)
+    if not motion.has_rotations:
+        motion = retarget_motion(motion, retarget_config)
+    reference = HOIMotion(
+        fps=motion.fps, root_pos=motion.root_pos, local_rot=motion.local_rot, object_pos=motion.object_pos,
+        object_rot=motion.object_rot, meta={**motion.meta, "kind": "imported reference"},
+    )
+    hands = {"left": "L_Wrist" in contact, "right": "R_Wrist" in contact}
+    return make_procedural_bundle(
+        name=name, prompt=prompt or f"imported {motion.meta.get('method', 'motion')}", reference=reference,
+        object_mesh=remesh(mesh, 0.02), object_category=category, contact=list(contact), separate=list(separate),
+        hand_contact=hands,
+        provenance={
+            "motion": {"backend": "import", "source": motion.meta.get("source"), "method": motion.meta.get("method"),
+                       "retarget_mpjpe_m": motion.meta.get("retarget_mpjpe_m")},
+            "object": {"backend": "import", "mesh": str(mesh_source) if not isinstance(mesh_source, trimesh.Trimesh) else "given"},
+            "contacts": {"backend": "manual"},
+        },
+    )
+
+
+def save_task_from_motion(motion: HOIMotion, out: str | os.PathLike, **kwargs) -> Path:
+    """:func:`task_from_motion` saved as a bundle folder ``out`` (named after the folder)."""
+    out = Path(out)
+    return task_from_motion(motion, name=out.name, **kwargs).save(out)
