@@ -245,9 +245,13 @@ def build(text: str, config: BuildConfig | None = None) -> BuildResult:
 
 
 def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
+    source = _milestone_source(cfg)  # fails fast on a bad --images/--video/--keypoints
     parsed = st.run("prompt", prompt.parse_prompt, text, cfg.category)
-    labeller = contacts.make_labeller("llm" if cfg.llm_url else "rules", **(
-        {"url": cfg.llm_url, "model": cfg.llm_model, "api_key_env": cfg.llm_key_env, "cache_dir": cfg.llm_cache} if cfg.llm_url else {}))
+    llm = {}
+    if cfg.llm_url:
+        llm = {"url": cfg.llm_url, "model": cfg.llm_model, "api_key_env": cfg.llm_key_env,
+               "cache_dir": cfg.llm_cache or objects.cache_dir() / "llm"}
+    labeller = contacts.make_labeller("llm" if cfg.llm_url else "rules", **llm)
     labels = st.run("contacts", labeller.labels, parsed)
     mesh, object_prov = st.run("object", _template, cfg, parsed)
     prior_backend = motion_prior.make_prior("file", path=cfg.motion_file, fmt=cfg.motion_format) if cfg.motion_file else motion_prior.make_prior()
@@ -255,7 +259,6 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
     prior_res = st.run("motion", prior_backend.generate, parsed, labels, mesh, duration, cfg.seed)
     prior = prior_res.motion
     frames = milestones2d.milestone_frames(prior.num_frames, cfg.milestones)
-    source = _milestone_source(cfg)
     ms = st.run("milestones", source.milestones, prior, mesh, frames)
     up, uplift_prov = st.run("pose_uplift", _uplift, ms, prior, frames, cfg)
     root_keys = prior.root_pos[frames]

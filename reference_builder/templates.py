@@ -330,8 +330,8 @@ def load_user_template(path: str, category: str | None = None, keep_scale: bool 
         mesh = objects.load_mesh(path)
     except objects.ObjectMeshError as exc:
         raise TemplateError(f"cannot use {path} as an object template: {exc}") from None
-    except (OSError, ValueError) as exc:
-        raise TemplateError(f"cannot read object mesh {path}: {exc}") from None
+    except Exception as exc:  # trimesh and pymeshlab raise many types for unreadable files
+        raise TemplateError(f"cannot read object mesh {path}: {type(exc).__name__}: {exc}".replace("\n", " ")) from None
     if category is not None and not keep_scale:
         target = category_size_m(category)
         mesh.apply_scale(target / float(max(mesh.extents)))

@@ -14,6 +14,8 @@ import sys
 SUBCOMMANDS: list[tuple[str, str, str]] = [
     ("info", "zerohoi_env.cli_core", "versions of Python, MuJoCo, torch, numpy and the offscreen GL backend"),
     ("motion", "zerohoi_env.cli_core", "inspect HOIMotion files"),
+    ("build", "reference_builder.cli", "build a TaskBundle from a text prompt (offline, stage by stage, with provenance)"),
+    ("tasks", "reference_builder.cli", "list registered tasks, or show one task's contact labels and provenance"),
     ("score", "metrics.cli", "score an HOIMotion file: FS, IV, CP and extras with units and definition versions"),
     ("train", "baselines.cli", "train a PPO tracker on a task (resumable, TensorBoard, policy-only export)"),
     ("eval", "baselines.cli", "run a method on a task (kinematic, pd-playback, ppo, imports, module:function) and score it"),

@@ -1,0 +1,97 @@
+"""End to end: ``zerohoi build`` of one prompt (small K, small images), its bundle, byte identity
+on a rebuild, the task commands, and one-line errors for bad inputs."""
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from zerohoi_env import cli
+from zerohoi_env.skeleton import forward_kinematics
+from zerohoi_env.tasks import TaskBundle
+from reference_builder.pipeline import STAGES, BuildConfig, build
+
+PROMPT = "a man is holding a volleyball in his right hand"
+SMALL = ["--milestones", "3", "--image-size", "96", "--uplift-iterations", "60", "--max-edge", "0.04", "--pose6d", "gt", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    root = tmp_path_factory.mktemp("build")
+    out = root / "a" / "Ball"
+    rc = cli.main(["build", PROMPT, "--out", str(out), "--preview", str(root / "preview.png"), *SMALL])
+    assert rc == 0
+    return root, out
+
+
+def test_bundle_loads_with_provenance_of_every_stage(built):
+    root, out = built
+    b = TaskBundle.load(out)
+    assert b.name == "Ball" and b.object_category == "volleyball"
+    assert b.reference.fps == 30.0 and b.reference.num_frames == 90 and len(b.milestone_frames) == 3
+    assert b.hand_contact == {"left": False, "right": True} and "R_Wrist" in b.contact
+    for stage in ("prompt", "contacts", "object", "motion", "milestones", "pose_uplift", "pose6d", "interpolation", "checks"):
+        assert stage in b.provenance
+    assert "self-consistency" in b.provenance["note"]
+    assert b.provenance["pose6d"]["backend"].startswith("ground-truth")
+    log = json.loads((out / "build_log.json").read_text())
+    assert set(log["timings_s"]) == set(STAGES)
+    assert (root / "preview.png").stat().st_size > 0
+    # The reference passes through the milestones (upper body; foot locking may touch the legs).
+    ref_j = b.reference.joints[b.milestone_frames]
+    ms_j = forward_kinematics(b.milestones.root_pos, b.milestones.local_rot)[0]
+    assert np.abs(ref_j[:, 12:] - ms_j[:, 12:]).max() < 1e-6
+    assert np.abs(b.reference.object_pos[b.milestone_frames] - b.milestones.object_pos).max() < 1e-6
+    assert b.provenance["checks"]["FS"] < 0.1  # a standing hold
+
+
+def test_same_prompt_and_seed_give_a_byte_identical_bundle(built):
+    root, out = built
+    again = root / "b" / "Ball"
+    build(PROMPT, BuildConfig(out=str(again), milestones=3, image_size=96, uplift_iterations=60, max_edge_m=0.04,
+                              pose6d="gt", progress=False))
+    files = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file() and p.name != "build_log.json")
+    assert files == sorted(p.relative_to(again) for p in again.rglob("*") if p.is_file() and p.name != "build_log.json")
+    for rel in files:
+        assert (out / rel).read_bytes() == (again / rel).read_bytes(), rel
+
+
+def test_tasks_list_and_show(built, capsys, monkeypatch):
+    root, _ = built
+    monkeypatch.setenv("ZEROHOI_TASK_PATH", str(root / "a"))
+    assert cli.main(["tasks", "list", "--names"]) == 0
+    names = capsys.readouterr().out.split()
+    assert "Ball" in names and "BoxHold" in names
+    assert cli.main(["tasks", "list"]) == 0
+    listing = capsys.readouterr().out
+    assert PROMPT in listing and "90 fr" in listing
+    assert cli.main(["tasks", "show", "Ball"]) == 0
+    shown = capsys.readouterr().out
+    assert "R_Wrist" in shown and "provenance" in shown and "pose_uplift" in shown
+
+
+@pytest.mark.parametrize("args, message", [
+    (["   "], "prompt is empty"),
+    (["a man rides a unicycle"], "known categories"),
+    (["a man holds a box", "--object", "MISSING.obj"], "no such file"),
+    (["a man holds a box", "--object", "GARBAGE.obj"], "GARBAGE.obj"),
+    (["a man holds a box", "--images", "EMPTY"], "no images"),
+])
+def test_bad_inputs_give_one_line_errors(tmp_path, capsys, args, message):
+    (tmp_path / "GARBAGE.obj").write_text("v 0 0 0\nf 1 1 1\nthis is not a mesh\n")
+    (tmp_path / "EMPTY").mkdir()
+    args = [str(tmp_path / a) if a in ("MISSING.obj", "GARBAGE.obj", "EMPTY") else a for a in args]
+    rc = cli.main(["build", *args, "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and message in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_user_mesh_is_scaled_to_the_category(tmp_path):
+    mesh_path = tmp_path / "ball.ply"
+    trimesh.creation.icosphere(subdivisions=2, radius=3.0).export(mesh_path)
+    res = build(PROMPT, BuildConfig(object_mesh=str(mesh_path), milestones=2, image_size=64, uplift_iterations=5,
+                                    max_edge_m=0.05, pose6d="gt", progress=False))
+    assert max(res.bundle.object_mesh.extents) == pytest.approx(0.21, abs=0.005)
+    assert res.bundle.provenance["object"]["backend"] == "mesh-file"
