@@ -26,7 +26,7 @@ normaliser's statistics are stored as ``.npz`` next to each checkpoint (never as
 Policy-only weights (:func:`export_policy`, :func:`load_policy`): the actor's tensors and the
 normaliser in one ``.pt`` file read with ``torch.load(weights_only=True)``, plus a JSON record (net
 shape, action mode, training record). No optimiser state, no value net: a [256, 256] policy is
-well under 1 MB, the paper's [1024, 512] about 3 MB.
+0.7 MB, the paper's [1024, 512] 3.7 MB.
 """
 
 from __future__ import annotations
@@ -93,12 +93,14 @@ PRESETS: dict[str, PPOConfig] = {
     "cpu": PPOConfig(),
     "paper": PPOConfig(
         net_arch=(1024, 512), activation="relu", learning_rate=2e-5, gamma=0.99, ent_coef=0.01,
-        clip_range=0.2, learn_std=False, log_std_init=-1.5, n_steps=32, batch_size=512, n_epochs=5,
+        clip_range=0.2, learn_std=False, log_std_init=-1.5, n_steps=2048, batch_size=64, n_epochs=10,
         action_mode="absolute", reward_mode="product",
     ),
 }
-"""``paper`` keeps the paper's absolute action mode (actions are target rotations); ``cpu`` uses
-the env's default residual mode, which starts from pd-playback instead of from nothing."""
+"""``paper`` keeps the paper's absolute action mode (actions are target rotations) and product
+reward; what the paper does not give (rollout length, minibatch, epochs, GAE, the constant std)
+takes SB3's PPO defaults, with the std of ``cpu``. ``cpu`` uses the env's default residual mode,
+which starts from pd-playback instead of from nothing."""
 
 
 def preset(name: str, **overrides: Any) -> PPOConfig:
