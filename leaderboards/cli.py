@@ -105,7 +105,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
         board = aggregate.build(store.latest_results(methods=outcome.methods, tasks=tasks), methods=outcome.methods)
         failed = [j for j in store.jobs(outcome.run_id) if j["status"] == "failed"]
         if cfg.out is not None:
-            paths = render.write_report(cfg.out, board, store.runs(), store.artefacts(), failed)
+            paths = render.write_report(cfg.out, board, store.runs(), store.artefacts(latest_only=True), failed)
     metrics = None if args.all_metrics else [m for m in TERMINAL_METRICS if m in board.metric_names]
     print(render.markdown(board, metrics=metrics, failed_jobs=failed))
     print(f"{len(outcome.records)} jobs run in {elapsed:.1f} s ({len(outcome.failed)} failed), "
@@ -165,14 +165,14 @@ def _show(args) -> int:
 
     with _existing_db(args.db) as store:
         board = aggregate.build(store.latest_results(methods=args.methods, tasks=args.tasks), methods=args.methods)
-        failed = [j for j in store.jobs() if j["status"] == "failed"
-                  and (args.methods is None or j["method"] in args.methods)
+        failed = [j for j in store.open_failures()
+                  if (args.methods is None or j["method"] in args.methods)
                   and (args.tasks is None or j["task"] in args.tasks)]
         if args.out:
-            paths = render.write_report(args.out, board, store.runs(), store.artefacts(), failed)
+            paths = render.write_report(args.out, board, store.runs(), store.artefacts(latest_only=True), failed)
             print(f"report: {paths['html']}", file=sys.stderr)
     metrics = None if args.all_metrics else [m for m in TERMINAL_METRICS if m in board.metric_names]
-    print(render.markdown(board, metrics=metrics))
+    print(render.markdown(board, metrics=metrics, failed_jobs=failed))
     return 0
 
 

@@ -236,8 +236,10 @@ def html_report(board: Leaderboard, runs: Sequence[Mapping] = (), artefacts: Seq
                          f"<pre>{_e(j.get('error') or '')}</pre></li>")
         parts.append("</ul>")
 
+    used = set().union(*board.run_ids.values()) | {j["run_id"] for j in failed_jobs if "run_id" in j}
+    runs = [r for r in runs if r["id"] in used]
     if runs:
-        parts.append("<h2>Runs</h2>")
+        parts.append("<h2>Runs behind these rows</h2>")
         for run in runs:
             versions = json.dumps(run.get("package_versions", {}), sort_keys=True)
             parts.append(

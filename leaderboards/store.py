@@ -362,18 +362,34 @@ class Store:
                        tasks: Iterable[str] | None = None) -> list[ResultRow]:
         """The current results: for each (method, task, seed) the newest ``ok`` job's metric rows."""
         rows = self._conn.execute(
-            "SELECT r.* FROM results r JOIN jobs j ON j.id = r.job_id"
-            " WHERE j.id IN (SELECT max(id) FROM jobs WHERE status = 'ok' GROUP BY method, task, seed)"
+            f"SELECT r.* FROM results r WHERE r.job_id IN ({self._LATEST_OK_JOBS})"
             " ORDER BY r.method, r.task, r.seed, r.metric").fetchall()
         methods = None if methods is None else set(methods)
         tasks = None if tasks is None else set(tasks)
         return [_result_row(r) for r in rows
                 if (methods is None or r["method"] in methods) and (tasks is None or r["task"] in tasks)]
 
-    def artefacts(self) -> list[dict]:
+    _LATEST_OK_JOBS = "SELECT max(id) FROM jobs WHERE status = 'ok' GROUP BY method, task, seed"
+
+    def artefacts(self, latest_only: bool = False) -> list[dict]:
+        """Rollout/video paths with their job; ``latest_only``: those of the current results."""
+        where = f" WHERE j.id IN ({self._LATEST_OK_JOBS})" if latest_only else ""
         return [dict(r) for r in self._conn.execute(
             "SELECT a.kind, a.path, j.method, j.task, j.seed, j.run_id FROM artefacts a"
-            " JOIN jobs j ON j.id = a.job_id ORDER BY a.id")]
+            f" JOIN jobs j ON j.id = a.job_id{where} ORDER BY a.id")]
+
+    def open_failures(self) -> list[dict]:
+        """Failed jobs not superseded by a later ``ok`` job of the same (method, task, seed)."""
+        out = []
+        for r in self._conn.execute(
+                "SELECT * FROM jobs f WHERE f.status = 'failed' AND NOT EXISTS (SELECT 1 FROM jobs o"
+                " WHERE o.status = 'ok' AND o.method = f.method AND o.task = f.task AND o.seed = f.seed"
+                " AND o.id > f.id) AND f.id IN (SELECT max(id) FROM jobs GROUP BY method, task, seed)"
+                " ORDER BY f.id"):
+            d = dict(r)
+            d["outcome"] = json.loads(d["outcome"])
+            out.append(d)
+        return out
 
     # -- export / import -------------------------------------------------------------------
     def export_json(self) -> dict:

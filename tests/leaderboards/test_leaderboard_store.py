@@ -214,3 +214,18 @@ def test_json_export_import_and_csv(tmp_path):
         with pytest.raises(StoreError, match="malformed export"):
             b.import_json(broken)
         assert len(b.runs()) == 1
+
+
+def test_open_failures_and_latest_artefacts(tmp_path):
+    with Store(tmp_path / "r.sqlite") as s:
+        r1 = _start(s)
+        s.record_job(r1, JobRecord("a", "T", 0, "h", "c1", scores=scores(), artefacts=(("rollout", "old.npz"),)))
+        s.record_job(r1, _job(method="b", error="first failure"))
+        s.record_job(r1, _job(method="c", error="fixed later"))
+        r2 = _start(s)
+        s.record_job(r2, JobRecord("a", "T", 0, "h", "c1", scores=scores(), artefacts=(("rollout", "new.npz"),)))
+        s.record_job(r2, _job(method="b", error="second failure"))
+        s.record_job(r2, _job(method="c"))
+        assert [(j["method"], j["error"]) for j in s.open_failures()] == [("b", "second failure")]
+        assert [a["path"] for a in s.artefacts(latest_only=True)] == ["new.npz"]
+        assert [a["path"] for a in s.artefacts()] == ["old.npz", "new.npz"]
