@@ -25,6 +25,7 @@ in newtons; arrays in the SMPL body order.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -110,8 +111,8 @@ def object_reward(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref
 def regularisation_reward(action: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, w: RewardWeights = RewardWeights()) -> float:
     """R_reg from the action (69,) and the body velocities (24, 3) of this and the previous step."""
     dv = vel - prev_vel
-    acc = np.sqrt(_row_dot(dv, dv)).sum()
-    return float(np.exp(w.action * np.sqrt(np.dot(action, action)) + w.acc * acc))
+    acc = float(np.sqrt(_row_dot(dv, dv)).sum())
+    return math.exp(w.action * math.sqrt(float(np.dot(action, action))) + w.acc * acc)
 
 
 def part_matrix() -> np.ndarray:
@@ -154,7 +155,7 @@ def contact_reward(part_forces_n: np.ndarray, labels: ContactLabels, w: RewardWe
     if labels.parts.size == 0:
         return 1.0, 1.0
     mismatch = np.count_nonzero((part_forces_n < w.contact_threshold_n) != (labels.separate > 0.5))
-    return float(np.exp(w.contact * mismatch)), 1.0 - mismatch / int(labels.parts.size)
+    return math.exp(w.contact * mismatch), 1.0 - mismatch / int(labels.parts.size)
 
 
 def combine(r_body: float, r_obj: float, r_reg: float, r_contact: float, mode: str = "product", w: RewardWeights = RewardWeights()) -> float:

@@ -96,7 +96,7 @@ def test_reference_arrays_reproduce_the_motion(box_hold, task_model):
     assert np.abs(ref.qvel).max() < 1e-9 and np.abs(ref.body_vel).max() < 1e-9
 
 
-def test_vectorised_contact_forces_equal_mj_contact_force(box_hold, task_model):
+def test_contact_sensors_equal_a_loop_over_mj_contact_force(box_hold, task_model):
     m = task_model.model
     d = mujoco.MjData(m)
     ref = prepare_reference(box_hold.reference, task_model)
@@ -106,8 +106,7 @@ def test_vectorised_contact_forces_equal_mj_contact_force(box_hold, task_model):
     for k in range(40):
         d.ctrl[:] = ref.hinge[1] + 0.02 * rng.uniform(-1, 1, 69)
         mujoco.mj_step(m, d, nstep=task_model.substeps)
-        fast = np.zeros((NUM_BODIES, 3))
-        object_forces(d, task_model.geom_slot, fast)
+        fast = object_forces(task_model, d)
         slow = np.zeros((NUM_BODIES, 3))
         floor = np.zeros(NUM_BODIES, dtype=bool)
         f6 = np.zeros(6)
@@ -124,7 +123,7 @@ def test_vectorised_contact_forces_equal_mj_contact_force(box_hold, task_model):
                 if a == NUM_BODIES + 1 and b < NUM_BODIES:
                     floor[b] = True
         np.testing.assert_allclose(fast, slow, atol=1e-9)
-        np.testing.assert_array_equal(floor_contacts(d, task_model.geom_slot), floor)
+        np.testing.assert_array_equal(floor_contacts(task_model, d), floor)
         checked += int(np.abs(slow).sum() > 0)
     assert checked >= 5
 
@@ -135,10 +134,8 @@ def test_force_direction_object_resting_on_the_floor_pushes_up_on_nothing_human(
     sim = build_task_model([box], box, np.array([1.0, 0.0, 0.1]))
     d = mujoco.MjData(sim.model)
     mujoco.mj_step(sim.model, d, nstep=50)
-    forces = np.zeros((NUM_BODIES, 3))
-    object_forces(d, sim.geom_slot, forces)
-    assert not forces.any()
-    touching = floor_contacts(d, sim.geom_slot)
+    assert not object_forces(sim, d).any()
+    touching = floor_contacts(sim, d)
     assert set(np.flatnonzero(touching)) <= {7, 8, 10, 11} and touching[[7, 8]].all()
 
 

@@ -198,11 +198,14 @@ class HOITrackEnv(gym.Env):
         self._hand_matrix[0, [L_WRIST, L_HAND]] = 1.0
         self._hand_matrix[1, [R_WRIST, R_HAND]] = 1.0
         self._obs_rows = np.append(KEY_BODIES, NUM_BODIES)
+        self._root_obj = np.array([0, NUM_BODIES])
+        self._root_obj_ids = self._ids[self._root_obj]
         self._ref_hinge = ref.hinge
         self._scale = self.track_config.residual_scale_rad if action_mode == "residual" else self.track_config.absolute_scale_rad
         self._term_d2 = self.track_config.termination_distance_m**2
+        self._term_height = self.track_config.termination_height_m
         self._obj_term_d2 = self.track_config.object_termination_distance_m**2
-        self._forces = np.zeros((NUM_BODIES, 3))
+        self._forces = object_forces(self.sim, self.data)  # a view: always the latest sensor values
         w = mujoco.mjtWarning
         self._bad_state = tuple(self.data.warning[k] for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC))
         self._qpos_log = np.zeros((self.ref.num_frames, self.model.nq))
@@ -234,7 +237,6 @@ class HOITrackEnv(gym.Env):
         self._warn0 = self._bad_state_count()
         self._pos = d.xpos[self._ids]
         self._vel = self._ref_vel[start].copy()
-        object_forces(d, self.sim.geom_slot, self._forces)
         self._n_log = 0
         self._log_state()
         self._needs_reset = False
@@ -252,7 +254,7 @@ class HOITrackEnv(gym.Env):
         if self._needs_reset:
             raise gym.error.ResetNeeded("step() called before reset() or after the episode ended; call reset()")
         m, d, ref = self.model, self.data, self.ref
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        a = np.clip(action, -1.0, 1.0)
         t = self._t + 1
         if self.action_mode == "residual":
             d.ctrl[:] = ref.hinge[t] + self._scale * a
@@ -271,17 +273,18 @@ class HOITrackEnv(gym.Env):
         err = rw.squared_errors(pos, self._ref_pos[t], quat, self._ref_quat[t], vel, self._ref_vel[t], angvel, self._ref_angvel[t])
         r_body, r_obj = np.exp(self._lam @ err.ravel()).tolist()
         r_reg = rw.regularisation_reward(a, vel[:NUM_BODIES], self._vel[:NUM_BODIES], self.weights)
-        object_forces(d, self.sim.geom_slot, self._forces)
         r_contact, label_match = rw.contact_reward(rw.labelled_part_forces(self._forces, self.labels), self.labels, self.weights)
         reward = rw.combine(r_body, r_obj, r_reg, r_contact, self.reward_mode, self.weights)
 
         self._pos, self._vel = pos, vel
-        self._log_state()
+        self._qpos_log[self._n_log] = d.qpos
+        self._force_log[self._n_log] = self._forces
+        self._n_log += 1
 
         d2 = err[0]
         termination = ""
-        low = pos[_NON_FOOT, 2] < self.track_config.termination_height_m
-        if low.any() and floor_contacts(d, self.sim.geom_slot)[_NON_FOOT][low].any():
+        heights = pos[_NON_FOOT, 2]
+        if heights.min() < self._term_height and floor_contacts(self.sim, d)[_NON_FOOT][heights < self._term_height].any():
             termination = "fall"
         elif d2[:NUM_BODIES].max() > self._term_d2:
             termination = "body_deviation"
@@ -323,16 +326,13 @@ class HOITrackEnv(gym.Env):
         """The observation vector (see the class docstring) from the packed 25-entity state."""
         d = self.data
         nxt = min(self._t + 1, self._last)
-        mats = d.xmat[self._ids[[0, NUM_BODIES]]].reshape(2, 3, 3)  # root, object
-        c, s = mats[0, 0, 0], mats[0, 1, 0]
+        mats = d.xmat[self._root_obj_ids].reshape(2, 3, 3)  # root, object
+        c, s = float(mats[0, 0, 0]), float(mats[0, 1, 0])
         norm = math.hypot(c, s) or 1.0
         c, s = c / norm, s / norm
-        heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # world <- heading frame
+        heading = np.array(((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)))  # world <- heading frame
         vectors = np.concatenate(
-            (
-                vel[[0, NUM_BODIES]], angvel[[0, NUM_BODIES]], pos[self._obs_rows] - pos[0],
-                self._hand_matrix @ self._forces, self._ref_pos[nxt] - pos,
-            )
+            (vel[self._root_obj], angvel[self._root_obj], pos[self._obs_rows] - pos[0], self._hand_matrix @ self._forces, self._ref_pos[nxt] - pos)
         )
         vh = vectors @ heading  # each row: heading^T @ vector
         own = np.matmul(heading.T, mats)[:, :, :2].reshape(2, 6)

@@ -167,6 +167,18 @@ def _actuators_xml() -> list[str]:
     return lines
 
 
+def _contact_sensors_xml() -> list[str]:
+    """Per body: the net force the object exerts on it (world frame, N) and whether it touches the floor.
+
+    MuJoCo's contact sensors reduce the matching contacts in C after each constraint solve
+    (``reduce="netforce"`` sums them in the world frame; the force is the one body1 exerts on
+    body2), so the env reads all 24 forces as one slice of ``sensordata``.
+    """
+    lines = [f'    <contact name="object_on_{n}" body1="object" body2="{n}" data="force" reduce="netforce" num="1"/>' for n in BODY_NAMES]
+    lines += [f'    <contact name="floor_{n}" body1="{n}" geom2="floor" data="found" reduce="netforce" num="1"/>' for n in BODY_NAMES]
+    return lines
+
+
 def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml: list[str] | None = None, exclude: bool = True) -> str:
     """MJCF text of the humanoid on a floor, optionally with an object body and its mesh assets."""
     # Humanoid geoms: contype 2, conaffinity 1|2 (self-collision when enabled); floor and object
@@ -202,6 +214,7 @@ def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml
         "  <contact>",
         *excludes,
         "  </contact>",
+        *(["  <sensor>", *_contact_sensors_xml(), "  </sensor>"] if object_xml else []),
         "</mujoco>",
     ]
     return "\n".join(lines)
@@ -240,7 +253,9 @@ class SimModel:
             the actuators are in the same order, so ``ctrl[i]`` drives hinge ``i``.
         root_qpos (7,), root_dof (6,), object_qpos (7,), object_dof (6,): free-joint addresses.
         geom_slot (ngeom,): 0..23 the geom's SMPL body, ``OBJECT_SLOT`` the object, ``FLOOR_SLOT``
-            the floor (the contact readout maps contacts to bodies with it).
+            the floor.
+        object_force_adr, floor_found_adr: ``sensordata`` offsets of the 24 x 3 object forces and
+            the 24 floor-contact counts (models with an object).
     """
 
     def __init__(self, xml: str, cfg: SimConfig, has_object: bool):
@@ -265,6 +280,8 @@ class SimModel:
             self.object_qpos = m.jnt_qposadr[obj] + np.arange(7)
             self.object_dof = m.jnt_dofadr[obj] + np.arange(6)
             slot_of_body[self.object_body] = OBJECT_SLOT
+            self.object_force_adr = int(m.sensor_adr[m.sensor(f"object_on_{BODY_NAMES[0]}").id])
+            self.floor_found_adr = int(m.sensor_adr[m.sensor(f"floor_{BODY_NAMES[0]}").id])
         self.geom_slot = slot_of_body[m.geom_bodyid]
         self.geom_slot[m.geom("floor").id] = FLOOR_SLOT
         self.kp = m.actuator_gainprm[:, 0].copy()
