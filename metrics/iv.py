@@ -145,15 +145,20 @@ def voxels_in_hands_per_frame(voxels_local: np.ndarray, joints: np.ndarray, glob
     extent = np.einsum("tkij,kj->tki", np.abs(r_local), half)  # half extents of each box's AABB
     lo = np.maximum(np.ceil((c_local - extent - origin) / pitch_m - 1e-9).astype(np.int64), 0)
     hi = np.minimum(np.floor((c_local + extent - origin) / pitch_m + 1e-9).astype(np.int64) + 1, grid.shape)
-    inside = np.zeros((num_frames, num_voxels), dtype=bool)  # a voxel in two boxes counts once
-    for t, k in zip(*np.nonzero(np.all(hi > lo, axis=-1))):
-        (a0, a1, a2), (b0, b1, b2) = lo[t, k], hi[t, k]
-        ids = grid[a0:b0, a1:b1, a2:b2].ravel()
-        ids = ids[ids >= 0]
-        if ids.size:
+    counts = np.zeros(num_frames, dtype=np.int64)
+    mark = np.zeros(num_voxels, dtype=bool)  # a voxel inside two boxes of a frame counts once
+    meets = np.all(hi > lo, axis=-1)  # (T, 4): the box's bounding box overlaps the lattice
+    for t in np.flatnonzero(meets.any(axis=1)):
+        for k in np.flatnonzero(meets[t]):
+            (a0, a1, a2), (b0, b1, b2) = lo[t, k], hi[t, k]
+            ids = grid[a0:b0, a1:b1, a2:b2].ravel()
+            ids = ids[ids >= 0]
             local = (voxels_local[ids] - c_local[t, k]) @ r_local[t, k]
-            inside[t, ids[np.all(np.abs(local) <= half[k], axis=1)]] = True
-    return inside.sum(axis=1)
+            mark[ids[np.all(np.abs(local) <= half[k], axis=1)]] = True
+        hit = np.flatnonzero(mark)
+        counts[t] = hit.size
+        mark[hit] = False
+    return counts
 
 
 def _motion_pose(motion, object_pos, object_rot):

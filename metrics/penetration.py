@@ -9,9 +9,10 @@ CHOIS precomputes its object SDFs). The depth is the mean over all hand points a
 
 Where this differs from CHOIS's ``compute_collision``: CHOIS takes the mean only over vertices
 deeper than 4 cm and only over frames that have such vertices (a "penetration loss"), on the SMPL-X
-body; ours averages over every hand point, so it grows smoothly from zero. The inverse pose is
-stated explicitly because getting R and R^T the wrong way round gives plausible-looking, wrong
-numbers whenever the object is rotated; the test suite checks this with a rotated object.
+body; ours averages over every hand point, so it grows smoothly from zero. The frame change is the
+same: the CHOIS code we read maps vertices with ``obj_rot_mat.transpose(1, 2)``, i.e. R^T, as we do
+(its object scale is baked into our meshes). The test suite checks the direction with a rotated
+object, because R in place of R^T gives plausible-looking, wrong numbers whenever the object turns.
 """
 
 from __future__ import annotations
