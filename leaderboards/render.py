@@ -14,14 +14,15 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from leaderboards.aggregate import HEADLINE_METRICS, Cell, Leaderboard
+from leaderboards.reported import REPORTED_HIGHER_IS_BETTER, REPORTED_METRICS, REPORTED_ROWS, SOURCE
+from leaderboards.store import write_text_atomic
 
 #: Metrics drawn as charts in the HTML report (the tables hold every metric).
 CHART_METRICS = HEADLINE_METRICS + ("success",)
-from leaderboards.reported import REPORTED_METRICS, REPORTED_ROWS, SOURCE
-from leaderboards.store import write_text_atomic
 
 
 def fmt_value(v: float | None) -> str:
+    """1 decimal from 10 up, 2 decimals down to 0.1, 3 significant digits below (like the paper)."""
     if v is None:
         return "n/a"
     if abs(v) >= 10:
@@ -31,10 +32,11 @@ def fmt_value(v: float | None) -> str:
     return f"{v:.2f}"
 
 
-def fmt_cell(cell: Cell | None, with_std: bool = True) -> str:
+def fmt_cell(cell: Cell | None) -> str:
+    """``mean ± std`` over seeds, the mean alone for one seed, ``n/a`` when not available."""
     if cell is None or cell.mean is None:
         return "n/a"
-    if with_std and cell.n > 1:
+    if cell.n > 1:
         return f"{fmt_value(cell.mean)} ± {fmt_value(cell.std)}"
     return fmt_value(cell.mean)
 
@@ -56,7 +58,7 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]
 def _seed_note(board: Leaderboard) -> str:
     counts = sorted({len(s) for s in board.seeds.values()})
     if counts == [1]:
-        return "one seed per job"
+        return "one seed each"
     return f"mean ± std over {'/'.join(map(str, counts))} seeds"
 
 
@@ -89,7 +91,7 @@ def markdown(board: Leaderboard, metrics: Sequence[str] | None = None,
         lines.append("")
 
     lines += [f"## {SOURCE}", ""]
-    lines += _md_table(["Method"] + [f"{m} {'↑' if m == 'CP' else '↓'}" for m in REPORTED_METRICS],
+    lines += _md_table(["Method"] + [f"{m} {'↑' if REPORTED_HIGHER_IS_BETTER[m] else '↓'}" for m in REPORTED_METRICS],
                        [[r.method] + [fmt_value(r.values[m]) for m in REPORTED_METRICS]
                         for r in REPORTED_ROWS])
     lines.append("")
@@ -113,8 +115,9 @@ def markdown(board: Leaderboard, metrics: Sequence[str] | None = None,
     if failed_jobs:
         lines += [f"## Failed jobs ({len(failed_jobs)})", ""]
         for j in failed_jobs:
-            first = (j.get("error") or "").strip().splitlines() or [""]
-            lines.append(f"- {j['method']} / {j['task']} / seed {j['seed']}: {first[-1]}")
+            error_lines = (j.get("error") or "").strip().splitlines() or [""]
+            # A traceback ends with the exception's own line, the one that says what went wrong.
+            lines.append(f"- {j['method']} / {j['task']} / seed {j['seed']}: {error_lines[-1]}")
         lines.append("")
     return "\n".join(lines)
 
@@ -161,7 +164,7 @@ def _run_links(board: Leaderboard, method: str) -> str:
 
 def html_report(board: Leaderboard, runs: Sequence[Mapping] = (), artefacts: Sequence[Mapping] = (),
                 failed_jobs: Sequence[Mapping] = (), base_dir: str | os.PathLike = ".",
-                title: str = "zerohoi leaderboard", charts: bool = True) -> str:
+                title: str = "zerohoi leaderboard") -> str:
     """A self-contained HTML page; artefact links are made relative to ``base_dir``."""
     from leaderboards import charts as charts_mod
 
@@ -189,11 +192,11 @@ def html_report(board: Leaderboard, runs: Sequence[Mapping] = (), artefacts: Seq
 
     parts.append(f"<h2>{_e(SOURCE)}</h2>")
     parts.append(_html_table(
-        "reported", ["Method"] + [f"{m} {'↑' if m == 'CP' else '↓'}" for m in REPORTED_METRICS],
+        "reported", ["Method"] + [f"{m} {'↑' if REPORTED_HIGHER_IS_BETTER[m] else '↓'}" for m in REPORTED_METRICS],
         [(_e(r.method), [(_e(fmt_value(r.values[m])), False) for m in REPORTED_METRICS])
          for r in REPORTED_ROWS], css_class="reported"))
 
-    if charts and board.methods:
+    if board.methods:
         chart_metrics = [m for m in CHART_METRICS if m in metrics]
         parts.append("<h2>Charts</h2><div class=\"charts\">")
         for name in chart_metrics:
