@@ -27,6 +27,7 @@ survived; its ``outcome`` says how long that was).
 
 from __future__ import annotations
 
+import numbers
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -125,24 +126,10 @@ class EvalOptions:
         return opts
 
 
-def reference_for(motion: HOIMotion, reference: HOIMotion) -> HOIMotion | None:
-    """The reference cut to the frames ``motion`` shares with it (same fps), or None when the
-    rates differ (tracking errors are then not available)."""
-    if abs(motion.fps - reference.fps) > 1e-6:
-        return None
-    frames = min(motion.num_frames, reference.num_frames)
-    return reference.slice(0, frames) if frames < reference.num_frames else reference
-
-
 def score_motion(motion: HOIMotion, object_mesh, reference: HOIMotion | None) -> dict:
-    """``metrics.score`` of ``motion`` (cut to the reference's length when it is longer)."""
+    """``metrics.score`` of ``motion``; tracking errors use the frames it shares with ``reference``."""
     import metrics
 
-    if reference is not None:
-        ref = reference_for(motion, reference)
-        if ref is not None and motion.num_frames > ref.num_frames:
-            motion = motion.slice(0, ref.num_frames)
-        reference = ref
     return metrics.score(motion, object_mesh=object_mesh, reference=reference)
 
 
@@ -160,15 +147,6 @@ def _imported_motion(spec: MethodSpec, opts: EvalOptions) -> HOIMotion:
     return motions[opts.index]
 
 
-def _object_mesh_of(motion: HOIMotion):
-    """The trimesh a motion's ``object_mesh`` path names, or None (object metrics then say n/a)."""
-    if not motion.has_object or motion.object_mesh is None:
-        return None
-    from zerohoi_env.objects import load_mesh
-
-    return load_mesh(motion.object_mesh)
-
-
 def evaluate(task: str, method: str, seed: int = 0, **options: Any) -> EvalResult:
     """Run ``method`` on ``task`` (a registered name or a bundle folder) and score the motion.
 
@@ -178,8 +156,9 @@ def evaluate(task: str, method: str, seed: int = 0, **options: Any) -> EvalResul
     """
     spec = parse_method(method)
     opts = EvalOptions.from_kwargs(options)
-    if not isinstance(seed, int) or seed < 0:
+    if not isinstance(seed, numbers.Integral) or isinstance(seed, bool) or seed < 0:
         raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+    seed = int(seed)
     path = find_task(task)
     bundle: TaskBundle = load_task(path)
     start = time.perf_counter()
@@ -188,8 +167,8 @@ def evaluate(task: str, method: str, seed: int = 0, **options: Any) -> EvalResul
             raise ValueError("video: only physics methods record videos")
         motion, outcome, object_mesh = _kinematic(bundle), {}, bundle.object_mesh
     elif spec.kind in ("chois", "hoidiff"):
-        motion = _imported_motion(spec, opts)
-        outcome, object_mesh = {}, _object_mesh_of(motion)
+        # The object metrics read the mesh the importer recorded in the motion (None: n/a).
+        motion, outcome, object_mesh = _imported_motion(spec, opts), {}, None
     else:
         from baselines.rollout import make_policy, run_episode
 
