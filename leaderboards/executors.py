@@ -39,15 +39,16 @@ def _init_worker() -> None:
 @dataclass
 class LocalExecutor:
     jobs: int = 1
+    name = "local"
 
     def __post_init__(self) -> None:
         if int(self.jobs) < 1:
             raise ValueError(f"--jobs must be >= 1, got {self.jobs}")
         self.jobs = int(self.jobs)
 
-    name = "local"
-
     def run(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[Any, Any, str | None]]:
+        if not items:
+            return
         if self.jobs == 1:
             for item in items:
                 yield item, fn(item), None
@@ -109,7 +110,6 @@ class RayExecutor:
     cpus_per_job: float = 1.0
     memory_per_job_mb: float | None = None
     isolate_home: bool = True
-
     name = "ray"
 
     def __post_init__(self) -> None:
@@ -126,12 +126,14 @@ class RayExecutor:
         if self.address:
             kwargs["address"] = self.address
         else:
-            # A private instance binds to the loopback only: nothing of it is reachable from,
-            # or sends to, the network.
+            # The private instance's node address is the loopback, so its processes reach each
+            # other over 127.0.0.1.
             kwargs.update(num_cpus=self.num_cpus, _node_ip_address="127.0.0.1", logging_level="warning")
         return kwargs
 
     def run(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[Any, Any, str | None]]:
+        if not items:
+            return
         import ray
 
         with ray_environment(self.isolate_home):

@@ -12,6 +12,7 @@ def test_in_process_and_pool_give_the_same_results():
     pooled = list(LocalExecutor(2).run(square_or_die, items))
     assert all(e is None for _, _, e in pooled)
     assert sorted((i, r) for i, r, _ in pooled) == serial == [(i, i * i) for i in items]
+    assert list(LocalExecutor(2).run(square_or_die, [])) == []
 
 
 def test_a_dying_worker_fails_only_its_own_item():
