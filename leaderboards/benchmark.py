@@ -187,9 +187,9 @@ def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
     progress and the plan go to ``log`` (default: stderr)."""
     from tqdm import tqdm
 
-    log = log if log is not None else sys.stderr
     from leaderboards.executors import make_executor
 
+    log = log if log is not None else sys.stderr
     cfg.validate()
     tasks = resolve_tasks(cfg.tasks)
     methods = list(cfg.methods) if cfg.methods is not None else default_methods([t[0] for t in tasks])
