@@ -44,7 +44,8 @@ def run_train(args: argparse.Namespace) -> int:
 def register_eval(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", required=True, help="task name or bundle folder")
     p.add_argument("--method", required=True,
-                   help="kinematic | pd-playback | ppo | zero-action | random | ppo:CHECKPOINT | chois:PATH | hoidiff:PATH | module:function")
+                   help="kinematic | pd-playback | ppo | zero-action | random | ppo:CHECKPOINT | chois:PATH | hoidiff:PATH | "
+                        "generic:PATH | module:function")
     p.add_argument("--episodes", type=int, default=1, help="episodes (seeds seed .. seed+E-1)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--init-noise", type=float, default=0.0, help="seeded initial-state noise (rad, rad/s)")
@@ -55,6 +56,7 @@ def register_eval(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mesh-dir", help="importers: CHOIS per-frame meshes / HOI-Diff mesh folder")
     p.add_argument("--fps", type=float, help="importers: the file's frame rate (HOI-Diff default 20)")
     p.add_argument("--index", type=int, default=0, help="importers: which sequence of the file or folder")
+    p.add_argument("--up", choices=["z", "y"], help="generic importer: the file's up axis (default z)")
     p.add_argument("--out", default="zerohoi_eval", help="folder for the motions and metrics (default zerohoi_eval)")
     p.add_argument("--json", action="store_true", help="print machine-readable results")
 
@@ -81,7 +83,7 @@ def run_eval(args: argparse.Namespace) -> int:
         res = evaluate(
             args.task, args.method, seed=args.seed + k, init_noise=args.init_noise, action_mode=args.action_mode,
             deterministic=not args.stochastic, video=args.video if k == 0 else None, object_mesh=args.object_mesh,
-            mesh_dir=args.mesh_dir, fps=args.fps, index=args.index,
+            mesh_dir=args.mesh_dir, fps=args.fps, index=args.index, up=args.up,
         )
         motion_path = res.motion.save(default_motion_path(out, res))
         record = {**res.to_json(), "motion_file": str(motion_path)}

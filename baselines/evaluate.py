@@ -15,6 +15,8 @@ Method strings (``METHODS`` lists the built-in names):
                    ``index`` (which sequence of a folder, default 0)
 ``hoidiff:PATH``   a HOI-Diff ``results.npy``; options ``object_mesh``, ``mesh_dir``, ``fps``,
                    ``index``
+``generic:PATH``   a joints file (T, 24|22, 3) ``.npy``/``.npz`` with optional object poses;
+                   options ``up`` (``z`` or ``y``), ``fps`` (default 30), ``object_mesh``
 ``module:function``  any Python callable ``obs -> action`` (residual mode unless ``action_mode``)
 =================  ==========================================================================
 
@@ -37,7 +39,7 @@ from zerohoi_env.motion import HOIMotion
 from zerohoi_env.tasks import TaskBundle, find_task, load_task
 
 METHODS: tuple[str, ...] = ("kinematic", "pd-playback", "ppo", "zero-action", "random")
-PREFIXED: tuple[str, ...] = ("ppo", "chois", "hoidiff")
+PREFIXED: tuple[str, ...] = ("ppo", "chois", "hoidiff", "generic")
 """Method kinds that take an argument after a colon (``ppo:CHECKPOINT``, ``chois:PATH`` ...)."""
 PHYSICS_KINDS = ("pd-playback", "ppo", "zero-action", "random", "callable")
 
@@ -84,7 +86,7 @@ def parse_method(method: str) -> MethodSpec:
         return MethodSpec("callable", method)
     raise ValueError(
         f"method: unknown method {method!r}; expected one of {', '.join(METHODS)}, "
-        "ppo:CHECKPOINT, chois:PATH, hoidiff:PATH or module:function"
+        "ppo:CHECKPOINT, chois:PATH, hoidiff:PATH, generic:PATH or module:function"
     )
 
 
@@ -98,7 +100,7 @@ class EvalOptions:
         action_mode: override of the method's action mode (``"residual"`` or ``"absolute"``).
         deterministic: PPO policies act with their mean action (True) or sample.
         video: path of an ``.mp4`` of the rollout with the reference ghost (physics methods only).
-        object_mesh, mesh_dir, fps, index: importer options (see the module docstring).
+        object_mesh, mesh_dir, fps, index, up: importer options (see the module docstring).
     """
 
     init_noise: float = 0.0
@@ -109,6 +111,7 @@ class EvalOptions:
     mesh_dir: str | None = None
     fps: float | None = None
     index: int = 0
+    up: str | None = None
 
     @classmethod
     def from_kwargs(cls, options: dict[str, Any]) -> "EvalOptions":
@@ -136,6 +139,8 @@ def score_motion(motion: HOIMotion, object_mesh, reference: HOIMotion | None) ->
 def _imported_motion(spec: MethodSpec, opts: EvalOptions) -> HOIMotion:
     from baselines import importers
 
+    if spec.kind == "generic":
+        return importers.load_generic(spec.arg, fps=opts.fps or 30.0, up=opts.up or "z", object_mesh=opts.object_mesh)
     if spec.kind == "chois":
         motions = importers.load_chois(spec.arg, object_mesh=opts.object_mesh, mesh_dir=opts.mesh_dir)
     else:
@@ -166,7 +171,7 @@ def evaluate(task: str, method: str, seed: int = 0, **options: Any) -> EvalResul
         if opts.video:
             raise ValueError("video: only physics methods record videos")
         motion, outcome, object_mesh = _kinematic(bundle), {}, bundle.object_mesh
-    elif spec.kind in ("chois", "hoidiff"):
+    elif spec.kind in ("chois", "hoidiff", "generic"):
         # The object metrics read the mesh the importer recorded in the motion (None: n/a).
         motion, outcome, object_mesh = _imported_motion(spec, opts), {}, None
     else:

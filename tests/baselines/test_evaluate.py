@@ -14,6 +14,7 @@ def test_method_strings_parse_to_their_kinds():
     assert parse_method("ppo:runs/box/best.zip") == MethodSpec("ppo", "runs/box/best.zip")
     assert parse_method("chois:/data/chois_out") == MethodSpec("chois", "/data/chois_out")
     assert parse_method("hoidiff:results.npy") == MethodSpec("hoidiff", "results.npy")
+    assert parse_method("generic:joints.npy") == MethodSpec("generic", "joints.npy")
     assert parse_method("my_pkg.policies:act") == MethodSpec("callable", "my_pkg.policies:act")
 
 
@@ -77,3 +78,18 @@ def test_chois_import_round_trip_matches_a_direct_score_on_the_same_arrays(tmp_p
     assert set(res.scores) == set(direct)
     for name in direct:
         assert res.scores[name]["value"] == pytest.approx(direct[name]["value"], rel=1e-5, abs=1e-5), name
+
+
+def test_generic_y_up_joints_of_the_reference_track_it_exactly(tmp_path):
+    import numpy as np
+
+    from baselines.evaluate import evaluate
+    from baselines.importers.common import Y_UP_TO_Z_UP
+    from zerohoi_env.tasks import load_task
+
+    ref = load_task("BoxHold").reference
+    np.save(tmp_path / "j.npy", ref.joints @ Y_UP_TO_Z_UP)  # ours = M theirs  =>  theirs = ours @ M
+    res = evaluate("BoxHold", f"generic:{tmp_path / 'j.npy'}", up="y")
+    assert res.scores["MPJPE"]["value"] == pytest.approx(0.0, abs=1e-6)
+    assert res.scores["FS"]["value"] == pytest.approx(evaluate("BoxHold", "kinematic").scores["FS"]["value"], abs=1e-9)
+    assert res.scores["CP"]["value"] is None  # no object in the file: object metrics are not available
