@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from metrics import cp, fs, iv, penetration, skating, tracking
+from metrics._validate import positive
 from metrics.cp import CONTACT_THRESHOLD_M
 from metrics.iv import IV_PITCH_M
 from metrics.sdf import LRUCache, SDFGridConfig
@@ -71,6 +72,10 @@ class ScoreConfig:
     iv_pitch_m: float = IV_PITCH_M
     contact_threshold_m: float = CONTACT_THRESHOLD_M
     sdf: SDFGridConfig = field(default_factory=SDFGridConfig)
+
+    def __post_init__(self):
+        positive(self.iv_pitch_m, "iv_pitch_m")
+        positive(self.contact_threshold_m, "contact_threshold_m")
 
 
 _AFFECTS = {

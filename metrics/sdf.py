@@ -272,6 +272,11 @@ class SDFGridConfig:
     max_nodes_per_axis: int = 64
     pad_cells: int = 2
 
+    def __post_init__(self):
+        positive(self.spacing_m, "spacing_m")
+        if int(self.max_nodes_per_axis) < 8 or int(self.pad_cells) < 1:
+            raise ValueError(f"SDFGridConfig needs max_nodes_per_axis >= 8 and pad_cells >= 1, got {self}")
+
 
 @dataclass(frozen=True)
 class GridSDF:

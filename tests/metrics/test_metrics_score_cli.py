@@ -161,3 +161,14 @@ def test_non_default_parameters_are_written_into_the_definitions(tmp_path, capsy
     # the file holds float32 poses and the CLI loads the mesh through objects.load_mesh
     stored, loaded = HOIMotion.load(path), objects.load_mesh(tmp_path / "box.obj")
     assert out["IV"]["value"] == pytest.approx(metrics.interpenetration_volume(stored, loaded, pitch_m=0.01))
+
+
+def test_bad_config_and_cli_values(tmp_path, capsys):
+    with pytest.raises(ValueError, match="contact_threshold_m"):
+        metrics.ScoreConfig(contact_threshold_m=0.0)
+    with pytest.raises(ValueError, match="iv_pitch_m"):
+        metrics.ScoreConfig(iv_pitch_m=-0.005)
+    path = tmp_path / "m.npz"
+    hold_motion().save(path)
+    assert main(["score", str(path), "--iv-pitch-m", "-1"]) == 2
+    assert "iv_pitch_m" in capsys.readouterr().err
