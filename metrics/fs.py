@@ -11,7 +11,6 @@ resampled to 30 fps, because the CHOIS value is a per-frame sum at 30 fps.
 from __future__ import annotations
 
 import numpy as np
-from sklearn.cluster import DBSCAN
 
 from metrics._validate import joints_array, positive
 from zerohoi_env.motion import HOIMotion
@@ -67,6 +66,8 @@ def _floor_height(joints: np.ndarray) -> float:
     pooled = np.concatenate(static)
     if pooled.shape[0] == 0:
         return 0.0
+    from sklearn.cluster import DBSCAN  # imported here: scikit-learn takes ~1 s to import
+
     labels = DBSCAN(eps=FLOOR_DBSCAN_EPS_M, min_samples=FLOOR_DBSCAN_MIN_SAMPLES).fit(pooled.reshape(-1, 1)).labels_
     return float(min(np.median(pooled[labels == label]) for label in np.unique(labels)))
 
