@@ -99,8 +99,9 @@ def foot_sliding(joints: np.ndarray, fps: float = FS_FPS) -> float:
     The motion is first resampled linearly to 30 fps when ``fps`` differs. The floor is
     :func:`floor_height`; FS is the mean of :func:`sliding_per_joint` over the two ankles and two
     toes. Its unit is CHOIS's: height-weighted horizontal displacement in millimetres per frame
-    at 30 fps. A foot that slides at v m/s flat on the floor (weight 1) scores ``1000 v / 30``
-    times the fraction of frames in contact. The input array is never modified.
+    at 30 fps. A joint that slides at v m/s at floor height (weight 1) contributes
+    ``1000 v / 30`` times the fraction of frame pairs it slides in, and FS averages the four
+    joints. The input array is never modified.
 
     Args:
         joints: (T, 24, 3) SMPL-order joint positions, metres, z up, T >= 2.
