@@ -9,7 +9,8 @@ any closed hand mesh. The MANO hand is a licensed model, so our IV uses the hand
 IV numbers, not digit for digit, hence its definition name ``IV@zerohoi-hand-v1``.
 
 Because only surface voxels count, IV measures the object's surface shell (one voxel thick)
-inside the hand: a hand pushed 3 cm into a solid box scores about the same as one pushed 0.5 cm.
+inside the hand: a hand pushed 2 cm into a solid box scores the same as one pushed 0.5 cm (the
+tests' case: 72 cm^3 for true overlaps of 41 and 254 cm^3).
 That is the field's number; the ``filled=True`` variant counts the solid object and approaches
 the true overlap volume, and :func:`intersection_volume_exact_cm3` (a manifold3d boolean) is the
 exact cross-check used in the tests.
