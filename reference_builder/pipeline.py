@@ -27,7 +27,7 @@ from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.tasks import TaskBundle
 
-from reference_builder import contacts, interpolate, milestones2d, motion_prior, pose_uplift, prompt, templates
+from reference_builder import contacts, interpolate, milestones2d, motion_prior, pose_uplift, prompt, symmetry, templates
 
 SELF_CONSISTENCY_NOTE = (
     "offline build: the milestones are rendered from the motion prior, so pose uplift and the object "
@@ -171,7 +171,7 @@ def _uplift(ms, prior: HOIMotion, frames, cfg: BuildConfig):
     return res, prov
 
 
-def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, cfg: BuildConfig):
+def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_rot_k, cfg: BuildConfig):
     mode = cfg.pose6d
     if mode == "auto":
         mode = "fit" if _pose6d_available() else "gt"
@@ -194,7 +194,10 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, cfg: BuildConfig):
     p6 = Pose6DConfig.named(cfg.pose6d_preset)
     fits = fit_object_poses(obs, mesh, joints, grot, hand_contact=(labels.left_hand, labels.right_hand), config=p6)
     pos = np.stack([f.object_pos for f in fits])
-    q = rot.normalize(np.stack([f.object_rot for f in fits]))
+    sym = mesh.metadata.get("symmetry", {"type": "none"})
+    # Of the symmetric equivalents the image cannot tell apart, keep the one nearest the prior's
+    # intended pose, so interpolation never spins the object through its symmetry.
+    q = symmetry.canonicalize(np.stack([f.object_rot for f in fits]), prior_rot_k, sym)
     prov = {"backend": "fit", "preset": cfg.pose6d_preset, "features": p6.features,
             "ok": [bool(f.ok) for f in fits], "silhouette_iou": [round(float(f.silhouette_iou), 3) for f in fits],
             "scale": [round(float(f.scale), 3) for f in fits]}
@@ -202,7 +205,7 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, cfg: BuildConfig):
         gt_pos = np.stack([m.object_pose_gt[0] for m in ms])
         gt_rot = np.stack([m.object_pose_gt[1] for m in ms])
         prov["error_vs_render_cm"] = [round(float(x), 2) for x in 100 * np.linalg.norm(pos - gt_pos, axis=-1)]
-        prov["error_vs_render_deg"] = [round(float(x), 2) for x in np.degrees(rot.angle_between(q, gt_rot))]
+        prov["error_vs_render_deg"] = [round(float(x), 2) for x in np.degrees(symmetry.symmetric_angle(q, gt_rot, sym))]
         # A frame the fit flags as failed falls back to the rendered pose, recorded as such.
         bad = [i for i, f in enumerate(fits) if not f.ok]
         if bad:
@@ -262,7 +265,8 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
     ms = st.run("milestones", source.milestones, prior, mesh, frames)
     up, uplift_prov = st.run("pose_uplift", _uplift, ms, prior, frames, cfg)
     root_keys = prior.root_pos[frames]
-    obj_pos_k, obj_rot_k, pose6d_prov = st.run("pose6d", _pose6d, ms, mesh, root_keys, up.local_rot, labels, cfg)
+    obj_pos_k, obj_rot_k, pose6d_prov = st.run("pose6d", _pose6d, ms, mesh, root_keys, up.local_rot, labels,
+                                               prior.object_rot[frames], cfg)
 
     def dense():
         from zerohoi_env.skeleton import forward_kinematics
