@@ -25,7 +25,7 @@ from metrics import cp, fs, iv, penetration, skating, tracking
 from metrics._validate import positive
 from metrics.cp import CONTACT_THRESHOLD_M
 from metrics.iv import IV_PITCH_M
-from metrics.sdf import LRUCache, SDFGridConfig
+from metrics.sdf import LRUCache, SDFGridConfig, check_mesh, grid_sdf
 from zerohoi_env.motion import HOIMotion
 
 METRIC_INFO: dict[str, dict] = {
@@ -96,6 +96,15 @@ def metric_info(config: ScoreConfig = ScoreConfig()) -> dict[str, dict]:
             for name in _AFFECTS[f.name]:
                 info[name]["definition"] += f"+{f.name}={text}"
     return info
+
+
+def prepare_object(object_mesh, config: ScoreConfig = ScoreConfig()) -> None:
+    """Build an object's voxels and grid SDF into the caches (seconds, once per object), so that
+    later ``score`` calls, in this process or in parallel workers sharing the disk cache, are fast.
+    Call it before fanning out many scoring jobs on the same objects."""
+    mesh = check_mesh(object_mesh)
+    iv.object_voxels(mesh, config.iv_pitch_m)
+    grid_sdf(mesh, config.sdf)
 
 
 _LOADED = LRUCache(maxsize=16)

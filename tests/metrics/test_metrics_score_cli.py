@@ -172,3 +172,11 @@ def test_bad_config_and_cli_values(tmp_path, capsys):
     hold_motion().save(path)
     assert main(["score", str(path), "--iv-pitch-m", "-1"]) == 2
     assert "iv_pitch_m" in capsys.readouterr().err
+
+
+def test_prepare_object_fills_the_disk_cache(monkeypatch, tmp_path):
+    monkeypatch.setenv("ZEROHOI_CACHE", str(tmp_path))
+    box = trimesh.creation.box(extents=(0.07, 0.05, 0.06))
+    metrics.prepare_object(box)
+    names = sorted(p.name.split("_")[0] for p in (tmp_path / "metrics").iterdir())
+    assert names == ["sdf", "voxels"]
