@@ -158,16 +158,16 @@ def run_episode(task_path: Path, bundle: TaskBundle, policy: Policy | str, seed:
             _write_video(frames, video, float(env.metadata.get("render_fps", bundle.reference.fps)))
     finally:
         env.close()
-    object_err = float(info.get("object_pos_err_m", np.inf))
+    object_err = float(info.get("object_pos_err_m", np.nan))
     survived = bool(truncated and not terminated and not unstable)
     outcome = {
-        "success": bool(survived and object_err < SUCCESS_OBJECT_ERR_M),
+        "success": bool(survived and np.isfinite(object_err) and object_err < SUCCESS_OBJECT_ERR_M),
         "episode_len": len(rewards),
         "label_agreement": label_agreement(motion.contact_forces, bundle.contact, bundle.separate),
         "terminated_early": bool(terminated),
         "termination": info.get("termination"),
         "sim_unstable": unstable,
-        "final_object_pos_err_m": object_err,
+        "final_object_pos_err_m": object_err if np.isfinite(object_err) else None,
         "return": float(np.sum(rewards)),
         "reference_len": bundle.reference.num_frames - 1,
     }
