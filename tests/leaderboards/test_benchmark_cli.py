@@ -152,3 +152,29 @@ def test_default_methods_add_ppo_only_when_every_task_ships_a_policy(tmp_path, m
     (tmp_path / "BoxHold.pt").write_bytes(b"")
     assert default_methods(["BoxHold"]) == [*DEFAULT_METHODS, "ppo"]
     assert default_methods(["BoxHold", "BoxLift"]) == list(DEFAULT_METHODS)
+
+
+def test_an_interrupted_benchmark_keeps_finished_jobs_and_is_marked_incomplete(tmp_path, box_lift_task, monkeypatch):
+    import leaderboards.benchmark as bench
+    from leaderboards.jobs import run_job
+
+    calls = []
+
+    def interrupted_after_one(job):
+        calls.append(job)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return run_job(job)
+
+    monkeypatch.setattr(bench, "run_job", interrupted_after_one)
+    cfg = BenchmarkConfig(tasks=["BoxHold", str(box_lift_task)], methods=["kinematic"], db=tmp_path / "r.sqlite",
+                          out=None)
+    with pytest.raises(KeyboardInterrupt):
+        run_benchmark(cfg, "interrupted", progress=False)
+    with Store(cfg.db) as store:
+        (run,) = store.runs()
+        assert run["status"] == "incomplete" and run["finished_at"] is not None
+        assert [(j["task"], j["status"]) for j in store.jobs()] == [("BoxHold", "ok")]
+    monkeypatch.setattr(bench, "run_job", run_job)
+    resumed = run_benchmark(cfg, "resumed", progress=False)
+    assert [j.task for j in resumed.skipped] == ["BoxHold"] and [r.task for r in resumed.records] == ["BoxLift"]
