@@ -9,7 +9,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 
@@ -50,19 +49,6 @@ def per_frame_csv(frames: dict, fps: float, num_frames: int) -> str:
     return out.getvalue()
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _object_mesh(args: argparse.Namespace, motion) -> str | None:
     """``--object``, else the motion's own ``object_mesh`` path; a relative one is looked up next to
     the motion file first (a TaskBundle's reference names ``object.obj`` beside it)."""
@@ -77,7 +63,7 @@ def _object_mesh(args: argparse.Namespace, motion) -> str | None:
 
 def run(args: argparse.Namespace) -> int:
     from metrics.scoring import ScoreConfig, evaluate, metric_info
-    from zerohoi_env.motion import HOIMotion
+    from zerohoi_env.motion import HOIMotion, atomic_write_bytes
 
     try:
         motion = HOIMotion.load(args.motion)
@@ -90,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     result = {name: {"value": values[name], **info} for name, info in metric_info(config).items()}
     if args.per_frame:
-        _atomic_write_text(Path(args.per_frame), per_frame_csv(frames, motion.fps, motion.num_frames))
+        atomic_write_bytes(Path(args.per_frame), per_frame_csv(frames, motion.fps, motion.num_frames).encode())
     if args.json:
         print(json.dumps({"motion": str(args.motion), "frames": motion.num_frames, "fps": motion.fps, "metrics": result}, indent=2))
     else:

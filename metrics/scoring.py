@@ -60,7 +60,6 @@ METRIC_DESCRIPTIONS: dict[str, str] = {
 }
 
 
-
 @dataclass(frozen=True)
 class ScoreConfig:
     """Parameters of the metrics; the defaults are the published definitions.

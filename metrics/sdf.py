@@ -22,9 +22,8 @@ such points read as outside.
 
 from __future__ import annotations
 
+import io
 import itertools
-import os
-import tempfile
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +34,7 @@ from scipy.spatial import cKDTree
 
 from metrics._validate import positive
 from zerohoi_env import objects
+from zerohoi_env.motion import atomic_write_bytes
 
 GRID_SDF_VERSION = 1
 
@@ -91,16 +91,10 @@ class LRUCache(OrderedDict):
 
 
 def atomic_save_npz(path: Path, **arrays: np.ndarray) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Save arrays as an ``.npz`` through :func:`zerohoi_env.motion.atomic_write_bytes`."""
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 # --------------------------------------------------------------------------- exact queries
