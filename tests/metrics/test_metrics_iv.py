@@ -10,7 +10,7 @@ from zerohoi_env.motion import HOIMotion
 from zerohoi_env.skeleton import rest_pose
 
 PITCH = 0.005
-BOX_HALF = np.array([0.15, 0.2, 0.075])
+BOX_HALF = np.array([0.08, 0.12, 0.05])
 BOX = trimesh.creation.box(extents=2 * BOX_HALF)
 
 
