@@ -65,7 +65,8 @@ def geodesic_angle(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
 
 
 def _row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.einsum("ij,ij->i", a, b)
+    # np.vecdot is a plain ufunc: unlike einsum it has no Python-level dispatch per call.
+    return np.vecdot(a, b)
 
 
 def squared_errors(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref) -> np.ndarray:
@@ -111,7 +112,7 @@ def object_reward(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref
 def regularisation_reward(action: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, w: RewardWeights = RewardWeights()) -> float:
     """R_reg from the action (69,) and the body velocities (24, 3) of this and the previous step."""
     dv = vel - prev_vel
-    acc = float(np.sqrt(_row_dot(dv, dv)).sum())
+    acc = float(np.add.reduce(np.sqrt(_row_dot(dv, dv))))
     return math.exp(w.action * math.sqrt(float(np.dot(action, action))) + w.acc * acc)
 
 

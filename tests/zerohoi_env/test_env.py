@@ -74,6 +74,19 @@ def test_ids_are_registered_for_every_task():
         assert spec.max_episode_steps == TaskBundle.load(path).reference.num_frames - 1
 
 
+def test_core_and_registration_import_no_simulator():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, zerohoi_env.skeleton, zerohoi_env.motion, zerohoi_env.body, zerohoi_env.objects, zerohoi_env.tasks\n"
+        "assert 'mujoco' not in sys.modules and 'gymnasium' not in sys.modules, 'core'\n"
+        "import zerohoi_env.registration\n"
+        "assert 'mujoco' not in sys.modules and 'zerohoi_env.envs' not in sys.modules, 'registration'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
 @pytest.mark.parametrize("name", sorted(list_tasks()))
 def test_check_env_on_every_builtin_task(name):
     from gymnasium.utils.env_checker import check_env

@@ -25,12 +25,14 @@ ACTION_MODES = ("residual", "absolute")
 KEY_BODIES = np.array([L_HAND, R_HAND, BODY_INDEX["L_Ankle"], BODY_INDEX["R_Ankle"], HEAD])
 
 # (name, size) of the observation slices, in order; see the class docstring.
+# The order follows how the vector is assembled (a few large blocks), see _observation.
 OBS_LAYOUT: tuple[tuple[str, int], ...] = (
-    ("root_height", 1), ("root_rot6d", 6), ("root_linvel", 3), ("root_angvel", 3),
-    ("joint_angles", NUM_HINGES), ("joint_vel", NUM_HINGES), ("key_body_pos", 3 * len(KEY_BODIES)),
-    ("object_pos", 3), ("object_rot6d", 6), ("object_linvel", 3), ("object_angvel", 3),
-    ("hand_contact_force", 6), ("target_body_pos", 3 * NUM_BODIES), ("target_joint_angles", NUM_HINGES),
-    ("target_root_rot6d", 6), ("target_object_pos", 3), ("target_object_rot6d", 6), ("progress", 1),
+    ("root_height", 1), ("root_rot6d", 6), ("object_rot6d", 6),
+    ("root_linvel", 3), ("object_linvel", 3), ("root_angvel", 3), ("object_angvel", 3),
+    ("key_body_pos", 3 * len(KEY_BODIES)), ("object_pos", 3), ("hand_contact_force", 6),
+    ("target_body_pos", 3 * NUM_BODIES), ("target_object_pos", 3),
+    ("joint_angles", NUM_HINGES), ("joint_vel", NUM_HINGES), ("target_joint_angles", NUM_HINGES),
+    ("target_root_rot6d", 6), ("target_object_rot6d", 6), ("progress", 1),
 )
 OBS_SLICES: dict[str, slice] = {}
 _start = 0
@@ -79,32 +81,35 @@ class HOITrackEnv(gym.Env):
     is the first two columns of a rotation matrix; "target" values come from the reference's next
     frame (the frame the current action aims at):
 
-    =====  =====================  ======================================================
-    index  name                   content
-    =====  =====================  ======================================================
-    0      root_height            pelvis height above the floor (m)
-    1-6    root_rot6d             root orientation in the heading frame (6D)
-    7-9    root_linvel            pelvis linear velocity (m/s)
-    10-12  root_angvel            pelvis angular velocity (rad/s)
-    13-81  joint_angles           the 69 hinge angles (rad), action order
-    82-150 joint_vel              the 69 hinge velocities (rad/s)
-    151-165 key_body_pos          L_Hand, R_Hand, L_Ankle, R_Ankle, Head minus pelvis (m)
-    166-168 object_pos            object position minus pelvis (m)
-    169-174 object_rot6d          object orientation in the heading frame (6D)
-    175-177 object_linvel         object linear velocity (m/s)
-    178-180 object_angvel         object angular velocity (rad/s)
-    181-186 hand_contact_force    force of the object on the left / right hand (wrist + hand bodies, N)
-    187-258 target_body_pos       reference body positions minus current ones, 24 x 3 (m)
-    259-327 target_joint_angles   reference hinge angles minus current ones (rad)
-    328-333 target_root_rot6d     reference root orientation relative to the current one (6D)
-    334-336 target_object_pos     reference object position minus current (m)
-    337-342 target_object_rot6d   reference object orientation relative to the current one (6D)
-    343    progress               current frame / last reference frame, in [0, 1]
-    =====  =====================  ======================================================
+    =======  ===================  ======================================================
+    index    name                 content
+    =======  ===================  ======================================================
+    0        root_height          pelvis height above the floor (m)
+    1-6      root_rot6d           root orientation in the heading frame (6D)
+    7-12     object_rot6d         object orientation in the heading frame (6D)
+    13-15    root_linvel          pelvis linear velocity (m/s)
+    16-18    object_linvel        object linear velocity (m/s)
+    19-21    root_angvel          pelvis angular velocity (rad/s)
+    22-24    object_angvel        object angular velocity (rad/s)
+    25-39    key_body_pos         L_Hand, R_Hand, L_Ankle, R_Ankle, Head minus pelvis (m)
+    40-42    object_pos           object position minus pelvis (m)
+    43-48    hand_contact_force   force of the object on the left, right hand (wrist + hand bodies, N)
+    49-120   target_body_pos      reference body positions minus current ones, 24 x 3 (m)
+    121-123  target_object_pos    reference object position minus current (m)
+    124-192  joint_angles         the 69 hinge angles (rad), action order
+    193-261  joint_vel            the 69 hinge velocities (rad/s)
+    262-330  target_joint_angles  reference hinge angles minus current ones (rad)
+    331-336  target_root_rot6d    reference root orientation relative to the current one (6D)
+    337-342  target_object_rot6d  reference object orientation relative to the current one (6D)
+    343      progress             current frame / last reference frame, in [0, 1]
+    =======  ===================  ======================================================
 
-    Body positions, rotations and angular velocities are MuJoCo's kinematics of the last physics
-    substep (as Gymnasium's MuJoCo envs read ``cvel``); body linear velocities are differences of
-    positions across the policy step, the same rule as the reference's.
+    ``zerohoi_env.envs.track.OBS_SLICES`` maps each name to its slice.
+
+    Body positions, rotations, angular velocities and contact forces are MuJoCo's values at the
+    last physics substep (1/150 s before the end of the step, as Gymnasium's MuJoCo envs read
+    ``cvel``); linear velocities (bodies, root, object) are differences of positions across the
+    policy step, the same rule as the reference's.
 
     **Reward**: :mod:`zerohoi_env.rewards` (``reward_mode`` "product", the default, or "sum").
     ``info`` holds every term (``r_body``, ``r_obj``, ``r_reg``, ``r_contact``), the tracking
@@ -204,6 +209,7 @@ class HOITrackEnv(gym.Env):
         self._scale = self.track_config.residual_scale_rad if action_mode == "residual" else self.track_config.absolute_scale_rad
         self._term_d2 = self.track_config.termination_distance_m**2
         self._term_height = self.track_config.termination_height_m
+        self._max_qacc = self.track_config.max_abs_qacc
         self._obj_term_d2 = self.track_config.object_termination_distance_m**2
         self._forces = object_forces(self.sim, self.data)  # a view: always the latest sensor values
         w = mujoco.mjtWarning
@@ -254,7 +260,7 @@ class HOITrackEnv(gym.Env):
         if self._needs_reset:
             raise gym.error.ResetNeeded("step() called before reset() or after the episode ended; call reset()")
         m, d, ref = self.model, self.data, self.ref
-        a = np.clip(action, -1.0, 1.0)
+        a = np.minimum(np.maximum(action, -1.0), 1.0)
         t = self._t + 1
         if self.action_mode == "residual":
             d.ctrl[:] = ref.hinge[t] + self._scale * a
@@ -263,7 +269,7 @@ class HOITrackEnv(gym.Env):
         mujoco.mj_step(m, d, nstep=self._nsub)
         self._t = t
 
-        if self._bad_state_count() > self._warn0 or not (np.abs(d.qacc).max() < self.track_config.max_abs_qacc):
+        if self._bad_state_count() > self._warn0 or not (np.maximum.reduce(np.abs(d.qacc)) < self._max_qacc):
             return self._unstable(t)
 
         pos = d.xpos[self._ids]
@@ -284,9 +290,9 @@ class HOITrackEnv(gym.Env):
         d2 = err[0]
         termination = ""
         heights = pos[_NON_FOOT, 2]
-        if heights.min() < self._term_height and floor_contacts(self.sim, d)[_NON_FOOT][heights < self._term_height].any():
+        if np.minimum.reduce(heights) < self._term_height and floor_contacts(self.sim, d)[_NON_FOOT][heights < self._term_height].any():
             termination = "fall"
-        elif d2[:NUM_BODIES].max() > self._term_d2:
+        elif np.maximum.reduce(d2[:NUM_BODIES]) > self._term_d2:
             termination = "body_deviation"
         elif d2[NUM_BODIES] > self._obj_term_d2:
             termination = "object_deviation"
@@ -299,7 +305,7 @@ class HOITrackEnv(gym.Env):
         self._last_obs = obs
         info = {
             "r_body": r_body, "r_obj": r_obj, "r_reg": r_reg, "r_contact": r_contact,
-            "mpjpe_m": float(np.sqrt(d2[:NUM_BODIES]).mean()), "object_pos_err_m": math.sqrt(d2[NUM_BODIES]),
+            "mpjpe_m": float(np.add.reduce(np.sqrt(d2[:NUM_BODIES]))) / NUM_BODIES, "object_pos_err_m": math.sqrt(d2[NUM_BODIES]),
             "object_rot_err_rad": math.sqrt(err[1, NUM_BODIES]), "label_match": label_match, "frame": t,
             "sim_unstable": False, "termination": termination,
         }
@@ -325,7 +331,7 @@ class HOITrackEnv(gym.Env):
     def _observation(self, pos: np.ndarray, vel: np.ndarray, angvel: np.ndarray) -> np.ndarray:
         """The observation vector (see the class docstring) from the packed 25-entity state."""
         d = self.data
-        nxt = min(self._t + 1, self._last)
+        nxt = self._t + 1 if self._t < self._last else self._last
         mats = d.xmat[self._root_obj_ids].reshape(2, 3, 3)  # root, object
         c, s = float(mats[0, 0, 0]), float(mats[0, 1, 0])
         norm = math.hypot(c, s) or 1.0
@@ -334,15 +340,12 @@ class HOITrackEnv(gym.Env):
         vectors = np.concatenate(
             (vel[self._root_obj], angvel[self._root_obj], pos[self._obs_rows] - pos[0], self._hand_matrix @ self._forces, self._ref_pos[nxt] - pos)
         )
-        vh = vectors @ heading  # each row: heading^T @ vector
-        own = np.matmul(heading.T, mats)[:, :, :2].reshape(2, 6)
-        target = np.matmul(mats.transpose(0, 2, 1), self._ref_mats[nxt])[:, :, :2].reshape(2, 6)
         hinge = d.qpos[self._hinge_qpos]
         return np.concatenate(
             (
-                pos[0, 2:3], own[0], vh[0], vh[2], hinge, d.qvel[self._hinge_dof], vh[4:9].ravel(), vh[9], own[1],
-                vh[1], vh[3], vh[10:12].ravel(), vh[12:36].ravel(), self._ref_hinge[nxt] - hinge, target[0],
-                vh[36], target[1], (self._t / self._last,),
+                pos[0, 2:3], np.matmul(heading.T, mats[:, :, :2]).ravel(), (vectors @ heading).ravel(),
+                hinge, d.qvel[self._hinge_dof], self._ref_hinge[nxt] - hinge,
+                np.matmul(mats.transpose(0, 2, 1), self._ref_mats[nxt, :, :, :2]).ravel(), (self._t / self._last,),
             )
         ).astype(np.float32)
 
