@@ -172,6 +172,13 @@ def _map_bvh_joints(names: list[str], parents: list[int]) -> dict[int, int]:
     return mapping
 
 
+def _at_target_fps(motion: HOIMotion) -> HOIMotion:
+    """Resample to 30 fps; a rate within 0.01 % of it (a BVH 'Frame Time: 0.0333333') is 30 fps."""
+    if abs(motion.fps - TARGET_FPS) <= 1e-4 * TARGET_FPS:
+        return motion.replace(fps=TARGET_FPS)
+    return motion.resample(TARGET_FPS)
+
+
 def _floor(root_pos: np.ndarray, local_rot: np.ndarray) -> np.ndarray:
     joints, _ = forward_kinematics(root_pos, local_rot)
     lowest = joints[:, [7, 8], 2].min()
@@ -240,7 +247,7 @@ def load_bvh(path: str | Path, scale: float | None = None) -> HOIMotion:
     root_pos = _floor(root, local)
     motion = HOIMotion(fps=1.0 / frame_time, root_pos=root_pos, local_rot=local,
                        meta={"source": path.name, "format": "bvh", "scale": float(scale)})
-    return motion.resample(TARGET_FPS) if abs(motion.fps - TARGET_FPS) > 1e-6 else motion
+    return _at_target_fps(motion)
 
 
 # ------------------------------------------------------------------------------------- AMASS
@@ -276,7 +283,7 @@ def load_amass(path: str | Path) -> HOIMotion:
     local[:, 0] = rot.multiply(q[:, 0], rot.conjugate(qc))
     local = rot.normalize(local)
     motion = HOIMotion(fps=fps, root_pos=_floor(trans, local), local_rot=local, meta={"source": path.name, "format": "amass"})
-    return motion.resample(TARGET_FPS) if abs(fps - TARGET_FPS) > 1e-6 else motion
+    return _at_target_fps(motion)
 
 
 # ---------------------------------------------------------------------------------- HumanML3D
@@ -334,7 +341,7 @@ def load_humanml3d(path: str | Path, fps: float = 20.0, iterations: int = 250) -
     local = fit_rotations_to_joints(ours, iterations=iterations)
     motion = HOIMotion(fps=fps, root_pos=_floor(ours[:, 0], local), local_rot=local,
                        meta={"source": path.name, "format": "humanml3d"})
-    return motion.resample(TARGET_FPS) if abs(fps - TARGET_FPS) > 1e-6 else motion
+    return _at_target_fps(motion)
 
 
 FORMATS = ("bvh", "amass", "humanml3d")
