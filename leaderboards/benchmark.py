@@ -45,6 +45,8 @@ class BenchmarkConfig:
     rollouts: bool = True
     videos: bool = False
     ray_isolate_home: bool = True
+    ray_cpus_per_job: float = 1.0
+    ray_memory_mb: float | None = None
 
     def validate(self) -> None:
         if int(self.seeds) < 1:
@@ -194,15 +196,15 @@ def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
     tasks = resolve_tasks(cfg.tasks)
     methods = list(cfg.methods) if cfg.methods is not None else default_methods([t[0] for t in tasks])
     jobs = make_jobs(cfg, tasks, methods)
-    executor = make_executor(cfg.executor, jobs=cfg.jobs, address=cfg.address,
-                             isolate_home=cfg.ray_isolate_home)
+    executor = make_executor(cfg.executor, jobs=cfg.jobs, address=cfg.address, isolate_home=cfg.ray_isolate_home,
+                             cpus_per_job=cfg.ray_cpus_per_job, memory_per_job_mb=cfg.ray_memory_mb)
     with Store(cfg.db) as store:
         done = set() if cfg.force else store.done_config_hashes(j.config_hash for j in jobs)
         todo = [j for j in jobs if j.config_hash not in done]
         skipped = [j for j in jobs if j.config_hash in done]
         run_config = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()
-                      if k not in ("db", "out", "force", "jobs", "executor", "address", "ray_isolate_home",
-                                   "videos", "rollouts")}
+                      if k not in ("db", "out", "force", "jobs", "executor", "address", "videos", "rollouts")
+                      and not k.startswith("ray_")}
         run_config["tasks"] = [[label, h] for label, _, h in tasks]
         run_config["methods"] = methods
         run_config["init_noise"] = cfg.effective_init_noise

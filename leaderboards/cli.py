@@ -71,6 +71,8 @@ def register_benchmark(p: argparse.ArgumentParser) -> None:
                    help="parallel workers (local pool size, or Ray CPUs of a local instance; default: CPU count)")
     p.add_argument("--address", default=None, help="Ray cluster address (auto, ray://host:port); default: a "
                                                     "private local instance")
+    p.add_argument("--ray-cpus-per-job", type=float, default=1.0, help="CPUs each Ray task declares (default 1)")
+    p.add_argument("--ray-memory-mb", type=float, default=None, help="memory each Ray task declares, MiB")
     p.add_argument("--ray-keep-home", action="store_true",
                    help="run a local Ray with the real HOME (default: a temporary HOME that stops Ray's "
                         "cloud-metadata probe)")
@@ -96,7 +98,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
                           jobs=args.jobs, address=args.address, db=args.db, out=args.out or None,
                           force=args.force, init_noise=args.init_noise, options=dict(args.option),
                           rollouts=not args.no_rollouts, videos=args.videos,
-                          ray_isolate_home=not args.ray_keep_home)
+                          ray_isolate_home=not args.ray_keep_home, ray_cpus_per_job=args.ray_cpus_per_job,
+                          ray_memory_mb=args.ray_memory_mb)
     start = time.perf_counter()
     outcome = run(cfg, _command_line(args, "benchmark"), progress=not args.no_progress)
     elapsed = time.perf_counter() - start

@@ -118,7 +118,7 @@ class RayExecutor:
         except ImportError as exc:
             raise ValueError("--executor ray needs Ray: pip install 'zerohoi[ray]'") from exc
         if self.cpus_per_job <= 0:
-            raise ValueError(f"cpus_per_job must be > 0, got {self.cpus_per_job}")
+            raise ValueError(f"--ray-cpus-per-job must be > 0, got {self.cpus_per_job}")
 
     def _init_kwargs(self) -> dict:
         kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
@@ -158,13 +158,15 @@ class RayExecutor:
                     ray.shutdown()
 
 
-def make_executor(kind: str, jobs: int = 1, address: str | None = None,
-                  isolate_home: bool = True) -> LocalExecutor | RayExecutor:
+def make_executor(kind: str, jobs: int = 1, address: str | None = None, isolate_home: bool = True,
+                  cpus_per_job: float = 1.0, memory_per_job_mb: float | None = None) -> LocalExecutor | RayExecutor:
+    """``jobs`` is the pool size (local) or the CPUs of a private Ray instance (ray, no address)."""
     if kind == "local":
         if address:
             raise ValueError("--address only applies to --executor ray")
         return LocalExecutor(jobs)
     if kind == "ray":
-        return RayExecutor(address=None if address in (None, "") else address,
-                           num_cpus=None if address else max(1, int(jobs)), isolate_home=isolate_home)
+        return RayExecutor(address=address or None, num_cpus=None if address else max(1, int(jobs)),
+                           cpus_per_job=cpus_per_job, memory_per_job_mb=memory_per_job_mb,
+                           isolate_home=isolate_home)
     raise ValueError(f"--executor must be 'local' or 'ray', got {kind!r}")

@@ -28,9 +28,9 @@ def test_benchmark_end_to_end_two_tasks_two_methods(tmp_path, box_lift_task, cap
     tasks = f"BoxHold,{box_lift_task}"
     missing = f"chois:{tmp_path / 'missing.npz'}"
     args = ["benchmark", "--tasks", tasks, "--methods", f"kinematic,pd-playback,{missing}", "--jobs", "1",
-            "--db", str(db), "--out", str(out), "--no-progress"]
+            "--db", str(db), "--no-progress", "--out"]
     # The CHOIS result file does not exist: those jobs fail, are recorded, and the others go on.
-    assert main(args) == 1
+    assert main(args + [str(out)]) == 1
     printed = capsys.readouterr().out
     assert "Mean over the 2 task(s) that every listed method has results for: BoxHold, BoxLift" in printed
     assert "## Failed jobs (2)" in printed
@@ -66,9 +66,9 @@ def test_benchmark_end_to_end_two_tasks_two_methods(tmp_path, box_lift_task, cap
     assert (out / "index.html").is_file() and "BoxLift" in (out / "leaderboard.md").read_text()
 
     # A re-run skips the stored kinematic jobs and retries only the failed ones.
-    assert main(args) == 1
+    assert main(args + [""]) == 1
     assert "2 jobs run in" in capsys.readouterr().out
-    assert main(args[:4] + ["kinematic,pd-playback", *args[5:]]) == 0
+    assert main(args[:4] + ["kinematic,pd-playback", *args[5:], ""]) == 0
     captured = capsys.readouterr()
     assert "0 jobs run in" in captured.out and "4 already stored, 0 to run" in captured.err
 
@@ -128,7 +128,7 @@ def metrics_version(name):
 def test_local_and_ray_executors_give_identical_results(tmp_path, box_lift_task):
     pytest.importorskip("ray", reason="the ray extra is not installed")
     common = dict(tasks=["BoxHold", str(box_lift_task)], methods=["kinematic"], out=None)
-    local = run_benchmark(BenchmarkConfig(db=tmp_path / "local.sqlite", executor="local", jobs=2, **common),
+    local = run_benchmark(BenchmarkConfig(db=tmp_path / "local.sqlite", executor="local", jobs=1, **common),
                           "test local", progress=False)
     ray = run_benchmark(BenchmarkConfig(db=tmp_path / "ray.sqlite", executor="ray", jobs=2, **common),
                         "test ray", progress=False)

@@ -28,6 +28,11 @@ def test_bad_executor_arguments():
         make_executor("slurm")
     with pytest.raises(ValueError, match="--address only applies"):
         make_executor("local", address="auto")
+    with pytest.raises(ValueError, match="--ray-cpus-per-job must be > 0"):
+        make_executor("ray", cpus_per_job=0)
+    ray = make_executor("ray", jobs=3, cpus_per_job=0.5, memory_per_job_mb=512)
+    assert (ray.num_cpus, ray.cpus_per_job, ray.memory_per_job_mb) == (3, 0.5, 512)
+    assert make_executor("ray", address="auto").num_cpus is None
 
 
 def test_ray_environment_is_temporary():
