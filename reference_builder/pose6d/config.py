@@ -25,9 +25,13 @@ class Pose6DConfig:
     features: str = "sift"  # "sift" | "dinov2"
     dinov2_checkpoint: str | None = None  # local Hugging Face Dinov2Model folder
     view_set: str = "cube24"  # view selector rotations for the feature path
-    search_view_set: str = "cube24_tilt"  # rotations of the texture-free render-and-compare search
+    search_view_set: str = "ico60"  # rotations of the texture-free render-and-compare search
     use_features: bool = True
     use_search: bool = True
+    use_icp: bool = True  # similarity ICP of the depth points (texture-free; metric depth only)
+    icp_starts: int = 40  # the best silhouette-aligned search hypotheses that ICP starts from
+    icp_iterations: int = 15
+    icp_points: int = 600
     homography_filter: bool = False  # the paper's RANSAC homography filter before PnP
     search_px: int = 64
     match_px: int = 160
@@ -39,7 +43,7 @@ class Pose6DConfig:
     pnp_reproj_px: float = 3.0  # RANSAC threshold at match_px
     refine: bool = True
     refine_candidates: int = 2
-    stage_iters: tuple[int, int, int] = (40, 40, 30)  # silhouette; + depth; + contact, penetration
+    stage_iters: tuple[int, int, int] = (30, 30, 20)  # silhouette; + depth; + contact, penetration
     lr: float = 0.01
     early_stop_rel: float = 2e-3  # stop a stage when the loss improves by less over 10 iterations
     optimize_scale: bool = True

@@ -24,12 +24,15 @@ import time
 import cv2
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from reference_builder.pose6d import losses
 from reference_builder.pose6d.config import ObjectFit, ObjectObservation, Pose6DConfig
 from reference_builder.pose6d.features import make_backend, mutual_nearest_neighbours
+from reference_builder.pose6d.icp import icp, lift_mask_points
 from reference_builder.pose6d.geometry import (CamPose, CropObs, crop_observation, decimate, from_world,
-                                               object_crop, render_depth, rotation_angle_deg, score_render,
+                                               Score, object_crop, rotation_angle_deg, score_render,
                                                to_world)
 from reference_builder.pose6d.refine import RefineContext, refine_pose
 from reference_builder.pose6d.views import view_rotations
@@ -52,6 +55,10 @@ class _Template:
         self.colors = colors
         self.low_v, self.low_f = decimate(mesh, cfg.refine_faces)
         self.radius_m = float(np.linalg.norm(self.vertices - self.vertices.mean(0), axis=1).max())
+        self.half_thickness_m = 0.5 * float(np.ptp(self.vertices, axis=0).min())
+        pick = np.random.default_rng(0).choice(len(self.vertices), size=min(8000, len(self.vertices)), replace=False)
+        self.model_pts = self.vertices[pick]
+        self.model_tree = cKDTree(self.model_pts)
 
 
 def _validate(obs: ObjectObservation, i: int) -> None:
@@ -118,17 +125,60 @@ def _align(tpl: _Template, pose: CamPose, co: CropObs, cfg: Pose6DConfig, metric
 
 
 def _score(tpl: _Template, pose: CamPose, co: CropObs, metric: bool):
-    return score_render(_render_low(tpl, pose, co.camera), co, metric)
+    """The hard-render score, discounted by the share of the template that falls outside the crop
+    (the crop holds the whole object mask with a margin, so a right pose projects inside it)."""
+    sc = score_render(_render_low(tpl, pose, co.camera), co, metric)
+    cam = co.camera
+    pc = pose.transform(tpl.low_v)
+    z = np.maximum(pc[:, 2], 1e-3)
+    u, v = cam.fx * pc[:, 0] / z + cam.cx, cam.fy * pc[:, 1] / z + cam.cy
+    inside = (pc[:, 2] > 1e-3) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
+    keep = float(np.mean(inside))
+    return Score(sc.iou * keep, sc.depth_err, sc.value * keep * keep)
+
+
+def _principal_angle(mask: np.ndarray) -> tuple[float, float]:
+    """The mask's principal axis angle (radians, from image x towards image y) and its elongation
+    (1 - minor/major second moment; 0 for a disc, whose angle means nothing)."""
+    ys, xs = np.nonzero(mask)
+    if len(xs) < 5:
+        return 0.0, 0.0
+    x, y = xs - xs.mean(), ys - ys.mean()
+    mxx, myy, mxy = float((x * x).mean()), float((y * y).mean()), float((x * y).mean())
+    angle = 0.5 * np.arctan2(2.0 * mxy, mxx - myy)
+    root = np.sqrt(((mxx - myy) / 2.0) ** 2 + mxy ** 2)
+    major, minor = (mxx + myy) / 2.0 + root, (mxx + myy) / 2.0 - root
+    return float(angle), float(1.0 - minor / max(major, 1e-12))
+
+
+def _roll_about_ray(pose: CamPose, angle: float) -> CamPose:
+    """Turn the object about the viewing ray through its centre (its image turns by ``angle``)."""
+    axis = pose.t / np.linalg.norm(pose.t)
+    return CamPose(Rotation.from_rotvec(angle * axis).as_matrix() @ pose.R, pose.t.copy(), pose.s)
 
 
 def _search(tpl: _Template, co: CropObs, t0: np.ndarray, cfg: Pose6DConfig, metric: bool,
             rotations: np.ndarray) -> list[tuple[float, CamPose]]:
-    """Texture-free render-and-compare over a rotation set; best first."""
+    """Texture-free render-and-compare over a rotation set; best first.
+
+    Each hypothesis is re-centred on the mask, then turned about the viewing ray so that its
+    silhouette's principal axis matches the mask's (both senses tried): the rotation set only has
+    to cover viewing directions densely, not the roll about them.
+    """
+    obs_angle, obs_elong = _principal_angle(co.obj_hard)
     out = []
     for R in rotations:
         pose = _align(tpl, CamPose(R, t0.copy(), 1.0), co, cfg, metric)
-        pose = _align(tpl, pose, co, cfg, metric)
-        out.append((_score(tpl, pose, co, metric).value, pose))
+        rolls = [pose]
+        if obs_elong > 0.2:
+            d = _render_low(tpl, pose, co.camera)
+            ren_angle, ren_elong = _principal_angle((d > 0) & (d < co.human_depth))
+            if ren_elong > 0.2:
+                turned = _roll_about_ray(pose, obs_angle - ren_angle)
+                rolls = [turned, _roll_about_ray(turned, np.pi)]
+        for p in rolls:
+            p = _align(tpl, p, co, cfg, metric)
+            out.append((_score(tpl, p, co, metric).value, p))
     out.sort(key=lambda x: -x[0])
     return out
 
@@ -236,11 +286,34 @@ def _depth_rescale(tpl: _Template, pose: CamPose, co: CropObs, cfg: Pose6DConfig
     return CamPose(pose.R, pose.t * f, pose.s * f)
 
 
+def _icp_candidates(tpl: _Template, co: CropObs, starts: list[CamPose], cfg: Pose6DConfig) -> list[CamPose]:
+    """Similarity ICP of the observed depth points from each start (the silhouette-aligned
+    hypotheses of the search, whose translation already sits on the mask)."""
+    mask = cv2.erode(co.obj_hard.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    cam = co.camera
+    pts = lift_mask_points(mask, co.depth, cam.fx, cam.fy, cam.cx, cam.cy, cfg.icp_points, cfg.seed)
+    if len(pts) < 20:
+        return []
+    out = []
+    for st in starts:
+        pose, _ = icp(pts, tpl.model_tree, tpl.model_pts, st, cfg.icp_iterations,
+                      scale_bounds=cfg.scale_bounds, with_scale=cfg.optimize_scale)
+        out.append(pose)
+    return out
+
+
 def _phosa_starts(t0: np.ndarray, n: int, seed: int) -> list[CamPose]:
     from scipy.spatial.transform import Rotation
 
     Rs = Rotation.random(n, random_state=seed).as_matrix()
     return [CamPose(R, t0.copy(), 1.0) for R in Rs]
+
+
+def _human_depth_m(joints: np.ndarray, hand_contact: tuple[bool, bool], cam: Camera) -> float:
+    """D_h of the human depth prior: the camera depth of the contacting hands (of both if none is)."""
+    side_of = (0, 0, 1, 1)  # _HAND_JOINTS: left wrist, left hand, right wrist, right hand
+    use = [j for j, side in zip(_HAND_JOINTS, side_of) if hand_contact[side]] or list(_HAND_JOINTS)
+    return float(cam.to_camera(joints[use])[:, 2].mean())
 
 
 def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global_rot: np.ndarray,
@@ -251,10 +324,7 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
     mask = np.asarray(obs.object_mask, bool)
     flags: list[str] = []
     metric = bool(cfg.depth_is_metric and obs.depth is not None)
-    hand_cam = cam.to_camera(joints[list(_HAND_JOINTS)])
-    contact_hands = [k for k, on in zip((0, 0, 1, 1), (hand_contact[0],) * 2 + (hand_contact[1],) * 2) if on]
-    human_depth_m = float(hand_cam[:, 2].mean()) if not contact_hands else float(
-        np.mean([hand_cam[i, 2] for i, on in enumerate((hand_contact[0],) * 2 + (hand_contact[1],) * 2) if on]))
+    human_depth_m = _human_depth_m(joints, hand_contact, cam)
 
     if mask.sum() < cfg.min_object_pixels:
         pose = previous
@@ -266,6 +336,8 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
                          time.perf_counter() - t_start), None
 
     crop = object_crop(mask, cfg.crop_margin, cfg.search_px)
+    # large crops hold thin parts (poles, necks) that vanish at the base search resolution
+    crop = crop.resized(int(np.clip(crop.side / 4.0, cfg.search_px, 2 * cfg.search_px)))
     co_s = crop_observation(obs, crop, body_mesh, with_rgb=False)
     co_w = crop_observation(obs, crop.resized(cfg.work_px), body_mesh, with_rgb=False)
     d0 = human_depth_m
@@ -281,6 +353,7 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
     if cfg.phosa_inits > 0:
         starts = [_align(tpl, p, co_s, cfg, metric) for p in _phosa_starts(t0, cfg.phosa_inits, cfg.seed)]
         candidates += [(0.0, p, "phosa") for p in starts]
+    found: list[tuple[float, CamPose]] = []
     if cfg.use_search and cfg.phosa_inits == 0:
         found = _search(tpl, co_s, t0, cfg, metric, view_rotations(cfg.search_view_set))
         for sc, p in _distinct(found, max(cfg.refine_candidates, cfg.feature_starts)):
@@ -303,6 +376,11 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
             scores["max_inliers"] = int(fp.inliers_seen)
             if not any_ok:
                 flags.append("few_inliers")
+    co_f = co_m if co_m is not None else crop_observation(obs, crop.resized(cfg.match_px), body_mesh, with_rgb=False)
+    if cfg.use_icp and metric and cfg.phosa_inits == 0:
+        starts = [p for _, p in found[:cfg.icp_starts]]
+        starts += [p for _, p, src in candidates if src == "features"]
+        candidates += [(0.0, p, "icp") for p in _icp_candidates(tpl, co_f, starts, cfg)]
     if previous is not None:
         prev = _align(tpl, previous, co_s, cfg, metric)
         candidates.append((0.0, prev, "previous"))
@@ -310,7 +388,6 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
         candidates.append((0.0, CamPose(np.eye(3), t0, 1.0), "centre"))
 
     # the final choice is made at the matching resolution, among refined and unrefined hypotheses
-    co_f = co_m if co_m is not None else crop_observation(obs, crop.resized(cfg.match_px), body_mesh, with_rgb=False)
     rescored = sorted(((_score(tpl, p, co_f, metric).value, p, src) for _, p, src in candidates), key=lambda c: -c[0])
     coarse_sc, coarse, coarse_src = rescored[0]
     best_sc, best, best_src = coarse_sc, coarse, coarse_src
@@ -347,9 +424,6 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
 
 def _camera_sdf(joints: np.ndarray, global_rot: np.ndarray, cam: Camera) -> losses.BodySDF:
     """The body SDF expressed in the camera frame (a rigid change of frame keeps distances)."""
-    T = np.eye(4)
-    T[:3, :3] = cam.R_cw
-    T[:3, 3] = cam.t_cw
     j_cam = joints @ cam.R_cw.T + cam.t_cw
     q_cam = rot.multiply(rot.from_matrix(cam.R_cw)[None], global_rot)
     return losses.BodySDF(j_cam, q_cam)

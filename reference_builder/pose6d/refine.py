@@ -33,6 +33,32 @@ def rodrigues(omega: torch.Tensor) -> torch.Tensor:
     return torch.eye(3, dtype=omega.dtype) + a * K + b * (K @ K)
 
 
+class _Adam:
+    """Adam (Kingma and Ba 2015) on a few tensors; torch.optim's first use imports torch._dynamo,
+    which costs seconds per process here."""
+
+    def __init__(self, params: list[torch.Tensor], lr: float, betas=(0.9, 0.999), eps: float = 1e-8):
+        self.params, self.lr, self.b1, self.b2, self.eps = params, lr, betas[0], betas[1], eps
+        self.m = [torch.zeros_like(p) for p in params]
+        self.v = [torch.zeros_like(p) for p in params]
+        self.k = 0
+
+    def zero_grad(self) -> None:
+        for p in self.params:
+            p.grad = None
+
+    @torch.no_grad()
+    def step(self) -> None:
+        self.k += 1
+        c1, c2 = 1.0 - self.b1 ** self.k, 1.0 - self.b2 ** self.k
+        for p, m, v in zip(self.params, self.m, self.v):
+            if p.grad is None:
+                continue
+            m.mul_(self.b1).add_(p.grad, alpha=1.0 - self.b1)
+            v.mul_(self.b2).addcmul_(p.grad, p.grad, value=1.0 - self.b2)
+            p.sub_(self.lr * (m / c1) / ((v / c2).sqrt() + self.eps))
+
+
 @dataclass
 class RefineContext:
     """Everything fixed during the refinement of one frame."""
@@ -90,7 +116,7 @@ def _refine(ctx: RefineContext, start: CamPose, cfg, silhouette_only: bool) -> R
     tau = torch.zeros(3, dtype=dt, requires_grad=True)
     log_s = torch.zeros(1, dtype=dt, requires_grad=cfg.optimize_scale)
     params = [omega, tau] + ([log_s] if cfg.optimize_scale else [])
-    opt = torch.optim.Adam(params, lr=cfg.lr)
+    opt = _Adam(params, lr=cfg.lr)
     lo, hi = np.log(cfg.scale_bounds[0] / start.s), np.log(cfg.scale_bounds[1] / start.s)
 
     def pose_of():
@@ -130,10 +156,13 @@ def _refine(ctx: RefineContext, start: CamPose, cfg, silhouette_only: bool) -> R
     stages = (0,) if silhouette_only else (0, 1, 2)
     for stage in stages:
         n_iter = sum(cfg.stage_iters) if silhouette_only else cfg.stage_iters[stage]
-        window_best = float("inf")
+        window_best = prev_best = float("inf")
         for i in range(n_iter):
             opt.zero_grad()
             loss = loss_at(stage)
+            if not loss.requires_grad:  # the object left the crop: nothing to follow
+                last = float(loss)
+                break
             loss.backward()
             opt.step()
             iters += 1

@@ -42,7 +42,7 @@ def reaching_pose(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     pitch = np.deg2rad(rng.uniform(15.0, 35.0))
     for name, sign in (("L_Shoulder", -1.0), ("R_Shoulder", 1.0)):
         swing = rot.from_axis_angle(np.array([0.0, 0.0, sign * yaw]))  # arm from sideways to forward
-        tilt = rot.from_axis_angle(np.array([sign * pitch, 0.0, 0.0]))  # and down
+        tilt = rot.from_axis_angle(np.array([0.0, pitch, 0.0]))  # then down (about the body's y)
         local[0, skeleton.BODY_INDEX[name]] = rot.multiply(tilt, swing)
     joints, grot = skeleton.forward_kinematics(np.array([[0.0, 0.0, skeleton.STANDING_ROOT_HEIGHT_M]]), local)
     return joints[0], grot[0]
@@ -59,7 +59,8 @@ def perturb(mesh: trimesh.Trimesh, rng: np.random.Generator) -> trimesh.Trimesh:
     size = float(ext.max())
     k = rng.normal(size=3) * (2 * np.pi / size)
     bump = np.sin(v @ k + rng.uniform(0, 2 * np.pi))
-    v += np.asarray(mesh.vertex_normals) * (0.015 * size * bump)[:, None]
+    # the bulge scales with the thinnest extent, so that thin parts (poles, necks) stay solid
+    v += np.asarray(mesh.vertex_normals) * (0.03 * float(ext.min()) * bump)[:, None]
     out = trimesh.Trimesh(v, np.asarray(mesh.faces), process=False)
     base = tuple(int(c) for c in rng.integers(40, 230, size=3))
     out.visual.vertex_colors = templates.procedural_colours(v, base, seed=int(rng.integers(1 << 30)))
@@ -100,7 +101,7 @@ def make_case(template: trimesh.Trimesh, category: str, split: str, rng: np.rand
 
 def rotation_error_deg(q_est: np.ndarray, q_gt: np.ndarray, symmetry: dict) -> float:
     R_e, R_g = rot.to_matrix(q_est), rot.to_matrix(q_gt)
-    kind = symmetry.get("kind", "none")
+    kind = symmetry.get("type", symmetry.get("kind", "none"))  # the template library's key is "type"
     if kind == "spherical":
         return 0.0
     group = [rot.to_matrix(np.asarray(g, float)) for g in symmetry.get("rotations", [[1, 0, 0, 0]])]
@@ -120,7 +121,7 @@ def add_s_cm(template: trimesh.Trimesh, pos_e, q_e, s_e, pos_g, q_g, n: int = 80
 
 
 def evaluate(case: Case, template: trimesh.Trimesh, fit, use_coarse: bool) -> dict:
-    sym = template.metadata.get("symmetry", {"kind": "none"})
+    sym = template.metadata.get("symmetry", {"type": "none"})
     pos, q, s = ((fit.coarse_pos, fit.coarse_rot, fit.coarse_scale) if use_coarse
                  else (fit.object_pos, fit.object_rot, fit.scale))
     r = rotation_error_deg(q, case.gt_rot, sym)

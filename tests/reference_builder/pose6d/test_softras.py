@@ -47,3 +47,19 @@ def test_soft_silhouette_and_depth_approach_the_hard_render():
     assert np.median(err) < 2e-3
     # the depth it reports is the near surface (1.7 m at the centre), not the far one (2.3 m)
     assert abs(out.depth[32, 32].item() - 1.7) < 0.01
+
+
+def test_adam_matches_the_published_update_on_a_quadratic():
+    from reference_builder.pose6d.refine import _Adam
+
+    x = torch.tensor([1.0, -2.0], requires_grad=True)
+    opt = _Adam([x], lr=0.1)
+    (x * x).sum().backward()
+    opt.step()
+    # first Adam step: m_hat = g, v_hat = g^2, so the step is lr * sign(g) (up to eps)
+    torch.testing.assert_close(x.detach(), torch.tensor([0.9, -1.9]))
+    for _ in range(300):
+        opt.zero_grad()
+        (x * x).sum().backward()
+        opt.step()
+    assert float(x.detach().abs().max()) < 0.05

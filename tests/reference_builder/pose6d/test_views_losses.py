@@ -100,3 +100,20 @@ def test_world_camera_pose_round_trip_and_crop_camera():
     uv_crop, _ = crop.camera(cam).project(world)
     np.testing.assert_allclose(uv_crop, (uv_full - [100.0, 150.0]) * 0.4, atol=1e-9)
     assert isinstance(CamPose(np.eye(3), np.zeros(3)).s, float)
+
+
+def test_symmetry_aware_rotation_error_by_hand():
+    from reference_builder.pose6d.synthetic import rotation_error_deg
+    from zerohoi_env import rotations as rot
+
+    ident = np.array([1.0, 0.0, 0.0, 0.0])
+    half_z = rot.from_axis_angle(np.array([0.0, 0.0, np.pi]))
+    quarter_z = rot.from_axis_angle(np.array([0.0, 0.0, np.pi / 2]))
+    d2 = {"type": "discrete", "rotations": [list(ident), list(half_z)]}
+    assert rotation_error_deg(half_z, ident, d2) == pytest.approx(0.0, abs=1e-6)
+    assert rotation_error_deg(quarter_z, ident, d2) == pytest.approx(90.0)
+    assert rotation_error_deg(half_z, ident, {"type": "none"}) == pytest.approx(180.0)
+    axial = {"type": "axial", "axis": [0.0, 0.0, 1.0], "rotations": [list(ident)]}
+    spin_tilt = rot.multiply(rot.from_axis_angle(np.array([np.deg2rad(30.0), 0.0, 0.0])), quarter_z)
+    assert rotation_error_deg(spin_tilt, ident, axial) == pytest.approx(30.0)
+    assert rotation_error_deg(half_z, ident, {"type": "spherical"}) == 0.0

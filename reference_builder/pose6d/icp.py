@@ -1,0 +1,70 @@
+"""Texture-free shape alignment: trimmed similarity ICP of the observed depth points to the template.
+
+When the depth is metric, the object mask's pixels lifted by their depth are a partial point cloud
+of the visible surface. Each observed point has a counterpart on the full template surface, so the
+observed-to-template nearest neighbour is the right association; the closed-form similarity
+(Umeyama 1991) of the trimmed pairs updates rotation, translation and (bounded) scale. Started from
+many rotations it finds the template's pose whatever its texture, and a scale that absorbs a
+category-level size difference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from reference_builder.pose6d.geometry import CamPose
+
+
+def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """The similarity (R, t, s) minimising sum |dst - (s R src + t)|^2 over paired (N,3) points."""
+    mu_s, mu_d = src.mean(0), dst.mean(0)
+    a, b = src - mu_s, dst - mu_d
+    cov = b.T @ a / len(src)
+    U, S, Vt = np.linalg.svd(cov)
+    D = np.eye(3)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        D[2, 2] = -1.0
+    R = U @ D @ Vt
+    var = (a * a).sum() / len(src)
+    s = float(np.trace(np.diag(S) @ D) / var) if with_scale and var > 0 else 1.0
+    return R, mu_d - s * R @ mu_s, s
+
+
+def lift_mask_points(mask: np.ndarray, depth: np.ndarray, fx: float, fy: float, cx: float, cy: float,
+                     max_points: int, seed: int = 0) -> np.ndarray:
+    """(N,3) camera-frame points of the mask's pixels with a positive depth (at most max_points)."""
+    ys, xs = np.nonzero(mask & (depth > 0))
+    if len(xs) > max_points:
+        keep = np.random.default_rng(seed).choice(len(xs), size=max_points, replace=False)
+        ys, xs = ys[keep], xs[keep]
+    z = depth[ys, xs].astype(np.float64)
+    return np.stack([(xs - cx) / fx * z, (ys - cy) / fy * z, z], axis=1)
+
+
+def icp(observed: np.ndarray, tree: cKDTree, model: np.ndarray, start: CamPose, iterations: int = 15,
+        trim: float = 0.95, scale_bounds: tuple[float, float] = (0.7, 1.4), with_scale: bool = True
+        ) -> tuple[CamPose, float]:
+    """Align camera-frame ``observed`` points to the template ``model`` (its KD-tree) from ``start``.
+
+    Returns the pose (template -> camera) and the RMS of the trimmed residuals in metres.
+    """
+    R, t, s = start.R.copy(), start.t.copy(), float(start.s)
+    rms = np.inf
+    for _ in range(iterations):
+        local = ((observed - t) @ R) / s  # observed points in the template frame
+        dist, idx = tree.query(local)
+        keep = dist <= np.quantile(dist, trim)
+        if keep.sum() < 6:
+            break
+        R_new, t_new, s_new = umeyama(model[idx[keep]], observed[keep], with_scale)
+        s_new = float(np.clip(s_new, *scale_bounds))
+        if not with_scale:
+            s_new = s
+        t_new = observed[keep].mean(0) - s_new * R_new @ model[idx[keep]].mean(0)
+        step = np.linalg.norm(t_new - t) + np.linalg.norm(R_new - R) * 0.1
+        R, t, s = R_new, t_new, s_new
+        rms = float(np.sqrt(np.mean((dist[keep] * s) ** 2)))
+        if step < 1e-4:
+            break
+    return CamPose(R, t, s), rms
