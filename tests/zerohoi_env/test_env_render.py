@@ -43,9 +43,11 @@ def test_render_without_mode_warns_and_returns_none():
 
 @pytest.mark.skipif(importlib.util.find_spec("moviepy") is None, reason="Gymnasium's RecordVideo needs moviepy, which is not installed")
 def test_record_video_writes_a_file(tmp_path):
-    env = gym.wrappers.RecordVideo(gym.make("ZeroHOI/BoxHold-v0", render_mode="rgb_array", width=96, height=64), str(tmp_path))
+    folder = tmp_path / "videos"
+    env = gym.wrappers.RecordVideo(gym.make("ZeroHOI/BoxHold-v0", render_mode="rgb_array", width=96, height=64), str(folder))
     env.reset(seed=0)
     for _ in range(5):
         env.step(np.zeros(69, np.float32))
     env.close()
-    assert list(tmp_path.glob("*.mp4"))
+    videos = list(folder.glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 0

@@ -190,10 +190,12 @@ class HOITrackEnv(gym.Env):
         # array operations scores both R_body and R_obj and the termination distances.
         self._ids = np.append(s.body_ids, s.object_body)
         ref = self.ref
-        self._ref_pos = np.concatenate([ref.body_pos, ref.object_pos[:, None]], axis=1)
+        n = NUM_BODIES + 1
+        self._ref_state = np.concatenate(
+            [ref.body_pos, ref.object_pos[:, None], ref.body_vel, ref.object_vel[:, None], ref.body_angvel, ref.object_angvel[:, None]], axis=1
+        )  # (T, 75, 3): positions, velocities, angular velocities of the 25 entities
+        self._ref_pos, self._ref_vel = self._ref_state[:, :n], self._ref_state[:, n:2 * n]
         self._ref_quat = np.concatenate([ref.body_quat, ref.object_quat[:, None]], axis=1)
-        self._ref_vel = np.concatenate([ref.body_vel, ref.object_vel[:, None]], axis=1)
-        self._ref_angvel = np.concatenate([ref.body_angvel, ref.object_angvel[:, None]], axis=1)
         self._ref_mats = np.stack([ref.body_rotmat[:, 0], ref.object_rotmat], axis=1)  # (T, 2, 3, 3) root, object
         lam = np.zeros((2, 4, NUM_BODIES + 1))
         lam[0, :, :NUM_BODIES] = np.array(rw.body_lambdas(self.weights))[:, None]
@@ -276,7 +278,7 @@ class HOITrackEnv(gym.Env):
         quat = d.xquat[self._ids]
         vel = (pos - self._pos) * self._fps
         angvel = d.cvel[self._ids, :3]
-        err = rw.squared_errors(pos, self._ref_pos[t], quat, self._ref_quat[t], vel, self._ref_vel[t], angvel, self._ref_angvel[t])
+        err = rw.packed_squared_errors(np.concatenate((pos, vel, angvel)), self._ref_state[t], quat, self._ref_quat[t])
         r_body, r_obj = np.exp(self._lam @ err.ravel()).tolist()
         r_reg = rw.regularisation_reward(a, vel[:NUM_BODIES], self._vel[:NUM_BODIES], self.weights)
         r_contact, label_match = rw.contact_reward(rw.labelled_part_forces(self._forces, self.labels), self.labels, self.weights)
