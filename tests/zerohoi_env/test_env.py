@@ -13,7 +13,7 @@ import trimesh
 
 import zerohoi_env.envs  # noqa: F401  (registers the ids)
 from zerohoi_env import rotations as rot
-from zerohoi_env.envs.track import OBS_SIZE, OBS_SLICES, HOITrackEnv
+from zerohoi_env.envs.track import OBS_SIZE, OBS_SLICES, TERMINATIONS, HOITrackEnv
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.registration import TRACK_ID, task_env_id
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, forward_kinematics, rest_pose
@@ -172,7 +172,9 @@ def _teleported_step(env, root_shift=(0.0, 0.0, 0.0), object_shift=(0.0, 0.0, 0.
     d.qpos[env.unwrapped.sim.root_qpos[:3]] += root_shift
     d.qpos[env.unwrapped.sim.object_qpos[:3]] += object_shift
     mujoco.mj_forward(env.unwrapped.model, d)
-    return env.step(np.zeros(69, np.float32))
+    result = env.step(np.zeros(69, np.float32))
+    assert result[-1]["termination"] in ("",) + TERMINATIONS
+    return result
 
 
 def test_termination_at_half_a_metre_of_body_deviation():

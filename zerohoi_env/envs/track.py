@@ -42,13 +42,16 @@ for _name, _size in OBS_LAYOUT:
 OBS_SIZE = _start
 
 TERMINATIONS = ("unstable", "fall", "body_deviation", "object_deviation")
+"""The values ``info["termination"]`` takes when an episode terminates ("" otherwise)."""
 FOOT_BODIES = np.array(FOOT_JOINTS)
 _NON_FOOT = np.setdiff1d(np.arange(NUM_BODIES), FOOT_BODIES)
 
 
 @dataclass(frozen=True)
 class TrackConfig:
-    """Episode rules (paper values where it gives them)."""
+    """Action scales and episode rules: the paper's termination distance (0.5 m) and height
+    (0.3 m); ours for the residual scale (0.5 rad per hinge), the object's termination distance
+    and the |qacc| bound (rad/s^2 or m/s^2) that declares the simulation unstable."""
 
     residual_scale_rad: float = 0.5
     absolute_scale_rad: float = math.pi
@@ -128,6 +131,14 @@ class HOITrackEnv(gym.Env):
     * ``object_deviation`` (our addition): the object is more than 0.5 m from its reference;
 
     and truncates at the reference's last frame.
+
+    Args:
+        task: a registered task name, a bundle folder, or a loaded ``TaskBundle``.
+        action_mode, init_noise, random_start, reward_mode: as above.
+        render_mode: None, "rgb_array" or "depth_array" (``width`` x ``height`` pixels).
+        reward_weights, sim_config, track_config: override the defaults of
+            :class:`zerohoi_env.rewards.RewardWeights`, :class:`zerohoi_env.sim.model.SimConfig`
+            and :class:`TrackConfig`.
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 30}
@@ -180,9 +191,8 @@ class HOITrackEnv(gym.Env):
 
         s = self.sim
         self._body_ids = s.body_ids
-        self._obj_body = s.object_body
         self._hinge_qpos, self._hinge_dof = s.hinge_qpos, s.hinge_dof
-        self._obj_qpos, self._obj_dof = s.object_qpos, s.object_dof
+        self._obj_qpos = s.object_qpos
         self._nsub = s.substeps
         self._fps = self.ref.fps
         self._last = self.ref.num_frames - 1
