@@ -20,8 +20,9 @@ Model choices (``SimConfig``) and why:
   +-pi), no termination: ``implicit`` 1/150 s: 20 of 20 episodes stable (max |qvel| 95);
   ``implicitfast`` 1/150 s: 5 of 10 absolute-mode episodes blew up (the free root spins up);
   ``implicitfast`` 1/300 s: 10 of 10 stable but about as slow per policy step as ``implicit``
-  1/150 s; armature 0.03 went unstable at 1/150 s with either integrator; explicit-style
-  settings at 1/60 s went unstable within 3 steps. ``tests/zerohoi_env/test_sim.py`` repeats a
+  1/150 s; ``implicit`` 1/120 s: 12 of 12 stable but 1/90 s: 8 of 8 unstable, so 1/150 s keeps
+  a margin; armature 0.03 went unstable at 1/150 s with either integrator; 1/60 s went unstable
+  within 3 steps. ``tests/zerohoi_env/test_sim.py`` repeats a
   short version.
 * Ankle gains are 2000/200 rather than the trackers' 800/80: a 70 kg body leaning about its
   ankles has a toppling stiffness m g h of about 650 N m/rad, so with 800 the zero-residual PD
