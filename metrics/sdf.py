@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import trimesh
 from scipy.ndimage import map_coordinates
 from scipy.spatial import cKDTree
 
@@ -144,12 +145,18 @@ class MeshDistance:
     ``exact_within_m``; farther points get an upper bound of their distance (the nearest of the 8
     nearest-centroid triangles, off by at most the largest triangle circumradius) and their sign
     from a solid voxelisation at a quarter of that range, which cannot misclassify a point so far
-    from the surface.
+    from the surface. Meshes with edges longer than ``max_edge_m`` are first split (the surface is
+    unchanged), which keeps the centroid bounds tight.
     """
 
-    def __init__(self, mesh, name: str = "object_mesh", exact_within_m: float = 0.03):
+    def __init__(self, mesh, name: str = "object_mesh", exact_within_m: float = 0.03, max_edge_m: float = 0.02):
         self.mesh = check_mesh(mesh, name)
         self.exact_within_m = positive(exact_within_m, "exact_within_m")
+        if float(mesh.edges_unique_length.max()) > max_edge_m:
+            # Long thin triangles (fans, CAD meshes) would make every centroid bound loose; split
+            # them (the surface is unchanged) so that the candidate searches stay local.
+            vertices, faces = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=max_edge_m, max_iter=20)
+            mesh = trimesh.Trimesh(vertices, faces, process=True)
         self.triangles = np.asarray(mesh.triangles, dtype=np.float64)  # (F, 3, 3)
         faces = np.asarray(mesh.faces)
         normals = np.asarray(mesh.face_normals, dtype=np.float64)

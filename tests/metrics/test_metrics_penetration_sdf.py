@@ -29,8 +29,8 @@ def test_exact_signed_distance_agrees_with_trimesh_on_a_curved_mesh():
 
 
 def test_long_thin_triangles_exact_within_range_and_right_sign_beyond():
-    # Fan caps: the cap triangles' centroids lie far from the cap centre, so near the centre the
-    # nearest centroids belong to other triangles and only the certified search finds the cap.
+    # Fan caps and tall side quads: centroids far from much of their triangle (MeshDistance splits
+    # such triangles first; the answers must still be those of the original surface).
     mesh = trimesh.creation.cylinder(radius=0.1, height=0.3, sections=48)
     rng = np.random.default_rng(4)
     points = np.concatenate([rng.uniform(-0.2, 0.2, size=(300, 3)),
