@@ -13,6 +13,7 @@ from random initial rotations, a PHOSA-like baseline).
 
     python benchmarks/pose6d_accuracy.py --quick
     python benchmarks/pose6d_accuracy.py --per-split 20 --methods all [--preset paper]
+    python benchmarks/pose6d_accuracy.py --per-split 6 --variants homography,cube24,no_icp
 """
 
 from __future__ import annotations
@@ -39,12 +40,22 @@ def summarize(rows: list[dict]) -> dict:
             "s": float(np.mean([r["seconds"] for r in rows]))}
 
 
-def run(per_split: int, methods: str, preset: str, quick: bool, seed: int = 0, verbose: bool = True) -> dict:
+# design alternatives the issue asks to measure; each runs as its own method with --variants
+VARIANTS = {
+    "homography": dict(homography_filter=True),  # the paper's RANSAC homography filter before PnP
+    "cube24": dict(search_view_set="cube24"),  # the paper's 24 views for the texture-free search
+    "no_icp": dict(use_icp=False),  # silhouette/depth render-and-compare and features only
+    "no_features": dict(use_features=False),  # texture-free paths only
+}
+
+
+def run(per_split: int, methods: str, preset: str, quick: bool, seed: int = 0, verbose: bool = True,
+        variants: tuple[str, ...] = ()) -> dict:
     cats = QUICK_CATEGORIES if quick else CATEGORIES
     cfg = Pose6DConfig.named(preset)
     if quick:
-        cfg = cfg.replace(stage_iters=(20, 20, 10), search_view_set="cube24")
-    method_list = ["coarse", "default"] + (["phosa"] if methods == "all" else [])
+        cfg = cfg.replace(stage_iters=(20, 20, 10))
+    method_list = ["coarse", "default"] + (["phosa"] if methods == "all" else []) + list(variants)
     results: dict[tuple[str, str], list[dict]] = {}
     tpl_cache = {c: templates.make_template(c) for c in cats}
     rng = np.random.default_rng(seed)
@@ -63,6 +74,10 @@ def run(per_split: int, methods: str, preset: str, quick: bool, seed: int = 0, v
             pfit = fit_object_poses([case.observation], tpl, case.joints[None], case.global_rot[None],
                                     hand_contact=(False, False), config=pcfg)[0]
             results.setdefault(("phosa", split), []).append(evaluate(case, tpl, pfit, False))
+        for name in variants:
+            vfit = fit_object_poses([case.observation], tpl, case.joints[None], case.global_rot[None],
+                                    hand_contact=(False, False), config=cfg.replace(**VARIANTS[name]))[0]
+            results.setdefault((name, split), []).append(evaluate(case, tpl, vfit, False))
         if verbose:
             e = results[("default", split)][-1]
             tqdm.write(f"  {split:9s} {cat:11s} rot {e['rot_deg']:6.1f} deg  trans {e['trans_cm']:5.1f} cm  "
@@ -77,10 +92,15 @@ def main(argv=None) -> int:
     ap.add_argument("--preset", choices=("default", "paper"), default="default")
     ap.add_argument("--quick", action="store_true", help="a small fixed subset at fast settings (CI smoke)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--variants", default="", help=f"comma-separated design alternatives: {','.join(VARIANTS)}")
     args = ap.parse_args(argv)
+    variants = tuple(v for v in args.variants.split(",") if v)
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        ap.error(f"unknown variant(s) {unknown}; choose from {sorted(VARIANTS)}")
     per_split = min(args.per_split, 3) if args.quick else args.per_split
     t0 = time.perf_counter()
-    summary, method_list, cfg = run(per_split, args.methods, args.preset, args.quick, args.seed)
+    summary, method_list, cfg = run(per_split, args.methods, args.preset, args.quick, args.seed, variants=variants)
     print(f"preset={cfg.preset} work_px={cfg.work_px} stage_iters={cfg.stage_iters} "
           f"search={cfg.search_view_set} features={cfg.features} quick={args.quick} "
           f"({time.perf_counter() - t0:.0f} s total)")

@@ -1,19 +1,23 @@
 """The object 6-DoF estimator: coarse hypotheses, iterative render-match-solve, refinement.
 
-Per frame:
+Per frame (all poses camera-frame inside, world at the API):
 1. Crop the object mask's neighbourhood; place the template on the viewing ray of the mask
-   centre at the observed depth (metric depth) or at the fitted human's hand depth (the human
-   depth prior, when depth is relative or missing).
+   centre at the observed depth (metric depth) or at the fitted hands' depth (the human depth
+   prior, when depth is relative or missing).
 2. Texture-free search: hard renders of the decimated template in every rotation of
-   ``search_view_set``, each re-centred on the mask (and re-scaled to its area and depth), scored
-   by silhouette IoU times depth agreement; this path is what serves a template whose texture
-   differs from the image.
-3. Feature path: from the best views, render at the current estimate, match descriptors (mutual
-   nearest neighbours, optional homography filter), EPnP-RANSAC on the 2D-3D pairs lifted from
-   the render's depth, repeat at the new estimate. A solution counts only with ``min_inliers``
-   inliers and when its render explains the masks and depth better than before.
-4. Refine the best few hypotheses (and, in a sequence, the previous frame's fit) with the soft
-   rasteriser; keep the one whose hard render scores best.
+   ``search_view_set``, each re-centred on the mask, turned about the viewing ray so that its
+   silhouette's principal axis matches the mask's (both senses), re-scaled to the mask's area and
+   slid to the observed depth; scored by silhouette IoU times depth agreement. With metric depth,
+   similarity ICP of the mask's depth points from the best of these hypotheses adds shape-aware
+   candidates. These paths serve templates whose texture differs from the image.
+3. Feature path: from the best search hypotheses and the view-selector's best views, render at the
+   current estimate, match descriptors (mutual nearest neighbours, optional homography filter),
+   EPnP-RANSAC on the 2D-3D pairs lifted from the render's depth, refine on the inliers, resolve
+   the size-distance ambiguity with depth, and repeat at the new estimate until it stops moving.
+   A solution needs ``min_inliers`` inliers (the baseline's gross poses had 5 to 7).
+4. Every hypothesis (and, in a sequence, the previous frame's fit) is scored by how well its hard
+   render explains the object mask and depth; the best few are refined with the soft rasteriser
+   and the best explanation, refined or not, is kept.
 """
 
 from __future__ import annotations
@@ -229,8 +233,7 @@ class _FeaturePath:
         if good.sum() < self.cfg.min_inliers:
             return None, int(good.sum())
         pc = np.stack([(ren_pts[good, 0] - cam.cx) / cam.fx * z[good], (ren_pts[good, 1] - cam.cy) / cam.fy * z[good], z[good]], 1)
-        obj_pts = ((pc - pose.t) @ pose.R) / pose.s  # back to the template frame
-        obj_pts_scaled = obj_pts * pose.s
+        obj_pts_scaled = (pc - pose.t) @ pose.R  # the scaled template's frame: PnP keeps pose.s
         ok, rvec, tvec, inl = cv2.solvePnPRansac(
             obj_pts_scaled, img_pts[good], cam.K, None, flags=cv2.SOLVEPNP_EPNP,
             reprojectionError=self.cfg.pnp_reproj_px, iterationsCount=200, confidence=0.999)

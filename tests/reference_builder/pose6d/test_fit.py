@@ -49,3 +49,19 @@ def test_bad_inputs_name_the_argument(camera_template):
         fit_object_poses([bad], camera_template, case.joints[None], case.global_rot[None])
     with pytest.raises(ValueError, match="preset"):
         Pose6DConfig(preset="fast")
+
+
+def test_a_sequence_starts_each_frame_from_the_previous_fit(camera_template):
+    case = make_case(camera_template, "camera", "exact", np.random.default_rng(3))
+    o = case.observation
+    # frame 2 shows the same pose with no texture left: only the previous fit can explain it
+    blank = ObjectObservation(np.full_like(o.rgb, 128), o.human_mask, o.object_mask, o.depth, o.camera)
+    cfg = FAST.replace(use_search=False, use_icp=False, stage_iters=(10, 0, 0))
+    joints, grot = np.stack([case.joints] * 2), np.stack([case.global_rot] * 2)
+    seq = fit_object_poses([o, blank], camera_template, joints, grot, hand_contact=(False, False), config=cfg)
+    alone = fit_object_poses([blank], camera_template, joints[:1], grot[:1], hand_contact=(False, False), config=cfg)[0]
+    first, second = (evaluate(case, camera_template, f, use_coarse=False) for f in seq)
+    assert first["rot_deg"] < 2.0
+    assert second["rot_deg"] < 3.0 and second["trans_cm"] < 1.5, (second, seq[1].method)
+    assert "previous" in seq[1].method
+    assert evaluate(case, camera_template, alone, use_coarse=False)["rot_deg"] > 10.0
