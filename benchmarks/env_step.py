@@ -1,10 +1,10 @@
 """Env step speed of ``ZeroHOI/BoxHold-v0`` against Gymnasium's Humanoid-v5, on one core.
 
 For each env (made with ``gymnasium.make``, default wrappers) it runs random actions (seeded),
-resetting when an episode ends, and times the ``step`` calls alone. It then replays the exact
-same control sequence on the same compiled model with bare ``mj_step(model, data, nstep)``
-calls (episodes reset at the same steps, untimed), which is the physical limit of the design;
-the Python overhead per step is the difference. Each figure is the median of ``--repeats``
+resetting when an episode ends, and times the ``step`` calls alone. Right after each episode it
+replays the exact same control sequence from the episode's start state on the same compiled
+model with bare ``mj_step(model, data, nstep)`` calls, which is the physical limit of the
+design; the Python overhead per step is the difference. Each figure is the median of ``--repeats``
 repeats. Times are the CPU time of this thread (``time.thread_time``), so that other processes
 on a shared machine do not inflate them; the process is pinned to one core.
 
@@ -25,51 +25,50 @@ import mujoco
 import numpy as np
 
 
-def timed_episode_run(env, actions: np.ndarray, seed: int) -> tuple[float, list[int], np.ndarray]:
-    """Step through ``actions`` (resetting on episode end); CPU seconds spent in ``step``,
-    the step indices after which a reset happened, and the ctrl applied at every step."""
-    data = env.unwrapped.data
+def paired_run(env, actions: np.ndarray, seed: int, nstep: int) -> tuple[float, float]:
+    """CPU seconds spent in ``env.step`` over ``actions`` (resetting at episode ends), and in
+    the bare ``mj_step`` calls that replay each episode right after it ran: the physics state at
+    the episode's start is restored (``mj_setState``) and the env's recorded ctrl values are
+    applied, which reproduces the same trajectory, so both see the same contacts and solver work
+    and, being back to back, the same machine load."""
+    model, data = env.unwrapped.model, env.unwrapped.data
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    start_state = np.empty(mujoco.mj_stateSize(model, spec))
     env.reset(seed=seed)
-    resets, ctrls = [], np.empty((len(actions), env.unwrapped.model.nu))
-    total = 0.0
+    env_s = raw_s = 0.0
+    ctrls: list[np.ndarray] = []
+    mujoco.mj_getState(model, data, start_state, spec)
     for k, action in enumerate(actions):
         t0 = time.thread_time()
         _, _, terminated, truncated, _ = env.step(action)
-        total += time.thread_time() - t0
-        ctrls[k] = data.ctrl
-        if terminated or truncated:
-            resets.append(k)
+        env_s += time.thread_time() - t0
+        ctrls.append(data.ctrl.copy())
+        if terminated or truncated or k == len(actions) - 1:
+            end_qpos = data.qpos.copy()
+            mujoco.mj_setState(model, data, start_state, spec)
+            for ctrl in ctrls:
+                data.ctrl[:] = ctrl
+                t0 = time.thread_time()
+                mujoco.mj_step(model, data, nstep=nstep)
+                raw_s += time.thread_time() - t0
+            if not np.array_equal(data.qpos, end_qpos):
+                raise RuntimeError("the bare mj_step replay did not reproduce the episode; the timings would not compare")
+            ctrls = []
             env.reset()
-    return total, resets, ctrls
-
-
-def raw_replay(env, ctrls: np.ndarray, resets: list[int], seed: int, nstep: int) -> float:
-    """CPU seconds of the bare ``mj_step`` calls that reproduce the same trajectory."""
-    model, data = env.unwrapped.model, env.unwrapped.data
-    env.reset(seed=seed)
-    reset_after = set(resets)
-    total = 0.0
-    for k, ctrl in enumerate(ctrls):
-        data.ctrl[:] = ctrl
-        t0 = time.thread_time()
-        mujoco.mj_step(model, data, nstep=nstep)
-        total += time.thread_time() - t0
-        if k in reset_after:
-            env.reset()
-    return total
+            mujoco.mj_getState(model, data, start_state, spec)
+    return env_s, raw_s
 
 
 def measure(env_id: str, nstep: int, steps: int, repeats: int, seed: int = 0, **kwargs) -> dict[str, float]:
     env = gym.make(env_id, **kwargs)
     rng = np.random.default_rng(seed)
     actions = rng.uniform(env.action_space.low, env.action_space.high, (steps,) + env.action_space.shape).astype(np.float32)
-    timed_episode_run(env, actions[: min(50, steps)], seed)  # warm-up
+    paired_run(env, actions[: min(50, steps)], seed, nstep)  # warm-up
     step_us, raw_us = [], []
     for _ in range(repeats):
-        total, resets, ctrls = timed_episode_run(env, actions, seed)
-        raw = raw_replay(env, ctrls, resets, seed, nstep)
-        step_us.append(total / steps * 1e6)
-        raw_us.append(raw / steps * 1e6)
+        env_s, raw_s = paired_run(env, actions, seed, nstep)
+        step_us.append(env_s / steps * 1e6)
+        raw_us.append(raw_s / steps * 1e6)
     env.close()
     print(f"{env_id}: step us {np.round(step_us, 1).tolist()}, raw us {np.round(raw_us, 1).tolist()}")
     step, raw = statistics.median(step_us), statistics.median(raw_us)
