@@ -270,6 +270,7 @@ def export_policy(model, normalizer: ObsNormalizer | None, path: str | os.PathLi
     atomic_write_bytes(path, buf.getvalue())
     meta = {
         "format": "zerohoi-ppo-policy-v1",
+        "obs_layout": current_obs_layout(),
         "config": asdict(config),
         "obs_dim": int(model.observation_space.shape[0]),
         "action_dim": int(model.action_space.shape[0]),
@@ -280,6 +281,14 @@ def export_policy(model, normalizer: ObsNormalizer | None, path: str | os.PathLi
     for p in (path, path.with_suffix(".json")):
         p.chmod(0o644)
     return path
+
+
+def current_obs_layout() -> list[list]:
+    """The env's observation layout ``[[name, size], ...]``: a policy only fits the layout it
+    was trained on, so it is recorded with the weights and checked when they are loaded."""
+    from zerohoi_env.envs.track import OBS_LAYOUT
+
+    return [[name, int(size)] for name, size in OBS_LAYOUT]
 
 
 @dataclass
@@ -343,6 +352,10 @@ def load_policy(path: str | os.PathLike, deterministic: bool = True, seed: int =
         meta = json.loads(meta_path.read_text())
         if meta.get("format") != "zerohoi-ppo-policy-v1":
             raise ValueError(f"checkpoint: {meta_path}: unknown format {meta.get('format')!r}")
+        if meta.get("obs_layout") not in (None, current_obs_layout()):
+            raise ValueError(
+                f"checkpoint: {path} was trained on another observation layout of the env than this zerohoi's; retrain it"
+            )
         tensors = torch.load(path, map_location="cpu", weights_only=True)
         normalizer = None
         if "obs_mean" in tensors:
