@@ -37,7 +37,7 @@ from metrics._validate import positive
 from zerohoi_env import objects
 from zerohoi_env.motion import atomic_write_bytes
 
-GRID_SDF_VERSION = 1
+GRID_SDF_VERSION = 2
 
 
 def check_mesh(mesh, name: str = "object_mesh"):
