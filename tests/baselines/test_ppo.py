@@ -90,3 +90,16 @@ def test_ship_writes_weights_and_a_record_compared_with_pd_playback(run, tmp_pat
     assert comp["beats_pd_playback"]["MPJPE"] == (comp["mean"]["ppo"]["MPJPE"] < comp["mean"]["pd-playback"]["MPJPE"])
     with pytest.raises(ValueError, match="no shipped PPO policy"):
         ppo.shipped_policy_path("NoSuchTask")
+
+
+def test_a_policy_from_another_observation_layout_is_refused(run, tmp_path):
+    import shutil
+
+    out, _, _ = run
+    shutil.copy(out / "last.pt", tmp_path / "p.pt")
+    meta = json.loads((out / "last.json").read_text())
+    assert meta["obs_layout"] == ppo.current_obs_layout()
+    meta["obs_layout"] = meta["obs_layout"][::-1]
+    (tmp_path / "p.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="observation layout"):
+        ppo.load_policy(tmp_path / "p.pt")
