@@ -100,10 +100,6 @@ class RuleLabeller:
             if left != right:
                 free = "L" if right else "R"
                 separate += [f"{free}_Wrist", f"{free}_Elbow"]
-        if parsed.action == "play" and parsed.category == "guitar":
-            # A guitar rests against the belly: the torso touches it, the chest and head do not.
-            separate.remove("Torso")
-            contact.append("Torso")
         separate = [p for p in dict.fromkeys(separate) if p not in contact]
         return ContactLabels(tuple(contact), tuple(separate), left, right, backend=self.name,
                              details={"hands": hands, "action": parsed.action})

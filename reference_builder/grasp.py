@@ -68,8 +68,9 @@ def _pole(z: float, radius: float) -> HandContact:
 
 GRASPS: dict[str, GraspSpec] = {
     # Boxes are held by their two ends (the faces across the longest side, local +-x).
-    "wooden_box": GraspSpec(HandContact((0.225, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
-                            HandContact((-0.225, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
+    # ... low on the end faces, so an overhead hold keeps the box above the head within reach.
+    "wooden_box": GraspSpec(HandContact((0.225, 0.0, -0.07), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
+                            HandContact((-0.225, 0.0, -0.07), (1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
                             HandContact((0.0, 0.0, -0.15), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)), seat=(0.0, 0.0, 0.15)),
     "box": GraspSpec(*_side(0.15), HandContact((0.0, 0.0, -0.15), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)), seat=(0.0, 0.0, 0.15)),
     "barbell": GraspSpec(

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from zerohoi_env import rotations as rot
-from zerohoi_env.skeleton import PARENTS, forward_kinematics
+from zerohoi_env.skeleton import PARENTS, REST_OFFSETS, forward_kinematics
 
 LEFT_ARM = (16, 18, 20)
 RIGHT_ARM = (17, 19, 21)
@@ -78,4 +78,27 @@ def two_bone_ik(root_pos: np.ndarray, local_rot: np.ndarray, chain: tuple[int, i
     local[:, a] = rot.normalize(rot.multiply(rot.conjugate(grot[:, PARENTS[a]]), ga))
     local[:, b] = rot.normalize(rot.multiply(rot.conjugate(ga), gb))
     local[:, c] = rot.normalize(rot.multiply(rot.conjugate(gb), gc))
+    return local
+
+
+def swing_twist(q: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Split rotations ``q`` (..., 4) into ``swing * twist`` with ``twist`` about ``axis`` (3,)."""
+    axis = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    proj = np.sum(q[..., 1:] * axis, axis=-1, keepdims=True) * axis
+    twist = np.concatenate([q[..., :1], proj], axis=-1)
+    norm = np.linalg.norm(twist, axis=-1, keepdims=True)
+    twist = np.where(norm > 1e-9, twist / np.maximum(norm, 1e-12), rot.identity(q.shape[:-1]))
+    return rot.multiply(q, rot.conjugate(twist)), twist
+
+
+def twist_to_parent(local_rot: np.ndarray, body: int) -> np.ndarray:
+    """Move the twist of ``body``'s local rotation about its bone from the parent into the parent
+    (a wrist's roll into forearm pronation). Every global rotation below and every joint position
+    is unchanged: the parent turns about the very axis its child's offset lies on."""
+    local = np.array(local_rot, dtype=np.float64, copy=True)
+    parent = PARENTS[body]
+    axis = REST_OFFSETS[body]
+    _, twist = swing_twist(local[:, body], axis)
+    local[:, parent] = rot.normalize(rot.multiply(local[:, parent], twist))
+    local[:, body] = rot.normalize(rot.multiply(rot.conjugate(twist), local[:, body]))
     return local

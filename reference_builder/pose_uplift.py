@@ -7,7 +7,8 @@ axis-angle residuals on the prior's rotations, to minimise
 
     w_reproj * sum_j c_j |pi(FK(theta))_j - kp_j|^2 / f^2        (reprojection, normalised coords)
   + w_prior  * sum |residual|^2                                  (stay near the prior's pose)
-  + w_limit  * sum relu(angle(local_j) - limit_j)^2              (joint-angle limits)
+  + w_limit  * sum relu(angle(local_j) - limit_j)^2              (joint-angle limits, never
+                                                                   tighter than the prior's pose)
   + w_smooth * sum_k |residual_k - residual_{k-1}|^2              (temporal smoothness)
 
 with Adam. ``c_j`` are the keypoint confidences (0 drops a joint). Import backend: keypoint JSON
@@ -41,7 +42,7 @@ _APPROXIMATE = {15: 0.3, 10: 0.5, 11: 0.5}
 
 JOINT_LIMITS_DEG = np.full(NUM_BODIES, 120.0)
 JOINT_LIMITS_DEG[[4, 5]] = 150.0    # knees
-JOINT_LIMITS_DEG[[18, 19]] = 150.0  # elbows
+JOINT_LIMITS_DEG[[18, 19]] = 180.0  # elbows: bend and forearm pronation together
 JOINT_LIMITS_DEG[[16, 17]] = 170.0  # shoulders
 JOINT_LIMITS_DEG[[3, 6, 9, 12]] = 45.0  # spine and neck segments
 JOINT_LIMITS_DEG[[10, 11, 22, 23]] = 60.0
@@ -210,7 +211,10 @@ def _fit(torch, keypoints, confidence, cameras, root_pos, init_local_rot, config
     conf = torch.as_tensor(confidence, dtype=dt)
     root = torch.as_tensor(root_pos, dtype=dt)
     base = torch.as_tensor(rot.to_matrix(rot.normalize(init_local_rot)), dtype=dt)
-    limits = torch.as_tensor(np.radians(JOINT_LIMITS_DEG), dtype=dt)
+    # A prior pose beyond a limit is trusted as given: the limit of that joint in that milestone is
+    # raised to the prior's own angle, so limits bound the fit's departures, not the prior.
+    init_angle = rot.angle_between(rot.normalize(init_local_rot), rot.identity((k, NUM_BODIES)))
+    limits = torch.as_tensor(np.maximum(np.radians(JOINT_LIMITS_DEG)[None], init_angle + 1e-3), dtype=dt)
     residual = torch.zeros((k, NUM_BODIES, 3), dtype=dt, requires_grad=True)
     opt = torch.optim.Adam([residual], lr=config.lr)
 

@@ -31,8 +31,9 @@ STAND_PELVIS_Z = 0.935
 """Standing pelvis height: 1.3 cm below the straight-leg height, so knees are never locked."""
 FOOT_REST = _REST[[7, 8]].copy()
 """Standing ankle positions (left, right) with the pelvis over the origin."""
-SEAT_DEPTH_BELOW_PELVIS_M = 0.17
-"""Pelvis joint height above a seat surface when sitting (the thighs' capsules rest on it)."""
+SEAT_DEPTH_BELOW_PELVIS_M = 0.15
+"""Pelvis joint height above a seat surface when sitting: the pelvis capsule 1.5 cm above the
+seat and the thigh capsules 1.5 cm into it (the body's thighs reach lower than its pelvis)."""
 
 
 class PrimitiveError(ValueError):
@@ -170,6 +171,7 @@ def compose(plan: BodyPlan, palms: dict[int, tuple[np.ndarray, np.ndarray, np.nd
         # so the forearm leaves the object at an angle instead of lying along it.
         pole = ARM_POLES[side] + 1.5 * -normal
         local = ik.two_bone_ik(root, local, chain, wrist, pole, end_rot=wrist_rot)
+        local = ik.twist_to_parent(local, chain[2])
     return root, local
 
 
@@ -241,7 +243,7 @@ def _barbell_lift(ctx: Context, plan: BodyPlan):
     """Barbell front raise: from the hang in front of the thighs to chest height and back."""
     t = ctx.times
     d = t[-1]
-    hang = np.array([0.16, 0.0, -0.05])
+    hang = np.array([0.15, 0.0, 0.04])
     top = np.array([0.33, 0.0, 0.27])
     rel = keyframe_path(t, [(0.15 * d, hang), (0.45 * d, top), (0.7 * d, top), (0.95 * d, hang)])
     q_hang = rot.multiply(_ax("y", -np.pi / 2), _R_ACROSS)
@@ -269,8 +271,8 @@ def _raise(ctx: Context, plan: BodyPlan):
     d = t[-1]
     rel_chest, q = _FRONT_HOLD.get(ctx.category, ((0.35, 0.0, 0.22), rot.identity()))
     chest = np.asarray(rel_chest, dtype=float)
-    high_front = np.array([0.27, 0.0, 0.86])
-    over = np.array([0.0, 0.0, 0.96])
+    high_front = np.array([0.29, 0.0, 0.89])
+    over = np.array([0.0, 0.0, 0.98])
     keys = [(0.1 * d, chest), (0.3 * d, high_front), (0.42 * d, over), (0.62 * d, over), (0.74 * d, high_front), (0.92 * d, chest)]
     rel = keyframe_path(t, keys)
     plan.lean_rad[:] = -np.radians(8.0) * keyframe_path(t, [(0.2 * d, np.array([0.0])), (0.42 * d, np.array([1.0])), (0.62 * d, np.array([1.0])), (0.84 * d, np.array([0.0]))])[:, 0]
@@ -297,7 +299,7 @@ def _wave(ctx: Context, plan: BodyPlan):
     s = 1.0 if ctx.left and not ctx.right else -1.0
     hand = plan.pelvis + np.array([0.28, 0.2 * s, 0.36])
     angle = np.radians(22.0) * np.sin(2 * np.pi * 0.8 * t) * min_jerk(t / 0.6)[:] + np.radians(8.0) * -s
-    q = rot.multiply(_ax("x", angle), _ax("z", s * np.pi / 2))
+    q = _ax("x", angle)  # cloth (local +x) ahead of the hand, so the fingers wrap the pole pointing forward
     contact = next(iter(grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right).values()))
     return pose_from_anchor(hand, ctx.local(contact.point), q), q
 
