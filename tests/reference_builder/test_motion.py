@@ -36,6 +36,20 @@ def test_unreachable_target_stretches_towards_it():
     assert np.linalg.norm(joints[0, 20] - joints[0, 16]) == pytest.approx(0.999 * reach, rel=1e-6)
 
 
+def test_twist_moves_to_the_parent_without_moving_anything():
+    rng = np.random.default_rng(2)
+    root, local = rest_pose(4)
+    local[:, 18] = rot.normalize(rng.normal(size=(4, 4)))
+    local[:, 20] = rot.normalize(rng.normal(size=(4, 4)))
+    out = ik.twist_to_parent(local, 20)
+    j0, g0 = forward_kinematics(root, local)
+    j1, g1 = forward_kinematics(root, out)
+    assert np.abs(j0 - j1).max() < 1e-12 and rot.angle_between(g0[:, 20], g1[:, 20]).max() < 1e-9
+    # What is left at the wrist has no twist about the forearm bone.
+    _, twist = ik.swing_twist(out[:, 20], REST_OFFSETS[20])
+    assert rot.angle_between(twist, rot.identity((4,))).max() < 1e-9
+
+
 def test_kabsch_recovers_a_known_transform():
     rng = np.random.default_rng(0)
     src = rng.normal(size=(6, 3))
