@@ -17,7 +17,9 @@ from zerohoi_env.objects import remesh
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, PARENTS, REST_OFFSETS, forward_kinematics, rest_pose
 from zerohoi_env.tasks import TaskBundle, builtin_tasks_dir, make_procedural_bundle
 
-PALM_HALF_THICKNESS_M = 0.015
+CLEARANCE_M = 0.001
+BOX_DEPTH_M = 0.20
+BOX_HEIGHT_M = 0.20
 
 
 def _local_from_global(global_rot: np.ndarray) -> np.ndarray:
@@ -29,51 +31,59 @@ def _local_from_global(global_rot: np.ndarray) -> np.ndarray:
 
 
 def hold_pose(upper_arm_drop_deg: float = 60.0, forearm_drop_deg: float = 5.0, inward: float = 0.12) -> np.ndarray:
-    """(24, 4) local rotations of a standing pose with both forearms forward, palms facing inwards.
+    """(24, 4) local rotations of a standing pose with both forearms forward, palms up.
 
-    Each arm's upper-arm and forearm bones are swung from the T-pose onto the requested directions
-    (forward, dropped by the given angles, turned ``inward`` towards the midline) and the forearm is
-    twisted 90 degrees so that the palms (local -z) face each other, ready to clamp an object.
+    Each arm's upper arm is swung from the T-pose onto the requested direction (forward, dropped by
+    the given angle, turned ``inward`` towards the midline); the forearm points straight forward and
+    is twisted so that the palm (local -z) faces up, ready to carry an object on both hands.
     """
     global_rot = rot.identity((NUM_BODIES,))
     for side, s in (("L", 1.0), ("R", -1.0)):
         drop_u, drop_f = np.radians(upper_arm_drop_deg), np.radians(forearm_drop_deg)
         upper = np.array([np.cos(drop_u), -s * inward, -np.sin(drop_u)])
-        fore = np.array([np.cos(drop_f), -s * inward * 0.5, -np.sin(drop_f)])
-        shoulder, elbow = BODY_INDEX[f"{side}_Shoulder"], BODY_INDEX[f"{side}_Elbow"]
+        fore = np.array([np.cos(drop_f), 0.0, -np.sin(drop_f)])
         q_upper = rot.between_vectors(REST_OFFSETS[BODY_INDEX[f"{side}_Elbow"]], upper)
         swing = rot.between_vectors(REST_OFFSETS[BODY_INDEX[f"{side}_Wrist"]], fore)
-        # Twist about the forearm so the palm normal (-z at rest) turns to face the midline (-s*y).
+        # Twist about the forearm so the palm normal (-z at rest) turns to face up.
         palm = rot.rotate(swing, np.array([0.0, 0.0, -1.0]))
         axis = fore / np.linalg.norm(fore)
-        want = np.array([0.0, -s, 0.0]) - np.dot([0.0, -s, 0.0], axis) * axis
+        up = np.array([0.0, 0.0, 1.0])
+        want = up - np.dot(up, axis) * axis
         angle = np.arctan2(np.dot(np.cross(palm, want), axis), np.dot(palm, want))
         q_fore = rot.multiply(rot.from_axis_angle(axis * angle), swing)
-        global_rot[shoulder] = q_upper
-        for b in (elbow, BODY_INDEX[f"{side}_Wrist"], BODY_INDEX[f"{side}_Hand"]):
-            global_rot[b] = q_fore
+        global_rot[BODY_INDEX[f"{side}_Shoulder"]] = q_upper
+        for b in ("Elbow", "Wrist", "Hand"):
+            global_rot[BODY_INDEX[f"{side}_{b}"]] = q_fore
     return _local_from_global(global_rot)
 
 
 def box_hold_reference(num_frames: int = 90, fps: float = 30.0, lift_m: float = 0.0) -> tuple[HOIMotion, trimesh.Trimesh]:
-    """A standing hold (optionally raising the box by ``lift_m`` over the clip) and the held box.
+    """A standing hold of a box carried on both upturned palms (optionally raised by ``lift_m``
+    over the clip), and the box.
 
-    The box spans the gap between the two palms, so the hands touch its sides.
+    The box spans both hands and rests ``CLEARANCE_M`` above the highest corner of either hand
+    volume: the reference touches without interpenetrating, and under gravity the simulated box
+    settles onto the palms, so PD tracking alone can carry it. Its back face stays clear of the
+    forearm capsules, which are thicker than the palms.
     """
+    from zerohoi_env.body import hand_boxes, posed_capsules
+
     root, _ = rest_pose(num_frames)
     local = np.broadcast_to(hold_pose(), (num_frames, NUM_BODIES, 4)).copy()
     joints, global_rot = forward_kinematics(root, local)
-    from zerohoi_env.body import hand_boxes
-
-    centers, _, _, side = hand_boxes(joints[:1], global_rot[:1])
-    palms = centers[0, side == 0].mean(axis=0), centers[0, side == 1].mean(axis=0)
-    gap = abs(palms[0][1] - palms[1][1]) - 2.0 * PALM_HALF_THICKNESS_M
-    box = trimesh.creation.box(extents=(0.25, gap, 0.25))
-    center = 0.5 * (palms[0] + palms[1])
+    centers, rotations, half, _ = hand_boxes(joints[:1], global_rot[:1])
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    corners = (centers[0, :, None] + np.einsum("kij,kcj->kci", rotations[0], signs * half[:, None])).reshape(-1, 3)
+    a, b, radius, body_of = posed_capsules(joints[:1], global_rot[:1])
+    forearms = np.isin(body_of, [BODY_INDEX["L_Elbow"], BODY_INDEX["R_Elbow"]])
+    back = (np.maximum(a[0, forearms, 0], b[0, forearms, 0]) + radius[forearms]).max() + CLEARANCE_M
+    bottom = corners[:, 2].max() + CLEARANCE_M
+    width = corners[:, 1].max() - corners[:, 1].min() + 0.1
+    center = np.array([back + 0.5 * BOX_DEPTH_M, 0.0, bottom + 0.5 * BOX_HEIGHT_M])
+    box = trimesh.creation.box(extents=(BOX_DEPTH_M, width, BOX_HEIGHT_M))
     t = np.linspace(0.0, 1.0, num_frames)
-    smooth = 3 * t**2 - 2 * t**3
     object_pos = np.tile(center, (num_frames, 1))
-    object_pos[:, 2] += lift_m * smooth
+    object_pos[:, 2] += lift_m * (3 * t**2 - 2 * t**3)
     motion = HOIMotion(
         fps=fps, root_pos=root, local_rot=local, object_pos=object_pos,
         object_rot=rot.identity((num_frames,)), meta={"method": "procedural", "primitive": "stand_and_hold"},
@@ -85,7 +95,7 @@ def box_hold_bundle() -> TaskBundle:
     motion, box = box_hold_reference()
     return make_procedural_bundle(
         name="BoxHold",
-        prompt="a person stands and holds a wooden box in front of the chest with both hands",
+        prompt="a person stands and carries a wooden box on both hands in front of the body",
         reference=motion,
         object_mesh=remesh(box, 0.02),
         object_category="box",

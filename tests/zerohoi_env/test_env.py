@@ -13,7 +13,7 @@ import trimesh
 
 import zerohoi_env.envs  # noqa: F401  (registers the ids)
 from zerohoi_env import rotations as rot
-from zerohoi_env.envs.track import OBS_SIZE, OBS_SLICES, TERMINATIONS, HOITrackEnv
+from zerohoi_env.envs.track import OBS_SIZE, OBS_SLICES, TERMINATIONS, HOITrackEnv, TrackConfig
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.registration import TRACK_ID, task_env_id
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, forward_kinematics, rest_pose
@@ -233,8 +233,7 @@ def test_same_seed_and_actions_are_bit_identical_and_the_seed_matters():
 
 
 def _golden_actions():
-    """A fixed 30-step sequence: small sinusoids on the leg hinges (arms still, since BoxHold's
-    box slips out of the PD-held hands at the slightest arm motion and the episode would end)."""
+    """A fixed 30-step sequence: small sinusoids on the leg hinges."""
     k = np.arange(30)[:, None]
     j = np.arange(69)[None, :]
     legs = np.zeros(69)
@@ -245,7 +244,8 @@ def _golden_actions():
 
 
 def test_golden_rollout_of_boxhold():
-    env = gym.make("ZeroHOI/BoxHold-v0")
+    # Without the object rule, so that the 30 steps run whatever the (unsqueezed) box does.
+    env = gym.make("ZeroHOI/BoxHold-v0", track_config=TrackConfig(object_termination_distance_m=math.inf))
     obs, rewards, terms = _run(env, _golden_actions(), seed=0)
     qpos = env.unwrapped.data.qpos.copy()
     bundle_hash = env.unwrapped.bundle.content_hash()
