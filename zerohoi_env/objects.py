@@ -93,6 +93,21 @@ def repair_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     return repaired
 
 
+def read_mesh(path: str | os.PathLike, error: type[Exception] = ObjectMeshError, process: bool = True) -> trimesh.Trimesh:
+    """The triangle mesh in a file, as stored (``process=False`` keeps vertex order), or ``error``
+    saying why there is none (missing, unreadable, no triangles). No repair, no scaling."""
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{path}: no such mesh file")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=process)
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise error(f"{path}: cannot read mesh ({type(exc).__name__}: {exc})") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise error(f"{path}: the file holds no triangle geometry")
+    return mesh
+
+
 def load_mesh(path: str | os.PathLike, scale: float = 1.0, repair: bool = True) -> trimesh.Trimesh:
     """Load any mesh trimesh reads (obj, ply, stl, glb, off), scaled by ``scale`` to metres, and make
     sure it is watertight: repaired with pymeshlab when ``repair``, otherwise refused.
@@ -100,18 +115,9 @@ def load_mesh(path: str | os.PathLike, scale: float = 1.0, repair: bool = True) 
     Raises:
         ObjectMeshError: missing or unreadable file, no geometry, or not repairable to watertight.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ObjectMeshError(f"{path}: no such mesh file")
-    try:
-        loaded = trimesh.load(path, force="mesh", process=True)
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise ObjectMeshError(f"{path}: cannot read mesh ({type(exc).__name__}: {exc})") from None
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise ObjectMeshError(f"{path}: the file holds no triangle geometry")
     if not (np.isfinite(scale) and scale > 0):
         raise ObjectMeshError(f"scale: expected a positive number, got {scale!r}")
-    mesh = loaded.copy()
+    mesh = read_mesh(path)
     mesh.apply_scale(scale)
     return ensure_watertight(mesh, repair=repair, name=str(path))
 

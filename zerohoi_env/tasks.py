@@ -31,7 +31,7 @@ import numpy as np
 import trimesh
 
 from zerohoi_env.motion import HOIMotion, MotionFormatError
-from zerohoi_env.objects import ObjectMeshError, convex_decomposition, mesh_hash, watertight_problems
+from zerohoi_env.objects import ObjectMeshError, convex_decomposition, mesh_hash, read_mesh, watertight_problems
 from zerohoi_env.skeleton import LABEL_PARTS
 
 SCHEMA_VERSION = 1
@@ -60,15 +60,7 @@ def _obj_bytes(mesh: trimesh.Trimesh) -> bytes:
 
 
 def _load_obj(path: Path) -> trimesh.Trimesh:
-    if not path.is_file():
-        raise TaskFormatError(f"{path}: missing")
-    try:
-        mesh = trimesh.load(path, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise TaskFormatError(f"{path}: unreadable mesh ({type(exc).__name__}: {exc})") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise TaskFormatError(f"{path}: holds no triangle geometry")
-    return mesh
+    return read_mesh(path, TaskFormatError, process=False)
 
 
 @dataclass
