@@ -67,6 +67,9 @@ class BuildConfig:
     pose6d: str = "auto"
     """"gt" (the renderer's pose), "fit" (reference_builder.pose6d), "auto": fit when available."""
     pose6d_preset: str = "default"
+    pose6d_max_deviation_deg: float = 45.0
+    """A fitted milestone rotated further than this from the prior's intended pose is replaced by it."""
+    pose6d_max_deviation_m: float = 0.15
     uplift_iterations: int = 300
     foot_lock: bool = True
     max_hulls: int = 12
@@ -171,7 +174,7 @@ def _uplift(ms, prior: HOIMotion, frames, cfg: BuildConfig):
     return res, prov
 
 
-def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_rot_k, cfg: BuildConfig):
+def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_pos_k, prior_rot_k, cfg: BuildConfig):
     mode = cfg.pose6d
     if mode == "auto":
         mode = "fit" if _pose6d_available() else "gt"
@@ -206,11 +209,16 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_rot_k, cfg: Bui
         gt_rot = np.stack([m.object_pose_gt[1] for m in ms])
         prov["error_vs_render_cm"] = [round(float(x), 2) for x in 100 * np.linalg.norm(pos - gt_pos, axis=-1)]
         prov["error_vs_render_deg"] = [round(float(x), 2) for x in np.degrees(symmetry.symmetric_angle(q, gt_rot, sym))]
-        # A frame the fit flags as failed falls back to the rendered pose, recorded as such.
-        bad = [i for i, f in enumerate(fits) if not f.ok]
-        if bad:
-            pos[bad], q[bad] = gt_pos[bad], gt_rot[bad]
-            prov["fallback_to_render"] = bad
+    # A frame the fit flags as failed, or whose pose is implausibly far from the motion prior's
+    # intended one (the object cannot leave the hands or flip between neighbouring milestones),
+    # takes the prior's pose instead, recorded as such.
+    dev_deg = np.degrees(symmetry.symmetric_angle(q, prior_rot_k, sym))
+    dev_m = np.linalg.norm(pos - prior_pos_k, axis=-1)
+    bad = [i for i, f in enumerate(fits) if not f.ok or dev_deg[i] > cfg.pose6d_max_deviation_deg
+           or dev_m[i] > cfg.pose6d_max_deviation_m]
+    if bad:
+        pos[bad], q[bad] = prior_pos_k[bad], prior_rot_k[bad]
+        prov["replaced_by_prior"] = bad
     return pos, q, prov
 
 
@@ -266,7 +274,7 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
     up, uplift_prov = st.run("pose_uplift", _uplift, ms, prior, frames, cfg)
     root_keys = prior.root_pos[frames]
     obj_pos_k, obj_rot_k, pose6d_prov = st.run("pose6d", _pose6d, ms, mesh, root_keys, up.local_rot, labels,
-                                               prior.object_rot[frames], cfg)
+                                               prior.object_pos[frames], prior.object_rot[frames], cfg)
 
     def dense():
         from zerohoi_env.skeleton import forward_kinematics
