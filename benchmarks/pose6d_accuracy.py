@@ -6,6 +6,11 @@ split drawing a shape-and-texture variant). Ground truth stays with the benchmar
 gets only the image, masks, depth, camera and the human. Errors are symmetry-aware
 (``mesh.metadata["symmetry"]`` of the template library).
 
+A known ambiguity of the perturbed split: the wooden box's 0.35 m and 0.30 m sides differ by less
+than the +-20 % per-axis scale, so some variants are longer across than high, and the right fit of
+the drawn shape is then 90 degrees from the template's pose (ADD-S stays small); the rotation
+error counts it as a miss.
+
 Reported per split and method: median rotation error (deg), median translation error (cm), median
 ADD-S (cm), the share within 10 deg and 5 cm, seconds per frame. Methods: ``coarse`` (the best
 hypothesis before refinement), ``default`` (the full fit) and ``phosa`` (silhouette-only optimisation

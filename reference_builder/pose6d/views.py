@@ -1,10 +1,13 @@
 """Finite rotation sets for the view selector and the texture-free search, as (N,3,3) matrices.
 
-- ``cube24``: the octahedral group, the 24 proper rotations of the cube (the paper's view set).
-- ``ico60``: the icosahedral group, 60 proper rotations (median nearest-view gap about 30 degrees
-  against about 40 for the cube group).
+Distance from a uniformly random rotation to the nearest member (2,000 samples, median / max):
+- ``cube24``: the octahedral group, the 24 proper rotations of the cube (the paper's view set):
+  42 / 62 degrees;
+- ``ico60``: the icosahedral group, 60 proper rotations: 31 / 44 degrees;
 - ``cube24_tilt``: the cube group composed with tilts of +-20 degrees about the camera's x and y
-  axes (120 rotations), a denser set around the same views.
+  axes (120 rotations): 31 / 50 degrees.
+The texture-free search also turns every hypothesis about the viewing ray to match the mask's
+principal axis, so what a set must cover densely is the viewing directions.
 """
 
 from __future__ import annotations
