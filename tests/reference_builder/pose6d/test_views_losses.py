@@ -82,7 +82,7 @@ def test_body_sdf_matches_the_core_and_penetration_is_the_mean_depth_inside():
     p = torch.tensor(joints[0, :1], requires_grad=True)
     loss = losses.penetration_loss(p, sdf)
     loss.backward()
-    assert float(loss) > 0.02 and float(p.grad.norm()) > 0
+    assert float(loss.detach()) > 0.02 and float(p.grad.norm()) > 0
 
 
 def test_world_camera_pose_round_trip_and_crop_camera():
