@@ -102,7 +102,7 @@ class ObjectObservation:
     """One milestone image: RGB, masks, optional depth, and its camera."""
 
     rgb: np.ndarray  # (H,W,3) uint8
-    human_mask: np.ndarray  # (H,W) bool
+    human_mask: np.ndarray  # (H,W) bool; the human's pixels (a human-object union is accepted: object pixels are taken out)
     object_mask: np.ndarray  # (H,W) bool
     depth: np.ndarray | None  # (H,W) float32 metres (0 = unknown) or relative depth; None = no depth
     camera: Camera

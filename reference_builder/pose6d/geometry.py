@@ -95,7 +95,8 @@ class CropObs:
 def crop_observation(obs, crop: Crop, body_mesh: trimesh.Trimesh | None, with_rgb: bool) -> CropObs:
     cam = crop.camera(obs.camera)
     obj = crop.warp(obs.object_mask.astype(np.float32))
-    human = crop.warp(obs.human_mask.astype(np.float32))
+    # the human's own pixels: a human-object union mask given as human_mask means the same
+    human = crop.warp((np.asarray(obs.human_mask, bool) & ~np.asarray(obs.object_mask, bool)).astype(np.float32))
     depth = None if obs.depth is None else crop.warp(np.asarray(obs.depth, np.float32), cv2.INTER_NEAREST)
     rgb = crop.warp(np.ascontiguousarray(obs.rgb)) if with_rgb else None
     hd = np.full((crop.size, crop.size), np.inf)

@@ -117,3 +117,20 @@ def test_symmetry_aware_rotation_error_by_hand():
     spin_tilt = rot.multiply(rot.from_axis_angle(np.array([np.deg2rad(30.0), 0.0, 0.0])), quarter_z)
     assert rotation_error_deg(spin_tilt, ident, axial) == pytest.approx(30.0)
     assert rotation_error_deg(half_z, ident, {"type": "spherical"}) == 0.0
+
+
+def test_a_human_object_union_mask_is_read_as_the_human_alone():
+    from reference_builder.pose6d.config import ObjectObservation
+    from reference_builder.pose6d.geometry import crop_observation
+
+    cam = Camera(width=40, height=40, fx=40.0, fy=40.0, cx=20.0, cy=20.0)
+    obj = np.zeros((40, 40), bool)
+    obj[10:20, 10:20] = True
+    human = np.zeros((40, 40), bool)
+    human[15:35, 15:35] = True
+    rgb = np.zeros((40, 40, 3), np.uint8)
+    crop = Crop(0.0, 0.0, 40.0, 40)
+    apart = crop_observation(ObjectObservation(rgb, human & ~obj, obj, None, cam), crop, None, False)
+    union = crop_observation(ObjectObservation(rgb, human | obj, obj, None, cam), crop, None, False)
+    np.testing.assert_array_equal(apart.human, union.human)
+    assert apart.human[12, 12] == 0 and apart.human[30, 30] == 1
