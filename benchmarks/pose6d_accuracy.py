@@ -11,6 +11,11 @@ than the +-20 % per-axis scale, so some variants are longer across than high, an
 the drawn shape is then 90 degrees from the template's pose (ADD-S stays small); the rotation
 error counts it as a miss.
 
+The row ``default_geomsym`` scores the same fits with the half-turn symmetries the template's
+shape has but its metadata may not list (found by ``synthetic.geometric_half_turns``; the guitar
+template, for one, maps onto itself under a half-turn about its neck to 0.3 mm). The RESULT line
+uses the metadata, as the issue asks.
+
 Reported per split and method: median rotation error (deg), median translation error (cm), median
 ADD-S (cm), the share within 10 deg and 5 cm, seconds per frame. Methods: ``coarse`` (the best
 hypothesis before refinement), ``default`` (the full fit) and ``phosa`` (silhouette-only optimisation
@@ -29,7 +34,7 @@ import numpy as np
 
 from reference_builder import templates
 from reference_builder.pose6d import Pose6DConfig, fit_object_poses
-from reference_builder.pose6d.synthetic import evaluate, make_case
+from reference_builder.pose6d.synthetic import evaluate, make_case, with_geometric_symmetry
 
 CATEGORIES = ("wooden_box", "camera", "guitar", "chair", "microphone", "mop")
 QUICK_CATEGORIES = ("wooden_box", "camera")
@@ -60,9 +65,10 @@ def run(per_split: int, methods: str, preset: str, quick: bool, seed: int = 0, v
     cfg = Pose6DConfig.named(preset)
     if quick:
         cfg = cfg.replace(stage_iters=(20, 20, 10))
-    method_list = ["coarse", "default"] + (["phosa"] if methods == "all" else []) + list(variants)
+    method_list = ["coarse", "default", "default_geomsym"] + (["phosa"] if methods == "all" else []) + list(variants)
     results: dict[tuple[str, str], list[dict]] = {}
     tpl_cache = {c: templates.make_template(c) for c in cats}
+    geo_sym = {c: with_geometric_symmetry(t.metadata.get("symmetry", {"type": "none"}), t) for c, t in tpl_cache.items()}
     rng = np.random.default_rng(seed)
     from tqdm import tqdm
 
@@ -73,6 +79,7 @@ def run(per_split: int, methods: str, preset: str, quick: bool, seed: int = 0, v
         fit = fit_object_poses([case.observation], tpl, case.joints[None], case.global_rot[None],
                                hand_contact=(False, False), config=cfg)[0]
         results.setdefault(("default", split), []).append(evaluate(case, tpl, fit, False))
+        results.setdefault(("default_geomsym", split), []).append(evaluate(case, tpl, fit, False, geo_sym[cat]))
         results.setdefault(("coarse", split), []).append(evaluate(case, tpl, fit, True))
         if "phosa" in method_list:
             pcfg = cfg.replace(phosa_inits=4, use_features=False, use_search=False, refine_candidates=4)

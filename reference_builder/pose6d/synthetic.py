@@ -112,6 +112,39 @@ def rotation_error_deg(q_est: np.ndarray, q_gt: np.ndarray, symmetry: dict) -> f
                for G in group)
 
 
+def geometric_half_turns(mesh: trimesh.Trimesh, rel_tol: float = 0.002) -> list[list[float]]:
+    """wxyz half-turns about the local x, y, z axes that map the mesh onto itself (mean nearest-vertex
+    gap under ``rel_tol`` of its size): shape symmetries a template's metadata may not list."""
+    v = np.asarray(mesh.vertices)
+    tree = cKDTree(v)
+    sample = v[:: max(1, len(v) // 3000)]
+    size = float(np.ptp(v, axis=0).max())
+    found = []
+    for axis in np.eye(3):
+        R = 2.0 * np.outer(axis, axis) - np.eye(3)  # half-turn about the axis
+        if tree.query(sample @ R.T)[0].mean() < rel_tol * size:
+            found.append(list(rot.from_axis_angle(np.pi * axis)))
+    return found
+
+
+def with_geometric_symmetry(symmetry: dict, mesh: trimesh.Trimesh) -> dict:
+    """The metadata's symmetry plus the detected half-turns (closed under composition)."""
+    kind = symmetry.get("type", symmetry.get("kind", "none"))
+    if kind in ("spherical", "axial"):
+        return symmetry
+    group = [np.asarray(q, float) for q in symmetry.get("rotations", [[1.0, 0.0, 0.0, 0.0]])]
+    group += [np.asarray(q, float) for q in geometric_half_turns(mesh)]
+    closed = list(group)
+    for a in group:
+        for b in group:
+            closed.append(rot.multiply(a, b))
+    unique: list[np.ndarray] = []
+    for q in closed:
+        if all(abs(abs(float(np.dot(q, u))) - 1.0) > 1e-6 for u in unique):
+            unique.append(q)
+    return {"type": "discrete" if len(unique) > 1 else "none", "rotations": [list(q) for q in unique]}
+
+
 def add_s_cm(template: trimesh.Trimesh, pos_e, q_e, s_e, pos_g, q_g, n: int = 800) -> float:
     v = np.asarray(template.vertices)
     v = v[np.random.default_rng(0).choice(len(v), size=min(n, len(v)), replace=False)]
@@ -120,8 +153,9 @@ def add_s_cm(template: trimesh.Trimesh, pos_e, q_e, s_e, pos_g, q_g, n: int = 80
     return float(cKDTree(gt).query(est)[0].mean() * 100.0)
 
 
-def evaluate(case: Case, template: trimesh.Trimesh, fit, use_coarse: bool) -> dict:
-    sym = template.metadata.get("symmetry", {"type": "none"})
+def evaluate(case: Case, template: trimesh.Trimesh, fit, use_coarse: bool, symmetry: dict | None = None) -> dict:
+    """Errors of a fit against the case's hidden pose; ``symmetry`` defaults to the template's metadata."""
+    sym = symmetry if symmetry is not None else template.metadata.get("symmetry", {"type": "none"})
     pos, q, s = ((fit.coarse_pos, fit.coarse_rot, fit.coarse_scale) if use_coarse
                  else (fit.object_pos, fit.object_rot, fit.scale))
     r = rotation_error_deg(q, case.gt_rot, sym)
