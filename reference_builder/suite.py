@@ -7,7 +7,9 @@ them (the smoke task ``BoxHold`` is the foundation's and is not rebuilt here).
 
 Suite settings differ from a default ``zerohoi build`` in one documented way: objects are
 remeshed to 2 cm edges instead of 1 cm, which keeps the whole suite under 20 MB (CP's 5 cm
-vertex rule stays meaningful at 2 cm).
+vertex rule stays meaningful at 2 cm). Object poses come from the 6-DoF fit; milestones where it
+fails or strays from the prior's intended pose (thin flag and mop poles, the chair hidden behind the
+seated person) take the prior's pose, as each bundle's ``provenance.pose6d.replaced_by_prior`` says.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ SUITE_MAX_EDGE_M = 0.02
 SUITE_MILESTONES = 8
 
 
-def build_suite(out_dir: str | Path | None = None, names: list[str] | None = None, pose6d: str = "gt",
+def build_suite(out_dir: str | Path | None = None, names: list[str] | None = None, pose6d: str = "fit",
                 seed: int = 0, progress: bool = True) -> dict:
     """Build the named suite tasks (all by default); returns {name: BuildResult}."""
     from reference_builder.pipeline import BuildConfig, build
@@ -56,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", help="suite tasks to build (default: all)")
     parser.add_argument("--out", default=None, help="folder to write into (default: the package's data/tasks)")
-    parser.add_argument("--pose6d", default="gt", choices=("gt", "fit", "auto"))
+    parser.add_argument("--pose6d", default="fit", choices=("gt", "fit", "auto"))
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     for name, res in build_suite(args.out, args.names or None, args.pose6d, args.seed).items():
