@@ -75,12 +75,15 @@ def repair_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     import pymeshlab
 
     ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.asarray(mesh.vertices, dtype=np.float64), face_matrix=np.asarray(mesh.faces, dtype=np.int32)))
-    ms.meshing_merge_close_vertices(threshold=pymeshlab.PercentageValue(0.01))
-    ms.meshing_remove_duplicate_faces()
-    ms.meshing_remove_unreferenced_vertices()
-    ms.meshing_repair_non_manifold_edges()
-    ms.meshing_close_holes(maxholesize=max(30, len(mesh.faces) // 10))
+    try:
+        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.asarray(mesh.vertices, dtype=np.float64), face_matrix=np.asarray(mesh.faces, dtype=np.int32)))
+        ms.meshing_merge_close_vertices(threshold=pymeshlab.PercentageValue(0.01))
+        ms.meshing_remove_duplicate_faces()
+        ms.meshing_remove_unreferenced_vertices()
+        ms.meshing_repair_non_manifold_edges()
+        ms.meshing_close_holes(maxholesize=max(30, len(mesh.faces) // 10))
+    except pymeshlab.PyMeshLabException as exc:
+        raise ObjectMeshError(f"mesh repair failed in pymeshlab: {exc}") from None
     try:
         ms.meshing_re_orient_faces_coherently()
     except pymeshlab.PyMeshLabException:
