@@ -6,7 +6,8 @@ The record (``<Task>.json``, beside the weights, also what :func:`baselines.ppo.
 reads) holds the training command, timesteps, wall time, the training curve (one row per
 rollout), and the comparison: ``ppo`` and ``pd-playback`` over the same seeded initial-state
 noise, per seed and as means (MPJPE, object position error, episode length, success, label
-agreement, FS, CP, IV), plus whether the policy beats pd-playback on MPJPE and episode length.
+agreement, FS, CP, IV, and MPJPE over the frames both rollouts of a seed survived), plus whether
+the policy beats pd-playback on MPJPE and episode length.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ import numpy as np
 
 from baselines.evaluate import evaluate
 from baselines.ppo import POLICY_DIR
+from metrics import mpjpe_mm
+from zerohoi_env.tasks import load_task
 from zerohoi_env.motion import atomic_write_bytes
 
 COMPARED_SCORES = ("MPJPE", "object_pos_error", "FS", "CP", "IV")
@@ -30,22 +33,31 @@ MAX_POLICY_BYTES = 5 * 1024 * 1024
 def compare(task: str, policy_path: Path, seeds: int, init_noise: float) -> dict:
     """Per-seed and mean figures of the policy and of pd-playback on the same starts."""
     rows: dict[str, list[dict]] = {"ppo": [], "pd-playback": []}
+    ref = load_task(task).reference
     for seed in range(seeds):
+        results = {}
         for name, method in (("ppo", f"ppo:{policy_path}"), ("pd-playback", "pd-playback")):
-            res = evaluate(task, method, seed=seed, init_noise=init_noise)
+            res = results[name] = evaluate(task, method, seed=seed, init_noise=init_noise)
             row = {"seed": seed, **{k: res.scores[k]["value"] for k in COMPARED_SCORES}}
             row.update({k: res.outcome[k] for k in COMPARED_OUTCOMES})
             rows[name].append(row)
+        # Mean MPJPE alone favours the method that falls first (it is averaged over the easy
+        # early frames); over the frames both survived the comparison is like for like.
+        frames = min(r.motion.num_frames for r in results.values())
+        for name, res in results.items():
+            rows[name][-1]["MPJPE_common_frames"] = float(mpjpe_mm(res.motion.joints[:frames], ref.joints[:frames]).mean())
+            rows[name][-1]["common_frames"] = frames
 
     def mean(name: str, key: str):
         values = [r[key] for r in rows[name] if r[key] is not None]
         return float(np.mean(values)) if values else None
 
-    means = {name: {k: mean(name, k) for k in COMPARED_SCORES + COMPARED_OUTCOMES} for name in rows}
+    means = {name: {k: mean(name, k) for k in COMPARED_SCORES + COMPARED_OUTCOMES + ("MPJPE_common_frames",)} for name in rows}
     return {
         "init_noise": init_noise, "seeds": seeds, "per_seed": rows, "mean": means,
         "beats_pd_playback": {
             "MPJPE": means["ppo"]["MPJPE"] < means["pd-playback"]["MPJPE"],
+            "MPJPE_common_frames": means["ppo"]["MPJPE_common_frames"] < means["pd-playback"]["MPJPE_common_frames"],
             "episode_len": means["ppo"]["episode_len"] > means["pd-playback"]["episode_len"],
         },
     }
@@ -95,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     target = ship(args.run_dir, args.task, args.which, args.seeds, args.init_noise, args.command)
     means = json.loads(target.with_suffix(".json").read_text())["comparison"]["mean"]
     for name, m in means.items():
-        print(f"{name:<12} MPJPE {m['MPJPE']:.1f} mm  episode_len {m['episode_len']:.1f}  success {m['success']:.2f}  "
+        print(f"{name:<12} MPJPE {m['MPJPE']:.1f} mm (common frames {m['MPJPE_common_frames']:.1f})  "
+              f"episode_len {m['episode_len']:.1f}  success {m['success']:.2f}  "
               f"object_err {m['object_pos_error']:.1f} cm")
     print(f"shipped {target}")
     return 0

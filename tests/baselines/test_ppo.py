@@ -82,12 +82,16 @@ def test_ship_writes_weights_and_a_record_compared_with_pd_playback(run, tmp_pat
     record = json.loads(target.with_suffix(".json").read_text())
     assert target.stat().st_size < 5 * 1024 * 1024
     assert record["training"]["command"] == "zerohoi train --task BoxHold"
-    assert record["training"]["timesteps"] == record["training"]["curve"][-1]["timesteps"]
+    # The shipped checkpoint is the best one: its step count is one of the curve's rows.
+    assert record["training"]["timesteps"] in [r["timesteps"] for r in record["training"]["curve"]]
     comp = record["comparison"]
     assert set(comp["mean"]) == {"ppo", "pd-playback"} and comp["per_seed"]["pd-playback"][0]["seed"] == 0
     pd = evaluate("BoxHold", "pd-playback", seed=0, init_noise=0.02)
     assert comp["per_seed"]["pd-playback"][0]["MPJPE"] == pytest.approx(pd.scores["MPJPE"]["value"])
     assert comp["beats_pd_playback"]["MPJPE"] == (comp["mean"]["ppo"]["MPJPE"] < comp["mean"]["pd-playback"]["MPJPE"])
+    row = comp["per_seed"]["pd-playback"][0]
+    if row["common_frames"] == pd.motion.num_frames:
+        assert row["MPJPE_common_frames"] == pytest.approx(pd.scores["MPJPE"]["value"])
     with pytest.raises(ValueError, match="no shipped PPO policy"):
         ppo.shipped_policy_path("NoSuchTask")
 
