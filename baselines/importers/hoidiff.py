@@ -17,12 +17,12 @@ import os
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from baselines.importers.common import Y_UP_TO_Z_UP, add_hand_joints, find_mesh
 from baselines.importers.safe_pickle import load_pickled_npy
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
+from zerohoi_env.objects import read_mesh
 
 HOIDIFF_FPS = 20.0
 TARGET_FPS = 30.0
@@ -55,12 +55,7 @@ def object_pose_z_up(motion_obj: np.ndarray, vertex_mean: np.ndarray) -> tuple[n
 
 def raw_vertex_mean(mesh_path: str | os.PathLike) -> np.ndarray:
     """Mean of the mesh file's vertices as stored (unprocessed: what HOI-Diff centres on)."""
-    try:
-        mesh = trimesh.load(mesh_path, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise ValueError(f"object_mesh: cannot read {mesh_path} ({type(exc).__name__}: {exc})") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.vertices) == 0:
-        raise ValueError(f"object_mesh: {mesh_path} holds no mesh geometry")
+    mesh = read_mesh(mesh_path, ValueError, process=False)
     return np.asarray(mesh.vertices, dtype=np.float64).mean(axis=0)
 
 
