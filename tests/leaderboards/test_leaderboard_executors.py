@@ -2,7 +2,7 @@ import os
 
 import pytest
 
-from leaderboards.executors import LocalExecutor, RayExecutor, make_executor, ray_environment
+from leaderboards.executors import LocalExecutor, make_executor, ray_environment
 from lb_helpers import square_or_die
 
 

@@ -1,7 +1,5 @@
 """The built-in suite ships as buildable, loadable, small bundles of the paper's prompts."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
