@@ -22,7 +22,6 @@ such points read as outside.
 
 from __future__ import annotations
 
-import io
 import itertools
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -35,7 +34,7 @@ from scipy.spatial import cKDTree
 
 from metrics._validate import positive
 from zerohoi_env import objects
-from zerohoi_env.motion import atomic_write_bytes
+from zerohoi_env.motion import atomic_write_bytes, write_npz_bytes
 
 GRID_SDF_VERSION = 2
 
@@ -92,10 +91,8 @@ class LRUCache(OrderedDict):
 
 
 def atomic_save_npz(path: Path, **arrays: np.ndarray) -> None:
-    """Save arrays as an ``.npz`` through :func:`zerohoi_env.motion.atomic_write_bytes`."""
-    buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
-    atomic_write_bytes(path, buffer.getvalue())
+    """Save arrays as a deterministic, pickle-free ``.npz``, atomically (the core's writers)."""
+    atomic_write_bytes(path, write_npz_bytes(arrays))
 
 
 # --------------------------------------------------------------------------- exact queries
