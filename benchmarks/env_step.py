@@ -1,11 +1,13 @@
 """Env step speed of ``ZeroHOI/BoxHold-v0`` against Gymnasium's Humanoid-v5, on one core.
 
 For each env (made with ``gymnasium.make``, default wrappers) it runs random actions (seeded),
-resetting when an episode ends, and times the ``step`` calls alone. Right after each episode it
-replays the exact same control sequence from the episode's start state on the same compiled
-model with bare ``mj_step(model, data, nstep)`` calls, which is the physical limit of the
-design; the Python overhead per step is the difference. Each figure is the median of ``--repeats``
-repeats. Times are the CPU time of this thread (``time.thread_time``), so that other processes
+resetting when an episode ends, and times the ``step`` calls alone. Right after each step it
+replays that step from the same physics state on the same compiled model with a bare
+``mj_step(model, data, nstep)`` call, which is the physical limit of the design; the Python
+overhead per step is the difference: its median over the steps of a repeat, because the
+physics time of two identical steps differs by up to +-200 us on a shared host (the mean of the
+differences moved by +-100 us from run to run, the median by a few). Each figure is the median
+of ``--repeats`` repeats. Times are the CPU time of this thread (``time.thread_time``), so that other processes
 on a shared machine do not inflate them; the process is pinned to one core.
 
 Run: ``python benchmarks/env_step.py [--steps 1000] [--repeats 5]``. The last line is
@@ -25,37 +27,33 @@ import mujoco
 import numpy as np
 
 
-def paired_run(env, actions: np.ndarray, seed: int, nstep: int) -> tuple[float, float]:
-    """CPU seconds spent in ``env.step`` over ``actions`` (resetting at episode ends), and in
-    the bare ``mj_step`` calls that replay each episode right after it ran: the physics state at
-    the episode's start is restored (``mj_setState``) and the env's recorded ctrl values are
-    applied, which reproduces the same trajectory, so both see the same contacts and solver work
-    and, being back to back, the same machine load."""
+def paired_run(env, actions: np.ndarray, seed: int, nstep: int) -> tuple[np.ndarray, np.ndarray]:
+    """CPU seconds spent in each ``env.step`` over ``actions`` (resetting at episode ends), and in bare
+    ``mj_step`` calls that replay each step right after it ran: the physics state before the step
+    is restored (``mj_setState``) and the env's ctrl values applied, which reproduces the step
+    bit for bit, so both see the same contacts and solver work. Pairing step by step (rather than
+    timing two long runs) makes both halves see the same machine: on a shared host the physics
+    time of a whole run drifts by 10-20 %, far more than the overhead being measured."""
     model, data = env.unwrapped.model, env.unwrapped.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    start_state = np.empty(mujoco.mj_stateSize(model, spec))
+    before = np.empty(mujoco.mj_stateSize(model, spec))
     env.reset(seed=seed)
-    env_s = raw_s = 0.0
-    ctrls: list[np.ndarray] = []
-    mujoco.mj_getState(model, data, start_state, spec)
+    env_s, raw_s = np.empty(len(actions)), np.empty(len(actions))
     for k, action in enumerate(actions):
+        mujoco.mj_getState(model, data, before, spec)
         t0 = time.thread_time()
         _, _, terminated, truncated, _ = env.step(action)
-        env_s += time.thread_time() - t0
-        ctrls.append(data.ctrl.copy())
-        if terminated or truncated or k == len(actions) - 1:
-            end_qpos = data.qpos.copy()
-            mujoco.mj_setState(model, data, start_state, spec)
-            for ctrl in ctrls:
-                data.ctrl[:] = ctrl
-                t0 = time.thread_time()
-                mujoco.mj_step(model, data, nstep=nstep)
-                raw_s += time.thread_time() - t0
-            if not np.array_equal(data.qpos, end_qpos):
-                raise RuntimeError("the bare mj_step replay did not reproduce the episode; the timings would not compare")
-            ctrls = []
+        env_s[k] = time.thread_time() - t0
+        after, ctrl = data.qpos.copy(), data.ctrl.copy()
+        mujoco.mj_setState(model, data, before, spec)  # the state includes ctrl: set the step's own
+        data.ctrl[:] = ctrl
+        t0 = time.thread_time()
+        mujoco.mj_step(model, data, nstep=nstep)
+        raw_s[k] = time.thread_time() - t0
+        if not np.array_equal(data.qpos, after):
+            raise RuntimeError("the bare mj_step replay did not reproduce the step; the timings would not compare")
+        if terminated or truncated:
             env.reset()
-            mujoco.mj_getState(model, data, start_state, spec)
     return env_s, raw_s
 
 
@@ -64,16 +62,15 @@ def measure(env_id: str, nstep: int, steps: int, repeats: int, seed: int = 0, **
     rng = np.random.default_rng(seed)
     actions = rng.uniform(env.action_space.low, env.action_space.high, (steps,) + env.action_space.shape).astype(np.float32)
     paired_run(env, actions[: min(50, steps)], seed, nstep)  # warm-up
-    step_us, raw_us = [], []
+    step_us, raw_us, overhead_us = [], [], []
     for _ in range(repeats):
         env_s, raw_s = paired_run(env, actions, seed, nstep)
-        step_us.append(env_s / steps * 1e6)
-        raw_us.append(raw_s / steps * 1e6)
+        step_us.append(env_s.mean() * 1e6)
+        raw_us.append(raw_s.mean() * 1e6)
+        overhead_us.append(float(np.median(env_s - raw_s)) * 1e6)
     env.close()
-    print(f"{env_id}: step us {np.round(step_us, 1).tolist()}, raw us {np.round(raw_us, 1).tolist()}")
-    step, raw = statistics.median(step_us), statistics.median(raw_us)
-    overhead = statistics.median([s - r for s, r in zip(step_us, raw_us)])
-    return {"step_us": step, "raw_us": raw, "overhead_us": overhead}
+    print(f"{env_id}: step us {np.round(step_us, 1).tolist()}, raw us {np.round(raw_us, 1).tolist()}, overhead us {np.round(overhead_us, 1).tolist()}")
+    return {"step_us": statistics.median(step_us), "raw_us": statistics.median(raw_us), "overhead_us": statistics.median(overhead_us)}
 
 
 def main() -> None:

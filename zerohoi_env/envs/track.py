@@ -15,7 +15,8 @@ import numpy as np
 
 from zerohoi_env import rewards as rw
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.sim.contacts import floor_contacts, object_forces
+from zerohoi_env.envs import kernel
+from zerohoi_env.sim.contacts import object_forces
 from zerohoi_env.sim.model import NUM_HINGES, SimConfig, build_task_model
 from zerohoi_env.sim.reference import hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import BODY_INDEX, FOOT_JOINTS, HEAD, L_HAND, L_WRIST, NUM_BODIES, R_HAND, R_WRIST
@@ -25,7 +26,7 @@ ACTION_MODES = ("residual", "absolute")
 KEY_BODIES = np.array([L_HAND, R_HAND, BODY_INDEX["L_Ankle"], BODY_INDEX["R_Ankle"], HEAD])
 
 # (name, size) of the observation slices, in order; see the class docstring.
-# The order follows how the vector is assembled (a few large blocks), see _observation.
+# The order follows how zerohoi_env.envs.kernel.observe assembles the vector.
 OBS_LAYOUT: tuple[tuple[str, int], ...] = (
     ("root_height", 1), ("root_rot6d", 6), ("object_rot6d", 6),
     ("root_linvel", 3), ("object_linvel", 3), ("root_angvel", 3), ("object_angvel", 3),
@@ -59,11 +60,6 @@ class TrackConfig:
     termination_height_m: float = 0.3
     object_termination_distance_m: float = 0.5
     max_abs_qacc: float = 1e6
-
-
-def _rot6d(mat: np.ndarray) -> np.ndarray:
-    """First two columns of a rotation matrix, (3, 3) -> (6,)."""
-    return mat[:, :2].ravel()
 
 
 class HOITrackEnv(gym.Env):
@@ -132,6 +128,10 @@ class HOITrackEnv(gym.Env):
 
     and truncates at the reference's last frame.
 
+    **Speed**: after ``mj_step``, reading the state, the reward terms, the termination rules and
+    the observation are one numba-compiled call (:mod:`zerohoi_env.envs.kernel`), which keeps
+    the Python overhead per step at about Humanoid-v5's (``benchmarks/env_step.py``).
+
     Args:
         task: a registered task name, a bundle folder, or a loaded ``TaskBundle``.
         action_mode, init_noise, random_start, reward_mode: as above.
@@ -196,36 +196,39 @@ class HOITrackEnv(gym.Env):
         self._nsub = s.substeps
         self._fps = self.ref.fps
         self._last = self.ref.num_frames - 1
-        # Bodies and object packed as 25 entities (24 bodies, then the object), so that one set of
-        # array operations scores both R_body and R_obj and the termination distances.
+        # Bodies and object as 25 entities (24 bodies, then the object), so that one pass scores
+        # R_body and R_obj and the termination distances (see zerohoi_env.envs.kernel).
         self._ids = np.append(s.body_ids, s.object_body)
         ref = self.ref
-        n = NUM_BODIES + 1
-        self._ref_state = np.concatenate(
-            [ref.body_pos, ref.object_pos[:, None], ref.body_vel, ref.object_vel[:, None], ref.body_angvel, ref.object_angvel[:, None]], axis=1
-        )  # (T, 75, 3): positions, velocities, angular velocities of the 25 entities
-        self._ref_pos, self._ref_vel = self._ref_state[:, :n], self._ref_state[:, n:2 * n]
-        self._ref_quat = np.concatenate([ref.body_quat, ref.object_quat[:, None]], axis=1)
-        self._ref_mats = np.stack([ref.body_rotmat[:, 0], ref.object_rotmat], axis=1)  # (T, 2, 3, 3) root, object
-        lam = np.zeros((2, 4, NUM_BODIES + 1))
-        lam[0, :, :NUM_BODIES] = np.array(rw.body_lambdas(self.weights))[:, None]
-        lam[1, :, NUM_BODIES] = rw.object_lambdas(self.weights)
-        self._lam = lam.reshape(2, -1)
-        self._hand_matrix = np.zeros((2, NUM_BODIES))
-        self._hand_matrix[0, [L_WRIST, L_HAND]] = 1.0
-        self._hand_matrix[1, [R_WRIST, R_HAND]] = 1.0
-        self._obs_rows = np.append(KEY_BODIES, NUM_BODIES)
-        self._root_obj = np.array([0, NUM_BODIES])
-        self._root_obj_ids = self._ids[self._root_obj]
-        self._ref_hinge = ref.hinge
-        self._scale = self.track_config.residual_scale_rad if action_mode == "residual" else self.track_config.absolute_scale_rad
-        self._term_d2 = self.track_config.termination_distance_m**2
-        self._term_height = self.track_config.termination_height_m
-        self._max_qacc = self.track_config.max_abs_qacc
-        self._obj_term_d2 = self.track_config.object_termination_distance_m**2
+        self._ref = kernel.Reference(
+            state=np.ascontiguousarray(np.concatenate([
+                ref.body_pos, ref.object_pos[:, None], ref.body_vel, ref.object_vel[:, None], ref.body_angvel, ref.object_angvel[:, None],
+            ], axis=1)),
+            quat=np.ascontiguousarray(np.concatenate([ref.body_quat, ref.object_quat[:, None]], axis=1)),
+            mats=np.ascontiguousarray(np.stack([ref.body_rotmat[:, 0], ref.object_rotmat], axis=1)),
+            hinge=np.ascontiguousarray(ref.hinge),
+        )
+        w, tc = self.weights, self.track_config
+        self._consts = kernel.StepConstants(
+            ids=self._ids.astype(np.int64), key_rows=np.append(KEY_BODIES, NUM_BODIES).astype(np.int64),
+            hand_bodies=np.array([[L_WRIST, L_HAND], [R_WRIST, R_HAND]], dtype=np.int64),
+            non_foot=_NON_FOOT.astype(np.int64),
+            hinge_qpos=s.hinge_qpos.astype(np.int64), hinge_dof=s.hinge_dof.astype(np.int64),
+            part_matrix=np.ascontiguousarray(self.labels.matrix, dtype=np.float64).reshape(-1, NUM_BODIES),
+            part_separate=self.labels.separate.astype(np.float64),
+            lambdas=np.array([rw.body_lambdas(w), rw.object_lambdas(w)], dtype=np.float64),
+            force_adr=int(s.object_force_adr), floor_adr=int(s.floor_found_adr), fps=float(self._fps), last_frame=int(self._last),
+            action_weight=w.action, acc_weight=w.acc, contact_weight=w.contact, contact_threshold_n=w.contact_threshold_n,
+            termination_d2_m2=tc.termination_distance_m**2, termination_height_m=tc.termination_height_m,
+            object_termination_d2_m2=tc.object_termination_distance_m**2, max_abs_qacc=tc.max_abs_qacc,
+        )
+        self._scale = tc.residual_scale_rad if action_mode == "residual" else tc.absolute_scale_rad
+        self._base = self._ref.hinge if action_mode == "residual" else np.zeros_like(self._ref.hinge)
+        self._prev_pos = np.zeros((NUM_BODIES + 1, 3))
+        self._prev_vel = np.zeros((NUM_BODIES + 1, 3))
         self._forces = object_forces(self.sim, self.data)  # a view: always the latest sensor values
-        w = mujoco.mjtWarning
-        self._bad_state = tuple(self.data.warning[k] for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC))
+        warn = mujoco.mjtWarning
+        self._bad_state = tuple(self.data.warning[k] for k in (warn.mjWARN_BADQPOS, warn.mjWARN_BADQVEL, warn.mjWARN_BADQACC))
         self._qpos_log = np.zeros((self.ref.num_frames, self.model.nq))
         self._force_log = np.zeros((self.ref.num_frames, NUM_BODIES, 3))
         self._renderer = None
@@ -253,72 +256,51 @@ class HOITrackEnv(gym.Env):
         self._t = start
         self._start = start
         self._warn0 = self._bad_state_count()
-        self._pos = d.xpos[self._ids]
-        self._vel = self._ref_vel[start].copy()
-        self._n_log = 0
-        self._log_state()
+        self._prev_pos[:] = d.xpos[self._ids]
+        self._prev_vel[:] = self._ref.state[start, NUM_BODIES + 1:2 * (NUM_BODIES + 1)]
+        self._qpos_log[0] = d.qpos
+        self._force_log[0] = self._forces
+        self._n_log = 1
         self._needs_reset = False
         self._termination = ""
-        obs = self._observation(self._pos, self._vel, d.cvel[self._ids, :3])
+        obs = np.empty(OBS_SIZE, np.float32)
+        kernel.observe(obs, self._consts, self._ref, start, self._prev_pos, self._prev_vel, d.xmat, d.cvel, d.qpos, d.qvel, d.sensordata)
         self._last_obs = obs
         return obs, {"frame": start, "termination": "", "sim_unstable": False}
-
-    def _log_state(self) -> None:
-        self._qpos_log[self._n_log] = self.data.qpos
-        self._force_log[self._n_log] = self._forces
-        self._n_log += 1
 
     def step(self, action):
         if self._needs_reset:
             raise gym.error.ResetNeeded("step() called before reset() or after the episode ended; call reset()")
-        m, d, ref = self.model, self.data, self.ref
-        a = np.minimum(np.maximum(action, -1.0), 1.0)
+        action = np.asarray(action)
+        if action.shape != (NUM_HINGES,):
+            raise ValueError(f"action: expected shape ({NUM_HINGES},), got {action.shape}")
+        if action.dtype != np.float32 and action.dtype != np.float64:
+            action = action.astype(np.float64)
+        m, d = self.model, self.data
         t = self._t + 1
-        if self.action_mode == "residual":
-            d.ctrl[:] = ref.hinge[t] + self._scale * a
-        else:
-            d.ctrl[:] = self._scale * a
+        action_norm = kernel.set_targets(d.ctrl, action, self._base[t], self._scale)
         mujoco.mj_step(m, d, nstep=self._nsub)
         self._t = t
-
-        if self._bad_state_count() > self._warn0 or not (np.maximum.reduce(np.abs(d.qacc)) < self._max_qacc):
+        if self._bad_state_count() > self._warn0:
             return self._unstable(t)
-
-        pos = d.xpos[self._ids]
-        quat = d.xquat[self._ids]
-        vel = (pos - self._pos) * self._fps
-        angvel = d.cvel[self._ids, :3]
-        err = rw.packed_squared_errors(np.concatenate((pos, vel, angvel)), self._ref_state[t], quat, self._ref_quat[t])
-        r_body, r_obj = np.exp(self._lam @ err.ravel()).tolist()
-        r_reg = rw.regularisation_reward(a, vel[:NUM_BODIES], self._vel[:NUM_BODIES], self.weights)
-        r_contact, label_match = rw.contact_reward(rw.labelled_part_forces(self._forces, self.labels), self.labels, self.weights)
-        reward = rw.combine(r_body, r_obj, r_reg, r_contact, self.reward_mode, self.weights)
-
-        self._pos, self._vel = pos, vel
-        self._qpos_log[self._n_log] = d.qpos
-        self._force_log[self._n_log] = self._forces
+        obs = np.empty(OBS_SIZE, np.float32)
+        status, r_body, r_obj, r_reg, r_contact, label_match, mpjpe, obj_pos_err, obj_rot_err = kernel.post_step(
+            obs, self._consts, self._ref, t, action_norm, self._prev_pos, self._prev_vel,
+            d.xpos, d.xquat, d.xmat, d.cvel, d.qpos, d.qvel, d.qacc, d.sensordata, self._qpos_log, self._force_log, self._n_log,
+        )
+        if status == kernel.UNSTABLE:
+            return self._unstable(t)
         self._n_log += 1
-
-        d2 = err[0]
-        termination = ""
-        heights = pos[_NON_FOOT, 2]
-        if np.minimum.reduce(heights) < self._term_height and floor_contacts(self.sim, d)[_NON_FOOT][heights < self._term_height].any():
-            termination = "fall"
-        elif np.maximum.reduce(d2[:NUM_BODIES]) > self._term_d2:
-            termination = "body_deviation"
-        elif d2[NUM_BODIES] > self._obj_term_d2:
-            termination = "object_deviation"
-        terminated = termination != ""
+        reward = rw.combine(r_body, r_obj, r_reg, r_contact, self.reward_mode, self.weights)
+        termination = TERMINATIONS[status] if status else ""
+        terminated = status != kernel.RUNNING
         truncated = not terminated and t >= self._last
         self._needs_reset = terminated or truncated
         self._termination = termination
-
-        obs = self._observation(pos, vel, angvel)
         self._last_obs = obs
         info = {
-            "r_body": r_body, "r_obj": r_obj, "r_reg": r_reg, "r_contact": r_contact,
-            "mpjpe_m": float(np.add.reduce(np.sqrt(d2[:NUM_BODIES]))) / NUM_BODIES, "object_pos_err_m": math.sqrt(d2[NUM_BODIES]),
-            "object_rot_err_rad": math.sqrt(err[1, NUM_BODIES]), "label_match": label_match, "frame": t,
+            "r_body": r_body, "r_obj": r_obj, "r_reg": r_reg, "r_contact": r_contact, "mpjpe_m": mpjpe,
+            "object_pos_err_m": obj_pos_err, "object_rot_err_rad": obj_rot_err, "label_match": label_match, "frame": t,
             "sim_unstable": False, "termination": termination,
         }
         return obs, reward, terminated, truncated, info
@@ -338,28 +320,6 @@ class HOITrackEnv(gym.Env):
             "frame": t, "sim_unstable": True, "termination": "unstable",
         }
         return self._last_obs.copy(), 0.0, True, False, info
-
-    # ------------------------------------------------------------------ observation
-    def _observation(self, pos: np.ndarray, vel: np.ndarray, angvel: np.ndarray) -> np.ndarray:
-        """The observation vector (see the class docstring) from the packed 25-entity state."""
-        d = self.data
-        nxt = self._t + 1 if self._t < self._last else self._last
-        mats = d.xmat[self._root_obj_ids].reshape(2, 3, 3)  # root, object
-        c, s = float(mats[0, 0, 0]), float(mats[0, 1, 0])
-        norm = math.hypot(c, s) or 1.0
-        c, s = c / norm, s / norm
-        heading = np.array(((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)))  # world <- heading frame
-        vectors = np.concatenate(
-            (vel[self._root_obj], angvel[self._root_obj], pos[self._obs_rows] - pos[0], self._hand_matrix @ self._forces, self._ref_pos[nxt] - pos)
-        )
-        hinge = d.qpos[self._hinge_qpos]
-        return np.concatenate(
-            (
-                pos[0, 2:3], np.matmul(heading.T, mats[:, :, :2]).ravel(), (vectors @ heading).ravel(),
-                hinge, d.qvel[self._hinge_dof], self._ref_hinge[nxt] - hinge,
-                np.matmul(mats.transpose(0, 2, 1), self._ref_mats[nxt, :, :, :2]).ravel(), (self._t / self._last,),
-            )
-        ).astype(np.float32)
 
     # ------------------------------------------------------------------ rollout
     def rollout_motion(self) -> HOIMotion:

@@ -1,0 +1,141 @@
+"""The compiled step kernel against a numpy re-implementation built on ``zerohoi_env.rewards``:
+the same observation table, reward terms and tracking errors, on simulated states of random
+episodes (contacts, slips and terminations included)."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import zerohoi_env.envs  # noqa: F401  (registers the ids)
+from zerohoi_env import rewards as rw
+from zerohoi_env.envs import kernel
+from zerohoi_env.envs.track import KEY_BODIES, OBS_SIZE, HOITrackEnv
+from zerohoi_env.sim.contacts import object_forces
+from zerohoi_env.skeleton import L_HAND, L_WRIST, NUM_BODIES, R_HAND, R_WRIST
+
+
+def numpy_observation(env: HOITrackEnv, pos, vel, angvel) -> np.ndarray:
+    """The observation of the class docstring's table, block by block in numpy."""
+    d, ref, t = env.data, env.ref, env._t
+    last = ref.num_frames - 1
+    nxt = min(t + 1, last)
+    ids = np.append(env.sim.body_ids, env.sim.object_body)
+    mats = d.xmat[ids[[0, NUM_BODIES]]].reshape(2, 3, 3)
+    yaw = math.atan2(mats[0, 1, 0], mats[0, 0, 0])
+    heading = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+
+    def local(v):
+        return (np.atleast_2d(v) @ heading).ravel()
+
+    forces = object_forces(env.sim, d)
+    hinge = d.qpos[env.sim.hinge_qpos]
+    ref_pos = np.concatenate([ref.body_pos[nxt], ref.object_pos[nxt][None]])
+    ref_mats = np.stack([ref.body_rotmat[nxt, 0], ref.object_rotmat[nxt]])
+    parts = [
+        [pos[0, 2]],
+        (heading.T @ mats[0])[:, :2].ravel(), (heading.T @ mats[1])[:, :2].ravel(),
+        local(vel[0]), local(vel[NUM_BODIES]), local(angvel[0]), local(angvel[NUM_BODIES]),
+        local(pos[KEY_BODIES] - pos[0]), local(pos[NUM_BODIES] - pos[0]),
+        local(forces[L_WRIST] + forces[L_HAND]), local(forces[R_WRIST] + forces[R_HAND]),
+        local(ref_pos[:NUM_BODIES] - pos[:NUM_BODIES]), local(ref_pos[NUM_BODIES] - pos[NUM_BODIES]),
+        hinge, d.qvel[env.sim.hinge_dof], ref.hinge[nxt] - hinge,
+        (mats[0].T @ ref_mats[0])[:, :2].ravel(), (mats[1].T @ ref_mats[1])[:, :2].ravel(),
+        [t / last],
+    ]
+    return np.concatenate(parts).astype(np.float32)
+
+
+def numpy_terms(env: HOITrackEnv, action, pos, vel, prev_vel) -> dict[str, float]:
+    """The step's reward terms and errors by ``zerohoi_env.rewards``' functions."""
+    d, ref, t, w = env.data, env.ref, env._t, env.weights
+    ids = np.append(env.sim.body_ids, env.sim.object_body)
+    quat, angvel = d.xquat[ids], d.cvel[ids, :3]
+    body = slice(0, NUM_BODIES)
+    r_contact, label_match = rw.contact_reward(rw.labelled_part_forces(object_forces(env.sim, d), env.labels), env.labels, w)
+    return {
+        "r_body": rw.body_reward(pos[body], ref.body_pos[t], quat[body], ref.body_quat[t], vel[body], ref.body_vel[t], angvel[body], ref.body_angvel[t], w),
+        "r_obj": rw.object_reward(pos[-1], ref.object_pos[t], quat[-1], ref.object_quat[t], vel[-1], ref.object_vel[t], angvel[-1], ref.object_angvel[t], w),
+        "r_reg": rw.regularisation_reward(np.clip(np.asarray(action, dtype=np.float64), -1, 1), vel[body], prev_vel[body], w),
+        "r_contact": r_contact, "label_match": label_match,
+        "mpjpe_m": float(np.linalg.norm(pos[body] - ref.body_pos[t], axis=1).mean()),
+        "object_pos_err_m": float(np.linalg.norm(pos[-1] - ref.object_pos[t])),
+        "object_rot_err_rad": float(rw.geodesic_angle(quat[-1], ref.object_quat[t])),
+    }
+
+
+@pytest.mark.parametrize("task", ["BoxHold", "MicrophoneSpeak"])
+@pytest.mark.parametrize("action_mode", ["residual", "absolute"])
+def test_kernel_matches_numpy_on_simulated_episodes(task, action_mode):
+    env = HOITrackEnv(task=task, action_mode=action_mode)
+    ids = np.append(env.sim.body_ids, env.sim.object_body)
+    rng = np.random.default_rng(3)
+    scale = 0.3 if action_mode == "residual" else 0.05
+    obs, _ = env.reset(seed=0)
+    pos = env.data.xpos[ids].copy()
+    vel = np.concatenate([env.ref.body_vel[0], env.ref.object_vel[0][None]])
+    np.testing.assert_allclose(obs, numpy_observation(env, pos, vel, env.data.cvel[ids, :3]), rtol=0, atol=2e-6)
+    seen_end = 0
+    for _ in range(120):
+        action = (scale * rng.standard_normal(69)).astype(np.float32)
+        obs, reward, terminated, truncated, info = env.step(action)
+        new_pos = env.data.xpos[ids].copy()
+        new_vel = (new_pos - pos) * env.ref.fps
+        expected = numpy_terms(env, action, new_pos, new_vel, vel)
+        for key, value in expected.items():
+            assert info[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+        assert reward == pytest.approx(rw.combine(info["r_body"], info["r_obj"], info["r_reg"], info["r_contact"]), rel=1e-12)
+        np.testing.assert_allclose(obs, numpy_observation(env, new_pos, new_vel, env.data.cvel[ids, :3]), rtol=0, atol=2e-6)
+        pos, vel = new_pos, new_vel
+        if terminated or truncated:
+            seen_end += 1
+            obs, _ = env.reset()
+            pos = env.data.xpos[ids].copy()
+            vel = np.concatenate([env.ref.body_vel[0], env.ref.object_vel[0][None]])
+    assert seen_end >= 1, "the episodes should include an ending (a reset state) to cover it"
+
+
+def test_set_targets_clips_and_returns_the_clipped_norm():
+    rng = np.random.default_rng(0)
+    action = rng.uniform(-3, 3, 69).astype(np.float32)
+    base = rng.standard_normal(69)
+    ctrl = np.empty(69)
+    norm = kernel.set_targets(ctrl, action, base, 0.5)
+    clipped = np.clip(action.astype(np.float64), -1, 1)
+    np.testing.assert_allclose(ctrl, base + 0.5 * clipped, rtol=0, atol=1e-15)
+    assert norm == pytest.approx(np.linalg.norm(clipped), rel=1e-12)
+
+
+def test_non_finite_acceleration_is_reported_unstable_and_changes_nothing():
+    env = HOITrackEnv(task="BoxHold")
+    env.reset(seed=0)
+    d = env.data
+    prev = env._prev_pos.copy()
+    qacc = d.qacc.copy()
+    qacc[3] = np.nan
+    obs = np.zeros(OBS_SIZE, np.float32)
+    status, *terms = kernel.post_step(
+        obs, env._consts, env._ref, 1, 0.0, env._prev_pos, env._prev_vel, d.xpos, d.xquat, d.xmat, d.cvel,
+        d.qpos, d.qvel, qacc, d.sensordata, env._qpos_log, env._force_log, 1,
+    )
+    assert status == kernel.UNSTABLE
+    assert not obs.any() and np.array_equal(env._prev_pos, prev) and not env._qpos_log[1].any()
+
+
+@pytest.mark.parametrize("bad", [np.zeros(68), np.zeros((69, 1)), [0.0] * 70])
+def test_a_wrongly_shaped_action_is_a_value_error(bad):
+    env = gym.make("ZeroHOI/BoxHold-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action: expected shape \(69,\)"):
+        env.step(bad)
+
+
+def test_integer_and_list_actions_are_taken_as_floats():
+    env = HOITrackEnv(task="BoxHold")
+    env.reset(seed=0)
+    a = env.step(np.zeros(69, dtype=np.int64))
+    env.reset(seed=0)
+    b = env.step([0.0] * 69)
+    np.testing.assert_array_equal(a[0], b[0])
+    assert a[1] == b[1]
