@@ -139,3 +139,21 @@ def test_integer_and_list_actions_are_taken_as_floats():
     b = env.step([0.0] * 69)
     np.testing.assert_array_equal(a[0], b[0])
     assert a[1] == b[1]
+
+
+def test_the_kernel_works_where_numba_finds_no_writable_cache_folder():
+    # IPython's locator is the only one allowed and refuses outside IPython: numba then finds no
+    # cache folder, as in a read-only install with an unwritable home.
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np; from zerohoi_env.envs import kernel; ctrl = np.empty(2); "
+        "print(kernel.set_targets(ctrl, np.array([3.0, -0.5]), np.zeros(2), 2.0), ctrl.tolist(), type(kernel.set_targets._cache).__name__)"
+    )
+    env = dict(os.environ, NUMBA_CACHE_LOCATOR_CLASSES="IPythonCacheLocator")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
+    assert float(out[0]) == pytest.approx(math.hypot(1.0, 0.5))
+    assert " ".join(out[1:3]) == "[2.0, -1.0]"
+    assert out[3] == "NullCache"

@@ -9,9 +9,9 @@ Python overhead at about 4 x Humanoid-v5's. Here the same work is a single pass 
 The arithmetic is :mod:`zerohoi_env.rewards`' (which stays the readable, documented definition of
 every term) and the observation table of :class:`zerohoi_env.envs.track.HOITrackEnv`;
 ``tests/zerohoi_env/test_kernel.py`` checks both against numpy re-implementations on simulated
-states. ``cache=True`` keeps the compiled code in ``__pycache__`` (or numba's user cache when
-the package folder is read-only), so only the first process after an install pays the compile
-(a few seconds).
+states. The compiled code is cached in ``__pycache__`` (or numba's user cache, or
+``NUMBA_CACHE_DIR``, when the package folder is read-only), so only the first process after an
+install pays the compile (about 7 s); where no folder is writable each process compiles anew.
 
 Conventions: the 25 *entities* are the 24 bodies (SMPL order) then the object; ``ids`` are their
 MuJoCo body ids. ``xmat`` rows are MuJoCo's row-major world-from-body matrices.
@@ -27,6 +27,15 @@ from numba import njit
 
 # post_step status codes; >= 0 are not "unstable". Their order is TERMINATIONS' in track.py.
 UNSTABLE, RUNNING, FALL, BODY_DEVIATION, OBJECT_DEVIATION = -1, 0, 1, 2, 3
+
+
+def _compiled(func):
+    """``numba.njit`` with the on-disk cache where numba finds a writable cache folder (it raises
+    at decoration time where it finds none), without it otherwise."""
+    try:
+        return njit(cache=True)(func)
+    except RuntimeError:
+        return njit(func)
 
 
 class StepConstants(NamedTuple):
@@ -65,7 +74,7 @@ class Reference(NamedTuple):
     hinge: np.ndarray  # (T, 69) rad
 
 
-@njit(cache=True)
+@_compiled
 def set_targets(ctrl, action, base, scale):
     """``ctrl = base + scale * clip(action, -1, 1)``; returns ``||clip(action)||`` (for R_reg)."""
     sq = 0.0
@@ -76,7 +85,7 @@ def set_targets(ctrl, action, base, scale):
     return math.sqrt(sq)
 
 
-@njit(cache=True)
+@_compiled
 def _heading(obs, k, cos, sin, x, y, z):
     """Write the world vector (x, y, z) in the heading frame at ``obs[k:k + 3]``."""
     obs[k] = x * cos + y * sin
@@ -85,7 +94,7 @@ def _heading(obs, k, cos, sin, x, y, z):
     return k + 3
 
 
-@njit(cache=True)
+@_compiled
 def observe(obs, c, ref, t, pos, vel, xmat, cvel, qpos, qvel, sensordata):
     """Fill ``obs`` (344,) float32 for frame ``t`` from the entity positions and velocities
     (25, 3); angular velocities, orientations and hinges are read from the MuJoCo arrays. The
@@ -137,7 +146,7 @@ def observe(obs, c, ref, t, pos, vel, xmat, cvel, qpos, qvel, sensordata):
     obs[k] = t / c.last_frame
 
 
-@njit(cache=True)
+@_compiled
 def post_step(obs, c, ref, t, action_norm, prev_pos, prev_vel, xpos, xquat, xmat, cvel, qpos, qvel, qacc, sensordata, qpos_log, force_log, n_log):
     """Score frame ``t`` after ``mj_step``, log it, fill ``obs`` and advance ``prev_pos``/``prev_vel``.
 
