@@ -65,31 +65,17 @@ def geodesic_angle(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
 
 
 def _row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    # np.vecdot is a plain ufunc: unlike einsum it has no Python-level dispatch per call.
-    return np.vecdot(a, b)
+    return np.einsum("...i,...i->...", a, b)
 
 
 def squared_errors(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref) -> np.ndarray:
     """(4, N) per-entity squared errors of N bodies (arrays (N, 3), quaternions (N, 4)): rows
     ||Δp||² (m²), θ² (rad², geodesic), ||Δv||² ((m/s)²), ||Δω||² ((rad/s)²)."""
-    state = np.concatenate((pos, vel, angvel))
-    state_ref = np.concatenate((pos_ref, vel_ref, angvel_ref))
-    return packed_squared_errors(state, state_ref, np.asarray(quat, dtype=np.float64), np.asarray(quat_ref, dtype=np.float64))
-
-
-def packed_squared_errors(state: np.ndarray, state_ref: np.ndarray, quat: np.ndarray, quat_ref: np.ndarray) -> np.ndarray:
-    """``squared_errors`` with positions, velocities and angular velocities stacked as one (3N, 3)
-    array each (the env keeps its state that way, so the whole term is a handful of array ops)."""
-    n = len(quat)
-    out = np.empty((4, n))
-    diff = state - state_ref
-    sq = _row_dot(diff, diff)
-    out[0] = sq[:n]
-    out[2:] = sq[n:].reshape(2, n)
-    half = np.abs(_row_dot(quat, quat_ref))
-    np.arccos(np.minimum(half, 1.0, out=half), out=half)
-    np.multiply(half, half, out=out[1])
-    out[1] *= 4.0
+    out = np.empty((4, len(quat)))
+    for row, (x, x_ref) in zip((0, 2, 3), ((pos, pos_ref), (vel, vel_ref), (angvel, angvel_ref))):
+        diff = np.asarray(x, dtype=np.float64) - x_ref
+        out[row] = _row_dot(diff, diff)
+    out[1] = geodesic_angle(np.asarray(quat, dtype=np.float64), np.asarray(quat_ref, dtype=np.float64)) ** 2
     return out
 
 

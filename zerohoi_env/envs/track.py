@@ -201,12 +201,12 @@ class HOITrackEnv(gym.Env):
         self._ids = np.append(s.body_ids, s.object_body)
         ref = self.ref
         self._ref = kernel.Reference(
-            state=np.ascontiguousarray(np.concatenate([
+            state=np.concatenate([
                 ref.body_pos, ref.object_pos[:, None], ref.body_vel, ref.object_vel[:, None], ref.body_angvel, ref.object_angvel[:, None],
-            ], axis=1)),
-            quat=np.ascontiguousarray(np.concatenate([ref.body_quat, ref.object_quat[:, None]], axis=1)),
-            mats=np.ascontiguousarray(np.stack([ref.body_rotmat[:, 0], ref.object_rotmat], axis=1)),
-            hinge=np.ascontiguousarray(ref.hinge),
+            ], axis=1),
+            quat=np.concatenate([ref.body_quat, ref.object_quat[:, None]], axis=1),
+            mats=np.stack([ref.body_rotmat[:, 0], ref.object_rotmat], axis=1),
+            hinge=ref.hinge,
         )
         w, tc = self.weights, self.track_config
         self._consts = kernel.StepConstants(
@@ -214,8 +214,7 @@ class HOITrackEnv(gym.Env):
             hand_bodies=np.array([[L_WRIST, L_HAND], [R_WRIST, R_HAND]], dtype=np.int64),
             non_foot=_NON_FOOT.astype(np.int64),
             hinge_qpos=s.hinge_qpos.astype(np.int64), hinge_dof=s.hinge_dof.astype(np.int64),
-            part_matrix=np.ascontiguousarray(self.labels.matrix, dtype=np.float64).reshape(-1, NUM_BODIES),
-            part_separate=self.labels.separate.astype(np.float64),
+            part_matrix=self.labels.matrix, part_separate=self.labels.separate,
             lambdas=np.array([rw.body_lambdas(w), rw.object_lambdas(w)], dtype=np.float64),
             force_adr=int(s.object_force_adr), floor_adr=int(s.floor_found_adr), fps=float(self._fps), last_frame=int(self._last),
             action_weight=w.action, acc_weight=w.acc, contact_weight=w.contact, contact_threshold_n=w.contact_threshold_n,
