@@ -3,7 +3,7 @@
 ``HOITrackEnv.step`` reads the simulator state, scores it and builds the observation. In numpy
 that is some sixty small array operations; each costs a microsecond or two, more when
 ``mj_step`` has just evicted the interpreter's working set from the caches, which put the env's
-Python overhead at about 4 x Humanoid-v5's. Here the same work is a single pass over
+Python overhead at 3.5 x Humanoid-v5's (133 against 38 us). Here the same work is one pass over
 ``data.xpos``/``xquat``/``xmat``/``cvel``/``qpos``/``qvel``/``sensordata``.
 
 The arithmetic is :mod:`zerohoi_env.rewards`' (which stays the readable, documented definition of
