@@ -90,9 +90,12 @@ def repair_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
         pass  # orientation needs a manifold mesh; trimesh's fix_normals below still tries
     out = ms.current_mesh()
     repaired = trimesh.Trimesh(out.vertex_matrix(), out.face_matrix(), process=True)
-    if not repaired.is_watertight:
-        trimesh.repair.fill_holes(repaired)
-    trimesh.repair.fix_normals(repaired)
+    # A flat result (a sheet closed onto itself) has zero volume: trimesh's centre-of-mass
+    # division then warns; the caller's watertightness check refuses such a mesh with a reason.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if not repaired.is_watertight:
+            trimesh.repair.fill_holes(repaired)
+        trimesh.repair.fix_normals(repaired)
     return repaired
 
 
