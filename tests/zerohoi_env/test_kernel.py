@@ -157,3 +157,17 @@ def test_the_kernel_works_where_numba_finds_no_writable_cache_folder():
     assert float(out[0]) == pytest.approx(math.hypot(1.0, 0.5))
     assert " ".join(out[1:3]) == "[2.0, -1.0]"
     assert out[3] == "NullCache"
+
+
+def test_a_nan_action_is_a_value_error_and_the_next_good_action_steps_normally():
+    env = HOITrackEnv(task="BoxHold")
+    env.reset(seed=0)
+    bad = np.zeros(69, np.float32)
+    bad[[4, 60]] = np.nan
+    with pytest.raises(ValueError, match=r"action: NaN at indices \[4, 60\]"):
+        env.step(bad)
+    obs, _, terminated, _, info = env.step(np.zeros(69, np.float32))
+    reference = HOITrackEnv(task="BoxHold")
+    reference.reset(seed=0)
+    np.testing.assert_array_equal(obs, reference.step(np.zeros(69, np.float32))[0])
+    assert info["frame"] == 1 and not terminated

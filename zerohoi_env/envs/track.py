@@ -75,6 +75,8 @@ class HOITrackEnv(gym.Env):
     * ``action_mode="absolute"`` (the paper's): target = ``absolute_scale_rad`` (pi) * a, i.e.
       offset 0 (the zero pose) and scale pi, so any hinge angle is reachable.
 
+    Values are clipped to [-1, 1]; an action of another shape, or with a NaN, is a ``ValueError``.
+
     **Observation** ``Box(-inf, inf, (344,), float32)``, SI units, vectors expressed in the
     heading frame of the root (world z up, x along the root's horizontal facing direction); "6D"
     is the first two columns of a rotation matrix; "target" values come from the reference's next
@@ -278,6 +280,11 @@ class HOITrackEnv(gym.Env):
         m, d = self.model, self.data
         t = self._t + 1
         action_norm = kernel.set_targets(d.ctrl, action, self._base[t], self._scale)
+        if math.isnan(action_norm):
+            # MuJoCo would zero the whole ctrl vector and go on (mjWARN_BADCTRL): a silent
+            # limp humanoid instead of the diverged policy's error.
+            bad = np.flatnonzero(np.isnan(action)).tolist()
+            raise ValueError(f"action: NaN at indices {bad}; a policy that outputs NaN has usually diverged")
         mujoco.mj_step(m, d, nstep=self._nsub)
         self._t = t
         if self._bad_state_count() > self._warn0:
