@@ -3,12 +3,13 @@
 For each env (made with ``gymnasium.make``, default wrappers) it runs random actions (seeded),
 resetting when an episode ends, and times the ``step`` calls alone. Right after each step it
 replays that step from the same physics state on the same compiled model with a bare
-``mj_step(model, data, nstep)`` call, which is the physical limit of the design; the Python
-overhead per step is the difference: its median over the steps of a repeat, because the
-physics time of two identical steps differs by up to +-200 us on a shared host (the mean of the
-differences moved by +-100 us from run to run, the median by a few). Each figure is the median
-of ``--repeats`` repeats. Times are the CPU time of this thread (``time.thread_time``), so that other processes
-on a shared machine do not inflate them; the process is pinned to one core.
+``mj_step(model, data, nstep)`` call, which is the physical limit of the design. The Python
+overhead per step is the difference, taken as its median over the steps of a repeat: on a
+shared host the physics time of two identical steps differs by up to +-200 us, and the mean of
+the differences moved by +-100 us from run to run where the median moves by a few. Each figure
+is the median of ``--repeats`` repeats. Times are the CPU time of this thread
+(``time.thread_time``), so that other processes do not inflate them; the process is pinned to
+one core.
 
 Run: ``python benchmarks/env_step.py [--steps 1000] [--repeats 5]``. The last line is
 ``RESULT steps_per_s=... overhead_us=... overhead_vs_humanoid=... physics_ratio=... humanoid_v5_steps_per_s=...``
