@@ -18,7 +18,10 @@ Model choices (``SimConfig``) and why:
   joint armature of 0.1 kg m^2. Measured on this machine with the BoxHold model, 300 policy steps
   per episode, uniform random actions (residual +-0.5 rad about the reference, or absolute
   +-pi), no termination: ``implicit`` 1/150 s: 20 of 20 episodes stable (max |qvel| 95);
-  ``implicitfast`` 1/150 s: 5 of 10 absolute-mode episodes blew up (the free root spins up);
+  ``implicitfast`` 1/150 s: half the cost per policy step (390 against 780 us median on
+  BoxHold) and 20 of 20 residual-mode episodes stable, but 0 of 20 absolute-mode episodes
+  survived 300 steps (the free root spins up), so it is only an opt-in for residual-mode
+  training (``SimConfig(integrator="implicitfast")``);
   ``implicitfast`` 1/300 s: 10 of 10 stable but about as slow per policy step as ``implicit``
   1/150 s; ``implicit`` 1/120 s: 12 of 12 stable but 1/90 s: 8 of 8 unstable, so 1/150 s keeps
   a margin; armature 0.03 went unstable at 1/150 s with either integrator; 1/60 s went unstable
