@@ -29,7 +29,7 @@ import numpy as np
 
 from metrics._validate import positive
 from metrics._pose import object_pose_arrays
-from metrics.sdf import LRUCache, atomic_save_npz, cache_dir, check_mesh
+from metrics.sdf import LRUCache, cache_dir, check_mesh, load_or_build_npz
 from zerohoi_env import body, objects
 from zerohoi_env import rotations as rot
 
@@ -95,18 +95,12 @@ def object_voxels(object_mesh, pitch_m: float = IV_PITCH_M, filled: bool = False
     if key in _VOXELS:
         return _VOXELS.get(key)
     path = cache_dir() / f"voxels_v{VOXEL_CACHE_VERSION}_{key[0]}_{pitch_m:g}_{'solid' if filled else 'surface'}.npz"
-    points = None
-    if use_disk_cache and path.exists():
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                points = data["points"]
-        except (OSError, ValueError, KeyError):
-            points = None  # a corrupt cache file is rebuilt below
-    if points is None:
+
+    def build() -> dict[str, np.ndarray]:
         grid = mesh.voxelized(pitch_m)
-        points = np.asarray((grid.fill() if filled else grid).points, dtype=np.float64)
-        if use_disk_cache:
-            atomic_save_npz(path, points=points)
+        return {"points": np.asarray((grid.fill() if filled else grid).points, dtype=np.float64)}
+
+    points = load_or_build_npz(path, ("points",), build, use_disk_cache)["points"]
     _VOXELS.put(key, points)
     return points
 

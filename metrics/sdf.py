@@ -95,6 +95,21 @@ def atomic_save_npz(path: Path, **arrays: np.ndarray) -> None:
     atomic_write_bytes(path, write_npz_bytes(arrays))
 
 
+def load_or_build_npz(path: Path, names: tuple[str, ...], build, use_disk_cache: bool = True) -> dict[str, np.ndarray]:
+    """The arrays ``names`` from the cache file ``path``, or, where it is missing, corrupt or
+    lacks one of them, ``build()`` (a dict of them), saved there atomically."""
+    if use_disk_cache and path.exists():
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return {name: data[name] for name in names}
+        except (OSError, ValueError, KeyError):
+            pass  # rebuilt below
+    arrays = build()
+    if use_disk_cache:
+        atomic_save_npz(path, **arrays)
+    return arrays
+
+
 # --------------------------------------------------------------------------- exact queries
 def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
     """Closest points on triangles (Ericson, Real-Time Collision Detection 5.1.5), batched.
@@ -313,16 +328,12 @@ def grid_sdf(mesh, config: SDFGridConfig = SDFGridConfig(), use_disk_cache: bool
     if key in _MEMORY:
         return _MEMORY.get(key)
     path = cache_dir() / f"sdf_v{GRID_SDF_VERSION}_{key[0]}_{config.spacing_m:g}_{config.max_nodes_per_axis}_{config.pad_cells}.npz"
-    sdf = None
-    if use_disk_cache and path.exists():
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                sdf = GridSDF(origin=data["origin"], spacing_m=float(data["spacing_m"]), values=data["values"])
-        except (OSError, ValueError, KeyError):
-            sdf = None  # a corrupt or foreign cache file is rebuilt below
-    if sdf is None:
-        sdf = GridSDF.build(mesh, config)
-        if use_disk_cache:
-            atomic_save_npz(path, origin=sdf.origin, spacing_m=np.float64(sdf.spacing_m), values=sdf.values)
+
+    def build() -> dict[str, np.ndarray]:
+        grid = GridSDF.build(mesh, config)
+        return {"origin": grid.origin, "spacing_m": np.float64(grid.spacing_m), "values": grid.values}
+
+    arrays = load_or_build_npz(path, ("origin", "spacing_m", "values"), build, use_disk_cache)
+    sdf = GridSDF(origin=arrays["origin"], spacing_m=float(arrays["spacing_m"]), values=arrays["values"])
     _MEMORY.put(key, sdf)
     return sdf

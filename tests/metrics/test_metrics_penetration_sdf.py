@@ -99,3 +99,24 @@ def test_open_mesh_is_refused():
     mesh.update_faces(np.arange(len(mesh.faces)) > 0)
     with pytest.raises(ValueError, match="watertight"):
         sdf.signed_distance(mesh, np.zeros((1, 3)))
+
+
+def test_cache_files_that_are_corrupt_or_lack_an_array_are_rebuilt(tmp_path):
+    built = []
+
+    def build():
+        built.append(1)
+        return {"a": np.arange(3.0), "b": np.float64(2.5)}
+
+    path = tmp_path / "entry.npz"
+    path.write_bytes(b"not a zip file")
+    first = sdf.load_or_build_npz(path, ("a", "b"), build)
+    assert len(built) == 1 and first["b"] == 2.5
+    again = sdf.load_or_build_npz(path, ("a", "b"), build)  # the rebuilt file now serves
+    assert len(built) == 1
+    np.testing.assert_array_equal(again["a"], [0.0, 1.0, 2.0])
+    sdf.load_or_build_npz(path, ("a", "c"), build)  # a foreign file without "c"
+    assert len(built) == 2
+    other = tmp_path / "off.npz"
+    sdf.load_or_build_npz(other, ("a",), build, use_disk_cache=False)
+    assert len(built) == 3 and not other.exists()
