@@ -73,7 +73,7 @@ def run_eval(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from baselines.evaluate import default_motion_path, evaluate
-    from zerohoi_env.motion import atomic_write_bytes
+    from zerohoi_env.io import atomic_write_bytes
 
     if args.episodes < 1:
         raise ValueError(f"--episodes: expected at least 1, got {args.episodes}")

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from zerohoi_env import rotations as rot
-from zerohoi_env.motion import atomic_write_bytes
+from zerohoi_env.io import atomic_write_bytes
 from zerohoi_env.objects import mass_properties
 from zerohoi_env.tasks import find_task, load_task
 

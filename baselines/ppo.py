@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from zerohoi_env.motion import atomic_write_bytes
+from zerohoi_env.io import atomic_write_bytes, write_npz_bytes
 
 POLICY_DIR = Path(__file__).parent / "policies"
 ACTIVATIONS = ("relu", "tanh", "elu")
@@ -459,9 +459,7 @@ def train(task: str, timesteps: int, out: str | os.PathLike, n_envs: int = 2, se
         model.save(last_zip.with_suffix(".tmp.zip"))
         os.replace(last_zip.with_suffix(".tmp.zip"), last_zip)
         if normalizer is not None:
-            buf_path = out / "checkpoints" / "last.obsnorm.tmp.npz"
-            np.savez(buf_path, **normalizer.arrays())
-            os.replace(buf_path, out / "checkpoints" / "last.obsnorm.npz")
+            atomic_write_bytes(out / "checkpoints" / "last.obsnorm.npz", write_npz_bytes(normalizer.arrays()))
         record = {"task": task, "timesteps": int(model.num_timesteps), "wall_s": state["wall_s"]}
         export_policy(model, normalizer, out / "last.pt", config, record)
         if tag_best:

@@ -203,13 +203,13 @@ def _check(args) -> int:
 
 
 def _export(args) -> int:
-    from leaderboards.store import write_text_atomic
+    from zerohoi_env.io import atomic_write_text
 
     with _existing_db(args.db) as store:
         text = (json.dumps(store.export_json(), indent=1) + "\n" if args.format == "json"
                 else store.export_csv(latest_only=args.latest))
     if args.output:
-        write_text_atomic(args.output, text)
+        atomic_write_text(args.output, text)
     else:
         sys.stdout.write(text)
     return 0

@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from leaderboards.aggregate import Cell, metric_order
-from leaderboards.store import ResultRow, utc_now, write_text_atomic
+from leaderboards.store import ResultRow, utc_now
+from zerohoi_env.io import atomic_write_text
 
 BASELINE_FORMAT = "zerohoi-baseline-v1"
 TOLERANCE_FORMAT = "zerohoi-tolerance-v1"
@@ -274,4 +275,4 @@ def baseline_document(rows: Sequence[ResultRow], code_version: str, command: str
 def write_baseline(path: str | os.PathLike, document: Mapping) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(path, json.dumps(document, indent=1, sort_keys=False) + "\n")
+    atomic_write_text(path, json.dumps(document, indent=1, sort_keys=False) + "\n")

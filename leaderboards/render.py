@@ -13,9 +13,9 @@ import os
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from zerohoi_env.io import atomic_write_text
 from leaderboards.aggregate import HEADLINE_METRICS, Cell, Leaderboard
 from leaderboards.reported import REPORTED_HIGHER_IS_BETTER, REPORTED_METRICS, REPORTED_ROWS, SOURCE
-from leaderboards.store import write_text_atomic
 
 #: Metrics drawn as charts in the HTML report (the tables hold every metric).
 CHART_METRICS = HEADLINE_METRICS + ("success",)
@@ -262,6 +262,6 @@ def write_report(out_dir: str | os.PathLike, board: Leaderboard, runs: Sequence[
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     md_path, html_path = out / "leaderboard.md", out / "index.html"
-    write_text_atomic(md_path, markdown(board, failed_jobs=failed_jobs) + "\n")
-    write_text_atomic(html_path, html_report(board, runs, artefacts, failed_jobs, base_dir=out, title=title))
+    atomic_write_text(md_path, markdown(board, failed_jobs=failed_jobs) + "\n")
+    atomic_write_text(html_path, html_report(board, runs, artefacts, failed_jobs, base_dir=out, title=title))
     return {"markdown": md_path, "html": html_path}

@@ -489,10 +489,3 @@ def _jsonable(value):
     if isinstance(value, float) and value != value:
         return None
     return value
-
-
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)

@@ -63,7 +63,8 @@ def _object_mesh(args: argparse.Namespace, motion) -> str | None:
 
 def run(args: argparse.Namespace) -> int:
     from metrics.scoring import ScoreConfig, evaluate, metric_info
-    from zerohoi_env.motion import HOIMotion, atomic_write_bytes
+    from zerohoi_env.io import atomic_write_bytes
+    from zerohoi_env.motion import HOIMotion
 
     try:
         motion = HOIMotion.load(args.motion)

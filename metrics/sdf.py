@@ -34,7 +34,7 @@ from scipy.spatial import cKDTree
 
 from metrics._validate import positive
 from zerohoi_env import objects
-from zerohoi_env.motion import atomic_write_bytes, write_npz_bytes
+from zerohoi_env.io import atomic_write_bytes, write_npz_bytes
 
 GRID_SDF_VERSION = 2
 

@@ -22,6 +22,7 @@ import urllib.request
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from zerohoi_env.io import atomic_write_text
 from zerohoi_env.skeleton import LABEL_PARTS
 
 from reference_builder.prompt import ParsedPrompt
@@ -247,10 +248,7 @@ class LLMLabeller:
                 failures.append(str(exc))
                 continue
             if cache is not None:
-                cache.parent.mkdir(parents=True, exist_ok=True)
-                tmp = cache.with_suffix(f".tmp{os.getpid()}")
-                tmp.write_text(json.dumps({"question": question, "reply": reply}), encoding="utf-8")
-                os.replace(tmp, cache)
+                atomic_write_text(cache, json.dumps({"question": question, "reply": reply}))
             return value, False
         raise LabelError(f"the LLM at {self.url} gave no valid answer in {self.max_attempts} attempts; last: {failures[-1]}")
 

@@ -139,25 +139,6 @@ def palm_frames(joints: np.ndarray, global_rot: np.ndarray) -> tuple[np.ndarray,
     return points, normals, fingers
 
 
-def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rigid transforms (R (T,4) wxyz, t (T,3)) minimising sum |R src + t - dst|^2.
-
-    Args:
-        src: (N, 3) points in the object frame; dst: (T, N, 3) their world positions.
-    """
-    src = np.asarray(src, dtype=np.float64)
-    dst = np.asarray(dst, dtype=np.float64)
-    cs = src.mean(axis=0)
-    cd = dst.mean(axis=1)
-    h = np.einsum("ni,tnj->tij", src - cs, dst - cd[:, None])
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)))
-    fix = np.ones((len(dst), 3))
-    fix[:, 2] = d
-    r = np.swapaxes(vt, -1, -2) @ (fix[:, :, None] * np.swapaxes(u, -1, -2))
-    return rot.from_matrix(r), cd - np.einsum("tij,j->ti", r, cs)
-
-
 def _correspondences(contacts: dict[int, HandContact], offset: np.ndarray):
     src, keys = [], []
     for hand, c in contacts.items():
@@ -186,8 +167,8 @@ def place_object(joints: np.ndarray, global_rot: np.ndarray, category: str, left
         # The palm's outward normal points into the object, as the contact's inward normal does.
         dst += [p, p + _LEVER_M * normals[:, hand], p + _LEVER_M * fingers[:, hand]]
     dst = np.stack(dst, axis=1)
-    q, t = kabsch(src, dst)
-    return t, rot.positive_w(q)
+    r, t, _ = rot.kabsch(src, dst)
+    return t, rot.positive_w(rot.from_matrix(r))
 
 
 def palm_targets(object_pos: np.ndarray, object_rot: np.ndarray, contact: HandContact,

@@ -75,9 +75,9 @@ def two_bone_ik(root_pos: np.ndarray, local_rot: np.ndarray, chain: tuple[int, i
     dq_b = rot.between_vectors(pc_mid - pb_new, pc_new - pb_new)
     gb = rot.multiply(dq_b, rot.multiply(dq_a, grot[:, b]))
     gc = grot[:, c] if end_rot is None else np.broadcast_to(end_rot, (num, 4))
-    local[:, a] = rot.normalize(rot.multiply(rot.conjugate(grot[:, PARENTS[a]]), ga))
-    local[:, b] = rot.normalize(rot.multiply(rot.conjugate(ga), gb))
-    local[:, c] = rot.normalize(rot.multiply(rot.conjugate(gb), gc))
+    local[:, a] = rot.relative(grot[:, PARENTS[a]], ga)
+    local[:, b] = rot.relative(ga, gb)
+    local[:, c] = rot.relative(gb, gc)
     return local
 
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from zerohoi_env import body
 from zerohoi_env import rotations as rot
+from zerohoi_env.io import atomic_write_bytes
 from zerohoi_env.motion import HOIMotion
 
 IMAGE_SIZE = 512
@@ -270,16 +271,11 @@ def contact_sheet(milestones: list[Milestone], outlines: list[np.ndarray] | None
 
 def write_preview(path: str | Path, sheet: np.ndarray) -> None:
     import cv2
-    import os
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     ok, data = cv2.imencode(".png", cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
     if not ok:
         raise MilestoneError(f"cannot encode the preview image for {path}")
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data.tobytes())
-    os.replace(tmp, path)
+    atomic_write_bytes(Path(path), data.tobytes())
 
 
 def keypoints_to_json(milestones: list[Milestone]) -> str:

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from zerohoi_env import rotations as rot
-from zerohoi_env.skeleton import NUM_BODIES, PARENTS, REST_OFFSETS
+from zerohoi_env.skeleton import NUM_BODIES
+from zerohoi_env.skeleton_torch import axis_angle_to_matrix, forward_kinematics
 
 
 class UpliftError(ValueError):
@@ -131,34 +132,6 @@ def _torch():
     return torch
 
 
-def axis_angle_to_matrix(aa):
-    """Rodrigues' formula in torch, (..., 3) -> (..., 3, 3), smooth at zero."""
-    torch = _torch()
-    theta2 = (aa * aa).sum(-1, keepdim=True)
-    theta = torch.sqrt(theta2 + 1e-12)
-    k = aa / theta
-    kx, ky, kz = k.unbind(-1)
-    zero = torch.zeros_like(kx)
-    kmat = torch.stack([zero, -kz, ky, kz, zero, -kx, -ky, kx, zero], dim=-1).reshape(aa.shape[:-1] + (3, 3))
-    eye = torch.eye(3, dtype=aa.dtype).expand(kmat.shape)
-    s = torch.sin(theta)[..., None]
-    c = torch.cos(theta)[..., None]
-    return eye + s * kmat + (1 - c) * (kmat @ kmat)
-
-
-def fk_matrices(root_pos, local_mats):
-    """Torch FK: root (K,3) and local rotation matrices (K,24,3,3) -> joints (K,24,3)."""
-    torch = _torch()
-    offsets = torch.as_tensor(REST_OFFSETS, dtype=local_mats.dtype)
-    glob = [local_mats[:, 0]]
-    joints = [root_pos]
-    for b in range(1, NUM_BODIES):
-        p = int(PARENTS[b])
-        joints.append(joints[p] + (glob[p] @ offsets[b]))
-        glob.append(glob[p] @ local_mats[:, b])
-    return torch.stack(joints, dim=1)
-
-
 def _project(joints, R, t, intr):
     pc = joints @ R.transpose(-1, -2) + t[:, None]
     z = pc[..., 2:3].clamp_min(1e-3)
@@ -220,7 +193,7 @@ def _fit(torch, keypoints, confidence, cameras, root_pos, init_local_rot, config
 
     def losses():
         local = base @ axis_angle_to_matrix(residual)
-        joints = fk_matrices(root, local)
+        joints = forward_kinematics(root, local)
         uv = _project(joints, R, t, intr)
         err2 = (((uv - kp) / focal[:, None]) ** 2).sum(-1)
         reproj = (conf * err2).sum()

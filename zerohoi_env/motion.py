@@ -11,25 +11,21 @@ and deterministically (fixed zip timestamps), so saving the same motion twice gi
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
-import tempfile
-import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from zerohoi_env import rotations as rot
+from zerohoi_env.io import atomic_write_bytes, read_npz_file, write_npz_bytes
 from zerohoi_env.skeleton import NUM_BODIES, forward_kinematics
 
 SCHEMA_VERSION = 1
 UNIT_QUAT_TOLERANCE = 1e-3
 """Largest accepted | |q| - 1 | (float32 storage keeps unit quaternions within ~1e-7)."""
-
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 class MotionFormatError(ValueError):
@@ -347,57 +343,3 @@ class HOIMotion:
             out["object_bbox_max_m"] = np.round(self.object_pos.max(axis=0), 4).tolist()
         out["meta"] = self.meta
         return out
-
-
-def write_npz_bytes(members: dict[str, np.ndarray]) -> bytes:
-    """A deterministic ``.npz`` (zip of .npy, deflated, fixed timestamps, sorted members)."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for key in sorted(members):
-            arr = np.asarray(members[key])
-            arr = arr if arr.flags.c_contiguous else arr.copy()
-            if arr.dtype == object:
-                raise ValueError(f"{key}: object arrays are not allowed in zerohoi files")
-            member = io.BytesIO()
-            np.lib.format.write_array(member, arr, allow_pickle=False)
-            info = zipfile.ZipInfo(key + ".npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, member.getvalue())
-    return buf.getvalue()
-
-
-def read_npz_file(path: Path, error: type[Exception]) -> dict[str, np.ndarray]:
-    """All members of an ``.npz`` file, never unpickling; defects raise ``error`` with a reason."""
-    if not zipfile.is_zipfile(path):
-        raise error(f"{path}: not an .npz file (not a zip archive, or truncated)")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            out = {}
-            for key in data.files:
-                try:
-                    out[key] = data[key]
-                except ValueError as exc:
-                    if "pickle" in str(exc).lower():
-                        raise error(f"{path}: {key}: holds a pickled object; zerohoi never loads pickles") from None
-                    raise error(f"{path}: {key}: unreadable array ({exc})") from None
-            return out
-    except (zipfile.BadZipFile, EOFError, OSError) as exc:
-        raise error(f"{path}: corrupt or truncated .npz file ({exc})") from None
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temp file in the same folder and an atomic rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

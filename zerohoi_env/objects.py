@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from zerohoi_env.motion import atomic_write_bytes, read_npz_file, write_npz_bytes
+from zerohoi_env.io import atomic_write_bytes, read_npz_file, write_npz_bytes
 
 OBJECT_DENSITY_KG_M3 = 100.0
 """The source paper's object density (its physics table)."""

@@ -14,20 +14,12 @@ import trimesh
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.objects import remesh
-from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, PARENTS, REST_OFFSETS, forward_kinematics, rest_pose
+from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, REST_OFFSETS, forward_kinematics, local_from_global, rest_pose
 from zerohoi_env.tasks import TaskBundle, builtin_tasks_dir, make_procedural_bundle
 
 CLEARANCE_M = 0.001
 BOX_DEPTH_M = 0.20
 BOX_HEIGHT_M = 0.20
-
-
-def _local_from_global(global_rot: np.ndarray) -> np.ndarray:
-    local = np.empty_like(global_rot)
-    local[0] = global_rot[0]
-    for b in range(1, NUM_BODIES):
-        local[b] = rot.multiply(rot.conjugate(global_rot[PARENTS[b]]), global_rot[b])
-    return local
 
 
 def hold_pose(upper_arm_drop_deg: float = 60.0, forearm_drop_deg: float = 5.0, inward: float = 0.12) -> np.ndarray:
@@ -54,7 +46,7 @@ def hold_pose(upper_arm_drop_deg: float = 60.0, forearm_drop_deg: float = 5.0, i
         global_rot[BODY_INDEX[f"{side}_Shoulder"]] = q_upper
         for b in ("Elbow", "Wrist", "Hand"):
             global_rot[BODY_INDEX[f"{side}_{b}"]] = q_fore
-    return _local_from_global(global_rot)
+    return local_from_global(global_rot)
 
 
 def box_hold_reference(num_frames: int = 90, fps: float = 30.0, lift_m: float = 0.0) -> tuple[HOIMotion, trimesh.Trimesh]:

@@ -186,3 +186,38 @@ def from_yaw(angle: np.ndarray | float) -> np.ndarray:
     """Rotations about world z by ``angle`` radians, (..., 4)."""
     angle = np.asarray(angle, dtype=np.float64)
     return np.stack([np.cos(angle / 2), np.zeros_like(angle), np.zeros_like(angle), np.sin(angle / 2)], axis=-1)
+
+
+def relative(parent: np.ndarray, child: np.ndarray) -> np.ndarray:
+    """Rotations (..., 4) of ``child`` expressed in ``parent``'s frame: ``conj(parent) * child``,
+    renormalised (the local rotation of a body from its and its parent's global ones)."""
+    return normalize(multiply(conjugate(parent), child))
+
+
+def kabsch(src: np.ndarray, dst: np.ndarray, *, translate: bool = True, scale: bool = False
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The similarity best mapping paired points ``src`` onto ``dst`` (Kabsch; Umeyama 1991 with scale).
+
+    Minimises ``sum_i |s R src_i + t - dst_i|^2`` over rotations R (never a reflection), with
+    ``t = 0`` when ``translate`` is False (directions rather than points) and ``s = 1`` when
+    ``scale`` is False. Batched: ``src`` and ``dst`` are (..., N, 3) and broadcast together.
+
+    Returns:
+        ``(R, t, s)``: rotation matrices (..., 3, 3), translations (..., 3), scales (...).
+    """
+    src, dst = np.broadcast_arrays(np.asarray(src, dtype=np.float64), np.asarray(dst, dtype=np.float64))
+    mu_s = src.mean(axis=-2) if translate else np.zeros(src.shape[:-2] + (3,))
+    mu_d = dst.mean(axis=-2) if translate else np.zeros(dst.shape[:-2] + (3,))
+    a, b = src - mu_s[..., None, :], dst - mu_d[..., None, :]
+    u, sv, vt = np.linalg.svd(np.einsum("...ni,...nj->...ij", a, b))
+    v, ut = np.swapaxes(vt, -1, -2), np.swapaxes(u, -1, -2)
+    fix = np.ones(sv.shape)
+    fix[..., 2] = np.where(np.linalg.det(v @ ut) < 0, -1.0, 1.0)
+    r = v @ (fix[..., :, None] * ut)
+    if scale:
+        var = np.sum(a * a, axis=(-2, -1))
+        s = np.where(var > 0, np.sum(sv * fix, axis=-1) / np.where(var > 0, var, 1.0), 1.0)
+    else:
+        s = np.ones(sv.shape[:-1])
+    t = mu_d - s[..., None] * np.einsum("...ij,...j->...i", r, mu_s)
+    return r, t, s

@@ -145,6 +145,15 @@ def forward_kinematics(root_pos: np.ndarray, local_rot: np.ndarray) -> tuple[np.
     return joints, global_rot
 
 
+def local_from_global(global_rot: np.ndarray) -> np.ndarray:
+    """Parent-relative rotations (..., 24, 4) from global ones; index 0 (the root) stays global."""
+    global_rot = np.asarray(global_rot, dtype=np.float64)
+    local = np.empty_like(global_rot)
+    local[..., 0, :] = global_rot[..., 0, :]
+    local[..., 1:, :] = rot.relative(global_rot[..., PARENTS[1:], :], global_rot[..., 1:, :])
+    return local
+
+
 def rest_joints() -> np.ndarray:
     """(24, 3) joint positions of the zero pose standing at the origin."""
     root, local = rest_pose(1)

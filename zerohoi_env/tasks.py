@@ -21,8 +21,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +28,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from zerohoi_env.io import atomic_write_folder
 from zerohoi_env.motion import HOIMotion, MotionFormatError
 from zerohoi_env.objects import ObjectMeshError, convex_decomposition, mesh_hash, read_mesh, watertight_problems
 from zerohoi_env.skeleton import LABEL_PARTS
@@ -157,28 +156,10 @@ class TaskBundle:
 
     def save(self, path: str | os.PathLike, build_log: dict | None = None) -> Path:
         """Write the bundle folder atomically (temp folder + rename); replaces an existing bundle."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-        tmp.chmod(0o755)
-        try:
-            for rel, data in self.files().items():
-                target = tmp / rel
-                target.parent.mkdir(parents=True, exist_ok=True)
-                target.write_bytes(data)
-            if build_log is not None:
-                (tmp / "build_log.json").write_text(json.dumps(build_log, indent=2, sort_keys=True) + "\n")
-            old = None
-            if path.exists():
-                old = path.with_name(f".{path.name}.old-{os.getpid()}")
-                os.replace(path, old)
-            os.replace(tmp, path)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        return path
+        files = dict(self.files())
+        if build_log is not None:
+            files["build_log.json"] = (json.dumps(build_log, indent=2, sort_keys=True) + "\n").encode()
+        return atomic_write_folder(path, files)
 
     @classmethod
     def load(cls, path_or_name: str | os.PathLike) -> "TaskBundle":

@@ -20,21 +20,11 @@ import trimesh
 
 from baselines.importers.common import as_24_joints
 from zerohoi_env import rotations as rot
-from zerohoi_env.motion import HOIMotion, read_npz_file
+from zerohoi_env.io import read_npz_file
+from zerohoi_env.motion import HOIMotion
 
 CHOIS_FPS = 30.0
 OBJECT_SUFFIX = "_object.ply"
-
-
-def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation R (3, 3) and translation t (3,) minimising sum ||R @ s + t - target||^2 over
-    corresponding points (N, 3)."""
-    cs, ct = source.mean(axis=0), target.mean(axis=0)
-    h = (source - cs).T @ (target - ct)
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(vt.T @ u.T))
-    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-    return r, ct - r @ cs
 
 
 def _principal_axes(points: np.ndarray) -> np.ndarray:
@@ -108,7 +98,7 @@ def recover_object_poses(mesh_dir: str | os.PathLike, template: str | os.PathLik
     for i, mesh in enumerate(frames):
         verts = np.asarray(mesh.vertices, dtype=np.float64)
         if verts.shape == reference.shape:
-            r, t = kabsch(reference, verts)
+            r, t, _ = rot.kabsch(reference, verts)
         else:
             # Frames are consecutive: the previous frame's pose starts the next ICP.
             previous = register_icp(reference, mesh, initial=previous)

@@ -16,7 +16,8 @@ import numpy as np
 
 from baselines.importers.common import Y_UP_TO_Z_UP, as_24_joints, to_z_up
 from zerohoi_env import rotations as rot
-from zerohoi_env.motion import HOIMotion, read_npz_file
+from zerohoi_env.io import read_npz_file
+from zerohoi_env.motion import HOIMotion
 
 TARGET_FPS = 30.0
 

@@ -14,21 +14,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from reference_builder.pose6d.geometry import CamPose
-
-
-def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool) -> tuple[np.ndarray, np.ndarray, float]:
-    """The similarity (R, t, s) minimising sum |dst - (s R src + t)|^2 over paired (N,3) points."""
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    a, b = src - mu_s, dst - mu_d
-    cov = b.T @ a / len(src)
-    U, S, Vt = np.linalg.svd(cov)
-    D = np.eye(3)
-    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
-        D[2, 2] = -1.0
-    R = U @ D @ Vt
-    var = (a * a).sum() / len(src)
-    s = float(np.trace(np.diag(S) @ D) / var) if with_scale and var > 0 else 1.0
-    return R, mu_d - s * R @ mu_s, s
+from zerohoi_env import rotations as rot
 
 
 def lift_mask_points(mask: np.ndarray, depth: np.ndarray, fx: float, fy: float, cx: float, cy: float,
@@ -57,7 +43,8 @@ def icp(observed: np.ndarray, tree: cKDTree, model: np.ndarray, start: CamPose, 
         keep = dist <= np.quantile(dist, trim)
         if keep.sum() < 6:
             break
-        R_new, t_new, s_new = umeyama(model[idx[keep]], observed[keep], with_scale)
+        R_new, t_new, s_new = rot.kabsch(model[idx[keep]], observed[keep], scale=with_scale)
+        s_new = float(s_new)
         s_new = float(np.clip(s_new, *scale_bounds))
         if not with_scale:
             s_new = s

@@ -50,16 +50,6 @@ def test_twist_moves_to_the_parent_without_moving_anything():
     assert rot.angle_between(twist, rot.identity((4,))).max() < 1e-9
 
 
-def test_kabsch_recovers_a_known_transform():
-    rng = np.random.default_rng(0)
-    src = rng.normal(size=(6, 3))
-    q = rot.normalize(rng.normal(size=(4, 4)))
-    t = rng.normal(size=(4, 3))
-    dst = rot.rotate(q[:, None], src[None]) + t[:, None]
-    q2, t2 = grasp.kabsch(src, dst)
-    assert rot.angle_between(q, q2).max() < 1e-9 and np.abs(t - t2).max() < 1e-9
-
-
 @pytest.fixture(scope="module")
 def box():
     return make_template("wooden_box", max_edge_m=0.05)

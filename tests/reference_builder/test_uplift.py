@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from zerohoi_env import rotations as rot
+from zerohoi_env import skeleton_torch
 from zerohoi_env.skeleton import forward_kinematics
 from reference_builder import milestones2d, pose_uplift, primitives
 from reference_builder.templates import make_template
@@ -37,7 +38,7 @@ def test_torch_fk_matches_numpy_fk():
     rng = np.random.default_rng(0)
     q = rot.normalize(rng.normal(size=(2, 24, 4)))
     root = rng.normal(size=(2, 3))
-    ours = pose_uplift.fk_matrices(torch.as_tensor(root), torch.as_tensor(rot.to_matrix(q))).numpy()
+    ours = skeleton_torch.forward_kinematics(torch.as_tensor(root), torch.as_tensor(rot.to_matrix(q))).numpy()
     assert np.abs(ours - forward_kinematics(root, q)[0]).max() < 1e-12
 
 

@@ -48,3 +48,36 @@ def test_6d_round_trip_and_between_vectors():
 
 def test_yaw():
     np.testing.assert_allclose(rot.yaw(rot.from_yaw(np.array([0.3, -2.0]))), [0.3, -2.0], atol=1e-12)
+
+
+def test_kabsch_recovers_a_known_batched_rigid_transform():
+    rng = np.random.default_rng(0)
+    src = rng.normal(size=(6, 3))
+    q = _random(4, 3)
+    t = rng.normal(size=(4, 3))
+    dst = rot.rotate(q[:, None], src[None]) + t[:, None]
+    r, t2, s = rot.kabsch(src, dst)
+    assert rot.angle_between(q, rot.from_matrix(r)).max() < 1e-9
+    np.testing.assert_allclose(t2, t, atol=1e-9)
+    np.testing.assert_array_equal(s, np.ones(4))
+
+
+def test_kabsch_with_scale_recovers_a_similarity_and_without_translation_a_rotation():
+    rng = np.random.default_rng(1)
+    src = rng.normal(size=(8, 3))
+    q = _random(1, 4)[0]
+    dst = 2.5 * rot.rotate(q, src) + np.array([0.1, -0.2, 0.3])
+    r, t, s = rot.kabsch(src, dst, scale=True)
+    assert abs(float(s) - 2.5) < 1e-9
+    np.testing.assert_allclose(t, [0.1, -0.2, 0.3], atol=1e-9)
+    # Directions only: the best rotation of vectors about the origin, no translation fitted.
+    r, t, _ = rot.kabsch(src, rot.rotate(q, src), translate=False)
+    np.testing.assert_allclose(r, rot.to_matrix(q), atol=1e-9)
+    np.testing.assert_array_equal(t, np.zeros(3))
+
+
+def test_kabsch_never_returns_a_reflection():
+    src = np.random.default_rng(2).normal(size=(10, 3))
+    mirrored = src * np.array([1.0, 1.0, -1.0])
+    r, _, _ = rot.kabsch(src, mirrored)
+    assert abs(np.linalg.det(r) - 1.0) < 1e-9

@@ -5,7 +5,7 @@ from scipy.spatial.transform import Rotation
 from zerohoi_env import rotations as rot
 from zerohoi_env.skeleton import (
     BODY_NAMES, L_ELBOW, L_HAND, L_WRIST, NUM_BODIES, PARENTS, REST_OFFSETS, STANDING_ROOT_HEIGHT_M,
-    body_index, forward_kinematics, rest_pose,
+    body_index, forward_kinematics, local_from_global, rest_pose,
 )
 
 
@@ -82,3 +82,11 @@ def test_names_follow_smpl_order():
     assert len(BODY_NAMES) == 24
     assert BODY_NAMES[0] == "Pelvis" and BODY_NAMES[22] == "L_Hand" and BODY_NAMES[23] == "R_Hand"
     assert all(PARENTS[b] < b for b in range(1, NUM_BODIES))
+
+
+def test_local_from_global_inverts_forward_kinematics():
+    rng = np.random.default_rng(5)
+    local = rot.normalize(rng.normal(size=(3, NUM_BODIES, 4)))
+    _, global_rot = forward_kinematics(np.zeros((3, 3)), local)
+    back = local_from_global(global_rot)
+    np.testing.assert_allclose(rot.to_matrix(back), rot.to_matrix(local), atol=1e-12)

@@ -1,0 +1,114 @@
+"""File I/O of every zerohoi file: deterministic ``.npz`` members and atomic writes (the one copy).
+
+Deterministic: the same arrays give the same bytes (sorted members, fixed zip timestamps, no
+pickles), so content hashes of bundles and motions are stable. Atomic: a file or folder is
+written beside its target and renamed over it, so a crash never leaves half a file behind.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def write_npz_bytes(members: dict[str, np.ndarray]) -> bytes:
+    """A deterministic ``.npz`` (zip of .npy, deflated, fixed timestamps, sorted members)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for key in sorted(members):
+            arr = np.asarray(members[key])
+            arr = arr if arr.flags.c_contiguous else arr.copy()
+            if arr.dtype == object:
+                raise ValueError(f"{key}: object arrays are not allowed in zerohoi files")
+            member = io.BytesIO()
+            np.lib.format.write_array(member, arr, allow_pickle=False)
+            info = zipfile.ZipInfo(key + ".npy", date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def read_npz_file(path: Path, error: type[Exception]) -> dict[str, np.ndarray]:
+    """All members of an ``.npz`` file, never unpickling; defects raise ``error`` with a reason."""
+    if not zipfile.is_zipfile(path):
+        raise error(f"{path}: not an .npz file (not a zip archive, or truncated)")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            out = {}
+            for key in data.files:
+                try:
+                    out[key] = data[key]
+                except ValueError as exc:
+                    if "pickle" in str(exc).lower():
+                        raise error(f"{path}: {key}: holds a pickled object; zerohoi never loads pickles") from None
+                    raise error(f"{path}: {key}: unreadable array ({exc})") from None
+            return out
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:
+        raise error(f"{path}: corrupt or truncated .npz file ({exc})") from None
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temp file in the same folder and an atomic rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """:func:`atomic_write_bytes` of UTF-8 text."""
+    atomic_write_bytes(Path(path), text.encode("utf-8"))
+
+
+def atomic_write_json(path: str | os.PathLike, data: Any) -> None:
+    """``data`` as indented, key-sorted JSON with a final newline, written atomically."""
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def atomic_write_folder(path: str | os.PathLike, files: dict[str, bytes]) -> Path:
+    """Write ``files`` (relative path -> bytes) as the folder ``path``, atomically.
+
+    The folder is built beside the target and renamed over it; an existing folder is moved aside
+    first and removed only once the new one is in place, so either the old or the new content is
+    there at every moment.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    tmp.chmod(0o755)
+    try:
+        for rel, data in files.items():
+            target = tmp / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+        old = None
+        if path.exists():
+            old = path.with_name(f".{path.name}.old-{os.getpid()}")
+            os.replace(path, old)
+        os.replace(tmp, path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return path
