@@ -1,0 +1,90 @@
+"""Settings of the ``track`` baseline: one typed, frozen dataclass with presets.
+
+Cost on this machine (one core of a shared 2-core box, mujoco 4.0.1, BoxHold model, about
+235 us per physics step): one control step rolls out ``num_samples x horizon_steps x 5``
+physics steps, so the ``cpu`` preset (64 x 8) costs about 0.6 s per 30 Hz step, i.e. about 18 s
+of wall time per simulated second; ``test`` (12 x 4) about 1.7 s per simulated second.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights of the planning cost (per 30 Hz step, summed over the horizon).
+
+    The first four scale the negative log of the env's own reward terms (``-log R_body`` etc.,
+    :mod:`zerohoi_env.rewards`), so 1.0 means "exactly the task's reward". The rest are the
+    tracker's additions: the object's reward alone is too flat to keep a 0.2 kg box between two
+    rigid palms, and the body reward alone does not see a fall coming.
+    """
+
+    body: float = 1.0
+    obj: float = 1.0
+    reg: float = 1.0
+    contact: float = 1.0
+    object_pos_per_m2: float = 200.0  # on ||p_obj - p̂_obj||^2
+    object_vel_per_m2s2: float = 2.0  # on ||v_obj - v̂_obj||^2
+    grip: float = 2.0  # reward per hand for the object force on it, saturating at grip_cap_n
+    grip_cap_n: float = 20.0
+    balance_per_m2: float = 100.0  # on the CoM-over-support offset error (horizontal, m^2)
+    root_height_per_m2: float = 50.0  # on the pelvis height error
+    fall: float = 100.0  # a non-foot body below 0.3 m touching the floor (the env's fall rule)
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Predictive sampling (MJPC) over PD-target offsets from the reference hinge angles.
+
+    Attributes:
+        num_samples: candidates per iteration, the nominal plan included.
+        horizon_steps: 30 Hz steps each candidate is rolled out for.
+        num_knots: knots of the piecewise-linear offset plan over the horizon (1 = constant).
+        iterations: sample-and-select rounds per control step (each around the previous best).
+        arm_noise_std_rad, body_noise_std_rad: std of the knot noise on the arm hinges (thorax
+            to hand) and on all others; legs and trunk get less because noise there tips the
+            body over.
+        squeeze_m: how far (m) the PD targets of a hand in reference contact are moved into the
+            object (along the inward surface normal, by damped least squares on the arm's
+            Jacobian): the reference puts palms *on* the surface, which makes no squeeze.
+        checkpoint_every: control steps between checkpoint writes (when a checkpoint is given).
+        nthread: rollout threads (0: the calling thread).
+    """
+
+    num_samples: int = 64
+    horizon_steps: int = 8
+    num_knots: int = 3
+    iterations: int = 1
+    arm_noise_std_rad: float = 0.15
+    body_noise_std_rad: float = 0.03
+    squeeze_m: float = 0.03
+    checkpoint_every: int = 10
+    nthread: int = 1
+    weights: CostWeights = field(default_factory=CostWeights)
+
+    def __post_init__(self):
+        for name in ("num_samples", "horizon_steps", "num_knots", "iterations", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        if self.num_knots > self.horizon_steps:
+            raise ValueError(f"num_knots: at most horizon_steps ({self.horizon_steps}), got {self.num_knots}")
+
+    @classmethod
+    def cpu(cls, **overrides) -> "TrackerConfig":
+        """The default: 64 samples x 8 steps, about 18 s per simulated second on one core."""
+        return cls(**overrides)
+
+    @classmethod
+    def test(cls, **overrides) -> "TrackerConfig":
+        """Small and fast (12 samples x 4 steps), for tests and smoke runs."""
+        return dataclasses.replace(cls(num_samples=12, horizon_steps=4, num_knots=2), **overrides)
+
+    def digest(self) -> str:
+        """A content hash of the settings (what a checkpoint must have been made with)."""
+        text = json.dumps(dataclasses.asdict(self), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]

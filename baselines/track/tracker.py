@@ -1,0 +1,424 @@
+"""``track``: a training-free physics tracker by sampling-based model-predictive control.
+
+At every 30 Hz control step the tracker chooses the humanoid's PD targets as the reference hinge
+angles of the coming frames plus an *offset plan*, found by predictive sampling, the simplest
+planner of MuJoCo MPC (Howell et al. 2022, google-deepmind/mujoco_mpc,
+``mjpc/planners/sampling/planner.cc``): the nominal plan is a few knots of offsets spread over the
+horizon (piecewise linear between them); ``num_samples - 1`` Gaussian perturbations of it plus the
+nominal itself are rolled out from the current state (:mod:`baselines.track.engine`), each is
+scored by the cost of :mod:`baselines.track.cost` (the env's own reward terms plus object, grip
+and balance terms), the best becomes the nominal, the first step of it is executed, and the plan
+is shifted one step forward in time (the knots resampled at ``t + 1``, the last one held). Sampling
+offline from a reference instead of learning a policy is SAMCON's idea (Liu et al., "Sampling-based
+contact-rich motion control", SIGGRAPH 2010; "Guided learning of control graphs for physics-based
+characters", TOG 2016); MJPC's humanoid tracking task scores its candidates on mocap the same way.
+
+Two things the plain reference cannot give, added deterministically to the PD targets:
+
+* *squeeze*: the reference palms sit on the object's surface, so PD playback holds it by friction
+  only and drops it. In the frames where a labelled hand touches the object in the reference (its
+  hand point within 5 cm of the surface), that hand's target is moved ``squeeze_m`` into the
+  object along the inward surface normal, mapped to the arm's hinges by damped least squares on
+  the hand Jacobian at the reference pose;
+* *balance* is left to the cost (centre of mass over the feet, pelvis height, the env's fall rule).
+
+Determinism: one ``numpy`` generator seeded with ``seed`` draws the initial-state noise and every
+candidate's noise; rollouts are per-candidate single-threaded C, so the output is bit-identical
+for a seed. Resumability: every ``checkpoint_every`` steps the plan, the generator state, the
+simulator's full integration state and the output so far are written atomically to the
+checkpoint; a resumed run continues exactly where the uninterrupted one would be.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import mujoco
+import numpy as np
+import trimesh
+
+from baselines.track.config import TrackerConfig
+from baselines.track.cost import OBJECT, Targets, entity_velocities, fallen, step_costs
+from baselines.track.engine import STATE_SPEC, MujocoRolloutEngine, RolloutEngine, SensorLayout, tracking_model
+from zerohoi_env import rewards as rw
+from zerohoi_env.motion import HOIMotion
+from zerohoi_env.sim.model import HINGE_AXES, NUM_HINGES, SimConfig, build_task_model
+from zerohoi_env.sim.reference import ReferenceArrays, hinges_to_local_rot, prepare_reference
+from zerohoi_env.skeleton import BODY_INDEX, L_HAND, NUM_BODIES, R_HAND
+from zerohoi_env.tasks import TaskBundle
+
+METHOD = "track"
+RESIDUAL_SCALE_RAD = 0.5  # the env's residual action scale: offsets / this = the env's action
+SUCCESS_OBJECT_ERR_M = 0.10
+HAND_CONTACT_M = 0.05  # CP's threshold: a reference hand this close to the surface holds the object
+SQUEEZE_DAMPING_M = 0.05
+ARM_CHAINS = {side: [f"{side}_{part}" for part in ("Thorax", "Shoulder", "Elbow", "Wrist", "Hand")] for side in "LR"}
+CHECKPOINT_VERSION = 1
+
+EngineFactory = Callable[[mujoco.MjModel, int], RolloutEngine]
+
+
+@dataclass
+class TrackResult:
+    motion: HOIMotion  # the simulated frames so far (all of them when ``complete``)
+    outcome: dict  # success, fell, unstable, frames, final object error, seconds, s_per_sim_s
+    complete: bool
+
+
+# ---------------------------------------------------------------------- pure helpers
+def knot_times(horizon_steps: int, num_knots: int) -> np.ndarray:
+    """Knot positions (in steps) spread over the horizon; one knot is a constant plan."""
+    return np.linspace(0.0, horizon_steps - 1, num_knots) if num_knots > 1 else np.zeros(1)
+
+
+def interpolation_matrix(times: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """(len(times), K) weights of the piecewise-linear plan through ``knots`` at ``times``,
+    holding the end values outside them."""
+    eye = np.eye(len(knots))
+    return np.stack([np.interp(times, knots, eye[k]) for k in range(len(knots))], axis=1)
+
+
+def arm_masks() -> np.ndarray:
+    """(69,) bool: hinges of the thoraxes, shoulders, elbows, wrists and hands."""
+    arm = {BODY_INDEX[n] for chain in ARM_CHAINS.values() for n in chain}
+    return np.repeat([b in arm for b in range(1, NUM_BODIES)], len(HINGE_AXES))
+
+
+def hand_contact_frames(ref: ReferenceArrays, mesh: trimesh.Trimesh, hands: tuple[bool, bool]) -> np.ndarray:
+    """(T, 2) bool: the reference hand is within ``HAND_CONTACT_M`` of the object surface and the
+    task labels that hand as holding the object."""
+    from metrics.cp import hand_surface_signed_distance
+
+    dist = hand_surface_signed_distance(ref.body_pos, mesh, ref.object_pos, ref.object_quat)
+    return (dist < HAND_CONTACT_M) & np.asarray(hands)[None]
+
+
+# ---------------------------------------------------------------------- problem set-up
+@dataclass
+class Problem:
+    """Everything fixed for one task: models, reference, targets and the squeeze offsets."""
+
+    bundle: TaskBundle
+    sim: object
+    model: mujoco.MjModel
+    layout: SensorLayout
+    ref: ReferenceArrays
+    targets: Targets
+    squeeze: np.ndarray  # (T, 69) rad added to the reference targets
+    labels: rw.ContactLabels
+    reward_weights: rw.RewardWeights
+
+    @property
+    def last(self) -> int:
+        return self.ref.num_frames - 1
+
+
+def _reference_com(model: mujoco.MjModel, layout: SensorLayout, qpos: np.ndarray) -> np.ndarray:
+    data = mujoco.MjData(model)
+    out = np.empty((len(qpos), 3))
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        out[t] = layout.split(data.sensordata)["com"]
+    return out
+
+
+def squeeze_offsets(model: mujoco.MjModel, sim, ref: ReferenceArrays, mesh: trimesh.Trimesh, contact: np.ndarray, squeeze_m: float) -> np.ndarray:
+    """(T, 69) hinge offsets (rad) that move each contacting hand ``squeeze_m`` into the object
+    along the inward normal of the nearest surface point, at the reference pose."""
+    out = np.zeros((ref.num_frames, NUM_HINGES))
+    if squeeze_m <= 0.0 or not contact.any():
+        return out
+    data = mujoco.MjData(model)
+    jac = np.zeros((3, model.nv))
+    hinge_of_dof = {int(dof): i for i, dof in enumerate(sim.hinge_dof)}
+    for t in np.flatnonzero(contact.any(axis=1)):
+        data.qpos[:] = ref.qpos[t]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        for side, hand in (("L", L_HAND), ("R", R_HAND)):
+            if not contact[t, 0 if side == "L" else 1]:
+                continue
+            body = sim.body_ids[hand]
+            local = ref.object_rotmat[t].T @ (data.xpos[body] - ref.object_pos[t])
+            _, _, face = trimesh.proximity.closest_point(mesh, local[None])
+            inward = -(ref.object_rotmat[t] @ mesh.face_normals[face[0]])
+            mujoco.mj_jacBody(model, data, jac, None, body)
+            dofs = [int(model.jnt_dofadr[model.joint(f"{n}_{a}").id]) for n in ARM_CHAINS[side] for a in HINGE_AXES]
+            j = jac[:, dofs]
+            dq = j.T @ np.linalg.solve(j @ j.T + SQUEEZE_DAMPING_M**2 * np.eye(3), squeeze_m * inward)
+            out[t, [hinge_of_dof[d] for d in dofs]] += dq
+    return out
+
+
+def build_problem(bundle: TaskBundle, config: TrackerConfig, reward_weights: rw.RewardWeights | None = None, sim_config: SimConfig | None = None) -> Problem:
+    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], sim_config or SimConfig())
+    model, layout = tracking_model(sim)
+    ref = prepare_reference(bundle.reference, sim)
+    contact = hand_contact_frames(ref, bundle.object_mesh, (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right"))))
+    cat = lambda body, obj: np.concatenate([body, obj[:, None]], axis=1)  # noqa: E731
+    targets = Targets(
+        pos=cat(ref.body_pos, ref.object_pos), quat=cat(ref.body_quat, ref.object_quat), vel=cat(ref.body_vel, ref.object_vel),
+        angvel=cat(ref.body_angvel, ref.object_angvel), com=_reference_com(model, layout, ref.qpos), hand_contact=contact,
+    )
+    return Problem(
+        bundle=bundle, sim=sim, model=model, layout=layout, ref=ref, targets=targets,
+        squeeze=squeeze_offsets(model, sim, ref, bundle.object_mesh, contact, config.squeeze_m),
+        labels=rw.ContactLabels.from_lists(bundle.contact, bundle.separate), reward_weights=reward_weights or rw.RewardWeights(),
+    )
+
+
+# ---------------------------------------------------------------------- the loop's state
+@dataclass
+class TrackState:
+    """What the control loop carries from one step to the next (and what a checkpoint holds)."""
+
+    t: int
+    knots: np.ndarray  # (K, 69) offset plan, rad
+    rng: np.random.Generator
+    sim_state: np.ndarray  # mjSTATE_INTEGRATION of the simulated humanoid
+    prev_pos: np.ndarray  # (25, 3) entity positions at the last step
+    prev_vel: np.ndarray  # (25, 3)
+    qpos_log: list
+    force_log: list
+    mpjpe_log: list
+    fell: bool = False
+    unstable: bool = False
+
+
+def _get_state(model, data) -> np.ndarray:
+    out = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION))
+    mujoco.mj_getState(model, data, out, mujoco.mjtState.mjSTATE_INTEGRATION)
+    return out
+
+
+def initial_state(problem: Problem, config: TrackerConfig, seed: int, init_noise: float) -> TrackState:
+    """The reference's first frame (root, hinges, finite-difference velocities, object), with
+    seeded Gaussian noise of std ``init_noise`` (rad, rad/s) on the hinges, as the env does."""
+    m, ref, sim = problem.model, problem.ref, problem.sim
+    rng = np.random.default_rng(seed)
+    data = mujoco.MjData(m)
+    data.qpos[:] = ref.qpos[0]
+    data.qvel[:] = ref.qvel[0]
+    if init_noise > 0:
+        data.qpos[sim.hinge_qpos] += rng.normal(0.0, init_noise, NUM_HINGES)
+        data.qvel[sim.hinge_dof] += rng.normal(0.0, init_noise, NUM_HINGES)
+    data.ctrl[:] = data.qpos[sim.hinge_qpos]
+    mujoco.mj_forward(m, data)
+    sensors = problem.layout.split(data.sensordata)
+    return TrackState(
+        t=0, knots=np.zeros((config.num_knots, NUM_HINGES)), rng=rng, sim_state=_get_state(m, data),
+        prev_pos=sensors["pos"].copy(), prev_vel=problem.targets.vel[0].copy(),
+        qpos_log=[data.qpos.copy()], force_log=[sensors["force"].copy()], mpjpe_log=[],
+    )
+
+
+def save_checkpoint(path: Path, state: TrackState, stamp: dict) -> None:
+    """Write ``state`` atomically (temp file in the same folder, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {
+        "t": np.int64(state.t), "knots": state.knots, "sim_state": state.sim_state, "prev_pos": state.prev_pos, "prev_vel": state.prev_vel,
+        "qpos_log": np.asarray(state.qpos_log), "force_log": np.asarray(state.force_log), "mpjpe_log": np.asarray(state.mpjpe_log, dtype=np.float64),
+        "flags": np.array([state.fell, state.unstable]), "rng": np.array(json.dumps(state.rng.bit_generator.state)),
+        "stamp": np.array(json.dumps(stamp, sort_keys=True)),
+    }
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def load_checkpoint(path: Path, stamp: dict) -> TrackState:
+    with np.load(path, allow_pickle=False) as z:
+        found = json.loads(str(z["stamp"]))
+        if found != stamp:
+            raise ValueError(f"checkpoint {path}: made for {found}, not for {stamp}; delete it or pass another path")
+        rng = np.random.default_rng()
+        rng.bit_generator.state = json.loads(str(z["rng"]))
+        fell, unstable = (bool(x) for x in z["flags"])
+        return TrackState(
+            t=int(z["t"]), knots=z["knots"].copy(), rng=rng, sim_state=z["sim_state"].copy(), prev_pos=z["prev_pos"].copy(),
+            prev_vel=z["prev_vel"].copy(), qpos_log=list(z["qpos_log"]), force_log=list(z["force_log"]), mpjpe_log=list(z["mpjpe_log"]),
+            fell=fell, unstable=unstable,
+        )
+
+
+# ---------------------------------------------------------------------- one control step
+class Planner:
+    """Predictive sampling over the offset plan; holds the engine and the fixed matrices."""
+
+    def __init__(self, problem: Problem, config: TrackerConfig, engine: RolloutEngine):
+        self.p, self.c, self.engine = problem, config, engine
+        self.nsub = problem.sim.substeps
+        self.fps = problem.ref.fps
+        times = knot_times(config.horizon_steps, config.num_knots)
+        self.interp = interpolation_matrix(np.arange(config.horizon_steps, dtype=float), times)  # (H, K)
+        self.shift = interpolation_matrix(np.minimum(times + 1.0, config.horizon_steps - 1), times)  # (K, K)
+        self.noise_std = np.where(arm_masks(), config.arm_noise_std_rad, config.body_noise_std_rad)
+
+    def window(self, t: int) -> np.ndarray:
+        return np.minimum(np.arange(t + 1, t + 1 + self.c.horizon_steps), self.p.last)
+
+    def base_targets(self, frames: np.ndarray) -> np.ndarray:
+        return self.p.ref.hinge[frames] + self.p.squeeze[frames]
+
+    def evaluate(self, state: TrackState, candidates: np.ndarray, full_state: np.ndarray, warmstart: np.ndarray) -> np.ndarray:
+        """(S,) horizon cost of candidate plans (S, K, 69) from the current state."""
+        frames = self.window(state.t)
+        offsets = np.einsum("hk,skj->shj", self.interp, candidates)
+        ctrl = self.base_targets(frames)[None] + offsets
+        _, sens = self.engine.rollout(full_state, np.repeat(ctrl, self.nsub, axis=1), warmstart)
+        sensors = self.p.layout.split(sens[:, self.nsub - 1::self.nsub])
+        vel, vel_before = entity_velocities(sensors["pos"], state.prev_pos, state.prev_vel, self.fps)
+        cost, _ = step_costs(sensors, vel, vel_before, offsets / RESIDUAL_SCALE_RAD, self.p.targets.window(frames),
+                             self.p.labels, self.p.reward_weights, self.c.weights)
+        return cost.sum(axis=1)
+
+    def plan(self, state: TrackState, data: mujoco.MjData) -> np.ndarray:
+        """The best plan (K, 69) found around ``state.knots`` (the nominal is always a candidate,
+        so the chosen plan is never worse than keeping it)."""
+        m = self.p.model
+        full = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
+        mujoco.mj_getState(m, data, full, STATE_SPEC)
+        warm = data.qacc_warmstart.copy()
+        nominal = state.knots
+        for _ in range(self.c.iterations):
+            noise = state.rng.standard_normal((self.c.num_samples - 1, *nominal.shape)) * self.noise_std
+            candidates = np.concatenate([nominal[None], nominal[None] + noise])
+            nominal = candidates[int(np.argmin(self.evaluate(state, candidates, full, warm)))]
+        return nominal
+
+    def step(self, state: TrackState, data: mujoco.MjData) -> None:
+        """Plan, execute one 30 Hz step on ``data`` and advance ``state`` in place."""
+        m = self.p.model
+        best = self.plan(state, data)
+        frames = self.window(state.t)
+        data.ctrl[:] = self.base_targets(frames[:1])[0] + self.interp[0] @ best
+        mujoco.mj_step(m, data, nstep=self.nsub)
+        state.t += 1
+        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+            state.unstable = True
+        sensors = self.p.layout.split(data.sensordata)
+        pos = sensors["pos"].copy()
+        state.prev_vel = (pos - state.prev_pos) * self.fps
+        state.prev_pos = pos
+        state.fell |= bool(fallen(pos[None, None], sensors["floor"][None, None])[0, 0])
+        state.knots = self.shift @ best
+        state.sim_state = _get_state(m, data)
+        state.qpos_log.append(data.qpos.copy())
+        state.force_log.append(sensors["force"].copy())
+        state.mpjpe_log.append(float(np.linalg.norm(pos[:NUM_BODIES] - self.p.targets.pos[state.t, :NUM_BODIES], axis=-1).mean()))
+
+
+# ---------------------------------------------------------------------- output
+def to_motion(problem: Problem, state: TrackState, meta: dict) -> HOIMotion:
+    """The simulated frames as an ``HOIMotion`` in ``HOITrackEnv.rollout_motion()``'s form."""
+    sim = problem.sim
+    q = np.asarray(state.qpos_log)
+    obj_q = q[:, sim.object_qpos[3:]]
+    return HOIMotion(
+        fps=problem.ref.fps, root_pos=q[:, sim.root_qpos[:3]].copy(), local_rot=hinges_to_local_rot(q[:, sim.root_qpos[3:]], q[:, sim.hinge_qpos]),
+        object_pos=q[:, sim.object_qpos[:3]].copy(), object_rot=obj_q / np.linalg.norm(obj_q, axis=1, keepdims=True),
+        contact_forces=np.asarray(state.force_log), meta=meta,
+    )
+
+
+def outcome(problem: Problem, state: TrackState) -> dict:
+    q = np.asarray(state.qpos_log)
+    err = float(np.linalg.norm(q[-1, problem.sim.object_qpos[:3]] - problem.ref.object_pos[len(q) - 1]))
+    return {
+        "success": bool(not state.fell and not state.unstable and err < SUCCESS_OBJECT_ERR_M),
+        "fell": state.fell, "unstable": state.unstable, "frames": len(q), "object_err_final_m": err,
+        "mpjpe_sim_mm": 1000.0 * float(np.mean(state.mpjpe_log)) if state.mpjpe_log else 0.0,
+    }
+
+
+# ---------------------------------------------------------------------- the public entry point
+def track(
+    task: str | Path | TaskBundle,
+    config: TrackerConfig | None = None,
+    seed: int = 0,
+    *,
+    init_noise: float = 0.0,
+    num_frames: int | None = None,
+    checkpoint: str | Path | None = None,
+    stop_after: int | None = None,
+    progress: bool = True,
+    engine_factory: EngineFactory = MujocoRolloutEngine,
+    reward_weights: rw.RewardWeights | None = None,
+) -> TrackResult:
+    """Track ``task``'s reference in simulation; the ``track`` baseline.
+
+    Args:
+        task: a registered task name, a bundle folder, or a loaded ``TaskBundle``.
+        config: planner settings (default ``TrackerConfig.cpu()``).
+        seed: seeds the initial-state noise and the sampling; same seed, same output (bit for bit).
+        init_noise: std (rad, rad/s) of Gaussian noise on the initial hinge angles and velocities.
+        num_frames: simulate only the first ``num_frames`` frames (default: the whole reference).
+        checkpoint: a ``.npz`` path; resumed from when it exists (it must come from the same task,
+            settings and seed), written every ``config.checkpoint_every`` steps and at the end.
+        stop_after: return after this many control steps of this call (``complete`` False when
+            frames remain), leaving the checkpoint to resume from.
+        progress: show a tqdm bar with the current tracking error.
+        engine_factory: ``(model, nthread) -> RolloutEngine`` for the candidates' rollouts.
+        reward_weights: the env's reward weights (default ``RewardWeights()``).
+
+    Returns:
+        ``TrackResult(motion, outcome, complete)``; ``motion.contact_forces`` is the object's
+        force on each body (N), ``motion.meta["method"]`` is ``"track"``.
+    """
+    config = config or TrackerConfig.cpu()
+    bundle = task if isinstance(task, TaskBundle) else TaskBundle.load(task)
+    problem = build_problem(bundle, config, reward_weights)
+    end = problem.last if num_frames is None else min(int(num_frames), problem.ref.num_frames) - 1
+    if end < 1:
+        raise ValueError(f"num_frames: expected at least 2, got {num_frames}")
+    stamp = {"version": CHECKPOINT_VERSION, "task": bundle.name, "config": config.digest(), "seed": int(seed),
+             "init_noise": float(init_noise), "end": int(end)}
+    path = Path(checkpoint) if checkpoint is not None else None
+    state = load_checkpoint(path, stamp) if path is not None and path.exists() else initial_state(problem, config, seed, init_noise)
+
+    data = mujoco.MjData(problem.model)
+    mujoco.mj_setState(problem.model, data, state.sim_state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    engine = engine_factory(problem.model, config.nthread)
+    planner = Planner(problem, config, engine)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=end, initial=state.t, desc=f"track {bundle.name}", unit="step")
+    started, steps = time.perf_counter(), 0
+    try:
+        while state.t < end and not state.unstable and (stop_after is None or steps < stop_after):
+            planner.step(state, data)
+            steps += 1
+            if path is not None and (state.t % config.checkpoint_every == 0 or state.t == end):
+                save_checkpoint(path, state, stamp)
+            if bar is not None:
+                obj_err = np.linalg.norm(state.prev_pos[OBJECT] - problem.targets.pos[state.t, OBJECT])
+                bar.set_postfix(mpjpe_mm=f"{1000 * state.mpjpe_log[-1]:.0f}", obj_cm=f"{100 * obj_err:.1f}", refresh=False)
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+        if hasattr(engine, "close"):
+            engine.close()
+    seconds = time.perf_counter() - started
+    if path is not None and steps:
+        save_checkpoint(path, state, stamp)
+    meta = {"method": METHOD, "task": bundle.name, "seed": int(seed), "init_noise": float(init_noise),
+            "config": dataclasses.asdict(config), "simulator": f"mujoco {mujoco.__version__}"}
+    out = outcome(problem, state)
+    out.update(seconds=seconds, s_per_sim_s=seconds / (steps / problem.ref.fps) if steps else 0.0)
+    return TrackResult(motion=to_motion(problem, state, meta), outcome=out, complete=state.t >= end or state.unstable)
