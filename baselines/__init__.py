@@ -6,6 +6,6 @@
 - :mod:`baselines.rollout`: physics rollouts of a policy in the tracking env (``pd-playback``,
   ``zero-action``, ``random``, PPO, external policies) and their outcome.
 - :mod:`baselines.ppo`: stable-baselines3 PPO presets, training, policy-only weights.
-- :mod:`baselines.importers`: CHOIS, HOI-Diff and generic joint files to ``HOIMotion``.
+- :mod:`zerohoi_env.formats`: CHOIS, HOI-Diff and generic joint files to ``HOIMotion``.
 - :mod:`baselines.retarget`: joints-only motions to skeleton rotations.
 """

@@ -137,15 +137,15 @@ def score_motion(motion: HOIMotion, object_mesh, reference: HOIMotion | None) ->
 
 
 def _imported_motion(spec: MethodSpec, opts: EvalOptions) -> HOIMotion:
-    from baselines import importers
+    from zerohoi_env import formats
 
     if spec.kind == "generic":
-        return importers.load_generic(spec.arg, fps=opts.fps or 30.0, up=opts.up or "z", object_mesh=opts.object_mesh)
+        return formats.load_generic(spec.arg, fps=opts.fps or 30.0, up=opts.up or "z", object_mesh=opts.object_mesh)
     if spec.kind == "chois":
-        motions = importers.load_chois(spec.arg, object_mesh=opts.object_mesh, mesh_dir=opts.mesh_dir)
+        motions = formats.load_chois(spec.arg, object_mesh=opts.object_mesh, mesh_dir=opts.mesh_dir)
     else:
-        motions = importers.load_hoidiff(
-            spec.arg, object_mesh=opts.object_mesh, mesh_dir=opts.mesh_dir, fps=opts.fps or importers.HOIDIFF_FPS
+        motions = formats.load_hoidiff(
+            spec.arg, object_mesh=opts.object_mesh, mesh_dir=opts.mesh_dir, fps=opts.fps or formats.HOIDIFF_FPS
         )
     if opts.index >= len(motions):
         raise ValueError(f"index: {spec.arg} holds {len(motions)} sequences, index {opts.index} is out of range")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import trimesh
 
-from baselines.retarget import RetargetConfig, retarget_motion
+from zerohoi_env.formats.retarget import RetargetConfig, retarget_motion
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.objects import load_mesh, remesh
 from zerohoi_env.tasks import REFERENCE_FPS, TaskBundle, make_procedural_bundle

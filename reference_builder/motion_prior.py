@@ -5,7 +5,7 @@ Backends, each ``generate(parsed, labels, template, duration_s, seed) -> PriorRe
 - :class:`PrimitivePrior` (offline default): the parametric primitives of ``primitives.py``,
   picked from the parsed action (``primitives.ACTION_PRIMITIVE``).
 - :class:`FilePrior`: a motion file the user has (BVH, AMASS-style npz, HumanML3D joints; see
-  ``importers.py``), resampled to 30 fps; the object is put in the holding hands by the grasp
+  ``zerohoi_env.formats``), resampled to 30 fps; the object is put in the holding hands by the grasp
   heuristic, or, when no hand holds it, on the floor 0.5 m in front of the first frame.
 """
 
@@ -57,11 +57,11 @@ class FilePrior:
     name = "file"
 
     def __init__(self, path: str | Path, fmt: str | None = None, scale: float | None = None):
-        from reference_builder import importers
+        from zerohoi_env import formats
 
         self.path = Path(path)
-        self.motion = importers.load_motion_file(self.path, fmt=fmt, scale=scale)
-        self.format = fmt or importers.guess_format(self.path)
+        self.motion = formats.load_motion_file(self.path, fmt=fmt, scale=scale)
+        self.format = fmt or formats.guess_format(self.path)
 
     def generate(self, parsed, labels, template, duration_s, seed) -> PriorResult:
         motion = self.motion

@@ -29,12 +29,11 @@ import numpy as np
 import trimesh
 
 from zerohoi_env.io import atomic_write_folder
-from zerohoi_env.motion import HOIMotion, MotionFormatError
+from zerohoi_env.motion import REFERENCE_FPS, HOIMotion, MotionFormatError
 from zerohoi_env.objects import ObjectMeshError, convex_decomposition, mesh_hash, read_mesh, watertight_problems
 from zerohoi_env.skeleton import LABEL_PARTS
 
 SCHEMA_VERSION = 1
-REFERENCE_FPS = 30.0
 TASK_PATH_ENV = "ZEROHOI_TASK_PATH"
 _IDENTITY_FILES = ("task.json", "reference.npz", "milestones.npz", "object.obj")
 

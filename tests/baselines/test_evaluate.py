@@ -84,7 +84,7 @@ def test_generic_y_up_joints_of_the_reference_track_it_exactly(tmp_path):
     import numpy as np
 
     from baselines.evaluate import evaluate
-    from baselines.importers.common import Y_UP_TO_Z_UP
+    from zerohoi_env.formats.common import Y_UP_TO_Z_UP
     from zerohoi_env.tasks import load_task
 
     ref = load_task("BoxHold").reference

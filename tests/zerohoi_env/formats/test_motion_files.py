@@ -6,8 +6,10 @@ from scipy.spatial.transform import Rotation
 
 from zerohoi_env import rotations as rot
 from zerohoi_env.skeleton import BODY_NAMES, CHILDREN, REST_OFFSETS
-from reference_builder import importers, primitives
-from reference_builder.importers import C, MotionImportError
+from reference_builder import primitives
+from zerohoi_env import formats
+from zerohoi_env.formats import MotionImportError
+from zerohoi_env.formats.common import Y_UP_TO_Z_UP as C
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +60,7 @@ def write_bvh(path, motion, unit=1.0, names=BODY_NAMES, rest_bend_deg=0.0):
 def test_bvh_round_trip_in_metres_and_centimetres(tmp_path, walk, unit):
     path = tmp_path / "walk.bvh"
     write_bvh(path, walk, unit=unit)
-    got = importers.load_motion_file(path)
+    got = formats.load_motion_file(path)
     assert got.num_frames == walk.num_frames and got.fps == pytest.approx(30.0)
     assert np.abs(got.joints - walk.joints).max() < 1e-6
 
@@ -72,7 +74,7 @@ def test_bvh_mixamo_names_and_a_bent_rest_pose(tmp_path, walk):
         mixamo[BODY_NAMES.index(ours)] = theirs
     path = tmp_path / "mixamo.bvh"
     write_bvh(path, walk, names=mixamo, rest_bend_deg=25.0)
-    got = importers.load_bvh(path)
+    got = formats.load_bvh(path)
     assert np.abs(got.joints - walk.joints).max() < 1e-6
 
 
@@ -85,7 +87,7 @@ def test_amass_round_trip(tmp_path, walk):
     poses[:, :3] = rot.to_axis_angle(rot.multiply(walk.local_rot[:, 0], qc))
     path = tmp_path / "a.npz"
     np.savez(path, poses=poses, trans=walk.root_pos, mocap_framerate=60.0)
-    got = importers.load_motion_file(path)
+    got = formats.load_motion_file(path)
     assert got.fps == 30.0 and got.num_frames == (num - 1) // 2 + 1  # 60 fps resampled to 30
     assert np.abs(got.joints[:, :22] - walk.joints[::2, :22]).max() < 1e-6
 
@@ -94,21 +96,21 @@ def test_humanml3d_joints_are_fitted(tmp_path, walk):
     short = walk.joints[:12, :22]
     path = tmp_path / "j.npy"
     np.save(path, short @ C)  # ours = C @ theirs
-    got = importers.load_humanml3d(path, fps=30.0, iterations=200)
+    got = formats.load_humanml3d(path, fps=30.0)
     assert np.linalg.norm(got.joints[:, :22] - short, axis=-1).mean() < 0.01
 
 
 def test_bad_motion_files(tmp_path):
     with pytest.raises(MotionImportError, match="no such file"):
-        importers.load_motion_file(tmp_path / "missing.bvh")
+        formats.load_motion_file(tmp_path / "missing.bvh")
     bad = tmp_path / "bad.bvh"
     bad.write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n1 2 3\n")
     with pytest.raises(MotionImportError, match="3 motion values for 2 frames"):
-        importers.load_motion_file(bad)
+        formats.load_motion_file(bad)
     npz = tmp_path / "x.npz"
     np.savez(npz, poses=np.zeros((4, 10)), trans=np.zeros((4, 3)), mocap_framerate=30.0)
     with pytest.raises(MotionImportError, match="poses must be"):
-        importers.load_motion_file(npz)
+        formats.load_motion_file(npz)
     (tmp_path / "x.txt").write_text("1")
     with pytest.raises(MotionImportError, match="--motion-format"):
-        importers.load_motion_file(tmp_path / "x.txt")
+        formats.load_motion_file(tmp_path / "x.txt")

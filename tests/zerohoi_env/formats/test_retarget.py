@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.retarget import RetargetConfig, retarget, retarget_motion
+from zerohoi_env.formats.retarget import RetargetConfig, retarget, retarget_motion
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.skeleton import BODY_INDEX, forward_kinematics, rest_pose
@@ -35,7 +35,7 @@ def test_joint_flexions_come_back_as_the_rotations_that_made_them():
 
 
 def test_ik_reduces_the_error_of_a_longer_skeleton():
-    from tests.baselines.conftest import known_motion
+    from tests.zerohoi_env.formats.conftest import known_motion
 
     _, _, joints = known_motion(4)
     taller = joints[:, :1] + 1.08 * (joints - joints[:, :1])

@@ -4,7 +4,7 @@ optionally with object poses and a mesh, the axis convention and frame rate give
 An ``.npz`` holds ``joints`` (or a single array) and optionally ``object_pos`` (T, 3) with
 ``object_rot`` (T, 4) wxyz quaternions, (T, 3, 3) matrices or (T, 3) axis-angle vectors, all in the
 same axis convention as the joints. 22-joint input gets the two hand points added (see
-:func:`baselines.importers.common.add_hand_joints`).
+:func:`zerohoi_env.formats.common.add_hand_joints`).
 """
 
 from __future__ import annotations
@@ -14,13 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.importers.common import Y_UP_TO_Z_UP, as_24_joints, to_z_up
+from zerohoi_env.formats.common import Y_UP_TO_Z_UP_QUAT, as_24_joints, at_reference_fps, to_z_up
 from zerohoi_env import rotations as rot
 from zerohoi_env.io import read_npz_file
-from zerohoi_env.motion import HOIMotion
-
-TARGET_FPS = 30.0
-
+from zerohoi_env.motion import REFERENCE_FPS, HOIMotion
 
 def rotations_to_quat(value: np.ndarray, name: str = "object_rot") -> np.ndarray:
     """(T, 4) wxyz, (T, 3, 3) matrices or (T, 3) axis-angle to (T, 4) unit wxyz."""
@@ -49,7 +46,7 @@ def _read_arrays(path: Path) -> dict[str, np.ndarray]:
 
 def load_generic(
     path: str | os.PathLike,
-    fps: float = TARGET_FPS,
+    fps: float = REFERENCE_FPS,
     up: str = "z",
     object_mesh: str | os.PathLike | None = None,
     joints_key: str = "joints",
@@ -71,9 +68,9 @@ def load_generic(
         pos = to_z_up(arrays["object_pos"], up)
         quat = rotations_to_quat(arrays["object_rot"])
         if up == "y":
-            quat = rot.multiply(rot.from_matrix(Y_UP_TO_Z_UP), quat)
+            quat = rot.multiply(Y_UP_TO_Z_UP_QUAT, quat)
         fields = dict(object_pos=pos, object_rot=quat, object_mesh=None if object_mesh is None else str(object_mesh))
     elif object_mesh is not None:
         raise ValueError(f"object_mesh: {path} has no object_pos/object_rot for the mesh to follow")
     motion = HOIMotion(fps=float(fps), joints=joints, meta={"method": "import", "source": str(path), "source_fps": float(fps)}, **fields)
-    return motion if abs(fps - TARGET_FPS) < 1e-9 else motion.resample(TARGET_FPS)
+    return at_reference_fps(motion)

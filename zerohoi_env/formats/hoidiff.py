@@ -7,7 +7,7 @@ mesh at its vertex mean before posing it: ``world = (verts - mean(verts)) @ R^T 
 the user's mesh file unchanged and fold the centring into the pose:
 ``world = R v + (t - R mean)``, then rotate everything into our z-up frame.
 
-The file is read with a restricted unpickler (:mod:`baselines.importers.safe_pickle`), never with
+The file is read with a restricted unpickler (:mod:`zerohoi_env.formats.safe_pickle`), never with
 plain ``pickle``. Frame rate 20 fps unless told; motions are resampled to 30 fps.
 """
 
@@ -18,14 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.importers.common import Y_UP_TO_Z_UP, add_hand_joints, find_mesh
-from baselines.importers.safe_pickle import load_pickled_npy
+from zerohoi_env.formats.common import Y_UP_TO_Z_UP, add_hand_joints, at_reference_fps, find_mesh
+from zerohoi_env.formats.safe_pickle import load_pickled_npy
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.objects import read_mesh
 
 HOIDIFF_FPS = 20.0
-TARGET_FPS = 30.0
 REQUIRED_KEYS = ("motion", "lengths")
 
 
@@ -119,5 +118,5 @@ def load_hoidiff(
             "obj_name": None if names[i] is None else str(names[i]),
         }
         motion = HOIMotion(fps=float(fps), joints=joints, meta=meta, **fields)
-        motions.append(motion if abs(fps - TARGET_FPS) < 1e-9 else motion.resample(TARGET_FPS))
+        motions.append(at_reference_fps(motion))
     return motions

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from baselines.importers import UnsafePickleError, load_chois, load_generic, load_hoidiff
-from baselines.importers.common import HAND_OFFSET_M, Y_UP_TO_Z_UP
-from baselines.importers.safe_pickle import load_pickled_npy
-from tests.baselines.conftest import asymmetric_object, known_motion, object_track
+from zerohoi_env.formats import UnsafePickleError, load_chois, load_generic, load_hoidiff
+from zerohoi_env.formats.common import HAND_OFFSET_M, Y_UP_TO_Z_UP
+from zerohoi_env.formats.safe_pickle import load_pickled_npy
+from tests.zerohoi_env.formats.conftest import asymmetric_object, known_motion, object_track
 from zerohoi_env import rotations as rot
 
 

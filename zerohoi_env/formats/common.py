@@ -1,4 +1,5 @@
-"""Shared conversions of the importers: axis conventions, the two hand joints, mesh lookup."""
+"""What every reader shares: the axis conventions, the frame rate, the floor, the two hand joints,
+mesh lookup and the one error type."""
 
 from __future__ import annotations
 
@@ -7,12 +8,23 @@ from pathlib import Path
 
 import numpy as np
 
+from zerohoi_env import rotations as rot
+from zerohoi_env.motion import REFERENCE_FPS, HOIMotion
 from zerohoi_env.objects import MESH_SUFFIXES
-from zerohoi_env.skeleton import L_ELBOW, L_HAND, L_WRIST, NUM_BODIES, R_ELBOW, R_HAND, R_WRIST, REST_OFFSETS
+from zerohoi_env.skeleton import (
+    ANKLE_HEIGHT_M, L_ANKLE, L_ELBOW, L_HAND, L_WRIST, NUM_BODIES, R_ANKLE, R_ELBOW, R_HAND, R_WRIST, REST_OFFSETS,
+    forward_kinematics,
+)
 
 Y_UP_TO_Z_UP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 """Rotation from the HumanML3D frame (y up, facing +z, +x the body's left) to ours (z up, facing
-+x, +y left): ours = M @ theirs, i.e. (x, y, z) -> (z, x, y). A proper rotation (det +1)."""
++x, +y left): ours = M @ theirs, i.e. (x, y, z) -> (z, x, y). A proper rotation (det +1).
+The SMPL canonical frame (AMASS bodies, HumanML3D, HOI-Diff) and BVH files share that y-up frame."""
+Y_UP_TO_Z_UP_QUAT = rot.from_matrix(Y_UP_TO_Z_UP)
+
+
+class MotionImportError(ValueError):
+    """A motion file that cannot be imported; the message names the file and the problem."""
 
 AXES = ("z", "y")
 """Up-axis conventions the importers accept: ``z`` (ours, CHOIS) and ``y`` (HumanML3D / HOI-Diff)."""
@@ -67,3 +79,21 @@ def find_mesh(mesh_dir: str | os.PathLike, name: str) -> Path:
             if candidate.is_file():
                 return candidate
     raise FileNotFoundError(f"mesh_dir: no mesh for object {name!r} in {mesh_dir} (looked for {name}.obj/.ply/... and {name}/{name}.*)")
+
+
+def at_reference_fps(motion: HOIMotion) -> HOIMotion:
+    """The motion at the references' 30 fps; a rate within 0.01 % of it (a BVH 'Frame Time:
+    0.0333333') is taken as 30 fps rather than resampled."""
+    if abs(motion.fps - REFERENCE_FPS) <= 1e-4 * REFERENCE_FPS:
+        return motion if motion.fps == REFERENCE_FPS else motion.replace(fps=REFERENCE_FPS)
+    return motion.resample(REFERENCE_FPS)
+
+
+def on_floor(root_pos: np.ndarray, local_rot: np.ndarray) -> np.ndarray:
+    """Root positions shifted up or down so that the lowest ankle over the motion stands at our
+    standing ankle height (the sources' root offsets and units differ)."""
+    joints, _ = forward_kinematics(root_pos, local_rot)
+    lowest = joints[:, [L_ANKLE, R_ANKLE], 2].min()
+    out = np.array(root_pos, dtype=np.float64, copy=True)
+    out[:, 2] += ANKLE_HEIGHT_M - lowest
+    return out

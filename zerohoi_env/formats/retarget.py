@@ -1,4 +1,5 @@
-"""Retargeting joints-only motions (CHOIS, HOI-Diff, any joint file) to skeleton rotations.
+"""The one joints-to-rotations solver: joints-only motions (CHOIS, HOI-Diff, HumanML3D, any joint
+file) retargeted to skeleton rotations.
 
 A joints-only motion can be scored but not tracked: the simulator needs root positions and local
 rotations. :func:`retarget` recovers them in three steps, all batched over frames:
@@ -29,7 +30,9 @@ import numpy as np
 
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.skeleton import BODY_NAMES, CHILDREN, NUM_BODIES, PARENTS, REST_OFFSETS, forward_kinematics
+from zerohoi_env.skeleton import BODY_NAMES, CHILDREN, NUM_BODIES, PARENTS, REST_OFFSETS, forward_kinematics, local_from_global
+from zerohoi_env.skeleton_torch import axis_angle_to_matrix
+from zerohoi_env.skeleton_torch import forward_kinematics as torch_fk
 
 FLEX_AXES: dict[str, tuple[float, float, float]] = {
     "L_Hip": (0.0, 1.0, 0.0), "R_Hip": (0.0, 1.0, 0.0),
@@ -62,17 +65,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def _perp(v: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """Component of ``v`` orthogonal to the unit ``axis`` (..., 3)."""
     return v - np.sum(v * axis, axis=-1, keepdims=True) * axis
-
-
-def kabsch_batched(source: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Rotations (T, 4) best mapping source vectors (K, 3) onto target vectors (T, K, 3)."""
-    h = np.einsum("ki,tkj->tij", source, target)
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(np.einsum("tji,tkj->tik", vt, u)))
-    fix = np.ones((len(d), 3))
-    fix[:, 2] = d
-    r = np.einsum("tji,tj,tkj->tik", vt, fix, u)
-    return rot.from_matrix(r)
 
 
 def _twist_angle(q: np.ndarray, axis: np.ndarray, rest_dir: np.ndarray, observed: np.ndarray) -> np.ndarray:
@@ -112,7 +104,7 @@ def analytic_rotations(joints: np.ndarray) -> np.ndarray:
             continue
         if len(children) > 1:
             observed = joints[:, list(children)] - joints[:, b : b + 1]
-            global_rot[:, b] = kabsch_batched(REST_OFFSETS[list(children)], observed)
+            global_rot[:, b] = rot.from_matrix(rot.kabsch(REST_OFFSETS[list(children)], observed, translate=False)[0])
             continue
         c = children[0]
         bone = joints[:, c] - joints[:, b]
@@ -133,59 +125,26 @@ def analytic_rotations(joints: np.ndarray) -> np.ndarray:
     return global_rot
 
 
-def local_from_global(global_rot: np.ndarray) -> np.ndarray:
-    """Parent-relative rotations (T, 24, 4) from global ones (index 0 stays global)."""
-    local = np.empty_like(global_rot)
-    local[:, 0] = global_rot[:, 0]
-    local[:, 1:] = rot.multiply(rot.conjugate(global_rot[:, PARENTS[1:]]), global_rot[:, 1:])
-    return rot.positive_w(local)
-
-
 def _ik_refine(joints: np.ndarray, root_pos: np.ndarray, local_rot: np.ndarray, config: RetargetConfig) -> tuple[np.ndarray, np.ndarray]:
     import torch
 
-    def qmul(a, b):
-        aw, ax, ay, az = a.unbind(-1)
-        bw, bx, by, bz = b.unbind(-1)
-        return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
-
-    def qrot(q, v):
-        u, w = q[..., 1:], q[..., :1]
-        t = 2.0 * torch.cross(u, v.expand_as(u), dim=-1)
-        return v + w * t + torch.cross(u, t, dim=-1)
-
-    def from_aa(aa):
-        angle = torch.sqrt((aa * aa).sum(-1, keepdim=True) + 1e-16)
-        return torch.cat([torch.cos(angle / 2), aa * torch.sin(angle / 2) / angle], -1)
-
     target = torch.as_tensor(joints)
-    base = torch.as_tensor(local_rot)
-    offsets = torch.as_tensor(REST_OFFSETS)
+    base = torch.as_tensor(rot.to_matrix(local_rot))
     delta = torch.zeros(local_rot.shape[:2] + (3,), dtype=torch.float64, requires_grad=True)
     root = torch.as_tensor(root_pos.copy()).requires_grad_(True)
     opt = torch.optim.LBFGS([delta, root], lr=1.0, max_iter=config.ik_iterations, line_search_fn="strong_wolfe")
 
-    def fk():
-        local = qmul(from_aa(delta), base)
-        pos, glob = [root], [local[:, 0]]
-        for b in range(1, NUM_BODIES):
-            p = int(PARENTS[b])
-            pos.append(pos[p] + qrot(glob[p], offsets[b]))
-            glob.append(qmul(glob[p], local[:, b]))
-        return torch.stack(pos, 1), local
-
     def closure():
         opt.zero_grad()
-        pos, _ = fk()
+        pos = torch_fk(root, axis_angle_to_matrix(delta) @ base)
         loss = ((pos - target) ** 2).sum() + config.ik_prior_weight * (delta**2).sum()
         loss.backward()
         return loss
 
     opt.step(closure)
     with torch.no_grad():
-        _, local = fk()
-    return root.detach().numpy().copy(), rot.positive_w(rot.normalize(local.numpy()))
+        local = rot.from_matrix((axis_angle_to_matrix(delta) @ base).numpy())
+    return root.detach().numpy().copy(), rot.positive_w(rot.normalize(local))
 
 
 def retarget(joints: np.ndarray, config: RetargetConfig = RetargetConfig()) -> tuple[np.ndarray, np.ndarray]:
@@ -197,7 +156,7 @@ def retarget(joints: np.ndarray, config: RetargetConfig = RetargetConfig()) -> t
     if not np.isfinite(joints).all():
         raise ValueError("joints: contains NaN or inf")
     root_pos = joints[:, 0].copy()
-    local_rot = local_from_global(analytic_rotations(joints))
+    local_rot = rot.positive_w(local_from_global(analytic_rotations(joints)))
     if config.ik_iterations > 0:
         fitted, _ = forward_kinematics(root_pos, local_rot)
         if np.abs(fitted - joints).max() > config.ik_tolerance_m:

@@ -1,22 +1,12 @@
-"""Motion-file importers for the motion-prior stage: BVH, AMASS-style npz, HumanML3D joints.
+"""BVH files to ``HOIMotion`` (the motion-prior stage's ``--motion FILE.bvh``).
 
-All three give an ``HOIMotion`` with rotations at 30 fps on our skeleton (z up, facing +x at the
-zero pose). Conventions of the sources, stated once:
-
-- BVH and the SMPL canonical frame (AMASS, HumanML3D) are y up with the character facing +z and
-  its left along +x. ``C`` maps them to ours: our (x, y, z) = their (z, x, y).
-- BVH: joints are matched by name (Mixamo, CMU and our own names, table :data:`BVH_NAMES`), the
-  spine chain between the hips and the neck fills Torso/Spine/Chest in order; unmatched bodies
-  keep their parent's orientation. The file's rest pose (all channels zero) is respected: each
-  body is given the rotation that takes our rest bone onto the file's rest bone, so a T-pose file
-  and an A-pose file both come out right. Lengths are scaled to our leg length.
-- AMASS npz: ``poses`` (T, >= 66) SMPL axis-angles (the first 22 joints are used; the SMPL hand
-  joints 22/23 stay straight), ``trans`` (T, 3), ``mocap_framerate``; its world is already z up.
-- HumanML3D: ``new_joints`` arrays (T, 22, 3) at 20 fps, y up; rotations are fitted to the joint
-  positions by optimisation (bone directions, torch).
-
-Every importer puts the motion on the floor: the lowest ankle over the motion is placed at our
-standing ankle height, because the sources' root offsets (SMPL's pelvis joint, BVH units) differ.
+BVH is y up with the character facing +z and its left along +x (the frame of
+:data:`~zerohoi_env.formats.common.Y_UP_TO_Z_UP`). Joints are matched by name (Mixamo, CMU and our
+own names, table :data:`BVH_NAMES`); the spine chain between the hips and the neck fills
+Torso/Spine/Chest in order; unmatched bodies keep their parent's orientation. The file's rest pose
+(all channels zero) is respected: each body is given the rotation that takes our rest bone onto
+the file's rest bone, so a T-pose file and an A-pose file both come out right. Lengths are scaled
+to our leg length, the motion is put on the floor and resampled to 30 fps.
 """
 
 from __future__ import annotations
@@ -29,17 +19,9 @@ from scipy.spatial.transform import Rotation
 
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.skeleton import ANKLE_HEIGHT_M, BODY_INDEX, NUM_BODIES, PARENTS, REST_OFFSETS, forward_kinematics
-
-C = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-"""Their (y up, facing +z) coordinates -> ours (z up, facing +x): ``ours = C @ theirs``."""
-_QC = rot.from_matrix(C)
-TARGET_FPS = 30.0
-
-
-class MotionImportError(ValueError):
-    """A motion file that cannot be imported; the message names the file and the problem."""
-
+from zerohoi_env.formats.common import Y_UP_TO_Z_UP as C
+from zerohoi_env.formats.common import MotionImportError, at_reference_fps, on_floor
+from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, PARENTS, REST_OFFSETS, local_from_global
 
 BVH_NAMES: dict[str, str] = {
     "hips": "Pelvis", "pelvis": "Pelvis", "hip": "Pelvis", "root": "Pelvis",
@@ -172,35 +154,15 @@ def _map_bvh_joints(names: list[str], parents: list[int]) -> dict[int, int]:
     return mapping
 
 
-def _at_target_fps(motion: HOIMotion) -> HOIMotion:
-    """Resample to 30 fps; a rate within 0.01 % of it (a BVH 'Frame Time: 0.0333333') is 30 fps."""
-    if abs(motion.fps - TARGET_FPS) <= 1e-4 * TARGET_FPS:
-        return motion.replace(fps=TARGET_FPS)
-    return motion.resample(TARGET_FPS)
-
-
-def _floor(root_pos: np.ndarray, local_rot: np.ndarray) -> np.ndarray:
-    joints, _ = forward_kinematics(root_pos, local_rot)
-    lowest = joints[:, [7, 8], 2].min()
-    out = root_pos.copy()
-    out[:, 2] += ANKLE_HEIGHT_M - lowest
-    return out
-
-
-def _from_globals(globals_: dict[int, np.ndarray], num: int) -> np.ndarray:
-    """Local rotations (T,24,4) from the global rotations of some bodies (others follow parents)."""
+def _locals_from_some_globals(globals_: dict[int, np.ndarray], num: int) -> np.ndarray:
+    """Local rotations (T,24,4) from the global rotations of some bodies; the others follow their parents."""
     g = np.empty((num, NUM_BODIES, 4))
-    local = rot.identity((num, NUM_BODIES))
     for b in range(NUM_BODIES):
         if b in globals_:
             g[:, b] = globals_[b]
         else:
             g[:, b] = g[:, PARENTS[b]] if b > 0 else rot.identity((num,))
-        if b > 0:
-            local[:, b] = rot.multiply(rot.conjugate(g[:, PARENTS[b]]), g[:, b])
-        else:
-            local[:, 0] = g[:, 0]
-    return rot.normalize(local)
+    return rot.normalize(local_from_global(g))
 
 
 def load_bvh(path: str | Path, scale: float | None = None) -> HOIMotion:
@@ -242,132 +204,9 @@ def load_bvh(path: str | Path, scale: float | None = None) -> HOIMotion:
             if np.linalg.norm(file_bone) > 1e-9:
                 corr = rot.between_vectors(REST_OFFSETS[child], file_bone)
         globals_[b] = rot.normalize(rot.multiply(q_file, np.broadcast_to(corr, (num, 4))))
-    local = _from_globals(globals_, num)
+    local = _locals_from_some_globals(globals_, num)
     root = (root_raw @ C.T) * scale
-    root_pos = _floor(root, local)
+    root_pos = on_floor(root, local)
     motion = HOIMotion(fps=1.0 / frame_time, root_pos=root_pos, local_rot=local,
                        meta={"source": path.name, "format": "bvh", "scale": float(scale)})
-    return _at_target_fps(motion)
-
-
-# ------------------------------------------------------------------------------------- AMASS
-
-
-def load_amass(path: str | Path) -> HOIMotion:
-    """Import an AMASS-style npz (see module doc)."""
-    path = Path(path)
-    try:
-        data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise MotionImportError(f"{path}: not a readable npz ({exc})") from None
-    for key in ("poses", "trans"):
-        if key not in data:
-            raise MotionImportError(f"{path}: missing array {key!r} (AMASS npz needs poses, trans, mocap_framerate)")
-    poses = np.asarray(data["poses"], dtype=np.float64)
-    trans = np.asarray(data["trans"], dtype=np.float64)
-    fps_key = next((k for k in ("mocap_framerate", "mocap_frame_rate", "fps") if k in data), None)
-    if fps_key is None:
-        raise MotionImportError(f"{path}: missing the frame rate (mocap_framerate)")
-    fps = float(data[fps_key])
-    if poses.ndim != 2 or poses.shape[1] < 66 or trans.shape != (len(poses), 3) or len(poses) < 2:
-        raise MotionImportError(f"{path}: poses must be (T, >=66) and trans (T, 3) with T >= 2, got {poses.shape} and {trans.shape}")
-    if not (np.all(np.isfinite(poses)) and np.all(np.isfinite(trans)) and fps > 0):
-        raise MotionImportError(f"{path}: poses, trans or the frame rate are not finite and positive")
-    num = len(poses)
-    aa = poses[:, :66].reshape(num, 22, 3)
-    q = rot.from_axis_angle(aa)
-    local = rot.identity((num, NUM_BODIES))
-    qc = np.broadcast_to(_QC, (num, 4))
-    for b in range(1, 22):
-        local[:, b] = rot.multiply(rot.multiply(qc, q[:, b]), rot.conjugate(qc))
-    local[:, 0] = rot.multiply(q[:, 0], rot.conjugate(qc))
-    local = rot.normalize(local)
-    motion = HOIMotion(fps=fps, root_pos=_floor(trans, local), local_rot=local, meta={"source": path.name, "format": "amass"})
-    return _at_target_fps(motion)
-
-
-# ---------------------------------------------------------------------------------- HumanML3D
-
-
-def fit_rotations_to_joints(joints: np.ndarray, iterations: int = 250, lr: float = 0.05) -> np.ndarray:
-    """Local rotations (T,24,4) whose bones point along the given joints' bones ((T, J, 3), our
-    axes, SMPL order, J = 22 or 24); twist is kept minimal by a small pull towards zero."""
-    import torch
-
-    from reference_builder.pose_uplift import axis_angle_to_matrix
-
-    joints = np.asarray(joints, dtype=np.float64)
-    num, count = joints.shape[:2]
-    bones = [b for b in range(1, count) if PARENTS[b] >= 0]
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        target = torch.as_tensor(joints)
-        tdir = target[:, bones] - target[:, [int(PARENTS[b]) for b in bones]]
-        tdir = tdir / tdir.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-        offsets = torch.as_tensor(REST_OFFSETS)
-        aa = torch.zeros((num, NUM_BODIES, 3), dtype=torch.float64, requires_grad=True)
-        opt = torch.optim.Adam([aa], lr=lr)
-        for _ in range(iterations):
-            opt.zero_grad()
-            mats = axis_angle_to_matrix(aa)
-            glob = [mats[:, 0]]
-            for b in range(1, NUM_BODIES):
-                glob.append(glob[int(PARENTS[b])] @ mats[:, b])
-            dirs = torch.stack([glob[int(PARENTS[b])] @ offsets[b] for b in bones], dim=1)
-            dirs = dirs / dirs.norm(dim=-1, keepdim=True)
-            loss = ((dirs - tdir) ** 2).sum() + 1e-4 * (aa**2).sum()
-            loss.backward()
-            opt.step()
-        local = rot.from_axis_angle(aa.detach().numpy())
-    finally:
-        torch.set_num_threads(threads)
-    return rot.normalize(local)
-
-
-def load_humanml3d(path: str | Path, fps: float = 20.0, iterations: int = 250) -> HOIMotion:
-    """Import HumanML3D joints (.npy, (T, 22, 3), y up, 20 fps) by fitting rotations."""
-    path = Path(path)
-    try:
-        joints = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise MotionImportError(f"{path}: not a readable .npy array ({exc})") from None
-    joints = np.asarray(joints, dtype=np.float64)
-    if joints.ndim != 3 or joints.shape[1] not in (22, 24) or joints.shape[2] != 3 or len(joints) < 2:
-        raise MotionImportError(f"{path}: HumanML3D joints must be (T, 22, 3) with T >= 2, got {joints.shape}")
-    if not np.all(np.isfinite(joints)):
-        raise MotionImportError(f"{path}: joints contain NaN or inf")
-    ours = joints @ C.T
-    local = fit_rotations_to_joints(ours, iterations=iterations)
-    motion = HOIMotion(fps=fps, root_pos=_floor(ours[:, 0], local), local_rot=local,
-                       meta={"source": path.name, "format": "humanml3d"})
-    return _at_target_fps(motion)
-
-
-FORMATS = ("bvh", "amass", "humanml3d")
-
-
-def guess_format(path: str | Path) -> str:
-    suffix = Path(path).suffix.lower()
-    if suffix == ".bvh":
-        return "bvh"
-    if suffix == ".npz":
-        return "amass"
-    if suffix == ".npy":
-        return "humanml3d"
-    raise MotionImportError(f"{path}: cannot tell the motion format from the suffix; give --motion-format {'|'.join(FORMATS)}")
-
-
-def load_motion_file(path: str | Path, fmt: str | None = None, scale: float | None = None) -> HOIMotion:
-    """Import a motion file in ``fmt`` (guessed from the suffix when None)."""
-    path = Path(path)
-    if not path.is_file():
-        raise MotionImportError(f"--motion {path}: no such file")
-    fmt = fmt or guess_format(path)
-    if fmt == "bvh":
-        return load_bvh(path, scale=scale)
-    if fmt == "amass":
-        return load_amass(path)
-    if fmt == "humanml3d":
-        return load_humanml3d(path)
-    raise MotionImportError(f"unknown motion format {fmt!r}; choose {', '.join(FORMATS)}")
+    return at_reference_fps(motion)

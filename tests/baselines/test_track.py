@@ -1,0 +1,123 @@
+"""The ``track`` baseline on a short clip of BoxHold with the small ``test`` preset."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baselines.track import TrackerConfig, track
+from baselines.track.cost import entity_velocities, reward_log_terms
+from baselines.track.engine import MujocoRolloutEngine
+from baselines.track.tracker import RESIDUAL_SCALE_RAD, build_problem, initial_state
+from metrics import score
+from zerohoi_env import rewards as rw
+from zerohoi_env.envs.track import HOITrackEnv
+from zerohoi_env.tasks import TaskBundle
+
+TASK = "BoxHold"
+CLIP = 40
+
+
+@pytest.fixture(scope="module")
+def bundle():
+    return TaskBundle.load(TASK)
+
+
+@pytest.fixture(scope="module")
+def tracked(bundle):
+    return track(bundle, TrackerConfig.test(), seed=0, num_frames=CLIP, progress=False)
+
+
+def _pd_playback(bundle, frames):
+    env = HOITrackEnv(bundle)
+    env.reset(seed=0)
+    for _ in range(frames - 1):
+        _, _, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape))
+        if terminated or truncated:
+            break
+    return env.rollout_motion()
+
+
+def _same(a, b):
+    for field in ("root_pos", "local_rot", "object_pos", "object_rot", "contact_forces"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+
+
+def test_beats_pd_playback_and_keeps_the_box(bundle, tracked):
+    pd = _pd_playback(bundle, CLIP)
+    assert tracked.complete and tracked.motion.num_frames == CLIP
+    mpjpe = lambda m: score(m, bundle.object_mesh, reference=bundle.reference)["MPJPE"]["value"]  # noqa: E731
+    assert mpjpe(tracked.motion) < mpjpe(pd)
+    obj_err = lambda m: np.linalg.norm(m.object_pos[-1] - bundle.reference.object_pos[m.num_frames - 1])  # noqa: E731
+    assert obj_err(tracked.motion) < 0.10 and obj_err(tracked.motion) < obj_err(pd)
+    assert not tracked.outcome["fell"]
+    # The hands hold the box: the object pushes on both hand chains in most frames.
+    forces = np.linalg.norm(tracked.motion.contact_forces[:, [20, 21, 22, 23]], axis=-1)
+    assert (forces[:, [0, 2]].max(axis=1) > 1.0).mean() > 0.8 and (forces[:, [1, 3]].max(axis=1) > 1.0).mean() > 0.8
+    assert tracked.motion.meta["method"] == "track"
+
+
+def test_same_seed_is_bit_identical(bundle, tracked):
+    again = track(bundle, TrackerConfig.test(), seed=0, num_frames=CLIP, progress=False)
+    _same(tracked.motion, again.motion)
+
+
+def test_perturbed_start_is_recovered(bundle, tracked):
+    noisy = track(bundle, TrackerConfig.test(), seed=1, init_noise=0.1, num_frames=CLIP, progress=False)
+    ref = bundle.reference.joints
+    first = np.linalg.norm(noisy.motion.joints[0] - ref[0], axis=-1).mean()
+    last = np.linalg.norm(noisy.motion.joints[-1] - ref[CLIP - 1], axis=-1).mean()
+    clean_last = np.linalg.norm(tracked.motion.joints[-1] - ref[CLIP - 1], axis=-1).mean()
+    assert first > 0.02  # the noise moved the body
+    assert last < clean_last + 0.015
+    assert noisy.outcome["object_err_final_m"] < 0.10 and not noisy.outcome["fell"]
+
+
+def test_stop_and_resume_equals_an_uninterrupted_run(bundle, tmp_path):
+    config = TrackerConfig.test(checkpoint_every=4)
+    frames = 16
+    whole = track(bundle, config, seed=3, num_frames=frames, progress=False)
+    path = tmp_path / "ckpt.npz"
+    part = track(bundle, config, seed=3, num_frames=frames, checkpoint=path, stop_after=6, progress=False)
+    assert not part.complete and part.motion.num_frames == 7 and path.exists()
+    resumed = track(bundle, config, seed=3, num_frames=frames, checkpoint=path, progress=False)
+    assert resumed.complete
+    _same(whole.motion, resumed.motion)
+    with pytest.raises(ValueError, match="checkpoint"):
+        track(bundle, config, seed=4, num_frames=frames, checkpoint=path, progress=False)
+
+
+def test_cost_is_the_envs_reward_on_the_same_states(bundle):
+    """The env's info terms after random residual actions equal the cost's reward terms computed
+    from a rollout of the same PD targets through the tracker's engine."""
+    config = TrackerConfig.test()
+    problem = build_problem(bundle, config)
+    env = HOITrackEnv(bundle)
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (6, 69))
+    infos = [env.step(a)[4] for a in actions]
+
+    state = initial_state(problem, config, seed=0, init_noise=0.0)
+    import mujoco
+
+    data = mujoco.MjData(problem.model)
+    mujoco.mj_setState(problem.model, data, state.sim_state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    full = np.empty(mujoco.mj_stateSize(problem.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(problem.model, data, full, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    frames = np.arange(1, len(actions) + 1)
+    ctrl = problem.ref.hinge[frames] + RESIDUAL_SCALE_RAD * actions
+    nsub = problem.sim.substeps
+    _, sens = MujocoRolloutEngine(problem.model).rollout(full, np.repeat(ctrl[None], nsub, axis=1), data.qacc_warmstart.copy())
+    sensors = problem.layout.split(sens[:, nsub - 1::nsub])
+    vel, vel_before = entity_velocities(sensors["pos"], state.prev_pos, state.prev_vel, problem.ref.fps)
+    terms = reward_log_terms(sensors["pos"], sensors["quat"], sensors["angvel"], vel, vel_before, sensors["force"], actions[None],
+                             problem.targets.window(frames), problem.labels, rw.RewardWeights())
+    for key in ("body", "obj", "reg", "contact"):
+        np.testing.assert_allclose(np.exp(terms[f"log_{key}"][0]), [i[f"r_{key}"] for i in infos], rtol=1e-9, atol=1e-12, err_msg=key)
+    # ... and the readable scalar definitions agree on one of those states.
+    h = 3
+    pos, quat = sensors["pos"][0, h], sensors["quat"][0, h]
+    ref = problem.targets.window(frames[h:h + 1])
+    r_body = rw.body_reward(pos[:24], ref.pos[0, :24], quat[:24], ref.quat[0, :24], vel[0, h, :24], ref.vel[0, :24],
+                            sensors["angvel"][0, h, :24], ref.angvel[0, :24])
+    assert r_body == pytest.approx(infos[h]["r_body"], rel=1e-9)
