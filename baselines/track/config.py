@@ -19,12 +19,15 @@ class CostWeights:
     """Weights of the planning cost (per 30 Hz step, summed over the horizon).
 
     The first four scale the negative log of the env's own reward terms (``-log R_body`` etc.,
-    :mod:`zerohoi_env.rewards`), so 1.0 means "exactly the task's reward". The rest are the
+    :mod:`zerohoi_env.rewards`), so 1.0 means "exactly the task's reward" (the body term gets 20:
+    at 1 the planner traded the whole pose for centimetres of object error; on a 40-frame BoxHold
+    clip with the ``test`` preset MPJPE went 71 -> 24 mm and the final object error 22 -> 6 cm
+    with 20 and the small noise below, PD playback: 46 mm, 15 cm). The rest are the
     tracker's additions: the object's reward alone is too flat to keep a 0.2 kg box between two
     rigid palms, and the body reward alone does not see a fall coming.
     """
 
-    body: float = 1.0
+    body: float = 20.0  # the body reward alone is ~0.05 per step, too flat next to the object's
     obj: float = 1.0
     reg: float = 1.0
     contact: float = 1.0
@@ -48,7 +51,8 @@ class TrackerConfig:
         iterations: sample-and-select rounds per control step (each around the previous best).
         arm_noise_std_rad, body_noise_std_rad: std of the knot noise on the arm hinges (thorax
             to hand) and on all others; legs and trunk get less because noise there tips the
-            body over.
+            body over. Small on purpose: with 0.15 / 0.03 rad on 69 hinges no candidate beat the
+            nominal plan once the body term had its weight.
         squeeze_m: how far (m) the PD targets of a hand in reference contact are moved into the
             object (along the inward surface normal, by damped least squares on the arm's
             Jacobian): the reference puts palms *on* the surface, which makes no squeeze.
@@ -60,8 +64,8 @@ class TrackerConfig:
     horizon_steps: int = 8
     num_knots: int = 3
     iterations: int = 1
-    arm_noise_std_rad: float = 0.15
-    body_noise_std_rad: float = 0.03
+    arm_noise_std_rad: float = 0.03
+    body_noise_std_rad: float = 0.01
     squeeze_m: float = 0.03
     checkpoint_every: int = 10
     nthread: int = 1

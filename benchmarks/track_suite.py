@@ -1,0 +1,103 @@
+"""The ``track`` baseline against PD playback on the built-in tasks.
+
+For each task: PD playback (``HOITrackEnv``, zero residual action, until it terminates or the
+reference ends) and ``baselines.track.track`` (the ``--preset``, seed 0), both scored with
+``metrics.score`` against the task's reference. Columns:
+
+* ``success``: no fall (nor early termination, for PD playback) and the object within 10 cm of its
+  reference at the reference's last frame (a run that ends early fails);
+* ``CP_ref``: CP (CHOIS's rule) over the frames where the *reference* has hand contact; frames a
+  run did not reach count as no contact;
+* ``IV`` against ``IV_kin``, the kinematic reference's own IV (``iv_not_worse`` counts IV <= IV_kin);
+* ``FS`` mm/frame, ``MPJPE`` mm against the reference, ``s/sim_s`` wall seconds per simulated second.
+
+Usage: ``MUJOCO_GL=egl OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/track_suite.py [--tasks A,B] [--preset cpu|test] [--frames N]``
+Ends with ``RESULT tasks=.. success=.. cp_contact_min=.. iv_not_worse=.. fs_mean=.. mpjpe_mm=.. s_per_sim_s=..``
+(the track figures) followed by the same figures for PD playback, prefixed ``pd_``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from baselines.track import TrackerConfig, track
+from metrics import score
+from metrics.scoring import evaluate
+from zerohoi_env.envs.track import HOITrackEnv
+from zerohoi_env.tasks import TaskBundle, list_tasks
+
+SUCCESS_OBJECT_ERR_M = 0.10
+
+
+def pd_playback(bundle: TaskBundle, num_frames: int):
+    """(motion, success, seconds) of the env's zero-residual rollout."""
+    env = HOITrackEnv(bundle)
+    env.reset(seed=0)
+    started, steps, terminated = time.perf_counter(), 0, False
+    while steps < num_frames - 1:
+        _, _, terminated, truncated, info = env.step(np.zeros(env.action_space.shape))
+        steps += 1
+        if terminated or truncated:
+            break
+    seconds = time.perf_counter() - started
+    motion = env.rollout_motion()
+    ok = (not terminated) and motion.num_frames == num_frames and info["object_pos_err_m"] < SUCCESS_OBJECT_ERR_M
+    return motion, bool(ok), seconds / (steps / motion.fps)
+
+
+def row(bundle: TaskBundle, motion, success: bool, s_per_sim_s: float, ref_contact: np.ndarray, iv_kin: float, num_frames: int) -> dict:
+    scores = score(motion, bundle.object_mesh, reference=bundle.reference)
+    _, frames = evaluate(motion, bundle.object_mesh)
+    contact = np.zeros(num_frames, bool)
+    contact[:motion.num_frames] = frames["contact"][:num_frames] > 0.5
+    cp_ref = 100.0 * contact[ref_contact].mean() if ref_contact.any() else float("nan")
+    err = np.linalg.norm(motion.object_pos[-1] - bundle.reference.object_pos[motion.num_frames - 1])
+    return {
+        "success": success, "frames": motion.num_frames, "obj_err_cm": 100 * err, "CP_ref": cp_ref,
+        "IV": scores["IV"]["value"], "IV_kin": iv_kin, "FS": scores["FS"]["value"], "MPJPE": scores["MPJPE"]["value"], "s_per_sim_s": s_per_sim_s,
+    }
+
+
+def summary(rows: list[dict], prefix: str = "") -> str:
+    cps = [r["CP_ref"] for r in rows if np.isfinite(r["CP_ref"])]
+    figures = {
+        "tasks": len(rows), "success": sum(r["success"] for r in rows), "cp_contact_min": f"{min(cps):.1f}" if cps else "nan",
+        "iv_not_worse": sum(r["IV"] <= r["IV_kin"] + 1e-9 for r in rows), "fs_mean": f"{np.mean([r['FS'] for r in rows]):.3f}",
+        "mpjpe_mm": f"{np.mean([r['MPJPE'] for r in rows]):.1f}", "s_per_sim_s": f"{np.mean([r['s_per_sim_s'] for r in rows]):.2f}",
+    }
+    return " ".join(f"{prefix}{k}={v}" for k, v in figures.items())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", default=",".join(list_tasks()), help="comma-separated task names (default: the 12 built-in)")
+    parser.add_argument("--preset", default="cpu", choices=("cpu", "test"))
+    parser.add_argument("--frames", type=int, default=None, help="simulate only the first N frames of each task")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    config = getattr(TrackerConfig, args.preset)()
+    header = f"{'task':16s} {'method':11s} {'ok':>3s} {'frames':>6s} {'obj_cm':>6s} {'CP_ref%':>7s} {'IV':>7s} {'IV_kin':>7s} {'FS':>6s} {'MPJPE':>6s} {'s/sim_s':>7s}"
+    print(header)
+    rows: dict[str, list[dict]] = {"track": [], "pd-playback": []}
+    for name in args.tasks.split(","):
+        bundle = TaskBundle.load(name)
+        n = bundle.reference.num_frames if args.frames is None else min(args.frames, bundle.reference.num_frames)
+        _, ref_frames = evaluate(bundle.reference, bundle.object_mesh)
+        ref_contact = ref_frames["contact"][:n] > 0.5
+        iv_kin = score(bundle.reference, bundle.object_mesh)["IV"]["value"]
+        pd_motion, pd_ok, pd_speed = pd_playback(bundle, n)
+        result = track(bundle, config, args.seed, num_frames=n, progress=False)
+        for method, motion, ok, speed in (("track", result.motion, result.outcome["success"], result.outcome["s_per_sim_s"]),
+                                          ("pd-playback", pd_motion, pd_ok, pd_speed)):
+            r = row(bundle, motion, ok, speed, ref_contact, iv_kin, n)
+            rows[method].append(r)
+            print(f"{name:16s} {method:11s} {'yes' if r['success'] else 'no':>3s} {r['frames']:6d} {r['obj_err_cm']:6.1f} {r['CP_ref']:7.1f} "
+                  f"{r['IV']:7.2f} {r['IV_kin']:7.2f} {r['FS']:6.3f} {r['MPJPE']:6.1f} {r['s_per_sim_s']:7.2f}", flush=True)
+    print(f"RESULT {summary(rows['track'])} {summary(rows['pd-playback'], 'pd_')}")
+
+
+if __name__ == "__main__":
+    main()
