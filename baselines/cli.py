@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from zerohoi_env.cli import Command
+
 
 def register_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", required=True, help="task name or bundle folder")
@@ -114,3 +116,8 @@ def run_export(args: argparse.Namespace) -> int:
 
     print(f"wrote {write_chois_waypoints(args.task, args.out)}")
     return 0
+
+
+train = Command("train a PPO tracker on a task (resumable, TensorBoard, policy-only export)", register_train, run_train)
+eval_ = Command("run a method on a task (kinematic, pd-playback, ppo, imports, module:function) and score it", register_eval, run_eval)
+export = Command("export a task for other methods (chois-waypoints)", register_export, run_export)

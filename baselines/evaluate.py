@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.tasks import TaskBundle, find_task, load_task
+from zerohoi_env.tasks import TaskBundle, load_task
 
 METHODS: tuple[str, ...] = ("kinematic", "pd-playback", "ppo", "zero-action", "random")
 PREFIXED: tuple[str, ...] = ("ppo", "chois", "hoidiff", "generic")
@@ -152,8 +152,9 @@ def _imported_motion(spec: MethodSpec, opts: EvalOptions) -> HOIMotion:
     return motions[opts.index]
 
 
-def evaluate(task: str, method: str, seed: int = 0, **options: Any) -> EvalResult:
-    """Run ``method`` on ``task`` (a registered name or a bundle folder) and score the motion.
+def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **options: Any) -> EvalResult:
+    """Run ``method`` on ``task`` (a registered name, a bundle folder or a loaded bundle, which is
+    then used as it is) and score the motion.
 
     Returns an :class:`EvalResult`; ``outcome`` holds ``success``, ``episode_len`` and
     ``label_agreement`` for physics methods and is ``{}`` for kinematic ones (the reference and
@@ -164,8 +165,7 @@ def evaluate(task: str, method: str, seed: int = 0, **options: Any) -> EvalResul
     if not isinstance(seed, numbers.Integral) or isinstance(seed, bool) or seed < 0:
         raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
     seed = int(seed)
-    path = find_task(task)
-    bundle: TaskBundle = load_task(path)
+    bundle = task if isinstance(task, TaskBundle) else load_task(task)
     start = time.perf_counter()
     if spec.kind == "kinematic":
         if opts.video:
@@ -177,9 +177,9 @@ def evaluate(task: str, method: str, seed: int = 0, **options: Any) -> EvalResul
     else:
         from baselines.rollout import make_policy, run_episode
 
-        policy, action_mode = make_policy(spec, path, seed=seed, deterministic=opts.deterministic)
+        policy, action_mode = make_policy(spec, bundle.name, seed=seed, deterministic=opts.deterministic)
         episode = run_episode(
-            path, bundle, policy, seed=seed, action_mode=opts.action_mode or action_mode,
+            bundle, policy, seed=seed, action_mode=opts.action_mode or action_mode,
             init_noise=opts.init_noise, video=opts.video,
         )
         motion, outcome, object_mesh = episode.motion, episode.outcome, bundle.object_mesh

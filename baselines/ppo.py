@@ -132,7 +132,7 @@ def _env_factory(task: str, config: PPOConfig, seed: int, rank: int):
         import torch
 
         torch.set_num_threads(1)
-        from baselines.rollout import make_env
+        from zerohoi_env.envs.registration import make_env
 
         env = make_env(task, action_mode=config.action_mode, init_noise=config.init_noise, random_start=config.random_start,
                        reward_mode=config.reward_mode)
@@ -286,7 +286,7 @@ def export_policy(model, normalizer: ObsNormalizer | None, path: str | os.PathLi
 def current_obs_layout() -> list[list]:
     """The env's observation layout ``[[name, size], ...]``: a policy only fits the layout it
     was trained on, so it is recorded with the weights and checked when they are loaded."""
-    from zerohoi_env.envs.track import OBS_LAYOUT
+    from zerohoi_env.envs.constants import OBS_LAYOUT
 
     return [[name, int(size)] for name, size in OBS_LAYOUT]
 

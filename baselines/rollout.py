@@ -17,9 +17,10 @@ The outcome of an episode (the paper's physics-stage questions):
 - ``episode_len``: policy steps before termination or truncation.
 - ``label_agreement``: over the labelled parts (``contact`` and ``separate``) and the simulated
   frames, the share of part-frames whose object contact matches the label: a ``contact`` part
-  should touch the object, a ``separate`` part should not. A part touches the object in a frame
-  when the object's force on any of its bodies (:data:`zerohoi_env.skeleton.LABEL_PART_BODIES`)
-  exceeds ``CONTACT_FORCE_THRESHOLD_N``. None when the task has no labels.
+  should touch the object, a ``separate`` part should not. "Touches" is the contact reward's own
+  rule, :func:`zerohoi_env.rewards.part_touches` (the summed object force on the part's bodies
+  reaches the reward's threshold), so the outcome and the reward agree. None when the task has no
+  labels.
 """
 
 from __future__ import annotations
@@ -32,17 +33,13 @@ from typing import Callable
 import numpy as np
 
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.rewards import RewardWeights
-from zerohoi_env.skeleton import BODY_INDEX, LABEL_PART_BODIES
+from zerohoi_env.envs.registration import make_env
+from zerohoi_env.rewards import ContactLabels, RewardWeights, labelled_part_forces, part_touches
 from zerohoi_env.tasks import TaskBundle
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
 SUCCESS_OBJECT_ERR_M = 0.10
-CONTACT_FORCE_THRESHOLD_N = RewardWeights().contact_threshold_n
-"""Object force on a body above which the body counts as touching the object (newtons): the
-env's contact-reward threshold, so the outcome and the reward agree on what contact is."""
-ENV_ID = "ZeroHOI/Track-v0"
 
 
 @dataclass
@@ -52,27 +49,15 @@ class Episode:
     rewards: list[float] = field(default_factory=list)
 
 
-def make_env(task: str | Path, action_mode: str = "residual", init_noise: float = 0.0, render_mode: str | None = None, **kwargs):
-    """``gymnasium.make("ZeroHOI/Track-v0", ...)`` for a task name or bundle folder."""
-    import gymnasium
-
-    import zerohoi_env.envs  # noqa: F401  (registers the ZeroHOI ids)
-
-    return gymnasium.make(ENV_ID, task=str(task), action_mode=action_mode, init_noise=init_noise, render_mode=render_mode, **kwargs)
-
-
 def label_agreement(contact_forces: np.ndarray | None, contact: list[str], separate: list[str],
-                    threshold_n: float = CONTACT_FORCE_THRESHOLD_N) -> float | None:
+                    weights: RewardWeights = RewardWeights()) -> float | None:
     """Share of labelled part-frames whose simulated object contact matches the labels (see the
-    module docstring); None without labels or without contact forces."""
+    module docstring); None without labels or without contact forces (T, 24, 3) N."""
     if contact_forces is None or not (contact or separate):
         return None
-    touching_body = np.linalg.norm(contact_forces, axis=-1) > threshold_n
-    agree = []
-    for part, wanted in [(p, True) for p in contact] + [(p, False) for p in separate]:
-        bodies = [BODY_INDEX[b] for b in LABEL_PART_BODIES[part]]
-        agree.append(touching_body[:, bodies].any(axis=1) == wanted)
-    return float(np.mean(agree))
+    labels = ContactLabels.from_lists(contact, separate)
+    touching = part_touches(labelled_part_forces(contact_forces, labels), weights)
+    return float(np.mean(touching == (labels.separate < 0.5)))
 
 
 def _action_space_sampler(env, seed: int) -> Policy:
@@ -94,8 +79,8 @@ def load_callable(spec: str) -> Policy:
     return fn
 
 
-def make_policy(spec, task_path: Path, seed: int = 0, deterministic: bool = True) -> tuple[Policy | str, str]:
-    """``(policy, action_mode)`` for a parsed method (:class:`baselines.evaluate.MethodSpec`).
+def make_policy(spec, task_name: str, seed: int = 0, deterministic: bool = True) -> tuple[Policy | str, str]:
+    """``(policy, action_mode)`` for a parsed method (:class:`baselines.evaluate.MethodSpec`) on the named task.
 
     ``random`` returns the marker ``"random"``: its sampler needs the env's action space and is
     built in :func:`run_episode`.
@@ -111,7 +96,7 @@ def make_policy(spec, task_path: Path, seed: int = 0, deterministic: bool = True
     if spec.kind == "ppo":
         from baselines import ppo
 
-        loaded = ppo.load_policy(spec.arg if spec.arg else ppo.shipped_policy_path(task_path), deterministic=deterministic)
+        loaded = ppo.load_policy(spec.arg if spec.arg else ppo.shipped_policy_path(task_name), deterministic=deterministic)
         return loaded.act, loaded.action_mode
     raise ValueError(f"method: {spec.kind!r} is not a physics method")
 
@@ -132,10 +117,10 @@ def _write_video(frames: list[np.ndarray], path: str | Path, fps: float) -> None
     tmp.replace(path)
 
 
-def run_episode(task_path: Path, bundle: TaskBundle, policy: Policy | str, seed: int = 0, action_mode: str = "residual",
+def run_episode(bundle: TaskBundle, policy: Policy | str, seed: int = 0, action_mode: str = "residual",
                 init_noise: float = 0.0, video: str | None = None) -> Episode:
-    """One episode from ``reset(seed=seed)`` to termination or the reference's end."""
-    env = make_env(task_path, action_mode=action_mode, init_noise=init_noise, render_mode="rgb_array" if video else None)
+    """One episode of the loaded task from ``reset(seed=seed)`` to termination or the reference's end."""
+    env = make_env(bundle, action_mode=action_mode, init_noise=init_noise, render_mode="rgb_array" if video else None)
     try:
         if policy == "random":
             policy = _action_space_sampler(env, seed)

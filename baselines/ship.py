@@ -1,6 +1,6 @@
 """Ship a trained run as ``baselines/policies/<Task>.pt`` with its record, compared to pd-playback.
 
-    python -m baselines.ship RUN_DIR --task NAME [--which best|last] [--seeds 5] [--init-noise 0.02]
+    zerohoi ship RUN_DIR --task NAME [--which best|last] [--seeds 5] [--init-noise 0.02]
 
 The record (``<Task>.json``, beside the weights, also what :func:`baselines.ppo.load_policy`
 reads) holds the training command, timesteps, wall time, the training curve (one row per
@@ -23,6 +23,7 @@ from baselines.evaluate import evaluate
 from baselines.ppo import POLICY_DIR
 from metrics import mpjpe_mm
 from zerohoi_env.tasks import load_task
+from zerohoi_env.cli import Command
 from zerohoi_env.io import atomic_write_bytes
 
 COMPARED_SCORES = ("MPJPE", "object_pos_error", "FS", "CP", "IV")
@@ -95,15 +96,16 @@ def ship(run_dir: str | Path, task: str, which: str = "best", seeds: int = 5, in
     return target
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("run_dir")
+def register(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", help="a 'zerohoi train' run folder")
     p.add_argument("--task", required=True)
     p.add_argument("--which", default="best", choices=["best", "last"])
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--init-noise", type=float, default=0.02)
     p.add_argument("--command", help="the training command to record")
-    args = p.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
     target = ship(args.run_dir, args.task, args.which, args.seeds, args.init_noise, args.command)
     means = json.loads(target.with_suffix(".json").read_text())["comparison"]["mean"]
     for name, m in means.items():
@@ -114,5 +116,4 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+ship_command = Command("ship a trained run as the task's built-in PPO policy, with its comparison to pd-playback", register, run)

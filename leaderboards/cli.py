@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from zerohoi_env.cli import Command
+
 DEFAULT_DB = "results.sqlite"
 DEFAULT_BASELINE = str(Path(__file__).with_name("baseline.json"))
 TERMINAL_METRICS = ("FS", "IV", "CP", "success")
@@ -226,3 +228,8 @@ def _import(args) -> int:
         ids = store.import_json(data)
     print(f"imported {len(ids)} runs into {args.db}")
     return 0
+
+
+benchmark = Command("run the benchmark (tasks x methods x seeds), store the scores, print the leaderboard",
+                    register_benchmark, run_benchmark)
+leaderboard = Command("show, check (regression gate), export and import stored results", register_leaderboard, run_leaderboard)

@@ -11,6 +11,8 @@ import os
 import sys
 from pathlib import Path
 
+from zerohoi_env.cli import Command
+
 
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("motion", help="HOIMotion .npz file to score")
@@ -84,3 +86,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{args.motion}: {motion.num_frames} frames at {motion.fps:g} fps")
         print(format_table(result))
     return 0
+
+
+score = Command("score an HOIMotion file: FS, IV, CP and extras with units and definition versions", register, run)

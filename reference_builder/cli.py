@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from zerohoi_env.cli import Command
+
 
 def register_build(p: argparse.ArgumentParser) -> None:
     p.add_argument("prompt", help='the interaction, e.g. "a man is lifting a barbell with both hands"')
@@ -60,7 +62,7 @@ def register_tasks(p: argparse.ArgumentParser) -> None:
 
 
 def run_tasks(args: argparse.Namespace) -> int:
-    from zerohoi_env.tasks import TaskBundle, find_task, list_tasks
+    from zerohoi_env.tasks import TaskBundle, TaskHeader, find_task, list_tasks
 
     if args.tasks_command == "list":
         tasks = list_tasks()
@@ -69,10 +71,8 @@ def run_tasks(args: argparse.Namespace) -> int:
             return 0
         rows = []
         for name, path in tasks.items():
-            meta = json.loads((path / "task.json").read_text())
-            frames = int(meta.get("num_frames", 0))
-            rows.append((name, f"{frames} fr / {frames / float(meta.get('fps', 30.0)):.1f} s",
-                         meta.get("object", {}).get("category", "?"), meta.get("prompt", "")))
+            h = TaskHeader.read(path)
+            rows.append((name, f"{h.num_frames} fr / {h.num_frames / h.fps:.1f} s", h.object_category, h.prompt))
         width = max((len(r[0]) for r in rows), default=4)
         print(f"{'task':<{width}}  {'length':<16}  {'object':<11}  prompt")
         for r in rows:
@@ -98,3 +98,7 @@ def run_tasks(args: argparse.Namespace) -> int:
         print(f"  {stage:<14}{text if len(text) <= 160 else text[:157] + '...'}")
     print(f"hash      {b.content_hash()}")
     return 0
+
+
+build = Command("build a TaskBundle from a text prompt (offline, stage by stage, with provenance)", register_build, run_build)
+tasks = Command("list registered tasks, or show one task's contact labels and provenance", register_tasks, run_tasks)

@@ -2,8 +2,8 @@
 
 The five prompts of the paper's image-pipeline figure, its video example ("a man is raising a
 wooden box above his head") and the objects of its analysis section (flag, mop, camera,
-volleyball, yoga ball). The bundles ship prebuilt; ``python -m reference_builder.suite`` rebuilds
-them (the smoke task ``BoxHold`` is the foundation's and is not rebuilt here).
+volleyball, yoga ball). The bundles ship prebuilt; ``zerohoi suite`` rebuilds them, and the
+procedural smoke task ``BoxHold`` (:mod:`zerohoi_env.procedural`) with them.
 
 Suite settings differ from a default ``zerohoi build`` in one documented way: objects are
 remeshed to 2 cm edges instead of 1 cm, which keeps the whole suite under 20 MB (CP's 5 cm
@@ -15,9 +15,9 @@ seated person) take the prior's pose, as each bundle's ``provenance.pose6d.repla
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
+from zerohoi_env.cli import Command
 from zerohoi_env.tasks import builtin_tasks_dir
 
 SUITE: dict[str, str] = {
@@ -34,6 +34,8 @@ SUITE: dict[str, str] = {
     "YogaBallHold": "a man is holding a yoga ball with both hands",
 }
 SUITE_MAX_EDGE_M = 0.02
+PROCEDURAL_TASK = "BoxHold"
+"""The smoke task built by :mod:`zerohoi_env.procedural`, not by the prompt pipeline."""
 SUITE_MILESTONES = 8
 
 
@@ -54,18 +56,25 @@ def build_suite(out_dir: str | Path | None = None, names: list[str] | None = Non
     return results
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("names", nargs="*", help="suite tasks to build (default: all)")
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("names", nargs="*", help=f"tasks to build (default: all, {PROCEDURAL_TASK} included)")
     parser.add_argument("--out", default=None, help="folder to write into (default: the package's data/tasks)")
     parser.add_argument("--pose6d", default="fit", choices=("gt", "fit", "auto"))
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    for name, res in build_suite(args.out, args.names or None, args.pose6d, args.seed).items():
+
+
+def run(args: argparse.Namespace) -> int:
+    names = args.names or [PROCEDURAL_TASK, *SUITE]
+    out_dir = Path(args.out) if args.out else builtin_tasks_dir()
+    if PROCEDURAL_TASK in names:
+        from zerohoi_env.procedural import box_hold_bundle
+
+        print(f"{PROCEDURAL_TASK}: wrote {box_hold_bundle().save(out_dir / PROCEDURAL_TASK)}")
+    rest = [n for n in names if n != PROCEDURAL_TASK]
+    for name, res in (build_suite(out_dir, rest, args.pose6d, args.seed) if rest else {}).items():
         print(f"{name}: " + "  ".join(f"{k}={v:.2f}s" for k, v in res.timings_s.items()) + "  " +
               "  ".join(f"{k}={v}" for k, v in res.checks.items()))
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+suite = Command("rebuild the built-in task suite (the paper's prompts and the procedural BoxHold)", register, run)

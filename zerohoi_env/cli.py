@@ -1,51 +1,59 @@
-"""The ``zerohoi`` console script.
+"""The ``zerohoi`` console script: a dispatcher that knows no package above the core.
 
-Each subcommand lives in its own module with ``register(parser)`` (arguments only, nothing heavy
-imported) and ``run(args) -> int``. Only the chosen subcommand's module is imported, so
-``zerohoi --help`` stays fast whatever the packages below it import.
+Each package declares its subcommands as entry points of the group ``zerohoi.commands`` (in
+``pyproject.toml``), each pointing at a :class:`Command` (its help line, ``register(parser)`` that
+adds arguments without heavy imports, and ``run(args) -> int``). Only the chosen subcommand's
+module is imported, so ``zerohoi --help`` stays fast whatever the packages below it import.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
+from dataclasses import dataclass
+from importlib.metadata import EntryPoint, entry_points
+from typing import Callable
 
-SUBCOMMANDS: list[tuple[str, str, str]] = [
-    ("info", "zerohoi_env.cli_core", "versions of Python, MuJoCo, torch, numpy and the offscreen GL backend"),
-    ("motion", "zerohoi_env.cli_core", "inspect HOIMotion files"),
-    ("build", "reference_builder.cli", "build a TaskBundle from a text prompt (offline, stage by stage, with provenance)"),
-    ("tasks", "reference_builder.cli", "list registered tasks, or show one task's contact labels and provenance"),
-    ("score", "metrics.cli", "score an HOIMotion file: FS, IV, CP and extras with units and definition versions"),
-    ("train", "baselines.cli", "train a PPO tracker on a task (resumable, TensorBoard, policy-only export)"),
-    ("eval", "baselines.cli", "run a method on a task (kinematic, pd-playback, ppo, imports, module:function) and score it"),
-    ("export", "baselines.cli", "export a task for other methods (chois-waypoints)"),
-    ("benchmark", "leaderboards.cli", "run the benchmark (tasks x methods x seeds), store the scores, print the leaderboard"),
-    ("leaderboard", "leaderboards.cli", "show, check (regression gate), export and import stored results"),
-]
+GROUP = "zerohoi.commands"
 
 
-def _parser(selected: str | None) -> argparse.ArgumentParser:
+@dataclass(frozen=True)
+class Command:
+    """One ``zerohoi`` subcommand."""
+
+    help: str
+    register: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+def commands() -> dict[str, EntryPoint]:
+    """The declared subcommands, by name (sorted)."""
+    return {ep.name: ep for ep in sorted(entry_points(group=GROUP), key=lambda ep: ep.name)}
+
+
+def _parser(available: dict[str, EntryPoint], selected: str | None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="zerohoi",
-        description="ZeroHOI Bench: physics-based human-object interaction tasks, baselines and metrics.",
+        description="ZeroHOI Bench: physics-based human-object interaction tasks, baselines and metrics. "
+                    "'zerohoi COMMAND --help' describes a command.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, module, help_text in SUBCOMMANDS:
-        p = sub.add_parser(name, help=help_text, description=help_text)
+    for name, ep in available.items():
         if name == selected:
-            mod = importlib.import_module(module)
-            register = getattr(mod, f"register_{name}", None) or mod.register
-            register(p)
-            p.set_defaults(_run=getattr(mod, f"run_{name}", None) or mod.run)
+            command: Command = ep.load()
+            p = sub.add_parser(name, help=command.help, description=command.help)
+            command.register(p)
+            p.set_defaults(_run=command.run)
+        else:
+            sub.add_parser(name, help=f"(from {ep.module.split('.')[0]})")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    names = {name for name, _, _ in SUBCOMMANDS}
+    available = commands()
     selected = next((a for a in argv if not a.startswith("-")), None)
-    parser = _parser(selected if selected in names else None)
+    parser = _parser(available, selected if selected in available else None)
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()

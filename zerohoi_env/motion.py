@@ -24,8 +24,6 @@ from zerohoi_env.io import atomic_write_bytes, read_npz_file, write_npz_bytes
 from zerohoi_env.skeleton import NUM_BODIES, forward_kinematics
 
 SCHEMA_VERSION = 1
-REFERENCE_FPS = 30.0
-"""Frame rate of every task reference (importers resample to it)."""
 UNIT_QUAT_TOLERANCE = 1e-3
 """Largest accepted | |q| - 1 | (float32 storage keeps unit quaternions within ~1e-7)."""
 

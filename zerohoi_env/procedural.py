@@ -3,7 +3,7 @@
 The reference builder has the full library of motion primitives; this module only holds the one
 pose the foundation needs to ship a task before the builder exists.
 
-Run ``python -m zerohoi_env.procedural`` to rebuild ``zerohoi_env/data/tasks/BoxHold``.
+``zerohoi suite BoxHold`` rebuilds ``zerohoi_env/data/tasks/BoxHold``.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.objects import remesh
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, REST_OFFSETS, forward_kinematics, local_from_global, rest_pose
-from zerohoi_env.tasks import TaskBundle, builtin_tasks_dir, make_procedural_bundle
+from zerohoi_env.tasks import TaskBundle, make_procedural_bundle
 
 CLEARANCE_M = 0.001
 BOX_DEPTH_M = 0.20
@@ -103,8 +103,3 @@ def box_hold_bundle() -> TaskBundle:
         },
     )
 
-
-if __name__ == "__main__":
-    out = builtin_tasks_dir() / "BoxHold"
-    box_hold_bundle().save(out)
-    print(f"wrote {out}")

@@ -136,9 +136,18 @@ class ContactLabels:
 
 
 def labelled_part_forces(body_forces: np.ndarray, labels: ContactLabels) -> np.ndarray:
-    """(P,) magnitude of the summed object force (N) on each labelled part from (24, 3) body forces."""
+    """(..., P) magnitude of the summed object force (N) on each labelled part from (..., 24, 3) body forces."""
     f = labels.matrix @ body_forces
     return np.sqrt(_row_dot(f, f))
+
+
+def part_touches(part_forces_n: np.ndarray, w: RewardWeights = RewardWeights()) -> np.ndarray:
+    """Whether each part touches the object: its summed object force reaches ``contact_threshold_n``.
+
+    The project's one definition of contact in simulation: the contact reward, the kernel and the
+    rollouts' ``label_agreement`` all use it.
+    """
+    return np.asarray(part_forces_n) >= w.contact_threshold_n
 
 
 def contact_reward(part_forces_n: np.ndarray, labels: ContactLabels, w: RewardWeights = RewardWeights()) -> tuple[float, float]:
@@ -149,7 +158,7 @@ def contact_reward(part_forces_n: np.ndarray, labels: ContactLabels, w: RewardWe
     """
     if labels.parts.size == 0:
         return 1.0, 1.0
-    mismatch = np.count_nonzero((part_forces_n < w.contact_threshold_n) != (labels.separate > 0.5))
+    mismatch = np.count_nonzero(part_touches(part_forces_n, w) == (labels.separate > 0.5))
     return math.exp(w.contact * mismatch), 1.0 - mismatch / int(labels.parts.size)
 
 

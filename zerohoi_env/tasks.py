@@ -29,17 +29,14 @@ import numpy as np
 import trimesh
 
 from zerohoi_env.io import atomic_write_folder
-from zerohoi_env.motion import REFERENCE_FPS, HOIMotion, MotionFormatError
+from zerohoi_env.motion import HOIMotion, MotionFormatError
+from zerohoi_env.task_index import (  # noqa: F401  (the bundle API in one import)
+    REFERENCE_FPS, SCHEMA_VERSION, TASK_PATH_ENV, TaskFormatError, TaskHeader, builtin_tasks_dir, find_task, list_tasks, task_search_path,
+)
 from zerohoi_env.objects import ObjectMeshError, convex_decomposition, mesh_hash, read_mesh, watertight_problems
 from zerohoi_env.skeleton import LABEL_PARTS
 
-SCHEMA_VERSION = 1
-TASK_PATH_ENV = "ZEROHOI_TASK_PATH"
 _IDENTITY_FILES = ("task.json", "reference.npz", "milestones.npz", "object.obj")
-
-
-class TaskFormatError(ValueError):
-    """A task bundle is missing a file or holds invalid content; the message says which."""
 
 
 def _obj_bytes(mesh: trimesh.Trimesh) -> bytes:
@@ -164,20 +161,7 @@ class TaskBundle:
     def load(cls, path_or_name: str | os.PathLike) -> "TaskBundle":
         """Load and validate a bundle from a folder or a registered task name."""
         path = find_task(path_or_name)
-        task_file = path / "task.json"
-        try:
-            meta = json.loads(task_file.read_text())
-        except FileNotFoundError:
-            raise TaskFormatError(f"{task_file}: missing") from None
-        except json.JSONDecodeError as exc:
-            raise TaskFormatError(f"{task_file}: invalid JSON ({exc})") from None
-        if not isinstance(meta, dict):
-            raise TaskFormatError(f"{task_file}: expected a JSON object")
-        if meta.get("schema_version") != SCHEMA_VERSION:
-            raise TaskFormatError(f"{task_file}: schema_version: unknown version {meta.get('schema_version')!r} (this zerohoi reads {SCHEMA_VERSION})")
-        missing = [k for k in ("name", "prompt", "object", "contact", "separate", "hand_contact", "milestone_frames") if k not in meta]
-        if missing:
-            raise TaskFormatError(f"{task_file}: missing keys {missing}")
+        meta = TaskHeader.read(path).raw
         motions = {}
         for key in ("reference", "milestones"):
             try:
@@ -200,43 +184,6 @@ class TaskBundle:
             )
         except TaskFormatError as exc:
             raise TaskFormatError(f"{path}: {exc}") from None
-
-
-def builtin_tasks_dir() -> Path:
-    return Path(__file__).parent / "data" / "tasks"
-
-
-def task_search_path() -> list[Path]:
-    """The built-in folder, then each folder of ``ZEROHOI_TASK_PATH``."""
-    extra = [Path(p) for p in os.environ.get(TASK_PATH_ENV, "").split(os.pathsep) if p]
-    return [builtin_tasks_dir()] + extra
-
-
-def list_tasks() -> dict[str, Path]:
-    """Registered task names (folder names) and their folders; earlier search-path entries win."""
-    found: dict[str, Path] = {}
-    for root in task_search_path():
-        if not root.is_dir():
-            continue
-        for folder in sorted(root.iterdir()):
-            if (folder / "task.json").is_file() and not folder.name.startswith("."):
-                found.setdefault(folder.name, folder)
-    return found
-
-
-def find_task(path_or_name: str | os.PathLike) -> Path:
-    """The folder of a bundle given as a path or a registered name."""
-    path = Path(path_or_name)
-    if (path / "task.json").is_file():
-        return path
-    tasks = list_tasks()
-    if str(path_or_name) in tasks:
-        return tasks[str(path_or_name)]
-    known = ", ".join(sorted(tasks)) or "none"
-    raise TaskFormatError(
-        f"no task bundle {str(path_or_name)!r}: not a folder with task.json, nor a registered name (known: {known}; "
-        f"add folders to {TASK_PATH_ENV})"
-    )
 
 
 def load_task(path_or_name: str | os.PathLike) -> TaskBundle:

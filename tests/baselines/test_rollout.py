@@ -6,19 +6,33 @@ import numpy as np
 import pytest
 
 from baselines.evaluate import evaluate
-from baselines.rollout import CONTACT_FORCE_THRESHOLD_N, label_agreement
+from baselines.rollout import label_agreement
+from zerohoi_env.rewards import RewardWeights
 from zerohoi_env.skeleton import BODY_INDEX
+
+THRESHOLD_N = RewardWeights().contact_threshold_n
 
 
 def test_label_agreement_counts_labelled_part_frames_by_hand():
     forces = np.zeros((4, 24, 3))
     forces[:2, BODY_INDEX["L_Hand"], 2] = 5.0  # L_Wrist part touches in frames 0, 1 (through its Hand body)
     forces[3, BODY_INDEX["Chest"], 0] = 5.0  # a separate part touches in frame 3
-    forces[:, BODY_INDEX["R_Wrist"], 1] = 0.5 * CONTACT_FORCE_THRESHOLD_N  # below the threshold: no contact
+    forces[:, BODY_INDEX["R_Wrist"], 1] = 0.5 * THRESHOLD_N  # below the threshold: no contact
     # L_Wrist (contact): 2 of 4 agree; R_Wrist (contact): 0 of 4; Chest (separate): 3 of 4.
     assert label_agreement(forces, ["L_Wrist", "R_Wrist"], ["Chest"]) == pytest.approx(5 / 12)
     assert label_agreement(forces, [], []) is None
     assert label_agreement(None, ["L_Wrist"], []) is None
+
+
+def test_label_agreement_uses_the_contact_rewards_rule_summed_part_force_at_the_threshold():
+    forces = np.zeros((3, 24, 3))
+    # Frame 0: two bodies of the part each at 0.6 x threshold, summed 1.2 x: touching.
+    forces[0, BODY_INDEX["L_Wrist"], 2] = forces[0, BODY_INDEX["L_Hand"], 2] = 0.6 * THRESHOLD_N
+    # Frame 1: exactly the threshold: touching (the reward's ">=" rule).
+    forces[1, BODY_INDEX["L_Hand"], 0] = THRESHOLD_N
+    # Frame 2: opposite forces on the two bodies cancel: not touching.
+    forces[2, BODY_INDEX["L_Wrist"], 1], forces[2, BODY_INDEX["L_Hand"], 1] = 2 * THRESHOLD_N, -2 * THRESHOLD_N
+    assert label_agreement(forces, ["L_Wrist"], []) == pytest.approx(2 / 3)
 
 
 @pytest.fixture(scope="module")

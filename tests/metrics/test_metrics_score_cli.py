@@ -141,7 +141,8 @@ def test_metrics_import_no_simulator_or_torch():
     import subprocess
     import sys
 
-    code = ("import sys, metrics, metrics.cli; heavy = [m for m in ('torch', 'mujoco', 'gymnasium', 'zerohoi_env.envs', "
+    # Gymnasium's registry is there (``import zerohoi_env`` registers the ids), the simulator is not.
+    code = ("import sys, metrics, metrics.cli; heavy = [m for m in ('torch', 'mujoco', 'zerohoi_env.envs.track', "
             "'zerohoi_env.sim') if m in sys.modules]; assert not heavy, heavy")
     subprocess.run([sys.executable, "-c", code], check=True)
 

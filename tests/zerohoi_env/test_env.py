@@ -13,9 +13,10 @@ import trimesh
 
 import zerohoi_env.envs  # noqa: F401  (registers the ids)
 from zerohoi_env import rotations as rot
-from zerohoi_env.envs.track import OBS_SIZE, OBS_SLICES, TERMINATIONS, HOITrackEnv, TrackConfig
+from zerohoi_env.envs.constants import OBS_SIZE, OBS_SLICES, TERMINATIONS
+from zerohoi_env.envs.track import HOITrackEnv, TrackConfig
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.registration import TRACK_ID, task_env_id
+from zerohoi_env.envs.registration import TRACK_ID, task_env_id
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, forward_kinematics, rest_pose
 from zerohoi_env.tasks import TaskBundle, TaskFormatError, list_tasks, make_procedural_bundle
 
@@ -74,17 +75,29 @@ def test_ids_are_registered_for_every_task():
         assert spec.max_episode_steps == TaskBundle.load(path).reference.num_frames - 1
 
 
-def test_core_and_registration_import_no_simulator():
+def test_importing_the_package_registers_the_ids_without_loading_the_simulator():
     import subprocess
     import sys
 
     code = (
-        "import sys, zerohoi_env.skeleton, zerohoi_env.motion, zerohoi_env.body, zerohoi_env.objects, zerohoi_env.tasks\n"
-        "assert 'mujoco' not in sys.modules and 'gymnasium' not in sys.modules, 'core'\n"
-        "import zerohoi_env.registration\n"
-        "assert 'mujoco' not in sys.modules and 'zerohoi_env.envs' not in sys.modules, 'registration'\n"
+        "import sys, gymnasium as gym, zerohoi_env, zerohoi_env.skeleton, zerohoi_env.motion, zerohoi_env.body, zerohoi_env.tasks\n"
+        "gym.register_envs(zerohoi_env)\n"
+        "assert 'ZeroHOI/BoxHold-v0' in gym.registry and 'ZeroHOI/Track-v0' in gym.registry\n"
+        "assert 'mujoco' not in sys.modules and 'zerohoi_env.envs.track' not in sys.modules, 'registration loaded the env'\n"
+        "assert 'trimesh' not in sys.modules or 'zerohoi_env.tasks' in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_make_env_takes_a_loaded_bundle_as_it_is():
+    from zerohoi_env.envs import make_env
+
+    bundle = TaskBundle.load("BoxHold")
+    env = make_env(bundle)
+    try:
+        assert env.unwrapped.bundle is bundle
+    finally:
+        env.close()
 
 
 @pytest.mark.parametrize("name", sorted(list_tasks()))
@@ -173,7 +186,7 @@ def _teleported_step(env, root_shift=(0.0, 0.0, 0.0), object_shift=(0.0, 0.0, 0.
     d.qpos[env.unwrapped.sim.object_qpos[:3]] += object_shift
     mujoco.mj_forward(env.unwrapped.model, d)
     result = env.step(np.zeros(69, np.float32))
-    assert result[-1]["termination"] in ("",) + TERMINATIONS
+    assert result[-1]["termination"] in ("", *TERMINATIONS.values())
     return result
 
 

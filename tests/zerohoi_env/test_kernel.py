@@ -11,7 +11,8 @@ import pytest
 import zerohoi_env.envs  # noqa: F401  (registers the ids)
 from zerohoi_env import rewards as rw
 from zerohoi_env.envs import kernel
-from zerohoi_env.envs.track import KEY_BODIES, OBS_SIZE, HOITrackEnv
+from zerohoi_env.envs.constants import KEY_BODIES, OBS_SIZE
+from zerohoi_env.envs.track import HOITrackEnv
 from zerohoi_env.sim.contacts import object_forces
 from zerohoi_env.skeleton import L_HAND, L_WRIST, NUM_BODIES, R_HAND, R_WRIST
 

@@ -25,7 +25,7 @@ def test_save_load_round_trip_keeps_content_hash(bundle, tmp_path):
 
 def test_shipped_box_hold_is_current(bundle):
     shipped = TaskBundle.load("BoxHold")
-    assert shipped.content_hash() == bundle.content_hash(), "rebuild with: python -m zerohoi_env.procedural"
+    assert shipped.content_hash() == bundle.content_hash(), "rebuild with: zerohoi suite BoxHold"
     assert "BoxHold" in list_tasks()
     assert find_task("BoxHold") == builtin_tasks_dir() / "BoxHold"
 

@@ -25,8 +25,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-# post_step status codes; >= 0 are not "unstable". Their order is TERMINATIONS' in track.py.
-UNSTABLE, RUNNING, FALL, BODY_DEVIATION, OBJECT_DEVIATION = -1, 0, 1, 2, 3
+from zerohoi_env.envs.constants import BODY_DEVIATION, FALL, OBJECT_DEVIATION, RUNNING, UNSTABLE
 
 
 def _compiled(func):

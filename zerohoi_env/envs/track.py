@@ -1,7 +1,7 @@
 """``HOITrackEnv``: a PD-controlled MuJoCo humanoid tracks a TaskBundle's human and object reference.
 
 The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v0", task=...)``
-or ``gymnasium.make("ZeroHOI/<Name>-v0")`` after ``import zerohoi_env.envs``.
+or ``gymnasium.make("ZeroHOI/<Name>-v0")`` after ``import zerohoi_env`` (which registers the ids).
 """
 
 from __future__ import annotations
@@ -16,37 +16,14 @@ import numpy as np
 from zerohoi_env import rewards as rw
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.envs import kernel
+from zerohoi_env.envs.constants import (
+    ACTION_MODES, HAND_BODIES, KEY_BODIES, NON_FOOT_BODIES, OBS_SIZE, RUNNING, TERMINATIONS, UNSTABLE,
+)
 from zerohoi_env.sim.contacts import object_forces
 from zerohoi_env.sim.model import NUM_HINGES, SimConfig, build_task_model
 from zerohoi_env.sim.reference import hinges_to_local_rot, prepare_reference
-from zerohoi_env.skeleton import BODY_INDEX, FOOT_JOINTS, HEAD, L_HAND, L_WRIST, NUM_BODIES, R_HAND, R_WRIST
+from zerohoi_env.skeleton import NUM_BODIES
 from zerohoi_env.tasks import TaskBundle
-
-ACTION_MODES = ("residual", "absolute")
-KEY_BODIES = np.array([L_HAND, R_HAND, BODY_INDEX["L_Ankle"], BODY_INDEX["R_Ankle"], HEAD])
-
-# (name, size) of the observation slices, in order; see the class docstring.
-# The order follows how zerohoi_env.envs.kernel.observe assembles the vector.
-OBS_LAYOUT: tuple[tuple[str, int], ...] = (
-    ("root_height", 1), ("root_rot6d", 6), ("object_rot6d", 6),
-    ("root_linvel", 3), ("object_linvel", 3), ("root_angvel", 3), ("object_angvel", 3),
-    ("key_body_pos", 3 * len(KEY_BODIES)), ("object_pos", 3), ("hand_contact_force", 6),
-    ("target_body_pos", 3 * NUM_BODIES), ("target_object_pos", 3),
-    ("joint_angles", NUM_HINGES), ("joint_vel", NUM_HINGES), ("target_joint_angles", NUM_HINGES),
-    ("target_root_rot6d", 6), ("target_object_rot6d", 6), ("progress", 1),
-)
-OBS_SLICES: dict[str, slice] = {}
-_start = 0
-for _name, _size in OBS_LAYOUT:
-    OBS_SLICES[_name] = slice(_start, _start + _size)
-    _start += _size
-OBS_SIZE = _start
-
-TERMINATIONS = ("unstable", "fall", "body_deviation", "object_deviation")
-"""The values ``info["termination"]`` takes when an episode terminates ("" otherwise)."""
-FOOT_BODIES = np.array(FOOT_JOINTS)
-_NON_FOOT = np.setdiff1d(np.arange(NUM_BODIES), FOOT_BODIES)
-
 
 @dataclass(frozen=True)
 class TrackConfig:
@@ -105,7 +82,7 @@ class HOITrackEnv(gym.Env):
     343      progress             current frame / last reference frame, in [0, 1]
     =======  ===================  ======================================================
 
-    ``zerohoi_env.envs.track.OBS_SLICES`` maps each name to its slice.
+    ``zerohoi_env.envs.constants.OBS_SLICES`` maps each name to its slice.
 
     Body positions, rotations, angular velocities and contact forces are MuJoCo's values at the
     last physics substep (1/150 s before the end of the step, as Gymnasium's MuJoCo envs read
@@ -133,6 +110,11 @@ class HOITrackEnv(gym.Env):
     **Speed**: after ``mj_step``, reading the state, the reward terms, the termination rules and
     the observation are one numba-compiled call (:mod:`zerohoi_env.envs.kernel`), which keeps
     the Python overhead per step at about Humanoid-v5's (``benchmarks/env_step.py``).
+
+    **Version history** (the id's ``-vN``; :data:`zerohoi_env.envs.registration.VERSION`):
+
+    * v0: the first release: 24-body capsule humanoid with rigid hands, 69 hinges, the 344-value
+      observation above, the paper's product reward, ``implicit`` 1/150 s x 5 substeps.
 
     Args:
         task: a registered task name, a bundle folder, or a loaded ``TaskBundle``.
@@ -213,8 +195,7 @@ class HOITrackEnv(gym.Env):
         w, tc = self.weights, self.track_config
         self._consts = kernel.StepConstants(
             ids=self._ids.astype(np.int64), key_rows=np.append(KEY_BODIES, NUM_BODIES).astype(np.int64),
-            hand_bodies=np.array([[L_WRIST, L_HAND], [R_WRIST, R_HAND]], dtype=np.int64),
-            non_foot=_NON_FOOT.astype(np.int64),
+            hand_bodies=HAND_BODIES.astype(np.int64), non_foot=NON_FOOT_BODIES.astype(np.int64),
             hinge_qpos=s.hinge_qpos.astype(np.int64), hinge_dof=s.hinge_dof.astype(np.int64),
             part_matrix=self.labels.matrix, part_separate=self.labels.separate,
             lambdas=np.array([rw.body_lambdas(w), rw.object_lambdas(w)], dtype=np.float64),
@@ -294,12 +275,12 @@ class HOITrackEnv(gym.Env):
             obs, self._consts, self._ref, t, action_norm, self._prev_pos, self._prev_vel,
             d.xpos, d.xquat, d.xmat, d.cvel, d.qpos, d.qvel, d.qacc, d.sensordata, self._qpos_log, self._force_log, self._n_log,
         )
-        if status == kernel.UNSTABLE:
+        if status == UNSTABLE:
             return self._unstable(t)
         self._n_log += 1
         reward = rw.combine(r_body, r_obj, r_reg, r_contact, self.reward_mode, self.weights)
-        termination = TERMINATIONS[status] if status else ""
-        terminated = status != kernel.RUNNING
+        terminated = status != RUNNING
+        termination = TERMINATIONS[status] if terminated else ""
         truncated = not terminated and t >= self._last
         self._needs_reset = terminated or truncated
         self._termination = termination
@@ -319,11 +300,11 @@ class HOITrackEnv(gym.Env):
     def _unstable(self, t: int):
         """End the episode after a simulator blow-up: zero reward, the last good observation."""
         self._needs_reset = True
-        self._termination = "unstable"
+        self._termination = TERMINATIONS[UNSTABLE]
         info = {
             "r_body": 0.0, "r_obj": 0.0, "r_reg": 0.0, "r_contact": 0.0, "mpjpe_m": float("nan"),
             "object_pos_err_m": float("nan"), "object_rot_err_rad": float("nan"), "label_match": 0.0,
-            "frame": t, "sim_unstable": True, "termination": "unstable",
+            "frame": t, "sim_unstable": True, "termination": TERMINATIONS[UNSTABLE],
         }
         return self._last_obs.copy(), 0.0, True, False, info
 

@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from zerohoi_env import rotations as rot
-from zerohoi_env.motion import REFERENCE_FPS, HOIMotion
+from zerohoi_env.motion import HOIMotion
 from zerohoi_env.objects import MESH_SUFFIXES
+from zerohoi_env.task_index import REFERENCE_FPS
 from zerohoi_env.skeleton import (
     ANKLE_HEIGHT_M, L_ANKLE, L_ELBOW, L_HAND, L_WRIST, NUM_BODIES, R_ANKLE, R_ELBOW, R_HAND, R_WRIST, REST_OFFSETS,
     forward_kinematics,

@@ -15,18 +15,11 @@ Model choices (``SimConfig``) and why:
   from ``KP_KD`` (the physics-humanoid trackers' values), force limits ``kp * FORCE_LIMIT_FRACTION_RAD``.
 * ``implicit`` integration (velocity derivatives of the actuator damping, the joint forces and
   the Coriolis terms taken implicitly) at 1/150 s, 5 substeps per 30 Hz policy step, with a
-  joint armature of 0.1 kg m^2. Measured on this machine with the BoxHold model, 300 policy steps
-  per episode, uniform random actions (residual +-0.5 rad about the reference, or absolute
-  +-pi), no termination: ``implicit`` 1/150 s: 20 of 20 episodes stable (max |qvel| 95);
-  ``implicitfast`` 1/150 s: half the cost per policy step (390 against 780 us median on
-  BoxHold) and 20 of 20 residual-mode episodes stable, but 0 of 20 absolute-mode episodes
-  survived 300 steps (the free root spins up), so it is only an opt-in for residual-mode
-  training (``SimConfig(integrator="implicitfast")``);
-  ``implicitfast`` 1/300 s: 10 of 10 stable but about as slow per policy step as ``implicit``
-  1/150 s; ``implicit`` 1/120 s: 12 of 12 stable but 1/90 s: 8 of 8 unstable, so 1/150 s keeps
-  a margin; armature 0.03 went unstable at 1/150 s with either integrator; 1/60 s went unstable
-  within 3 steps. ``tests/zerohoi_env/test_sim.py`` repeats a
-  short version.
+  joint armature of 0.1 kg m^2: the cheapest setting that kept every random-action episode stable
+  in both action modes, with a margin in step size. ``implicitfast`` halves the cost per step but
+  lets the free root spin up in absolute mode, so it is only an opt-in for residual-mode training
+  (``SimConfig(integrator="implicitfast")``). The measurements behind this choice are in
+  ``benchmarks/README.md``; ``tests/zerohoi_env/test_sim.py`` repeats a short version.
 * Ankle gains are 2000/200 rather than the trackers' 800/80: a 70 kg body leaning about its
   ankles has a toppling stiffness m g h of about 650 N m/rad, so with 800 the zero-residual PD
   playback of a standing hold with the arms forward tipped over within 2 s; 1500 was the least

@@ -9,6 +9,8 @@ import platform
 import subprocess
 import sys
 
+from zerohoi_env.cli import Command
+
 
 def register_info(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -88,3 +90,7 @@ def run_motion(args: argparse.Namespace) -> int:
     if meta:
         print(f"{'meta':<20} {json.dumps(meta, sort_keys=True)}")
     return 0
+
+
+info = Command("versions of Python, MuJoCo, torch, numpy and the offscreen GL backend", register_info, run_info)
+motion = Command("inspect HOIMotion files", register_motion, run_motion)
