@@ -9,7 +9,8 @@ reference ends) and ``baselines.track.track`` (the ``--preset``, seed 0), both s
 * ``CP_ref``: CP (CHOIS's rule) over the frames where the *reference* has hand contact; frames a
   run did not reach count as no contact;
 * ``IV`` against ``IV_kin``, the kinematic reference's own IV (``iv_not_worse`` counts IV <= IV_kin);
-* ``FS`` mm/frame, ``MPJPE`` mm against the reference, ``s/sim_s`` wall seconds per simulated second.
+* ``FS`` mm/frame, ``MPJPE`` mm against the reference (over the frames a run reached, so a PD run
+  that terminated early looks better than it is), ``s/sim_s`` wall seconds per simulated second.
 
 Usage: ``MUJOCO_GL=egl OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/track_suite.py [--tasks A,B] [--preset cpu|test] [--frames N]``
 Ends with ``RESULT tasks=.. success=.. cp_contact_min=.. iv_not_worse=.. fs_mean=.. mpjpe_mm=.. s_per_sim_s=..``

@@ -1,9 +1,10 @@
 """Settings of the ``track`` baseline: one typed, frozen dataclass with presets.
 
-Cost on this machine (one core of a shared 2-core box, mujoco 4.0.1, BoxHold model, about
-235 us per physics step): one control step rolls out ``num_samples x horizon_steps x 5``
-physics steps, so the ``cpu`` preset (64 x 8) costs about 0.6 s per 30 Hz step, i.e. about 18 s
-of wall time per simulated second; ``test`` (12 x 4) about 1.7 s per simulated second.
+Cost on this machine (one core of a 2-core box shared with other jobs, mujoco 4.0.1, about
+235 us per physics step unloaded): one control step rolls out ``num_samples x horizon_steps x 5``
+physics steps, so the ``cpu`` preset (64 x 8) costs about 18 s of wall time per simulated second
+unloaded (20-50 s measured under load); ``test`` (12 x 4) 1.5-3.7 s per simulated second
+(``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average).
 """
 
 from __future__ import annotations
