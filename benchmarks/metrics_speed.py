@@ -1,9 +1,14 @@
-"""Time to score a 300-frame motion with a ~5,000-vertex object on one core.
+"""Time to score a 300-frame motion with a ~5,000-vertex object on one core, and how it scales.
 
 The motion is the built-in BoxHold reference stretched to 300 frames (a standing hold of a box,
 hands on the object), the object its box remeshed to about 5,000 vertices. Figures: the cold
 score (empty voxel and SDF caches, in memory and on disk), the warm score (median of 5) and IV
 alone (warm, median of 5), plus the other parts for scale. Targets: warm score < 0.3 s, IV < 0.1 s.
+
+Scaling: the built-in WoodenBoxRaise reference (120 frames, its own object) tiled to 1,200 and
+12,000 frames, scored warm (median of 3) at both; the seconds per frame at 12,000 over those at
+1,200 should stay near 1, as every metric is linear in the motion's length. Targets: that ratio
+<= 1.5, the 12,000-frame score <= 4 s.
 
     python benchmarks/metrics_speed.py
 """
@@ -20,6 +25,8 @@ import statistics  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 
+import numpy as np  # noqa: E402
+
 
 if hasattr(os, "sched_setaffinity"):
     os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -33,6 +40,7 @@ from zerohoi_env.tasks import load_task  # noqa: E402
 
 NUM_FRAMES = 300
 TARGET_VERTICES = 5000
+SCALING_FRAMES = (1200, 12000)
 
 
 def workload() -> tuple[HOIMotion, object]:
@@ -47,6 +55,19 @@ def workload() -> tuple[HOIMotion, object]:
         edge *= 0.9
         mesh = objects.remesh(bundle.object_mesh, max_edge_m=edge)
     return motion, mesh
+
+
+def tiled_reference(task: str, num_frames: int) -> tuple[HOIMotion, object]:
+    """A task's reference repeated end to end to ``num_frames`` frames, and its object mesh."""
+    bundle = load_task(task)
+    ref = bundle.reference
+
+    def tile(a):
+        return np.resize(a, (num_frames,) + a.shape[1:])  # np.resize repeats the frames cyclically
+
+    motion = HOIMotion(fps=ref.fps, root_pos=tile(ref.root_pos), local_rot=tile(ref.local_rot),
+                       object_pos=tile(ref.object_pos), object_rot=tile(ref.object_rot))
+    return motion, bundle.object_mesh
 
 
 def timed(fn, repeats: int = 5) -> float:
@@ -82,15 +103,30 @@ def main() -> None:
             "CP brute force (CHOIS layout, T x V)": lambda: metrics.contact_percentage(motion.joints, motion.object_vertices(mesh.vertices)),
         }
         timings = {name: timed(fn) for name, fn in parts.items()}
+        long_scores = {}
+        for frames in SCALING_FRAMES:
+            long_motion, long_mesh = tiled_reference("WoodenBoxRaise", frames)
+            metrics.score(long_motion, long_mesh, reference=long_motion)  # warms the caches and the FK
+            long_scores[frames] = timed(lambda: metrics.score(long_motion, long_mesh, reference=long_motion), repeats=3)
     print(f"score cold (empty caches): {cold:.3f} s")
     print(f"score with disk caches only: {disk:.3f} s")
     print(f"score warm (median of 5): {warm:.3f} s   target < 0.3 s")
     print(f"IV alone warm (median of 5): {iv_warm:.4f} s   target < 0.1 s")
     for name, value in timings.items():
         print(f"  {name}: {value * 1000:.1f} ms")
+    per_frame = {frames: seconds / frames for frames, seconds in long_scores.items()}
+    short, long = SCALING_FRAMES
+    scaling = per_frame[long] / per_frame[short]
+    for frames, seconds in long_scores.items():
+        print(f"WoodenBoxRaise tiled to {frames} frames, score warm (median of 3): {seconds:.3f} s, "
+              f"{per_frame[frames] * 1000:.3f} ms/frame")
+    print(f"per-frame cost at {long} over {short} frames: {scaling:.2f}   target <= 1.5; "
+          f"score at {long} frames target <= 4 s")
     print("values: " + ", ".join(f"{k}={v['value']:.4g}" for k, v in result.items() if v["value"] is not None))
     print(f"RESULT score_warm_s={warm:.4f} score_cold_s={cold:.3f} score_disk_cache_s={disk:.3f} iv_warm_s={iv_warm:.4f} "
-          f"frames={motion.num_frames} object_vertices={len(mesh.vertices)} warm_ok={warm < 0.3} iv_ok={iv_warm < 0.1}")
+          f"frames={motion.num_frames} object_vertices={len(mesh.vertices)} warm_ok={warm < 0.3} iv_ok={iv_warm < 0.1} "
+          f"scaling_12k_vs_1k2={scaling:.3f} score_12k_s={long_scores[long]:.3f} "
+          f"scaling_ok={scaling <= 1.5} score_12k_ok={long_scores[long] <= 4.0}")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,10 @@ evaluation code, ``determine_floor_height_and_contacts`` and ``compute_foot_slid
 :func:`floor_height` and :func:`foot_sliding` reproduce them to float precision on the same joints,
 with two deliberate differences that do not change any value: the caller's array is never
 modified (CHOIS subtracts the floor in place), and a motion at another frame rate is first
-resampled to 30 fps, because the CHOIS value is a per-frame sum at 30 fps.
+resampled to 30 fps, because the CHOIS value is a per-frame sum at 30 fps. The DBSCAN clustering
+of the floor estimate is computed by an exact 1-D equivalent (:func:`dbscan_labels_1d`, the same
+labels as scikit-learn's DBSCAN): when every static toe height lies in one neighbourhood,
+DBSCAN's neighbour lists grow with the square of the motion's length, a sort does not.
 """
 
 from __future__ import annotations
@@ -42,10 +45,11 @@ def floor_height(joints: np.ndarray) -> float:
     The per-frame speed of each toe (joints 10, 11) is the norm of its 3D displacement to the next
     frame, the last frame repeating the previous speed. Frames where a toe moves less than
     0.005 m per frame are static; the heights of both toes over their static frames are pooled and
-    clustered with DBSCAN (eps 0.005 m, min_samples 3), and the floor is the smallest cluster
-    median, DBSCAN's noise label (-1) counting as a cluster of its own (a CHOIS quirk: a few stray
-    low static samples can set the floor). Without any static frame the floor is 0. The returned
-    value is CHOIS's ``floor_height``, not its ``offset_floor_height`` (which its FS does not use).
+    clustered with DBSCAN (eps 0.005 m, min_samples 3, :func:`dbscan_labels_1d`), and the floor is
+    the smallest cluster median, DBSCAN's noise label (-1) counting as a cluster of its own (a
+    CHOIS quirk: a few stray low static samples can set the floor). Without any static frame the
+    floor is 0. The returned value is CHOIS's ``floor_height``, not its ``offset_floor_height``
+    (which its FS does not use).
 
     Args:
         joints: (T, 24, 3) SMPL-order joint positions, metres, z up, T >= 2. Expected at 30 fps,
@@ -66,10 +70,88 @@ def _floor_height(joints: np.ndarray) -> float:
     pooled = np.concatenate(static)
     if pooled.shape[0] == 0:
         return 0.0
-    from sklearn.cluster import DBSCAN  # imported here: scikit-learn takes ~1 s to import
+    return lowest_group_median(pooled, dbscan_labels_1d(pooled))
 
-    labels = DBSCAN(eps=FLOOR_DBSCAN_EPS_M, min_samples=FLOOR_DBSCAN_MIN_SAMPLES).fit(pooled.reshape(-1, 1)).labels_
-    return float(min(np.median(pooled[labels == label]) for label in np.unique(labels)))
+
+def dbscan_labels_1d(values: np.ndarray, eps: float = FLOOR_DBSCAN_EPS_M,
+                     min_samples: int = FLOOR_DBSCAN_MIN_SAMPLES) -> np.ndarray:
+    """(n,) DBSCAN labels of 1-D values (metres), those of scikit-learn's ``DBSCAN(eps, min_samples)``.
+
+    Two values are neighbours when ``|a - b| <= eps`` as computed in float64, scikit-learn's
+    KD-tree test, which it uses from 12 samples on (below that, its brute-force distance
+    ``sqrt(a^2 - 2ab + b^2)`` can put a gap equal to eps to within rounding, ~1e-16 m at toe
+    heights, on the other side). A value is core when at least ``min_samples`` values, itself
+    included, are its neighbours; a cluster is a chain of neighbouring core values, and a
+    non-core neighbour of a core value (a border value) joins that core's cluster; the rest is
+    noise, -1. Labels are numbered as scikit-learn does, in the order of each cluster's first
+    core value in ``values``, and a border value next to two clusters joins the one numbered
+    first (the one scikit-learn's search reaches first; with min_samples <= 3 no value can be
+    one, it would be core). On sorted values each of these is a window or a run, hence
+    O(n log n) time and O(n) memory.
+    """
+    x = np.asarray(values, dtype=np.float64).ravel()
+    labels = np.full(x.size, -1, dtype=np.intp)
+    order = np.argsort(x, kind="stable")
+    s = x[order]
+    first, last = _neighbour_windows(s, eps)
+    core = np.flatnonzero(last - first >= min_samples)  # sorted positions of the core values
+    if core.size == 0:
+        return labels
+    # Along the sorted axis a core value's core neighbours are contiguous, so a cluster is a run
+    # of cores with no gap above eps.
+    run = np.cumsum(np.r_[True, s[core[1:]] - s[core[:-1]] > eps]) - 1
+    num_runs = run[-1] + 1
+    first_index = np.full(num_runs, x.size)
+    np.minimum.at(first_index, run, order[core])
+    rank = np.empty(num_runs, dtype=np.intp)
+    rank[np.argsort(first_index)] = np.arange(num_runs)
+    sorted_labels = np.full(x.size, -1, dtype=np.intp)
+    sorted_labels[core] = rank[run]
+    # A non-core value can only join the nearest core below or above it: cores on one side that
+    # are within eps of it are within eps of each other, hence in one cluster.
+    rest = np.setdiff1d(np.arange(x.size), core, assume_unique=True)
+    k = np.searchsorted(core, rest)  # core[k - 1] < rest < core[k], where those exist
+    below, above = core[np.maximum(k - 1, 0)], core[np.minimum(k, core.size - 1)]
+    unset = np.iinfo(np.intp).max
+    from_below = np.where((k > 0) & (s[rest] - s[below] <= eps), sorted_labels[below], unset)
+    from_above = np.where((k < core.size) & (s[above] - s[rest] <= eps), sorted_labels[above], unset)
+    joined = np.minimum(from_below, from_above)
+    sorted_labels[rest] = np.where(joined == unset, -1, joined)
+    labels[order] = sorted_labels
+    return labels
+
+
+def _neighbour_windows(s: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """For sorted values ``s``, the window ``first[i]:last[i]`` of those with ``|s[j] - s[i]| <= eps``.
+
+    The windows are found by a bisection on that very test, not by ``searchsorted(s, s +- eps)``:
+    rounding ``s[i] - eps`` differs from rounding ``s[i] - s[j]`` where a gap is eps to the last
+    bit, and scikit-learn rounds the difference.
+    """
+    idx = np.arange(s.size)
+    lo, hi = np.zeros_like(idx), idx.copy()  # first lies in lo..hi
+    while np.any(lo < hi):
+        mid = (lo + hi) // 2
+        near = s - s[mid] <= eps
+        lo, hi = np.where(near, lo, mid + 1), np.where(near, mid, hi)
+    first = lo
+    lo, hi = idx.copy(), np.full_like(idx, s.size - 1)  # the last neighbour lies in lo..hi
+    while np.any(lo < hi):
+        mid = (lo + hi + 1) // 2
+        near = s[mid] - s <= eps
+        lo, hi = np.where(near, mid, lo), np.where(near, hi, mid - 1)
+    return first, lo + 1
+
+
+def lowest_group_median(values: np.ndarray, labels: np.ndarray) -> float:
+    """The smallest of ``np.median(values[labels == label])`` over the labels present, noise
+    (-1) counting as one group (CHOIS's rule), with one sort instead of a pass per label."""
+    order = np.lexsort((values, labels))
+    v, lab = values[order], labels[order]
+    start = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+    end = np.r_[start[1:], v.size]
+    # np.median's value: the middle element, or the mean of the two middle ones.
+    return float(np.min((v[(start + end - 1) // 2] + v[(start + end) // 2]) / 2.0))
 
 
 def sliding_per_joint(joints: np.ndarray, floor_m: float) -> dict[int, float]:

@@ -24,6 +24,9 @@ from metrics.sdf import SDFGridConfig, grid_sdf
 from zerohoi_env import body
 
 _GRID = (np.arange(4) + 0.5) / 4 * 2.0 - 1.0  # cell centres of a 4 x 4 grid on [-1, 1]
+CHUNK_FRAMES = 256
+"""Frames whose hand points are mapped and looked up together: 384 points a frame would make
+arrays of T x 384 x 3 on a long motion; a batch this size keeps memory bounded and in cache."""
 
 
 def _unit_box_surface() -> np.ndarray:
@@ -62,8 +65,13 @@ def penetration_per_frame_m(motion, object_mesh, object_pos=None, object_rot=Non
         object_pos, object_rot = motion.object_pos, motion.object_rot
     pos, q = object_pose_arrays(object_pos, object_rot, motion.num_frames)
     sdf = grid_sdf(object_mesh, sdf_config)
-    local = to_object_frame(hand_surface_points(motion.joints, motion.global_rot), pos, q)
-    return np.abs(np.minimum(sdf(local), 0.0)).mean(axis=1)
+    joints, global_rot = motion.joints, motion.global_rot
+    depth = np.empty(motion.num_frames)
+    for start in range(0, motion.num_frames, CHUNK_FRAMES):
+        frames = slice(start, start + CHUNK_FRAMES)
+        points = hand_surface_points(joints[frames], None if global_rot is None else global_rot[frames])
+        depth[frames] = np.abs(np.minimum(sdf(to_object_frame(points, pos[frames], q[frames])), 0.0)).mean(axis=1)
+    return depth
 
 
 def penetration_depth(motion, object_mesh, object_pos=None, object_rot=None,
