@@ -114,7 +114,7 @@ class EvalOptions:
     up: str | None = None
 
     @classmethod
-    def from_kwargs(cls, options: dict[str, Any]) -> "EvalOptions":
+    def from_kwargs(cls, options: dict[str, Any]) -> EvalOptions:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(options) - known)
         if unknown:

@@ -74,7 +74,7 @@ class PPOConfig:
     benchmark's ``init_noise`` seeds); evaluation uses whatever the caller asks."""
     random_start: bool = False
 
-    def validate(self) -> "PPOConfig":
+    def validate(self) -> PPOConfig:
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation: expected one of {ACTIVATIONS}, got {self.activation!r}")
         if self.reward_mode not in ("sum", "product"):
@@ -207,7 +207,7 @@ class ObsNormalizer:
         return {"obs_mean": self.mean, "obs_var": self.var, "obs_count": np.array(self.count), "obs_clip": np.array(self.clip)}
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "ObsNormalizer":
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> ObsNormalizer:
         norm = cls(len(arrays["obs_mean"]), clip=float(arrays["obs_clip"]))
         norm.mean = np.asarray(arrays["obs_mean"], dtype=np.float64)
         norm.var = np.asarray(arrays["obs_var"], dtype=np.float64)

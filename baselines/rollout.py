@@ -26,14 +26,14 @@ The outcome of an episode (the paper's physics-stage questions):
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from zerohoi_env.motion import HOIMotion
 from zerohoi_env.envs.registration import make_env
+from zerohoi_env.motion import HOIMotion
 from zerohoi_env.rewards import ContactLabels, RewardWeights, labelled_part_forces, part_touches
 from zerohoi_env.tasks import TaskBundle
 

@@ -22,9 +22,9 @@ import numpy as np
 from baselines.evaluate import evaluate
 from baselines.ppo import POLICY_DIR
 from metrics import mpjpe_mm
-from zerohoi_env.tasks import load_task
 from zerohoi_env.cli import Command
 from zerohoi_env.io import atomic_write_bytes
+from zerohoi_env.tasks import load_task
 
 COMPARED_SCORES = ("MPJPE", "object_pos_error", "FS", "CP", "IV")
 COMPARED_OUTCOMES = ("episode_len", "success", "label_agreement")

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import time
+
 import numpy as np
 
 from reference_builder import templates

@@ -13,8 +13,8 @@ Conventions, stated once:
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
 
 from leaderboards.store import ResultRow
 
@@ -28,7 +28,7 @@ class Cell:
     n: int
 
     @classmethod
-    def of(cls, values: Sequence[float | None]) -> "Cell":
+    def of(cls, values: Sequence[float | None]) -> Cell:
         vals = [v for v in values if v is not None and math.isfinite(v)]
         if not vals:
             return cls(None, None, 0)

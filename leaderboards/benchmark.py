@@ -14,10 +14,11 @@ import os
 import platform
 import subprocess
 import sys
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Sequence, TextIO
+from typing import Any, TextIO
 
 from leaderboards.jobs import Job, config_hash, run_job
 from leaderboards.store import JobRecord, Store
@@ -108,7 +109,6 @@ def metric_definitions() -> tuple[tuple[str, str], ...]:
     """(metric, definition version) of every metric a job stores: ``metrics.score``'s and the
     outcome rows of :mod:`leaderboards.jobs`."""
     import metrics
-
     from leaderboards.jobs import OUTCOME_METRICS
 
     pairs = {name: str(info["definition"]) for name, info in metrics.METRIC_INFO.items()}

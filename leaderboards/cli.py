@@ -93,7 +93,8 @@ def register_benchmark(p: argparse.ArgumentParser) -> None:
 
 def run_benchmark(args: argparse.Namespace) -> int:
     from leaderboards import aggregate, render
-    from leaderboards.benchmark import BenchmarkConfig, run_benchmark as run
+    from leaderboards.benchmark import BenchmarkConfig
+    from leaderboards.benchmark import run_benchmark as run
     from leaderboards.store import Store
 
     cfg = BenchmarkConfig(tasks=args.tasks, methods=args.methods, seeds=args.seeds, executor=args.executor,

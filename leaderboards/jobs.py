@@ -22,9 +22,10 @@ import json
 import re
 import time
 import traceback
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from leaderboards.store import JobRecord
 

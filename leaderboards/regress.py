@@ -12,9 +12,9 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
 
 from leaderboards.aggregate import Cell, metric_order
 from leaderboards.store import ResultRow, utc_now
@@ -179,7 +179,7 @@ def compare(baseline: Sequence[BaselineEntry], rows: Sequence[ResultRow], tolera
         seen.add(key)
         cur = current.get(key)
 
-        def make(status, failed, current_value=None, allowed=None, note=""):
+        def make(status, failed, current_value=None, allowed=None, note="", b=b):
             return Comparison(b.method, b.task, b.metric, b.value, current_value, allowed,
                               status, failed, note)
 

@@ -10,12 +10,12 @@ from __future__ import annotations
 import html as _html
 import json
 import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
-from zerohoi_env.io import atomic_write_text
 from leaderboards.aggregate import HEADLINE_METRICS, Cell, Leaderboard
 from leaderboards.reported import REPORTED_HIGHER_IS_BETTER, REPORTED_METRICS, REPORTED_ROWS, SOURCE
+from zerohoi_env.io import atomic_write_text
 
 #: Metrics drawn as charts in the HTML report (the tables hold every metric).
 CHART_METRICS = HEADLINE_METRICS + ("success",)

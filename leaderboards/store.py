@@ -28,10 +28,10 @@ import os
 import socket
 import sqlite3
 import time
+from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator, Mapping
 
 #: ``PRAGMA application_id`` of a zerohoi results database ("ZHOI"), so that another program's
 #: SQLite file is refused with a clear message instead of being altered.
@@ -130,7 +130,7 @@ class MetricValue:
     higher_is_better: bool
 
     @classmethod
-    def from_score(cls, name: str, entry: Mapping) -> "MetricValue":
+    def from_score(cls, name: str, entry: Mapping) -> MetricValue:
         try:
             value = entry["value"]
             return cls(
@@ -251,7 +251,7 @@ class Store:
     def close(self) -> None:
         self._conn.close()
 
-    def __enter__(self) -> "Store":
+    def __enter__(self) -> Store:
         return self
 
     def __exit__(self, *exc) -> None:

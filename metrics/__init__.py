@@ -16,10 +16,10 @@ from metrics.cp import (
 )
 from metrics.fs import floor_height, foot_sliding
 from metrics.iv import (
-    intersection_volume_cm3,
-    intersection_volume_exact_cm3,
     interpenetration_volume,
     interpenetration_volume_max,
+    intersection_volume_cm3,
+    intersection_volume_exact_cm3,
     iv_per_frame_cm3,
     object_voxels,
 )

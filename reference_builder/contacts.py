@@ -16,16 +16,14 @@ import hashlib
 import json
 import os
 import re
-import socket
 import urllib.error
 import urllib.request
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from reference_builder.prompt import ParsedPrompt
 from zerohoi_env.io import atomic_write_text
 from zerohoi_env.skeleton import LABEL_PARTS
-
-from reference_builder.prompt import ParsedPrompt
 
 
 class LabelError(ValueError):
@@ -236,7 +234,7 @@ class LLMLabeller:
                 hint = f" (set {self.api_key_env})" if exc.code in (401, 403) else ""
                 failures.append(f"HTTP {exc.code} {exc.reason}{hint}")
                 continue
-            except (urllib.error.URLError, socket.timeout, TimeoutError, ConnectionError) as exc:
+            except (urllib.error.URLError, TimeoutError, ConnectionError) as exc:
                 failures.append(f"no reply from {self.url}: {getattr(exc, 'reason', exc)}")
                 continue
             except (LabelError, json.JSONDecodeError) as exc:

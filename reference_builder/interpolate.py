@@ -21,11 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from reference_builder import ik
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.skeleton import ANKLE_HEIGHT_M, L_ANKLE, L_WRIST, R_ANKLE, R_WRIST, forward_kinematics
-
-from reference_builder import ik
 
 
 class InterpolationError(ValueError):

@@ -16,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from reference_builder import grasp, primitives
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
-
-from reference_builder import grasp, primitives
 
 
 @dataclass

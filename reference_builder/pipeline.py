@@ -22,12 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
+from reference_builder import contacts, interpolate, milestones2d, motion_prior, pose_uplift, prompt, symmetry, templates
 from zerohoi_env import objects
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.tasks import TaskBundle
-
-from reference_builder import contacts, interpolate, milestones2d, motion_prior, pose_uplift, prompt, symmetry, templates
 
 SELF_CONSISTENCY_NOTE = (
     "offline build: the milestones are rendered from the motion prior, so pose uplift and the object "

@@ -13,16 +13,15 @@ details (sway phase and amplitude), so the same seed gives the same motion.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
+from reference_builder import grasp, ik
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.skeleton import ANKLE_HEIGHT_M, NUM_BODIES, REST_OFFSETS, rest_joints
-
-from reference_builder import grasp, ik
 
 FPS = 30.0
 _REST = rest_joints()

@@ -93,7 +93,7 @@ class Camera:
             uv = np.stack([self.fx * pc[:, 0] / zs + self.cx, self.fy * pc[:, 1] / zs + self.cy], axis=1)
         return uv, z
 
-    def scaled(self, size: int) -> "Camera":
+    def scaled(self, size: int) -> Camera:
         """The same view at width ``size`` (the height keeps the aspect ratio)."""
         if int(size) <= 0:
             raise ValueError(f"size must be positive, got {size}")
@@ -109,7 +109,7 @@ class Camera:
         )
 
     @staticmethod
-    def look_at(eye, target, up=(0.0, 0.0, 1.0), **intrinsics) -> "Camera":
+    def look_at(eye, target, up=(0.0, 0.0, 1.0), **intrinsics) -> Camera:
         """A camera at ``eye`` looking at ``target`` with image-up along ``up`` (world z by default)."""
         eye = np.asarray(eye, dtype=np.float64)
         fwd = np.asarray(target, dtype=np.float64) - eye
@@ -136,7 +136,7 @@ class RenderMesh:
     two_sided: bool = True  # False for closed outward-wound meshes: back faces are culled (faster)
 
     @classmethod
-    def from_trimesh(cls, mesh, label: int = 1, transform: np.ndarray | None = None) -> "RenderMesh":
+    def from_trimesh(cls, mesh, label: int = 1, transform: np.ndarray | None = None) -> RenderMesh:
         """Wrap a trimesh (its per-vertex colours when it has them); ``transform`` is a 4x4 pose."""
         v = np.asarray(mesh.vertices, dtype=np.float64)
         if transform is not None:

@@ -195,7 +195,7 @@ class HOIMotion:
             contact_forces=self.contact_forces, meta=self.meta,
         )
 
-    def replace(self, **changes: Any) -> "HOIMotion":
+    def replace(self, **changes: Any) -> HOIMotion:
         """A validated copy with some fields changed (e.g. ``m.replace(object_pos=None, object_rot=None)``)."""
         fields = self._fields()
         unknown = set(changes) - set(fields)
@@ -204,7 +204,7 @@ class HOIMotion:
         fields.update(changes)
         return HOIMotion(**fields)
 
-    def slice(self, start: int, stop: int) -> "HOIMotion":
+    def slice(self, start: int, stop: int) -> HOIMotion:
         """Frames ``start:stop`` as a new motion."""
         s = slice(start, stop)
         fields = self._fields()
@@ -213,7 +213,7 @@ class HOIMotion:
                 fields[key] = fields[key][s]
         return HOIMotion(**fields)
 
-    def resample(self, fps: float, method: str = "cubic") -> "HOIMotion":
+    def resample(self, fps: float, method: str = "cubic") -> HOIMotion:
         """The same motion at another frame rate over the same duration.
 
         ``"cubic"`` (default) passes C2 splines through every frame: not-a-knot cubic splines for
@@ -301,7 +301,7 @@ class HOIMotion:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "HOIMotion":
+    def load(cls, path: str | os.PathLike) -> HOIMotion:
         """Read and validate a motion file; any defect raises ``MotionFormatError``."""
         path = Path(path)
         if not path.is_file():

@@ -127,7 +127,7 @@ class ContactLabels:
     matrix: np.ndarray  # (P, 24) rows of part_matrix() for these parts
 
     @classmethod
-    def from_lists(cls, contact: list[str], separate: list[str]) -> "ContactLabels":
+    def from_lists(cls, contact: list[str], separate: list[str]) -> ContactLabels:
         unknown = [p for p in list(contact) + list(separate) if p not in LABEL_PARTS]
         if unknown:
             raise ValueError(f"contact/separate: unknown body parts {unknown}; labelled parts are {', '.join(LABEL_PARTS)}")

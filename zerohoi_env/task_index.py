@@ -35,7 +35,7 @@ class TaskHeader:
     raw: dict[str, Any]
 
     @classmethod
-    def read(cls, path: str | os.PathLike) -> "TaskHeader":
+    def read(cls, path: str | os.PathLike) -> TaskHeader:
         """The header of the bundle folder ``path``; a ``TaskFormatError`` names what is wrong."""
         path = Path(path)
         task_file = path / "task.json"

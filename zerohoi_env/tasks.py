@@ -30,11 +30,19 @@ import trimesh
 
 from zerohoi_env.io import atomic_write_folder
 from zerohoi_env.motion import HOIMotion, MotionFormatError
-from zerohoi_env.task_index import (  # noqa: F401  (the bundle API in one import)
-    REFERENCE_FPS, SCHEMA_VERSION, TASK_PATH_ENV, TaskFormatError, TaskHeader, builtin_tasks_dir, find_task, list_tasks, task_search_path,
-)
 from zerohoi_env.objects import ObjectMeshError, convex_decomposition, mesh_hash, read_mesh, watertight_problems
 from zerohoi_env.skeleton import LABEL_PARTS
+from zerohoi_env.task_index import (  # noqa: F401  (the bundle API in one import)
+    REFERENCE_FPS,
+    SCHEMA_VERSION,
+    TASK_PATH_ENV,
+    TaskFormatError,
+    TaskHeader,
+    builtin_tasks_dir,
+    find_task,
+    list_tasks,
+    task_search_path,
+)
 
 _IDENTITY_FILES = ("task.json", "reference.npz", "milestones.npz", "object.obj")
 
@@ -158,7 +166,7 @@ class TaskBundle:
         return atomic_write_folder(path, files)
 
     @classmethod
-    def load(cls, path_or_name: str | os.PathLike) -> "TaskBundle":
+    def load(cls, path_or_name: str | os.PathLike) -> TaskBundle:
         """Load and validate a bundle from a folder or a registered task name."""
         path = find_task(path_or_name)
         meta = TaskHeader.read(path).raw

@@ -80,20 +80,20 @@ class Pose6DConfig:
             raise ValueError(f"crop_margin must be >= 1, got {self.crop_margin}")
 
     @classmethod
-    def paper(cls, **overrides) -> "Pose6DConfig":
+    def paper(cls, **overrides) -> Pose6DConfig:
         base = dict(preset="paper", stage_iters=(200, 200, 200), lr=1e-3, work_px=128, early_stop_rel=0.0)
         base.update(overrides)
         return cls(**base)
 
     @classmethod
-    def named(cls, preset: str, **overrides) -> "Pose6DConfig":
+    def named(cls, preset: str, **overrides) -> Pose6DConfig:
         if preset == "paper":
             return cls.paper(**overrides)
         if preset == "default":
             return cls(**overrides)
         raise ValueError(f"preset must be one of {PRESETS}, got {preset!r}")
 
-    def replace(self, **changes) -> "Pose6DConfig":
+    def replace(self, **changes) -> Pose6DConfig:
         return replace(self, **changes)
 
 

@@ -34,10 +34,19 @@ from scipy.spatial.transform import Rotation
 from reference_builder.pose6d import losses
 from reference_builder.pose6d.config import ObjectFit, ObjectObservation, Pose6DConfig
 from reference_builder.pose6d.features import make_backend, mutual_nearest_neighbours
+from reference_builder.pose6d.geometry import (
+    CamPose,
+    CropObs,
+    Score,
+    crop_observation,
+    decimate,
+    from_world,
+    object_crop,
+    rotation_angle_deg,
+    score_render,
+    to_world,
+)
 from reference_builder.pose6d.icp import icp, lift_mask_points
-from reference_builder.pose6d.geometry import (CamPose, CropObs, crop_observation, decimate, from_world,
-                                               Score, object_crop, rotation_angle_deg, score_render,
-                                               to_world)
 from reference_builder.pose6d.refine import RefineContext, refine_pose
 from reference_builder.pose6d.views import view_rotations
 from reference_builder.render import Camera, RenderMesh, rasterize, render
@@ -405,7 +414,7 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
         pool = _distinct([(c[0], c[1]) for c in rescored], cfg.refine_candidates, min_deg=10.0)
         if cfg.phosa_inits > 0:
             best_sc = -np.inf
-        for sc, p in pool:
+        for _, p in pool:
             res = refine_pose(ctx, p, cfg, silhouette_only=cfg.phosa_inits > 0)
             # PHOSA keeps the lowest silhouette loss; the full method the best hard render
             rsc = -res.loss if cfg.phosa_inits > 0 else _score(tpl, res.pose, co_f, metric).value

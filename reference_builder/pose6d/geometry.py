@@ -63,7 +63,7 @@ class Crop:
         return cv2.warpAffine(image, M, (self.size, self.size), flags=interpolation,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
-    def resized(self, size: int) -> "Crop":
+    def resized(self, size: int) -> Crop:
         return Crop(self.x0, self.y0, self.side, int(size))
 
 

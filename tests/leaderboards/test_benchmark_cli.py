@@ -145,7 +145,6 @@ def test_local_and_ray_executors_give_identical_results(tmp_path, box_lift_task)
 
 def test_default_methods_add_ppo_only_when_every_task_ships_a_policy(tmp_path, monkeypatch):
     import baselines.ppo
-
     from leaderboards.benchmark import DEFAULT_METHODS, default_methods
 
     monkeypatch.setattr(baselines.ppo, "POLICY_DIR", tmp_path)

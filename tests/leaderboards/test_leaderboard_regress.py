@@ -2,8 +2,17 @@ import json
 
 import pytest
 
-from leaderboards.regress import (GateError, Tolerance, Tolerances, baseline_document, compare,
-                                  format_report, load_baseline, load_tolerances, write_baseline)
+from leaderboards.regress import (
+    GateError,
+    Tolerance,
+    Tolerances,
+    baseline_document,
+    compare,
+    format_report,
+    load_baseline,
+    load_tolerances,
+    write_baseline,
+)
 from leaderboards.store import ResultRow
 
 TOL = Tolerances(default=Tolerance(abs=1e-6, rel=0.02), per_metric={"CP": Tolerance(abs=1.0, rel=0.0)})

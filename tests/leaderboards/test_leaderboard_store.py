@@ -6,10 +6,9 @@ import sys
 import textwrap
 
 import pytest
-
-from leaderboards.store import (APPLICATION_ID, MIGRATIONS, SCHEMA_VERSION, JobRecord, Store,
-                                StoreError)
 from lb_helpers import scores
+
+from leaderboards.store import APPLICATION_ID, MIGRATIONS, SCHEMA_VERSION, JobRecord, Store, StoreError
 
 
 def _job(method="kinematic", task="BoxHold", seed=0, error=None, **score_kw):

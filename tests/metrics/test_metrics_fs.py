@@ -2,10 +2,11 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from metrics_helpers import set_foot, sliding_xy, standing
 
 from metrics import fs
-from metrics_helpers import set_foot, sliding_xy, standing
 
 TOE_W = 2.0 - 2.0 ** (0.02 / 0.04)   # weight of a toe 2 cm above the floor
 ANKLE_W = 2.0 - 2.0 ** (0.06 / 0.08)  # weight of an ankle 6 cm above the floor

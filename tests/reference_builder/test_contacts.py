@@ -8,10 +8,17 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
 
-from zerohoi_env.skeleton import LABEL_PARTS
-from reference_builder.contacts import (ContactLabels, LabelError, LLMLabeller, RuleLabeller, contact_prompt,
-                                        parse_contact_reply, parse_hand_reply)
+from reference_builder.contacts import (
+    ContactLabels,
+    LabelError,
+    LLMLabeller,
+    RuleLabeller,
+    contact_prompt,
+    parse_contact_reply,
+    parse_hand_reply,
+)
 from reference_builder.prompt import parse_prompt
+from zerohoi_env.skeleton import LABEL_PARTS
 
 
 def test_rules_follow_handedness_and_action():

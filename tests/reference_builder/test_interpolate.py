@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 import metrics
-from zerohoi_env import rotations as rot
-from zerohoi_env.skeleton import forward_kinematics
 from reference_builder import interpolate as interp
 from reference_builder import primitives
 from reference_builder.templates import make_template
+from zerohoi_env import rotations as rot
+from zerohoi_env.skeleton import forward_kinematics
 
 
 @pytest.fixture(scope="module")

@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from zerohoi_env import rotations as rot
 from reference_builder import milestones2d as ms
 from reference_builder import primitives
 from reference_builder.templates import make_template
+from zerohoi_env import rotations as rot
 
 
 def test_standard_camera_keeps_root_depth_and_centre_and_faces_the_person():

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 import metrics
-from zerohoi_env import rotations as rot
-from zerohoi_env.skeleton import REST_OFFSETS, forward_kinematics, rest_pose
 from reference_builder import grasp, ik, primitives
 from reference_builder.templates import make_template
+from zerohoi_env import rotations as rot
+from zerohoi_env.skeleton import REST_OFFSETS, forward_kinematics, rest_pose
 
 
 def test_two_bone_ik_reaches_a_target_with_the_requested_end_orientation():

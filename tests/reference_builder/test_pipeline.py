@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import trimesh
 
+from reference_builder.pipeline import STAGES, BuildConfig, build
 from zerohoi_env import cli
 from zerohoi_env.skeleton import forward_kinematics
 from zerohoi_env.tasks import TaskBundle
-from reference_builder.pipeline import STAGES, BuildConfig, build
 
 PROMPT = "a man is holding a volleyball in his right hand"
 SMALL = ["--milestones", "3", "--image-size", "96", "--uplift-iterations", "60", "--max-edge", "0.04", "--pose6d", "gt", "--quiet"]

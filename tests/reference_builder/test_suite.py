@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from zerohoi_env.tasks import TaskBundle, builtin_tasks_dir
 from reference_builder.suite import SUITE
+from zerohoi_env.tasks import TaskBundle, builtin_tasks_dir
 
 
 def test_suite_has_the_papers_prompts():

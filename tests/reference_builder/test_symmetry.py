@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from zerohoi_env import rotations as rot
 from reference_builder import symmetry
 from reference_builder.templates import make_template
+from zerohoi_env import rotations as rot
 
 
 def _deg(x):

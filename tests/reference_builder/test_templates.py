@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from zerohoi_env import rotations as rot
 from reference_builder import templates
 from reference_builder.templates import CATEGORIES, TemplateError, make_template
+from zerohoi_env import rotations as rot
 
 # The documented bounding-box extents (module table), metres, sorted descending.
 DOCUMENTED_EXTENTS = {

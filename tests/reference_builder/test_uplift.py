@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
+from reference_builder import milestones2d, pose_uplift, primitives
+from reference_builder.templates import make_template
 from zerohoi_env import rotations as rot
 from zerohoi_env import skeleton_torch
 from zerohoi_env.skeleton import forward_kinematics
-from reference_builder import milestones2d, pose_uplift, primitives
-from reference_builder.templates import make_template
 
 
 def test_rendered_keypoints_of_a_known_pose_uplift_to_it_within_2cm():

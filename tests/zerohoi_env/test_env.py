@@ -14,9 +14,9 @@ import trimesh
 import zerohoi_env.envs  # noqa: F401  (registers the ids)
 from zerohoi_env import rotations as rot
 from zerohoi_env.envs.constants import OBS_SIZE, OBS_SLICES, TERMINATIONS
+from zerohoi_env.envs.registration import TRACK_ID, task_env_id
 from zerohoi_env.envs.track import HOITrackEnv, TrackConfig
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.envs.registration import TRACK_ID, task_env_id
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, forward_kinematics, rest_pose
 from zerohoi_env.tasks import TaskBundle, TaskFormatError, list_tasks, make_procedural_bundle
 
@@ -305,7 +305,6 @@ def test_make_vec_runs_100_steps(mode):
 
 
 def _make_boxhold():
-    import zerohoi_env.envs  # noqa: F401  (a fresh worker process registers the ids itself)
 
     return gym.make("ZeroHOI/BoxHold-v0")
 

@@ -7,7 +7,8 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from zerohoi_env import body, rotations as rot
+from zerohoi_env import body
+from zerohoi_env import rotations as rot
 from zerohoi_env.sim.contacts import floor_contacts, object_forces
 from zerohoi_env.sim.model import OBJECT_SLOT, SimConfig, build_humanoid, build_task_model, excluded_body_pairs
 from zerohoi_env.sim.reference import hinges_to_local_rot, local_rot_to_hinges, prepare_reference
@@ -103,7 +104,7 @@ def test_contact_sensors_equal_a_loop_over_mj_contact_force(box_hold, task_model
     d.qpos[:] = ref.qpos[0]
     rng = np.random.default_rng(3)
     checked = 0
-    for k in range(40):
+    for _ in range(40):
         d.ctrl[:] = ref.hinge[1] + 0.02 * rng.uniform(-1, 1, 69)
         mujoco.mj_step(m, d, nstep=task_model.substeps)
         fast = object_forces(task_model, d)
@@ -157,7 +158,7 @@ def test_random_actions_never_produce_nan(box_hold, task_model, absolute):
 
 def test_sim_config_rejects_a_timestep_that_does_not_divide_the_policy_step():
     with pytest.raises(ValueError, match="timestep_s"):
-        SimConfig(timestep_s=0.01).substeps
+        _ = SimConfig(timestep_s=0.01).substeps
 
 
 def test_rest_pose_helper_matches_model_zero_state():

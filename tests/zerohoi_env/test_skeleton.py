@@ -4,8 +4,18 @@ from scipy.spatial.transform import Rotation
 
 from zerohoi_env import rotations as rot
 from zerohoi_env.skeleton import (
-    BODY_NAMES, L_ELBOW, L_HAND, L_WRIST, NUM_BODIES, PARENTS, REST_OFFSETS, STANDING_ROOT_HEIGHT_M,
-    body_index, forward_kinematics, local_from_global, rest_pose,
+    BODY_NAMES,
+    L_ELBOW,
+    L_HAND,
+    L_WRIST,
+    NUM_BODIES,
+    PARENTS,
+    REST_OFFSETS,
+    STANDING_ROOT_HEIGHT_M,
+    body_index,
+    forward_kinematics,
+    local_from_global,
+    rest_pose,
 )
 
 

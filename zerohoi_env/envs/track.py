@@ -14,16 +14,24 @@ import mujoco
 import numpy as np
 
 from zerohoi_env import rewards as rw
-from zerohoi_env.motion import HOIMotion
 from zerohoi_env.envs import kernel
 from zerohoi_env.envs.constants import (
-    ACTION_MODES, HAND_BODIES, KEY_BODIES, NON_FOOT_BODIES, OBS_SIZE, RUNNING, TERMINATIONS, UNSTABLE,
+    ACTION_MODES,
+    HAND_BODIES,
+    KEY_BODIES,
+    NON_FOOT_BODIES,
+    OBS_SIZE,
+    RUNNING,
+    TERMINATIONS,
+    UNSTABLE,
 )
+from zerohoi_env.motion import HOIMotion
 from zerohoi_env.sim.contacts import object_forces
 from zerohoi_env.sim.model import NUM_HINGES, SimConfig, build_task_model
 from zerohoi_env.sim.reference import hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import NUM_BODIES
 from zerohoi_env.tasks import TaskBundle
+
 
 @dataclass(frozen=True)
 class TrackConfig:

@@ -18,9 +18,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from zerohoi_env import rotations as rot
-from zerohoi_env.motion import HOIMotion
 from zerohoi_env.formats.common import Y_UP_TO_Z_UP as C
 from zerohoi_env.formats.common import MotionImportError, at_reference_fps, on_floor
+from zerohoi_env.motion import HOIMotion
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, PARENTS, REST_OFFSETS, local_from_global
 
 BVH_NAMES: dict[str, str] = {

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from zerohoi_env.formats.common import as_24_joints
 from zerohoi_env import rotations as rot
+from zerohoi_env.formats.common import as_24_joints
 from zerohoi_env.io import read_npz_file
 from zerohoi_env.motion import HOIMotion
 

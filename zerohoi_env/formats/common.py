@@ -11,11 +11,21 @@ import numpy as np
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.objects import MESH_SUFFIXES
-from zerohoi_env.task_index import REFERENCE_FPS
 from zerohoi_env.skeleton import (
-    ANKLE_HEIGHT_M, L_ANKLE, L_ELBOW, L_HAND, L_WRIST, NUM_BODIES, R_ANKLE, R_ELBOW, R_HAND, R_WRIST, REST_OFFSETS,
+    ANKLE_HEIGHT_M,
+    L_ANKLE,
+    L_ELBOW,
+    L_HAND,
+    L_WRIST,
+    NUM_BODIES,
+    R_ANKLE,
+    R_ELBOW,
+    R_HAND,
+    R_WRIST,
+    REST_OFFSETS,
     forward_kinematics,
 )
+from zerohoi_env.task_index import REFERENCE_FPS
 
 Y_UP_TO_Z_UP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 """Rotation from the HumanML3D frame (y up, facing +z, +x the body's left) to ours (z up, facing

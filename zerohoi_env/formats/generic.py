@@ -14,11 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from zerohoi_env.formats.common import Y_UP_TO_Z_UP_QUAT, as_24_joints, at_reference_fps, to_z_up
 from zerohoi_env import rotations as rot
+from zerohoi_env.formats.common import Y_UP_TO_Z_UP_QUAT, as_24_joints, at_reference_fps, to_z_up
 from zerohoi_env.io import read_npz_file
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.task_index import REFERENCE_FPS
+
 
 def rotations_to_quat(value: np.ndarray, name: str = "object_rot") -> np.ndarray:
     """(T, 4) wxyz, (T, 3, 3) matrices or (T, 3) axis-angle to (T, 4) unit wxyz."""

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from zerohoi_env import rotations as rot
 from zerohoi_env.formats.common import Y_UP_TO_Z_UP, add_hand_joints, at_reference_fps, find_mesh
 from zerohoi_env.formats.safe_pickle import load_pickled_npy
-from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.objects import read_mesh
 

@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from reference_builder.pose6d.features import (Dinov2Backend, FeatureBackendError, SiftBackend, make_backend,
-                                               mutual_nearest_neighbours)
+from reference_builder.pose6d.features import Dinov2Backend, FeatureBackendError, SiftBackend, make_backend, mutual_nearest_neighbours
 
 
 def test_mutual_nearest_neighbours_by_hand():

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from zerohoi_env import rotations as rot
-from zerohoi_env.skeleton import BODY_NAMES, CHILDREN, REST_OFFSETS
 from reference_builder import primitives
 from zerohoi_env import formats
+from zerohoi_env import rotations as rot
 from zerohoi_env.formats import MotionImportError
 from zerohoi_env.formats.common import Y_UP_TO_Z_UP as C
+from zerohoi_env.skeleton import BODY_NAMES, CHILDREN, REST_OFFSETS
 
 
 @pytest.fixture(scope="module")

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import trimesh
 
+from tests.zerohoi_env.formats.conftest import asymmetric_object, known_motion, object_track
+from zerohoi_env import rotations as rot
 from zerohoi_env.formats import UnsafePickleError, load_chois, load_generic, load_hoidiff
 from zerohoi_env.formats.common import HAND_OFFSET_M, Y_UP_TO_Z_UP
 from zerohoi_env.formats.safe_pickle import load_pickled_npy
-from tests.zerohoi_env.formats.conftest import asymmetric_object, known_motion, object_track
-from zerohoi_env import rotations as rot
 
 
 def _pose(mesh: trimesh.Trimesh, pos: np.ndarray, quat: np.ndarray) -> trimesh.Trimesh:

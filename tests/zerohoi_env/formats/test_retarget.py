@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from zerohoi_env.formats.retarget import RetargetConfig, retarget, retarget_motion
 from zerohoi_env import rotations as rot
+from zerohoi_env.formats.retarget import RetargetConfig, retarget, retarget_motion
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.skeleton import BODY_INDEX, forward_kinematics, rest_pose
 
@@ -26,7 +26,7 @@ def test_joint_flexions_come_back_as_the_rotations_that_made_them():
         local[:, BODY_INDEX[name]] = rot.from_axis_angle(np.radians(deg))
     joints, _ = forward_kinematics(root, local)
     _, got = retarget(joints, RetargetConfig(ik_iterations=0))
-    for name, deg in made.items():
+    for name in made:
         err = np.degrees(rot.angle_between(got[0, BODY_INDEX[name]], local[0, BODY_INDEX[name]]))
         # The forearm keeps its parent's twist (swing only), hence its looser bound.
         assert err < (3.0 if name == "L_Elbow" else 0.5), (name, err)
