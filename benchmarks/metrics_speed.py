@@ -27,7 +27,6 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-
 if hasattr(os, "sched_setaffinity"):
     os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
 
@@ -107,7 +106,7 @@ def main() -> None:
         for frames in SCALING_FRAMES:
             long_motion, long_mesh = tiled_reference("WoodenBoxRaise", frames)
             metrics.score(long_motion, long_mesh, reference=long_motion)  # warms the caches and the FK
-            long_scores[frames] = timed(lambda: metrics.score(long_motion, long_mesh, reference=long_motion), repeats=3)
+            long_scores[frames] = timed(lambda m=long_motion, o=long_mesh: metrics.score(m, o, reference=m), repeats=3)
     print(f"score cold (empty caches): {cold:.3f} s")
     print(f"score with disk caches only: {disk:.3f} s")
     print(f"score warm (median of 5): {warm:.3f} s   target < 0.3 s")

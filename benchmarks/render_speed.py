@@ -1,4 +1,4 @@
-"""Speed of the numpy rasteriser (reference_builder.render) on a ~5k-face two-mesh scene.
+"""Speed of the numpy rasteriser (reference_builder.raster) on a ~5k-face two-mesh scene.
 
 Target (issue 5): a 5k-face scene in under 10 ms at 256 px on one core. Prints the median of
 ``--repeats`` renders per resolution, with back-face culling (closed meshes, the default of
@@ -15,7 +15,7 @@ import time
 import numpy as np
 import trimesh
 
-from reference_builder.render import Camera, RenderMesh, render
+from reference_builder.raster import Camera, RenderMesh, render
 
 
 def scene(two_sided: bool = True) -> list[RenderMesh]:

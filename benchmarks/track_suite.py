@@ -26,7 +26,7 @@ import numpy as np
 
 from baselines.track import TrackerConfig, track
 from metrics import score
-from metrics.scoring import evaluate
+from metrics.scoring import score_with_frames
 from zerohoi_env.envs.track import HOITrackEnv
 from zerohoi_env.tasks import TaskBundle, list_tasks
 
@@ -51,7 +51,7 @@ def pd_playback(bundle: TaskBundle, num_frames: int):
 
 def row(bundle: TaskBundle, motion, success: bool, s_per_sim_s: float, ref_contact: np.ndarray, iv_kin: float, num_frames: int) -> dict:
     scores = score(motion, bundle.object_mesh, reference=bundle.reference)
-    _, frames = evaluate(motion, bundle.object_mesh)
+    _, frames = score_with_frames(motion, bundle.object_mesh)
     contact = np.zeros(num_frames, bool)
     contact[:motion.num_frames] = frames["contact"][:num_frames] > 0.5
     cp_ref = 100.0 * contact[ref_contact].mean() if ref_contact.any() else float("nan")
@@ -86,7 +86,7 @@ def main() -> None:
     for name in args.tasks.split(","):
         bundle = TaskBundle.load(name)
         n = bundle.reference.num_frames if args.frames is None else min(args.frames, bundle.reference.num_frames)
-        _, ref_frames = evaluate(bundle.reference, bundle.object_mesh)
+        _, ref_frames = score_with_frames(bundle.reference, bundle.object_mesh)
         ref_contact = ref_frames["contact"][:n] > 0.5
         iv_kin = score(bundle.reference, bundle.object_mesh)["IV"]["value"]
         pd_motion, pd_ok, pd_speed = pd_playback(bundle, n)

@@ -92,7 +92,7 @@ def register_benchmark(p: argparse.ArgumentParser) -> None:
 
 
 def run_benchmark(args: argparse.Namespace) -> int:
-    from leaderboards import aggregate, render
+    from leaderboards import aggregate, report
     from leaderboards.benchmark import BenchmarkConfig
     from leaderboards.benchmark import run_benchmark as run
     from leaderboards.store import Store
@@ -111,9 +111,9 @@ def run_benchmark(args: argparse.Namespace) -> int:
         board = aggregate.build(store.latest_results(methods=outcome.methods, tasks=tasks), methods=outcome.methods)
         failed = [j for j in store.jobs(outcome.run_id) if j["status"] == "failed"]
         if cfg.out is not None:
-            paths = render.write_report(cfg.out, board, store.runs(), store.artefacts(latest_only=True), failed)
+            paths = report.write_report(cfg.out, board, store.runs(), store.artefacts(latest_only=True), failed)
     metrics = None if args.all_metrics else [m for m in TERMINAL_METRICS if m in board.metric_names]
-    print(render.markdown(board, metrics=metrics, failed_jobs=failed))
+    print(report.markdown(board, metrics=metrics, failed_jobs=failed))
     print(f"{len(outcome.records)} jobs run in {elapsed:.1f} s ({len(outcome.failed)} failed), "
           f"{len(outcome.skipped)} already stored; database {cfg.db}"
           + (f"; report {paths['html']}" if cfg.out is not None else ""))
@@ -167,7 +167,7 @@ def run_leaderboard(args: argparse.Namespace) -> int:
 
 
 def _show(args) -> int:
-    from leaderboards import aggregate, render
+    from leaderboards import aggregate, report
 
     with _existing_db(args.db) as store:
         board = aggregate.build(store.latest_results(methods=args.methods, tasks=args.tasks), methods=args.methods)
@@ -175,10 +175,10 @@ def _show(args) -> int:
                   if (args.methods is None or j["method"] in args.methods)
                   and (args.tasks is None or j["task"] in args.tasks)]
         if args.out:
-            paths = render.write_report(args.out, board, store.runs(), store.artefacts(latest_only=True), failed)
+            paths = report.write_report(args.out, board, store.runs(), store.artefacts(latest_only=True), failed)
             print(f"report: {paths['html']}", file=sys.stderr)
     metrics = None if args.all_metrics else [m for m in TERMINAL_METRICS if m in board.metric_names]
-    print(render.markdown(board, metrics=metrics, failed_jobs=failed))
+    print(report.markdown(board, metrics=metrics, failed_jobs=failed))
     return 0
 
 

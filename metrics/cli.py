@@ -64,7 +64,7 @@ def _object_mesh(args: argparse.Namespace, motion) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from metrics.scoring import ScoreConfig, evaluate, metric_info
+    from metrics.scoring import ScoreConfig, metric_info, score_with_frames
     from zerohoi_env.io import atomic_write_bytes
     from zerohoi_env.motion import HOIMotion
 
@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         reference = HOIMotion.load(args.reference) if args.reference else None
         overrides = {k: v for k, v in (("iv_pitch_m", args.iv_pitch_m), ("contact_threshold_m", args.contact_threshold_m)) if v is not None}
         config = ScoreConfig(**overrides)
-        values, frames = evaluate(motion, _object_mesh(args, motion), reference, config)
+        values, frames = score_with_frames(motion, _object_mesh(args, motion), reference, config)
     except (ValueError, OSError) as exc:
         print(f"zerohoi score: error: {exc}", file=sys.stderr)
         return 2

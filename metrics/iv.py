@@ -27,8 +27,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from metrics._validate import positive
 from metrics._pose import object_pose_arrays
+from metrics._validate import positive
 from metrics.sdf import LRUCache, cache_dir, check_mesh, load_or_build_npz
 from zerohoi_env import body, objects
 from zerohoi_env import rotations as rot

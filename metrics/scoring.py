@@ -138,7 +138,7 @@ def _aligned_reference(motion: HOIMotion, reference: HOIMotion) -> tuple[HOIMoti
     return reference, min(motion.num_frames, reference.num_frames)
 
 
-def evaluate(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = None,
+def score_with_frames(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = None,
              config: ScoreConfig = ScoreConfig()) -> tuple[dict[str, float | None], dict[str, np.ndarray]]:
     """Summary values (every key of :data:`METRIC_INFO`) and per-frame arrays of a motion.
 
@@ -211,5 +211,5 @@ def score(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = Non
         reference: the motion it should have followed; enables MPJPE, root and object errors.
         config: metric parameters (defaults: the published definitions).
     """
-    values, _ = evaluate(motion, object_mesh, reference, config)
+    values, _ = score_with_frames(motion, object_mesh, reference, config)
     return {name: {"value": values[name], **info} for name, info in metric_info(config).items()}

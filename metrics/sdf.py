@@ -306,7 +306,7 @@ class GridSDF:
         return map_coordinates(self.values, coords, order=1, mode="nearest").reshape(points.shape[:-1])
 
     @classmethod
-    def build(cls, mesh, config: SDFGridConfig = SDFGridConfig()) -> "GridSDF":
+    def build(cls, mesh, config: SDFGridConfig = SDFGridConfig()) -> GridSDF:
         mesh = check_mesh(mesh)
         lo, hi = np.asarray(mesh.bounds[0], float), np.asarray(mesh.bounds[1], float)
         inner = max(config.max_nodes_per_axis - 1 - 2 * config.pad_cells, 1)

@@ -4,7 +4,7 @@ Backends (``make_milestone_source``):
 
 - ``render`` (offline default): renders K uniformly sampled frames of the motion prior with the
   body mesh of ``zerohoi_env.body`` and the textured object placed by the grasp heuristic, through
-  the numpy rasteriser ``reference_builder.render``. The camera is the paper's (512 x 512, focal
+  the numpy rasteriser ``reference_builder.raster``. The camera is the paper's (512 x 512, focal
   700 px, principal point at the centre, appendix "2D HOI Images Generation"): it faces the person
   as they face in the first frame, and for every milestone it is moved so the root sits at the
   same depth and horizontal image offset (the paper standardises both). Because the images come
@@ -73,7 +73,7 @@ def milestone_frames(num_frames: int, k: int) -> np.ndarray:
 def standard_cameras(root_pos: np.ndarray, first_facing_rot: np.ndarray, image_size: int = IMAGE_SIZE):
     """One camera per root position (K, 3): the paper's intrinsics, facing the person's first
     facing direction, translated so each root is ``ROOT_DEPTH_M`` in front of it and centred."""
-    from reference_builder.render import Camera
+    from reference_builder.raster import Camera
 
     heading = rot.rotate(rot.from_yaw(rot.yaw(first_facing_rot)), np.array([1.0, 0.0, 0.0]))
     cams = []
@@ -114,7 +114,7 @@ class RenderedMilestones:
         self.image_size = int(image_size)
 
     def milestones(self, motion: HOIMotion, object_mesh, frames: np.ndarray) -> list[Milestone]:
-        from reference_builder.render import RenderMesh, render
+        from reference_builder.raster import RenderMesh, render
 
         if not motion.has_object:
             raise MilestoneError("the render backend needs an object pose for every frame")

@@ -336,7 +336,7 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
 
 
 def _object_outline(m, mesh, pos, q) -> np.ndarray:
-    from reference_builder.render import RenderMesh, render
+    from reference_builder.raster import RenderMesh, render
 
     verts = rot.rotate(q, np.asarray(mesh.vertices)) + pos
     return render([RenderMesh(vertices=verts, faces=np.asarray(mesh.faces), label=2, two_sided=False)], m.camera).mask(2)

@@ -15,7 +15,7 @@ from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.objects import remesh
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, REST_OFFSETS, forward_kinematics, local_from_global, rest_pose
-from zerohoi_env.tasks import TaskBundle, make_procedural_bundle
+from zerohoi_env.tasks import TaskBundle, make_bundle
 
 CLEARANCE_M = 0.001
 BOX_DEPTH_M = 0.20
@@ -85,7 +85,7 @@ def box_hold_reference(num_frames: int = 90, fps: float = 30.0, lift_m: float = 
 
 def box_hold_bundle() -> TaskBundle:
     motion, box = box_hold_reference()
-    return make_procedural_bundle(
+    return make_bundle(
         name="BoxHold",
         prompt="a person stands and carries a wooden box on both hands in front of the body",
         reference=motion,

@@ -198,7 +198,7 @@ def load_task(path_or_name: str | os.PathLike) -> TaskBundle:
     return TaskBundle.load(path_or_name)
 
 
-def make_procedural_bundle(
+def make_bundle(
     name: str,
     prompt: str,
     reference: HOIMotion,
@@ -211,7 +211,8 @@ def make_procedural_bundle(
     symmetry: dict[str, Any] | None = None,
     provenance: dict[str, Any] | None = None,
 ) -> TaskBundle:
-    """A bundle from a procedural reference and a primitive object (for tests and examples).
+    """A bundle from a reference motion and an object mesh: the general constructor (procedural
+    tasks, tasks built from imported motions, tests).
 
     The milestones are ``num_milestones`` frames sampled uniformly from the reference; the hulls
     come from :func:`zerohoi_env.objects.convex_decomposition`.

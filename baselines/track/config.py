@@ -80,12 +80,12 @@ class TrackerConfig:
             raise ValueError(f"num_knots: at most horizon_steps ({self.horizon_steps}), got {self.num_knots}")
 
     @classmethod
-    def cpu(cls, **overrides) -> "TrackerConfig":
+    def cpu(cls, **overrides) -> TrackerConfig:
         """The default: 64 samples x 8 steps, about 18 s per simulated second on one core."""
         return cls(**overrides)
 
     @classmethod
-    def test(cls, **overrides) -> "TrackerConfig":
+    def test(cls, **overrides) -> TrackerConfig:
         """Small and fast (12 samples x 4 steps), for tests and smoke runs."""
         return dataclasses.replace(cls(num_samples=12, horizon_steps=4, num_knots=2), **overrides)
 

@@ -39,7 +39,7 @@ class Targets:
     com: np.ndarray  # (T, 3) humanoid centre of mass
     hand_contact: np.ndarray  # (T, 2) bool: left/right hand should hold the object at frame t
 
-    def window(self, frames: np.ndarray) -> "Targets":
+    def window(self, frames: np.ndarray) -> Targets:
         return Targets(*(getattr(self, f)[frames] for f in ("pos", "quat", "vel", "angvel", "com", "hand_contact")))
 
 

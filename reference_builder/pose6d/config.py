@@ -6,7 +6,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from reference_builder.render import Camera
+from reference_builder.raster import Camera
 
 PRESETS = ("default", "paper")
 

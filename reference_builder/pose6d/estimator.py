@@ -49,7 +49,7 @@ from reference_builder.pose6d.geometry import (
 from reference_builder.pose6d.icp import icp, lift_mask_points
 from reference_builder.pose6d.refine import RefineContext, refine_pose
 from reference_builder.pose6d.views import view_rotations
-from reference_builder.render import Camera, RenderMesh, rasterize, render
+from reference_builder.raster import Camera, RenderMesh, rasterize, render
 from zerohoi_env import body
 from zerohoi_env import rotations as rot
 

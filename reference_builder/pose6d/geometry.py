@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import trimesh
 
-from reference_builder.render import Camera, rasterize
+from reference_builder.raster import Camera, rasterize
 from zerohoi_env import rotations as rot
 
 

@@ -6,7 +6,7 @@ screen-space distance from p to the triangle (pixels) and ``delta = +1`` inside,
 the silhouette is ``1 - prod_f (1 - D)``; depth aggregates the faces' depths at p with softmax
 weights ``D * exp(-z / gamma)`` (nearer faces dominate as gamma goes to 0).
 
-Camera conventions are those of :mod:`reference_builder.render` (OpenCV frame, pixel centres at
+Camera conventions are those of :mod:`reference_builder.raster` (OpenCV frame, pixel centres at
 integer coordinates). To stay sparse, only (face, pixel) pairs within a face's pixel bounding box
 grown by the distance where ``D`` falls below 1 % are evaluated; that index set is chosen without
 gradient, the values on it carry the gradient. Back faces are culled for closed, outward-wound

@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from reference_builder import templates
 from reference_builder.pose6d.config import ObjectObservation
-from reference_builder.render import Camera, RenderMesh, render
+from reference_builder.raster import Camera, RenderMesh, render
 from zerohoi_env import body, skeleton
 from zerohoi_env import rotations as rot
 

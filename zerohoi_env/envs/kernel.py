@@ -8,7 +8,7 @@ Python overhead at 3.5 x Humanoid-v5's (133 against 38 us). Here the same work i
 
 The arithmetic is :mod:`zerohoi_env.rewards`' (which stays the readable, documented definition of
 every term) and the observation table of :class:`zerohoi_env.envs.track.HOITrackEnv`;
-``tests/zerohoi_env/test_kernel.py`` checks both against numpy re-implementations on simulated
+``tests/zerohoi_env/envs/test_kernel.py`` checks both against numpy re-implementations on simulated
 states. The compiled code is cached in ``__pycache__`` (or numba's user cache, or
 ``NUMBA_CACHE_DIR``, when the package folder is read-only), so only the first process after an
 install pays the compile (about 7 s); where no folder is writable each process compiles anew.

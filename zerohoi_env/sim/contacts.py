@@ -5,7 +5,7 @@ Both come from MuJoCo contact sensors declared in the model (``zerohoi_env.sim.m
 floor. MuJoCo reduces the contacts in C after each constraint solve, so reading them is one slice
 of ``data.sensordata``: no Python loop over contacts, no per-contact arrays. The values belong to
 the last physics substep of a policy step (sensors are evaluated before each integration), like
-every other kinematic quantity the env reads. ``tests/zerohoi_env/test_sim.py`` checks them
+every other kinematic quantity the env reads. ``tests/zerohoi_env/sim/test_model.py`` checks them
 against a loop over ``mj_contactForce``.
 """
 

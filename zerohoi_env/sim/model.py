@@ -19,7 +19,7 @@ Model choices (``SimConfig``) and why:
   in both action modes, with a margin in step size. ``implicitfast`` halves the cost per step but
   lets the free root spin up in absolute mode, so it is only an opt-in for residual-mode training
   (``SimConfig(integrator="implicitfast")``). The measurements behind this choice are in
-  ``benchmarks/README.md``; ``tests/zerohoi_env/test_sim.py`` repeats a short version.
+  ``benchmarks/README.md``; ``tests/zerohoi_env/sim/test_model.py`` repeats a short version.
 * Ankle gains are 2000/200 rather than the trackers' 800/80: a 70 kg body leaning about its
   ankles has a toppling stiffness m g h of about 650 N m/rad, so with 800 the zero-residual PD
   playback of a standing hold with the arms forward tipped over within 2 s; 1500 was the least

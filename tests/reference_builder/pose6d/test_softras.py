@@ -5,7 +5,7 @@ import torch
 import trimesh
 
 from reference_builder.pose6d.softras import SoftRasterizer
-from reference_builder.render import Camera, RenderMesh, render
+from reference_builder.raster import Camera, RenderMesh, render
 
 
 def _tetra():

@@ -7,7 +7,7 @@ import torch
 from reference_builder.pose6d import losses
 from reference_builder.pose6d.geometry import CamPose, Crop, from_world, to_world
 from reference_builder.pose6d.views import view_rotations
-from reference_builder.render import Camera
+from reference_builder.raster import Camera
 from zerohoi_env import body, skeleton
 
 

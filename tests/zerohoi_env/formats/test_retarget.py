@@ -67,7 +67,7 @@ def test_bad_joints_are_refused():
 
 def test_an_imported_joints_only_motion_becomes_a_trackable_task(tmp_path):
     from baselines.evaluate import evaluate
-    from baselines.refine import save_task_from_motion
+    from reference_builder.from_motion import save_task_from_motion
     from zerohoi_env.tasks import load_task
 
     box = load_task("BoxHold")

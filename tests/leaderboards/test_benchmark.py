@@ -3,7 +3,7 @@ import json
 import pytest
 
 import metrics
-from leaderboards import aggregate, render
+from leaderboards import aggregate, report
 from leaderboards.benchmark import BenchmarkConfig, run_benchmark
 from leaderboards.store import Store
 from zerohoi_env.cli import main
@@ -111,12 +111,12 @@ def test_seeds_vary_the_initial_state_of_physics_methods(tmp_path, box_lift_task
     assert by_job[("kinematic", 1)] == {}
     with Store(cfg.db) as store:
         mpjpe = {(r.method, r.seed): r.value for r in store.latest_results() if r.metric == "MPJPE"}
-        board_text = render.markdown(aggregate.build(store.latest_results()), metrics=["MPJPE"])
+        board_text = report.markdown(aggregate.build(store.latest_results()), metrics=["MPJPE"])
     assert mpjpe[("kinematic", 0)] == mpjpe[("kinematic", 1)] == 0.0
     assert mpjpe[("pd-playback", 0)] != mpjpe[("pd-playback", 1)]
     mean = (mpjpe[("pd-playback", 0)] + mpjpe[("pd-playback", 1)]) / 2
     std = abs(mpjpe[("pd-playback", 0)] - mpjpe[("pd-playback", 1)]) / 2 ** 0.5
-    assert f"| pd-playback | {render.fmt_value(mean)} ± {render.fmt_value(std)} |" in board_text
+    assert f"| pd-playback | {report.fmt_value(mean)} ± {report.fmt_value(std)} |" in board_text
 
 
 def metrics_version(name):

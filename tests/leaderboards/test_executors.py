@@ -1,9 +1,9 @@
 import os
 
 import pytest
-from lb_helpers import square_or_die
 
 from leaderboards.executors import LocalExecutor, make_executor, ray_environment
+from tests.leaderboards.lb_helpers import square_or_die
 
 
 def test_in_process_and_pool_give_the_same_results():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from reference_builder.render import Camera, RenderMesh, render
+from reference_builder.raster import Camera, RenderMesh, render
 
 
 def _quad(z_m: float, half_m: float, color=(255, 0, 0), label: int = 1, x0: float = 0.0) -> RenderMesh:

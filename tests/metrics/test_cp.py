@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 import trimesh
-from metrics_helpers import standing
 
 from metrics import cp
+from tests.metrics.metrics_helpers import standing
 from zerohoi_env import rotations as rot
 
 

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
-from metrics_helpers import set_foot, sliding_xy, standing
 
 from metrics import skating, tracking
+from tests.metrics.metrics_helpers import set_foot, sliding_xy, standing
 from zerohoi_env import rotations as rot
 
 

@@ -120,3 +120,28 @@ def test_cache_files_that_are_corrupt_or_lack_an_array_are_rebuilt(tmp_path):
     other = tmp_path / "off.npz"
     sdf.load_or_build_npz(other, ("a",), build, use_disk_cache=False)
     assert len(built) == 3 and not other.exists()
+
+
+def test_penetration_in_frame_batches_equals_one_batch(monkeypatch):
+    # The long-motion batching of penetration must not change a bit of its per-frame values.
+    import trimesh
+
+    from metrics import penetration
+    from zerohoi_env import rotations as rot
+    from zerohoi_env.motion import HOIMotion
+    from zerohoi_env.skeleton import rest_pose
+
+    rng = np.random.default_rng(3)
+    root, local = rest_pose(50)
+    m = HOIMotion(30.0, root_pos=root + rng.normal(scale=0.05, size=(50, 3)), local_rot=local)
+    q = rot.from_axis_angle(rng.normal(scale=0.3, size=(50, 3)))
+    m = m.replace(object_pos=m.joints[:, 22] + rng.normal(scale=0.03, size=(50, 3)), object_rot=q)
+    rod = trimesh.creation.box(extents=[0.6, 0.1, 0.1])
+    joints_only = HOIMotion(30.0, joints=m.joints, object_pos=m.object_pos, object_rot=m.object_rot)
+    for motion in (m, joints_only):
+        monkeypatch.setattr(penetration, "CHUNK_FRAMES", 10**9)
+        whole = penetration.penetration_per_frame_m(motion, rod)
+        monkeypatch.setattr(penetration, "CHUNK_FRAMES", 7)
+        batched = penetration.penetration_per_frame_m(motion, rod)
+        assert np.count_nonzero(whole) > 10
+        np.testing.assert_array_equal(batched, whole)

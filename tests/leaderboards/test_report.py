@@ -2,7 +2,7 @@ import shutil
 
 import pytest
 
-from leaderboards import aggregate, render
+from leaderboards import aggregate, report
 from leaderboards.store import ResultRow
 
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -52,7 +52,7 @@ def test_overall_is_over_common_tasks_with_seed_std():
 
 
 def test_markdown_separates_measured_and_reported_rows():
-    text = render.markdown(aggregate.build(_rows()), metrics=["FS", "IV", "CP"],
+    text = report.markdown(aggregate.build(_rows()), metrics=["FS", "IV", "CP"],
                            failed_jobs=[{"method": "ppo", "task": "Lift", "seed": 0,
                                          "error": "Traceback\nFileNotFoundError: policy"}])
     measured, rest = text.split("## ZeroHOI paper, Table 1 (reported, not measured here)")
@@ -72,7 +72,7 @@ def test_mixed_bundle_versions_are_flagged():
     rows = _rows() + [ResultRow(2, "ppo", "Lift", 0, "FS", 1.0, "mm/frame", "FS@chois-v1", False, "other-hash")]
     board = aggregate.build(rows)
     assert any("task Lift: results come from 2 different bundle versions" in w for w in board.warnings())
-    assert "> warning: task Lift" in render.markdown(board)
+    assert "> warning: task Lift" in report.markdown(board)
 
 
 def _browser():
@@ -95,7 +95,7 @@ def test_html_report_loads_in_headless_chromium_without_errors(tmp_path):
     runs = [{"id": 1, "status": "complete", "command": "zerohoi benchmark --tasks BoxHold,Lift",
              "code_version": "0.1.0+gabc", "host": "h", "started_at": "t0", "finished_at": "t1",
              "package_versions": {"mujoco": "4.0.1"}}]
-    paths = render.write_report(tmp_path / "report", aggregate.build(rows), runs, artefacts)
+    paths = report.write_report(tmp_path / "report", aggregate.build(rows), runs, artefacts)
     html = paths["html"].read_text()
     assert "http://" not in html and "https://" not in html
     errors = []

@@ -5,10 +5,10 @@ import re
 import numpy as np
 import pytest
 import trimesh
-from metrics_helpers import set_foot, sliding_xy
 
 import metrics
 from metrics import skating
+from tests.metrics.metrics_helpers import set_foot, sliding_xy
 from zerohoi_env import objects
 from zerohoi_env import rotations as rot
 from zerohoi_env.cli import main

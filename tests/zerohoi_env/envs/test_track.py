@@ -18,7 +18,7 @@ from zerohoi_env.envs.registration import TRACK_ID, task_env_id
 from zerohoi_env.envs.track import HOITrackEnv, TrackConfig
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, forward_kinematics, rest_pose
-from zerohoi_env.tasks import TaskBundle, TaskFormatError, list_tasks, make_procedural_bundle
+from zerohoi_env.tasks import TaskBundle, TaskFormatError, list_tasks, make_bundle
 
 GOLDEN = Path(__file__).parent / "golden" / "boxhold_30_steps.npz"
 INFO_FLOATS = ("r_body", "r_obj", "r_reg", "r_contact", "mpjpe_m", "object_pos_err_m", "object_rot_err_rad", "label_match")
@@ -31,7 +31,7 @@ def _bundle(name, root_pos, local_rot, object_pos, object_extents, contact, sepa
         object_pos=np.tile(object_pos, (frames, 1)), object_rot=rot.identity((frames,)),
     )
     box = trimesh.creation.box(extents=object_extents)
-    return make_procedural_bundle(name, "test", motion, box, "box", contact, separate, {"left": True, "right": False})
+    return make_bundle(name, "test", motion, box, "box", contact, separate, {"left": True, "right": False})
 
 
 def _hand_on_box_bundle(contact, separate):

@@ -1,4 +1,4 @@
-"""Imported motions as tracking tasks: physically refine CHOIS / HOI-Diff outputs with our tracker.
+"""A task built from an existing motion: imported CHOIS / HOI-Diff outputs become tracking tasks.
 
 Neither CHOIS nor HOI-Diff checks its output in a simulator. :func:`task_from_motion` turns any
 imported motion with an object into a :class:`~zerohoi_env.tasks.TaskBundle` (retargeted to
@@ -18,7 +18,7 @@ import trimesh
 from zerohoi_env.formats.retarget import RetargetConfig, retarget_motion
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.objects import load_mesh, remesh
-from zerohoi_env.tasks import REFERENCE_FPS, TaskBundle, make_procedural_bundle
+from zerohoi_env.tasks import REFERENCE_FPS, TaskBundle, make_bundle
 
 
 def task_from_motion(
@@ -52,7 +52,7 @@ def task_from_motion(
         object_rot=motion.object_rot, meta={**motion.meta, "kind": "imported reference"},
     )
     hands = {"left": "L_Wrist" in contact, "right": "R_Wrist" in contact}
-    return make_procedural_bundle(
+    return make_bundle(
         name=name, prompt=prompt or f"imported {motion.meta.get('method', 'motion')}", reference=reference,
         object_mesh=remesh(mesh, 0.02), object_category=category, contact=list(contact), separate=list(separate),
         hand_contact=hands,

@@ -6,9 +6,9 @@ import sys
 import textwrap
 
 import pytest
-from lb_helpers import scores
 
 from leaderboards.store import APPLICATION_ID, MIGRATIONS, SCHEMA_VERSION, JobRecord, Store, StoreError
+from tests.leaderboards.lb_helpers import scores
 
 
 def _job(method="kinematic", task="BoxHold", seed=0, error=None, **score_kw):
@@ -109,7 +109,7 @@ def test_crash_mid_run_keeps_finished_jobs_and_marks_run_incomplete(tmp_path):
         import os, signal, sys
         sys.path.insert(0, {str(__file__.rsplit('/', 1)[0])!r})
         from leaderboards.store import JobRecord, Store
-        from lb_helpers import scores
+        from tests.leaderboards.lb_helpers import scores
         s = Store({str(path)!r})
         run = s.start_run("crashing", "test", {{}}, {{}}, "cfg")
         for i in range(3):
