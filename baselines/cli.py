@@ -30,24 +30,41 @@ def run_train(args: argparse.Namespace) -> int:
     from baselines import ppo
 
     config = ppo.preset(
-        args.preset, learning_rate=args.learning_rate, n_steps=args.n_steps, batch_size=args.batch_size,
-        init_noise=args.init_noise, net_arch=None if args.net_arch is None else [int(x) for x in args.net_arch.split(",")],
+        args.preset,
+        learning_rate=args.learning_rate,
+        n_steps=args.n_steps,
+        batch_size=args.batch_size,
+        init_noise=args.init_noise,
+        net_arch=None if args.net_arch is None else [int(x) for x in args.net_arch.split(",")],
     )
-    res = ppo.train(args.task, args.timesteps, args.out, n_envs=args.n_envs, seed=args.seed, config=config,
-                    checkpoint_every=args.checkpoint_every, progress=not args.no_progress,
-                    command="zerohoi " + " ".join(sys.argv[1:]))
+    res = ppo.train(
+        args.task,
+        args.timesteps,
+        args.out,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        config=config,
+        checkpoint_every=args.checkpoint_every,
+        progress=not args.no_progress,
+        command="zerohoi " + " ".join(sys.argv[1:]),
+    )
     last = res.curve[-1] if res.curve else {}
-    print(f"trained {res.num_timesteps} steps in {res.wall_s:.0f} s; last rollout: return {last.get('ep_return_mean', float('nan')):.3f}, "
-          f"episode length {last.get('ep_len_mean', float('nan')):.1f}")
+    print(
+        f"trained {res.num_timesteps} steps in {res.wall_s:.0f} s; last rollout: return {last.get('ep_return_mean', float('nan')):.3f}, "
+        f"episode length {last.get('ep_len_mean', float('nan')):.1f}"
+    )
     print(f"policy: {res.best_path} (best), {res.last_path} (last); evaluate with --method ppo:{res.best_path}")
     return 0
 
 
 def register_eval(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", required=True, help="task name or bundle folder")
-    p.add_argument("--method", required=True,
-                   help="kinematic | pd-playback | ppo | zero-action | random | ppo:CHECKPOINT | chois:PATH | hoidiff:PATH | "
-                        "generic:PATH | module:function")
+    p.add_argument(
+        "--method",
+        required=True,
+        help="kinematic | pd-playback | ppo | zero-action | random | ppo:CHECKPOINT | chois:PATH | hoidiff:PATH | "
+        "generic:PATH | module:function",
+    )
     p.add_argument("--episodes", type=int, default=1, help="episodes (seeds seed .. seed+E-1)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--init-noise", type=float, default=0.0, help="seeded initial-state noise (rad, rad/s)")
@@ -83,9 +100,18 @@ def run_eval(args: argparse.Namespace) -> int:
     results = []
     for k in range(args.episodes):
         res = evaluate(
-            args.task, args.method, seed=args.seed + k, init_noise=args.init_noise, action_mode=args.action_mode,
-            deterministic=not args.stochastic, video=args.video if k == 0 else None, object_mesh=args.object_mesh,
-            mesh_dir=args.mesh_dir, fps=args.fps, index=args.index, up=args.up,
+            args.task,
+            args.method,
+            seed=args.seed + k,
+            init_noise=args.init_noise,
+            action_mode=args.action_mode,
+            deterministic=not args.stochastic,
+            video=args.video if k == 0 else None,
+            object_mesh=args.object_mesh,
+            mesh_dir=args.mesh_dir,
+            fps=args.fps,
+            index=args.index,
+            up=args.up,
         )
         motion_path = res.motion.save(default_motion_path(out, res))
         record = {**res.to_json(), "motion_file": str(motion_path)}

@@ -57,8 +57,13 @@ class EvalResult:
     def to_json(self) -> dict[str, Any]:
         """Everything but the motion, JSON-serialisable."""
         return {
-            "task": self.task, "method": self.method, "seed": self.seed, "seconds": round(self.seconds, 4),
-            "outcome": self.outcome, "scores": self.scores, "frames": self.motion.num_frames,
+            "task": self.task,
+            "method": self.method,
+            "seed": self.seed,
+            "seconds": round(self.seconds, 4),
+            "outcome": self.outcome,
+            "scores": self.scores,
+            "frames": self.motion.num_frames,
         }
 
 
@@ -144,9 +149,7 @@ def _imported_motion(spec: MethodSpec, opts: EvalOptions) -> HOIMotion:
     if spec.kind == "chois":
         motions = formats.load_chois(spec.arg, object_mesh=opts.object_mesh, mesh_dir=opts.mesh_dir)
     else:
-        motions = formats.load_hoidiff(
-            spec.arg, object_mesh=opts.object_mesh, mesh_dir=opts.mesh_dir, fps=opts.fps or formats.HOIDIFF_FPS
-        )
+        motions = formats.load_hoidiff(spec.arg, object_mesh=opts.object_mesh, mesh_dir=opts.mesh_dir, fps=opts.fps or formats.HOIDIFF_FPS)
     if opts.index >= len(motions):
         raise ValueError(f"index: {spec.arg} holds {len(motions)} sequences, index {opts.index} is out of range")
     return motions[opts.index]
@@ -179,8 +182,12 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
 
         policy, action_mode = make_policy(spec, bundle.name, seed=seed, deterministic=opts.deterministic)
         episode = run_episode(
-            bundle, policy, seed=seed, action_mode=opts.action_mode or action_mode,
-            init_noise=opts.init_noise, video=opts.video,
+            bundle,
+            policy,
+            seed=seed,
+            action_mode=opts.action_mode or action_mode,
+            init_noise=opts.init_noise,
+            video=opts.video,
         )
         motion, outcome, object_mesh = episode.motion, episode.outcome, bundle.object_mesh
     meta = dict(motion.meta)
@@ -188,8 +195,13 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
     motion = motion.replace(meta=meta)
     scores = score_motion(motion, object_mesh, bundle.reference)
     return EvalResult(
-        motion=motion, scores=scores, outcome=outcome, seconds=time.perf_counter() - start,
-        method=method, task=bundle.name, seed=seed,
+        motion=motion,
+        scores=scores,
+        outcome=outcome,
+        seconds=time.perf_counter() - start,
+        method=method,
+        task=bundle.name,
+        seed=seed,
     )
 
 

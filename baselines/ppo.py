@@ -92,9 +92,19 @@ class PPOConfig:
 PRESETS: dict[str, PPOConfig] = {
     "cpu": PPOConfig(),
     "paper": PPOConfig(
-        net_arch=(1024, 512), activation="relu", learning_rate=2e-5, gamma=0.99, ent_coef=0.01,
-        clip_range=0.2, learn_std=False, log_std_init=-1.5, n_steps=2048, batch_size=64, n_epochs=10,
-        action_mode="absolute", reward_mode="product",
+        net_arch=(1024, 512),
+        activation="relu",
+        learning_rate=2e-5,
+        gamma=0.99,
+        ent_coef=0.01,
+        clip_range=0.2,
+        learn_std=False,
+        log_std_init=-1.5,
+        n_steps=2048,
+        batch_size=64,
+        n_epochs=10,
+        action_mode="absolute",
+        reward_mode="product",
     ),
 }
 """``paper`` keeps the paper's absolute action mode (actions are target rotations) and product
@@ -134,8 +144,13 @@ def _env_factory(task: str, config: PPOConfig, seed: int, rank: int):
         torch.set_num_threads(1)
         from zerohoi_env.envs.registration import make_env
 
-        env = make_env(task, action_mode=config.action_mode, init_noise=config.init_noise, random_start=config.random_start,
-                       reward_mode=config.reward_mode)
+        env = make_env(
+            task,
+            action_mode=config.action_mode,
+            init_noise=config.init_noise,
+            random_start=config.random_start,
+            reward_mode=config.reward_mode,
+        )
         env.reset(seed=seed + 1000 * rank)
         env.action_space.seed(seed + 1000 * rank)
         return env
@@ -163,13 +178,26 @@ def new_model(venv, config: PPOConfig, seed: int, tensorboard_log: str | None):
     from stable_baselines3 import PPO
 
     model = PPO(
-        "MlpPolicy", venv, learning_rate=config.learning_rate, n_steps=config.n_steps, batch_size=config.batch_size,
-        n_epochs=config.n_epochs, gamma=config.gamma, gae_lambda=config.gae_lambda, ent_coef=config.ent_coef,
-        clip_range=config.clip_range, vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm, seed=seed,
-        device="cpu", tensorboard_log=tensorboard_log, verbose=0,
+        "MlpPolicy",
+        venv,
+        learning_rate=config.learning_rate,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        ent_coef=config.ent_coef,
+        clip_range=config.clip_range,
+        vf_coef=config.vf_coef,
+        max_grad_norm=config.max_grad_norm,
+        seed=seed,
+        device="cpu",
+        tensorboard_log=tensorboard_log,
+        verbose=0,
         policy_kwargs=dict(
             net_arch=dict(pi=list(config.net_arch), vf=list(config.net_arch)),
-            activation_fn=_activation(config.activation), log_std_init=config.log_std_init,
+            activation_fn=_activation(config.activation),
+            log_std_init=config.log_std_init,
         ),
     )
     if not config.learn_std:
@@ -254,8 +282,7 @@ def _actor_tensors(model) -> dict:
     return {k: state[k].detach().cpu().clone() for k in keep}
 
 
-def export_policy(model, normalizer: ObsNormalizer | None, path: str | os.PathLike, config: PPOConfig,
-                  record: dict | None = None) -> Path:
+def export_policy(model, normalizer: ObsNormalizer | None, path: str | os.PathLike, config: PPOConfig, record: dict | None = None) -> Path:
     """Write policy-only weights ``path`` (.pt) and its JSON record ``path.with_suffix('.json')``."""
     import io
 
@@ -353,17 +380,18 @@ def load_policy(path: str | os.PathLike, deterministic: bool = True, seed: int =
         if meta.get("format") != "zerohoi-ppo-policy-v1":
             raise ValueError(f"checkpoint: {meta_path}: unknown format {meta.get('format')!r}")
         if meta.get("obs_layout") not in (None, current_obs_layout()):
-            raise ValueError(
-                f"checkpoint: {path} was trained on another observation layout of the env than this zerohoi's; retrain it"
-            )
+            raise ValueError(f"checkpoint: {path} was trained on another observation layout of the env than this zerohoi's; retrain it")
         tensors = torch.load(path, map_location="cpu", weights_only=True)
         normalizer = None
         if "obs_mean" in tensors:
             normalizer = ObsNormalizer.from_arrays({k: tensors[k].numpy() for k in ("obs_mean", "obs_var", "obs_count", "obs_clip")})
         return LoadedPolicy(
-            actor=_actor_from_tensors(tensors, meta["config"]["activation"]), normalizer=normalizer,
-            action_mode=meta["config"]["action_mode"], deterministic=deterministic,
-            log_std=tensors["log_std"].numpy() if "log_std" in tensors else None, seed=seed,
+            actor=_actor_from_tensors(tensors, meta["config"]["activation"]),
+            normalizer=normalizer,
+            action_mode=meta["config"]["action_mode"],
+            deterministic=deterministic,
+            log_std=tensors["log_std"].numpy() if "log_std" in tensors else None,
+            seed=seed,
         )
     if path.suffix == ".zip":
         from stable_baselines3 import PPO
@@ -374,8 +402,14 @@ def load_policy(path: str | os.PathLike, deterministic: bool = True, seed: int =
         configs = [p / "config.json" for p in (path.parent, path.parent.parent) if (p / "config.json").is_file()]
         mode = json.loads(configs[0].read_text()).get("action_mode", "residual") if configs else "residual"
         actor = _SB3Actor(model)
-        return LoadedPolicy(actor=actor, normalizer=normalizer, action_mode=mode, deterministic=deterministic,
-                            log_std=model.policy.log_std.detach().numpy(), seed=seed)
+        return LoadedPolicy(
+            actor=actor,
+            normalizer=normalizer,
+            action_mode=mode,
+            deterministic=deterministic,
+            log_std=model.policy.log_std.detach().numpy(),
+            seed=seed,
+        )
     raise ValueError(f"checkpoint: expected a .pt policy or an SB3 .zip checkpoint, got {path}")
 
 
@@ -405,9 +439,18 @@ def _save_json(path: Path, data: Any) -> None:
     atomic_write_bytes(path, (json.dumps(data, indent=2, sort_keys=True) + "\n").encode())
 
 
-def train(task: str, timesteps: int, out: str | os.PathLike, n_envs: int = 2, seed: int = 0, preset_name: str = "cpu",
-          config: PPOConfig | None = None, checkpoint_every: int = 20_000, progress: bool = True,
-          command: str | None = None) -> TrainResult:
+def train(
+    task: str,
+    timesteps: int,
+    out: str | os.PathLike,
+    n_envs: int = 2,
+    seed: int = 0,
+    preset_name: str = "cpu",
+    config: PPOConfig | None = None,
+    checkpoint_every: int = 20_000,
+    progress: bool = True,
+    command: str | None = None,
+) -> TrainResult:
     """Train (or resume) PPO on ``task`` until ``timesteps`` env steps in total.
 
     ``out`` receives ``config.json``, ``checkpoints/last.zip`` (+ ``last.obsnorm.npz``),
@@ -434,7 +477,11 @@ def train(task: str, timesteps: int, out: str | os.PathLike, n_envs: int = 2, se
     config = (config or PRESETS[preset_name]).validate()
     _save_json(config_path, {**asdict(config), "net_arch": list(config.net_arch)})
     curve_path = out / "curve.json"
-    state = json.loads(curve_path.read_text()) if curve_path.is_file() else {"task": task, "seed": seed, "rows": [], "wall_s": 0.0, "best_return": None}
+    state = (
+        json.loads(curve_path.read_text())
+        if curve_path.is_file()
+        else {"task": task, "seed": seed, "rows": [], "wall_s": 0.0, "best_return": None}
+    )
     if command:
         state.setdefault("commands", []).append(command)
 
@@ -444,7 +491,9 @@ def train(task: str, timesteps: int, out: str | os.PathLike, n_envs: int = 2, se
     normalizer = None
     if config.normalize_obs:
         norm_file = out / "checkpoints" / "last.obsnorm.npz"
-        normalizer = ObsNormalizer.from_arrays(dict(np.load(norm_file))) if norm_file.is_file() and last_zip.is_file() else ObsNormalizer(obs_dim)
+        normalizer = (
+            ObsNormalizer.from_arrays(dict(np.load(norm_file))) if norm_file.is_file() and last_zip.is_file() else ObsNormalizer(obs_dim)
+        )
     wrapped = normalizing_wrapper(venv, normalizer)
     if last_zip.is_file():
         model = PPO.load(last_zip, env=wrapped, device="cpu", tensorboard_log=str(out / "tb"))
@@ -493,8 +542,7 @@ def train(task: str, timesteps: int, out: str | os.PathLike, n_envs: int = 2, se
     remaining = timesteps - model.num_timesteps
     try:
         if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=_Curve(), reset_num_timesteps=False,
-                        progress_bar=progress, tb_log_name="ppo")
+            model.learn(total_timesteps=remaining, callback=_Curve(), reset_num_timesteps=False, progress_bar=progress, tb_log_name="ppo")
         state["wall_s"] = wall_before + time.perf_counter() - start_wall
         save_all(tag_best=not (out / "best.pt").is_file())
     except KeyboardInterrupt:
@@ -504,5 +552,11 @@ def train(task: str, timesteps: int, out: str | os.PathLike, n_envs: int = 2, se
         raise
     finally:
         venv.close()
-    return TrainResult(out=out, num_timesteps=int(model.num_timesteps), wall_s=state["wall_s"], curve=state["rows"],
-                       best_path=out / "best.pt", last_path=out / "last.pt")
+    return TrainResult(
+        out=out,
+        num_timesteps=int(model.num_timesteps),
+        wall_s=state["wall_s"],
+        curve=state["rows"],
+        best_path=out / "best.pt",
+        last_path=out / "last.pt",
+    )

@@ -49,8 +49,9 @@ class Episode:
     rewards: list[float] = field(default_factory=list)
 
 
-def label_agreement(contact_forces: np.ndarray | None, contact: list[str], separate: list[str],
-                    weights: RewardWeights = RewardWeights()) -> float | None:
+def label_agreement(
+    contact_forces: np.ndarray | None, contact: list[str], separate: list[str], weights: RewardWeights = RewardWeights()
+) -> float | None:
     """Share of labelled part-frames whose simulated object contact matches the labels (see the
     module docstring); None without labels or without contact forces (T, 24, 3) N."""
     if contact_forces is None or not (contact or separate):
@@ -117,8 +118,14 @@ def _write_video(frames: list[np.ndarray], path: str | Path, fps: float) -> None
     tmp.replace(path)
 
 
-def run_episode(bundle: TaskBundle, policy: Policy | str, seed: int = 0, action_mode: str = "residual",
-                init_noise: float = 0.0, video: str | None = None) -> Episode:
+def run_episode(
+    bundle: TaskBundle,
+    policy: Policy | str,
+    seed: int = 0,
+    action_mode: str = "residual",
+    init_noise: float = 0.0,
+    video: str | None = None,
+) -> Episode:
     """One episode of the loaded task from ``reset(seed=seed)`` to termination or the reference's end."""
     env = make_env(bundle, action_mode=action_mode, init_noise=init_noise, render_mode="rgb_array" if video else None)
     try:

@@ -55,7 +55,10 @@ def compare(task: str, policy_path: Path, seeds: int, init_noise: float) -> dict
 
     means = {name: {k: mean(name, k) for k in COMPARED_SCORES + COMPARED_OUTCOMES + ("MPJPE_common_frames",)} for name in rows}
     return {
-        "init_noise": init_noise, "seeds": seeds, "per_seed": rows, "mean": means,
+        "init_noise": init_noise,
+        "seeds": seeds,
+        "per_seed": rows,
+        "mean": means,
         "beats_pd_playback": {
             "MPJPE": means["ppo"]["MPJPE"] < means["pd-playback"]["MPJPE"],
             "MPJPE_common_frames": means["ppo"]["MPJPE_common_frames"] < means["pd-playback"]["MPJPE_common_frames"],
@@ -64,8 +67,15 @@ def compare(task: str, policy_path: Path, seeds: int, init_noise: float) -> dict
     }
 
 
-def ship(run_dir: str | Path, task: str, which: str = "best", seeds: int = 5, init_noise: float = 0.02,
-         command: str | None = None, dest: Path = POLICY_DIR) -> Path:
+def ship(
+    run_dir: str | Path,
+    task: str,
+    which: str = "best",
+    seeds: int = 5,
+    init_noise: float = 0.02,
+    command: str | None = None,
+    dest: Path = POLICY_DIR,
+) -> Path:
     run_dir = Path(run_dir)
     source = run_dir / f"{which}.pt"
     if not source.is_file():
@@ -109,9 +119,11 @@ def run(args: argparse.Namespace) -> int:
     target = ship(args.run_dir, args.task, args.which, args.seeds, args.init_noise, args.command)
     means = json.loads(target.with_suffix(".json").read_text())["comparison"]["mean"]
     for name, m in means.items():
-        print(f"{name:<12} MPJPE {m['MPJPE']:.1f} mm (common frames {m['MPJPE_common_frames']:.1f})  "
-              f"episode_len {m['episode_len']:.1f}  success {m['success']:.2f}  "
-              f"object_err {m['object_pos_error']:.1f} cm")
+        print(
+            f"{name:<12} MPJPE {m['MPJPE']:.1f} mm (common frames {m['MPJPE_common_frames']:.1f})  "
+            f"episode_len {m['episode_len']:.1f}  success {m['success']:.2f}  "
+            f"object_err {m['object_pos_error']:.1f} cm"
+        )
     print(f"shipped {target}")
     return 0
 

@@ -34,20 +34,26 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.names:
             t0 = time.perf_counter()
-            res = build(SUITE[name], BuildConfig(out=os.path.join(tmp, name), milestones=args.milestones,
-                                                 pose6d=args.pose6d, progress=False))
+            res = build(
+                SUITE[name], BuildConfig(out=os.path.join(tmp, name), milestones=args.milestones, pose6d=args.pose6d, progress=False)
+            )
             totals[name] = time.perf_counter() - t0
             for s in STAGES:
                 per_stage[s].append(res.timings_s.get(s, 0.0))
-            print(f"{name:<16} {totals[name]:>8.1f} " + " ".join(f"{res.timings_s.get(s, 0.0):>11.2f}" for s in STAGES),
-                  f" pose6d={res.bundle.provenance['pose6d']['backend']}", flush=True)
+            print(
+                f"{name:<16} {totals[name]:>8.1f} " + " ".join(f"{res.timings_s.get(s, 0.0):>11.2f}" for s in STAGES),
+                f" pose6d={res.bundle.provenance['pose6d']['backend']}",
+                flush=True,
+            )
     mean = sum(totals.values()) / len(totals)
     slowest = max(totals, key=totals.get)
     stage_means = {s: sum(v) / len(v) for s, v in per_stage.items()}
     print("mean per stage: " + "  ".join(f"{s}={v:.2f}s" for s, v in stage_means.items()))
-    print(f"RESULT prompts={len(totals)} mean_build_s={mean:.1f} max_build_s={totals[slowest]:.1f} slowest={slowest} "
-          f"pose6d_mean_s={stage_means['pose6d']:.1f} uplift_mean_s={stage_means['pose_uplift']:.1f} "
-          f"under_5min={int(totals[slowest] < 300)}")
+    print(
+        f"RESULT prompts={len(totals)} mean_build_s={mean:.1f} max_build_s={totals[slowest]:.1f} slowest={slowest} "
+        f"pose6d_mean_s={stage_means['pose6d']:.1f} uplift_mean_s={stage_means['pose_uplift']:.1f} "
+        f"under_5min={int(totals[slowest] < 300)}"
+    )
 
 
 if __name__ == "__main__":

@@ -70,7 +70,9 @@ def measure(env_id: str, nstep: int, steps: int, repeats: int, seed: int = 0, **
         raw_us.append(raw_s.mean() * 1e6)
         overhead_us.append(float(np.median(env_s - raw_s)) * 1e6)
     env.close()
-    print(f"{env_id}: step us {np.round(step_us, 1).tolist()}, raw us {np.round(raw_us, 1).tolist()}, overhead us {np.round(overhead_us, 1).tolist()}")
+    print(
+        f"{env_id}: step us {np.round(step_us, 1).tolist()}, raw us {np.round(raw_us, 1).tolist()}, overhead us {np.round(overhead_us, 1).tolist()}"
+    )
     return {"step_us": statistics.median(step_us), "raw_us": statistics.median(raw_us), "overhead_us": statistics.median(overhead_us)}
 
 
@@ -93,8 +95,10 @@ def main() -> None:
     humanoid = measure("Humanoid-v5", frame_skip, args.steps, args.repeats)
 
     for name, r in (("ZeroHOI/" + args.task, ours), ("Humanoid-v5", humanoid)):
-        print(f"{name:22s} step {r['step_us']:8.1f} us   raw mj_step {r['raw_us']:8.1f} us   "
-              f"overhead {r['overhead_us']:7.1f} us   {1e6 / r['step_us']:8.1f} steps/s")
+        print(
+            f"{name:22s} step {r['step_us']:8.1f} us   raw mj_step {r['raw_us']:8.1f} us   "
+            f"overhead {r['overhead_us']:7.1f} us   {1e6 / r['step_us']:8.1f} steps/s"
+        )
     print(
         f"RESULT steps_per_s={1e6 / ours['step_us']:.1f} overhead_us={ours['overhead_us']:.1f} "
         f"overhead_vs_humanoid={ours['overhead_us'] / humanoid['overhead_us']:.2f} "

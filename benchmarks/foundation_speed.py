@@ -50,7 +50,9 @@ def main() -> None:
     print(f"forward kinematics      {n} frames: {fk_s * 1e3:8.2f} ms  ({fk_s / n * 1e6:.2f} us/frame)")
     print(f"load + validate         {n} frames: {load_s * 1e3:8.2f} ms  ({load_s / n * 1e6:.2f} us/frame), file {size_mb:.1f} MB")
     print(f"load + validate + FK    {n} frames: {load_fk_s * 1e3:8.2f} ms  ({load_fk_s / n * 1e6:.2f} us/frame)")
-    print(f"RESULT fk_us_per_frame={fk_s / n * 1e6:.3f} load_us_per_frame={load_s / n * 1e6:.3f} load_fk_us_per_frame={load_fk_s / n * 1e6:.3f} frames={n}")
+    print(
+        f"RESULT fk_us_per_frame={fk_s / n * 1e6:.3f} load_us_per_frame={load_s / n * 1e6:.3f} load_fk_us_per_frame={load_fk_s / n * 1e6:.3f} frames={n}"
+    )
 
 
 if __name__ == "__main__":

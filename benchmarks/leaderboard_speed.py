@@ -19,23 +19,48 @@ import numpy as np
 from leaderboards import aggregate, render
 from leaderboards.store import JobRecord, Store
 
-METRICS = ("FS", "IV", "CP", "IV_max", "CP_surface", "floor_height", "penetration_depth", "skating_ratio",
-           "jitter", "MPJPE", "root_error", "object_pos_error", "object_rot_error")
+METRICS = (
+    "FS",
+    "IV",
+    "CP",
+    "IV_max",
+    "CP_surface",
+    "floor_height",
+    "penetration_depth",
+    "skating_ratio",
+    "jitter",
+    "MPJPE",
+    "root_error",
+    "object_pos_error",
+    "object_rot_error",
+)
 TASKS = [f"Task{i:02d}" for i in range(11)]
 METHODS = ["kinematic", "pd-playback", "ppo", "zero-action", "random"]
 SEEDS = 3
 
 
 def _scores(rng: np.random.Generator) -> dict:
-    return {m: {"value": float(rng.uniform(0, 100)), "unit": "u", "definition": f"{m}@bench-v1",
-                "higher_is_better": m.startswith("CP")} for m in METRICS}
+    return {
+        m: {"value": float(rng.uniform(0, 100)), "unit": "u", "definition": f"{m}@bench-v1", "higher_is_better": m.startswith("CP")}
+        for m in METRICS
+    }
 
 
 def _jobs(prefix: str, seed: int) -> list[JobRecord]:
     rng = np.random.default_rng(seed)
-    return [JobRecord(method=f"{prefix}{method}", task=task, seed=s, bundle_hash="h" * 32,
-                      config_hash=f"{prefix}{method}|{task}|{s}", scores=_scores(rng))
-            for task in TASKS for method in METHODS for s in range(SEEDS)]
+    return [
+        JobRecord(
+            method=f"{prefix}{method}",
+            task=task,
+            seed=s,
+            bundle_hash="h" * 32,
+            config_hash=f"{prefix}{method}|{task}|{s}",
+            scores=_scores(rng),
+        )
+        for task in TASKS
+        for method in METHODS
+        for s in range(SEEDS)
+    ]
 
 
 def _write(path: str, prefix: str, seed: int) -> None:
@@ -53,8 +78,7 @@ def main() -> None:
         start = time.perf_counter()
         _write(single, "", 0)
         single_s = time.perf_counter() - start
-        print(f"one writer: {n_jobs} jobs ({n_jobs * len(METRICS)} rows) in {single_s:.2f} s "
-              f"= {n_jobs / single_s:.0f} jobs/s")
+        print(f"one writer: {n_jobs} jobs ({n_jobs * len(METRICS)} rows) in {single_s:.2f} s = {n_jobs / single_s:.0f} jobs/s")
 
         shared = str(Path(tmp) / "shared.sqlite")
         Store(shared).close()
@@ -70,8 +94,10 @@ def main() -> None:
         with Store(shared) as store:
             rows = len(store.results())
         assert rows == writers * n_jobs * len(METRICS), rows
-        print(f"{writers} concurrent writers: {writers * n_jobs} jobs in {shared_s:.2f} s "
-              f"= {writers * n_jobs / shared_s:.0f} jobs/s, {rows} rows, none lost")
+        print(
+            f"{writers} concurrent writers: {writers * n_jobs} jobs in {shared_s:.2f} s "
+            f"= {writers * n_jobs / shared_s:.0f} jobs/s, {rows} rows, none lost"
+        )
 
         with Store(single) as store:
             reads = []
@@ -90,10 +116,11 @@ def main() -> None:
         t = time.perf_counter()
         html = render.html_report(board, runs, artefacts)
         html_s = time.perf_counter() - t
-        print(f"aggregate + Markdown: {md_ms:.1f} ms ({len(md)} chars); HTML with charts: {html_s:.2f} s "
-              f"({len(html) / 1e3:.0f} kB)")
-    print(f"RESULT store_jobs_per_s={n_jobs / single_s:.0f} concurrent_jobs_per_s={writers * n_jobs / shared_s:.0f} "
-          f"latest_read_ms={read_ms:.1f} markdown_ms={md_ms:.1f} html_s={html_s:.2f}")
+        print(f"aggregate + Markdown: {md_ms:.1f} ms ({len(md)} chars); HTML with charts: {html_s:.2f} s ({len(html) / 1e3:.0f} kB)")
+    print(
+        f"RESULT store_jobs_per_s={n_jobs / single_s:.0f} concurrent_jobs_per_s={writers * n_jobs / shared_s:.0f} "
+        f"latest_read_ms={read_ms:.1f} markdown_ms={md_ms:.1f} html_s={html_s:.2f}"
+    )
 
 
 if __name__ == "__main__":

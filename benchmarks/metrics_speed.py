@@ -46,8 +46,13 @@ def workload() -> tuple[HOIMotion, object]:
     bundle = load_task("BoxHold")
     ref = bundle.reference
     stretched = ref.resample(ref.fps * (NUM_FRAMES - 1) / (ref.num_frames - 1))
-    motion = HOIMotion(fps=30.0, root_pos=stretched.root_pos[:NUM_FRAMES], local_rot=stretched.local_rot[:NUM_FRAMES],
-                       object_pos=stretched.object_pos[:NUM_FRAMES], object_rot=stretched.object_rot[:NUM_FRAMES])
+    motion = HOIMotion(
+        fps=30.0,
+        root_pos=stretched.root_pos[:NUM_FRAMES],
+        local_rot=stretched.local_rot[:NUM_FRAMES],
+        object_pos=stretched.object_pos[:NUM_FRAMES],
+        object_rot=stretched.object_rot[:NUM_FRAMES],
+    )
     mesh = bundle.object_mesh
     edge = float(mesh.edges_unique_length.max())
     while len(mesh.vertices) < TARGET_VERTICES:
@@ -64,8 +69,13 @@ def tiled_reference(task: str, num_frames: int) -> tuple[HOIMotion, object]:
     def tile(a):
         return np.resize(a, (num_frames,) + a.shape[1:])  # np.resize repeats the frames cyclically
 
-    motion = HOIMotion(fps=ref.fps, root_pos=tile(ref.root_pos), local_rot=tile(ref.local_rot),
-                       object_pos=tile(ref.object_pos), object_rot=tile(ref.object_rot))
+    motion = HOIMotion(
+        fps=ref.fps,
+        root_pos=tile(ref.root_pos),
+        local_rot=tile(ref.local_rot),
+        object_pos=tile(ref.object_pos),
+        object_rot=tile(ref.object_rot),
+    )
     return motion, bundle.object_mesh
 
 
@@ -99,7 +109,9 @@ def main() -> None:
             "CP_surface (exact)": lambda: cp.hand_surface_signed_distance(motion.joints, mesh, motion.object_pos, motion.object_rot),
             "penetration (grid SDF)": lambda: penetration.penetration_depth(motion, mesh),
             "skating + jitter": lambda: (metrics.foot_skating_ratio(motion.joints), metrics.jitter(motion.joints)),
-            "CP brute force (CHOIS layout, T x V)": lambda: metrics.contact_percentage(motion.joints, motion.object_vertices(mesh.vertices)),
+            "CP brute force (CHOIS layout, T x V)": lambda: metrics.contact_percentage(
+                motion.joints, motion.object_vertices(mesh.vertices)
+            ),
         }
         timings = {name: timed(fn) for name, fn in parts.items()}
         long_scores = {}
@@ -117,15 +129,17 @@ def main() -> None:
     short, long = SCALING_FRAMES
     scaling = per_frame[long] / per_frame[short]
     for frames, seconds in long_scores.items():
-        print(f"WoodenBoxRaise tiled to {frames} frames, score warm (median of 3): {seconds:.3f} s, "
-              f"{per_frame[frames] * 1000:.3f} ms/frame")
-    print(f"per-frame cost at {long} over {short} frames: {scaling:.2f}   target <= 1.5; "
-          f"score at {long} frames target <= 4 s")
+        print(
+            f"WoodenBoxRaise tiled to {frames} frames, score warm (median of 3): {seconds:.3f} s, {per_frame[frames] * 1000:.3f} ms/frame"
+        )
+    print(f"per-frame cost at {long} over {short} frames: {scaling:.2f}   target <= 1.5; score at {long} frames target <= 4 s")
     print("values: " + ", ".join(f"{k}={v['value']:.4g}" for k, v in result.items() if v["value"] is not None))
-    print(f"RESULT score_warm_s={warm:.4f} score_cold_s={cold:.3f} score_disk_cache_s={disk:.3f} iv_warm_s={iv_warm:.4f} "
-          f"frames={motion.num_frames} object_vertices={len(mesh.vertices)} warm_ok={warm < 0.3} iv_ok={iv_warm < 0.1} "
-          f"scaling_12k_vs_1k2={scaling:.3f} score_12k_s={long_scores[long]:.3f} "
-          f"scaling_ok={scaling <= 1.5} score_12k_ok={long_scores[long] <= 4.0}")
+    print(
+        f"RESULT score_warm_s={warm:.4f} score_cold_s={cold:.3f} score_disk_cache_s={disk:.3f} iv_warm_s={iv_warm:.4f} "
+        f"frames={motion.num_frames} object_vertices={len(mesh.vertices)} warm_ok={warm < 0.3} iv_ok={iv_warm < 0.1} "
+        f"scaling_12k_vs_1k2={scaling:.3f} score_12k_s={long_scores[long]:.3f} "
+        f"scaling_ok={scaling <= 1.5} score_12k_ok={long_scores[long] <= 4.0}"
+    )
 
 
 if __name__ == "__main__":

@@ -44,11 +44,14 @@ QUICK_CATEGORIES = ("wooden_box", "camera")
 def summarize(rows: list[dict]) -> dict:
     if not rows:
         return {"n": 0, "rot": float("nan"), "trans": float("nan"), "adds": float("nan"), "within": float("nan"), "s": float("nan")}
-    return {"n": len(rows), "rot": float(np.median([r["rot_deg"] for r in rows])),
-            "trans": float(np.median([r["trans_cm"] for r in rows])),
-            "adds": float(np.median([r["adds_cm"] for r in rows])),
-            "within": 100.0 * float(np.mean([r["within"] for r in rows])),
-            "s": float(np.mean([r["seconds"] for r in rows]))}
+    return {
+        "n": len(rows),
+        "rot": float(np.median([r["rot_deg"] for r in rows])),
+        "trans": float(np.median([r["trans_cm"] for r in rows])),
+        "adds": float(np.median([r["adds_cm"] for r in rows])),
+        "within": 100.0 * float(np.mean([r["within"] for r in rows])),
+        "s": float(np.mean([r["seconds"] for r in rows])),
+    }
 
 
 # design alternatives the issue asks to measure; each runs as its own method with --variants
@@ -60,8 +63,9 @@ VARIANTS = {
 }
 
 
-def run(per_split: int, methods: str, preset: str, quick: bool, seed: int = 0, verbose: bool = True,
-        variants: tuple[str, ...] = ()) -> dict:
+def run(
+    per_split: int, methods: str, preset: str, quick: bool, seed: int = 0, verbose: bool = True, variants: tuple[str, ...] = ()
+) -> dict:
     cats = QUICK_CATEGORIES if quick else CATEGORIES
     cfg = Pose6DConfig.named(preset)
     if quick:
@@ -77,24 +81,34 @@ def run(per_split: int, methods: str, preset: str, quick: bool, seed: int = 0, v
     for split, cat in tqdm(jobs, desc="pose6d cases", disable=not verbose):
         tpl = tpl_cache[cat]
         case = make_case(tpl, cat, split, rng)
-        fit = fit_object_poses([case.observation], tpl, case.joints[None], case.global_rot[None],
-                               hand_contact=(False, False), config=cfg)[0]
+        fit = fit_object_poses([case.observation], tpl, case.joints[None], case.global_rot[None], hand_contact=(False, False), config=cfg)[
+            0
+        ]
         results.setdefault(("default", split), []).append(evaluate(case, tpl, fit, False))
         results.setdefault(("default_geomsym", split), []).append(evaluate(case, tpl, fit, False, geo_sym[cat]))
         results.setdefault(("coarse", split), []).append(evaluate(case, tpl, fit, True))
         if "phosa" in method_list:
             pcfg = cfg.replace(phosa_inits=4, use_features=False, use_search=False, refine_candidates=4)
-            pfit = fit_object_poses([case.observation], tpl, case.joints[None], case.global_rot[None],
-                                    hand_contact=(False, False), config=pcfg)[0]
+            pfit = fit_object_poses(
+                [case.observation], tpl, case.joints[None], case.global_rot[None], hand_contact=(False, False), config=pcfg
+            )[0]
             results.setdefault(("phosa", split), []).append(evaluate(case, tpl, pfit, False))
         for name in variants:
-            vfit = fit_object_poses([case.observation], tpl, case.joints[None], case.global_rot[None],
-                                    hand_contact=(False, False), config=cfg.replace(**VARIANTS[name]))[0]
+            vfit = fit_object_poses(
+                [case.observation],
+                tpl,
+                case.joints[None],
+                case.global_rot[None],
+                hand_contact=(False, False),
+                config=cfg.replace(**VARIANTS[name]),
+            )[0]
             results.setdefault((name, split), []).append(evaluate(case, tpl, vfit, False))
         if verbose:
             e = results[("default", split)][-1]
-            tqdm.write(f"  {split:9s} {cat:11s} rot {e['rot_deg']:6.1f} deg  trans {e['trans_cm']:5.1f} cm  "
-                       f"{fit.method:24s} iou {fit.silhouette_iou:.2f} {fit.seconds:5.1f} s {','.join(fit.flags)}")
+            tqdm.write(
+                f"  {split:9s} {cat:11s} rot {e['rot_deg']:6.1f} deg  trans {e['trans_cm']:5.1f} cm  "
+                f"{fit.method:24s} iou {fit.silhouette_iou:.2f} {fit.seconds:5.1f} s {','.join(fit.flags)}"
+            )
     return {k: summarize(v) for k, v in results.items()}, method_list, cfg
 
 
@@ -114,17 +128,23 @@ def main(argv=None) -> int:
     per_split = min(args.per_split, 3) if args.quick else args.per_split
     t0 = time.perf_counter()
     summary, method_list, cfg = run(per_split, args.methods, args.preset, args.quick, args.seed, variants=variants)
-    print(f"preset={cfg.preset} work_px={cfg.work_px} stage_iters={cfg.stage_iters} "
-          f"search={cfg.search_view_set} features={cfg.features} quick={args.quick} "
-          f"({time.perf_counter() - t0:.0f} s total)")
+    print(
+        f"preset={cfg.preset} work_px={cfg.work_px} stage_iters={cfg.stage_iters} "
+        f"search={cfg.search_view_set} features={cfg.features} quick={args.quick} "
+        f"({time.perf_counter() - t0:.0f} s total)"
+    )
     for m in method_list:
         for split in ("exact", "perturbed"):
             s = summary.get((m, split))
-            print(f"{m:8s} {split:9s} n={s['n']:3d} median_rot={s['rot']:6.2f} deg median_trans={s['trans']:6.2f} cm "
-                  f"median_ADD-S={s['adds']:6.2f} cm within_10deg_5cm={s['within']:5.1f} % s_per_frame={s['s']:.1f}")
+            print(
+                f"{m:8s} {split:9s} n={s['n']:3d} median_rot={s['rot']:6.2f} deg median_trans={s['trans']:6.2f} cm "
+                f"median_ADD-S={s['adds']:6.2f} cm within_10deg_5cm={s['within']:5.1f} % s_per_frame={s['s']:.1f}"
+            )
     ex, pe = summary[("default", "exact")], summary[("default", "perturbed")]
-    print(f"RESULT exact_within_pct={ex['within']:.1f} perturbed_within_pct={pe['within']:.1f} "
-          f"median_rot_deg={ex['rot']:.2f} median_trans_cm={ex['trans']:.2f} s_per_frame={(ex['s'] + pe['s']) / 2:.1f}")
+    print(
+        f"RESULT exact_within_pct={ex['within']:.1f} perturbed_within_pct={pe['within']:.1f} "
+        f"median_rot_deg={ex['rot']:.2f} median_trans_cm={ex['trans']:.2f} s_per_frame={(ex['s'] + pe['s']) / 2:.1f}"
+    )
     return 0
 
 

@@ -73,8 +73,10 @@ def main() -> None:
     print(f"Humanoid-v5            PPO cpu preset, {args.n_envs} workers: {humanoid_rate:8.1f} env steps/s")
     ratio = zerohoi_rate / humanoid_rate
     print(f"ratio (ours / Humanoid-v5): {ratio:.3f}")
-    print(f"RESULT task={args.task} n_envs={args.n_envs} zerohoi_steps_per_s={zerohoi_rate:.1f} "
-          f"humanoid_v5_steps_per_s={humanoid_rate:.1f} ratio={ratio:.3f}")
+    print(
+        f"RESULT task={args.task} n_envs={args.n_envs} zerohoi_steps_per_s={zerohoi_rate:.1f} "
+        f"humanoid_v5_steps_per_s={humanoid_rate:.1f} ratio={ratio:.3f}"
+    )
 
 
 if __name__ == "__main__":

@@ -54,8 +54,10 @@ def main(argv=None) -> int:
             figures[(two_sided, size)] = ms
             kind = "two-sided" if two_sided else "back faces culled"
             print(f"{faces} faces, {kind:17s} at {size:3d} px: {ms:6.2f} ms per frame (median of {args.repeats})")
-    print(f"RESULT faces={faces} ms_256={figures[(False, 256)]:.2f} ms_256_two_sided={figures[(True, 256)]:.2f} "
-          f"ms_128={figures[(False, 128)]:.2f} ms_512={figures[(False, 512)]:.2f}")
+    print(
+        f"RESULT faces={faces} ms_256={figures[(False, 256)]:.2f} ms_256_two_sided={figures[(True, 256)]:.2f} "
+        f"ms_128={figures[(False, 128)]:.2f} ms_512={figures[(False, 512)]:.2f}"
+    )
     return 0
 
 

@@ -53,21 +53,32 @@ def row(bundle: TaskBundle, motion, success: bool, s_per_sim_s: float, ref_conta
     scores = score(motion, bundle.object_mesh, reference=bundle.reference)
     _, frames = score_with_frames(motion, bundle.object_mesh)
     contact = np.zeros(num_frames, bool)
-    contact[:motion.num_frames] = frames["contact"][:num_frames] > 0.5
+    contact[: motion.num_frames] = frames["contact"][:num_frames] > 0.5
     cp_ref = 100.0 * contact[ref_contact].mean() if ref_contact.any() else float("nan")
     err = np.linalg.norm(motion.object_pos[-1] - bundle.reference.object_pos[motion.num_frames - 1])
     return {
-        "success": success, "frames": motion.num_frames, "obj_err_cm": 100 * err, "CP_ref": cp_ref,
-        "IV": scores["IV"]["value"], "IV_kin": iv_kin, "FS": scores["FS"]["value"], "MPJPE": scores["MPJPE"]["value"], "s_per_sim_s": s_per_sim_s,
+        "success": success,
+        "frames": motion.num_frames,
+        "obj_err_cm": 100 * err,
+        "CP_ref": cp_ref,
+        "IV": scores["IV"]["value"],
+        "IV_kin": iv_kin,
+        "FS": scores["FS"]["value"],
+        "MPJPE": scores["MPJPE"]["value"],
+        "s_per_sim_s": s_per_sim_s,
     }
 
 
 def summary(rows: list[dict], prefix: str = "") -> str:
     cps = [r["CP_ref"] for r in rows if np.isfinite(r["CP_ref"])]
     figures = {
-        "tasks": len(rows), "success": sum(r["success"] for r in rows), "cp_contact_min": f"{min(cps):.1f}" if cps else "nan",
-        "iv_not_worse": sum(r["IV"] <= r["IV_kin"] + 1e-9 for r in rows), "fs_mean": f"{np.mean([r['FS'] for r in rows]):.3f}",
-        "mpjpe_mm": f"{np.mean([r['MPJPE'] for r in rows]):.1f}", "s_per_sim_s": f"{np.mean([r['s_per_sim_s'] for r in rows]):.2f}",
+        "tasks": len(rows),
+        "success": sum(r["success"] for r in rows),
+        "cp_contact_min": f"{min(cps):.1f}" if cps else "nan",
+        "iv_not_worse": sum(r["IV"] <= r["IV_kin"] + 1e-9 for r in rows),
+        "fs_mean": f"{np.mean([r['FS'] for r in rows]):.3f}",
+        "mpjpe_mm": f"{np.mean([r['MPJPE'] for r in rows]):.1f}",
+        "s_per_sim_s": f"{np.mean([r['s_per_sim_s'] for r in rows]):.2f}",
     }
     return " ".join(f"{prefix}{k}={v}" for k, v in figures.items())
 
@@ -91,12 +102,17 @@ def main() -> None:
         iv_kin = score(bundle.reference, bundle.object_mesh)["IV"]["value"]
         pd_motion, pd_ok, pd_speed = pd_playback(bundle, n)
         result = track(bundle, config, args.seed, num_frames=n, progress=False)
-        for method, motion, ok, speed in (("track", result.motion, result.outcome["success"], result.outcome["s_per_sim_s"]),
-                                          ("pd-playback", pd_motion, pd_ok, pd_speed)):
+        for method, motion, ok, speed in (
+            ("track", result.motion, result.outcome["success"], result.outcome["s_per_sim_s"]),
+            ("pd-playback", pd_motion, pd_ok, pd_speed),
+        ):
             r = row(bundle, motion, ok, speed, ref_contact, iv_kin, n)
             rows[method].append(r)
-            print(f"{name:16s} {method:11s} {'yes' if r['success'] else 'no':>3s} {r['frames']:6d} {r['obj_err_cm']:6.1f} {r['CP_ref']:7.1f} "
-                  f"{r['IV']:7.2f} {r['IV_kin']:7.2f} {r['FS']:6.3f} {r['MPJPE']:6.1f} {r['s_per_sim_s']:7.2f}", flush=True)
+            print(
+                f"{name:16s} {method:11s} {'yes' if r['success'] else 'no':>3s} {r['frames']:6d} {r['obj_err_cm']:6.1f} {r['CP_ref']:7.1f} "
+                f"{r['IV']:7.2f} {r['IV_kin']:7.2f} {r['FS']:6.3f} {r['MPJPE']:6.1f} {r['s_per_sim_s']:7.2f}",
+                flush=True,
+            )
     print(f"RESULT {summary(rows['track'])} {summary(rows['pd-playback'], 'pd_')}")
 
 

@@ -77,8 +77,10 @@ class Leaderboard:
         out = []
         for task, hashes in sorted(self.bundle_hashes.items()):
             if len(hashes) > 1:
-                out.append(f"task {task}: results come from {len(hashes)} different bundle versions "
-                           f"({', '.join(sorted(h[:12] for h in hashes))}); re-run with --force")
+                out.append(
+                    f"task {task}: results come from {len(hashes)} different bundle versions "
+                    f"({', '.join(sorted(h[:12] for h in hashes))}); re-run with --force"
+                )
         for m in self.metrics:
             if len(m.definitions) > 1:
                 out.append(f"metric {m.name}: rows mix definitions {', '.join(m.definitions)}")
@@ -87,8 +89,7 @@ class Leaderboard:
     def best(self, metric: str, task: str | None = None) -> set[str]:
         """Methods with the best mean for ``metric`` (overall when task is None)."""
         meta = self.meta(metric)
-        cells = {m: (self.overall.get((m, metric)) if task is None
-                     else self.per_task.get((m, task, metric))) for m in self.methods}
+        cells = {m: (self.overall.get((m, metric)) if task is None else self.per_task.get((m, task, metric))) for m in self.methods}
         means = {m: c.mean for m, c in cells.items() if c is not None and c.mean is not None}
         if len(means) < 2 or len(set(means.values())) == 1:
             return set()  # nothing to rank, or everyone tied
@@ -101,8 +102,7 @@ def metric_order(names: Iterable[str]) -> list[str]:
     return [m for m in HEADLINE_METRICS if m in names] + sorted(names - set(HEADLINE_METRICS))
 
 
-def build(rows: Sequence[ResultRow], methods: Sequence[str] | None = None,
-          metrics: Sequence[str] | None = None) -> Leaderboard:
+def build(rows: Sequence[ResultRow], methods: Sequence[str] | None = None, metrics: Sequence[str] | None = None) -> Leaderboard:
     """Aggregate ``rows`` (typically ``Store.latest_results()``) into a leaderboard."""
     if methods is not None:
         rows = [r for r in rows if r.method in set(methods)]
@@ -123,8 +123,9 @@ def build(rows: Sequence[ResultRow], methods: Sequence[str] | None = None,
         bundle_hashes.setdefault(r.task, set()).add(r.bundle_hash)
         run_ids.setdefault(r.method, set()).add(r.run_id)
 
-    metric_list = [MetricMeta(name, metas[name]["unit"], metas[name]["hib"],
-                              tuple(sorted(metas[name]["defs"]))) for name in metric_order(metas)]
+    metric_list = [
+        MetricMeta(name, metas[name]["unit"], metas[name]["hib"], tuple(sorted(metas[name]["defs"]))) for name in metric_order(metas)
+    ]
     per_task = {key: Cell.of(list(vals.values())) for key, vals in by_cell.items()}
     seeds = {}
     for (method, task, _), vals in by_cell.items():
@@ -142,6 +143,14 @@ def build(rows: Sequence[ResultRow], methods: Sequence[str] | None = None,
                     if value is not None and math.isfinite(value):
                         per_seed.setdefault(seed, []).append(value)
             overall[(method, meta.name)] = Cell.of([math.fsum(v) / len(v) for v in per_seed.values()])
-    return Leaderboard(methods=method_list, tasks=tasks, metrics=metric_list, per_task=per_task,
-                       common_tasks=common, overall=overall, seeds=seeds,
-                       bundle_hashes=bundle_hashes, run_ids=run_ids)
+    return Leaderboard(
+        methods=method_list,
+        tasks=tasks,
+        metrics=metric_list,
+        per_task=per_task,
+        common_tasks=common,
+        overall=overall,
+        seeds=seeds,
+        bundle_hashes=bundle_hashes,
+        run_ids=run_ids,
+    )

@@ -26,8 +26,19 @@ from leaderboards.store import JobRecord, Store
 DEFAULT_METHODS = ("kinematic", "pd-playback", "zero-action", "random")
 """Methods run when none are named; ``ppo`` joins them when every selected task ships a policy."""
 SEEDED_INIT_NOISE_RAD = 0.02
-VERSIONED_PACKAGES = ("zerohoi", "numpy", "scipy", "mujoco", "gymnasium", "torch", "stable-baselines3",
-                      "trimesh", "scikit-learn", "matplotlib", "ray")
+VERSIONED_PACKAGES = (
+    "zerohoi",
+    "numpy",
+    "scipy",
+    "mujoco",
+    "gymnasium",
+    "torch",
+    "stable-baselines3",
+    "trimesh",
+    "scikit-learn",
+    "matplotlib",
+    "ray",
+)
 
 
 @dataclass
@@ -147,9 +158,19 @@ def make_jobs(cfg: BenchmarkConfig, tasks: Sequence[tuple[str, str, str]], metho
             if physics:
                 opts.setdefault("init_noise", cfg.effective_init_noise)
             for seed in range(int(cfg.seeds)):
-                jobs.append(Job(task=label, task_ref=ref, method=method, seed=seed, bundle_hash=bundle_hash,
-                                options=tuple(sorted(opts.items())), definitions=definitions,
-                                rollout_dir=rollout_dir, video_dir=video_dir if physics else None))
+                jobs.append(
+                    Job(
+                        task=label,
+                        task_ref=ref,
+                        method=method,
+                        seed=seed,
+                        bundle_hash=bundle_hash,
+                        options=tuple(sorted(opts.items())),
+                        definitions=definitions,
+                        rollout_dir=rollout_dir,
+                        video_dir=video_dir if physics else None,
+                    )
+                )
     return jobs
 
 
@@ -162,10 +183,12 @@ def code_version() -> str:
     root = Path(__file__).resolve().parent.parent
     if (root / ".git").exists():
         try:
-            sha = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
-                                 capture_output=True, text=True, timeout=10).stdout.strip()
-            dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                   capture_output=True, text=True, timeout=10).stdout.strip()
+            sha = subprocess.run(
+                ["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True, timeout=10
+            ).stdout.strip()
+            dirty = subprocess.run(
+                ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=10
+            ).stdout.strip()
             if sha:
                 version += f"+g{sha}" + (".dirty" if dirty else "")
         except (OSError, subprocess.SubprocessError):
@@ -183,8 +206,7 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
-                  log: TextIO | None = None) -> BenchmarkOutcome:
+def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True, log: TextIO | None = None) -> BenchmarkOutcome:
     """Run the jobs not yet stored (all with ``force``) and record them in ``cfg.db``;
     progress and the plan go to ``log`` (default: stderr)."""
     from tqdm import tqdm
@@ -196,23 +218,33 @@ def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
     tasks = resolve_tasks(cfg.tasks)
     methods = list(cfg.methods) if cfg.methods is not None else default_methods([t[0] for t in tasks])
     jobs = make_jobs(cfg, tasks, methods)
-    executor = make_executor(cfg.executor, jobs=cfg.jobs, address=cfg.address, isolate_home=cfg.ray_isolate_home,
-                             cpus_per_job=cfg.ray_cpus_per_job, memory_per_job_mb=cfg.ray_memory_mb)
+    executor = make_executor(
+        cfg.executor,
+        jobs=cfg.jobs,
+        address=cfg.address,
+        isolate_home=cfg.ray_isolate_home,
+        cpus_per_job=cfg.ray_cpus_per_job,
+        memory_per_job_mb=cfg.ray_memory_mb,
+    )
     with Store(cfg.db) as store:
         done = set() if cfg.force else store.done_config_hashes(j.config_hash for j in jobs)
         todo = [j for j in jobs if j.config_hash not in done]
         skipped = [j for j in jobs if j.config_hash in done]
-        run_config = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()
-                      if k not in ("db", "out", "force", "jobs", "executor", "address", "videos", "rollouts")
-                      and not k.startswith("ray_")}
+        run_config = {
+            k: (list(v) if isinstance(v, tuple) else v)
+            for k, v in asdict(cfg).items()
+            if k not in ("db", "out", "force", "jobs", "executor", "address", "videos", "rollouts") and not k.startswith("ray_")
+        }
         run_config["tasks"] = [[label, h] for label, _, h in tasks]
         run_config["methods"] = methods
         run_config["init_noise"] = cfg.effective_init_noise
-        run_id = store.start_run(command, code_version(), package_versions(), run_config,
-                                 config_hash(run_config))
-        print(f"run {run_id}: {len(jobs)} jobs ({len(tasks)} tasks x {len(methods)} methods x "
-              f"{cfg.seeds} seeds), {len(skipped)} already stored, {len(todo)} to run on "
-              f"{executor.name} ({cfg.jobs} workers)", file=log)
+        run_id = store.start_run(command, code_version(), package_versions(), run_config, config_hash(run_config))
+        print(
+            f"run {run_id}: {len(jobs)} jobs ({len(tasks)} tasks x {len(methods)} methods x "
+            f"{cfg.seeds} seeds), {len(skipped)} already stored, {len(todo)} to run on "
+            f"{executor.name} ({cfg.jobs} workers)",
+            file=log,
+        )
         records: list[JobRecord] = []
         complete = False
         try:
@@ -220,8 +252,7 @@ def run_benchmark(cfg: BenchmarkConfig, command: str, progress: bool = True,
             with bar:
                 for job, record, error in executor.run(run_job, todo):
                     if record is None:
-                        record = JobRecord(job.method, job.task, job.seed, job.bundle_hash, job.config_hash,
-                                           error=error)
+                        record = JobRecord(job.method, job.task, job.seed, job.bundle_hash, job.config_hash, error=error)
                     store.record_job(run_id, record)
                     records.append(record)
                     bar.update(1)

@@ -68,8 +68,7 @@ def heatmap_png(board: Leaderboard, metric: str) -> str | None:
     for i in range(grid.shape[0]):
         for j in range(grid.shape[1]):
             text = "n/a" if np.isnan(grid[i, j]) else f"{grid[i, j]:.3g}"
-            ax.text(j, i, text, ha="center", va="center", fontsize=7,
-                    bbox={"facecolor": "white", "alpha": 0.7, "linewidth": 0, "pad": 1})
+            ax.text(j, i, text, ha="center", va="center", fontsize=7, bbox={"facecolor": "white", "alpha": 0.7, "linewidth": 0, "pad": 1})
     ax.set_xticks(np.arange(len(board.methods)), board.methods, rotation=20, ha="right", fontsize=8)
     ax.set_yticks(np.arange(len(board.tasks)), board.tasks, fontsize=8)
     ax.set_title(f"{metric} {meta.arrow} per task ({meta.unit})", fontsize=9)

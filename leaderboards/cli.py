@@ -57,36 +57,57 @@ def _command_line(args: argparse.Namespace, *words: str) -> str:
 
 # -- zerohoi benchmark -------------------------------------------------------------------------
 
+
 def register_benchmark(p: argparse.ArgumentParser) -> None:
     from leaderboards.benchmark import DEFAULT_METHODS, SEEDED_INIT_NOISE_RAD
 
     p.add_argument("--tasks", default="all", help="'all' (every registered task) or A,B,... names or bundle folders")
-    p.add_argument("--methods", type=_csv, default=None,
-                   help=f"comma-separated methods (default {','.join(DEFAULT_METHODS)}, plus ppo when every task "
-                        "ships a policy; also ppo:CKPT, chois:PATH, hoidiff:PATH, module:function)")
+    p.add_argument(
+        "--methods",
+        type=_csv,
+        default=None,
+        help=f"comma-separated methods (default {','.join(DEFAULT_METHODS)}, plus ppo when every task "
+        "ships a policy; also ppo:CKPT, chois:PATH, hoidiff:PATH, module:function)",
+    )
     p.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per (task, method) (default 1)")
-    p.add_argument("--init-noise", type=float, default=None,
-                   help=f"initial-state noise of physics methods, rad (default 0 for one seed, "
-                        f"{SEEDED_INIT_NOISE_RAD} with --seeds > 1)")
+    p.add_argument(
+        "--init-noise",
+        type=float,
+        default=None,
+        help=f"initial-state noise of physics methods, rad (default 0 for one seed, {SEEDED_INIT_NOISE_RAD} with --seeds > 1)",
+    )
     p.add_argument("--executor", choices=("local", "ray"), default="local")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
-                   help="parallel workers (local pool size, or Ray CPUs of a local instance; default: CPU count)")
-    p.add_argument("--address", default=None, help="Ray cluster address (auto, ray://host:port); default: a "
-                                                    "private local instance")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="parallel workers (local pool size, or Ray CPUs of a local instance; default: CPU count)",
+    )
+    p.add_argument("--address", default=None, help="Ray cluster address (auto, ray://host:port); default: a private local instance")
     p.add_argument("--ray-cpus-per-job", type=float, default=1.0, help="CPUs each Ray task declares (default 1)")
     p.add_argument("--ray-memory-mb", type=float, default=None, help="memory each Ray task declares, MiB")
-    p.add_argument("--ray-keep-home", action="store_true",
-                   help="run a local Ray with the real HOME (default: a temporary HOME that stops Ray's "
-                        "cloud-metadata probe)")
+    p.add_argument(
+        "--ray-keep-home",
+        action="store_true",
+        help="run a local Ray with the real HOME (default: a temporary HOME that stops Ray's cloud-metadata probe)",
+    )
     p.add_argument("--db", default=DEFAULT_DB, help=f"results database (default {DEFAULT_DB})")
-    p.add_argument("--out", default="report", help="report folder: index.html, leaderboard.md, rollouts/ "
-                                                   "(default report; '' for none)")
+    p.add_argument("--out", default="report", help="report folder: index.html, leaderboard.md, rollouts/ (default report; '' for none)")
     p.add_argument("--no-rollouts", action="store_true", help="do not save rollout motions")
-    p.add_argument("--videos", action="store_true",
-                   help="record an mp4 of each physics rollout (needs MUJOCO_GL=egl or osmesa), linked from the report")
+    p.add_argument(
+        "--videos",
+        action="store_true",
+        help="record an mp4 of each physics rollout (needs MUJOCO_GL=egl or osmesa), linked from the report",
+    )
     p.add_argument("--force", action="store_true", help="re-run jobs already stored for the same config")
-    p.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
-                   help="an option passed to every evaluate() call (JSON values), e.g. deterministic=false")
+    p.add_argument(
+        "--option",
+        type=_option,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an option passed to every evaluate() call (JSON values), e.g. deterministic=false",
+    )
     p.add_argument("--all-metrics", action="store_true", help="print every metric, not only FS, IV, CP, success")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -97,12 +118,24 @@ def run_benchmark(args: argparse.Namespace) -> int:
     from leaderboards.benchmark import run_benchmark as run
     from leaderboards.store import Store
 
-    cfg = BenchmarkConfig(tasks=args.tasks, methods=args.methods, seeds=args.seeds, executor=args.executor,
-                          jobs=args.jobs, address=args.address, db=args.db, out=args.out or None,
-                          force=args.force, init_noise=args.init_noise, options=dict(args.option),
-                          rollouts=not args.no_rollouts, videos=args.videos,
-                          ray_isolate_home=not args.ray_keep_home, ray_cpus_per_job=args.ray_cpus_per_job,
-                          ray_memory_mb=args.ray_memory_mb)
+    cfg = BenchmarkConfig(
+        tasks=args.tasks,
+        methods=args.methods,
+        seeds=args.seeds,
+        executor=args.executor,
+        jobs=args.jobs,
+        address=args.address,
+        db=args.db,
+        out=args.out or None,
+        force=args.force,
+        init_noise=args.init_noise,
+        options=dict(args.option),
+        rollouts=not args.no_rollouts,
+        videos=args.videos,
+        ray_isolate_home=not args.ray_keep_home,
+        ray_cpus_per_job=args.ray_cpus_per_job,
+        ray_memory_mb=args.ray_memory_mb,
+    )
     start = time.perf_counter()
     outcome = run(cfg, _command_line(args, "benchmark"), progress=not args.no_progress)
     elapsed = time.perf_counter() - start
@@ -114,13 +147,15 @@ def run_benchmark(args: argparse.Namespace) -> int:
             paths = report.write_report(cfg.out, board, store.runs(), store.artefacts(latest_only=True), failed)
     metrics = None if args.all_metrics else [m for m in TERMINAL_METRICS if m in board.metric_names]
     print(report.markdown(board, metrics=metrics, failed_jobs=failed))
-    print(f"{len(outcome.records)} jobs run in {elapsed:.1f} s ({len(outcome.failed)} failed), "
-          f"{len(outcome.skipped)} already stored; database {cfg.db}"
-          + (f"; report {paths['html']}" if cfg.out is not None else ""))
+    print(
+        f"{len(outcome.records)} jobs run in {elapsed:.1f} s ({len(outcome.failed)} failed), "
+        f"{len(outcome.skipped)} already stored; database {cfg.db}" + (f"; report {paths['html']}" if cfg.out is not None else "")
+    )
     return 1 if outcome.failed else 0
 
 
 # -- zerohoi leaderboard ------------------------------------------------------------------------
+
 
 def register_leaderboard(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
@@ -136,8 +171,9 @@ def register_leaderboard(p: argparse.ArgumentParser) -> None:
     check.add_argument("--baseline", default=DEFAULT_BASELINE, help="baseline JSON (default: the committed one)")
     check.add_argument("--db", default=DEFAULT_DB)
     check.add_argument("--tolerance", default=None, help="tolerance JSON (default leaderboards/tolerance.json)")
-    check.add_argument("--strict", action="store_true",
-                       help="also fail on baseline rows with no current result, changed bundles or definitions")
+    check.add_argument(
+        "--strict", action="store_true", help="also fail on baseline rows with no current result, changed bundles or definitions"
+    )
     check.add_argument("--update", action="store_true", help="write the current results as the baseline")
     check.add_argument("--brief", action="store_true", help="list only the rows that did not plainly pass")
     check.add_argument("--methods", type=_csv, default=None, help="only these methods")
@@ -171,9 +207,11 @@ def _show(args) -> int:
 
     with _existing_db(args.db) as store:
         board = aggregate.build(store.latest_results(methods=args.methods, tasks=args.tasks), methods=args.methods)
-        failed = [j for j in store.open_failures()
-                  if (args.methods is None or j["method"] in args.methods)
-                  and (args.tasks is None or j["task"] in args.tasks)]
+        failed = [
+            j
+            for j in store.open_failures()
+            if (args.methods is None or j["method"] in args.methods) and (args.tasks is None or j["task"] in args.tasks)
+        ]
         if args.out:
             paths = report.write_report(args.out, board, store.runs(), store.artefacts(latest_only=True), failed)
             print(f"report: {paths['html']}", file=sys.stderr)
@@ -209,8 +247,7 @@ def _export(args) -> int:
     from zerohoi_env.io import atomic_write_text
 
     with _existing_db(args.db) as store:
-        text = (json.dumps(store.export_json(), indent=1) + "\n" if args.format == "json"
-                else store.export_csv(latest_only=args.latest))
+        text = json.dumps(store.export_json(), indent=1) + "\n" if args.format == "json" else store.export_csv(latest_only=args.latest)
     if args.output:
         atomic_write_text(args.output, text)
     else:
@@ -231,6 +268,7 @@ def _import(args) -> int:
     return 0
 
 
-benchmark = Command("run the benchmark (tasks x methods x seeds), store the scores, print the leaderboard",
-                    register_benchmark, run_benchmark)
+benchmark = Command(
+    "run the benchmark (tasks x methods x seeds), store the scores, print the leaderboard", register_benchmark, run_benchmark
+)
 leaderboard = Command("show, check (regression gate), export and import stored results", register_leaderboard, run_leaderboard)

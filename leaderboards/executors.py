@@ -58,8 +58,7 @@ class LocalExecutor:
 
         ctx = multiprocessing.get_context("spawn")
         suspects = []
-        with ProcessPoolExecutor(max_workers=min(self.jobs, len(items)), mp_context=ctx,
-                                 initializer=_init_worker) as pool:
+        with ProcessPoolExecutor(max_workers=min(self.jobs, len(items)), mp_context=ctx, initializer=_init_worker) as pool:
             futures = {pool.submit(fn, item): item for item in items}
             not_done = set(futures)
             while not_done:
@@ -122,8 +121,7 @@ class RayExecutor:
             raise ValueError(f"--ray-cpus-per-job must be > 0, got {self.cpus_per_job}")
 
     def _init_kwargs(self) -> dict:
-        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
-                                  "runtime_env": {"env_vars": dict(_SINGLE_THREAD_ENV)}}
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "runtime_env": {"env_vars": dict(_SINGLE_THREAD_ENV)}}
         if self.address:
             kwargs["address"] = self.address
         else:
@@ -144,7 +142,7 @@ class RayExecutor:
             try:
                 options: dict[str, Any] = {"num_cpus": self.cpus_per_job, "max_retries": 0}
                 if self.memory_per_job_mb:
-                    options["memory"] = int(self.memory_per_job_mb * 2 ** 20)
+                    options["memory"] = int(self.memory_per_job_mb * 2**20)
                 remote = ray.remote(**options)(fn)
                 refs = {remote.remote(item): item for item in items}
                 while refs:
@@ -159,15 +157,25 @@ class RayExecutor:
                     ray.shutdown()
 
 
-def make_executor(kind: str, jobs: int = 1, address: str | None = None, isolate_home: bool = True,
-                  cpus_per_job: float = 1.0, memory_per_job_mb: float | None = None) -> LocalExecutor | RayExecutor:
+def make_executor(
+    kind: str,
+    jobs: int = 1,
+    address: str | None = None,
+    isolate_home: bool = True,
+    cpus_per_job: float = 1.0,
+    memory_per_job_mb: float | None = None,
+) -> LocalExecutor | RayExecutor:
     """``jobs`` is the pool size (local) or the CPUs of a private Ray instance (ray, no address)."""
     if kind == "local":
         if address:
             raise ValueError("--address only applies to --executor ray")
         return LocalExecutor(jobs)
     if kind == "ray":
-        return RayExecutor(address=address or None, num_cpus=None if address else max(1, int(jobs)),
-                           cpus_per_job=cpus_per_job, memory_per_job_mb=memory_per_job_mb,
-                           isolate_home=isolate_home)
+        return RayExecutor(
+            address=address or None,
+            num_cpus=None if address else max(1, int(jobs)),
+            cpus_per_job=cpus_per_job,
+            memory_per_job_mb=memory_per_job_mb,
+            isolate_home=isolate_home,
+        )
     raise ValueError(f"--executor must be 'local' or 'ray', got {kind!r}")

@@ -57,9 +57,14 @@ class Job:
     config_hash: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
-        payload = {"method": self.method, "task": self.task, "bundle_hash": self.bundle_hash,
-                   "seed": int(self.seed), "options": [list(kv) for kv in self.options],
-                   "definitions": [list(kv) for kv in self.definitions]}
+        payload = {
+            "method": self.method,
+            "task": self.task,
+            "bundle_hash": self.bundle_hash,
+            "seed": int(self.seed),
+            "options": [list(kv) for kv in self.options],
+            "definitions": [list(kv) for kv in self.definitions],
+        }
         object.__setattr__(self, "config_hash", config_hash(payload))
 
     @property
@@ -81,8 +86,7 @@ class Job:
 
 
 def _record(job: Job, **fields) -> JobRecord:
-    return JobRecord(method=job.method, task=job.task, seed=job.seed, bundle_hash=job.bundle_hash,
-                     config_hash=job.config_hash, **fields)
+    return JobRecord(method=job.method, task=job.task, seed=job.seed, bundle_hash=job.bundle_hash, config_hash=job.config_hash, **fields)
 
 
 def with_outcome_metrics(scores: Mapping[str, Mapping], outcome: Mapping) -> dict[str, Mapping]:
@@ -118,7 +122,12 @@ def run_job(job: Job) -> JobRecord:
             artefacts.append(("rollout", str(path.resolve())))
         if video is not None and video.is_file():
             artefacts.append(("video", str(video.resolve())))
-        return _record(job, scores=with_outcome_metrics(result.scores, outcome), outcome=outcome,
-                       seconds=time.perf_counter() - start, artefacts=tuple(artefacts))
+        return _record(
+            job,
+            scores=with_outcome_metrics(result.scores, outcome),
+            outcome=outcome,
+            seconds=time.perf_counter() - start,
+            artefacts=tuple(artefacts),
+        )
     except Exception:  # a failing job is recorded (its traceback ends with the error), the rest go on
         return _record(job, error=traceback.format_exc(limit=8), seconds=time.perf_counter() - start)

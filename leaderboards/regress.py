@@ -51,7 +51,7 @@ def _tolerance(entry, where: str) -> Tolerance:
     try:
         tol = Tolerance(abs=float(entry.get("abs", 0.0)), rel=float(entry.get("rel", 0.0)))
     except (AttributeError, TypeError, ValueError) as exc:
-        raise GateError(f"{where}: expected {{\"abs\": float, \"rel\": float}}, got {entry!r}") from exc
+        raise GateError(f'{where}: expected {{"abs": float, "rel": float}}, got {entry!r}') from exc
     if tol.abs < 0 or tol.rel < 0 or not (math.isfinite(tol.abs) and math.isfinite(tol.rel)):
         raise GateError(f"{where}: tolerances must be finite and >= 0, got {entry!r}")
     return tol
@@ -63,8 +63,7 @@ def load_tolerances(path: str | os.PathLike | None = None) -> Tolerances:
     if data.get("format") != TOLERANCE_FORMAT:
         raise GateError(f"--tolerance {path}: expected format {TOLERANCE_FORMAT!r}")
     default = _tolerance(data.get("default", {}), f"{path}: default")
-    per_metric = {name: _tolerance(v, f"{path}: metrics.{name}")
-                  for name, v in dict(data.get("metrics", {})).items()}
+    per_metric = {name: _tolerance(v, f"{path}: metrics.{name}") for name, v in dict(data.get("metrics", {})).items()}
     return Tolerances(default, per_metric)
 
 
@@ -101,11 +100,19 @@ def load_baseline(path: str | os.PathLike) -> list[BaselineEntry]:
     out = []
     for i, e in enumerate(data.get("entries", [])):
         try:
-            out.append(BaselineEntry(
-                method=str(e["method"]), task=str(e["task"]), metric=str(e["metric"]),
-                value=None if e["value"] is None else float(e["value"]), unit=str(e["unit"]),
-                definition=str(e["definition"]), higher_is_better=bool(e["higher_is_better"]),
-                bundle_hash=str(e["bundle_hash"]), seeds=tuple(int(s) for s in e["seeds"])))
+            out.append(
+                BaselineEntry(
+                    method=str(e["method"]),
+                    task=str(e["task"]),
+                    metric=str(e["metric"]),
+                    value=None if e["value"] is None else float(e["value"]),
+                    unit=str(e["unit"]),
+                    definition=str(e["definition"]),
+                    higher_is_better=bool(e["higher_is_better"]),
+                    bundle_hash=str(e["bundle_hash"]),
+                    seeds=tuple(int(s) for s in e["seeds"]),
+                )
+            )
         except (KeyError, TypeError, ValueError) as exc:
             raise GateError(f"--baseline {path}: entries[{i}] is malformed ({exc!r})") from exc
     return out
@@ -124,9 +131,15 @@ def current_values(rows: Sequence[ResultRow]) -> dict[tuple[str, str, str], Curr
     groups: dict[tuple[str, str, str], list[ResultRow]] = {}
     for r in rows:
         groups.setdefault((r.method, r.task, r.metric), []).append(r)
-    return {key: Current(Cell.of([r.value for r in rs]), frozenset(r.definition for r in rs),
-                         frozenset(r.bundle_hash for r in rs), tuple(sorted(r.seed for r in rs)))
-            for key, rs in groups.items()}
+    return {
+        key: Current(
+            Cell.of([r.value for r in rs]),
+            frozenset(r.definition for r in rs),
+            frozenset(r.bundle_hash for r in rs),
+            tuple(sorted(r.seed for r in rs)),
+        )
+        for key, rs in groups.items()
+    }
 
 
 @dataclass(frozen=True)
@@ -166,8 +179,7 @@ class GateReport:
         return not self.failed and self.compared > 0
 
 
-def compare(baseline: Sequence[BaselineEntry], rows: Sequence[ResultRow], tolerances: Tolerances,
-            strict: bool = False) -> GateReport:
+def compare(baseline: Sequence[BaselineEntry], rows: Sequence[ResultRow], tolerances: Tolerances, strict: bool = False) -> GateReport:
     current = current_values(rows)
     pair_hashes: dict[tuple[str, str], set[str]] = {}
     for (m, t, _), cur in current.items():
@@ -180,23 +192,33 @@ def compare(baseline: Sequence[BaselineEntry], rows: Sequence[ResultRow], tolera
         cur = current.get(key)
 
         def make(status, failed, current_value=None, allowed=None, note="", b=b):
-            return Comparison(b.method, b.task, b.metric, b.value, current_value, allowed,
-                              status, failed, note)
+            return Comparison(b.method, b.task, b.metric, b.value, current_value, allowed, status, failed, note)
 
         hashes = pair_hashes.get((b.method, b.task))
         if hashes is None:
             out.append(make("absent", strict, note="no current result for this (method, task)"))
             continue
         if hashes != {b.bundle_hash}:
-            out.append(make("changed-bundle", strict, note=f"bundle {b.bundle_hash[:12]} -> "
-                            f"{', '.join(sorted(h[:12] for h in hashes))}: not compared"))
+            out.append(
+                make(
+                    "changed-bundle",
+                    strict,
+                    note=f"bundle {b.bundle_hash[:12]} -> {', '.join(sorted(h[:12] for h in hashes))}: not compared",
+                )
+            )
             continue
         if cur is None or (b.value is not None and cur.cell.mean is None):
             out.append(make("missing", True, note="metric has no current value"))
             continue
         if cur.definitions != {b.definition}:
-            out.append(make("changed-definition", strict, cur.cell.mean,
-                            note=f"{b.definition} -> {', '.join(sorted(cur.definitions))}: not compared"))
+            out.append(
+                make(
+                    "changed-definition",
+                    strict,
+                    cur.cell.mean,
+                    note=f"{b.definition} -> {', '.join(sorted(cur.definitions))}: not compared",
+                )
+            )
             continue
         if b.value is None:
             out.append(make("new", False, cur.cell.mean, note="baseline had no value"))
@@ -206,14 +228,12 @@ def compare(baseline: Sequence[BaselineEntry], rows: Sequence[ResultRow], tolera
         if worsening > allowed:
             out.append(make("worse", True, cur.cell.mean, allowed))
         elif worsening < -allowed:
-            out.append(make("better", False, cur.cell.mean, allowed,
-                            note="improved beyond tolerance: consider --update"))
+            out.append(make("better", False, cur.cell.mean, allowed, note="improved beyond tolerance: consider --update"))
         else:
             out.append(make("pass", False, cur.cell.mean, allowed))
     for key in sorted(set(current) - seen):
         method, task, metric = key
-        out.append(Comparison(method, task, metric, None, current[key].cell.mean, None, "new", False,
-                              "no baseline row"))
+        out.append(Comparison(method, task, metric, None, current[key].cell.mean, None, "new", False, "no baseline row"))
     order = {m: i for i, m in enumerate(metric_order({c.metric for c in out}))}
     out.sort(key=lambda c: (c.method, c.task, order[c.metric]))
     return GateReport(out, strict)
@@ -230,11 +250,9 @@ def format_report(report: GateReport, brief: bool = False) -> str:
     for c in report.comparisons:
         if brief and c.status == "pass":
             continue
-        mark = "FAIL" if c.failed else ("WARN" if c.status.startswith("changed") or c.status == "absent"
-                                        else "ok")
+        mark = "FAIL" if c.failed else ("WARN" if c.status.startswith("changed") or c.status == "absent" else "ok")
         delta = "-" if c.delta is None else f"{c.delta:+.6g}"
-        rows.append([c.method, c.task, c.metric, _num(c.baseline), _num(c.current), delta,
-                     _num(c.allowed), f"{mark} {c.status}", c.note])
+        rows.append([c.method, c.task, c.metric, _num(c.baseline), _num(c.current), delta, _num(c.allowed), f"{mark} {c.status}", c.note])
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(header, widths)).rstrip()]
     lines.append("  ".join("-" * w for w in widths))
@@ -261,15 +279,25 @@ def baseline_document(rows: Sequence[ResultRow], code_version: str, command: str
     for key in sorted(current, key=lambda k: (k[0], k[1], order[k[2]])):
         cur = current[key]
         if len(cur.definitions) != 1 or len(cur.bundle_hashes) != 1:
-            raise GateError(f"{'/'.join(key)}: current rows mix definitions or bundle versions; "
-                            "re-run the benchmark with --force before --update")
+            raise GateError(
+                f"{'/'.join(key)}: current rows mix definitions or bundle versions; re-run the benchmark with --force before --update"
+            )
         unit, hib = meta[key]
-        entries.append({"method": key[0], "task": key[1], "metric": key[2], "value": cur.cell.mean,
-                        "std": cur.cell.std, "seeds": list(cur.seeds), "unit": unit,
-                        "definition": next(iter(cur.definitions)), "higher_is_better": hib,
-                        "bundle_hash": next(iter(cur.bundle_hashes))})
-    return {"format": BASELINE_FORMAT, "created_at": utc_now(), "code_version": code_version,
-            "command": command, "entries": entries}
+        entries.append(
+            {
+                "method": key[0],
+                "task": key[1],
+                "metric": key[2],
+                "value": cur.cell.mean,
+                "std": cur.cell.std,
+                "seeds": list(cur.seeds),
+                "unit": unit,
+                "definition": next(iter(cur.definitions)),
+                "higher_is_better": hib,
+                "bundle_hash": next(iter(cur.bundle_hashes)),
+            }
+        )
+    return {"format": BASELINE_FORMAT, "created_at": utc_now(), "code_version": code_version, "command": command, "entries": entries}
 
 
 def write_baseline(path: str | os.PathLike, document: Mapping) -> None:

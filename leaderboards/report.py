@@ -62,8 +62,7 @@ def _seed_note(board: Leaderboard) -> str:
     return f"mean ± std over {'/'.join(map(str, counts))} seeds"
 
 
-def markdown(board: Leaderboard, metrics: Sequence[str] | None = None,
-             failed_jobs: Sequence[Mapping] = (), per_task: bool = True) -> str:
+def markdown(board: Leaderboard, metrics: Sequence[str] | None = None, failed_jobs: Sequence[Mapping] = (), per_task: bool = True) -> str:
     """The leaderboard as Markdown: measured overall table, reported block, per-task tables."""
     metrics = [m for m in (metrics or board.metric_names) if m in board.metric_names]
     lines = ["## Leaderboard (measured)", ""]
@@ -71,8 +70,10 @@ def markdown(board: Leaderboard, metrics: Sequence[str] | None = None,
         lines += ["No results stored yet.", ""]
     else:
         common = board.common_tasks
-        lines.append(f"Mean over the {len(common)} task(s) that every listed method has results for"
-                     f"{': ' + ', '.join(common) if common else ''} ({_seed_note(board)}).")
+        lines.append(
+            f"Mean over the {len(common)} task(s) that every listed method has results for"
+            f"{': ' + ', '.join(common) if common else ''} ({_seed_note(board)})."
+        )
         left_out = [t for t in board.tasks if t not in common]
         if left_out:
             lines.append(f"Left out of the mean (not every method has them): {', '.join(left_out)}.")
@@ -91,9 +92,10 @@ def markdown(board: Leaderboard, metrics: Sequence[str] | None = None,
         lines.append("")
 
     lines += [f"## {SOURCE}", ""]
-    lines += _md_table(["Method"] + [f"{m} {'↑' if REPORTED_HIGHER_IS_BETTER[m] else '↓'}" for m in REPORTED_METRICS],
-                       [[r.method] + [fmt_value(r.values[m]) for m in REPORTED_METRICS]
-                        for r in REPORTED_ROWS])
+    lines += _md_table(
+        ["Method"] + [f"{m} {'↑' if REPORTED_HIGHER_IS_BETTER[m] else '↓'}" for m in REPORTED_METRICS],
+        [[r.method] + [fmt_value(r.values[m]) for m in REPORTED_METRICS] for r in REPORTED_ROWS],
+    )
     lines.append("")
 
     if per_task and board.methods:
@@ -144,8 +146,7 @@ def _e(text) -> str:
     return _html.escape(str(text), quote=True)
 
 
-def _html_table(table_id: str, header: Sequence[str], rows: Sequence[tuple[str, Sequence[tuple[str, bool]]]],
-                css_class: str = "") -> str:
+def _html_table(table_id: str, header: Sequence[str], rows: Sequence[tuple[str, Sequence[tuple[str, bool]]]], css_class: str = "") -> str:
     """``rows``: (label HTML, [(cell HTML, is_best), ...]); callers escape their text."""
     head = "".join(f"<th>{_e(h)}</th>" for h in header)
     body = []
@@ -153,8 +154,7 @@ def _html_table(table_id: str, header: Sequence[str], rows: Sequence[tuple[str, 
         tds = "".join(f'<td class="best">{t}</td>' if best else f"<td>{t}</td>" for t, best in cells)
         body.append(f"<tr><td>{label_html}</td>{tds}</tr>")
     cls = f' class="{css_class}"' if css_class else ""
-    return (f'<table id="{_e(table_id)}"{cls}><thead><tr>{head}</tr></thead>'
-            f"<tbody>{''.join(body)}</tbody></table>")
+    return f'<table id="{_e(table_id)}"{cls}><thead><tr>{head}</tr></thead><tbody>{"".join(body)}</tbody></table>'
 
 
 def _run_links(board: Leaderboard, method: str) -> str:
@@ -162,27 +162,35 @@ def _run_links(board: Leaderboard, method: str) -> str:
     return " ".join(f'<a href="#run-{i}">run {i}</a>' for i in ids)
 
 
-def html_report(board: Leaderboard, runs: Sequence[Mapping] = (), artefacts: Sequence[Mapping] = (),
-                failed_jobs: Sequence[Mapping] = (), base_dir: str | os.PathLike = ".",
-                title: str = "zerohoi leaderboard") -> str:
+def html_report(
+    board: Leaderboard,
+    runs: Sequence[Mapping] = (),
+    artefacts: Sequence[Mapping] = (),
+    failed_jobs: Sequence[Mapping] = (),
+    base_dir: str | os.PathLike = ".",
+    title: str = "zerohoi leaderboard",
+) -> str:
     """A self-contained HTML page; artefact links are made relative to ``base_dir``."""
     from leaderboards import charts as charts_mod
 
     metrics = board.metric_names
     header = ["Method"] + _header(board, metrics) + ["Runs"]
-    parts = [f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
-             f'<link rel="icon" href="data:,"><title>{_e(title)}</title><style>{_CSS}</style></head><body>',
-             f"<h1>{_e(title)}</h1>"]
+    parts = [
+        f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
+        f'<link rel="icon" href="data:,"><title>{_e(title)}</title><style>{_CSS}</style></head><body>',
+        f"<h1>{_e(title)}</h1>",
+    ]
 
     parts.append("<h2>Measured</h2>")
     if board.methods:
         common = board.common_tasks
-        parts.append(f"<p>Mean over the {len(common)} task(s) that every listed method has results for: "
-                     f"{_e(', '.join(common) or 'none')} ({_e(_seed_note(board))}).</p>")
+        parts.append(
+            f"<p>Mean over the {len(common)} task(s) that every listed method has results for: "
+            f"{_e(', '.join(common) or 'none')} ({_e(_seed_note(board))}).</p>"
+        )
         rows = []
         for method in board.methods:
-            cells = [(_e(fmt_cell(board.overall.get((method, m)))), method in board.best(m))
-                     for m in metrics]
+            cells = [(_e(fmt_cell(board.overall.get((method, m)))), method in board.best(m)) for m in metrics]
             rows.append((_e(method), cells + [(_run_links(board, method), False)]))
         parts.append(_html_table("overall", header, rows))
     else:
@@ -191,14 +199,18 @@ def html_report(board: Leaderboard, runs: Sequence[Mapping] = (), artefacts: Seq
         parts.append(f'<p class="warn">warning: {_e(w)}</p>')
 
     parts.append(f"<h2>{_e(SOURCE)}</h2>")
-    parts.append(_html_table(
-        "reported", ["Method"] + [f"{m} {'↑' if REPORTED_HIGHER_IS_BETTER[m] else '↓'}" for m in REPORTED_METRICS],
-        [(_e(r.method), [(_e(fmt_value(r.values[m])), False) for m in REPORTED_METRICS])
-         for r in REPORTED_ROWS], css_class="reported"))
+    parts.append(
+        _html_table(
+            "reported",
+            ["Method"] + [f"{m} {'↑' if REPORTED_HIGHER_IS_BETTER[m] else '↓'}" for m in REPORTED_METRICS],
+            [(_e(r.method), [(_e(fmt_value(r.values[m])), False) for m in REPORTED_METRICS]) for r in REPORTED_ROWS],
+            css_class="reported",
+        )
+    )
 
     if board.methods:
         chart_metrics = [m for m in CHART_METRICS if m in metrics]
-        parts.append("<h2>Charts</h2><div class=\"charts\">")
+        parts.append('<h2>Charts</h2><div class="charts">')
         for name in chart_metrics:
             png = charts_mod.bar_chart_png(board, name)
             if png:
@@ -206,8 +218,7 @@ def html_report(board: Leaderboard, runs: Sequence[Mapping] = (), artefacts: Seq
         for name in chart_metrics:
             png = charts_mod.heatmap_png(board, name)
             if png:
-                parts.append(f'<img alt="{_e(name)} task x method heat map" '
-                             f'src="data:image/png;base64,{png}">')
+                parts.append(f'<img alt="{_e(name)} task x method heat map" src="data:image/png;base64,{png}">')
         parts.append("</div>")
 
     if board.methods:
@@ -217,26 +228,23 @@ def html_report(board: Leaderboard, runs: Sequence[Mapping] = (), artefacts: Seq
             art_by_key.setdefault((a["method"], a["task"]), []).append(a)
         for task in board.tasks:
             hashes = ", ".join(sorted(h[:12] for h in board.bundle_hashes.get(task, ())))
-            parts.append(f"<h3 id=\"task-{_e(task)}\">{_e(task)} <small>(bundle {_e(hashes)})</small></h3>")
+            parts.append(f'<h3 id="task-{_e(task)}">{_e(task)} <small>(bundle {_e(hashes)})</small></h3>')
             rows = []
             for method in board.methods:
                 if (method, task) not in board.seeds:
                     continue
-                cells = [(_e(fmt_cell(board.per_task.get((method, task, m)))),
-                          method in board.best(m, task)) for m in metrics]
+                cells = [(_e(fmt_cell(board.per_task.get((method, task, m)))), method in board.best(m, task)) for m in metrics]
                 links = []
                 for a in art_by_key.get((method, task), []):
                     rel = os.path.relpath(a["path"], base_dir) if os.path.isabs(a["path"]) else a["path"]
                     links.append(f'<a href="{_e(rel)}">{_e(a["kind"])} s{_e(a["seed"])}</a>')
                 rows.append((_e(method), cells + [(" ".join(links), False)]))
-            parts.append(_html_table(f"task-table-{task}",
-                                     ["Method"] + _header(board, metrics) + ["Artefacts"], rows))
+            parts.append(_html_table(f"task-table-{task}", ["Method"] + _header(board, metrics) + ["Artefacts"], rows))
 
     if failed_jobs:
         parts.append(f"<h2>Failed jobs ({len(failed_jobs)})</h2><ul>")
         for j in failed_jobs:
-            parts.append(f"<li>{_e(j['method'])} / {_e(j['task'])} / seed {_e(j['seed'])}"
-                         f"<pre>{_e(j.get('error') or '')}</pre></li>")
+            parts.append(f"<li>{_e(j['method'])} / {_e(j['task'])} / seed {_e(j['seed'])}<pre>{_e(j.get('error') or '')}</pre></li>")
         parts.append("</ul>")
 
     used = set().union(*board.run_ids.values()) | {j["run_id"] for j in failed_jobs if "run_id" in j}
@@ -246,18 +254,24 @@ def html_report(board: Leaderboard, runs: Sequence[Mapping] = (), artefacts: Seq
         for run in runs:
             versions = json.dumps(run.get("package_versions", {}), sort_keys=True)
             parts.append(
-                f"<div id=\"run-{_e(run['id'])}\"><h3>run {_e(run['id'])} ({_e(run['status'])})</h3>"
+                f'<div id="run-{_e(run["id"])}"><h3>run {_e(run["id"])} ({_e(run["status"])})</h3>'
                 f"<p>command: <code>{_e(run['command'])}</code><br>code version: "
                 f"<code>{_e(run['code_version'])}</code><br>host: {_e(run['host'])}, started "
                 f"{_e(run['started_at'])}, finished {_e(run.get('finished_at') or '-')}</p>"
-                f"<pre>{_e(versions)}</pre></div>")
+                f"<pre>{_e(versions)}</pre></div>"
+            )
     parts.append("</body></html>")
     return "\n".join(parts)
 
 
-def write_report(out_dir: str | os.PathLike, board: Leaderboard, runs: Sequence[Mapping] = (),
-                 artefacts: Sequence[Mapping] = (), failed_jobs: Sequence[Mapping] = (),
-                 title: str = "zerohoi leaderboard") -> dict[str, Path]:
+def write_report(
+    out_dir: str | os.PathLike,
+    board: Leaderboard,
+    runs: Sequence[Mapping] = (),
+    artefacts: Sequence[Mapping] = (),
+    failed_jobs: Sequence[Mapping] = (),
+    title: str = "zerohoi leaderboard",
+) -> dict[str, Path]:
     """Write ``leaderboard.md`` and ``index.html`` into ``out_dir`` (atomically, each)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

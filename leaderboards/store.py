@@ -140,8 +140,7 @@ class MetricValue:
                 higher_is_better=bool(entry["higher_is_better"]),
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise StoreError(f"scores[{name!r}] is not a metric entry "
-                             f"{{value, unit, definition, higher_is_better}}: {entry!r}") from exc
+            raise StoreError(f"scores[{name!r}] is not a metric entry {{value, unit, definition, higher_is_better}}: {entry!r}") from exc
 
 
 @dataclass(frozen=True)
@@ -195,8 +194,7 @@ class Store:
             self._mark_dead_runs()
         except sqlite3.DatabaseError as exc:
             self._close_quietly()
-            raise StoreError(f"{self.path}: not a usable zerohoi results database ({exc}); "
-                             "move it aside or pass another --db") from exc
+            raise StoreError(f"{self.path}: not a usable zerohoi results database ({exc}); move it aside or pass another --db") from exc
 
     # -- connection and schema -------------------------------------------------------------
     def _configure(self) -> None:
@@ -206,11 +204,14 @@ class Store:
         version = c.execute("PRAGMA user_version").fetchone()[0]
         tables = c.execute("SELECT count(*) FROM sqlite_master").fetchone()[0]
         if app_id not in (0, APPLICATION_ID) or (app_id == 0 and tables and version == 0):
-            raise StoreError(f"{self.path}: a SQLite database of another program "
-                             f"(application_id {app_id:#x}, {tables} schema objects); refusing to alter it")
+            raise StoreError(
+                f"{self.path}: a SQLite database of another program "
+                f"(application_id {app_id:#x}, {tables} schema objects); refusing to alter it"
+            )
         if version > SCHEMA_VERSION:
-            raise StoreError(f"{self.path}: schema version {version} is newer than this zerohoi "
-                             f"understands ({SCHEMA_VERSION}); upgrade zerohoi")
+            raise StoreError(
+                f"{self.path}: schema version {version} is newer than this zerohoi understands ({SCHEMA_VERSION}); upgrade zerohoi"
+            )
         if c.execute("PRAGMA journal_mode = WAL").fetchone()[0].lower() != "wal":
             raise StoreError(f"{self.path}: cannot switch to WAL journal mode")
         c.execute("PRAGMA foreign_keys = ON")
@@ -258,32 +259,38 @@ class Store:
         self.close()
 
     # -- runs ------------------------------------------------------------------------------
-    def start_run(self, command: str, code_version: str, package_versions: Mapping[str, str],
-                  config: Mapping, config_hash: str) -> int:
+    def start_run(self, command: str, code_version: str, package_versions: Mapping[str, str], config: Mapping, config_hash: str) -> int:
         with self.transaction() as c:
             cur = c.execute(
                 "INSERT INTO runs (command, code_version, package_versions, config, config_hash,"
                 " host, pid, started_at, status) VALUES (?, ?, ?, ?, ?, ?, ?, ?, 'running')",
-                (command, code_version, json.dumps(dict(package_versions), sort_keys=True),
-                 json.dumps(config, sort_keys=True), config_hash, socket.gethostname(),
-                 os.getpid(), utc_now()))
+                (
+                    command,
+                    code_version,
+                    json.dumps(dict(package_versions), sort_keys=True),
+                    json.dumps(config, sort_keys=True),
+                    config_hash,
+                    socket.gethostname(),
+                    os.getpid(),
+                    utc_now(),
+                ),
+            )
             return int(cur.lastrowid)
 
     def finish_run(self, run_id: int, complete: bool = True) -> None:
         with self.transaction() as c:
-            c.execute("UPDATE runs SET finished_at = ?, status = ? WHERE id = ?",
-                      (utc_now(), "complete" if complete else "incomplete", run_id))
+            c.execute(
+                "UPDATE runs SET finished_at = ?, status = ? WHERE id = ?", (utc_now(), "complete" if complete else "incomplete", run_id)
+            )
 
     def _mark_dead_runs(self) -> None:
         """A run still 'running' whose process on this host is gone crashed: mark it incomplete."""
         host = socket.gethostname()
-        rows = self._conn.execute(
-            "SELECT id, pid FROM runs WHERE status = 'running' AND host = ?", (host,)).fetchall()
+        rows = self._conn.execute("SELECT id, pid FROM runs WHERE status = 'running' AND host = ?", (host,)).fetchall()
         dead = [r["id"] for r in rows if not _pid_alive(r["pid"])]
         if dead:
             with self.transaction() as c:
-                c.executemany("UPDATE runs SET status = 'incomplete' WHERE id = ? AND status = 'running'",
-                              [(i,) for i in dead])
+                c.executemany("UPDATE runs SET status = 'incomplete' WHERE id = ? AND status = 'running'", [(i,) for i in dead])
 
     def runs(self) -> list[dict]:
         out = []
@@ -307,26 +314,51 @@ class Store:
         try:
             return self._insert_job(run_id, job, metrics)
         except sqlite3.IntegrityError as exc:
-            raise StoreError(f"run {run_id}: cannot record {job.method}/{job.task}/seed {job.seed} "
-                             f"({exc})") from exc
+            raise StoreError(f"run {run_id}: cannot record {job.method}/{job.task}/seed {job.seed} ({exc})") from exc
 
     def _insert_job(self, run_id: int, job: JobRecord, metrics: Mapping[str, MetricValue]) -> int:
         with self.transaction() as c:
             cur = c.execute(
                 "INSERT INTO jobs (run_id, method, task, seed, bundle_hash, config_hash, status,"
                 " error, seconds, outcome, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (run_id, job.method, job.task, int(job.seed), job.bundle_hash, job.config_hash,
-                 "ok" if job.ok else "failed", job.error, job.seconds,
-                 json.dumps(_jsonable(job.outcome), sort_keys=True), utc_now()))
+                (
+                    run_id,
+                    job.method,
+                    job.task,
+                    int(job.seed),
+                    job.bundle_hash,
+                    job.config_hash,
+                    "ok" if job.ok else "failed",
+                    job.error,
+                    job.seconds,
+                    json.dumps(_jsonable(job.outcome), sort_keys=True),
+                    utc_now(),
+                ),
+            )
             job_id = int(cur.lastrowid)
             c.executemany(
                 "INSERT INTO results (job_id, run_id, method, task, seed, metric, value, unit,"
                 " definition, bundle_hash, higher_is_better) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [(job_id, run_id, job.method, job.task, int(job.seed), name, m.value, m.unit,
-                  m.definition, job.bundle_hash, int(m.higher_is_better))
-                 for name, m in sorted(metrics.items())])
-            c.executemany("INSERT INTO artefacts (job_id, kind, path) VALUES (?, ?, ?)",
-                          [(job_id, kind, str(path)) for kind, path in job.artefacts])
+                [
+                    (
+                        job_id,
+                        run_id,
+                        job.method,
+                        job.task,
+                        int(job.seed),
+                        name,
+                        m.value,
+                        m.unit,
+                        m.definition,
+                        job.bundle_hash,
+                        int(m.higher_is_better),
+                    )
+                    for name, m in sorted(metrics.items())
+                ],
+            )
+            c.executemany(
+                "INSERT INTO artefacts (job_id, kind, path) VALUES (?, ?, ?)", [(job_id, kind, str(path)) for kind, path in job.artefacts]
+            )
         return job_id
 
     def done_config_hashes(self, config_hashes: Iterable[str]) -> set[str]:
@@ -334,11 +366,14 @@ class Store:
         wanted = list(config_hashes)
         done: set[str] = set()
         for i in range(0, len(wanted), 500):
-            chunk = wanted[i:i + 500]
+            chunk = wanted[i : i + 500]
             marks = ",".join("?" * len(chunk))
-            done.update(r[0] for r in self._conn.execute(
-                f"SELECT DISTINCT config_hash FROM jobs WHERE status = 'ok' AND config_hash IN ({marks})",
-                chunk))
+            done.update(
+                r[0]
+                for r in self._conn.execute(
+                    f"SELECT DISTINCT config_hash FROM jobs WHERE status = 'ok' AND config_hash IN ({marks})", chunk
+                )
+            )
         return done
 
     def jobs(self, run_id: int | None = None) -> list[dict]:
@@ -358,34 +393,37 @@ class Store:
             sql, args = sql + " WHERE run_id = ?", (run_id,)
         return [_result_row(r) for r in self._conn.execute(sql + " ORDER BY id", args)]
 
-    def latest_results(self, methods: Iterable[str] | None = None,
-                       tasks: Iterable[str] | None = None) -> list[ResultRow]:
+    def latest_results(self, methods: Iterable[str] | None = None, tasks: Iterable[str] | None = None) -> list[ResultRow]:
         """The current results: for each (method, task, seed) the newest ``ok`` job's metric rows."""
         rows = self._conn.execute(
-            f"SELECT r.* FROM results r WHERE r.job_id IN ({self._LATEST_OK_JOBS})"
-            " ORDER BY r.method, r.task, r.seed, r.metric").fetchall()
+            f"SELECT r.* FROM results r WHERE r.job_id IN ({self._LATEST_OK_JOBS}) ORDER BY r.method, r.task, r.seed, r.metric"
+        ).fetchall()
         methods = None if methods is None else set(methods)
         tasks = None if tasks is None else set(tasks)
-        return [_result_row(r) for r in rows
-                if (methods is None or r["method"] in methods) and (tasks is None or r["task"] in tasks)]
+        return [_result_row(r) for r in rows if (methods is None or r["method"] in methods) and (tasks is None or r["task"] in tasks)]
 
     _LATEST_OK_JOBS = "SELECT max(id) FROM jobs WHERE status = 'ok' GROUP BY method, task, seed"
 
     def artefacts(self, latest_only: bool = False) -> list[dict]:
         """Rollout/video paths with their job; ``latest_only``: those of the current results."""
         where = f" WHERE j.id IN ({self._LATEST_OK_JOBS})" if latest_only else ""
-        return [dict(r) for r in self._conn.execute(
-            "SELECT a.kind, a.path, j.method, j.task, j.seed, j.run_id FROM artefacts a"
-            f" JOIN jobs j ON j.id = a.job_id{where} ORDER BY a.id")]
+        return [
+            dict(r)
+            for r in self._conn.execute(
+                "SELECT a.kind, a.path, j.method, j.task, j.seed, j.run_id FROM artefacts a"
+                f" JOIN jobs j ON j.id = a.job_id{where} ORDER BY a.id"
+            )
+        ]
 
     def open_failures(self) -> list[dict]:
         """Failed jobs not superseded by a later ``ok`` job of the same (method, task, seed)."""
         out = []
         for r in self._conn.execute(
-                "SELECT * FROM jobs f WHERE f.status = 'failed' AND NOT EXISTS (SELECT 1 FROM jobs o"
-                " WHERE o.status = 'ok' AND o.method = f.method AND o.task = f.task AND o.seed = f.seed"
-                " AND o.id > f.id) AND f.id IN (SELECT max(id) FROM jobs GROUP BY method, task, seed)"
-                " ORDER BY f.id"):
+            "SELECT * FROM jobs f WHERE f.status = 'failed' AND NOT EXISTS (SELECT 1 FROM jobs o"
+            " WHERE o.status = 'ok' AND o.method = f.method AND o.task = f.task AND o.seed = f.seed"
+            " AND o.id > f.id) AND f.id IN (SELECT max(id) FROM jobs GROUP BY method, task, seed)"
+            " ORDER BY f.id"
+        ):
             d = dict(r)
             d["outcome"] = json.loads(d["outcome"])
             out.append(d)
@@ -400,16 +438,33 @@ class Store:
         res_by_job: dict[int, dict] = {}
         for r in self._conn.execute("SELECT * FROM results ORDER BY id"):
             res_by_job.setdefault(r["job_id"], {})[r["metric"]] = {
-                "value": r["value"], "unit": r["unit"], "definition": r["definition"],
-                "higher_is_better": bool(r["higher_is_better"])}
+                "value": r["value"],
+                "unit": r["unit"],
+                "definition": r["definition"],
+                "higher_is_better": bool(r["higher_is_better"]),
+            }
         runs = []
         for run in self.runs():
             jobs = []
             for j in self.jobs(run["id"]):
-                jobs.append({k: j[k] for k in ("method", "task", "seed", "bundle_hash", "config_hash",
-                                                "status", "error", "seconds", "outcome", "finished_at")}
-                            | {"scores": res_by_job.get(j["id"], {}),
-                               "artefacts": art_by_job.get(j["id"], [])})
+                jobs.append(
+                    {
+                        k: j[k]
+                        for k in (
+                            "method",
+                            "task",
+                            "seed",
+                            "bundle_hash",
+                            "config_hash",
+                            "status",
+                            "error",
+                            "seconds",
+                            "outcome",
+                            "finished_at",
+                        )
+                    }
+                    | {"scores": res_by_job.get(j["id"], {}), "artefacts": art_by_job.get(j["id"], [])}
+                )
             runs.append({k: v for k, v in run.items() if k != "id"} | {"jobs": jobs})
         return {"format": EXPORT_FORMAT, "schema_version": SCHEMA_VERSION, "runs": runs}
 
@@ -424,11 +479,19 @@ class Store:
                     cur = c.execute(
                         "INSERT INTO runs (command, code_version, package_versions, config, config_hash,"
                         " host, pid, started_at, finished_at, status) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                        (run["command"], run["code_version"],
-                         json.dumps(run["package_versions"], sort_keys=True),
-                         json.dumps(run["config"], sort_keys=True), run["config_hash"], run["host"],
-                         int(run["pid"]), run["started_at"], run["finished_at"],
-                         "incomplete" if run["status"] == "running" else run["status"]))
+                        (
+                            run["command"],
+                            run["code_version"],
+                            json.dumps(run["package_versions"], sort_keys=True),
+                            json.dumps(run["config"], sort_keys=True),
+                            run["config_hash"],
+                            run["host"],
+                            int(run["pid"]),
+                            run["started_at"],
+                            run["finished_at"],
+                            "incomplete" if run["status"] == "running" else run["status"],
+                        ),
+                    )
                     run_id = int(cur.lastrowid)
                     new_ids.append(run_id)
                     for j in run["jobs"]:
@@ -444,17 +507,40 @@ class Store:
         cur = c.execute(
             "INSERT INTO jobs (run_id, method, task, seed, bundle_hash, config_hash, status, error,"
             " seconds, outcome, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            (run_id, j["method"], j["task"], int(j["seed"]), j["bundle_hash"], j["config_hash"],
-             j["status"], j["error"], j["seconds"], json.dumps(j["outcome"], sort_keys=True),
-             j["finished_at"]))
+            (
+                run_id,
+                j["method"],
+                j["task"],
+                int(j["seed"]),
+                j["bundle_hash"],
+                j["config_hash"],
+                j["status"],
+                j["error"],
+                j["seconds"],
+                json.dumps(j["outcome"], sort_keys=True),
+                j["finished_at"],
+            ),
+        )
         job_id = int(cur.lastrowid)
         for name, entry in j["scores"].items():
             m = MetricValue.from_score(name, entry)
             c.execute(
                 "INSERT INTO results (job_id, run_id, method, task, seed, metric, value, unit,"
                 " definition, bundle_hash, higher_is_better) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (job_id, run_id, j["method"], j["task"], int(j["seed"]), name, m.value, m.unit,
-                 m.definition, j["bundle_hash"], int(m.higher_is_better)))
+                (
+                    job_id,
+                    run_id,
+                    j["method"],
+                    j["task"],
+                    int(j["seed"]),
+                    name,
+                    m.value,
+                    m.unit,
+                    m.definition,
+                    j["bundle_hash"],
+                    int(m.higher_is_better),
+                ),
+            )
         for kind, path in j["artefacts"]:
             c.execute("INSERT INTO artefacts (job_id, kind, path) VALUES (?, ?, ?)", (job_id, kind, path))
 
@@ -463,19 +549,38 @@ class Store:
         rows = self.latest_results() if latest_only else self.results()
         buf = io.StringIO()
         writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(["run_id", "method", "task", "seed", "metric", "value", "unit", "definition",
-                         "higher_is_better", "bundle_hash"])
+        writer.writerow(["run_id", "method", "task", "seed", "metric", "value", "unit", "definition", "higher_is_better", "bundle_hash"])
         for r in rows:
-            writer.writerow([r.run_id, r.method, r.task, r.seed, r.metric,
-                             "" if r.value is None else repr(r.value), r.unit, r.definition,
-                             int(r.higher_is_better), r.bundle_hash])
+            writer.writerow(
+                [
+                    r.run_id,
+                    r.method,
+                    r.task,
+                    r.seed,
+                    r.metric,
+                    "" if r.value is None else repr(r.value),
+                    r.unit,
+                    r.definition,
+                    int(r.higher_is_better),
+                    r.bundle_hash,
+                ]
+            )
         return buf.getvalue()
 
 
 def _result_row(r: sqlite3.Row) -> ResultRow:
-    return ResultRow(run_id=r["run_id"], method=r["method"], task=r["task"], seed=r["seed"],
-                     metric=r["metric"], value=r["value"], unit=r["unit"], definition=r["definition"],
-                     higher_is_better=bool(r["higher_is_better"]), bundle_hash=r["bundle_hash"])
+    return ResultRow(
+        run_id=r["run_id"],
+        method=r["method"],
+        task=r["task"],
+        seed=r["seed"],
+        metric=r["metric"],
+        value=r["value"],
+        unit=r["unit"],
+        definition=r["definition"],
+        higher_is_better=bool(r["higher_is_better"]),
+        bundle_hash=r["bundle_hash"],
+    )
 
 
 def _jsonable(value):

@@ -36,8 +36,8 @@ def hand_vertex_distance(joints: np.ndarray, object_vertices: np.ndarray, chunk_
     hands = joints[:, [L_HAND, R_HAND]]
     out = np.empty((joints.shape[0], 2))
     for s in range(0, joints.shape[0], chunk_frames):
-        diff = hands[s:s + chunk_frames, :, None, :] - verts[s:s + chunk_frames, None, :, :]
-        out[s:s + chunk_frames] = np.sqrt((diff**2).sum(axis=-1)).min(axis=-1)
+        diff = hands[s : s + chunk_frames, :, None, :] - verts[s : s + chunk_frames, None, :, :]
+        out[s : s + chunk_frames] = np.sqrt((diff**2).sum(axis=-1)).min(axis=-1)
     return out
 
 
@@ -57,8 +57,9 @@ def hand_vertex_distance_posed(joints: np.ndarray, vertices: np.ndarray, object_
     return dist.reshape(-1, 2)
 
 
-def hand_surface_signed_distance(joints: np.ndarray, object_mesh, object_pos: np.ndarray, object_rot: np.ndarray,
-                                 exact_within_m: float = 2 * CONTACT_THRESHOLD_M) -> np.ndarray:
+def hand_surface_signed_distance(
+    joints: np.ndarray, object_mesh, object_pos: np.ndarray, object_rot: np.ndarray, exact_within_m: float = 2 * CONTACT_THRESHOLD_M
+) -> np.ndarray:
     """(T, 2) signed distance of the hand points to the object surface (negative inside), exact
     within ``exact_within_m`` of the surface (twice the contact threshold, so contact decisions
     are exact), an upper bound with the right sign beyond."""
@@ -86,15 +87,17 @@ def contact_percentage(joints: np.ndarray, object_vertices: np.ndarray, threshol
     return float(100.0 * contact_frames(hand_vertex_distance(joints, object_vertices), threshold_m).mean())
 
 
-def contact_percentage_posed(joints: np.ndarray, vertices: np.ndarray, object_pos: np.ndarray, object_rot: np.ndarray,
-                             threshold_m: float = CONTACT_THRESHOLD_M) -> float:
+def contact_percentage_posed(
+    joints: np.ndarray, vertices: np.ndarray, object_pos: np.ndarray, object_rot: np.ndarray, threshold_m: float = CONTACT_THRESHOLD_M
+) -> float:
     """:func:`contact_percentage` from object-local vertices (V, 3) and the object poses (T, 3), (T, 4)."""
     threshold_m = positive(threshold_m, "threshold_m")
     return float(100.0 * contact_frames(hand_vertex_distance_posed(joints, vertices, object_pos, object_rot), threshold_m).mean())
 
 
-def contact_percentage_surface(joints: np.ndarray, object_mesh, object_pos: np.ndarray, object_rot: np.ndarray,
-                               threshold_m: float = CONTACT_THRESHOLD_M) -> float:
+def contact_percentage_surface(
+    joints: np.ndarray, object_mesh, object_pos: np.ndarray, object_rot: np.ndarray, threshold_m: float = CONTACT_THRESHOLD_M
+) -> float:
     """CP's surface-distance variant, in percent: a frame is in contact when either hand point's
     signed distance to the object surface is below ``threshold_m`` (so a hand point inside the
     object counts as contact). Independent of the mesh's vertex density."""

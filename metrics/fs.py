@@ -73,8 +73,7 @@ def _floor_height(joints: np.ndarray) -> float:
     return lowest_group_median(pooled, dbscan_labels_1d(pooled))
 
 
-def dbscan_labels_1d(values: np.ndarray, eps: float = FLOOR_DBSCAN_EPS_M,
-                     min_samples: int = FLOOR_DBSCAN_MIN_SAMPLES) -> np.ndarray:
+def dbscan_labels_1d(values: np.ndarray, eps: float = FLOOR_DBSCAN_EPS_M, min_samples: int = FLOOR_DBSCAN_MIN_SAMPLES) -> np.ndarray:
     """(n,) DBSCAN labels of 1-D values (metres), those of scikit-learn's ``DBSCAN(eps, min_samples)``.
 
     Two values are neighbours when ``|a - b| <= eps`` as computed in float64, scikit-learn's
@@ -165,8 +164,12 @@ def sliding_per_joint(joints: np.ndarray, floor_m: float) -> dict[int, float]:
     joints = joints_array(joints)
     heights = joints[:, :, 2] - float(floor_m)
     out = {}
-    for joint, thresh in ((L_ANKLE, ANKLE_HEIGHT_THRESHOLD_M), (L_TOE, TOE_HEIGHT_THRESHOLD_M),
-                          (R_ANKLE, ANKLE_HEIGHT_THRESHOLD_M), (R_TOE, TOE_HEIGHT_THRESHOLD_M)):
+    for joint, thresh in (
+        (L_ANKLE, ANKLE_HEIGHT_THRESHOLD_M),
+        (L_TOE, TOE_HEIGHT_THRESHOLD_M),
+        (R_ANKLE, ANKLE_HEIGHT_THRESHOLD_M),
+        (R_TOE, TOE_HEIGHT_THRESHOLD_M),
+    ):
         xy = joints[:, joint, :2]
         disp = np.linalg.norm(xy[1:] - xy[:-1], axis=1)
         h = heights[:-1, joint]

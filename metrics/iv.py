@@ -121,8 +121,14 @@ def voxel_lattice(voxels_local: np.ndarray, pitch_m: float) -> tuple[np.ndarray,
     return origin, grid
 
 
-def voxels_in_hands_per_frame(voxels_local: np.ndarray, joints: np.ndarray, global_rot: np.ndarray | None,
-                              object_pos: np.ndarray, object_rot: np.ndarray, pitch_m: float = IV_PITCH_M) -> np.ndarray:
+def voxels_in_hands_per_frame(
+    voxels_local: np.ndarray,
+    joints: np.ndarray,
+    global_rot: np.ndarray | None,
+    object_pos: np.ndarray,
+    object_rot: np.ndarray,
+    pitch_m: float = IV_PITCH_M,
+) -> np.ndarray:
     """(T,) number of object-frame voxel centres inside either hand volume in each frame.
 
     Each hand box is mapped into the object frame; the lattice cells of its bounding box there
@@ -164,8 +170,9 @@ def _motion_pose(motion, object_pos, object_rot):
     return object_pose_arrays(object_pos, object_rot, motion.num_frames)
 
 
-def iv_per_frame_cm3(motion, object_mesh, pitch_m: float = IV_PITCH_M, filled: bool = False,
-                     object_pos=None, object_rot=None) -> np.ndarray:
+def iv_per_frame_cm3(
+    motion, object_mesh, pitch_m: float = IV_PITCH_M, filled: bool = False, object_pos=None, object_rot=None
+) -> np.ndarray:
     """(T,) IV of each frame in cm^3 (see module docstring). Hands are posed from the motion's
     rotations, or from its elbow, wrist and hand joints for a joints-only motion. The object
     pose defaults to the motion's."""

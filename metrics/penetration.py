@@ -56,8 +56,9 @@ def hand_surface_points(joints: np.ndarray, global_rot: np.ndarray | None = None
     return world.reshape(world.shape[0], -1, 3)
 
 
-def penetration_per_frame_m(motion, object_mesh, object_pos=None, object_rot=None,
-                            sdf_config: SDFGridConfig = SDFGridConfig()) -> np.ndarray:
+def penetration_per_frame_m(
+    motion, object_mesh, object_pos=None, object_rot=None, sdf_config: SDFGridConfig = SDFGridConfig()
+) -> np.ndarray:
     """(T,) mean over hand surface points of ``|min(sd, 0)|`` in each frame, metres."""
     if object_pos is None:
         if not motion.has_object:
@@ -74,7 +75,6 @@ def penetration_per_frame_m(motion, object_mesh, object_pos=None, object_rot=Non
     return depth
 
 
-def penetration_depth(motion, object_mesh, object_pos=None, object_rot=None,
-                      sdf_config: SDFGridConfig = SDFGridConfig()) -> float:
+def penetration_depth(motion, object_mesh, object_pos=None, object_rot=None, sdf_config: SDFGridConfig = SDFGridConfig()) -> float:
     """Mean hand-object penetration depth of a sequence, metres (see module docstring)."""
     return float(penetration_per_frame_m(motion, object_mesh, object_pos, object_rot, sdf_config).mean())

@@ -138,8 +138,9 @@ def _aligned_reference(motion: HOIMotion, reference: HOIMotion) -> tuple[HOIMoti
     return reference, min(motion.num_frames, reference.num_frames)
 
 
-def score_with_frames(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = None,
-             config: ScoreConfig = ScoreConfig()) -> tuple[dict[str, float | None], dict[str, np.ndarray]]:
+def score_with_frames(
+    motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = None, config: ScoreConfig = ScoreConfig()
+) -> tuple[dict[str, float | None], dict[str, np.ndarray]]:
     """Summary values (every key of :data:`METRIC_INFO`) and per-frame arrays of a motion.
 
     Per-frame arrays have one row per frame of the motion (NaN where a metric has no value for
@@ -155,7 +156,7 @@ def score_with_frames(motion: HOIMotion, object_mesh=None, reference: HOIMotion 
 
     def padded(x: np.ndarray, start: int = 0) -> np.ndarray:
         out = np.full(num, np.nan)
-        out[start:start + len(x)] = x
+        out[start : start + len(x)] = x
         return out
 
     values["FS"] = fs.foot_sliding(joints, motion.fps)
@@ -176,8 +177,9 @@ def score_with_frames(motion: HOIMotion, object_mesh=None, reference: HOIMotion 
         contact = cp.contact_frames(vertex_dist, config.contact_threshold_m)
         values["CP"] = float(100.0 * contact.mean())
         frames["contact"] = contact.astype(float)
-        surface = cp.hand_surface_signed_distance(joints, mesh, motion.object_pos, motion.object_rot,
-                                                  exact_within_m=max(2 * config.contact_threshold_m, 0.03))
+        surface = cp.hand_surface_signed_distance(
+            joints, mesh, motion.object_pos, motion.object_rot, exact_within_m=max(2 * config.contact_threshold_m, 0.03)
+        )
         contact_surface = cp.contact_frames(surface, config.contact_threshold_m)
         values["CP_surface"] = float(100.0 * contact_surface.mean())
         frames["contact_surface"] = contact_surface.astype(float)
@@ -199,8 +201,7 @@ def score_with_frames(motion: HOIMotion, object_mesh=None, reference: HOIMotion 
     return values, frames
 
 
-def score(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = None,
-          config: ScoreConfig = ScoreConfig()) -> dict[str, dict]:
+def score(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = None, config: ScoreConfig = ScoreConfig()) -> dict[str, dict]:
     """Every metric of ``motion``: ``{name: {"value", "unit", "definition", "higher_is_better"}}``.
 
     Args:

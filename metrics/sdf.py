@@ -117,6 +117,7 @@ def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.nda
     Returns the closest points (..., 3) and the feature each lies on: 0 face interior, 1/2/3 the
     vertices a/b/c, 4/5/6 the edges ab/bc/ca.
     """
+
     def dot(u, v):
         return np.einsum("...i,...i->...", u, v)
 
@@ -132,11 +133,11 @@ def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.nda
     # Regions in Ericson's order of tests (np.select takes the first that holds); the closest
     # point is a + v * ab + w * ac with (v, w) per region.
     conditions = [
-        (d1 <= 0) & (d2 <= 0),                          # vertex a
-        (d3 >= 0) & (d4 <= d3),                         # vertex b
-        (vc <= 0) & (d1 >= 0) & (d3 <= 0),              # edge ab
-        (d6 >= 0) & (d5 <= d6),                         # vertex c
-        (vb <= 0) & (d2 >= 0) & (d6 <= 0),              # edge ca
+        (d1 <= 0) & (d2 <= 0),  # vertex a
+        (d3 >= 0) & (d4 <= d3),  # vertex b
+        (vc <= 0) & (d1 >= 0) & (d3 <= 0),  # edge ab
+        (d6 >= 0) & (d5 <= d6),  # vertex c
+        (vb <= 0) & (d2 >= 0) & (d6 <= 0),  # edge ca
         (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0),  # edge bc
     ]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -182,8 +183,15 @@ class MeshDistance:
         np.add.at(edge_normals, edges.ravel(), np.repeat(normals, 3, axis=0))
         # Pseudo-normal per (face, feature code) in the order of _closest_on_triangles' codes.
         self.pseudo = np.stack(
-            [normals, vertex_normals[faces[:, 0]], vertex_normals[faces[:, 1]], vertex_normals[faces[:, 2]],
-             edge_normals[edges[:, 0]], edge_normals[edges[:, 1]], edge_normals[edges[:, 2]]],
+            [
+                normals,
+                vertex_normals[faces[:, 0]],
+                vertex_normals[faces[:, 1]],
+                vertex_normals[faces[:, 2]],
+                edge_normals[edges[:, 0]],
+                edge_normals[edges[:, 1]],
+                edge_normals[edges[:, 2]],
+            ],
             axis=1,
         )
         self._solid: dict[float, object] = {}
@@ -195,11 +203,10 @@ class MeshDistance:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         out = np.empty(points.shape[0])
         for start in range(0, points.shape[0], chunk):
-            out[start:start + chunk] = self._chunk(points[start:start + chunk], within)
+            out[start : start + chunk] = self._chunk(points[start : start + chunk], within)
         return out
 
-    def _nearest(self, points: np.ndarray, tri_idx: np.ndarray, owner: np.ndarray,
-                 per_point: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    def _nearest(self, points: np.ndarray, tri_idx: np.ndarray, owner: np.ndarray, per_point: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Signed and plain distance of each point to its nearest candidate triangle.
 
         ``tri_idx`` and ``owner`` list (triangle, point) candidate pairs, grouped by point; every

@@ -33,8 +33,12 @@ def register_build(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", dest="duration_s", type=float, help="seconds (default: from the prompt or the primitive)")
     p.add_argument("--image-size", type=int, default=512, help="milestone render size in pixels (default 512)")
     p.add_argument("--max-edge", dest="max_edge_m", type=float, default=0.01, help="object remesh edge bound, metres")
-    p.add_argument("--pose6d", choices=("auto", "gt", "fit"), default="auto",
-                   help="object pose per milestone: fit (reference_builder.pose6d), gt (the renderer's pose), auto: fit when available")
+    p.add_argument(
+        "--pose6d",
+        choices=("auto", "gt", "fit"),
+        default="auto",
+        help="object pose per milestone: fit (reference_builder.pose6d), gt (the renderer's pose), auto: fit when available",
+    )
     p.add_argument("--pose6d-preset", default="default", help="Pose6DConfig preset (default, paper)")
     p.add_argument("--uplift-iterations", type=int, default=300)
     p.add_argument("--no-foot-lock", dest="foot_lock", action="store_false")
@@ -85,10 +89,14 @@ def run_tasks(args: argparse.Namespace) -> int:
     b = TaskBundle.load(path)
     print(f"task      {b.name}  ({path})")
     print(f"prompt    {b.prompt}")
-    print(f"length    {b.reference.num_frames} frames, {b.reference.duration_s:.2f} s at {b.reference.fps:g} fps; "
-          f"milestones at {b.milestone_frames.tolist()}")
-    print(f"object    {b.object_category}  ({len(b.object_mesh.vertices)} vertices, {len(b.collision)} hulls, "
-          f"symmetry {b.symmetry.get('type', 'none')})")
+    print(
+        f"length    {b.reference.num_frames} frames, {b.reference.duration_s:.2f} s at {b.reference.fps:g} fps; "
+        f"milestones at {b.milestone_frames.tolist()}"
+    )
+    print(
+        f"object    {b.object_category}  ({len(b.object_mesh.vertices)} vertices, {len(b.collision)} hulls, "
+        f"symmetry {b.symmetry.get('type', 'none')})"
+    )
     print(f"contact   {', '.join(b.contact) or '-'}")
     print(f"separate  {', '.join(b.separate) or '-'}")
     print(f"hands     left={b.hand_contact['left']}  right={b.hand_contact['right']}")

@@ -58,8 +58,18 @@ class ContactLabels:
 # ----------------------------------------------------------------------------------- rule labeller
 
 _DEFAULT_HANDS: dict[str, str] = {
-    "lift": "both", "raise": "both", "carry": "both", "hold": "both", "play": "both", "photo": "both",
-    "mop": "both", "bounce": "right", "speak": "right", "wave": "right", "walk": "right", "sit": "none",
+    "lift": "both",
+    "raise": "both",
+    "carry": "both",
+    "hold": "both",
+    "play": "both",
+    "photo": "both",
+    "mop": "both",
+    "bounce": "right",
+    "speak": "right",
+    "wave": "right",
+    "walk": "right",
+    "sit": "none",
 }
 _CATEGORY_HANDS: dict[str, str] = {"umbrella": "right", "microphone": "right", "flag": "right"}
 _PRONE = ("Head", "Chest", "Torso", "Pelvis", "L_Knee", "R_Knee")
@@ -100,30 +110,37 @@ class RuleLabeller:
                 free = "L" if right else "R"
                 separate += [f"{free}_Wrist", f"{free}_Elbow"]
         separate = [p for p in dict.fromkeys(separate) if p not in contact]
-        return ContactLabels(tuple(contact), tuple(separate), left, right, backend=self.name,
-                             details={"hands": hands, "action": parsed.action})
+        return ContactLabels(
+            tuple(contact), tuple(separate), left, right, backend=self.name, details={"hands": hands, "action": parsed.action}
+        )
 
 
 # ------------------------------------------------------------------------------------ LLM labeller
 
-_PARTS_TEXT = ("Pelvis, L_Knee, L_Ankle, L_Toe, R_Knee, R_Ankle, R_Toe, Torso, Chest, Neck, Head, "
-               "L_Shoulder, L_Elbow, L_Wrist, R_Shoulder, R_Elbow, and R_Wrist")
+_PARTS_TEXT = (
+    "Pelvis, L_Knee, L_Ankle, L_Toe, R_Knee, R_Ankle, R_Toe, Torso, Chest, Neck, Head, "
+    "L_Shoulder, L_Elbow, L_Wrist, R_Shoulder, R_Elbow, and R_Wrist"
+)
 
 
 def contact_prompt(motion: str, obj: str) -> str:
     """The paper's contact-label prompt (appendix, "Text Prompt for LLM"), verbatim."""
-    return (f"In motion {motion}, involving an object {obj}, which body parts remain in constant contact "
-            f"with {obj}, and which body parts never make contact (especially those prone to accidental "
-            f"collisions)? Please classify only from the following body parts: {_PARTS_TEXT}. No additional "
-            'description is required. Respond strictly in the following format: contact:["L_Wrist"], '
-            'separate:["R_Elbow"].')
+    return (
+        f"In motion {motion}, involving an object {obj}, which body parts remain in constant contact "
+        f"with {obj}, and which body parts never make contact (especially those prone to accidental "
+        f"collisions)? Please classify only from the following body parts: {_PARTS_TEXT}. No additional "
+        'description is required. Respond strictly in the following format: contact:["L_Wrist"], '
+        'separate:["R_Elbow"].'
+    )
 
 
 def hand_prompt(motion: str, obj: str) -> str:
     """The paper's hand-contact prompt, verbatim."""
-    return (f"In motion {motion}, involving an object {obj}, does the person\u2019s left hand or right hand "
-            "remain in constant contact with the object? Provide a True or False judgment in the format: "
-            "\u201cLeft Hand: True, Right Hand: False\u201d")
+    return (
+        f"In motion {motion}, involving an object {obj}, does the person\u2019s left hand or right hand "
+        "remain in constant contact with the object? Provide a True or False judgment in the format: "
+        "\u201cLeft Hand: True, Right Hand: False\u201d"
+    )
 
 
 _STRIP = " \t\r\n`\"'\u201c\u201d."
@@ -136,12 +153,12 @@ def parse_contact_reply(reply: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """``contact:[...], separate:[...]`` -> the two tuples; LabelError on anything else."""
     m = _CONTACT_RE.match(reply.strip(_STRIP))
     if not m:
-        raise LabelError(f"malformed contact reply {reply!r}: expected contact:[\"...\"], separate:[\"...\"]")
+        raise LabelError(f'malformed contact reply {reply!r}: expected contact:["..."], separate:["..."]')
     out = []
     for group in ("c", "s"):
         items = []
         body = m.group(group).strip()
-        for raw in (body.split(",") if body else []):
+        for raw in body.split(",") if body else []:
             im = _ITEM_RE.match(raw)
             if not im:
                 raise LabelError(f"malformed item {raw.strip()!r} in contact reply {reply!r}")
@@ -182,9 +199,16 @@ class LLMLabeller:
 
     name = "llm"
 
-    def __init__(self, url: str, model: str = "gpt-4o", api_key_env: str = "OPENAI_API_KEY",
-                 max_attempts: int = 3, timeout_s: float = 60.0, cache_dir: str | os.PathLike | None = None,
-                 temperature: float = 0.0):
+    def __init__(
+        self,
+        url: str,
+        model: str = "gpt-4o",
+        api_key_env: str = "OPENAI_API_KEY",
+        max_attempts: int = 3,
+        timeout_s: float = 60.0,
+        cache_dir: str | os.PathLike | None = None,
+        temperature: float = 0.0,
+    ):
         if not isinstance(url, str) or not re.match(r"^https?://[^/\s]+", url):
             raise LabelError(f"--llm-url must be an http(s) URL of an OpenAI-compatible API, got {url!r}")
         if max_attempts < 1:
@@ -199,8 +223,7 @@ class LLMLabeller:
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
 
     def _request_body(self, question: str) -> dict:
-        return {"model": self.model, "temperature": self.temperature,
-                "messages": [{"role": "user", "content": question}]}
+        return {"model": self.model, "temperature": self.temperature, "messages": [{"role": "user", "content": question}]}
 
     def _cache_path(self, body: dict) -> Path | None:
         if self.cache_dir is None:
@@ -254,8 +277,7 @@ class LLMLabeller:
         motion = parsed.text.rstrip(".")
         (contact, separate), _ = self.ask(contact_prompt(motion, parsed.object_phrase), parse_contact_reply)
         (left, right), _ = self.ask(hand_prompt(motion, parsed.object_phrase), parse_hand_reply)
-        return ContactLabels(contact, separate, left, right, backend=self.name,
-                             details={"url": self.url, "model": self.model})
+        return ContactLabels(contact, separate, left, right, backend=self.name, details={"url": self.url, "model": self.model})
 
 
 def make_labeller(backend: str = "rules", **kwargs):

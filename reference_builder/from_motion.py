@@ -48,17 +48,30 @@ def task_from_motion(
     if not motion.has_rotations:
         motion = retarget_motion(motion, retarget_config)
     reference = HOIMotion(
-        fps=motion.fps, root_pos=motion.root_pos, local_rot=motion.local_rot, object_pos=motion.object_pos,
-        object_rot=motion.object_rot, meta={**motion.meta, "kind": "imported reference"},
+        fps=motion.fps,
+        root_pos=motion.root_pos,
+        local_rot=motion.local_rot,
+        object_pos=motion.object_pos,
+        object_rot=motion.object_rot,
+        meta={**motion.meta, "kind": "imported reference"},
     )
     hands = {"left": "L_Wrist" in contact, "right": "R_Wrist" in contact}
     return make_bundle(
-        name=name, prompt=prompt or f"imported {motion.meta.get('method', 'motion')}", reference=reference,
-        object_mesh=remesh(mesh, 0.02), object_category=category, contact=list(contact), separate=list(separate),
+        name=name,
+        prompt=prompt or f"imported {motion.meta.get('method', 'motion')}",
+        reference=reference,
+        object_mesh=remesh(mesh, 0.02),
+        object_category=category,
+        contact=list(contact),
+        separate=list(separate),
         hand_contact=hands,
         provenance={
-            "motion": {"backend": "import", "source": motion.meta.get("source"), "method": motion.meta.get("method"),
-                       "retarget_mpjpe_m": motion.meta.get("retarget_mpjpe_m")},
+            "motion": {
+                "backend": "import",
+                "source": motion.meta.get("source"),
+                "method": motion.meta.get("method"),
+                "retarget_mpjpe_m": motion.meta.get("retarget_mpjpe_m"),
+            },
             "object": {"backend": "import", "mesh": str(mesh_source) if not isinstance(mesh_source, trimesh.Trimesh) else "given"},
             "contacts": {"backend": "manual"},
         },

@@ -53,8 +53,10 @@ class GraspSpec:
 
 
 def _side(half: float, inward_y: float = -1.0) -> tuple[HandContact, HandContact]:
-    return (HandContact((0.0, half, 0.0), (0.0, inward_y, 0.0), (1.0, 0.0, 0.0)),
-            HandContact((0.0, -half, 0.0), (0.0, -inward_y, 0.0), (1.0, 0.0, 0.0)))
+    return (
+        HandContact((0.0, half, 0.0), (0.0, inward_y, 0.0), (1.0, 0.0, 0.0)),
+        HandContact((0.0, -half, 0.0), (0.0, -inward_y, 0.0), (1.0, 0.0, 0.0)),
+    )
 
 
 def _ball(radius: float) -> GraspSpec:
@@ -69,9 +71,12 @@ def _pole(z: float, radius: float) -> HandContact:
 GRASPS: dict[str, GraspSpec] = {
     # Boxes are held by their two ends (the faces across the longest side, local +-x).
     # ... low on the end faces, so an overhead hold keeps the box above the head within reach.
-    "wooden_box": GraspSpec(HandContact((0.225, 0.0, -0.07), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
-                            HandContact((-0.225, 0.0, -0.07), (1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
-                            HandContact((0.0, 0.0, -0.15), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)), seat=(0.0, 0.0, 0.15)),
+    "wooden_box": GraspSpec(
+        HandContact((0.225, 0.0, -0.07), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
+        HandContact((-0.225, 0.0, -0.07), (1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
+        HandContact((0.0, 0.0, -0.15), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)),
+        seat=(0.0, 0.0, 0.15),
+    ),
     "box": GraspSpec(*_side(0.15), HandContact((0.0, 0.0, -0.15), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)), seat=(0.0, 0.0, 0.15)),
     "barbell": GraspSpec(
         HandContact((0.30, 0.0, 0.015), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0)),
@@ -148,8 +153,9 @@ def _correspondences(contacts: dict[int, HandContact], offset: np.ndarray):
     return np.array(src), keys
 
 
-def place_object(joints: np.ndarray, global_rot: np.ndarray, category: str, left: bool, right: bool,
-                 frame_offset_m=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray] | None:
+def place_object(
+    joints: np.ndarray, global_rot: np.ndarray, category: str, left: bool, right: bool, frame_offset_m=(0.0, 0.0, 0.0)
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Object poses (pos (T,3), rot (T,4)) that put the grasp points on the contacting palms, or
     None when no hand holds the object (its pose then comes from the motion prior's support)."""
     spec = grasp_spec(category)
@@ -171,8 +177,9 @@ def place_object(joints: np.ndarray, global_rot: np.ndarray, category: str, left
     return t, rot.positive_w(rot.from_matrix(r))
 
 
-def palm_targets(object_pos: np.ndarray, object_rot: np.ndarray, contact: HandContact,
-                 frame_offset_m=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def palm_targets(
+    object_pos: np.ndarray, object_rot: np.ndarray, contact: HandContact, frame_offset_m=(0.0, 0.0, 0.0)
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World palm centre, outward palm normal and finger direction (each (T, 3)) for a contact."""
     p = np.asarray(contact.point) + np.asarray(frame_offset_m, dtype=np.float64)
     point = object_pos + rot.rotate(object_rot, np.broadcast_to(p, object_pos.shape))

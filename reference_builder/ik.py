@@ -30,6 +30,7 @@ def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
 def frame_rotation(primary: np.ndarray, secondary: np.ndarray, primary0: np.ndarray, secondary0: np.ndarray) -> np.ndarray:
     """(T, 4) rotations taking the reference directions (primary0, secondary0) onto (primary,
     secondary); ``secondary`` is orthogonalised against ``primary`` first."""
+
     def basis(p, s):
         p = _unit(p, np.array([1.0, 0.0, 0.0]))
         s = s - np.sum(s * p, axis=-1, keepdims=True) * p
@@ -42,8 +43,14 @@ def frame_rotation(primary: np.ndarray, secondary: np.ndarray, primary0: np.ndar
     return rot.from_matrix(b @ np.swapaxes(b0, -1, -2))
 
 
-def two_bone_ik(root_pos: np.ndarray, local_rot: np.ndarray, chain: tuple[int, int, int], target: np.ndarray,
-                pole: np.ndarray, end_rot: np.ndarray | None = None) -> np.ndarray:
+def two_bone_ik(
+    root_pos: np.ndarray,
+    local_rot: np.ndarray,
+    chain: tuple[int, int, int],
+    target: np.ndarray,
+    pole: np.ndarray,
+    end_rot: np.ndarray | None = None,
+) -> np.ndarray:
     """Local rotations (T, 24, 4) with the end joint of ``chain`` on ``target`` (T, 3) where it is
     reachable (else as close as the stretched chain allows, 0.1 % short of straight).
 

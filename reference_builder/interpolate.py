@@ -69,8 +69,9 @@ def spline_keys(frames: np.ndarray, keys: np.ndarray, num_frames: int) -> np.nda
     return out
 
 
-def interpolate_human(frames: np.ndarray, root_keys: np.ndarray, rot_keys: np.ndarray, num_frames: int,
-                      prior: HOIMotion | None = None) -> tuple[np.ndarray, np.ndarray]:
+def interpolate_human(
+    frames: np.ndarray, root_keys: np.ndarray, rot_keys: np.ndarray, num_frames: int, prior: HOIMotion | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Dense (root_pos (T,3), local_rot (T,24,4)) through the milestone keys (see module doc)."""
     frames = _check_frames(frames, num_frames, len(root_keys))
     if prior is None:
@@ -91,8 +92,9 @@ def _hand_frames(joints: np.ndarray, global_rot: np.ndarray, hand: int) -> tuple
     return joints[:, wrist], global_rot[:, wrist]
 
 
-def interpolate_object(frames: np.ndarray, pos_keys: np.ndarray, rot_keys: np.ndarray, joints: np.ndarray,
-                       global_rot: np.ndarray, hands: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+def interpolate_object(
+    frames: np.ndarray, pos_keys: np.ndarray, rot_keys: np.ndarray, joints: np.ndarray, global_rot: np.ndarray, hands: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray]:
     """Dense object poses: attached to the holding ``hands`` (0 left, 1 right) between milestones,
     or interpolated directly when ``hands`` is empty."""
     num_frames = len(joints)
@@ -171,8 +173,9 @@ def _fill_between(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     return out
 
 
-def lock_feet(root_pos: np.ndarray, local_rot: np.ndarray, fps: float,
-              config: FootLockConfig = FootLockConfig()) -> tuple[np.ndarray, dict]:
+def lock_feet(
+    root_pos: np.ndarray, local_rot: np.ndarray, fps: float, config: FootLockConfig = FootLockConfig()
+) -> tuple[np.ndarray, dict]:
     """Local rotations with each stance phase's ankle pinned (see module doc), and a summary.
 
     In a stance phase the ankle is pinned to the phase's mean horizontal position and to its
@@ -186,19 +189,18 @@ def lock_feet(root_pos: np.ndarray, local_rot: np.ndarray, fps: float,
     for side, (ankle_idx, chain) in enumerate(((L_ANKLE, ik.LEFT_LEG), (R_ANKLE, ik.RIGHT_LEG))):
         ankle = joints[:, ankle_idx]
         phases = stance_phases(ankle, fps, config)
-        summary["left" if side == 0 else "right"] = {"stance_phases": len(phases),
-                                                      "locked_frames": int(sum(e - s + 1 for s, e in phases))}
+        summary["left" if side == 0 else "right"] = {"stance_phases": len(phases), "locked_frames": int(sum(e - s + 1 for s, e in phases))}
         if not phases:
             continue
         known = np.zeros(len(ankle), dtype=bool)
         offset = np.zeros((len(ankle), 2))
         rot_fix = rot.identity((len(ankle),))
         for start, end in phases:
-            pin = ankle[start:end + 1, :2].mean(axis=0)
+            pin = ankle[start : end + 1, :2].mean(axis=0)
             q_pin = grot[(start + end) // 2, ankle_idx]
-            offset[start:end + 1] = pin - ankle[start:end + 1, :2]
-            rot_fix[start:end + 1] = rot.multiply(q_pin, rot.conjugate(grot[start:end + 1, ankle_idx]))
-            known[start:end + 1] = True
+            offset[start : end + 1] = pin - ankle[start : end + 1, :2]
+            rot_fix[start : end + 1] = rot.multiply(q_pin, rot.conjugate(grot[start : end + 1, ankle_idx]))
+            known[start : end + 1] = True
         offset = _fill_between(offset, known)
         rot_fix = rot.positive_w(rot_fix)
         rot_fix = rot.normalize(_fill_between(rot_fix, known))

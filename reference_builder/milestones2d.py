@@ -80,14 +80,16 @@ def standard_cameras(root_pos: np.ndarray, first_facing_rot: np.ndarray, image_s
     for root in np.asarray(root_pos, dtype=np.float64):
         target = np.array([root[0], root[1], CAMERA_HEIGHT_M])
         eye = target + ROOT_DEPTH_M * heading
-        cam = Camera.look_at(eye, target, width=IMAGE_SIZE, height=IMAGE_SIZE, fx=FOCAL_PX, fy=FOCAL_PX,
-                             cx=IMAGE_SIZE / 2, cy=IMAGE_SIZE / 2)
+        cam = Camera.look_at(
+            eye, target, width=IMAGE_SIZE, height=IMAGE_SIZE, fx=FOCAL_PX, fy=FOCAL_PX, cx=IMAGE_SIZE / 2, cy=IMAGE_SIZE / 2
+        )
         cams.append(cam if image_size == IMAGE_SIZE else cam.scaled(image_size))
     return cams
 
 
-def project_keypoints(camera, joints: np.ndarray, depth: np.ndarray | None = None,
-                      tolerance_m: float = 0.12) -> tuple[np.ndarray, np.ndarray]:
+def project_keypoints(
+    camera, joints: np.ndarray, depth: np.ndarray | None = None, tolerance_m: float = 0.12
+) -> tuple[np.ndarray, np.ndarray]:
     """Pixels (24, 2) of the joints and a confidence that is 1 where the joint is in the image
     and not hidden behind something else by more than ``tolerance_m`` (0.5 when hidden)."""
     uv, z = camera.project(joints)
@@ -126,17 +128,32 @@ class RenderedMilestones:
         out = []
         for cam, f in zip(cams, frames):
             person = body.body_mesh(joints[f], grot[f])
-            human = RenderMesh(vertices=np.asarray(person.vertices), faces=np.asarray(person.faces),
-                               vertex_colors=np.tile(np.array(HUMAN_RGB, np.uint8), (len(person.vertices), 1)),
-                               label=HUMAN_LABEL, two_sided=False)
+            human = RenderMesh(
+                vertices=np.asarray(person.vertices),
+                faces=np.asarray(person.faces),
+                vertex_colors=np.tile(np.array(HUMAN_RGB, np.uint8), (len(person.vertices), 1)),
+                label=HUMAN_LABEL,
+                two_sided=False,
+            )
             verts = rot.rotate(motion.object_rot[f], np.asarray(object_mesh.vertices)) + motion.object_pos[f]
-            obj = RenderMesh(vertices=verts, faces=np.asarray(object_mesh.faces), vertex_colors=colours,
-                             label=OBJECT_LABEL, two_sided=False)
+            obj = RenderMesh(
+                vertices=verts, faces=np.asarray(object_mesh.faces), vertex_colors=colours, label=OBJECT_LABEL, two_sided=False
+            )
             img = render([human, obj], cam)
             kp, conf = project_keypoints(cam, joints[f], img.depth)
-            out.append(Milestone(frame=int(f), rgb=img.rgb, human_mask=img.mask(HUMAN_LABEL), object_mask=img.mask(OBJECT_LABEL),
-                                 depth=img.depth, keypoints=kp, keypoint_conf=conf, camera=cam,
-                                 object_pose_gt=(motion.object_pos[f].copy(), motion.object_rot[f].copy())))
+            out.append(
+                Milestone(
+                    frame=int(f),
+                    rgb=img.rgb,
+                    human_mask=img.mask(HUMAN_LABEL),
+                    object_mask=img.mask(OBJECT_LABEL),
+                    depth=img.depth,
+                    keypoints=kp,
+                    keypoint_conf=conf,
+                    camera=cam,
+                    object_pose_gt=(motion.object_pos[f].copy(), motion.object_rot[f].copy()),
+                )
+            )
         return out
 
 
@@ -207,8 +224,10 @@ class GeneratedMilestones:
         if video is not None and not Path(video).is_file():
             raise MilestoneError(f"--video {video}: no such file")
         if keypoints is None:
-            raise MilestoneError("generator milestones need 2D keypoints from a pose estimator: give --keypoints JSON "
-                                 "(COCO-17 or OpenPose-25 layout, one entry per sampled image)")
+            raise MilestoneError(
+                "generator milestones need 2D keypoints from a pose estimator: give --keypoints JSON "
+                "(COCO-17 or OpenPose-25 layout, one entry per sampled image)"
+            )
         self.images, self.video, self.keypoints, self.masks = images, video, keypoints, masks
         self.image_size = int(image_size)
         self.name = "images" if images is not None else "video"
@@ -232,9 +251,19 @@ class GeneratedMilestones:
             if self.masks is not None:
                 human = _read_image(Path(self.masks) / f"human_{i:02d}.png")[..., 0] > 127
                 obj = _read_image(Path(self.masks) / f"object_{i:02d}.png")[..., 0] > 127
-            out.append(Milestone(frame=int(f), rgb=img, human_mask=human, object_mask=obj, depth=None,
-                                 keypoints=kps[i], keypoint_conf=confs[i], camera=cam,
-                                 meta={"source": str(self.images or self.video)}))
+            out.append(
+                Milestone(
+                    frame=int(f),
+                    rgb=img,
+                    human_mask=human,
+                    object_mask=obj,
+                    depth=None,
+                    keypoints=kps[i],
+                    keypoint_conf=confs[i],
+                    camera=cam,
+                    meta={"source": str(self.images or self.video)},
+                )
+            )
         return out
 
 
@@ -265,7 +294,7 @@ def contact_sheet(milestones: list[Milestone], outlines: list[np.ndarray] | None
     sheet = np.full((rows * h, columns * w, 3), 255, dtype=np.uint8)
     for i, tile in enumerate(tiles):
         r, c = divmod(i, columns)
-        sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = tile[:h, :w]
+        sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = tile[:h, :w]
     return sheet
 
 
@@ -280,5 +309,6 @@ def write_preview(path: str | Path, sheet: np.ndarray) -> None:
 
 def keypoints_to_json(milestones: list[Milestone]) -> str:
     """The milestones' keypoints in this module's own JSON layout (``layout: smpl24``)."""
-    return json.dumps({"layout": "smpl24", "frames": [
-        {"keypoints": m.keypoints.tolist(), "confidence": m.keypoint_conf.tolist()} for m in milestones]})
+    return json.dumps(
+        {"layout": "smpl24", "frames": [{"keypoints": m.keypoints.tolist(), "confidence": m.keypoint_conf.tolist()} for m in milestones]}
+    )

@@ -46,9 +46,17 @@ class PrimitivePrior:
 
     def generate(self, parsed, labels, template, duration_s, seed) -> PriorResult:
         name = self.primitive or primitive_for(parsed.action, parsed.category)
-        res = primitives.generate(name, template.metadata.get("category", parsed.category),
-                                  template.metadata.get("frame_offset_m", (0.0, 0.0, 0.0)), template.metadata.get("size_m", template.extents),
-                                  labels.left_hand, labels.right_hand, duration_s=duration_s, seed=seed, speed_m_s=self.speed_m_s)
+        res = primitives.generate(
+            name,
+            template.metadata.get("category", parsed.category),
+            template.metadata.get("frame_offset_m", (0.0, 0.0, 0.0)),
+            template.metadata.get("size_m", template.extents),
+            labels.left_hand,
+            labels.right_hand,
+            duration_s=duration_s,
+            seed=seed,
+            speed_m_s=self.speed_m_s,
+        )
         return PriorResult(res.motion, {"backend": self.name, "primitive": name, **res.params})
 
 
@@ -68,16 +76,21 @@ class FilePrior:
             num = min(motion.num_frames, max(2, int(round(duration_s * primitives.FPS))))
             motion = HOIMotion(fps=motion.fps, root_pos=motion.root_pos[:num], local_rot=motion.local_rot[:num], meta=motion.meta)
         joints, grot = motion.joints, motion.global_rot
-        placed = grasp.place_object(joints, grot, template.metadata.get("category", parsed.category),
-                                    labels.left_hand, labels.right_hand, template.metadata.get("frame_offset_m", (0, 0, 0)))
+        placed = grasp.place_object(
+            joints,
+            grot,
+            template.metadata.get("category", parsed.category),
+            labels.left_hand,
+            labels.right_hand,
+            template.metadata.get("frame_offset_m", (0, 0, 0)),
+        )
         if placed is None:
             heading = rot.rotate(rot.from_yaw(rot.yaw(motion.local_rot[0, 0])), np.array([1.0, 0.0, 0.0]))
             spot = motion.root_pos[0] + 0.5 * heading
             pos = np.broadcast_to([spot[0], spot[1], 0.5 * float(template.extents[2])], (motion.num_frames, 3)).copy()
             placed = (pos, rot.identity((motion.num_frames,)))
         out = motion.replace(object_pos=placed[0], object_rot=placed[1])
-        return PriorResult(out, {"backend": self.name, "format": self.format, "file": self.path.name,
-                                 "frames": out.num_frames})
+        return PriorResult(out, {"backend": self.name, "format": self.format, "file": self.path.name, "frames": out.num_frames})
 
 
 def make_prior(backend: str = "primitives", **kwargs):

@@ -144,22 +144,31 @@ class _Stages:
 
 def _template(cfg: BuildConfig, parsed: prompt.ParsedPrompt):
     if cfg.object_mesh is not None:
-        mesh = templates.load_user_template(cfg.object_mesh, category=parsed.category, keep_scale=cfg.keep_scale,
-                                            max_edge_m=cfg.max_edge_m)
+        mesh = templates.load_user_template(cfg.object_mesh, category=parsed.category, keep_scale=cfg.keep_scale, max_edge_m=cfg.max_edge_m)
         mesh.metadata["category"] = parsed.category
-        prov = {"backend": "mesh-file", "file": Path(cfg.object_mesh).name, "keep_scale": cfg.keep_scale,
-                "remesh_max_edge_m": cfg.max_edge_m, "mesh_hash": objects.mesh_hash(mesh)}
+        prov = {
+            "backend": "mesh-file",
+            "file": Path(cfg.object_mesh).name,
+            "keep_scale": cfg.keep_scale,
+            "remesh_max_edge_m": cfg.max_edge_m,
+            "mesh_hash": objects.mesh_hash(mesh),
+        }
     else:
         mesh = templates.make_template(parsed.category, max_edge_m=cfg.max_edge_m)
-        prov = {"backend": "procedural", "category": parsed.category, "remesh_max_edge_m": cfg.max_edge_m,
-                "size_m": [round(x, 4) for x in mesh.metadata["size_m"]]}
+        prov = {
+            "backend": "procedural",
+            "category": parsed.category,
+            "remesh_max_edge_m": cfg.max_edge_m,
+            "size_m": [round(x, 4) for x in mesh.metadata["size_m"]],
+        }
     return mesh, prov
 
 
 def _milestone_source(cfg: BuildConfig):
     if cfg.images is not None or cfg.video is not None:
-        return milestones2d.make_milestone_source("images" if cfg.images else "video", images=cfg.images, video=cfg.video,
-                                                  keypoints=cfg.keypoints, masks=cfg.masks)
+        return milestones2d.make_milestone_source(
+            "images" if cfg.images else "video", images=cfg.images, video=cfg.video, keypoints=cfg.keypoints, masks=cfg.masks
+        )
     return milestones2d.make_milestone_source("render", image_size=cfg.image_size)
 
 
@@ -168,8 +177,12 @@ def _uplift(ms, prior: HOIMotion, frames, cfg: BuildConfig):
     conf = np.stack([m.keypoint_conf for m in ms])
     ucfg = pose_uplift.UpliftConfig(iterations=cfg.uplift_iterations, seed=cfg.seed)
     res = pose_uplift.uplift(kp, conf, [m.camera for m in ms], prior.root_pos[frames], prior.local_rot[frames], ucfg)
-    prov = {"backend": "optimisation", "config": ucfg.as_dict(), "keypoints": "smpl24 (rendered)" if ms[0].object_pose_gt is not None else "import",
-            "reprojection_px_mean": round(float(np.mean(res.reprojection_px)), 3)}
+    prov = {
+        "backend": "optimisation",
+        "config": ucfg.as_dict(),
+        "keypoints": "smpl24 (rendered)" if ms[0].object_pose_gt is not None else "import",
+        "reprojection_px_mean": round(float(np.mean(res.reprojection_px)), 3),
+    }
     return res, prov
 
 
@@ -191,8 +204,10 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_pos_k, prior_ro
     from zerohoi_env.skeleton import forward_kinematics
 
     joints, grot = forward_kinematics(uplifted_root, uplifted_rot)
-    obs = [ObjectObservation(rgb=m.rgb, human_mask=m.human_mask | m.object_mask, object_mask=m.object_mask,
-                             depth=m.depth, camera=m.camera) for m in ms]
+    obs = [
+        ObjectObservation(rgb=m.rgb, human_mask=m.human_mask | m.object_mask, object_mask=m.object_mask, depth=m.depth, camera=m.camera)
+        for m in ms
+    ]
     p6 = Pose6DConfig.named(cfg.pose6d_preset)
     fits = fit_object_poses(obs, mesh, joints, grot, hand_contact=(labels.left_hand, labels.right_hand), config=p6)
     pos = np.stack([f.object_pos for f in fits])
@@ -200,9 +215,14 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_pos_k, prior_ro
     # Of the symmetric equivalents the image cannot tell apart, keep the one nearest the prior's
     # intended pose, so interpolation never spins the object through its symmetry.
     q = symmetry.canonicalize(np.stack([f.object_rot for f in fits]), prior_rot_k, sym)
-    prov = {"backend": "fit", "preset": cfg.pose6d_preset, "features": p6.features,
-            "ok": [bool(f.ok) for f in fits], "silhouette_iou": [round(float(f.silhouette_iou), 3) for f in fits],
-            "scale": [round(float(f.scale), 3) for f in fits]}
+    prov = {
+        "backend": "fit",
+        "preset": cfg.pose6d_preset,
+        "features": p6.features,
+        "ok": [bool(f.ok) for f in fits],
+        "silhouette_iou": [round(float(f.silhouette_iou), 3) for f in fits],
+        "scale": [round(float(f.scale), 3) for f in fits],
+    }
     if ms[0].object_pose_gt is not None:
         gt_pos = np.stack([m.object_pose_gt[0] for m in ms])
         gt_rot = np.stack([m.object_pose_gt[1] for m in ms])
@@ -213,8 +233,7 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_pos_k, prior_ro
     # takes the prior's pose instead, recorded as such.
     dev_deg = np.degrees(symmetry.symmetric_angle(q, prior_rot_k, sym))
     dev_m = np.linalg.norm(pos - prior_pos_k, axis=-1)
-    bad = [i for i, f in enumerate(fits) if not f.ok or dev_deg[i] > cfg.pose6d_max_deviation_deg
-           or dev_m[i] > cfg.pose6d_max_deviation_m]
+    bad = [i for i, f in enumerate(fits) if not f.ok or dev_deg[i] > cfg.pose6d_max_deviation_deg or dev_m[i] > cfg.pose6d_max_deviation_m]
     if bad:
         pos[bad], q[bad] = prior_pos_k[bad], prior_rot_k[bad]
         prov["replaced_by_prior"] = bad
@@ -259,12 +278,18 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
     parsed = st.run("prompt", prompt.parse_prompt, text, cfg.category)
     llm = {}
     if cfg.llm_url:
-        llm = {"url": cfg.llm_url, "model": cfg.llm_model, "api_key_env": cfg.llm_key_env,
-               "cache_dir": cfg.llm_cache or objects.cache_dir() / "llm"}
+        llm = {
+            "url": cfg.llm_url,
+            "model": cfg.llm_model,
+            "api_key_env": cfg.llm_key_env,
+            "cache_dir": cfg.llm_cache or objects.cache_dir() / "llm",
+        }
     labeller = contacts.make_labeller("llm" if cfg.llm_url else "rules", **llm)
     labels = st.run("contacts", labeller.labels, parsed)
     mesh, object_prov = st.run("object", _template, cfg, parsed)
-    prior_backend = motion_prior.make_prior("file", path=cfg.motion_file, fmt=cfg.motion_format) if cfg.motion_file else motion_prior.make_prior()
+    prior_backend = (
+        motion_prior.make_prior("file", path=cfg.motion_file, fmt=cfg.motion_format) if cfg.motion_file else motion_prior.make_prior()
+    )
     duration = cfg.duration_s if cfg.duration_s is not None else parsed.duration_s
     prior_res = st.run("motion", prior_backend.generate, parsed, labels, mesh, duration, cfg.seed)
     prior = prior_res.motion
@@ -272,8 +297,9 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
     ms = st.run("milestones", source.milestones, prior, mesh, frames)
     up, uplift_prov = st.run("pose_uplift", _uplift, ms, prior, frames, cfg)
     root_keys = prior.root_pos[frames]
-    obj_pos_k, obj_rot_k, pose6d_prov = st.run("pose6d", _pose6d, ms, mesh, root_keys, up.local_rot, labels,
-                                               prior.object_pos[frames], prior.object_rot[frames], cfg)
+    obj_pos_k, obj_rot_k, pose6d_prov = st.run(
+        "pose6d", _pose6d, ms, mesh, root_keys, up.local_rot, labels, prior.object_pos[frames], prior.object_rot[frames], cfg
+    )
 
     def dense():
         from zerohoi_env.skeleton import forward_kinematics
@@ -285,10 +311,20 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
         joints, grot = forward_kinematics(root, local)
         hands = _holding_hands(parsed.category, labels)
         pos, q = interpolate.interpolate_object(frames, obj_pos_k, obj_rot_k, joints, grot, hands)
-        ref = HOIMotion(fps=prior.fps, root_pos=root, local_rot=local, object_pos=pos, object_rot=rot.positive_w(q),
-                        object_mesh="object.obj", meta={"kind": "reference", "prompt": parsed.text, "seed": cfg.seed})
-        return ref, {"backend": "residual-slerp-spline" + ("+foot-lock" if cfg.foot_lock else ""),
-                     "object": "attached to hands " + str(list(hands)) if hands else "interpolated", "foot_lock": lock}
+        ref = HOIMotion(
+            fps=prior.fps,
+            root_pos=root,
+            local_rot=local,
+            object_pos=pos,
+            object_rot=rot.positive_w(q),
+            object_mesh="object.obj",
+            meta={"kind": "reference", "prompt": parsed.text, "seed": cfg.seed},
+        )
+        return ref, {
+            "backend": "residual-slerp-spline" + ("+foot-lock" if cfg.foot_lock else ""),
+            "object": "attached to hands " + str(list(hands)) if hands else "interpolated",
+            "foot_lock": lock,
+        }
 
     reference, interp_prov = st.run("interpolation", dense)
 
@@ -296,18 +332,31 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
         hulls = objects.convex_decomposition(mesh, max_hulls=cfg.max_hulls)
         k = len(frames)
         span = max(int(frames[-1] - frames[0]), 1)
-        milestones = HOIMotion(fps=prior.fps * (k - 1) / span, root_pos=root_keys, local_rot=up.local_rot,
-                               object_pos=obj_pos_k, object_rot=rot.positive_w(obj_rot_k), meta={"kind": "milestones"})
+        milestones = HOIMotion(
+            fps=prior.fps * (k - 1) / span,
+            root_pos=root_keys,
+            local_rot=up.local_rot,
+            object_pos=obj_pos_k,
+            object_rot=rot.positive_w(obj_rot_k),
+            meta={"kind": "milestones"},
+        )
         generated = cfg.images is not None or cfg.video is not None
         provenance = {
             "prompt": parsed.as_dict(),
             "contacts": {"backend": labels.backend, **labels.details},
             "object": object_prov,
             "motion": prior_res.provenance,
-            "milestones": {"backend": source.name, "count": int(k), "frames": frames.tolist(),
-                           "image_size": int(ms[0].rgb.shape[1]),
-                           "camera": {"focal_px": milestones2d.FOCAL_PX * ms[0].rgb.shape[1] / milestones2d.IMAGE_SIZE,
-                                      "root_depth_m": milestones2d.ROOT_DEPTH_M, "height_m": milestones2d.CAMERA_HEIGHT_M}},
+            "milestones": {
+                "backend": source.name,
+                "count": int(k),
+                "frames": frames.tolist(),
+                "image_size": int(ms[0].rgb.shape[1]),
+                "camera": {
+                    "focal_px": milestones2d.FOCAL_PX * ms[0].rgb.shape[1] / milestones2d.IMAGE_SIZE,
+                    "root_depth_m": milestones2d.ROOT_DEPTH_M,
+                    "height_m": milestones2d.CAMERA_HEIGHT_M,
+                },
+            },
             "pose_uplift": uplift_prov,
             "pose6d": pose6d_prov,
             "interpolation": interp_prov,
@@ -317,17 +366,35 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
         checks = _checks(reference, mesh)
         provenance["checks"] = checks
         name = cfg.name or task_name_from(Path(cfg.out).name if cfg.out else parsed.text)
-        bundle = TaskBundle(name=name, prompt=parsed.text, object_category=parsed.category, reference=reference,
-                            milestones=milestones, milestone_frames=frames, object_mesh=mesh, collision=hulls,
-                            contact=list(labels.contact), separate=list(labels.separate), hand_contact=labels.hand_contact,
-                            object_scale=1.0, symmetry=mesh.metadata.get("symmetry", {"type": "none"}), provenance=provenance)
+        bundle = TaskBundle(
+            name=name,
+            prompt=parsed.text,
+            object_category=parsed.category,
+            reference=reference,
+            milestones=milestones,
+            milestone_frames=frames,
+            object_mesh=mesh,
+            collision=hulls,
+            contact=list(labels.contact),
+            separate=list(labels.separate),
+            hand_contact=labels.hand_contact,
+            object_scale=1.0,
+            symmetry=mesh.metadata.get("symmetry", {"type": "none"}),
+            provenance=provenance,
+        )
         return bundle, checks
 
     bundle, checks = st.run("export", export)
     path = None
     if cfg.out is not None:
-        log = {"timings_s": st.timings, "host": platform.node(), "platform": platform.platform(),
-               "python": sys.version.split()[0], "versions": _versions(), "config": cfg.as_dict()}
+        log = {
+            "timings_s": st.timings,
+            "host": platform.node(),
+            "platform": platform.platform(),
+            "python": sys.version.split()[0],
+            "versions": _versions(),
+            "config": cfg.as_dict(),
+        }
         path = bundle.save(cfg.out, build_log=log)
     if cfg.preview is not None:
         outlines = [_object_outline(m, mesh, p, q) for m, p, q in zip(ms, obj_pos_k, obj_rot_k)]

@@ -35,14 +35,13 @@ class UpliftError(ValueError):
 
 COCO17_TO_SMPL = {0: 15, 5: 16, 6: 17, 7: 18, 8: 19, 9: 20, 10: 21, 11: 1, 12: 2, 13: 4, 14: 5, 15: 7, 16: 8}
 """COCO-17 keypoint -> our joint. The nose stands in for the head joint (at reduced confidence)."""
-OPENPOSE25_TO_SMPL = {0: 15, 1: 12, 2: 17, 3: 19, 4: 21, 5: 16, 6: 18, 7: 20, 8: 0, 9: 2, 10: 5, 11: 8,
-                      12: 1, 13: 4, 14: 7, 19: 10, 22: 11}
+OPENPOSE25_TO_SMPL = {0: 15, 1: 12, 2: 17, 3: 19, 4: 21, 5: 16, 6: 18, 7: 20, 8: 0, 9: 2, 10: 5, 11: 8, 12: 1, 13: 4, 14: 7, 19: 10, 22: 11}
 """OpenPose BODY_25 keypoint -> our joint (big toes stand in for the toe joints)."""
 _APPROXIMATE = {15: 0.3, 10: 0.5, 11: 0.5}
 """Joints whose estimator keypoint is only near our joint (nose for head, big toe for toe)."""
 
 JOINT_LIMITS_DEG = np.full(NUM_BODIES, 120.0)
-JOINT_LIMITS_DEG[[4, 5]] = 150.0    # knees
+JOINT_LIMITS_DEG[[4, 5]] = 150.0  # knees
 JOINT_LIMITS_DEG[[18, 19]] = 180.0  # elbows: bend and forearm pronation together
 JOINT_LIMITS_DEG[[16, 17]] = 170.0  # shoulders
 JOINT_LIMITS_DEG[[3, 6, 9, 12]] = 45.0  # spine and neck segments
@@ -149,8 +148,14 @@ class UpliftResult:
     iterations: int
 
 
-def uplift(keypoints: np.ndarray, confidence: np.ndarray, cameras: list, root_pos: np.ndarray,
-           init_local_rot: np.ndarray, config: UpliftConfig = UpliftConfig()) -> UpliftResult:
+def uplift(
+    keypoints: np.ndarray,
+    confidence: np.ndarray,
+    cameras: list,
+    root_pos: np.ndarray,
+    init_local_rot: np.ndarray,
+    config: UpliftConfig = UpliftConfig(),
+) -> UpliftResult:
     """Fit local rotations to (K, 24, 2) keypoints seen by ``cameras`` (K), roots fixed."""
     torch = _torch()
     keypoints = np.asarray(keypoints, dtype=np.float64)
@@ -200,8 +205,7 @@ def _fit(torch, keypoints, confidence, cameras, root_pos, init_local_rot, config
         cos = ((local.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1 + 1e-7, 1 - 1e-7)
         limit = torch.relu(torch.arccos(cos) - limits).pow(2).sum()
         smooth = (residual[1:] - residual[:-1]).pow(2).sum() if k > 1 else residual.sum() * 0
-        total = (config.w_reproj * reproj + config.w_prior * residual.pow(2).sum()
-                 + config.w_limit * limit + config.w_smooth * smooth)
+        total = config.w_reproj * reproj + config.w_prior * residual.pow(2).sum() + config.w_limit * limit + config.w_smooth * smooth
         return total, uv
 
     def rms(uv):

@@ -73,11 +73,11 @@ def keyframe_path(times: np.ndarray, keys: list[tuple[float, np.ndarray]]) -> np
 @dataclass
 class BodyPlan:
     times: np.ndarray
-    pelvis: np.ndarray              # (T, 3)
-    lean_rad: np.ndarray            # (T,) forward trunk lean (negative leans back)
-    feet: np.ndarray                # (T, 2, 3) ankle targets
-    arm_swing_rad: np.ndarray       # (T, 2) free-arm swing (forward positive)
-    head_pitch_rad: np.ndarray      # (T,) nod (positive looks down)
+    pelvis: np.ndarray  # (T, 3)
+    lean_rad: np.ndarray  # (T,) forward trunk lean (negative leans back)
+    feet: np.ndarray  # (T, 2, 3) ankle targets
+    arm_swing_rad: np.ndarray  # (T, 2) free-arm swing (forward positive)
+    head_pitch_rad: np.ndarray  # (T,) nod (positive looks down)
 
 
 def standing_plan(times: np.ndarray, rng: np.random.Generator, sway_m: float = 0.006) -> BodyPlan:
@@ -90,8 +90,9 @@ def standing_plan(times: np.ndarray, rng: np.random.Generator, sway_m: float = 0
     return BodyPlan(times, pelvis, np.zeros(num), feet, np.zeros((num, 2)), np.zeros(num))
 
 
-def walking_plan(times: np.ndarray, rng: np.random.Generator, speed_m_s: float = 0.9,
-                 step_s: float = 0.55, start_s: float = 0.3) -> BodyPlan:
+def walking_plan(
+    times: np.ndarray, rng: np.random.Generator, speed_m_s: float = 0.9, step_s: float = 0.55, start_s: float = 0.3
+) -> BodyPlan:
     """Footsteps along +x: a half step to start, full steps, a closing half step; feet are
     exactly still in stance; the pelvis follows the mean of the feet with a lateral sway towards
     the stance foot and a small vertical bob."""
@@ -181,7 +182,7 @@ def pose_from_anchor(anchor_world: np.ndarray, anchor_local: np.ndarray, object_
 
 # --------------------------------------------------------------------------- object paths
 # Base orientations of held objects (object frame -> world) for a person facing +x.
-_R_ACROSS = _ax("z", np.pi / 2)                       # local x across the body (left)
+_R_ACROSS = _ax("z", np.pi / 2)  # local x across the body (left)
 _R_GUITAR = rot.multiply(_ax("x", np.radians(20.0)), rot.from_matrix(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])))
 
 
@@ -189,7 +190,7 @@ _R_GUITAR = rot.multiply(_ax("x", np.radians(20.0)), rot.from_matrix(np.array([[
 class Context:
     times: np.ndarray
     category: str
-    offset: np.ndarray                  # template frame offset (construction -> centred)
+    offset: np.ndarray  # template frame offset (construction -> centred)
     left: bool
     right: bool
     rng: np.random.Generator
@@ -247,7 +248,9 @@ def _barbell_lift(ctx: Context, plan: BodyPlan):
     rel = keyframe_path(t, [(0.15 * d, hang), (0.45 * d, top), (0.7 * d, top), (0.95 * d, hang)])
     q_hang = rot.multiply(_ax("y", -np.pi / 2), _R_ACROSS)
     q_top = _R_ACROSS
-    s = keyframe_path(t, [(0.15 * d, np.array([0.0])), (0.45 * d, np.array([1.0])), (0.7 * d, np.array([1.0])), (0.95 * d, np.array([0.0]))])[:, 0]
+    s = keyframe_path(
+        t, [(0.15 * d, np.array([0.0])), (0.45 * d, np.array([1.0])), (0.7 * d, np.array([1.0])), (0.95 * d, np.array([0.0]))]
+    )[:, 0]
     q = rot.slerp(np.broadcast_to(q_hang, (len(t), 4)), np.broadcast_to(q_top, (len(t), 4)), s)
     return plan.pelvis + rel, q
 
@@ -274,7 +277,12 @@ def _raise(ctx: Context, plan: BodyPlan):
     over = np.array([0.0, 0.0, 0.98])
     keys = [(0.1 * d, chest), (0.3 * d, high_front), (0.42 * d, over), (0.62 * d, over), (0.74 * d, high_front), (0.92 * d, chest)]
     rel = keyframe_path(t, keys)
-    plan.lean_rad[:] = -np.radians(8.0) * keyframe_path(t, [(0.2 * d, np.array([0.0])), (0.42 * d, np.array([1.0])), (0.62 * d, np.array([1.0])), (0.84 * d, np.array([0.0]))])[:, 0]
+    plan.lean_rad[:] = (
+        -np.radians(8.0)
+        * keyframe_path(
+            t, [(0.2 * d, np.array([0.0])), (0.42 * d, np.array([1.0])), (0.62 * d, np.array([1.0])), (0.84 * d, np.array([0.0]))]
+        )[:, 0]
+    )
     return plan.pelvis + rel, np.broadcast_to(q, (len(t), 4)).copy()
 
 
@@ -360,9 +368,18 @@ PRIMITIVES: dict[str, tuple[str, PrimitiveFn, float]] = {
 }
 
 ACTION_PRIMITIVE: dict[str, str] = {
-    "sit": "sit_down", "raise": "raise_overhead", "lift": "lift", "play": "strum_guitar",
-    "speak": "speak_microphone", "mop": "mop", "wave": "wave_flag", "photo": "take_photo",
-    "bounce": "stand_hold", "carry": "carry", "walk": "walk_hold", "hold": "stand_hold",
+    "sit": "sit_down",
+    "raise": "raise_overhead",
+    "lift": "lift",
+    "play": "strum_guitar",
+    "speak": "speak_microphone",
+    "mop": "mop",
+    "wave": "wave_flag",
+    "photo": "take_photo",
+    "bounce": "stand_hold",
+    "carry": "carry",
+    "walk": "walk_hold",
+    "hold": "stand_hold",
 }
 """The primitive each parsed action maps to (``bounce`` holds: intermittent contact is a failure
 case of the paper's tracker, so the suite holds the ball)."""
@@ -375,13 +392,23 @@ def sitting_plan(times: np.ndarray, rng: np.random.Generator, seat_top_m: float,
     seated = np.array([seat_x_m, 0.0, seat_top_m + SEAT_DEPTH_BELOW_PELVIS_M])
     start = np.array([0.0, 0.0, STAND_PELVIS_Z])
     plan.pelvis[:] = keyframe_path(times, [(0.15 * d, start), (0.7 * d, seated)])
-    plan.lean_rad[:] = keyframe_path(times, [(0.15 * d, np.array([0.0])), (0.45 * d, np.array([np.radians(38.0)])),
-                                             (0.8 * d, np.array([np.radians(8.0)]))])[:, 0]
+    plan.lean_rad[:] = keyframe_path(
+        times, [(0.15 * d, np.array([0.0])), (0.45 * d, np.array([np.radians(38.0)])), (0.8 * d, np.array([np.radians(8.0)]))]
+    )[:, 0]
     return plan
 
 
-def generate(name: str, category: str, frame_offset_m, size_m, left: bool, right: bool,
-             duration_s: float | None = None, seed: int = 0, speed_m_s: float = 0.9) -> PrimitiveResult:
+def generate(
+    name: str,
+    category: str,
+    frame_offset_m,
+    size_m,
+    left: bool,
+    right: bool,
+    duration_s: float | None = None,
+    seed: int = 0,
+    speed_m_s: float = 0.9,
+) -> PrimitiveResult:
     """Run primitive ``name`` (see :data:`PRIMITIVES`) for an object of ``category`` whose
     template has the given frame offset and bounding-box size (``mesh.metadata``)."""
     if name not in PRIMITIVES:
@@ -403,8 +430,9 @@ def generate(name: str, category: str, frame_offset_m, size_m, left: bool, right
     elif body == "sit":
         spec = grasp.grasp_spec(category)
         if spec.seat is None:
-            raise PrimitiveError(f"a {category} is not a seat; sit_down needs one of: "
-                                 f"{', '.join(c for c, g in grasp.GRASPS.items() if g.seat is not None)}")
+            raise PrimitiveError(
+                f"a {category} is not a seat; sit_down needs one of: {', '.join(c for c, g in grasp.GRASPS.items() if g.seat is not None)}"
+            )
         seat_top = float(ctx.local(spec.seat)[2] + 0.5 * size[2])
         plan = sitting_plan(times, rng, seat_top_m=seat_top, seat_x_m=-0.30)
         params["seat_height_m"] = seat_top
@@ -432,6 +460,12 @@ def generate(name: str, category: str, frame_offset_m, size_m, left: bool, right
                 point = point + strum[:, None] * rot.rotate(object_rot, np.broadcast_to([0.0, 1.0, 0.0], point.shape))
             palms[side] = (point, normal, finger)
     root, local = compose(plan, palms)
-    motion = HOIMotion(fps=FPS, root_pos=root, local_rot=local, object_pos=object_pos, object_rot=rot.positive_w(object_rot),
-                       meta={"kind": "motion_prior", "primitive": name})
+    motion = HOIMotion(
+        fps=FPS,
+        root_pos=root,
+        local_rot=local,
+        object_pos=object_pos,
+        object_rot=rot.positive_w(object_rot),
+        meta={"kind": "motion_prior", "primitive": name},
+    )
     return PrimitiveResult(motion, name, params)

@@ -146,8 +146,13 @@ class RenderMesh:
         visual = getattr(mesh, "visual", None)
         if visual is not None and getattr(visual, "kind", None) == "vertex":
             colors = np.asarray(visual.vertex_colors)[:, :3].astype(np.uint8)
-        return cls(vertices=v, faces=np.asarray(mesh.faces), vertex_colors=colors, label=label,
-                   two_sided=not bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0))
+        return cls(
+            vertices=v,
+            faces=np.asarray(mesh.faces),
+            vertex_colors=colors,
+            label=label,
+            two_sided=not bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0),
+        )
 
 
 @dataclass
@@ -194,8 +199,7 @@ def _check_mesh(m: RenderMesh, i: int) -> tuple[np.ndarray, np.ndarray]:
     return v, f.astype(np.int64)
 
 
-def rasterize(uv: np.ndarray, z: np.ndarray, faces: np.ndarray, width: int, height: int,
-              one_sided: np.ndarray | None = None) -> Fragments:
+def rasterize(uv: np.ndarray, z: np.ndarray, faces: np.ndarray, width: int, height: int, one_sided: np.ndarray | None = None) -> Fragments:
     """Visible-surface determination for projected vertices.
 
     ``uv`` (V,2) pixels and ``z`` (V,) depths of the vertices, ``faces`` (F,3). Returns one fragment
@@ -289,8 +293,7 @@ def face_shading(points_cam: np.ndarray, faces: np.ndarray) -> np.ndarray:
     tri = points_cam[faces]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     centre = tri.mean(1)
-    cos = np.abs(np.einsum("ij,ij->i", n, centre)) / np.maximum(
-        np.linalg.norm(n, axis=1) * np.linalg.norm(centre, axis=1), 1e-12)
+    cos = np.abs(np.einsum("ij,ij->i", n, centre)) / np.maximum(np.linalg.norm(n, axis=1) * np.linalg.norm(centre, axis=1), 1e-12)
     return _AMBIENT + (1.0 - _AMBIENT) * cos
 
 
@@ -315,8 +318,7 @@ def render(meshes: list[RenderMesh], camera: Camera, background=(255, 255, 255))
         v, f = _check_mesh(m, i)
         verts.append(v)
         faces.append(f + offset)
-        colors.append(_GREY[None].repeat(len(v), 0) if m.vertex_colors is None
-                      else np.asarray(m.vertex_colors, dtype=np.float64)[:, :3])
+        colors.append(_GREY[None].repeat(len(v), 0) if m.vertex_colors is None else np.asarray(m.vertex_colors, dtype=np.float64)[:, :3])
         face_label.append(np.full(len(f), int(m.label), dtype=np.uint8))
         one_sided.append(np.full(len(f), not m.two_sided))
         offset += len(v)

@@ -39,8 +39,9 @@ PROCEDURAL_TASK = "BoxHold"
 SUITE_MILESTONES = 8
 
 
-def build_suite(out_dir: str | Path | None = None, names: list[str] | None = None, pose6d: str = "fit",
-                seed: int = 0, progress: bool = True) -> dict:
+def build_suite(
+    out_dir: str | Path | None = None, names: list[str] | None = None, pose6d: str = "fit", seed: int = 0, progress: bool = True
+) -> dict:
     """Build the named suite tasks (all by default); returns {name: BuildResult}."""
     from reference_builder.pipeline import BuildConfig, build
 
@@ -50,8 +51,15 @@ def build_suite(out_dir: str | Path | None = None, names: list[str] | None = Non
         raise ValueError(f"unknown suite tasks {unknown}; the suite is {', '.join(SUITE)}")
     results = {}
     for name in names or list(SUITE):
-        cfg = BuildConfig(out=str(out_dir / name), name=name, milestones=SUITE_MILESTONES, seed=seed,
-                          max_edge_m=SUITE_MAX_EDGE_M, pose6d=pose6d, progress=progress)
+        cfg = BuildConfig(
+            out=str(out_dir / name),
+            name=name,
+            milestones=SUITE_MILESTONES,
+            seed=seed,
+            max_edge_m=SUITE_MAX_EDGE_M,
+            pose6d=pose6d,
+            progress=progress,
+        )
         results[name] = build(SUITE[name], cfg)
     return results
 
@@ -72,8 +80,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"{PROCEDURAL_TASK}: wrote {box_hold_bundle().save(out_dir / PROCEDURAL_TASK)}")
     rest = [n for n in names if n != PROCEDURAL_TASK]
     for name, res in (build_suite(out_dir, rest, args.pose6d, args.seed) if rest else {}).items():
-        print(f"{name}: " + "  ".join(f"{k}={v:.2f}s" for k, v in res.timings_s.items()) + "  " +
-              "  ".join(f"{k}={v}" for k, v in res.checks.items()))
+        print(
+            f"{name}: "
+            + "  ".join(f"{k}={v:.2f}s" for k, v in res.timings_s.items())
+            + "  "
+            + "  ".join(f"{k}={v}" for k, v in res.checks.items())
+        )
     return 0
 
 

@@ -48,16 +48,37 @@ from zerohoi_env import objects
 from zerohoi_env import rotations as rot
 
 CATEGORIES: tuple[str, ...] = (
-    "guitar", "barbell", "umbrella", "microphone", "chair", "yoga_ball", "wooden_box", "flag",
-    "mop", "camera", "volleyball", "box", "cylinder", "sphere",
+    "guitar",
+    "barbell",
+    "umbrella",
+    "microphone",
+    "chair",
+    "yoga_ball",
+    "wooden_box",
+    "flag",
+    "mop",
+    "camera",
+    "volleyball",
+    "box",
+    "cylinder",
+    "sphere",
 )
 
 _COLOURS: dict[str, tuple[int, int, int]] = {
-    "guitar": (176, 112, 52), "barbell": (150, 150, 160), "umbrella": (40, 70, 170),
-    "microphone": (110, 110, 125), "chair": (150, 100, 60), "yoga_ball": (90, 160, 200),
-    "wooden_box": (190, 140, 80), "flag": (200, 40, 40), "mop": (120, 160, 90),
-    "camera": (110, 105, 120), "volleyball": (230, 220, 120), "box": (180, 120, 70),
-    "cylinder": (120, 140, 200), "sphere": (200, 120, 160),
+    "guitar": (176, 112, 52),
+    "barbell": (150, 150, 160),
+    "umbrella": (40, 70, 170),
+    "microphone": (110, 110, 125),
+    "chair": (150, 100, 60),
+    "yoga_ball": (90, 160, 200),
+    "wooden_box": (190, 140, 80),
+    "flag": (200, 40, 40),
+    "mop": (120, 160, 90),
+    "camera": (110, 105, 120),
+    "volleyball": (230, 220, 120),
+    "box": (180, 120, 70),
+    "cylinder": (120, 140, 200),
+    "sphere": (200, 120, 160),
 }
 
 
@@ -240,8 +261,7 @@ _BUILDERS = {
 }
 
 
-def procedural_colours(vertices: np.ndarray, base_rgb: tuple[int, int, int], seed: int,
-                       cell_m: float | None = None) -> np.ndarray:
+def procedural_colours(vertices: np.ndarray, base_rgb: tuple[int, int, int], seed: int, cell_m: float | None = None) -> np.ndarray:
     """(V, 4) uint8 RGBA: Voronoi cells of random shades of ``base_rgb`` with dark borders.
 
     Cell sites are drawn uniformly in the vertices' bounding box (padded by one cell) at about one
@@ -280,8 +300,9 @@ def _refine(mesh: trimesh.Trimesh, max_edge_m: float) -> trimesh.Trimesh:
     thousands of faces); manifold's edge refinement grows linearly with the edge length."""
     import manifold3d
 
-    solid = manifold3d.Manifold(manifold3d.Mesh(vert_properties=np.asarray(mesh.vertices, dtype=np.float32),
-                                                tri_verts=np.asarray(mesh.faces, dtype=np.uint32)))
+    solid = manifold3d.Manifold(
+        manifold3d.Mesh(vert_properties=np.asarray(mesh.vertices, dtype=np.float32), tri_verts=np.asarray(mesh.faces, dtype=np.uint32))
+    )
     out = solid.refine_to_length(max_edge_m).to_mesh()
     return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3].astype(np.float64), np.asarray(out.tri_verts), process=False)
 
@@ -321,8 +342,7 @@ def category_size_m(category: str) -> float:
     return float(max(_BUILDERS[category]().extents))
 
 
-def load_user_template(path: str, category: str | None = None, keep_scale: bool = False,
-                       max_edge_m: float = 0.01) -> trimesh.Trimesh:
+def load_user_template(path: str, category: str | None = None, keep_scale: bool = False, max_edge_m: float = 0.01) -> trimesh.Trimesh:
     """A user mesh as a template: repaired by ``objects.load_mesh``, scaled so that its largest
     extent matches its category's template (unless ``keep_scale``), centred, remeshed and given the
     procedural texture (remeshing moves vertices, so the file's own colours would not survive)."""

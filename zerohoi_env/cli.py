@@ -35,7 +35,7 @@ def _parser(available: dict[str, EntryPoint], selected: str | None) -> argparse.
     parser = argparse.ArgumentParser(
         prog="zerohoi",
         description="ZeroHOI Bench: physics-based human-object interaction tasks, baselines and metrics. "
-                    "'zerohoi COMMAND --help' describes a command.",
+        "'zerohoi COMMAND --help' describes a command.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, ep in available.items():

@@ -57,9 +57,7 @@ def _check_quats(name: str, q: np.ndarray) -> np.ndarray:
     bad = err > UNIT_QUAT_TOLERANCE
     if bad.any():
         f = int(np.argmax(bad))
-        raise MotionFormatError(
-            f"{name}: non-unit quaternion at frame {f} (norm off by {err[f]:.3g}); expected unit wxyz quaternions"
-        )
+        raise MotionFormatError(f"{name}: non-unit quaternion at frame {f} (norm off by {err[f]:.3g}); expected unit wxyz quaternions")
     # Values already unit to float32 precision are kept bit for bit, so that a save/load round
     # trip reproduces the same file bytes.
     return q if err.max() <= 1e-6 else rot.normalize(q)
@@ -190,9 +188,15 @@ class HOIMotion:
     # ------------------------------------------------------------------ copies
     def _fields(self) -> dict[str, Any]:
         return dict(
-            fps=self.fps, root_pos=self.root_pos, local_rot=self.local_rot, joints=self._joints,
-            object_pos=self.object_pos, object_rot=self.object_rot, object_mesh=self.object_mesh,
-            contact_forces=self.contact_forces, meta=self.meta,
+            fps=self.fps,
+            root_pos=self.root_pos,
+            local_rot=self.local_rot,
+            joints=self._joints,
+            object_pos=self.object_pos,
+            object_rot=self.object_rot,
+            object_mesh=self.object_mesh,
+            contact_forces=self.contact_forces,
+            meta=self.meta,
         )
 
     def replace(self, **changes: Any) -> HOIMotion:

@@ -76,7 +76,9 @@ def repair_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 
     ms = pymeshlab.MeshSet()
     try:
-        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.asarray(mesh.vertices, dtype=np.float64), face_matrix=np.asarray(mesh.faces, dtype=np.int32)))
+        ms.add_mesh(
+            pymeshlab.Mesh(vertex_matrix=np.asarray(mesh.vertices, dtype=np.float64), face_matrix=np.asarray(mesh.faces, dtype=np.int32))
+        )
         ms.meshing_merge_close_vertices(threshold=pymeshlab.PercentageValue(0.01))
         ms.meshing_remove_duplicate_faces()
         ms.meshing_remove_unreferenced_vertices()
@@ -195,7 +197,9 @@ def convex_decomposition(
     coacd.set_log_level("error")
     parts = coacd.run_coacd(
         coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)),
-        threshold=threshold, max_convex_hull=max_hulls, seed=seed,
+        threshold=threshold,
+        max_convex_hull=max_hulls,
+        seed=seed,
     )
     hulls = [trimesh.Trimesh(v, f, process=True).convex_hull for v, f in parts]
     atomic_write_bytes(

@@ -77,8 +77,12 @@ def box_hold_reference(num_frames: int = 90, fps: float = 30.0, lift_m: float = 
     object_pos = np.tile(center, (num_frames, 1))
     object_pos[:, 2] += lift_m * (3 * t**2 - 2 * t**3)
     motion = HOIMotion(
-        fps=fps, root_pos=root, local_rot=local, object_pos=object_pos,
-        object_rot=rot.identity((num_frames,)), meta={"method": "procedural", "primitive": "stand_and_hold"},
+        fps=fps,
+        root_pos=root,
+        local_rot=local,
+        object_pos=object_pos,
+        object_rot=rot.identity((num_frames,)),
+        meta={"method": "procedural", "primitive": "stand_and_hold"},
     )
     return motion, box
 
@@ -102,4 +106,3 @@ def box_hold_bundle() -> TaskBundle:
             "pose6d": {"backend": "ground-truth (procedural placement between the palms)"},
         },
     )
-

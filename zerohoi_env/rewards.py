@@ -99,7 +99,9 @@ def body_reward(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref, 
 
 def object_reward(pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref, w: RewardWeights = RewardWeights()) -> float:
     """R_obj of the object: arrays (3,) and (4,)."""
-    errors = squared_errors(*(np.asarray(x, dtype=np.float64)[None] for x in (pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref)))
+    errors = squared_errors(
+        *(np.asarray(x, dtype=np.float64)[None] for x in (pos, pos_ref, quat, quat_ref, vel, vel_ref, angvel, angvel_ref))
+    )
     return tracking_reward(errors, object_lambdas(w))
 
 
@@ -162,7 +164,9 @@ def contact_reward(part_forces_n: np.ndarray, labels: ContactLabels, w: RewardWe
     return math.exp(w.contact * mismatch), 1.0 - mismatch / int(labels.parts.size)
 
 
-def combine(r_body: float, r_obj: float, r_reg: float, r_contact: float, mode: str = "product", w: RewardWeights = RewardWeights()) -> float:
+def combine(
+    r_body: float, r_obj: float, r_reg: float, r_contact: float, mode: str = "product", w: RewardWeights = RewardWeights()
+) -> float:
     """The step reward from its four terms (see the module docstring)."""
     if mode == "product":
         return r_body * r_obj * r_reg * r_contact

@@ -64,9 +64,15 @@ def to_matrix(q: np.ndarray) -> np.ndarray:
     w, x, y, z = np.moveaxis(q, -1, 0)
     m = np.stack(
         [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
         ],
         axis=-1,
     )
@@ -194,8 +200,7 @@ def relative(parent: np.ndarray, child: np.ndarray) -> np.ndarray:
     return normalize(multiply(conjugate(parent), child))
 
 
-def kabsch(src: np.ndarray, dst: np.ndarray, *, translate: bool = True, scale: bool = False
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def kabsch(src: np.ndarray, dst: np.ndarray, *, translate: bool = True, scale: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The similarity best mapping paired points ``src`` onto ``dst`` (Kabsch; Umeyama 1991 with scale).
 
     Minimises ``sum_i |s R src_i + t - dst_i|^2`` over rotations R (never a reflection), with

@@ -18,9 +18,30 @@ import numpy as np
 from zerohoi_env import rotations as rot
 
 BODY_NAMES: tuple[str, ...] = (
-    "Pelvis", "L_Hip", "R_Hip", "Torso", "L_Knee", "R_Knee", "Spine", "L_Ankle", "R_Ankle",
-    "Chest", "L_Toe", "R_Toe", "Neck", "L_Thorax", "R_Thorax", "Head", "L_Shoulder",
-    "R_Shoulder", "L_Elbow", "R_Elbow", "L_Wrist", "R_Wrist", "L_Hand", "R_Hand",
+    "Pelvis",
+    "L_Hip",
+    "R_Hip",
+    "Torso",
+    "L_Knee",
+    "R_Knee",
+    "Spine",
+    "L_Ankle",
+    "R_Ankle",
+    "Chest",
+    "L_Toe",
+    "R_Toe",
+    "Neck",
+    "L_Thorax",
+    "R_Thorax",
+    "Head",
+    "L_Shoulder",
+    "R_Shoulder",
+    "L_Elbow",
+    "R_Elbow",
+    "L_Wrist",
+    "R_Wrist",
+    "L_Hand",
+    "R_Hand",
 )
 NUM_BODIES = len(BODY_NAMES)
 BODY_INDEX: dict[str, int] = {name: i for i, name in enumerate(BODY_NAMES)}
@@ -35,27 +56,27 @@ HAND_JOINTS = (L_HAND, R_HAND)
 # Parent-relative joint positions in the zero pose, metres (x forward, y left, z up).
 REST_OFFSETS = np.array(
     [
-        [0.000, 0.000, 0.000],    # Pelvis (root; its offset is the root position)
+        [0.000, 0.000, 0.000],  # Pelvis (root; its offset is the root position)
         [-0.006, 0.069, -0.091],  # L_Hip
         [-0.006, -0.069, -0.091],  # R_Hip
-        [-0.027, 0.000, 0.109],   # Torso
+        [-0.027, 0.000, 0.109],  # Torso
         [-0.007, 0.036, -0.379],  # L_Knee
         [-0.007, -0.036, -0.379],  # R_Knee
-        [0.001, 0.000, 0.135],    # Spine
+        [0.001, 0.000, 0.135],  # Spine
         [-0.043, -0.015, -0.398],  # L_Ankle
         [-0.043, 0.015, -0.398],  # R_Ankle
-        [0.025, 0.000, 0.053],    # Chest
-        [0.121, 0.026, -0.052],   # L_Toe
+        [0.025, 0.000, 0.053],  # Chest
+        [0.121, 0.026, -0.052],  # L_Toe
         [0.121, -0.026, -0.052],  # R_Toe
-        [-0.043, 0.000, 0.214],   # Neck
-        [-0.036, 0.080, 0.120],   # L_Thorax
+        [-0.043, 0.000, 0.214],  # Neck
+        [-0.036, 0.080, 0.120],  # L_Thorax
         [-0.036, -0.080, 0.120],  # R_Thorax
-        [0.051, 0.000, 0.065],    # Head
-        [-0.009, 0.094, 0.032],   # L_Shoulder
+        [0.051, 0.000, 0.065],  # Head
+        [-0.009, 0.094, 0.032],  # L_Shoulder
         [-0.009, -0.094, 0.032],  # R_Shoulder
         [-0.024, 0.257, -0.013],  # L_Elbow
         [-0.024, -0.257, -0.013],  # R_Elbow
-        [-0.003, 0.252, 0.008],   # L_Wrist
+        [-0.003, 0.252, 0.008],  # L_Wrist
         [-0.003, -0.252, 0.008],  # R_Wrist
         [-0.013, 0.084, -0.007],  # L_Hand
         [-0.013, -0.084, -0.007],  # R_Hand
@@ -68,27 +89,47 @@ ANKLE_HEIGHT_M = 0.08
 STANDING_ROOT_HEIGHT_M = float(ANKLE_HEIGHT_M - (REST_OFFSETS[1, 2] + REST_OFFSETS[4, 2] + REST_OFFSETS[7, 2]))
 """Pelvis height of the zero pose with the soles on the floor (0.948 m)."""
 
-CHILDREN: tuple[tuple[int, ...], ...] = tuple(
-    tuple(int(c) for c in np.flatnonzero(PARENTS == b)) for b in range(NUM_BODIES)
-)
+CHILDREN: tuple[tuple[int, ...], ...] = tuple(tuple(int(c) for c in np.flatnonzero(PARENTS == b)) for b in range(NUM_BODIES))
 
 LABEL_PARTS: tuple[str, ...] = (
-    "Pelvis", "L_Knee", "L_Ankle", "L_Toe", "R_Knee", "R_Ankle", "R_Toe", "Torso", "Chest",
-    "Neck", "Head", "L_Shoulder", "L_Elbow", "L_Wrist", "R_Shoulder", "R_Elbow", "R_Wrist",
+    "Pelvis",
+    "L_Knee",
+    "L_Ankle",
+    "L_Toe",
+    "R_Knee",
+    "R_Ankle",
+    "R_Toe",
+    "Torso",
+    "Chest",
+    "Neck",
+    "Head",
+    "L_Shoulder",
+    "L_Elbow",
+    "L_Wrist",
+    "R_Shoulder",
+    "R_Elbow",
+    "R_Wrist",
 )
 """The 17 body parts the source paper's contact labels name (appendix, 'Text Prompt for LLM')."""
 
 LABEL_PART_BODIES: dict[str, tuple[str, ...]] = {
     "Pelvis": ("Pelvis",),
-    "L_Knee": ("L_Knee",), "R_Knee": ("R_Knee",),
-    "L_Ankle": ("L_Ankle",), "R_Ankle": ("R_Ankle",),
-    "L_Toe": ("L_Toe",), "R_Toe": ("R_Toe",),
+    "L_Knee": ("L_Knee",),
+    "R_Knee": ("R_Knee",),
+    "L_Ankle": ("L_Ankle",),
+    "R_Ankle": ("R_Ankle",),
+    "L_Toe": ("L_Toe",),
+    "R_Toe": ("R_Toe",),
     "Torso": ("Torso", "Spine"),
     "Chest": ("Chest", "L_Thorax", "R_Thorax"),
-    "Neck": ("Neck",), "Head": ("Head",),
-    "L_Shoulder": ("L_Shoulder",), "R_Shoulder": ("R_Shoulder",),
-    "L_Elbow": ("L_Elbow",), "R_Elbow": ("R_Elbow",),
-    "L_Wrist": ("L_Wrist", "L_Hand"), "R_Wrist": ("R_Wrist", "R_Hand"),
+    "Neck": ("Neck",),
+    "Head": ("Head",),
+    "L_Shoulder": ("L_Shoulder",),
+    "R_Shoulder": ("R_Shoulder",),
+    "L_Elbow": ("L_Elbow",),
+    "R_Elbow": ("R_Elbow",),
+    "L_Wrist": ("L_Wrist", "L_Hand"),
+    "R_Wrist": ("R_Wrist", "R_Hand"),
 }
 """Which of our bodies each labelled part covers. The paper's humanoid has finger bodies and a
 spine split differently; ours has no fingers, so a wrist label covers the palm (Wrist) and the

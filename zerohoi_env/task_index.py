@@ -50,7 +50,9 @@ class TaskHeader:
         if not isinstance(meta, dict):
             raise TaskFormatError(f"{task_file}: expected a JSON object")
         if meta.get("schema_version") != SCHEMA_VERSION:
-            raise TaskFormatError(f"{task_file}: schema_version: unknown version {meta.get('schema_version')!r} (this zerohoi reads {SCHEMA_VERSION})")
+            raise TaskFormatError(
+                f"{task_file}: schema_version: unknown version {meta.get('schema_version')!r} (this zerohoi reads {SCHEMA_VERSION})"
+            )
         missing = [k for k in ("name", "prompt", "object", "contact", "separate", "hand_contact", "milestone_frames") if k not in meta]
         if missing:
             raise TaskFormatError(f"{task_file}: missing keys {missing}")
@@ -59,8 +61,15 @@ class TaskHeader:
             fps, num_frames = float(meta.get("fps", REFERENCE_FPS)), int(meta.get("num_frames", 0))
         except (TypeError, ValueError):
             raise TaskFormatError(f"{task_file}: fps and num_frames must be numbers") from None
-        return cls(path=path, name=str(meta["name"]), prompt=str(meta["prompt"]), object_category=str(obj.get("category", "unknown")),
-                   fps=fps, num_frames=num_frames, raw=meta)
+        return cls(
+            path=path,
+            name=str(meta["name"]),
+            prompt=str(meta["prompt"]),
+            object_category=str(obj.get("category", "unknown")),
+            fps=fps,
+            num_frames=num_frames,
+            raw=meta,
+        )
 
 
 def builtin_tasks_dir() -> Path:

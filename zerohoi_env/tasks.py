@@ -182,13 +182,20 @@ class TaskBundle:
         obj = meta["object"]
         try:
             return cls(
-                name=meta["name"], prompt=meta["prompt"], object_category=obj.get("category", "unknown"),
-                reference=motions["reference"], milestones=motions["milestones"],
+                name=meta["name"],
+                prompt=meta["prompt"],
+                object_category=obj.get("category", "unknown"),
+                reference=motions["reference"],
+                milestones=motions["milestones"],
                 milestone_frames=np.asarray(meta["milestone_frames"], dtype=np.int64),
-                object_mesh=_load_obj(path / "object.obj"), collision=[_load_obj(f) for f in hull_files],
-                contact=list(meta["contact"]), separate=list(meta["separate"]),
-                hand_contact=dict(meta["hand_contact"]), object_scale=float(obj.get("scale", 1.0)),
-                symmetry=obj.get("symmetry", {"type": "none"}), provenance=meta.get("provenance", {}),
+                object_mesh=_load_obj(path / "object.obj"),
+                collision=[_load_obj(f) for f in hull_files],
+                contact=list(meta["contact"]),
+                separate=list(meta["separate"]),
+                hand_contact=dict(meta["hand_contact"]),
+                object_scale=float(obj.get("scale", 1.0)),
+                symmetry=obj.get("symmetry", {"type": "none"}),
+                provenance=meta.get("provenance", {}),
             )
         except TaskFormatError as exc:
             raise TaskFormatError(f"{path}: {exc}") from None
@@ -222,14 +229,24 @@ def make_bundle(
     frames = np.unique(np.linspace(0, reference.num_frames - 1, max(2, num_milestones)).round().astype(np.int64))
     milestones = HOIMotion(
         fps=reference.fps * (len(frames) - 1) / max(frames[-1] - frames[0], 1),
-        root_pos=reference.root_pos[frames], local_rot=reference.local_rot[frames],
-        object_pos=reference.object_pos[frames], object_rot=reference.object_rot[frames],
+        root_pos=reference.root_pos[frames],
+        local_rot=reference.local_rot[frames],
+        object_pos=reference.object_pos[frames],
+        object_rot=reference.object_rot[frames],
         meta={"kind": "milestones"},
     )
     return TaskBundle(
-        name=name, prompt=prompt, object_category=object_category, reference=reference,
-        milestones=milestones, milestone_frames=frames, object_mesh=object_mesh,
-        collision=convex_decomposition(object_mesh), contact=contact, separate=separate,
-        hand_contact=hand_contact, symmetry=symmetry or {"type": "none"},
+        name=name,
+        prompt=prompt,
+        object_category=object_category,
+        reference=reference,
+        milestones=milestones,
+        milestone_frames=frames,
+        object_mesh=object_mesh,
+        collision=convex_decomposition(object_mesh),
+        contact=contact,
+        separate=separate,
+        hand_contact=hand_contact,
+        symmetry=symmetry or {"type": "none"},
         provenance=provenance or {"motion": {"backend": "procedural"}, "object": {"backend": "primitive"}},
     )

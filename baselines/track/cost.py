@@ -58,14 +58,21 @@ def _errors(pos, quat, vel, angvel, ref: Targets) -> np.ndarray:
     lead = pos.shape[:-1]
     tile = lambda x: np.broadcast_to(x, lead + x.shape[-1:]).reshape(-1, x.shape[-1])  # noqa: E731
     flat = rw.squared_errors(
-        pos.reshape(-1, 3), tile(ref.pos), quat.reshape(-1, 4), tile(ref.quat),
-        vel.reshape(-1, 3), tile(ref.vel), angvel.reshape(-1, 3), tile(ref.angvel),
+        pos.reshape(-1, 3),
+        tile(ref.pos),
+        quat.reshape(-1, 4),
+        tile(ref.quat),
+        vel.reshape(-1, 3),
+        tile(ref.vel),
+        angvel.reshape(-1, 3),
+        tile(ref.angvel),
     )
     return flat.reshape(4, *lead)
 
 
-def reward_log_terms(pos, quat, angvel, vel, vel_before, force, action, ref: Targets, labels: rw.ContactLabels,
-                     w: rw.RewardWeights) -> dict[str, np.ndarray]:
+def reward_log_terms(
+    pos, quat, angvel, vel, vel_before, force, action, ref: Targets, labels: rw.ContactLabels, w: rw.RewardWeights
+) -> dict[str, np.ndarray]:
     """``log R_body``, ``log R_obj``, ``log R_reg``, ``log R_contact`` per step (S, H), and the
     (4, S, H, 25) squared errors they came from.
 
@@ -102,11 +109,21 @@ def fallen(pos: np.ndarray, floor: np.ndarray) -> np.ndarray:
     return ((pos[..., NON_FOOT, 2] < FALL_HEIGHT_M) & (floor[..., NON_FOOT] > 0.0)).any(axis=-1)
 
 
-def step_costs(sensors: dict[str, np.ndarray], vel: np.ndarray, vel_before: np.ndarray, action: np.ndarray, ref: Targets,
-               labels: rw.ContactLabels, reward_weights: rw.RewardWeights, cw: CostWeights) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def step_costs(
+    sensors: dict[str, np.ndarray],
+    vel: np.ndarray,
+    vel_before: np.ndarray,
+    action: np.ndarray,
+    ref: Targets,
+    labels: rw.ContactLabels,
+    reward_weights: rw.RewardWeights,
+    cw: CostWeights,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Total cost (S, H) and its terms; ``sensors`` as :meth:`SensorLayout.split` gives them."""
     pos, com = sensors["pos"], sensors["com"]
-    terms = reward_log_terms(pos, sensors["quat"], sensors["angvel"], vel, vel_before, sensors["force"], action, ref, labels, reward_weights)
+    terms = reward_log_terms(
+        pos, sensors["quat"], sensors["angvel"], vel, vel_before, sensors["force"], action, ref, labels, reward_weights
+    )
     err = terms["errors"]
     grip = np.minimum(hand_force_n(sensors["force"]), cw.grip_cap_n) / cw.grip_cap_n
     balance = support_offset_m(pos, com) - support_offset_m(ref.pos, ref.com)

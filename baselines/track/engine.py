@@ -31,7 +31,9 @@ NUM_ENTITIES = NUM_BODIES + 1  # 24 bodies then the object, the env kernel's con
 
 
 class RolloutEngine(Protocol):
-    def rollout(self, initial_state: np.ndarray, controls: np.ndarray, warmstart: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def rollout(
+        self, initial_state: np.ndarray, controls: np.ndarray, warmstart: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """States (N, nstep, nstate) and sensor values (N, nstep, nsensordata) after each physics
         step, from ``initial_state`` (nstate,) ``STATE_SPEC`` under ``controls`` (N, nstep, nu);
         ``warmstart`` (nv,) is the solver's ``qacc_warmstart`` at the initial state."""
@@ -54,12 +56,15 @@ class SensorLayout:
         lead = sensordata.shape[:-1]
 
         def block(adr: int, *shape: int) -> np.ndarray:
-            return sensordata[..., adr:adr + int(np.prod(shape))].reshape(*lead, *shape)
+            return sensordata[..., adr : adr + int(np.prod(shape))].reshape(*lead, *shape)
 
         return {
-            "force": block(self.object_force, NUM_BODIES, 3), "floor": block(self.floor_found, NUM_BODIES),
-            "pos": block(self.pos, NUM_ENTITIES, 3), "quat": block(self.quat, NUM_ENTITIES, 4),
-            "angvel": block(self.angvel, NUM_ENTITIES, 3), "com": block(self.com, 3),
+            "force": block(self.object_force, NUM_BODIES, 3),
+            "floor": block(self.floor_found, NUM_BODIES),
+            "pos": block(self.pos, NUM_ENTITIES, 3),
+            "quat": block(self.quat, NUM_ENTITIES, 4),
+            "angvel": block(self.angvel, NUM_ENTITIES, 3),
+            "com": block(self.com, 3),
         }
 
 
@@ -69,15 +74,23 @@ def tracking_model(sim: SimModel) -> tuple[mujoco.MjModel, SensorLayout]:
     spec = mujoco.MjSpec.from_string(sim.xml)
     names = list(BODY_NAMES) + ["object"]
     xbody = mujoco.mjtObj.mjOBJ_XBODY
-    for kind, tag in ((mujoco.mjtSensor.mjSENS_FRAMEPOS, "pos"), (mujoco.mjtSensor.mjSENS_FRAMEQUAT, "quat"), (mujoco.mjtSensor.mjSENS_FRAMEANGVEL, "angvel")):
+    for kind, tag in (
+        (mujoco.mjtSensor.mjSENS_FRAMEPOS, "pos"),
+        (mujoco.mjtSensor.mjSENS_FRAMEQUAT, "quat"),
+        (mujoco.mjtSensor.mjSENS_FRAMEANGVEL, "angvel"),
+    ):
         for name in names:
             spec.add_sensor(name=f"track_{tag}_{name}", type=kind, objtype=xbody, objname=name)
     spec.add_sensor(name="track_com", type=mujoco.mjtSensor.mjSENS_SUBTREECOM, objtype=mujoco.mjtObj.mjOBJ_BODY, objname=BODY_NAMES[0])
     model = spec.compile()
     adr = lambda name: int(model.sensor_adr[model.sensor(name).id])  # noqa: E731
     layout = SensorLayout(
-        object_force=adr(f"object_on_{BODY_NAMES[0]}"), floor_found=adr(f"floor_{BODY_NAMES[0]}"),
-        pos=adr(f"track_pos_{names[0]}"), quat=adr(f"track_quat_{names[0]}"), angvel=adr(f"track_angvel_{names[0]}"), com=adr("track_com"),
+        object_force=adr(f"object_on_{BODY_NAMES[0]}"),
+        floor_found=adr(f"floor_{BODY_NAMES[0]}"),
+        pos=adr(f"track_pos_{names[0]}"),
+        quat=adr(f"track_quat_{names[0]}"),
+        angvel=adr(f"track_angvel_{names[0]}"),
+        com=adr("track_com"),
     )
     return model, layout
 

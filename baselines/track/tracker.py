@@ -130,7 +130,9 @@ def _reference_com(model: mujoco.MjModel, layout: SensorLayout, qpos: np.ndarray
     return out
 
 
-def squeeze_offsets(model: mujoco.MjModel, sim, ref: ReferenceArrays, mesh: trimesh.Trimesh, contact: np.ndarray, squeeze_m: float) -> np.ndarray:
+def squeeze_offsets(
+    model: mujoco.MjModel, sim, ref: ReferenceArrays, mesh: trimesh.Trimesh, contact: np.ndarray, squeeze_m: float
+) -> np.ndarray:
     """(T, 69) hinge offsets (rad) that move each contacting hand ``squeeze_m`` into the object
     along the inward normal of the nearest surface point, at the reference pose."""
     out = np.zeros((ref.num_frames, NUM_HINGES))
@@ -158,20 +160,32 @@ def squeeze_offsets(model: mujoco.MjModel, sim, ref: ReferenceArrays, mesh: trim
     return out
 
 
-def build_problem(bundle: TaskBundle, config: TrackerConfig, reward_weights: rw.RewardWeights | None = None, sim_config: SimConfig | None = None) -> Problem:
+def build_problem(
+    bundle: TaskBundle, config: TrackerConfig, reward_weights: rw.RewardWeights | None = None, sim_config: SimConfig | None = None
+) -> Problem:
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], sim_config or SimConfig())
     model, layout = tracking_model(sim)
     ref = prepare_reference(bundle.reference, sim)
     contact = hand_contact_frames(ref, bundle.object_mesh, (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right"))))
     cat = lambda body, obj: np.concatenate([body, obj[:, None]], axis=1)  # noqa: E731
     targets = Targets(
-        pos=cat(ref.body_pos, ref.object_pos), quat=cat(ref.body_quat, ref.object_quat), vel=cat(ref.body_vel, ref.object_vel),
-        angvel=cat(ref.body_angvel, ref.object_angvel), com=_reference_com(model, layout, ref.qpos), hand_contact=contact,
+        pos=cat(ref.body_pos, ref.object_pos),
+        quat=cat(ref.body_quat, ref.object_quat),
+        vel=cat(ref.body_vel, ref.object_vel),
+        angvel=cat(ref.body_angvel, ref.object_angvel),
+        com=_reference_com(model, layout, ref.qpos),
+        hand_contact=contact,
     )
     return Problem(
-        bundle=bundle, sim=sim, model=model, layout=layout, ref=ref, targets=targets,
+        bundle=bundle,
+        sim=sim,
+        model=model,
+        layout=layout,
+        ref=ref,
+        targets=targets,
         squeeze=squeeze_offsets(model, sim, ref, bundle.object_mesh, contact, config.squeeze_m),
-        labels=rw.ContactLabels.from_lists(bundle.contact, bundle.separate), reward_weights=reward_weights or rw.RewardWeights(),
+        labels=rw.ContactLabels.from_lists(bundle.contact, bundle.separate),
+        reward_weights=reward_weights or rw.RewardWeights(),
     )
 
 
@@ -214,9 +228,15 @@ def initial_state(problem: Problem, config: TrackerConfig, seed: int, init_noise
     mujoco.mj_forward(m, data)
     sensors = problem.layout.split(data.sensordata)
     return TrackState(
-        t=0, knots=np.zeros((config.num_knots, NUM_HINGES)), rng=rng, sim_state=_get_state(m, data),
-        prev_pos=sensors["pos"].copy(), prev_vel=problem.targets.vel[0].copy(),
-        qpos_log=[data.qpos.copy()], force_log=[sensors["force"].copy()], mpjpe_log=[],
+        t=0,
+        knots=np.zeros((config.num_knots, NUM_HINGES)),
+        rng=rng,
+        sim_state=_get_state(m, data),
+        prev_pos=sensors["pos"].copy(),
+        prev_vel=problem.targets.vel[0].copy(),
+        qpos_log=[data.qpos.copy()],
+        force_log=[sensors["force"].copy()],
+        mpjpe_log=[],
     )
 
 
@@ -224,9 +244,16 @@ def save_checkpoint(path: Path, state: TrackState, stamp: dict) -> None:
     """Write ``state`` atomically (temp file in the same folder, then rename)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {
-        "t": np.int64(state.t), "knots": state.knots, "sim_state": state.sim_state, "prev_pos": state.prev_pos, "prev_vel": state.prev_vel,
-        "qpos_log": np.asarray(state.qpos_log), "force_log": np.asarray(state.force_log), "mpjpe_log": np.asarray(state.mpjpe_log, dtype=np.float64),
-        "flags": np.array([state.fell, state.unstable]), "rng": np.array(json.dumps(state.rng.bit_generator.state)),
+        "t": np.int64(state.t),
+        "knots": state.knots,
+        "sim_state": state.sim_state,
+        "prev_pos": state.prev_pos,
+        "prev_vel": state.prev_vel,
+        "qpos_log": np.asarray(state.qpos_log),
+        "force_log": np.asarray(state.force_log),
+        "mpjpe_log": np.asarray(state.mpjpe_log, dtype=np.float64),
+        "flags": np.array([state.fell, state.unstable]),
+        "rng": np.array(json.dumps(state.rng.bit_generator.state)),
         "stamp": np.array(json.dumps(stamp, sort_keys=True)),
     }
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
@@ -248,9 +275,17 @@ def load_checkpoint(path: Path, stamp: dict) -> TrackState:
         rng.bit_generator.state = json.loads(str(z["rng"]))
         fell, unstable = (bool(x) for x in z["flags"])
         return TrackState(
-            t=int(z["t"]), knots=z["knots"].copy(), rng=rng, sim_state=z["sim_state"].copy(), prev_pos=z["prev_pos"].copy(),
-            prev_vel=z["prev_vel"].copy(), qpos_log=list(z["qpos_log"]), force_log=list(z["force_log"]), mpjpe_log=list(z["mpjpe_log"]),
-            fell=fell, unstable=unstable,
+            t=int(z["t"]),
+            knots=z["knots"].copy(),
+            rng=rng,
+            sim_state=z["sim_state"].copy(),
+            prev_pos=z["prev_pos"].copy(),
+            prev_vel=z["prev_vel"].copy(),
+            qpos_log=list(z["qpos_log"]),
+            force_log=list(z["force_log"]),
+            mpjpe_log=list(z["mpjpe_log"]),
+            fell=fell,
+            unstable=unstable,
         )
 
 
@@ -279,10 +314,18 @@ class Planner:
         offsets = np.einsum("hk,skj->shj", self.interp, candidates)
         ctrl = self.base_targets(frames)[None] + offsets
         _, sens = self.engine.rollout(full_state, np.repeat(ctrl, self.nsub, axis=1), warmstart)
-        sensors = self.p.layout.split(sens[:, self.nsub - 1::self.nsub])
+        sensors = self.p.layout.split(sens[:, self.nsub - 1 :: self.nsub])
         vel, vel_before = entity_velocities(sensors["pos"], state.prev_pos, state.prev_vel, self.fps)
-        cost, _ = step_costs(sensors, vel, vel_before, offsets / RESIDUAL_SCALE_RAD, self.p.targets.window(frames),
-                             self.p.labels, self.p.reward_weights, self.c.weights)
+        cost, _ = step_costs(
+            sensors,
+            vel,
+            vel_before,
+            offsets / RESIDUAL_SCALE_RAD,
+            self.p.targets.window(frames),
+            self.p.labels,
+            self.p.reward_weights,
+            self.c.weights,
+        )
         return cost.sum(axis=1)
 
     def plan(self, state: TrackState, data: mujoco.MjData) -> np.ndarray:
@@ -328,9 +371,13 @@ def to_motion(problem: Problem, state: TrackState, meta: dict) -> HOIMotion:
     q = np.asarray(state.qpos_log)
     obj_q = q[:, sim.object_qpos[3:]]
     return HOIMotion(
-        fps=problem.ref.fps, root_pos=q[:, sim.root_qpos[:3]].copy(), local_rot=hinges_to_local_rot(q[:, sim.root_qpos[3:]], q[:, sim.hinge_qpos]),
-        object_pos=q[:, sim.object_qpos[:3]].copy(), object_rot=obj_q / np.linalg.norm(obj_q, axis=1, keepdims=True),
-        contact_forces=np.asarray(state.force_log), meta=meta,
+        fps=problem.ref.fps,
+        root_pos=q[:, sim.root_qpos[:3]].copy(),
+        local_rot=hinges_to_local_rot(q[:, sim.root_qpos[3:]], q[:, sim.hinge_qpos]),
+        object_pos=q[:, sim.object_qpos[:3]].copy(),
+        object_rot=obj_q / np.linalg.norm(obj_q, axis=1, keepdims=True),
+        contact_forces=np.asarray(state.force_log),
+        meta=meta,
     )
 
 
@@ -339,7 +386,10 @@ def outcome(problem: Problem, state: TrackState) -> dict:
     err = float(np.linalg.norm(q[-1, problem.sim.object_qpos[:3]] - problem.ref.object_pos[len(q) - 1]))
     return {
         "success": bool(not state.fell and not state.unstable and err < SUCCESS_OBJECT_ERR_M),
-        "fell": state.fell, "unstable": state.unstable, "frames": len(q), "object_err_final_m": err,
+        "fell": state.fell,
+        "unstable": state.unstable,
+        "frames": len(q),
+        "object_err_final_m": err,
         "mpjpe_sim_mm": 1000.0 * float(np.mean(state.mpjpe_log)) if state.mpjpe_log else 0.0,
     }
 
@@ -384,8 +434,14 @@ def track(
     end = problem.last if num_frames is None else min(int(num_frames), problem.ref.num_frames) - 1
     if end < 1:
         raise ValueError(f"num_frames: expected at least 2, got {num_frames}")
-    stamp = {"version": CHECKPOINT_VERSION, "task": bundle.name, "config": config.digest(), "seed": int(seed),
-             "init_noise": float(init_noise), "end": int(end)}
+    stamp = {
+        "version": CHECKPOINT_VERSION,
+        "task": bundle.name,
+        "config": config.digest(),
+        "seed": int(seed),
+        "init_noise": float(init_noise),
+        "end": int(end),
+    }
     path = Path(checkpoint) if checkpoint is not None else None
     state = load_checkpoint(path, stamp) if path is not None and path.exists() else initial_state(problem, config, seed, init_noise)
 
@@ -417,8 +473,14 @@ def track(
     seconds = time.perf_counter() - started
     if path is not None and steps:
         save_checkpoint(path, state, stamp)
-    meta = {"method": METHOD, "task": bundle.name, "seed": int(seed), "init_noise": float(init_noise),
-            "config": dataclasses.asdict(config), "simulator": f"mujoco {mujoco.__version__}"}
+    meta = {
+        "method": METHOD,
+        "task": bundle.name,
+        "seed": int(seed),
+        "init_noise": float(init_noise),
+        "config": dataclasses.asdict(config),
+        "simulator": f"mujoco {mujoco.__version__}",
+    }
     out = outcome(problem, state)
     out.update(seconds=seconds, s_per_sim_s=seconds / (steps / problem.ref.fps) if steps else 0.0)
     return TrackResult(motion=to_motion(problem, state, meta), outcome=out, complete=state.t >= end or state.unstable)

@@ -159,7 +159,7 @@ def _principal_angle(mask: np.ndarray) -> tuple[float, float]:
     x, y = xs - xs.mean(), ys - ys.mean()
     mxx, myy, mxy = float((x * x).mean()), float((y * y).mean()), float((x * y).mean())
     angle = 0.5 * np.arctan2(2.0 * mxy, mxx - myy)
-    root = np.sqrt(((mxx - myy) / 2.0) ** 2 + mxy ** 2)
+    root = np.sqrt(((mxx - myy) / 2.0) ** 2 + mxy**2)
     major, minor = (mxx + myy) / 2.0 + root, (mxx + myy) / 2.0 - root
     return float(angle), float(1.0 - minor / max(major, 1e-12))
 
@@ -170,8 +170,9 @@ def _roll_about_ray(pose: CamPose, angle: float) -> CamPose:
     return CamPose(Rotation.from_rotvec(angle * axis).as_matrix() @ pose.R, pose.t.copy(), pose.s)
 
 
-def _search(tpl: _Template, co: CropObs, t0: np.ndarray, cfg: Pose6DConfig, metric: bool,
-            rotations: np.ndarray) -> list[tuple[float, CamPose]]:
+def _search(
+    tpl: _Template, co: CropObs, t0: np.ndarray, cfg: Pose6DConfig, metric: bool, rotations: np.ndarray
+) -> list[tuple[float, CamPose]]:
     """Texture-free render-and-compare over a rotation set; best first.
 
     Each hypothesis is re-centred on the mask, then turned about the viewing ray so that its
@@ -244,8 +245,15 @@ class _FeaturePath:
         pc = np.stack([(ren_pts[good, 0] - cam.cx) / cam.fx * z[good], (ren_pts[good, 1] - cam.cy) / cam.fy * z[good], z[good]], 1)
         obj_pts_scaled = (pc - pose.t) @ pose.R  # the scaled template's frame: PnP keeps pose.s
         ok, rvec, tvec, inl = cv2.solvePnPRansac(
-            obj_pts_scaled, img_pts[good], cam.K, None, flags=cv2.SOLVEPNP_EPNP,
-            reprojectionError=self.cfg.pnp_reproj_px, iterationsCount=200, confidence=0.999)
+            obj_pts_scaled,
+            img_pts[good],
+            cam.K,
+            None,
+            flags=cv2.SOLVEPNP_EPNP,
+            reprojectionError=self.cfg.pnp_reproj_px,
+            iterationsCount=200,
+            confidence=0.999,
+        )
         n_inl = 0 if inl is None else len(inl)
         self.inliers_seen = max(self.inliers_seen, n_inl)
         if not ok or n_inl < self.cfg.min_inliers:
@@ -308,8 +316,9 @@ def _icp_candidates(tpl: _Template, co: CropObs, starts: list[CamPose], cfg: Pos
         return []
     out = []
     for st in starts:
-        pose, _ = icp(pts, tpl.model_tree, tpl.model_pts, st, cfg.icp_iterations,
-                      scale_bounds=cfg.scale_bounds, with_scale=cfg.optimize_scale)
+        pose, _ = icp(
+            pts, tpl.model_tree, tpl.model_pts, st, cfg.icp_iterations, scale_bounds=cfg.scale_bounds, with_scale=cfg.optimize_scale
+        )
         out.append(pose)
     return out
 
@@ -328,9 +337,17 @@ def _human_depth_m(joints: np.ndarray, hand_contact: tuple[bool, bool], cam: Cam
     return float(cam.to_camera(joints[use])[:, 2].mean())
 
 
-def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global_rot: np.ndarray,
-              hand_contact: tuple[bool, bool], cfg: Pose6DConfig, backend, previous: CamPose | None = None,
-              body_mesh: trimesh.Trimesh | None = None) -> tuple[ObjectFit, CamPose | None]:
+def fit_frame(
+    obs: ObjectObservation,
+    tpl: _Template,
+    joints: np.ndarray,
+    global_rot: np.ndarray,
+    hand_contact: tuple[bool, bool],
+    cfg: Pose6DConfig,
+    backend,
+    previous: CamPose | None = None,
+    body_mesh: trimesh.Trimesh | None = None,
+) -> tuple[ObjectFit, CamPose | None]:
     t_start = time.perf_counter()
     cam = obs.camera
     mask = np.asarray(obs.object_mask, bool)
@@ -344,8 +361,7 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
             hands_w = joints[list(_HAND_JOINTS)].mean(0)
             pose = CamPose(cam.R_cw.copy(), cam.R_cw @ hands_w + cam.t_cw, 1.0)
         p, q, s = to_world(pose, cam)
-        return ObjectFit(p, q, s, 0.0, False, ("no_object_pixels",), "none",
-                         time.perf_counter() - t_start), None
+        return ObjectFit(p, q, s, 0.0, False, ("no_object_pixels",), "none", time.perf_counter() - t_start), None
 
     crop = object_crop(mask, cfg.crop_margin, cfg.search_px)
     # large crops hold thin parts (poles, necks) that vanish at the base search resolution
@@ -377,7 +393,7 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
         if len(fp.obs_feat.keypoints) < cfg.min_inliers:
             flags.append("no_features")
         else:
-            starts = [p for _, p, _ in sorted(candidates, key=lambda c: -c[0])[:cfg.feature_starts]]
+            starts = [p for _, p, _ in sorted(candidates, key=lambda c: -c[0])[: cfg.feature_starts]]
             views = [_align(tpl, CamPose(R, t0.copy(), 1.0), co_s, cfg, metric) for R in view_rotations(cfg.view_set)]
             starts += fp.select_views(views, cfg.feature_starts)
             any_ok = False
@@ -390,7 +406,7 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
                 flags.append("few_inliers")
     co_f = co_m if co_m is not None else crop_observation(obs, crop.resized(cfg.match_px), body_mesh, with_rgb=False)
     if cfg.use_icp and metric and cfg.phosa_inits == 0:
-        starts = [p for _, p in found[:cfg.icp_starts]]
+        starts = [p for _, p in found[: cfg.icp_starts]]
         starts += [p for _, p, src in candidates if src == "features"]
         candidates += [(0.0, p, "icp") for p in _icp_candidates(tpl, co_f, starts, cfg)]
     if previous is not None:
@@ -408,8 +424,18 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
         palm_cam = None
         if any(hand_contact):
             palm_cam = cam.to_camera(body.palm_points(joints, global_rot)[0].reshape(-1, 3)).reshape(2, -1, 3)
-        ctx = RefineContext(co_w, tpl.low_v, tpl.low_f, tpl.radius_m, metric, human_depth_m, palm_cam,
-                            hand_contact, sdf_cam, float(obs.object_mask_confidence))
+        ctx = RefineContext(
+            co_w,
+            tpl.low_v,
+            tpl.low_f,
+            tpl.radius_m,
+            metric,
+            human_depth_m,
+            palm_cam,
+            hand_contact,
+            sdf_cam,
+            float(obs.object_mask_confidence),
+        )
         src_of = {id(c[1]): c[2] for c in rescored}
         pool = _distinct([(c[0], c[1]) for c in rescored], cfg.refine_candidates, min_deg=10.0)
         if cfg.phosa_inits > 0:
@@ -428,9 +454,20 @@ def fit_frame(obs: ObjectObservation, tpl: _Template, joints: np.ndarray, global
         flags.append("low_iou")
     p, q, s = to_world(best, cam)
     cp, cq, cs = to_world(coarse, cam)
-    fit = ObjectFit(p, q, s, float(final.iou), final.iou >= cfg.iou_ok, tuple(flags),
-                    f"{backend.name if backend is not None else 'none'}:{best_src}",
-                    time.perf_counter() - t_start, scores, cp, cq, cs)
+    fit = ObjectFit(
+        p,
+        q,
+        s,
+        float(final.iou),
+        final.iou >= cfg.iou_ok,
+        tuple(flags),
+        f"{backend.name if backend is not None else 'none'}:{best_src}",
+        time.perf_counter() - t_start,
+        scores,
+        cp,
+        cq,
+        cs,
+    )
     return fit, best
 
 
@@ -441,10 +478,14 @@ def _camera_sdf(joints: np.ndarray, global_rot: np.ndarray, cam: Camera) -> loss
     return losses.BodySDF(j_cam, q_cam)
 
 
-def fit_object_poses(observations: list[ObjectObservation], template: trimesh.Trimesh,
-                     joints: np.ndarray, global_rot: np.ndarray,
-                     hand_contact: tuple[bool, bool] = (True, True),
-                     config: Pose6DConfig = Pose6DConfig()) -> list[ObjectFit]:
+def fit_object_poses(
+    observations: list[ObjectObservation],
+    template: trimesh.Trimesh,
+    joints: np.ndarray,
+    global_rot: np.ndarray,
+    hand_contact: tuple[bool, bool] = (True, True),
+    config: Pose6DConfig = Pose6DConfig(),
+) -> list[ObjectFit]:
     """Fit the template's world pose (and scale) in every milestone observation.
 
     ``joints`` (K,24,3) and ``global_rot`` (K,24,4) are the fitted human per milestone. Frames that
@@ -474,8 +515,7 @@ def fit_object_poses(observations: list[ObjectObservation], template: trimesh.Tr
         body_mesh = body.body_mesh(joints[k], global_rot[k])
         if prev_world is not None:
             previous = from_world(*prev_world, obs.camera)
-        fit, _ = fit_frame(obs, tpl, joints[k], global_rot[k], tuple(bool(h) for h in hand_contact),
-                           config, backend, previous, body_mesh)
+        fit, _ = fit_frame(obs, tpl, joints[k], global_rot[k], tuple(bool(h) for h in hand_contact), config, backend, previous, body_mesh)
         fits.append(fit)
         if fit.ok:
             prev_world = (fit.object_pos, fit.object_rot, fit.scale)

@@ -77,15 +77,15 @@ class Dinov2Backend:
             raise FeatureBackendError(
                 f"DINOv2 backend: checkpoint folder {path!r} does not exist; download a DINOv2 "
                 "checkpoint (e.g. facebook/dinov2-small) on a machine with internet and pass its folder "
-                "as Pose6DConfig.dinov2_checkpoint")
+                "as Pose6DConfig.dinov2_checkpoint"
+            )
         if not os.path.isfile(os.path.join(path, "config.json")):
             raise FeatureBackendError(f"DINOv2 backend: {path!r} holds no config.json (not a Hugging Face checkpoint)")
         try:
             import torch
             from transformers import Dinov2Model
         except ImportError as exc:
-            raise FeatureBackendError(
-                "DINOv2 backend needs the 'transformers' package: pip install transformers") from exc
+            raise FeatureBackendError("DINOv2 backend needs the 'transformers' package: pip install transformers") from exc
         self._torch = torch
         self.model = Dinov2Model.from_pretrained(path, local_files_only=True).to(device).eval()
         self.patch = int(self.model.config.patch_size)

@@ -53,15 +53,21 @@ class Crop:
 
     def camera(self, camera: Camera) -> Camera:
         k = self.k
-        return Camera(width=self.size, height=self.size, fx=camera.fx * k, fy=camera.fy * k,
-                      cx=(camera.cx - self.x0) * k, cy=(camera.cy - self.y0) * k,
-                      R_cw=camera.R_cw, t_cw=camera.t_cw)
+        return Camera(
+            width=self.size,
+            height=self.size,
+            fx=camera.fx * k,
+            fy=camera.fy * k,
+            cx=(camera.cx - self.x0) * k,
+            cy=(camera.cy - self.y0) * k,
+            R_cw=camera.R_cw,
+            t_cw=camera.t_cw,
+        )
 
     def warp(self, image: np.ndarray, interpolation=cv2.INTER_LINEAR) -> np.ndarray:
         k = self.k
         M = np.array([[k, 0.0, -k * self.x0], [0.0, k, -k * self.y0]])
-        return cv2.warpAffine(image, M, (self.size, self.size), flags=interpolation,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        return cv2.warpAffine(image, M, (self.size, self.size), flags=interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
     def resized(self, size: int) -> Crop:
         return Crop(self.x0, self.y0, self.side, int(size))
@@ -109,8 +115,7 @@ def crop_observation(obs, crop: Crop, body_mesh: trimesh.Trimesh | None, with_rg
 def render_depth(vertices: np.ndarray, faces: np.ndarray, camera: Camera, one_sided: bool = True) -> np.ndarray:
     """Hard depth image (H,W) of one mesh (0 = background)."""
     uv, z = camera.project(vertices)
-    frag = rasterize(uv, z, np.asarray(faces, np.int64), camera.width, camera.height,
-                     np.full(len(faces), one_sided))
+    frag = rasterize(uv, z, np.asarray(faces, np.int64), camera.width, camera.height, np.full(len(faces), one_sided))
     out = np.zeros(camera.width * camera.height)
     out[frag.pixel] = frag.depth
     return out.reshape(camera.height, camera.width)
@@ -162,8 +167,7 @@ def decimate(mesh: trimesh.Trimesh, faces: int) -> tuple[np.ndarray, np.ndarray]
 
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int32)))
-    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(faces), preservenormal=True,
-                                                preservetopology=True)
+    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(faces), preservenormal=True, preservetopology=True)
     m = ms.current_mesh()
     return np.asarray(m.vertex_matrix(), np.float64), np.asarray(m.face_matrix(), np.int64)
 

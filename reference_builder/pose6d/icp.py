@@ -17,8 +17,9 @@ from reference_builder.pose6d.geometry import CamPose
 from zerohoi_env import rotations as rot
 
 
-def lift_mask_points(mask: np.ndarray, depth: np.ndarray, fx: float, fy: float, cx: float, cy: float,
-                     max_points: int, seed: int = 0) -> np.ndarray:
+def lift_mask_points(
+    mask: np.ndarray, depth: np.ndarray, fx: float, fy: float, cx: float, cy: float, max_points: int, seed: int = 0
+) -> np.ndarray:
     """(N,3) camera-frame points of the mask's pixels with a positive depth (at most max_points)."""
     ys, xs = np.nonzero(mask & (depth > 0))
     if len(xs) > max_points:
@@ -28,9 +29,16 @@ def lift_mask_points(mask: np.ndarray, depth: np.ndarray, fx: float, fy: float, 
     return np.stack([(xs - cx) / fx * z, (ys - cy) / fy * z, z], axis=1)
 
 
-def icp(observed: np.ndarray, tree: cKDTree, model: np.ndarray, start: CamPose, iterations: int = 15,
-        trim: float = 0.95, scale_bounds: tuple[float, float] = (0.7, 1.4), with_scale: bool = True
-        ) -> tuple[CamPose, float]:
+def icp(
+    observed: np.ndarray,
+    tree: cKDTree,
+    model: np.ndarray,
+    start: CamPose,
+    iterations: int = 15,
+    trim: float = 0.95,
+    scale_bounds: tuple[float, float] = (0.7, 1.4),
+    with_scale: bool = True,
+) -> tuple[CamPose, float]:
     """Align camera-frame ``observed`` points to the template ``model`` (its KD-tree) from ``start``.
 
     Returns the pose (template -> camera) and the RMS of the trimmed residuals in metres.

@@ -36,8 +36,9 @@ def relative_depth_loss(d_obs: torch.Tensor, d_pred: torch.Tensor) -> torch.Tens
     return (normalize_relative_depth(d_obs) - normalize_relative_depth(d_pred)).abs().mean()
 
 
-def silhouette_loss(union_obs: torch.Tensor, human_obs: torch.Tensor, obj_obs: torch.Tensor,
-                    obj_pred: torch.Tensor, lambda_obj: float) -> torch.Tensor:
+def silhouette_loss(
+    union_obs: torch.Tensor, human_obs: torch.Tensor, obj_obs: torch.Tensor, obj_pred: torch.Tensor, lambda_obj: float
+) -> torch.Tensor:
     """|S - S_hat| + lambda_obj |S_o - S_o_hat|; S_hat = 1 - (1 - S_h)(1 - S_o_hat) (visible object)."""
     union_pred = 1.0 - (1.0 - human_obs) * (1.0 - obj_pred)
     return (union_obs - union_pred).abs().mean() + lambda_obj * (obj_obs - obj_pred).abs().mean()
@@ -53,8 +54,7 @@ def nearest_distance(points: torch.Tensor, surface: torch.Tensor) -> torch.Tenso
     return torch.cdist(points, surface).min(dim=1).values
 
 
-def contact_loss(palm: torch.Tensor, surface: torch.Tensor, hand_contact: tuple[bool, bool],
-                 theta_m: float = 0.1) -> torch.Tensor:
+def contact_loss(palm: torch.Tensor, surface: torch.Tensor, hand_contact: tuple[bool, bool], theta_m: float = 0.1) -> torch.Tensor:
     """Mean distance to the object of the palm points already within ``theta_m`` of it.
 
     ``palm`` (2,P,3) world palm points (left, right), ``surface`` (M,3) world object surface samples;

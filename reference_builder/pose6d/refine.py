@@ -25,8 +25,10 @@ def rodrigues(omega: torch.Tensor) -> torch.Tensor:
     theta2 = (omega * omega).sum()
     theta = torch.sqrt(theta2 + 1e-24)
     K = torch.zeros(3, 3, dtype=omega.dtype)
-    K = K.index_put((torch.tensor([0, 0, 1, 1, 2, 2]), torch.tensor([1, 2, 0, 2, 0, 1])),
-                    torch.stack([-omega[2], omega[1], omega[2], -omega[0], -omega[1], omega[0]]))
+    K = K.index_put(
+        (torch.tensor([0, 0, 1, 1, 2, 2]), torch.tensor([1, 2, 0, 2, 0, 1])),
+        torch.stack([-omega[2], omega[1], omega[2], -omega[0], -omega[1], omega[0]]),
+    )
     small = theta2 < 1e-12
     a = torch.where(small, 1.0 - theta2 / 6.0, torch.sin(theta) / theta)
     b = torch.where(small, 0.5 - theta2 / 24.0, (1.0 - torch.cos(theta)) / (theta2 + 1e-24))
@@ -50,7 +52,7 @@ class _Adam:
     @torch.no_grad()
     def step(self) -> None:
         self.k += 1
-        c1, c2 = 1.0 - self.b1 ** self.k, 1.0 - self.b2 ** self.k
+        c1, c2 = 1.0 - self.b1**self.k, 1.0 - self.b2**self.k
         for p, m, v in zip(self.params, self.m, self.v):
             if p.grad is None:
                 continue

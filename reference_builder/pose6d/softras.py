@@ -35,8 +35,7 @@ def project(verts_cam: torch.Tensor, fx: float, fy: float, cx: float, cy: float)
     return torch.stack([fx * verts_cam[:, 0] / z + cx, fy * verts_cam[:, 1] / z + cy], dim=1)
 
 
-def _pairs(uv: np.ndarray, faces: np.ndarray, width: int, height: int, margin_px: float,
-           cull_back: bool) -> tuple[np.ndarray, np.ndarray]:
+def _pairs(uv: np.ndarray, faces: np.ndarray, width: int, height: int, margin_px: float, cull_back: bool) -> tuple[np.ndarray, np.ndarray]:
     """(face, pixel) index pairs to evaluate: each face's grown pixel bounding box."""
     tri = uv[faces]
     a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
@@ -75,8 +74,7 @@ class SoftRasterizer:
     softness of the z-buffer (metres).
     """
 
-    def __init__(self, width: int, height: int, sigma_px2: float = 0.5, gamma_m: float = 0.01,
-                 cull_back: bool = True):
+    def __init__(self, width: int, height: int, sigma_px2: float = 0.5, gamma_m: float = 0.01, cull_back: bool = True):
         if width <= 0 or height <= 0:
             raise ValueError(f"width/height must be positive, got {width}x{height}")
         if sigma_px2 <= 0 or gamma_m <= 0:
@@ -88,14 +86,12 @@ class SoftRasterizer:
         # sigmoid(-d^2/sigma) < 0.01 beyond d^2 = 4.6 sigma
         self.margin_px = float(np.sqrt(4.6 * sigma_px2)) + 0.5
 
-    def __call__(self, verts_cam: torch.Tensor, faces: torch.Tensor, fx: float, fy: float,
-                 cx: float, cy: float) -> SoftRender:
+    def __call__(self, verts_cam: torch.Tensor, faces: torch.Tensor, fx: float, fy: float, cx: float, cy: float) -> SoftRender:
         H, W = self.height, self.width
         dtype = verts_cam.dtype
         uv = project(verts_cam, fx, fy, cx, cy)
         faces_np = faces.detach().cpu().numpy()
-        face_np, pix_np = _pairs(uv.detach().cpu().numpy().astype(np.float64), faces_np, W, H,
-                                 self.margin_px, self.cull_back)
+        face_np, pix_np = _pairs(uv.detach().cpu().numpy().astype(np.float64), faces_np, W, H, self.margin_px, self.cull_back)
         sil_log = torch.zeros(H * W, dtype=dtype)
         depth = torch.zeros(H * W, dtype=dtype)
         if face_np.size == 0:
@@ -112,8 +108,7 @@ class SoftRasterizer:
         l2 = 1.0 - l0 - l1
         lam = torch.stack([l0, l1, l2], 1)
         inside = (lam >= 0).all(1)
-        d2 = torch.minimum(torch.minimum(_segment_dist2(p, a, b), _segment_dist2(p, b, c)),
-                           _segment_dist2(p, c, a))
+        d2 = torch.minimum(torch.minimum(_segment_dist2(p, a, b), _segment_dist2(p, b, c)), _segment_dist2(p, c, a))
         sign = torch.where(inside, 1.0, -1.0).to(dtype)
         prob = torch.sigmoid(sign * d2 / self.sigma)
 
@@ -125,8 +120,7 @@ class SoftRasterizer:
         lam_c = lam_c / lam_c.sum(1, keepdim=True).clamp_min(_EPS)
         z = 1.0 / (lam_c / zc).sum(1)
         logit = torch.log(prob.clamp_min(_EPS)) - z / self.gamma
-        peak = torch.full((H * W,), -torch.inf, dtype=dtype).scatter_reduce(
-            0, pix, logit.detach(), reduce="amax", include_self=True)
+        peak = torch.full((H * W,), -torch.inf, dtype=dtype).scatter_reduce(0, pix, logit.detach(), reduce="amax", include_self=True)
         e = torch.exp(logit - peak[pix])
         num = torch.zeros(H * W, dtype=dtype).index_add(0, pix, e * z)
         den = torch.zeros(H * W, dtype=dtype).index_add(0, pix, e)

@@ -55,7 +55,7 @@ def perturb(mesh: trimesh.Trimesh, rng: np.random.Generator) -> trimesh.Trimesh:
     v *= rng.uniform(0.8, 1.2, size=3)
     a = int(np.argmax(ext))
     others = [i for i in range(3) if i != a]
-    v[:, others] *= (1.0 + rng.uniform(-0.15, 0.15) * v[:, a:a + 1] / max(ext[a], 1e-9))
+    v[:, others] *= 1.0 + rng.uniform(-0.15, 0.15) * v[:, a : a + 1] / max(ext[a], 1e-9)
     size = float(ext.max())
     k = rng.normal(size=3) * (2 * np.pi / size)
     bump = np.sin(v @ k + rng.uniform(0, 2 * np.pi))
@@ -67,8 +67,9 @@ def perturb(mesh: trimesh.Trimesh, rng: np.random.Generator) -> trimesh.Trimesh:
     return out
 
 
-def make_case(template: trimesh.Trimesh, category: str, split: str, rng: np.random.Generator,
-              size_px: int = 512, min_pixels: int = 300) -> Case:
+def make_case(
+    template: trimesh.Trimesh, category: str, split: str, rng: np.random.Generator, size_px: int = 512, min_pixels: int = 300
+) -> Case:
     """One case; the camera is re-drawn until the object is inside the image and visible enough."""
     joints, grot = reaching_pose(rng)
     drawn = template if split == "exact" else perturb(template, rng)
@@ -76,8 +77,7 @@ def make_case(template: trimesh.Trimesh, category: str, split: str, rng: np.rand
     for _ in range(50):
         q = rot.from_scipy(Rotation.random(random_state=int(rng.integers(1 << 30))))
         hands = joints[[skeleton.L_HAND, skeleton.R_HAND]].mean(0)
-        pos = hands + np.array([0.05 + 0.5 * radius + rng.uniform(0.0, 0.1), rng.uniform(-0.1, 0.1),
-                                rng.uniform(-0.15, 0.1)])
+        pos = hands + np.array([0.05 + 0.5 * radius + rng.uniform(0.0, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(-0.15, 0.1)])
         world = np.asarray(drawn.vertices) @ rot.to_matrix(q).T + pos
         sample = world[rng.choice(len(world), size=min(2000, len(world)), replace=False)]
         if body.body_signed_distance(sample, joints, grot).min() > 0.0 and world[:, 2].min() > 0.05:
@@ -88,14 +88,18 @@ def make_case(template: trimesh.Trimesh, category: str, split: str, rng: np.rand
         az = np.deg2rad(rng.uniform(-40.0, 40.0))
         eye = np.array([2.8 * np.cos(az), 2.8 * np.sin(az), rng.uniform(1.0, 1.5)])
         cam = Camera.look_at(eye, 0.5 * pos + np.array([0.15, 0.0, 0.55])).scaled(size_px)
-        out = render([RenderMesh(np.asarray(bm.vertices), np.asarray(bm.faces), label=1, two_sided=False),
-                      RenderMesh(world, np.asarray(drawn.faces), colours, label=2, two_sided=False)], cam)
+        out = render(
+            [
+                RenderMesh(np.asarray(bm.vertices), np.asarray(bm.faces), label=1, two_sided=False),
+                RenderMesh(world, np.asarray(drawn.faces), colours, label=2, two_sided=False),
+            ],
+            cam,
+        )
         obj = out.label == 2
         border = obj[0].any() or obj[-1].any() or obj[:, 0].any() or obj[:, -1].any()
         if not border and obj.sum() >= min_pixels:
             break
-    obs = ObjectObservation(rgb=out.rgb, human_mask=out.label == 1, object_mask=out.label == 2,
-                            depth=out.depth, camera=cam)
+    obs = ObjectObservation(rgb=out.rgb, human_mask=out.label == 1, object_mask=out.label == 2, depth=out.depth, camera=cam)
     return Case(category, split, obs, joints, grot, pos, q)
 
 
@@ -108,8 +112,7 @@ def rotation_error_deg(q_est: np.ndarray, q_gt: np.ndarray, symmetry: dict) -> f
     if kind == "axial":
         a = np.asarray(symmetry["axis"], float)
         return min(float(np.degrees(np.arccos(np.clip((R_e @ a) @ (R_g @ G @ a), -1, 1)))) for G in group)
-    return min(float(np.degrees(np.arccos(np.clip((np.trace(R_e.T @ R_g @ G) - 1) / 2, -1, 1))))
-               for G in group)
+    return min(float(np.degrees(np.arccos(np.clip((np.trace(R_e.T @ R_g @ G) - 1) / 2, -1, 1)))) for G in group)
 
 
 def geometric_half_turns(mesh: trimesh.Trimesh, rel_tol: float = 0.002) -> list[list[float]]:
@@ -156,11 +159,13 @@ def add_s_cm(template: trimesh.Trimesh, pos_e, q_e, s_e, pos_g, q_g, n: int = 80
 def evaluate(case: Case, template: trimesh.Trimesh, fit, use_coarse: bool, symmetry: dict | None = None) -> dict:
     """Errors of a fit against the case's hidden pose; ``symmetry`` defaults to the template's metadata."""
     sym = symmetry if symmetry is not None else template.metadata.get("symmetry", {"type": "none"})
-    pos, q, s = ((fit.coarse_pos, fit.coarse_rot, fit.coarse_scale) if use_coarse
-                 else (fit.object_pos, fit.object_rot, fit.scale))
+    pos, q, s = (fit.coarse_pos, fit.coarse_rot, fit.coarse_scale) if use_coarse else (fit.object_pos, fit.object_rot, fit.scale)
     r = rotation_error_deg(q, case.gt_rot, sym)
     t = float(np.linalg.norm(pos - case.gt_pos) * 100.0)
-    return {"rot_deg": r, "trans_cm": t, "adds_cm": add_s_cm(template, pos, q, s, case.gt_pos, case.gt_rot),
-            "within": r <= 10.0 and t <= 5.0, "seconds": fit.seconds}
-
-
+    return {
+        "rot_deg": r,
+        "trans_cm": t,
+        "adds_cm": add_s_cm(template, pos, q, s, case.gt_pos, case.gt_rot),
+        "within": r <= 10.0 and t <= 5.0,
+        "seconds": fit.seconds,
+    }

@@ -66,7 +66,10 @@ def view_rotations(name: str) -> np.ndarray:
         return icosahedral_group()
     if name == "cube24_tilt":
         base = octahedral_group()
-        tilts = [np.eye(3)] + [Rotation.from_rotvec(np.deg2rad(20.0) * s * ax).as_matrix()
-                               for ax in (np.array([1.0, 0, 0]), np.array([0, 1.0, 0])) for s in (1, -1)]
+        tilts = [np.eye(3)] + [
+            Rotation.from_rotvec(np.deg2rad(20.0) * s * ax).as_matrix()
+            for ax in (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
+            for s in (1, -1)
+        ]
         return np.array([t @ b for b in base for t in tilts])
     raise ValueError(f"unknown view set {name!r}; choose one of {VIEW_SETS}")

@@ -73,7 +73,8 @@ def test_chois_import_round_trip_matches_a_direct_score_on_the_same_arrays(tmp_p
     assert res.outcome == {}
     direct = metrics.score(
         HOIMotion(fps=30.0, joints=joints, object_pos=ref.object_pos, object_rot=ref.object_rot),
-        object_mesh=bundle.object_mesh, reference=ref,
+        object_mesh=bundle.object_mesh,
+        reference=ref,
     )
     assert set(res.scores) == set(direct)
     for name in direct:

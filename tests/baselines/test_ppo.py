@@ -66,8 +66,15 @@ def test_a_trained_checkpoint_evaluates(run):
 
 def test_presets_hold_the_papers_numbers_and_bad_overrides_are_refused():
     paper = ppo.PRESETS["paper"]
-    assert (paper.net_arch, paper.activation, paper.learning_rate, paper.gamma, paper.ent_coef, paper.clip_range, paper.learn_std) == \
-        ((1024, 512), "relu", 2e-5, 0.99, 0.01, 0.2, False)
+    assert (paper.net_arch, paper.activation, paper.learning_rate, paper.gamma, paper.ent_coef, paper.clip_range, paper.learn_std) == (
+        (1024, 512),
+        "relu",
+        2e-5,
+        0.99,
+        0.01,
+        0.2,
+        False,
+    )
     with pytest.raises(ValueError, match="activation"):
         ppo.preset("cpu", activation="sigmoid")
     with pytest.raises(ValueError, match="preset"):

@@ -45,8 +45,9 @@ def test_pd_playback_rollout_and_outcome_are_consistent(pd):
     assert set(out) >= {"success", "episode_len", "label_agreement"}
     assert pd.motion.num_frames == out["episode_len"] + 1 and pd.motion.contact_forces is not None
     assert 1 <= out["episode_len"] <= out["reference_len"]
-    assert out["success"] == (not out["terminated_early"] and out["episode_len"] == out["reference_len"]
-                              and out["final_object_pos_err_m"] < 0.10)
+    assert out["success"] == (
+        not out["terminated_early"] and out["episode_len"] == out["reference_len"] and out["final_object_pos_err_m"] < 0.10
+    )
     assert 0.0 <= out["label_agreement"] <= 1.0
     # The simulated start is the reference's first frame (no init noise).
     from zerohoi_env.tasks import load_task

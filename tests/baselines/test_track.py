@@ -113,16 +113,34 @@ def test_cost_is_the_envs_reward_on_the_same_states(bundle):
     ctrl = problem.ref.hinge[frames] + RESIDUAL_SCALE_RAD * actions
     nsub = problem.sim.substeps
     _, sens = MujocoRolloutEngine(problem.model).rollout(full, np.repeat(ctrl[None], nsub, axis=1), data.qacc_warmstart.copy())
-    sensors = problem.layout.split(sens[:, nsub - 1::nsub])
+    sensors = problem.layout.split(sens[:, nsub - 1 :: nsub])
     vel, vel_before = entity_velocities(sensors["pos"], state.prev_pos, state.prev_vel, problem.ref.fps)
-    terms = reward_log_terms(sensors["pos"], sensors["quat"], sensors["angvel"], vel, vel_before, sensors["force"], actions[None],
-                             problem.targets.window(frames), problem.labels, rw.RewardWeights())
+    terms = reward_log_terms(
+        sensors["pos"],
+        sensors["quat"],
+        sensors["angvel"],
+        vel,
+        vel_before,
+        sensors["force"],
+        actions[None],
+        problem.targets.window(frames),
+        problem.labels,
+        rw.RewardWeights(),
+    )
     for key in ("body", "obj", "reg", "contact"):
         np.testing.assert_allclose(np.exp(terms[f"log_{key}"][0]), [i[f"r_{key}"] for i in infos], rtol=1e-9, atol=1e-12, err_msg=key)
     # ... and the readable scalar definitions agree on one of those states.
     h = 3
     pos, quat = sensors["pos"][0, h], sensors["quat"][0, h]
-    ref = problem.targets.window(frames[h:h + 1])
-    r_body = rw.body_reward(pos[:24], ref.pos[0, :24], quat[:24], ref.quat[0, :24], vel[0, h, :24], ref.vel[0, :24],
-                            sensors["angvel"][0, h, :24], ref.angvel[0, :24])
+    ref = problem.targets.window(frames[h : h + 1])
+    r_body = rw.body_reward(
+        pos[:24],
+        ref.pos[0, :24],
+        quat[:24],
+        ref.quat[0, :24],
+        vel[0, h, :24],
+        ref.vel[0, :24],
+        sensors["angvel"][0, h, :24],
+        ref.angvel[0, :24],
+    )
     assert r_body == pytest.approx(infos[h]["r_body"], rel=1e-9)

@@ -27,8 +27,19 @@ def test_benchmark_end_to_end_two_tasks_two_methods(tmp_path, box_lift_task, cap
     db, out = tmp_path / "r.sqlite", tmp_path / "report"
     tasks = f"BoxHold,{box_lift_task}"
     missing = f"chois:{tmp_path / 'missing.npz'}"
-    args = ["benchmark", "--tasks", tasks, "--methods", f"kinematic,pd-playback,{missing}", "--jobs", "1",
-            "--db", str(db), "--no-progress", "--out"]
+    args = [
+        "benchmark",
+        "--tasks",
+        tasks,
+        "--methods",
+        f"kinematic,pd-playback,{missing}",
+        "--jobs",
+        "1",
+        "--db",
+        str(db),
+        "--no-progress",
+        "--out",
+    ]
     # The CHOIS result file does not exist: those jobs fail, are recorded, and the others go on.
     assert main(args + [str(out)]) == 1
     printed = capsys.readouterr().out
@@ -39,9 +50,13 @@ def test_benchmark_end_to_end_two_tasks_two_methods(tmp_path, box_lift_task, cap
     with Store(db) as store:
         jobs = store.jobs()
         assert {(j["method"], j["task"], j["status"]) for j in jobs} == {
-            ("kinematic", "BoxHold", "ok"), ("kinematic", "BoxLift", "ok"),
-            ("pd-playback", "BoxHold", "ok"), ("pd-playback", "BoxLift", "ok"),
-            (missing, "BoxHold", "failed"), (missing, "BoxLift", "failed")}
+            ("kinematic", "BoxHold", "ok"),
+            ("kinematic", "BoxLift", "ok"),
+            ("pd-playback", "BoxHold", "ok"),
+            ("pd-playback", "BoxLift", "ok"),
+            (missing, "BoxHold", "failed"),
+            (missing, "BoxLift", "failed"),
+        }
         assert all("missing.npz: no such file" in j["error"] for j in jobs if j["status"] == "failed")
         values = {(r.task, r.metric): r for r in store.latest_results(methods=["kinematic"])}
         physics = {(r.task, r.metric): r.value for r in store.latest_results(methods=["pd-playback"])}
@@ -102,8 +117,7 @@ def test_benchmark_end_to_end_two_tasks_two_methods(tmp_path, box_lift_task, cap
 
 
 def test_seeds_vary_the_initial_state_of_physics_methods(tmp_path, box_lift_task):
-    cfg = BenchmarkConfig(tasks=[str(box_lift_task)], methods=["kinematic", "pd-playback"], seeds=2,
-                          db=tmp_path / "r.sqlite", out=None)
+    cfg = BenchmarkConfig(tasks=[str(box_lift_task)], methods=["kinematic", "pd-playback"], seeds=2, db=tmp_path / "r.sqlite", out=None)
     outcome = run_benchmark(cfg, "test seeds", progress=False)
     assert not outcome.failed and len(outcome.records) == 4
     by_job = {(j.method, j.seed): dict(j.options) for j in outcome.jobs}
@@ -115,7 +129,7 @@ def test_seeds_vary_the_initial_state_of_physics_methods(tmp_path, box_lift_task
     assert mpjpe[("kinematic", 0)] == mpjpe[("kinematic", 1)] == 0.0
     assert mpjpe[("pd-playback", 0)] != mpjpe[("pd-playback", 1)]
     mean = (mpjpe[("pd-playback", 0)] + mpjpe[("pd-playback", 1)]) / 2
-    std = abs(mpjpe[("pd-playback", 0)] - mpjpe[("pd-playback", 1)]) / 2 ** 0.5
+    std = abs(mpjpe[("pd-playback", 0)] - mpjpe[("pd-playback", 1)]) / 2**0.5
     assert f"| pd-playback | {report.fmt_value(mean)} ± {report.fmt_value(std)} |" in board_text
 
 
@@ -128,16 +142,13 @@ def metrics_version(name):
 def test_local_and_ray_executors_give_identical_results(tmp_path, box_lift_task):
     pytest.importorskip("ray", reason="the ray extra is not installed")
     common = dict(tasks=["BoxHold", str(box_lift_task)], methods=["kinematic"], out=None)
-    local = run_benchmark(BenchmarkConfig(db=tmp_path / "local.sqlite", executor="local", jobs=1, **common),
-                          "test local", progress=False)
-    ray = run_benchmark(BenchmarkConfig(db=tmp_path / "ray.sqlite", executor="ray", jobs=2, **common),
-                        "test ray", progress=False)
+    local = run_benchmark(BenchmarkConfig(db=tmp_path / "local.sqlite", executor="local", jobs=1, **common), "test local", progress=False)
+    ray = run_benchmark(BenchmarkConfig(db=tmp_path / "ray.sqlite", executor="ray", jobs=2, **common), "test ray", progress=False)
     assert not local.failed and not ray.failed and len(ray.records) == 2
 
     def scores(path):
         with Store(path) as s:
-            return sorted((r.method, r.task, r.seed, r.metric, r.value, r.definition, r.bundle_hash)
-                          for r in s.results())
+            return sorted((r.method, r.task, r.seed, r.metric, r.value, r.definition, r.bundle_hash) for r in s.results())
 
     assert scores(tmp_path / "ray.sqlite") == scores(tmp_path / "local.sqlite")
     assert len(scores(tmp_path / "local.sqlite")) == 2 * len(metrics.METRIC_INFO)
@@ -166,8 +177,7 @@ def test_an_interrupted_benchmark_keeps_finished_jobs_and_is_marked_incomplete(t
         return run_job(job)
 
     monkeypatch.setattr(bench, "run_job", interrupted_after_one)
-    cfg = BenchmarkConfig(tasks=["BoxHold", str(box_lift_task)], methods=["kinematic"], db=tmp_path / "r.sqlite",
-                          out=None)
+    cfg = BenchmarkConfig(tasks=["BoxHold", str(box_lift_task)], methods=["kinematic"], db=tmp_path / "r.sqlite", out=None)
     with pytest.raises(KeyboardInterrupt):
         run_benchmark(cfg, "interrupted", progress=False)
     with Store(cfg.db) as store:

@@ -18,13 +18,14 @@ from leaderboards.store import ResultRow
 TOL = Tolerances(default=Tolerance(abs=1e-6, rel=0.02), per_metric={"CP": Tolerance(abs=1.0, rel=0.0)})
 
 
-def rows(fs=1.00, iv=0.20, cp=90.0, method="kinematic", task="BoxHold", bundle="h1", fs_def="FS@chois-v1",
-         seeds=(0,)):
+def rows(fs=1.00, iv=0.20, cp=90.0, method="kinematic", task="BoxHold", bundle="h1", fs_def="FS@chois-v1", seeds=(0,)):
     out = []
     for seed in seeds:
-        out += [ResultRow(1, method, task, seed, "FS", fs, "mm/frame", fs_def, False, bundle),
-                ResultRow(1, method, task, seed, "IV", iv, "cm^3", "IV@zerohoi-hand-v1", False, bundle),
-                ResultRow(1, method, task, seed, "CP", cp, "%", "CP@chois-v1", True, bundle)]
+        out += [
+            ResultRow(1, method, task, seed, "FS", fs, "mm/frame", fs_def, False, bundle),
+            ResultRow(1, method, task, seed, "IV", iv, "cm^3", "IV@zerohoi-hand-v1", False, bundle),
+            ResultRow(1, method, task, seed, "CP", cp, "%", "CP@chois-v1", True, bundle),
+        ]
     return out
 
 
@@ -149,5 +150,6 @@ def test_outcome_metrics_in_percent():
     assert out["success"]["value"] == 100.0 and out["label_agreement"]["value"] == 75.0
     assert out["success"]["higher_is_better"] and out["label_agreement"]["unit"] == "%"
     assert with_outcome_metrics({}, {"success": False, "label_agreement": None}) == {
-        "success": {"value": 0.0, "unit": "%", "definition": "success@zerohoi-rollout-v1", "higher_is_better": True}}
+        "success": {"value": 0.0, "unit": "%", "definition": "success@zerohoi-rollout-v1", "higher_is_better": True}
+    }
     assert with_outcome_metrics({"FS": {}}, {}) == {"FS": {}}

@@ -5,18 +5,28 @@ import pytest
 from leaderboards import aggregate, report
 from leaderboards.store import ResultRow
 
-CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--no-first-run"]
+CHROMIUM_FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 
 
 def _rows():
     out = []
 
     def add(method, task, seed, fs, iv, cp, bundle="hash-" + "0" * 12):
-        out.extend([ResultRow(1, method, task, seed, "FS", fs, "mm/frame", "FS@chois-v1", False, bundle),
-                    ResultRow(1, method, task, seed, "IV", iv, "cm^3", "IV@zerohoi-hand-v1", False, bundle),
-                    ResultRow(1, method, task, seed, "CP", cp, "%", "CP@chois-v1", True, bundle),
-                    ResultRow(1, method, task, seed, "MPJPE", 10.0, "mm", "MPJPE@zerohoi-v1", False, bundle)])
+        out.extend(
+            [
+                ResultRow(1, method, task, seed, "FS", fs, "mm/frame", "FS@chois-v1", False, bundle),
+                ResultRow(1, method, task, seed, "IV", iv, "cm^3", "IV@zerohoi-hand-v1", False, bundle),
+                ResultRow(1, method, task, seed, "CP", cp, "%", "CP@chois-v1", True, bundle),
+                ResultRow(1, method, task, seed, "MPJPE", 10.0, "mm", "MPJPE@zerohoi-v1", False, bundle),
+            ]
+        )
 
     add("kinematic", "BoxHold", 0, 1.0, None, 80.0)
     add("kinematic", "BoxHold", 1, 3.0, None, 90.0)
@@ -36,14 +46,14 @@ def test_overall_is_over_common_tasks_with_seed_std():
     assert board.metric_names == ["FS", "IV", "CP", "MPJPE"]
     # kinematic FS: per-seed means over BoxHold and Lift are (1+2)/2 = 1.5 and (3+4)/2 = 3.5.
     fs = board.overall[("kinematic", "FS")]
-    assert fs.mean == pytest.approx(2.5) and fs.std == pytest.approx(2 ** 0.5) and fs.n == 2
+    assert fs.mean == pytest.approx(2.5) and fs.std == pytest.approx(2**0.5) and fs.n == 2
     assert board.per_task[("kinematic", "BoxHold", "CP")].mean == pytest.approx(85.0)
-    assert board.per_task[("kinematic", "BoxHold", "CP")].std == pytest.approx(50 ** 0.5)
+    assert board.per_task[("kinematic", "BoxHold", "CP")].std == pytest.approx(50**0.5)
     assert board.overall[("kinematic", "IV")].mean is None
     assert board.overall[("pd-playback", "IV")].mean == pytest.approx(0.5)
     # kinematic CP per seed: (80+100)/2 = 90 and (90+100)/2 = 95; pd-playback: 90 for both seeds.
     cp = board.overall[("kinematic", "CP")]
-    assert cp.mean == pytest.approx(92.5) and cp.std == pytest.approx(12.5 ** 0.5)
+    assert cp.mean == pytest.approx(92.5) and cp.std == pytest.approx(12.5**0.5)
     assert board.best("FS") == {"pd-playback"} and board.best("CP") == {"kinematic"}
     assert board.best("MPJPE") == set()  # everyone tied at 10 mm: nothing to mark
     assert board.best("FS", "BoxHold") == {"pd-playback"}
@@ -52,9 +62,11 @@ def test_overall_is_over_common_tasks_with_seed_std():
 
 
 def test_markdown_separates_measured_and_reported_rows():
-    text = report.markdown(aggregate.build(_rows()), metrics=["FS", "IV", "CP"],
-                           failed_jobs=[{"method": "ppo", "task": "Lift", "seed": 0,
-                                         "error": "Traceback\nFileNotFoundError: policy"}])
+    text = report.markdown(
+        aggregate.build(_rows()),
+        metrics=["FS", "IV", "CP"],
+        failed_jobs=[{"method": "ppo", "task": "Lift", "seed": 0, "error": "Traceback\nFileNotFoundError: policy"}],
+    )
     measured, rest = text.split("## ZeroHOI paper, Table 1 (reported, not measured here)")
     reported, per_task = rest.split("## Per task")
     assert "Mean over the 2 task(s) that every listed method has results for: BoxHold, Lift" in measured
@@ -78,8 +90,10 @@ def test_mixed_bundle_versions_are_flagged():
 def _browser():
     executable = shutil.which("chromium")
     if executable is None:
-        pytest.skip("Debian's chromium is not installed: run `apt-get install -y chromium` "
-                    "(.ci/run installs it) to test the HTML report in a headless browser")
+        pytest.skip(
+            "Debian's chromium is not installed: run `apt-get install -y chromium` "
+            "(.ci/run installs it) to test the HTML report in a headless browser"
+        )
     sync_api = pytest.importorskip("playwright.sync_api", reason="playwright (test extra) not installed")
     return executable, sync_api
 
@@ -90,11 +104,19 @@ def test_html_report_loads_in_headless_chromium_without_errors(tmp_path):
     video = tmp_path / "videos" / "pd.mp4"
     video.parent.mkdir()
     video.write_bytes(b"\0")
-    artefacts = [{"kind": "video", "path": str(video), "method": "pd-playback", "task": "Lift", "seed": 0,
-                  "run_id": 1}]
-    runs = [{"id": 1, "status": "complete", "command": "zerohoi benchmark --tasks BoxHold,Lift",
-             "code_version": "0.1.0+gabc", "host": "h", "started_at": "t0", "finished_at": "t1",
-             "package_versions": {"mujoco": "4.0.1"}}]
+    artefacts = [{"kind": "video", "path": str(video), "method": "pd-playback", "task": "Lift", "seed": 0, "run_id": 1}]
+    runs = [
+        {
+            "id": 1,
+            "status": "complete",
+            "command": "zerohoi benchmark --tasks BoxHold,Lift",
+            "code_version": "0.1.0+gabc",
+            "host": "h",
+            "started_at": "t0",
+            "finished_at": "t1",
+            "package_versions": {"mujoco": "4.0.1"},
+        }
+    ]
     paths = report.write_report(tmp_path / "report", aggregate.build(rows), runs, artefacts)
     html = paths["html"].read_text()
     assert "http://" not in html and "https://" not in html

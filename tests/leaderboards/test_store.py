@@ -12,9 +12,17 @@ from tests.leaderboards.lb_helpers import scores
 
 
 def _job(method="kinematic", task="BoxHold", seed=0, error=None, **score_kw):
-    return JobRecord(method=method, task=task, seed=seed, bundle_hash="b" * 16,
-                     config_hash=f"{method}|{task}|{seed}", scores={} if error else scores(**score_kw),
-                     outcome={"success": True}, seconds=0.25, error=error)
+    return JobRecord(
+        method=method,
+        task=task,
+        seed=seed,
+        bundle_hash="b" * 16,
+        config_hash=f"{method}|{task}|{seed}",
+        scores={} if error else scores(**score_kw),
+        outcome={"success": True},
+        seconds=0.25,
+        error=error,
+    )
 
 
 def _start(store):
@@ -28,8 +36,10 @@ def test_fresh_store_is_wal_with_foreign_keys(tmp_path):
         assert s._conn.execute("PRAGMA foreign_keys").fetchone()[0] == 1
         with pytest.raises(sqlite3.IntegrityError):
             with s.transaction() as c:
-                c.execute("INSERT INTO jobs (run_id, method, task, seed, bundle_hash, config_hash,"
-                          " status, finished_at) VALUES (999, 'm', 't', 0, 'h', 'c', 'ok', 'now')")
+                c.execute(
+                    "INSERT INTO jobs (run_id, method, task, seed, bundle_hash, config_hash,"
+                    " status, finished_at) VALUES (999, 'm', 't', 0, 'h', 'c', 'ok', 'now')"
+                )
 
 
 def test_job_round_trip_and_failed_job(tmp_path):
@@ -78,8 +88,12 @@ def _writer(path, worker, n):
     with Store(path) as s:
         run = s.start_run(f"writer {worker}", "test", {}, {}, "cfg")
         for i in range(n):
-            s.record_job(run, JobRecord(method=f"m{worker}", task=f"t{i}", seed=0, bundle_hash="h",
-                                        config_hash=f"{worker}-{i}", scores=scores(fs=float(i))))
+            s.record_job(
+                run,
+                JobRecord(
+                    method=f"m{worker}", task=f"t{i}", seed=0, bundle_hash="h", config_hash=f"{worker}-{i}", scores=scores(fs=float(i))
+                ),
+            )
         s.finish_run(run)
 
 
@@ -107,7 +121,7 @@ def test_crash_mid_run_keeps_finished_jobs_and_marks_run_incomplete(tmp_path):
     path = tmp_path / "r.sqlite"
     script = textwrap.dedent(f"""
         import os, signal, sys
-        sys.path.insert(0, {str(__file__.rsplit('/', 1)[0])!r})
+        sys.path.insert(0, {str(__file__.rsplit("/", 1)[0])!r})
         from leaderboards.store import JobRecord, Store
         from tests.leaderboards.lb_helpers import scores
         s = Store({str(path)!r})
@@ -137,8 +151,7 @@ def test_migration_from_schema_version_1(tmp_path):
     conn.execute("PRAGMA user_version = 1")
     conn.execute("INSERT INTO runs VALUES (1, 'old', 'v0', '{}', '{}', 'h', 'host', 1, 't0', 't1', 'complete')")
     conn.execute("INSERT INTO jobs VALUES (1, 1, 'kinematic', 'BoxHold', 0, 'bh', 'ch', 'ok', NULL, 1.0, '{}', 't1')")
-    conn.execute("INSERT INTO results VALUES (1, 1, 1, 'kinematic', 'BoxHold', 0, 'FS', 1.5, 'mm', "
-                 "'FS@chois-v1', 0, 'bh')")
+    conn.execute("INSERT INTO results VALUES (1, 1, 1, 'kinematic', 'BoxHold', 0, 'FS', 1.5, 'mm', 'FS@chois-v1', 0, 'bh')")
     conn.commit()
     conn.close()
     with Store(path) as s:
@@ -147,8 +160,7 @@ def test_migration_from_schema_version_1(tmp_path):
         assert (row.method, row.metric, row.value, row.bundle_hash) == ("kinematic", "FS", 1.5, "bh")
         assert s.artefacts() == []
         run = _start(s)
-        s.record_job(run, JobRecord("kinematic", "BoxHold", 1, "bh", "c2", scores=scores(),
-                                    artefacts=(("rollout", "/x/r.npz"),)))
+        s.record_job(run, JobRecord("kinematic", "BoxHold", 1, "bh", "c2", scores=scores(), artefacts=(("rollout", "/x/r.npz"),)))
         assert [a["path"] for a in s.artefacts()] == ["/x/r.npz"]
 
 
@@ -191,9 +203,20 @@ def test_corrupt_or_foreign_databases_give_clear_errors(tmp_path):
 def test_json_export_import_and_csv(tmp_path):
     with Store(tmp_path / "a.sqlite") as a:
         run = _start(a)
-        a.record_job(run, JobRecord("kinematic", "BoxHold", 0, "bh", "c0", scores=scores(fs=0.125, iv=None),
-                                    outcome={"episode_len": 90}, seconds=1.5,
-                                    artefacts=(("rollout", "r/k.npz"),)))
+        a.record_job(
+            run,
+            JobRecord(
+                "kinematic",
+                "BoxHold",
+                0,
+                "bh",
+                "c0",
+                scores=scores(fs=0.125, iv=None),
+                outcome={"episode_len": 90},
+                seconds=1.5,
+                artefacts=(("rollout", "r/k.npz"),),
+            ),
+        )
         a.record_job(run, _job(method="ppo", error="boom"))
         a.finish_run(run)
         exported = json.loads(json.dumps(a.export_json()))

@@ -62,7 +62,7 @@ def test_surface_variant_counts_a_hand_inside_the_object():
 @pytest.mark.parametrize(
     "verts, word",
     [
-        (np.zeros((3, 5, 3)), "object_vertices"),      # wrong number of frames
+        (np.zeros((3, 5, 3)), "object_vertices"),  # wrong number of frames
         (np.zeros((2, 0, 3)), "empty"),
         (np.full((2, 5, 3), np.nan), "object_vertices"),
         (np.zeros((2, 5)), "object_vertices"),

@@ -19,7 +19,7 @@ from sklearn.cluster import DBSCAN
 from metrics import fs
 from tests.metrics.metrics_helpers import set_foot, sliding_xy, standing
 
-TOE_W = 2.0 - 2.0 ** (0.02 / 0.04)   # weight of a toe 2 cm above the floor
+TOE_W = 2.0 - 2.0 ** (0.02 / 0.04)  # weight of a toe 2 cm above the floor
 ANKLE_W = 2.0 - 2.0 ** (0.06 / 0.08)  # weight of an ankle 6 cm above the floor
 
 
@@ -82,7 +82,7 @@ def test_no_static_frame_gives_floor_zero():
 
 def test_twenty_fps_matches_thirty_fps():
     at30 = both_sliding(121, 30.0)  # 4 s
-    at20 = both_sliding(81, 20.0)   # the same 4 s at 20 fps
+    at20 = both_sliding(81, 20.0)  # the same 4 s at 20 fps
     assert fs.foot_sliding(at20, fps=20.0) == pytest.approx(fs.foot_sliding(at30, fps=30.0), rel=1e-9)
 
 
@@ -188,20 +188,23 @@ def test_lattice_values_with_ties_and_gaps_of_exactly_eps(steps, min_samples):
 
 
 @settings(max_examples=100, deadline=None)
-@given(base=st.floats(-0.2, 0.3), steps=st.lists(st.integers(0, 8), min_size=KD_TREE_MIN_SAMPLES, max_size=60),
-       nudges=st.lists(st.integers(-2, 2), min_size=60, max_size=60), min_samples=st.integers(1, 6))
+@given(
+    base=st.floats(-0.2, 0.3),
+    steps=st.lists(st.integers(0, 8), min_size=KD_TREE_MIN_SAMPLES, max_size=60),
+    nudges=st.lists(st.integers(-2, 2), min_size=60, max_size=60),
+    min_samples=st.integers(1, 6),
+)
 def test_gaps_within_a_few_bits_of_eps(base, steps, nudges, min_samples):
     # base + k * eps, each value then moved by a few ulps: gaps land on both sides of eps.
     values = base + np.array(steps) * EPS
-    for i, nudge in enumerate(nudges[:len(values)]):
+    for i, nudge in enumerate(nudges[: len(values)]):
         for _ in range(abs(nudge)):
             values[i] = np.nextafter(values[i], np.sign(nudge) * np.inf)
     assert_same_as_sklearn(values, EPS, min_samples)
 
 
 @settings(max_examples=100, deadline=None)
-@given(values=st.lists(st.floats(-0.05, 0.1, allow_nan=False), min_size=KD_TREE_MIN_SAMPLES, max_size=80),
-       min_samples=st.integers(1, 6))
+@given(values=st.lists(st.floats(-0.05, 0.1, allow_nan=False), min_size=KD_TREE_MIN_SAMPLES, max_size=80), min_samples=st.integers(1, 6))
 def test_random_heights(values, min_samples):
     assert_same_as_sklearn(values, EPS, min_samples)
 

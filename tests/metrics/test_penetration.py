@@ -33,8 +33,9 @@ def test_long_thin_triangles_exact_within_range_and_right_sign_beyond():
     # such triangles first; the answers must still be those of the original surface).
     mesh = trimesh.creation.cylinder(radius=0.1, height=0.3, sections=48)
     rng = np.random.default_rng(4)
-    points = np.concatenate([rng.uniform(-0.2, 0.2, size=(300, 3)),
-                             np.c_[rng.normal(scale=0.01, size=(100, 2)), rng.uniform(0.13, 0.17, size=100)]])
+    points = np.concatenate(
+        [rng.uniform(-0.2, 0.2, size=(300, 3)), np.c_[rng.normal(scale=0.01, size=(100, 2)), rng.uniform(0.13, 0.17, size=100)]]
+    )
     # Brute force over every triangle for the distance (trimesh's signed_distance is off by a few
     # micrometres here), trimesh's inside test for the sign.
     _, dist, _ = trimesh.proximity.closest_point_naive(mesh, points)

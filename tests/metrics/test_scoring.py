@@ -66,8 +66,11 @@ def test_object_metrics_are_none_without_object_pose_or_mesh():
 
 def test_reference_errors_by_hand():
     ref = hold_motion()
-    moved = ref.replace(root_pos=ref.root_pos + [0.0, 0.03, 0.04], object_pos=ref.object_pos + [0.02, 0.0, 0.0],
-                        object_rot=rot.from_axis_angle(np.tile([0.0, np.radians(10.0), 0.0], (ref.num_frames, 1))))
+    moved = ref.replace(
+        root_pos=ref.root_pos + [0.0, 0.03, 0.04],
+        object_pos=ref.object_pos + [0.02, 0.0, 0.0],
+        object_rot=rot.from_axis_angle(np.tile([0.0, np.radians(10.0), 0.0], (ref.num_frames, 1))),
+    )
     result = metrics.score(moved, SMALL_BOX, reference=ref)
     assert result["MPJPE"]["value"] == pytest.approx(50.0)
     assert result["root_error"]["value"] == pytest.approx(50.0)
@@ -142,8 +145,10 @@ def test_metrics_import_no_simulator_or_torch():
     import sys
 
     # Gymnasium's registry is there (``import zerohoi_env`` registers the ids), the simulator is not.
-    code = ("import sys, metrics, metrics.cli; heavy = [m for m in ('torch', 'mujoco', 'zerohoi_env.envs.track', "
-            "'zerohoi_env.sim') if m in sys.modules]; assert not heavy, heavy")
+    code = (
+        "import sys, metrics, metrics.cli; heavy = [m for m in ('torch', 'mujoco', 'zerohoi_env.envs.track', "
+        "'zerohoi_env.sim') if m in sys.modules]; assert not heavy, heavy"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

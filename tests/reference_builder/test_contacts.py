@@ -44,8 +44,12 @@ def test_parsers_are_strict():
     assert parse_contact_reply('contact:["L_Wrist", "R_Wrist"], separate:["Head"]') == (("L_Wrist", "R_Wrist"), ("Head",))
     assert parse_contact_reply("contact:[], separate:[]") == ((), ())
     assert parse_hand_reply("Left Hand: True, Right Hand: False") == (True, False)
-    for bad in ('contact:["L_Wrist"]', 'Sure! contact:["L_Wrist"], separate:[]', 'contact:["Hand"], separate:[]',
-                'contact:["Head"], separate:["Head"]'):
+    for bad in (
+        'contact:["L_Wrist"]',
+        'Sure! contact:["L_Wrist"], separate:[]',
+        'contact:["Hand"], separate:[]',
+        'contact:["Head"], separate:["Head"]',
+    ):
         with pytest.raises(LabelError):
             parse_contact_reply(bad)
     with pytest.raises(LabelError):
@@ -126,8 +130,12 @@ def test_llm_good_replies_and_cache(tmp_path, monkeypatch):
 
 
 def test_llm_retries_malformed_then_succeeds(tmp_path):
-    script = [("reply", "I think the wrist."), ("reply", 'contact:["R_Wrist"], separate:[]'),
-              ("status", 503), ("reply", "Left Hand: False, Right Hand: True")]
+    script = [
+        ("reply", "I think the wrist."),
+        ("reply", 'contact:["R_Wrist"], separate:[]'),
+        ("status", 503),
+        ("reply", "Left Hand: False, Right Hand: True"),
+    ]
     with _Server(script) as srv:
         lab = LLMLabeller(srv.url, max_attempts=3, timeout_s=5).labels(PROMPT)
         assert lab.contact == ("R_Wrist",) and len(srv.requests) == 4

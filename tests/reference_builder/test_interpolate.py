@@ -15,8 +15,7 @@ from zerohoi_env.skeleton import forward_kinematics
 @pytest.fixture(scope="module")
 def walk():
     mesh = make_template("box", max_edge_m=0.1)
-    return primitives.generate("carry", "box", mesh.metadata["frame_offset_m"], mesh.metadata["size_m"], True, True,
-                               duration_s=3.0).motion
+    return primitives.generate("carry", "box", mesh.metadata["frame_offset_m"], mesh.metadata["size_m"], True, True, duration_s=3.0).motion
 
 
 def _noisy_keys(m, frames, scale=0.05, seed=0):

@@ -49,8 +49,9 @@ def test_bundle_loads_with_provenance_of_every_stage(built):
 def test_same_prompt_and_seed_give_a_byte_identical_bundle(built):
     root, out = built
     again = root / "b" / "Ball"
-    build(PROMPT, BuildConfig(out=str(again), milestones=3, image_size=96, uplift_iterations=60, max_edge_m=0.04,
-                              pose6d="gt", progress=False))
+    build(
+        PROMPT, BuildConfig(out=str(again), milestones=3, image_size=96, uplift_iterations=60, max_edge_m=0.04, pose6d="gt", progress=False)
+    )
     files = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file() and p.name != "build_log.json")
     assert files == sorted(p.relative_to(again) for p in again.rglob("*") if p.is_file() and p.name != "build_log.json")
     for rel in files:
@@ -71,13 +72,16 @@ def test_tasks_list_and_show(built, capsys, monkeypatch):
     assert "R_Wrist" in shown and "provenance" in shown and "pose_uplift" in shown
 
 
-@pytest.mark.parametrize("args, message", [
-    (["   "], "prompt is empty"),
-    (["a man rides a unicycle"], "known categories"),
-    (["a man holds a box", "--object", "MISSING.obj"], "no such file"),
-    (["a man holds a box", "--object", "GARBAGE.obj"], "GARBAGE.obj"),
-    (["a man holds a box", "--images", "EMPTY"], "no images"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["   "], "prompt is empty"),
+        (["a man rides a unicycle"], "known categories"),
+        (["a man holds a box", "--object", "MISSING.obj"], "no such file"),
+        (["a man holds a box", "--object", "GARBAGE.obj"], "GARBAGE.obj"),
+        (["a man holds a box", "--images", "EMPTY"], "no images"),
+    ],
+)
 def test_bad_inputs_give_one_line_errors(tmp_path, capsys, args, message):
     (tmp_path / "GARBAGE.obj").write_text("v 0 0 0\nf 1 1 1\nthis is not a mesh\n")
     (tmp_path / "EMPTY").mkdir()
@@ -91,7 +95,11 @@ def test_bad_inputs_give_one_line_errors(tmp_path, capsys, args, message):
 def test_user_mesh_is_scaled_to_the_category(tmp_path):
     mesh_path = tmp_path / "ball.ply"
     trimesh.creation.icosphere(subdivisions=2, radius=3.0).export(mesh_path)
-    res = build(PROMPT, BuildConfig(object_mesh=str(mesh_path), milestones=2, image_size=64, uplift_iterations=5,
-                                    max_edge_m=0.05, pose6d="gt", progress=False))
+    res = build(
+        PROMPT,
+        BuildConfig(
+            object_mesh=str(mesh_path), milestones=2, image_size=64, uplift_iterations=5, max_edge_m=0.05, pose6d="gt", progress=False
+        ),
+    )
     assert max(res.bundle.object_mesh.extents) == pytest.approx(0.21, abs=0.005)
     assert res.bundle.provenance["object"]["backend"] == "mesh-file"

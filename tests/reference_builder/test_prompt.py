@@ -5,16 +5,19 @@ import pytest
 from reference_builder.prompt import PromptError, parse_prompt
 
 
-@pytest.mark.parametrize("text, category, action, hands", [
-    ("A man is playing the guitar.", "guitar", "play", None),
-    ("A man is lifting a barbell with both hands.", "barbell", "lift", "both"),
-    ("A man is walking forward with an umbrella in his right hand.", "umbrella", "walk", "right"),
-    ("A man is holding a microphone in his right hand and speaking.", "microphone", "speak", "right"),
-    ("A man gradually sits down on a chair.", "chair", "sit", None),
-    ("a man is raising a wooden box above his head", "wooden_box", "raise", None),
-    ("a man is holding a yoga ball", "yoga_ball", "hold", None),
-    ("a woman carries a box in her left hand", "box", "carry", "left"),
-])
+@pytest.mark.parametrize(
+    "text, category, action, hands",
+    [
+        ("A man is playing the guitar.", "guitar", "play", None),
+        ("A man is lifting a barbell with both hands.", "barbell", "lift", "both"),
+        ("A man is walking forward with an umbrella in his right hand.", "umbrella", "walk", "right"),
+        ("A man is holding a microphone in his right hand and speaking.", "microphone", "speak", "right"),
+        ("A man gradually sits down on a chair.", "chair", "sit", None),
+        ("a man is raising a wooden box above his head", "wooden_box", "raise", None),
+        ("a man is holding a yoga ball", "yoga_ball", "hold", None),
+        ("a woman carries a box in her left hand", "box", "carry", "left"),
+    ],
+)
 def test_paper_prompts(text, category, action, hands):
     p = parse_prompt(text)
     assert (p.category, p.action, p.hands) == (category, action, hands)

@@ -10,8 +10,7 @@ from reference_builder.raster import Camera, RenderMesh, render
 
 def _quad(z_m: float, half_m: float, color=(255, 0, 0), label: int = 1, x0: float = 0.0) -> RenderMesh:
     """A camera-facing square at depth z (camera = world frame by default)."""
-    v = np.array([[-half_m + x0, -half_m, z_m], [half_m + x0, -half_m, z_m],
-                  [half_m + x0, half_m, z_m], [-half_m + x0, half_m, z_m]])
+    v = np.array([[-half_m + x0, -half_m, z_m], [half_m + x0, -half_m, z_m], [half_m + x0, half_m, z_m], [-half_m + x0, half_m, z_m]])
     f = np.array([[0, 1, 2], [0, 2, 3]])
     return RenderMesh(v, f, np.tile(np.array(color, np.uint8), (4, 1)), label)
 

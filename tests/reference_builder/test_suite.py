@@ -9,10 +9,14 @@ from zerohoi_env.tasks import TaskBundle, builtin_tasks_dir
 
 def test_suite_has_the_papers_prompts():
     prompts = set(SUITE.values())
-    for text in ("a man is playing the guitar", "a man is lifting a barbell with both hands",
-                 "a man is walking forward with an umbrella in his right hand",
-                 "a man is holding a microphone in his right hand and speaking", "a man gradually sits down on a chair",
-                 "a man is raising a wooden box above his head"):
+    for text in (
+        "a man is playing the guitar",
+        "a man is lifting a barbell with both hands",
+        "a man is walking forward with an umbrella in his right hand",
+        "a man is holding a microphone in his right hand and speaking",
+        "a man gradually sits down on a chair",
+        "a man is raising a wooden box above his head",
+    ):
         assert text in prompts
     objects = " ".join(prompts)
     for obj in ("flag", "mop", "camera", "volleyball", "yoga ball"):

@@ -10,11 +10,20 @@ from zerohoi_env import rotations as rot
 
 # The documented bounding-box extents (module table), metres, sorted descending.
 DOCUMENTED_EXTENTS = {
-    "guitar": (1.03, 0.38, 0.10), "barbell": (1.80, 0.36, 0.36), "umbrella": (0.90, 0.85, 0.85),
-    "microphone": (0.22, 0.06, 0.06), "chair": (0.90, 0.46, 0.46), "yoga_ball": (0.55, 0.55, 0.55),
-    "wooden_box": (0.45, 0.35, 0.30), "flag": (1.50, 0.625, 0.03), "mop": (1.35, 0.35, 0.12),
-    "camera": (0.145, 0.13, 0.09), "volleyball": (0.21, 0.21, 0.21), "box": (0.30, 0.30, 0.30),
-    "cylinder": (0.30, 0.20, 0.20), "sphere": (0.30, 0.30, 0.30),
+    "guitar": (1.03, 0.38, 0.10),
+    "barbell": (1.80, 0.36, 0.36),
+    "umbrella": (0.90, 0.85, 0.85),
+    "microphone": (0.22, 0.06, 0.06),
+    "chair": (0.90, 0.46, 0.46),
+    "yoga_ball": (0.55, 0.55, 0.55),
+    "wooden_box": (0.45, 0.35, 0.30),
+    "flag": (1.50, 0.625, 0.03),
+    "mop": (1.35, 0.35, 0.12),
+    "camera": (0.145, 0.13, 0.09),
+    "volleyball": (0.21, 0.21, 0.21),
+    "box": (0.30, 0.30, 0.30),
+    "cylinder": (0.30, 0.20, 0.20),
+    "sphere": (0.30, 0.30, 0.30),
 }
 
 

@@ -43,7 +43,8 @@ def test_capsule_mass_matches_the_formula():
     expected = 1000.0 * (np.pi * cap.radius_m**2 * length + 4.0 / 3.0 * np.pi * cap.radius_m**3)
     others = sum(
         1000.0 * (np.pi * c.radius_m**2 * np.linalg.norm(np.subtract(c.b, c.a)) + 4 / 3 * np.pi * c.radius_m**3)
-        for c in body.CAPSULES[1:] if c.body == cap.body
+        for c in body.CAPSULES[1:]
+        if c.body == cap.body
     )
     assert body.body_masses_kg()[cap.body] == pytest.approx(expected + others)
 

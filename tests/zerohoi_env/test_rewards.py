@@ -54,7 +54,7 @@ def test_regularisation_reward_hand_computed():
 def test_contact_reward_counts_only_labelled_parts():
     labels = rw.ContactLabels.from_lists(contact=["L_Wrist", "R_Wrist"], separate=["Head"])
     forces = np.zeros((NUM_BODIES, 3))
-    forces[BODY_INDEX["L_Hand"]] = [0.0, 3.0, 0.0]   # left hand grips: agrees with "contact"
+    forces[BODY_INDEX["L_Hand"]] = [0.0, 3.0, 0.0]  # left hand grips: agrees with "contact"
     forces[BODY_INDEX["L_Knee"]] = [0.0, 0.0, 50.0]  # an unlabelled part: ignored
     parts = rw.labelled_part_forces(forces, labels)
     np.testing.assert_allclose(parts, [3.0, 0.0, 0.0])
@@ -102,6 +102,7 @@ def test_combine_product_and_sum():
 
 def test_squared_errors_rows():
     pos = np.array([[1.0, 2.0, 2.0]])
-    err = rw.squared_errors(pos, np.zeros((1, 3)), _quat_z(1.0)[None], _quat_z(0.0)[None], np.zeros((1, 3)), np.ones((1, 3)),
-                            np.zeros((1, 3)), np.zeros((1, 3)))
+    err = rw.squared_errors(
+        pos, np.zeros((1, 3)), _quat_z(1.0)[None], _quat_z(0.0)[None], np.zeros((1, 3)), np.ones((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))
+    )
     np.testing.assert_allclose(err[:, 0], [9.0, 1.0, 3.0, 0.0], atol=1e-12)

@@ -41,7 +41,9 @@ def test_6d_round_trip_and_between_vectors():
     a = np.random.default_rng(5).normal(size=(20, 3))
     b = np.random.default_rng(6).normal(size=(20, 3))
     moved = rot.rotate(rot.between_vectors(a, b), a)
-    np.testing.assert_allclose(moved / np.linalg.norm(moved, axis=1, keepdims=True), b / np.linalg.norm(b, axis=1, keepdims=True), atol=1e-12)
+    np.testing.assert_allclose(
+        moved / np.linalg.norm(moved, axis=1, keepdims=True), b / np.linalg.norm(b, axis=1, keepdims=True), atol=1e-12
+    )
     flipped = rot.rotate(rot.between_vectors([1.0, 0, 0], [-1.0, 0, 0]), [1.0, 0, 0])
     np.testing.assert_allclose(flipped, [-1.0, 0, 0], atol=1e-12)
 

@@ -52,7 +52,7 @@ def test_elbow_bend_90_degrees_moves_wrist_and_hand_as_computed_by_hand():
     # Rz(90): (x, y, z) -> (-y, x, z)
     np.testing.assert_allclose(joints[0, L_WRIST], elbow + [-wy, wx, wz], atol=1e-12)
     np.testing.assert_allclose(joints[0, L_HAND], elbow + [-wy - hy, wx + hx, wz + hz], atol=1e-12)
-    np.testing.assert_allclose(joints[0, :L_ELBOW + 1], rest[0, :L_ELBOW + 1], atol=1e-12)
+    np.testing.assert_allclose(joints[0, : L_ELBOW + 1], rest[0, : L_ELBOW + 1], atol=1e-12)
 
 
 def test_fk_matches_scipy_composition_on_random_poses():

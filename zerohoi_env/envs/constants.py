@@ -20,12 +20,24 @@ NON_FOOT_BODIES = np.setdiff1d(np.arange(NUM_BODIES), FOOT_BODIES)
 """Bodies that end the episode ("fall") when low and touching the floor."""
 
 OBS_LAYOUT: tuple[tuple[str, int], ...] = (
-    ("root_height", 1), ("root_rot6d", 6), ("object_rot6d", 6),
-    ("root_linvel", 3), ("object_linvel", 3), ("root_angvel", 3), ("object_angvel", 3),
-    ("key_body_pos", 3 * len(KEY_BODIES)), ("object_pos", 3), ("hand_contact_force", 6),
-    ("target_body_pos", 3 * NUM_BODIES), ("target_object_pos", 3),
-    ("joint_angles", NUM_HINGES), ("joint_vel", NUM_HINGES), ("target_joint_angles", NUM_HINGES),
-    ("target_root_rot6d", 6), ("target_object_rot6d", 6), ("progress", 1),
+    ("root_height", 1),
+    ("root_rot6d", 6),
+    ("object_rot6d", 6),
+    ("root_linvel", 3),
+    ("object_linvel", 3),
+    ("root_angvel", 3),
+    ("object_angvel", 3),
+    ("key_body_pos", 3 * len(KEY_BODIES)),
+    ("object_pos", 3),
+    ("hand_contact_force", 6),
+    ("target_body_pos", 3 * NUM_BODIES),
+    ("target_object_pos", 3),
+    ("joint_angles", NUM_HINGES),
+    ("joint_vel", NUM_HINGES),
+    ("target_joint_angles", NUM_HINGES),
+    ("target_root_rot6d", 6),
+    ("target_object_rot6d", 6),
+    ("progress", 1),
 )
 """(name, size) of the observation slices in order (the table is in ``HOITrackEnv``'s docstring);
 ``kernel.observe`` assembles the vector in this order."""
@@ -39,6 +51,9 @@ OBS_SIZE = _start
 # Status codes of kernel.post_step.
 UNSTABLE, RUNNING, FALL, BODY_DEVIATION, OBJECT_DEVIATION = -1, 0, 1, 2, 3
 TERMINATIONS: dict[int, str] = {
-    UNSTABLE: "unstable", FALL: "fall", BODY_DEVIATION: "body_deviation", OBJECT_DEVIATION: "object_deviation",
+    UNSTABLE: "unstable",
+    FALL: "fall",
+    BODY_DEVIATION: "body_deviation",
+    OBJECT_DEVIATION: "object_deviation",
 }
 """``info["termination"]`` for each terminating status code ("" while running)."""

@@ -122,7 +122,7 @@ def observe(obs, c, ref, t, pos, vel, xmat, cvel, qpos, qvel, sensordata):
         k = _heading(obs, k, cos, sin, cvel[b, 0], cvel[b, 1], cvel[b, 2])
     for e in c.key_rows:
         k = _heading(obs, k, cos, sin, pos[e, 0] - pos[0, 0], pos[e, 1] - pos[0, 1], pos[e, 2] - pos[0, 2])
-    f = sensordata[c.force_adr:c.force_adr + 72].reshape(24, 3)
+    f = sensordata[c.force_adr : c.force_adr + 72].reshape(24, 3)
     for hand in range(2):
         a, b = c.hand_bodies[hand, 0], c.hand_bodies[hand, 1]
         k = _heading(obs, k, cos, sin, f[a, 0] + f[b, 0], f[a, 1] + f[b, 1], f[a, 2] + f[b, 2])
@@ -140,13 +140,17 @@ def observe(obs, c, ref, t, pos, vel, xmat, cvel, qpos, qvel, sensordata):
         m = xmat[c.ids[24 * slot]]
         for i in range(3):
             for col in range(2):
-                obs[k] = m[i] * ref.mats[nxt, slot, 0, col] + m[3 + i] * ref.mats[nxt, slot, 1, col] + m[6 + i] * ref.mats[nxt, slot, 2, col]
+                obs[k] = (
+                    m[i] * ref.mats[nxt, slot, 0, col] + m[3 + i] * ref.mats[nxt, slot, 1, col] + m[6 + i] * ref.mats[nxt, slot, 2, col]
+                )
                 k += 1
     obs[k] = t / c.last_frame
 
 
 @_compiled
-def post_step(obs, c, ref, t, action_norm, prev_pos, prev_vel, xpos, xquat, xmat, cvel, qpos, qvel, qacc, sensordata, qpos_log, force_log, n_log):
+def post_step(
+    obs, c, ref, t, action_norm, prev_pos, prev_vel, xpos, xquat, xmat, cvel, qpos, qvel, qacc, sensordata, qpos_log, force_log, n_log
+):
     """Score frame ``t`` after ``mj_step``, log it, fill ``obs`` and advance ``prev_pos``/``prev_vel``.
 
     Returns ``(status, r_body, r_obj, r_reg, r_contact, label_match, mpjpe_m, object_pos_err_m,
@@ -190,7 +194,7 @@ def post_step(obs, c, ref, t, action_norm, prev_pos, prev_vel, xpos, xquat, xmat
     obj_exp = c.lambdas[1, 0] * err[0, 24] + c.lambdas[1, 1] * err[1, 24] + c.lambdas[1, 2] * err[2, 24] + c.lambdas[1, 3] * err[3, 24]
     r_reg = math.exp(c.action_weight * action_norm + c.acc_weight * acc)
 
-    forces = sensordata[c.force_adr:c.force_adr + 72].reshape(24, 3)
+    forces = sensordata[c.force_adr : c.force_adr + 72].reshape(24, 3)
     num_parts = c.part_separate.shape[0]
     mismatch = 0
     for p in range(num_parts):

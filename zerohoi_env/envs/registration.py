@@ -52,7 +52,9 @@ def register_envs() -> list[str]:
         except TaskFormatError:
             num_frames = None  # an unreadable bundle fails with its own message at make() time
         register(
-            id=env_id, entry_point=ENTRY_POINT, kwargs={"task": str(path)},
+            id=env_id,
+            entry_point=ENTRY_POINT,
+            kwargs={"task": str(path)},
             max_episode_steps=None if num_frames is None else max(num_frames - 1, 1),
         )
         added.append(env_id)

@@ -193,24 +193,44 @@ class HOITrackEnv(gym.Env):
         self._ids = np.append(s.body_ids, s.object_body)
         ref = self.ref
         self._ref = kernel.Reference(
-            state=np.concatenate([
-                ref.body_pos, ref.object_pos[:, None], ref.body_vel, ref.object_vel[:, None], ref.body_angvel, ref.object_angvel[:, None],
-            ], axis=1),
+            state=np.concatenate(
+                [
+                    ref.body_pos,
+                    ref.object_pos[:, None],
+                    ref.body_vel,
+                    ref.object_vel[:, None],
+                    ref.body_angvel,
+                    ref.object_angvel[:, None],
+                ],
+                axis=1,
+            ),
             quat=np.concatenate([ref.body_quat, ref.object_quat[:, None]], axis=1),
             mats=np.stack([ref.body_rotmat[:, 0], ref.object_rotmat], axis=1),
             hinge=ref.hinge,
         )
         w, tc = self.weights, self.track_config
         self._consts = kernel.StepConstants(
-            ids=self._ids.astype(np.int64), key_rows=np.append(KEY_BODIES, NUM_BODIES).astype(np.int64),
-            hand_bodies=HAND_BODIES.astype(np.int64), non_foot=NON_FOOT_BODIES.astype(np.int64),
-            hinge_qpos=s.hinge_qpos.astype(np.int64), hinge_dof=s.hinge_dof.astype(np.int64),
-            part_matrix=self.labels.matrix, part_separate=self.labels.separate,
+            ids=self._ids.astype(np.int64),
+            key_rows=np.append(KEY_BODIES, NUM_BODIES).astype(np.int64),
+            hand_bodies=HAND_BODIES.astype(np.int64),
+            non_foot=NON_FOOT_BODIES.astype(np.int64),
+            hinge_qpos=s.hinge_qpos.astype(np.int64),
+            hinge_dof=s.hinge_dof.astype(np.int64),
+            part_matrix=self.labels.matrix,
+            part_separate=self.labels.separate,
             lambdas=np.array([rw.body_lambdas(w), rw.object_lambdas(w)], dtype=np.float64),
-            force_adr=int(s.object_force_adr), floor_adr=int(s.floor_found_adr), fps=float(self._fps), last_frame=int(self._last),
-            action_weight=w.action, acc_weight=w.acc, contact_weight=w.contact, contact_threshold_n=w.contact_threshold_n,
-            termination_d2_m2=tc.termination_distance_m**2, termination_height_m=tc.termination_height_m,
-            object_termination_d2_m2=tc.object_termination_distance_m**2, max_abs_qacc=tc.max_abs_qacc,
+            force_adr=int(s.object_force_adr),
+            floor_adr=int(s.floor_found_adr),
+            fps=float(self._fps),
+            last_frame=int(self._last),
+            action_weight=w.action,
+            acc_weight=w.acc,
+            contact_weight=w.contact,
+            contact_threshold_n=w.contact_threshold_n,
+            termination_d2_m2=tc.termination_distance_m**2,
+            termination_height_m=tc.termination_height_m,
+            object_termination_d2_m2=tc.object_termination_distance_m**2,
+            max_abs_qacc=tc.max_abs_qacc,
         )
         self._scale = tc.residual_scale_rad if action_mode == "residual" else tc.absolute_scale_rad
         self._base = self._ref.hinge if action_mode == "residual" else np.zeros_like(self._ref.hinge)
@@ -247,7 +267,7 @@ class HOITrackEnv(gym.Env):
         self._start = start
         self._warn0 = self._bad_state_count()
         self._prev_pos[:] = d.xpos[self._ids]
-        self._prev_vel[:] = self._ref.state[start, NUM_BODIES + 1:2 * (NUM_BODIES + 1)]
+        self._prev_vel[:] = self._ref.state[start, NUM_BODIES + 1 : 2 * (NUM_BODIES + 1)]
         self._qpos_log[0] = d.qpos
         self._force_log[0] = self._forces
         self._n_log = 1
@@ -280,8 +300,24 @@ class HOITrackEnv(gym.Env):
             return self._unstable(t)
         obs = np.empty(OBS_SIZE, np.float32)
         status, r_body, r_obj, r_reg, r_contact, label_match, mpjpe, obj_pos_err, obj_rot_err = kernel.post_step(
-            obs, self._consts, self._ref, t, action_norm, self._prev_pos, self._prev_vel,
-            d.xpos, d.xquat, d.xmat, d.cvel, d.qpos, d.qvel, d.qacc, d.sensordata, self._qpos_log, self._force_log, self._n_log,
+            obs,
+            self._consts,
+            self._ref,
+            t,
+            action_norm,
+            self._prev_pos,
+            self._prev_vel,
+            d.xpos,
+            d.xquat,
+            d.xmat,
+            d.cvel,
+            d.qpos,
+            d.qvel,
+            d.qacc,
+            d.sensordata,
+            self._qpos_log,
+            self._force_log,
+            self._n_log,
         )
         if status == UNSTABLE:
             return self._unstable(t)
@@ -294,9 +330,17 @@ class HOITrackEnv(gym.Env):
         self._termination = termination
         self._last_obs = obs
         info = {
-            "r_body": r_body, "r_obj": r_obj, "r_reg": r_reg, "r_contact": r_contact, "mpjpe_m": mpjpe,
-            "object_pos_err_m": obj_pos_err, "object_rot_err_rad": obj_rot_err, "label_match": label_match, "frame": t,
-            "sim_unstable": False, "termination": termination,
+            "r_body": r_body,
+            "r_obj": r_obj,
+            "r_reg": r_reg,
+            "r_contact": r_contact,
+            "mpjpe_m": mpjpe,
+            "object_pos_err_m": obj_pos_err,
+            "object_rot_err_rad": obj_rot_err,
+            "label_match": label_match,
+            "frame": t,
+            "sim_unstable": False,
+            "termination": termination,
         }
         return obs, reward, terminated, truncated, info
 
@@ -310,9 +354,17 @@ class HOITrackEnv(gym.Env):
         self._needs_reset = True
         self._termination = TERMINATIONS[UNSTABLE]
         info = {
-            "r_body": 0.0, "r_obj": 0.0, "r_reg": 0.0, "r_contact": 0.0, "mpjpe_m": float("nan"),
-            "object_pos_err_m": float("nan"), "object_rot_err_rad": float("nan"), "label_match": 0.0,
-            "frame": t, "sim_unstable": True, "termination": TERMINATIONS[UNSTABLE],
+            "r_body": 0.0,
+            "r_obj": 0.0,
+            "r_reg": 0.0,
+            "r_contact": 0.0,
+            "mpjpe_m": float("nan"),
+            "object_pos_err_m": float("nan"),
+            "object_rot_err_rad": float("nan"),
+            "label_match": 0.0,
+            "frame": t,
+            "sim_unstable": True,
+            "termination": TERMINATIONS[UNSTABLE],
         }
         return self._last_obs.copy(), 0.0, True, False, info
 
@@ -327,12 +379,20 @@ class HOITrackEnv(gym.Env):
         rq = self.sim.root_qpos
         local = hinges_to_local_rot(q[:, rq[3:]], q[:, self._hinge_qpos])
         return HOIMotion(
-            fps=self._fps, root_pos=q[:, rq[:3]].copy(), local_rot=local,
-            object_pos=q[:, self._obj_qpos[:3]].copy(), object_rot=q[:, self._obj_qpos[3:]] / np.linalg.norm(q[:, self._obj_qpos[3:]], axis=1, keepdims=True),
+            fps=self._fps,
+            root_pos=q[:, rq[:3]].copy(),
+            local_rot=local,
+            object_pos=q[:, self._obj_qpos[:3]].copy(),
+            object_rot=q[:, self._obj_qpos[3:]] / np.linalg.norm(q[:, self._obj_qpos[3:]], axis=1, keepdims=True),
             contact_forces=self._force_log[:n].copy(),
             meta={
-                "method": "simulation", "task": self.bundle.name, "seed": self._seed, "init_noise": self.init_noise,
-                "action_mode": self.action_mode, "start_frame": self._start, "termination": self._termination,
+                "method": "simulation",
+                "task": self.bundle.name,
+                "seed": self._seed,
+                "init_noise": self.init_noise,
+                "action_mode": self.action_mode,
+                "start_frame": self._start,
+                "termination": self._termination,
                 "simulator": f"mujoco {mujoco.__version__}",
             },
         )

@@ -64,7 +64,19 @@ def load_motion_file(path: str | Path, fmt: str | None = None, scale: float | No
 
 
 __all__ = [
-    "HOIDIFF_FPS", "MOTION_FORMATS", "MotionImportError", "RetargetConfig", "UnsafePickleError", "guess_format",
-    "load_amass", "load_bvh", "load_chois", "load_generic", "load_hoidiff", "load_humanml3d", "load_motion_file",
-    "retarget", "retarget_motion",
+    "HOIDIFF_FPS",
+    "MOTION_FORMATS",
+    "MotionImportError",
+    "RetargetConfig",
+    "UnsafePickleError",
+    "guess_format",
+    "load_amass",
+    "load_bvh",
+    "load_chois",
+    "load_generic",
+    "load_hoidiff",
+    "load_humanml3d",
+    "load_motion_file",
+    "retarget",
+    "retarget_motion",
 ]

@@ -24,25 +24,85 @@ from zerohoi_env.motion import HOIMotion
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, PARENTS, REST_OFFSETS, local_from_global
 
 BVH_NAMES: dict[str, str] = {
-    "hips": "Pelvis", "pelvis": "Pelvis", "hip": "Pelvis", "root": "Pelvis",
-    "leftupleg": "L_Hip", "lefthip": "L_Hip", "l_hip": "L_Hip", "leftthigh": "L_Hip", "lfemur": "L_Hip",
-    "rightupleg": "R_Hip", "righthip": "R_Hip", "r_hip": "R_Hip", "rightthigh": "R_Hip", "rfemur": "R_Hip",
-    "leftleg": "L_Knee", "leftknee": "L_Knee", "l_knee": "L_Knee", "leftshin": "L_Knee", "ltibia": "L_Knee",
-    "rightleg": "R_Knee", "rightknee": "R_Knee", "r_knee": "R_Knee", "rightshin": "R_Knee", "rtibia": "R_Knee",
-    "leftfoot": "L_Ankle", "leftankle": "L_Ankle", "l_ankle": "L_Ankle", "lfoot": "L_Ankle",
-    "rightfoot": "R_Ankle", "rightankle": "R_Ankle", "r_ankle": "R_Ankle", "rfoot": "R_Ankle",
-    "lefttoebase": "L_Toe", "lefttoe": "L_Toe", "l_toe": "L_Toe", "ltoes": "L_Toe",
-    "righttoebase": "R_Toe", "righttoe": "R_Toe", "r_toe": "R_Toe", "rtoes": "R_Toe",
-    "neck": "Neck", "neck1": "Neck", "head": "Head",
-    "leftshoulder": "L_Thorax", "leftcollar": "L_Thorax", "l_collar": "L_Thorax", "l_thorax": "L_Thorax", "lclavicle": "L_Thorax",
-    "rightshoulder": "R_Thorax", "rightcollar": "R_Thorax", "r_collar": "R_Thorax", "r_thorax": "R_Thorax", "rclavicle": "R_Thorax",
-    "leftarm": "L_Shoulder", "leftupperarm": "L_Shoulder", "l_shoulder": "L_Shoulder", "lhumerus": "L_Shoulder",
-    "rightarm": "R_Shoulder", "rightupperarm": "R_Shoulder", "r_shoulder": "R_Shoulder", "rhumerus": "R_Shoulder",
-    "leftforearm": "L_Elbow", "leftelbow": "L_Elbow", "l_elbow": "L_Elbow", "lradius": "L_Elbow",
-    "rightforearm": "R_Elbow", "rightelbow": "R_Elbow", "r_elbow": "R_Elbow", "rradius": "R_Elbow",
-    "lefthand": "L_Wrist", "leftwrist": "L_Wrist", "l_wrist": "L_Wrist", "lwrist": "L_Wrist",
-    "righthand": "R_Wrist", "rightwrist": "R_Wrist", "r_wrist": "R_Wrist", "rwrist": "R_Wrist",
-    "l_hand": "L_Hand", "r_hand": "R_Hand",
+    "hips": "Pelvis",
+    "pelvis": "Pelvis",
+    "hip": "Pelvis",
+    "root": "Pelvis",
+    "leftupleg": "L_Hip",
+    "lefthip": "L_Hip",
+    "l_hip": "L_Hip",
+    "leftthigh": "L_Hip",
+    "lfemur": "L_Hip",
+    "rightupleg": "R_Hip",
+    "righthip": "R_Hip",
+    "r_hip": "R_Hip",
+    "rightthigh": "R_Hip",
+    "rfemur": "R_Hip",
+    "leftleg": "L_Knee",
+    "leftknee": "L_Knee",
+    "l_knee": "L_Knee",
+    "leftshin": "L_Knee",
+    "ltibia": "L_Knee",
+    "rightleg": "R_Knee",
+    "rightknee": "R_Knee",
+    "r_knee": "R_Knee",
+    "rightshin": "R_Knee",
+    "rtibia": "R_Knee",
+    "leftfoot": "L_Ankle",
+    "leftankle": "L_Ankle",
+    "l_ankle": "L_Ankle",
+    "lfoot": "L_Ankle",
+    "rightfoot": "R_Ankle",
+    "rightankle": "R_Ankle",
+    "r_ankle": "R_Ankle",
+    "rfoot": "R_Ankle",
+    "lefttoebase": "L_Toe",
+    "lefttoe": "L_Toe",
+    "l_toe": "L_Toe",
+    "ltoes": "L_Toe",
+    "righttoebase": "R_Toe",
+    "righttoe": "R_Toe",
+    "r_toe": "R_Toe",
+    "rtoes": "R_Toe",
+    "neck": "Neck",
+    "neck1": "Neck",
+    "head": "Head",
+    "leftshoulder": "L_Thorax",
+    "leftcollar": "L_Thorax",
+    "l_collar": "L_Thorax",
+    "l_thorax": "L_Thorax",
+    "lclavicle": "L_Thorax",
+    "rightshoulder": "R_Thorax",
+    "rightcollar": "R_Thorax",
+    "r_collar": "R_Thorax",
+    "r_thorax": "R_Thorax",
+    "rclavicle": "R_Thorax",
+    "leftarm": "L_Shoulder",
+    "leftupperarm": "L_Shoulder",
+    "l_shoulder": "L_Shoulder",
+    "lhumerus": "L_Shoulder",
+    "rightarm": "R_Shoulder",
+    "rightupperarm": "R_Shoulder",
+    "r_shoulder": "R_Shoulder",
+    "rhumerus": "R_Shoulder",
+    "leftforearm": "L_Elbow",
+    "leftelbow": "L_Elbow",
+    "l_elbow": "L_Elbow",
+    "lradius": "L_Elbow",
+    "rightforearm": "R_Elbow",
+    "rightelbow": "R_Elbow",
+    "r_elbow": "R_Elbow",
+    "rradius": "R_Elbow",
+    "lefthand": "L_Wrist",
+    "leftwrist": "L_Wrist",
+    "l_wrist": "L_Wrist",
+    "lwrist": "L_Wrist",
+    "righthand": "R_Wrist",
+    "rightwrist": "R_Wrist",
+    "r_wrist": "R_Wrist",
+    "rwrist": "R_Wrist",
+    "l_hand": "L_Hand",
+    "r_hand": "R_Hand",
 }
 _SPINE_ALIASES = ("spine", "spine1", "spine2", "spine3", "lowerback", "upperback", "chest", "torso", "thorax")
 
@@ -85,11 +145,11 @@ def parse_bvh(text: str, source: str = "BVH"):
                 i += 1
             elif tok == "OFFSET":
                 if stack and stack[-1] >= 0 and offsets[stack[-1]] is None:
-                    offsets[stack[-1]] = [float(x) for x in tokens[i + 1:i + 4]]
+                    offsets[stack[-1]] = [float(x) for x in tokens[i + 1 : i + 4]]
                 i += 4
             elif tok == "CHANNELS":
                 n = int(tokens[i + 1])
-                channels[stack[-1]] = [c.lower() for c in tokens[i + 2:i + 2 + n]]
+                channels[stack[-1]] = [c.lower() for c in tokens[i + 2 : i + 2 + n]]
                 i += 2 + n
             else:
                 raise MotionImportError(f"{source}: unexpected token {tokens[i]!r} in the hierarchy")
@@ -101,7 +161,7 @@ def parse_bvh(text: str, source: str = "BVH"):
         if tokens[i + 2].lower() != "frame" or tokens[i + 3].lower() != "time:":
             raise MotionImportError(f"{source}: expected 'Frame Time:'")
         frame_time = float(tokens[i + 4])
-        values = np.asarray(tokens[i + 5:], dtype=np.float64)
+        values = np.asarray(tokens[i + 5 :], dtype=np.float64)
     except (IndexError, ValueError) as exc:
         raise MotionImportError(f"{source}: malformed BVH ({exc})") from None
     parents = [p if p >= 0 else -1 for p in parents]
@@ -207,6 +267,7 @@ def load_bvh(path: str | Path, scale: float | None = None) -> HOIMotion:
     local = _locals_from_some_globals(globals_, num)
     root = (root_raw @ C.T) * scale
     root_pos = on_floor(root, local)
-    motion = HOIMotion(fps=1.0 / frame_time, root_pos=root_pos, local_rot=local,
-                       meta={"source": path.name, "format": "bvh", "scale": float(scale)})
+    motion = HOIMotion(
+        fps=1.0 / frame_time, root_pos=root_pos, local_rot=local, meta={"source": path.name, "format": "bvh", "scale": float(scale)}
+    )
     return at_reference_fps(motion)

@@ -55,8 +55,9 @@ def register_icp(
             starts.append(start)
     best = None
     for start in starts:
-        matrix, _, cost = trimesh.registration.icp(pts, target, initial=start, threshold=1e-9, max_iterations=60,
-                                                   reflection=False, scale=False)
+        matrix, _, cost = trimesh.registration.icp(
+            pts, target, initial=start, threshold=1e-9, max_iterations=60, reflection=False, scale=False
+        )
         if best is None or cost < best[1]:
             best = (matrix, cost)
     return best[0]

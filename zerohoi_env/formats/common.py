@@ -37,6 +37,7 @@ Y_UP_TO_Z_UP_QUAT = rot.from_matrix(Y_UP_TO_Z_UP)
 class MotionImportError(ValueError):
     """A motion file that cannot be imported; the message names the file and the problem."""
 
+
 AXES = ("z", "y")
 """Up-axis conventions the importers accept: ``z`` (ours, CHOIS) and ``y`` (HumanML3D / HOI-Diff)."""
 

@@ -113,7 +113,10 @@ def load_hoidiff(
             pos, quat = object_pose_z_up(track[i, 0, :, :length], meshes[mesh_path])
             fields = dict(object_pos=pos, object_rot=quat, object_mesh=mesh_path)
         meta = {
-            "method": "hoidiff", "source": str(path), "sample": i, "source_fps": float(fps),
+            "method": "hoidiff",
+            "source": str(path),
+            "sample": i,
+            "source_fps": float(fps),
             "text": None if texts[i] is None else str(texts[i]),
             "obj_name": None if names[i] is None else str(names[i]),
         }

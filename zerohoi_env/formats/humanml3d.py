@@ -35,6 +35,5 @@ def load_humanml3d(path: str | Path, fps: float = HUMANML3D_FPS) -> HOIMotion:
     except ValueError as exc:
         raise MotionImportError(str(exc)) from None
     root_pos, local = retarget(ours)
-    motion = HOIMotion(fps=fps, root_pos=on_floor(root_pos, local), local_rot=local,
-                       meta={"source": path.name, "format": "humanml3d"})
+    motion = HOIMotion(fps=fps, root_pos=on_floor(root_pos, local), local_rot=local, meta={"source": path.name, "format": "humanml3d"})
     return at_reference_fps(motion)

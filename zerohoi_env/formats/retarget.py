@@ -35,8 +35,10 @@ from zerohoi_env.skeleton_torch import axis_angle_to_matrix
 from zerohoi_env.skeleton_torch import forward_kinematics as torch_fk
 
 FLEX_AXES: dict[str, tuple[float, float, float]] = {
-    "L_Hip": (0.0, 1.0, 0.0), "R_Hip": (0.0, 1.0, 0.0),
-    "L_Shoulder": (0.0, 0.0, -1.0), "R_Shoulder": (0.0, 0.0, 1.0),
+    "L_Hip": (0.0, 1.0, 0.0),
+    "R_Hip": (0.0, 1.0, 0.0),
+    "L_Shoulder": (0.0, 0.0, -1.0),
+    "R_Shoulder": (0.0, 0.0, 1.0),
 }
 """Flexion axis (child body frame, rest pose) of the straight-at-rest joints below these bodies:
 the knee flexes the shin backwards about +y, the elbows swing the forearms forwards from the

@@ -19,10 +19,10 @@ from zerohoi_env.skeleton import NUM_BODIES
 def object_forces(sim, data) -> np.ndarray:
     """(24, 3) world force (N) of the object on each body: a view into ``data.sensordata``."""
     adr = sim.object_force_adr
-    return data.sensordata[adr:adr + 3 * NUM_BODIES].reshape(NUM_BODIES, 3)
+    return data.sensordata[adr : adr + 3 * NUM_BODIES].reshape(NUM_BODIES, 3)
 
 
 def floor_contacts(sim, data) -> np.ndarray:
     """(24,) bool: which bodies touch the floor."""
     adr = sim.floor_found_adr
-    return data.sensordata[adr:adr + NUM_BODIES] > 0.0
+    return data.sensordata[adr : adr + NUM_BODIES] > 0.0

@@ -55,11 +55,20 @@ HINGE_AXES = ("x", "y", "z")
 NUM_HINGES = 3 * (NUM_BODIES - 1)
 
 KP_KD: dict[str, tuple[float, float]] = {
-    "Hip": (800.0, 80.0), "Knee": (800.0, 80.0), "Ankle": (2000.0, 200.0), "Toe": (500.0, 50.0),
-    "Torso": (1000.0, 100.0), "Spine": (1000.0, 100.0), "Chest": (1000.0, 100.0),
-    "Neck": (500.0, 50.0), "Head": (500.0, 50.0),
-    "Thorax": (500.0, 50.0), "Shoulder": (500.0, 50.0), "Elbow": (500.0, 50.0),
-    "Wrist": (300.0, 30.0), "Hand": (300.0, 30.0),
+    "Hip": (800.0, 80.0),
+    "Knee": (800.0, 80.0),
+    "Ankle": (2000.0, 200.0),
+    "Toe": (500.0, 50.0),
+    "Torso": (1000.0, 100.0),
+    "Spine": (1000.0, 100.0),
+    "Chest": (1000.0, 100.0),
+    "Neck": (500.0, 50.0),
+    "Head": (500.0, 50.0),
+    "Thorax": (500.0, 50.0),
+    "Shoulder": (500.0, 50.0),
+    "Elbow": (500.0, 50.0),
+    "Wrist": (300.0, 30.0),
+    "Hand": (300.0, 30.0),
 }
 """(kp N m/rad, kd N m s/rad) per body group (``../shared/anchors/skeleton_offsets.md``)."""
 
@@ -225,7 +234,9 @@ def object_xml(collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, initia
     inertia = props.inertia
     full = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
     assets = [f'    <mesh name="hull{i}" vertex="{_fmt(h.vertices)}"/>' for i, h in enumerate(collision)]
-    assets.append(f'    <mesh name="object_visual" vertex="{_fmt(visual.vertices)}" face="{" ".join(str(int(i)) for i in np.ravel(visual.faces))}"/>')
+    assets.append(
+        f'    <mesh name="object_visual" vertex="{_fmt(visual.vertices)}" face="{" ".join(str(int(i)) for i in np.ravel(visual.faces))}"/>'
+    )
     lines = [
         f'    <body name="object" pos="{_fmt(initial_pos)}">',
         '      <freejoint name="object_root"/>',
@@ -293,7 +304,9 @@ def build_humanoid(cfg: SimConfig = SimConfig()) -> SimModel:
     return SimModel(humanoid_xml(cfg), cfg, has_object=False)
 
 
-def build_task_model(collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, object_pos: np.ndarray, cfg: SimConfig = SimConfig()) -> SimModel:
+def build_task_model(
+    collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, object_pos: np.ndarray, cfg: SimConfig = SimConfig()
+) -> SimModel:
     """The humanoid, the floor and the object of a task (hulls for collision, visual mesh apart)."""
     body_lines, assets = object_xml(collision, visual, object_pos)
     return SimModel(humanoid_xml(cfg, body_lines, assets), cfg, has_object=True)

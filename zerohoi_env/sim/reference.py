@@ -108,10 +108,18 @@ def prepare_reference(motion: HOIMotion, sim: SimModel) -> ReferenceArrays:
     qvel[-1] = qvel[-2]
 
     return ReferenceArrays(
-        fps=fps, hinge=hinge, qpos=qpos, qvel=qvel,
-        body_pos=body_pos, body_quat=body_quat, body_rotmat=rot.to_matrix(body_quat),
-        body_vel=backward_velocity(body_pos, fps), body_angvel=angular_velocity(body_quat, fps),
-        object_pos=np.asarray(motion.object_pos, dtype=np.float64).copy(), object_quat=object_quat,
-        object_rotmat=rot.to_matrix(object_quat), object_vel=backward_velocity(motion.object_pos, fps),
+        fps=fps,
+        hinge=hinge,
+        qpos=qpos,
+        qvel=qvel,
+        body_pos=body_pos,
+        body_quat=body_quat,
+        body_rotmat=rot.to_matrix(body_quat),
+        body_vel=backward_velocity(body_pos, fps),
+        body_angvel=angular_velocity(body_quat, fps),
+        object_pos=np.asarray(motion.object_pos, dtype=np.float64).copy(),
+        object_quat=object_quat,
+        object_rotmat=rot.to_matrix(object_quat),
+        object_vel=backward_velocity(motion.object_pos, fps),
         object_angvel=angular_velocity(object_quat, fps),
     )

@@ -47,8 +47,9 @@ def test_dinov2_backend_loads_a_local_checkpoint_of_the_real_architecture(tmp_pa
     import torch
 
     torch.manual_seed(0)
-    cfg = transformers.Dinov2Config(hidden_size=32, num_hidden_layers=2, num_attention_heads=2,
-                                    intermediate_size=64, patch_size=14, image_size=56)
+    cfg = transformers.Dinov2Config(
+        hidden_size=32, num_hidden_layers=2, num_attention_heads=2, intermediate_size=64, patch_size=14, image_size=56
+    )
     transformers.Dinov2Model(cfg).save_pretrained(tmp_path)
     backend = Dinov2Backend(tmp_path, image_size=56)
     rgb = (np.random.default_rng(0).uniform(size=(80, 80, 3)) * 255).astype(np.uint8)

@@ -17,8 +17,9 @@ def camera_template():
 
 def test_exact_template_view_is_recovered(camera_template):
     case = make_case(camera_template, "camera", "exact", np.random.default_rng(3))
-    fit = fit_object_poses([case.observation], camera_template, case.joints[None], case.global_rot[None],
-                           hand_contact=(False, False), config=FAST)[0]
+    fit = fit_object_poses(
+        [case.observation], camera_template, case.joints[None], case.global_rot[None], hand_contact=(False, False), config=FAST
+    )[0]
     err = evaluate(case, camera_template, fit, use_coarse=False)
     assert err["rot_deg"] < 2.0 and err["trans_cm"] < 1.0, (err, fit.method, fit.flags)
     assert fit.ok and fit.silhouette_iou > 0.9
@@ -32,8 +33,14 @@ def test_no_object_pixels_and_no_features_are_flagged_not_raised(camera_template
     grey = np.full_like(o.rgb, 128)  # a featureless image: no SIFT keypoint anywhere
     flat = ObjectObservation(grey, o.human_mask, o.object_mask, o.depth, o.camera)
     cfg = FAST.replace(stage_iters=(5, 0, 0), use_search=True)
-    fits = fit_object_poses([empty, flat], camera_template, np.stack([case.joints] * 2),
-                            np.stack([case.global_rot] * 2), hand_contact=(False, False), config=cfg)
+    fits = fit_object_poses(
+        [empty, flat],
+        camera_template,
+        np.stack([case.joints] * 2),
+        np.stack([case.global_rot] * 2),
+        hand_contact=(False, False),
+        config=cfg,
+    )
     assert not fits[0].ok and "no_object_pixels" in fits[0].flags and fits[0].method == "none"
     assert "no_features" in fits[1].flags
     assert np.all(np.isfinite(fits[1].object_pos))

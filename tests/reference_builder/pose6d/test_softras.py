@@ -38,8 +38,7 @@ def test_soft_silhouette_and_depth_approach_the_hard_render():
     m = hard.label > 0
     ious = []
     for sigma in (1.0, 0.1):
-        out = SoftRasterizer(64, 64, sigma_px2=sigma)(torch.as_tensor(v), torch.as_tensor(sphere.faces),
-                                                      90.0, 90.0, 32.0, 32.0)
+        out = SoftRasterizer(64, 64, sigma_px2=sigma)(torch.as_tensor(v), torch.as_tensor(sphere.faces), 90.0, 90.0, 32.0, 32.0)
         soft = out.silhouette.numpy() > 0.5
         ious.append((soft & m).sum() / (soft | m).sum())
     assert ious[1] > 0.95 and ious[1] > ious[0]  # sharper edges converge to the hard silhouette

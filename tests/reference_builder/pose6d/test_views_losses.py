@@ -57,8 +57,12 @@ def test_silhouette_loss_by_hand():
 
 def test_contact_loss_by_hand():
     surface = torch.zeros(1, 3)
-    palm = torch.tensor([[[0.05, 0.0, 0.0], [0.2, 0.0, 0.0]],     # left: one point within 10 cm
-                         [[0.0, 0.03, 0.0], [0.0, 0.0, 0.04]]])   # right: both within
+    palm = torch.tensor(
+        [
+            [[0.05, 0.0, 0.0], [0.2, 0.0, 0.0]],  # left: one point within 10 cm
+            [[0.0, 0.03, 0.0], [0.0, 0.0, 0.04]],
+        ]
+    )  # right: both within
     assert float(losses.contact_loss(palm, surface, (True, False))) == pytest.approx(0.05)
     assert float(losses.contact_loss(palm, surface, (True, True))) == pytest.approx((0.05 + 0.03 + 0.04) / 3)
     assert float(losses.contact_loss(palm, surface, (False, False))) == 0.0
@@ -143,8 +147,9 @@ def test_geometric_half_turns_of_a_box_and_of_an_asymmetric_shape():
 
     box = trimesh.creation.box(extents=(0.4, 0.3, 0.2))
     assert len(geometric_half_turns(box)) == 3  # a cuboid's D2 group: half-turns about x, y, z
-    bumped = trimesh.util.concatenate([box, trimesh.creation.box(extents=(0.1, 0.1, 0.1),
-                                                                 transform=trimesh.transformations.translation_matrix([0.15, 0.1, 0.12]))])
+    bumped = trimesh.util.concatenate(
+        [box, trimesh.creation.box(extents=(0.1, 0.1, 0.1), transform=trimesh.transformations.translation_matrix([0.15, 0.1, 0.12]))]
+    )
     assert geometric_half_turns(bumped) == []
     sym = with_geometric_symmetry({"type": "none"}, box)
     assert sym["type"] == "discrete" and len(sym["rotations"]) == 4

@@ -36,13 +36,23 @@ def numpy_observation(env: HOITrackEnv, pos, vel, angvel) -> np.ndarray:
     ref_mats = np.stack([ref.body_rotmat[nxt, 0], ref.object_rotmat[nxt]])
     parts = [
         [pos[0, 2]],
-        (heading.T @ mats[0])[:, :2].ravel(), (heading.T @ mats[1])[:, :2].ravel(),
-        local(vel[0]), local(vel[NUM_BODIES]), local(angvel[0]), local(angvel[NUM_BODIES]),
-        local(pos[KEY_BODIES] - pos[0]), local(pos[NUM_BODIES] - pos[0]),
-        local(forces[L_WRIST] + forces[L_HAND]), local(forces[R_WRIST] + forces[R_HAND]),
-        local(ref_pos[:NUM_BODIES] - pos[:NUM_BODIES]), local(ref_pos[NUM_BODIES] - pos[NUM_BODIES]),
-        hinge, d.qvel[env.sim.hinge_dof], ref.hinge[nxt] - hinge,
-        (mats[0].T @ ref_mats[0])[:, :2].ravel(), (mats[1].T @ ref_mats[1])[:, :2].ravel(),
+        (heading.T @ mats[0])[:, :2].ravel(),
+        (heading.T @ mats[1])[:, :2].ravel(),
+        local(vel[0]),
+        local(vel[NUM_BODIES]),
+        local(angvel[0]),
+        local(angvel[NUM_BODIES]),
+        local(pos[KEY_BODIES] - pos[0]),
+        local(pos[NUM_BODIES] - pos[0]),
+        local(forces[L_WRIST] + forces[L_HAND]),
+        local(forces[R_WRIST] + forces[R_HAND]),
+        local(ref_pos[:NUM_BODIES] - pos[:NUM_BODIES]),
+        local(ref_pos[NUM_BODIES] - pos[NUM_BODIES]),
+        hinge,
+        d.qvel[env.sim.hinge_dof],
+        ref.hinge[nxt] - hinge,
+        (mats[0].T @ ref_mats[0])[:, :2].ravel(),
+        (mats[1].T @ ref_mats[1])[:, :2].ravel(),
         [t / last],
     ]
     return np.concatenate(parts).astype(np.float32)
@@ -56,10 +66,15 @@ def numpy_terms(env: HOITrackEnv, action, pos, vel, prev_vel) -> dict[str, float
     body = slice(0, NUM_BODIES)
     r_contact, label_match = rw.contact_reward(rw.labelled_part_forces(object_forces(env.sim, d), env.labels), env.labels, w)
     return {
-        "r_body": rw.body_reward(pos[body], ref.body_pos[t], quat[body], ref.body_quat[t], vel[body], ref.body_vel[t], angvel[body], ref.body_angvel[t], w),
-        "r_obj": rw.object_reward(pos[-1], ref.object_pos[t], quat[-1], ref.object_quat[t], vel[-1], ref.object_vel[t], angvel[-1], ref.object_angvel[t], w),
+        "r_body": rw.body_reward(
+            pos[body], ref.body_pos[t], quat[body], ref.body_quat[t], vel[body], ref.body_vel[t], angvel[body], ref.body_angvel[t], w
+        ),
+        "r_obj": rw.object_reward(
+            pos[-1], ref.object_pos[t], quat[-1], ref.object_quat[t], vel[-1], ref.object_vel[t], angvel[-1], ref.object_angvel[t], w
+        ),
         "r_reg": rw.regularisation_reward(np.clip(np.asarray(action, dtype=np.float64), -1, 1), vel[body], prev_vel[body], w),
-        "r_contact": r_contact, "label_match": label_match,
+        "r_contact": r_contact,
+        "label_match": label_match,
         "mpjpe_m": float(np.linalg.norm(pos[body] - ref.body_pos[t], axis=1).mean()),
         "object_pos_err_m": float(np.linalg.norm(pos[-1] - ref.object_pos[t])),
         "object_rot_err_rad": float(rw.geodesic_angle(quat[-1], ref.object_quat[t])),
@@ -117,8 +132,24 @@ def test_non_finite_acceleration_is_reported_unstable_and_changes_nothing():
     qacc[3] = np.nan
     obs = np.zeros(OBS_SIZE, np.float32)
     status, *terms = kernel.post_step(
-        obs, env._consts, env._ref, 1, 0.0, env._prev_pos, env._prev_vel, d.xpos, d.xquat, d.xmat, d.cvel,
-        d.qpos, d.qvel, qacc, d.sensordata, env._qpos_log, env._force_log, 1,
+        obs,
+        env._consts,
+        env._ref,
+        1,
+        0.0,
+        env._prev_pos,
+        env._prev_vel,
+        d.xpos,
+        d.xquat,
+        d.xmat,
+        d.cvel,
+        d.qpos,
+        d.qvel,
+        qacc,
+        d.sensordata,
+        env._qpos_log,
+        env._force_log,
+        1,
     )
     assert status == kernel.UNSTABLE
     assert not obs.any() and np.array_equal(env._prev_pos, prev) and not env._qpos_log[1].any()

@@ -27,8 +27,11 @@ INFO_FLOATS = ("r_body", "r_obj", "r_reg", "r_contact", "mpjpe_m", "object_pos_e
 def _bundle(name, root_pos, local_rot, object_pos, object_extents, contact, separate, frames=30):
     """A procedural bundle holding one pose for ``frames`` frames with a static box."""
     motion = HOIMotion(
-        fps=30.0, root_pos=np.tile(root_pos, (frames, 1)), local_rot=np.tile(local_rot, (frames, 1, 1)),
-        object_pos=np.tile(object_pos, (frames, 1)), object_rot=rot.identity((frames,)),
+        fps=30.0,
+        root_pos=np.tile(root_pos, (frames, 1)),
+        local_rot=np.tile(local_rot, (frames, 1, 1)),
+        object_pos=np.tile(object_pos, (frames, 1)),
+        object_rot=rot.identity((frames,)),
     )
     box = trimesh.creation.box(extents=object_extents)
     return make_bundle(name, "test", motion, box, "box", contact, separate, {"left": True, "right": False})
@@ -252,7 +255,7 @@ def _golden_actions():
     legs = np.zeros(69)
     for b in ("L_Hip", "R_Hip", "L_Knee", "R_Knee", "L_Ankle", "R_Ankle", "L_Toe", "R_Toe"):
         i = BODY_INDEX[b] - 1
-        legs[3 * i:3 * i + 3] = 1.0
+        legs[3 * i : 3 * i + 3] = 1.0
     return (0.03 * np.sin(0.2 * k + 0.7 * j) * legs).astype(np.float32)
 
 

@@ -39,7 +39,10 @@ def write_bvh(path, motion, unit=1.0, names=BODY_NAMES, rest_bend_deg=0.0):
         lines.append(ind + "{")
         off = offsets[b] if b else np.zeros(3)
         lines.append(f"{ind}  OFFSET {off[0]:.10f} {off[1]:.10f} {off[2]:.10f}")
-        lines.append(f"{ind}  CHANNELS " + ("6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" if b == 0 else "3 Zrotation Xrotation Yrotation"))
+        lines.append(
+            f"{ind}  CHANNELS "
+            + ("6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" if b == 0 else "3 Zrotation Xrotation Yrotation")
+        )
         for c in CHILDREN[b]:
             emit(c, depth + 1)
         if not CHILDREN[b]:
@@ -67,10 +70,17 @@ def test_bvh_round_trip_in_metres_and_centimetres(tmp_path, walk, unit):
 
 def test_bvh_mixamo_names_and_a_bent_rest_pose(tmp_path, walk):
     mixamo = list(BODY_NAMES)
-    for ours, theirs in {"Pelvis": "mixamorig:Hips", "L_Hip": "mixamorig:LeftUpLeg", "L_Knee": "mixamorig:LeftLeg",
-                         "L_Shoulder": "mixamorig:LeftArm", "L_Elbow": "mixamorig:LeftForeArm",
-                         "L_Wrist": "mixamorig:LeftHand", "Torso": "mixamorig:Spine", "Spine": "mixamorig:Spine1",
-                         "Chest": "mixamorig:Spine2"}.items():
+    for ours, theirs in {
+        "Pelvis": "mixamorig:Hips",
+        "L_Hip": "mixamorig:LeftUpLeg",
+        "L_Knee": "mixamorig:LeftLeg",
+        "L_Shoulder": "mixamorig:LeftArm",
+        "L_Elbow": "mixamorig:LeftForeArm",
+        "L_Wrist": "mixamorig:LeftHand",
+        "Torso": "mixamorig:Spine",
+        "Spine": "mixamorig:Spine1",
+        "Chest": "mixamorig:Spine2",
+    }.items():
         mixamo[BODY_NAMES.index(ours)] = theirs
     path = tmp_path / "mixamo.bvh"
     write_bvh(path, walk, names=mixamo, rest_bend_deg=25.0)
@@ -83,7 +93,7 @@ def test_amass_round_trip(tmp_path, walk):
     qc = np.broadcast_to(rot.from_matrix(C), (num, 4))
     poses = np.zeros((num, 156))
     for j in range(1, 22):
-        poses[:, 3 * j:3 * j + 3] = rot.to_axis_angle(rot.multiply(rot.multiply(rot.conjugate(qc), walk.local_rot[:, j]), qc))
+        poses[:, 3 * j : 3 * j + 3] = rot.to_axis_angle(rot.multiply(rot.multiply(rot.conjugate(qc), walk.local_rot[:, j]), qc))
     poses[:, :3] = rot.to_axis_angle(rot.multiply(walk.local_rot[:, 0], qc))
     path = tmp_path / "a.npz"
     np.savez(path, poses=poses, trans=walk.root_pos, mocap_framerate=60.0)
@@ -104,7 +114,9 @@ def test_bad_motion_files(tmp_path):
     with pytest.raises(MotionImportError, match="no such file"):
         formats.load_motion_file(tmp_path / "missing.bvh")
     bad = tmp_path / "bad.bvh"
-    bad.write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n1 2 3\n")
+    bad.write_text(
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n1 2 3\n"
+    )
     with pytest.raises(MotionImportError, match="3 motion values for 2 frames"):
         formats.load_motion_file(bad)
     npz = tmp_path / "x.npz"

@@ -91,9 +91,13 @@ def _hoidiff_dict(n=2, frames=10, mesh=None):
         tracks.append(np.concatenate([aa, t_yup], axis=1).T[None])
         truth.append((joints, pos, quat, r_yup, t_yup))
     data = {
-        "motion": np.stack(samples).astype(np.float32), "motion_obj": np.stack(tracks).astype(np.float32),
-        "text": ["a person lifts a box"] * n, "lengths": np.array([frames, frames - 2][:n]),
-        "obj_name": ["boxlarge"] * n, "num_samples": n, "num_repetitions": 1,
+        "motion": np.stack(samples).astype(np.float32),
+        "motion_obj": np.stack(tracks).astype(np.float32),
+        "text": ["a person lifts a box"] * n,
+        "lengths": np.array([frames, frames - 2][:n]),
+        "obj_name": ["boxlarge"] * n,
+        "num_samples": n,
+        "num_repetitions": 1,
     }
     return data, truth
 
@@ -112,7 +116,9 @@ def test_hoidiff_results_convert_to_z_up_with_hands_and_object(tmp_path):
         n = m.num_frames
         np.testing.assert_allclose(m.joints[:, :22], joints[:n, :22], atol=1e-5)
         fore = m.joints[:, 21] - m.joints[:, 19]
-        np.testing.assert_allclose(m.joints[:, 23], m.joints[:, 21] + HAND_OFFSET_M * fore / np.linalg.norm(fore, axis=-1, keepdims=True), atol=1e-9)
+        np.testing.assert_allclose(
+            m.joints[:, 23], m.joints[:, 21] + HAND_OFFSET_M * fore / np.linalg.norm(fore, axis=-1, keepdims=True), atol=1e-9
+        )
         # World points by HOI-Diff's own rule, then rotated to z up.
         want = ((verts - verts.mean(axis=0)) @ np.transpose(r_yup[:n], (0, 2, 1)) + t_yup[:n, None]) @ Y_UP_TO_Z_UP.T
         np.testing.assert_allclose(m.object_vertices(verts), want, atol=1e-4)

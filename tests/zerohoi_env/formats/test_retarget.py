@@ -20,8 +20,13 @@ def test_random_pose_joints_are_recovered_within_1cm(known):
 
 def test_joint_flexions_come_back_as_the_rotations_that_made_them():
     root, local = rest_pose(2)
-    made = {"L_Hip": (0.0, -40.0, 0.0), "L_Knee": (0.0, 60.0, 0.0), "R_Knee": (0.0, 30.0, 0.0),
-            "L_Shoulder": (0.0, 0.0, -50.0), "L_Elbow": (0.0, 0.0, -70.0)}
+    made = {
+        "L_Hip": (0.0, -40.0, 0.0),
+        "L_Knee": (0.0, 60.0, 0.0),
+        "R_Knee": (0.0, 30.0, 0.0),
+        "L_Shoulder": (0.0, 0.0, -50.0),
+        "L_Elbow": (0.0, 0.0, -70.0),
+    }
     for name, deg in made.items():
         local[:, BODY_INDEX[name]] = rot.from_axis_angle(np.radians(deg))
     joints, _ = forward_kinematics(root, local)
@@ -72,8 +77,9 @@ def test_an_imported_joints_only_motion_becomes_a_trackable_task(tmp_path):
 
     box = load_task("BoxHold")
     ref = box.reference.slice(0, 30)
-    imported = HOIMotion(fps=30.0, joints=ref.joints, object_pos=ref.object_pos, object_rot=ref.object_rot,
-                         meta={"method": "chois", "source": "test"})
+    imported = HOIMotion(
+        fps=30.0, joints=ref.joints, object_pos=ref.object_pos, object_rot=ref.object_rot, meta={"method": "chois", "source": "test"}
+    )
     path = save_task_from_motion(imported, tmp_path / "ImportedHold", object_mesh=box.object_mesh)
     task = load_task(path)
     # The retargeted reference reproduces the imported joints (our skeleton made them).

@@ -66,7 +66,9 @@ def test_rest_pose_stands_on_the_floor():
     sim = build_humanoid()
     d = mujoco.MjData(sim.model)
     mujoco.mj_forward(sim.model, d)
-    lowest = min(d.geom_xpos[g, 2] - sim.model.geom_size[g, 2] for g in range(sim.model.ngeom) if sim.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX)
+    lowest = min(
+        d.geom_xpos[g, 2] - sim.model.geom_size[g, 2] for g in range(sim.model.ngeom) if sim.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+    )
     assert lowest == pytest.approx(0.0, abs=1e-6)
 
 
