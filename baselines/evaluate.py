@@ -6,6 +6,8 @@ Method strings (``METHODS`` lists the built-in names):
 ``kinematic``      the task's reference itself (no physics; ``outcome`` is ``{}``)
 ``pd-playback``    the simulated humanoid with the reference pose as PD target: residual mode,
                    zero action, no learning
+``track``          the training-free physics tracker (:mod:`baselines.track`, sampling MPC);
+                   ``track:test`` runs its small preset (``TrackerConfig.test()``)
 ``ppo``            the shipped PPO policy of the task (``baselines/policies/<Task>.pt``)
 ``zero-action``    absolute mode, zero action: PD targets at the action offset (the rest pose),
                    ignoring the reference, a sanity floor
@@ -38,10 +40,10 @@ from typing import Any
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.tasks import TaskBundle, load_task
 
-METHODS: tuple[str, ...] = ("kinematic", "pd-playback", "ppo", "zero-action", "random")
-PREFIXED: tuple[str, ...] = ("ppo", "chois", "hoidiff", "generic")
+METHODS: tuple[str, ...] = ("kinematic", "pd-playback", "track", "ppo", "zero-action", "random")
+PREFIXED: tuple[str, ...] = ("ppo", "track", "chois", "hoidiff", "generic")
 """Method kinds that take an argument after a colon (``ppo:CHECKPOINT``, ``chois:PATH`` ...)."""
-PHYSICS_KINDS = ("pd-playback", "ppo", "zero-action", "random", "callable")
+PHYSICS_KINDS = ("pd-playback", "track", "ppo", "zero-action", "random", "callable")
 
 
 @dataclass
@@ -177,6 +179,9 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
     elif spec.kind in ("chois", "hoidiff", "generic"):
         # The object metrics read the mesh the importer recorded in the motion (None: n/a).
         motion, outcome, object_mesh = _imported_motion(spec, opts), {}, None
+    elif spec.kind == "track":
+        motion, outcome = _tracked(bundle, spec.arg or "cpu", seed, opts)
+        object_mesh = bundle.object_mesh
     else:
         from baselines.rollout import make_policy, run_episode
 
@@ -203,6 +208,31 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
         task=bundle.name,
         seed=seed,
     )
+
+
+def _tracked(bundle: TaskBundle, preset: str, seed: int, opts: EvalOptions) -> tuple[HOIMotion, dict]:
+    """The ``track`` method's motion and an outcome with the keys of the env rollouts'."""
+    from baselines.rollout import label_agreement
+    from baselines.track import TrackerConfig, track
+
+    presets = {"cpu": TrackerConfig.cpu, "test": TrackerConfig.test}
+    if preset not in presets:
+        raise ValueError(f"method: track:{preset}: unknown preset; choose track (cpu) or track:test")
+    if opts.video:
+        raise ValueError("video: the track method records no video")
+    result = track(bundle, presets[preset](), seed, init_noise=opts.init_noise, progress=False)
+    o = result.outcome
+    termination = "unstable" if o["unstable"] else "fall" if o["fell"] else ""
+    return result.motion, {
+        "success": o["success"],
+        "episode_len": o["frames"] - 1,
+        "label_agreement": label_agreement(result.motion.contact_forces, bundle.contact, bundle.separate),
+        "terminated_early": bool(termination),
+        "termination": termination,
+        "sim_unstable": o["unstable"],
+        "final_object_pos_err_m": o["object_err_final_m"],
+        "reference_len": bundle.reference.num_frames - 1,
+    }
 
 
 def _kinematic(bundle: TaskBundle) -> HOIMotion:

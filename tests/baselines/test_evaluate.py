@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from baselines.evaluate import METHODS, EvalOptions, MethodSpec, parse_method
+from baselines.evaluate import METHODS, EvalOptions, MethodSpec, evaluate, parse_method
 
 
 def test_method_strings_parse_to_their_kinds():
-    assert METHODS == ("kinematic", "pd-playback", "ppo", "zero-action", "random")
+    assert METHODS == ("kinematic", "pd-playback", "track", "ppo", "zero-action", "random")
     for name in METHODS:
         assert parse_method(name) == MethodSpec(name)
     assert parse_method("ppo:runs/box/best.zip") == MethodSpec("ppo", "runs/box/best.zip")
+    assert parse_method("track:test") == MethodSpec("track", "test")
     assert parse_method("chois:/data/chois_out") == MethodSpec("chois", "/data/chois_out")
     assert parse_method("hoidiff:results.npy") == MethodSpec("hoidiff", "results.npy")
     assert parse_method("generic:joints.npy") == MethodSpec("generic", "joints.npy")
@@ -94,3 +96,17 @@ def test_generic_y_up_joints_of_the_reference_track_it_exactly(tmp_path):
     assert res.scores["MPJPE"]["value"] == pytest.approx(0.0, abs=1e-6)
     assert res.scores["FS"]["value"] == pytest.approx(evaluate("BoxHold", "kinematic").scores["FS"]["value"], abs=1e-9)
     assert res.scores["CP"]["value"] is None  # no object in the file: object metrics are not available
+
+
+def test_track_method_is_the_tracker_with_the_rollouts_outcome_keys():
+    from baselines.track import TrackerConfig, track
+
+    res = evaluate("BoxHold", "track:test", seed=1)
+    direct = track("BoxHold", TrackerConfig.test(), 1, progress=False)
+    np.testing.assert_array_equal(res.motion.joints, direct.motion.joints)
+    out = res.outcome
+    assert out["success"] == direct.outcome["success"] and out["episode_len"] == direct.motion.num_frames - 1
+    assert out["reference_len"] == 89 and 0.0 <= out["label_agreement"] <= 1.0
+    assert out["termination"] in ("", "fall", "unstable") and out["terminated_early"] == (out["termination"] != "")
+    with pytest.raises(ValueError, match="unknown preset"):
+        evaluate("BoxHold", "track:fastest")
