@@ -7,12 +7,14 @@ written beside its target and renamed over it, so a crash never leaves half a fi
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
 import shutil
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -85,30 +87,82 @@ def atomic_write_json(path: str | os.PathLike, data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
-def atomic_write_folder(path: str | os.PathLike, files: dict[str, bytes]) -> Path:
-    """Write ``files`` (relative path -> bytes) as the folder ``path``, atomically.
+class OutputExistsError(ValueError):
+    """An output path already holds something, and replacing it was not asked for (``--overwrite``)."""
 
-    The folder is built beside the target and renamed over it; an existing folder is moved aside
-    first and removed only once the new one is in place, so either the old or the new content is
-    there at every moment.
+
+def check_output(path: str | os.PathLike, overwrite: bool = False, flag: str = "--out", folder: bool = True) -> Path:
+    """``path`` as a :class:`Path` once it is safe to write there; otherwise an error that says why.
+
+    Nothing is lost without asking: an existing file, or a folder that is not empty, is refused
+    unless ``overwrite`` (the writers then replace it atomically). A folder is never replaced by
+    a file, even with ``overwrite``: that would delete everything in it for one output file.
     """
+    p = Path(path)
+    if p.is_dir():
+        if not folder:
+            raise OutputExistsError(f"{flag} {p}: is a folder; give a file path")
+        if overwrite or not any(p.iterdir()):
+            return p
+        raise OutputExistsError(f"{flag} {p}: the folder exists and is not empty; pass --overwrite to replace it")
+    if p.exists() or p.is_symlink():
+        if overwrite:
+            return p
+        what = "is a file, not a folder" if folder else "the file exists"
+        raise OutputExistsError(f"{flag} {p}: {what}; pass --overwrite to replace it")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputExistsError(f"{flag} {p}: {parent} is a file, not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise OutputExistsError(f"{flag} {p}: cannot write into {parent} (permission denied)")
+            break
+    return p
+
+
+def _swap_in(staged: Path, path: Path) -> None:
+    """Rename ``staged`` over ``path``; the old file or folder is moved aside first and removed
+    only once the new one is in place, so one or the other is there at every moment."""
+    old = None
+    if path.exists() or path.is_symlink():
+        old = path.with_name(f".{path.name}.old-{os.getpid()}")
+        os.replace(path, old)
+    try:
+        os.replace(staged, path)
+    except BaseException:
+        if old is not None:
+            os.replace(old, path)
+        raise
+    if old is not None:
+        if old.is_dir() and not old.is_symlink():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            old.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def staged_folder(path: str | os.PathLike) -> Iterator[Path]:
+    """A fresh folder beside ``path`` to write into; when the block ends without an error it
+    replaces ``path`` (see :func:`_swap_in`), otherwise it is removed and ``path`` is untouched."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     tmp.chmod(0o755)
     try:
+        yield tmp
+        _swap_in(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def atomic_write_folder(path: str | os.PathLike, files: dict[str, bytes]) -> Path:
+    """Write ``files`` (relative path -> bytes) as the folder ``path``, atomically (whatever was
+    at ``path``, file or folder, stays until the new folder is complete; see :func:`staged_folder`)."""
+    path = Path(path)
+    with staged_folder(path) as tmp:
         for rel, data in files.items():
             target = tmp / rel
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(data)
-        old = None
-        if path.exists():
-            old = path.with_name(f".{path.name}.old-{os.getpid()}")
-            os.replace(path, old)
-        os.replace(tmp, path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return path
