@@ -1,0 +1,273 @@
+"""Finger closure: curl the fingers of a posed hand onto an object's surface, GraspIt-style.
+
+Given one hand's wrist pose and a watertight object mesh at its world pose, each finger closes by
+a monotone flexion of all its joints together (the thumb first set to one of several opposition
+levels, then flexed the same way). When a phalanx touches the surface, the joints proximal to it
+stop and the distal ones go on closing, until the fingertip's phalanx touches or every joint is at
+its limit. "Touches" means the capsule's clearance (signed distance of its axis to the surface,
+positive outside, minus its radius) has reached ``gap_m``; the search brackets the first touch on
+a grid of curl steps and bisects it.
+
+The squeeze targets flex every joint of each touching finger by one further common angle, chosen so
+that the finger's deepest point would sit ``squeeze_depth_m`` inside the surface: PD tracking of
+those targets presses the finger on with a force of about kp times the angle shortfall over the
+lever, which is what holds an object by friction.
+
+Distances use an exact point-to-triangle search with the generalised winding number for the sign
+(small point sets against meshes of a few thousand faces), written here so that the tests can check
+the result with trimesh's independent signed distance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from zerohoi_env import hands
+
+SAMPLES_PER_SEGMENT = 5
+CURL_STEP = 0.025
+"""Curl increment (fraction of each joint's closing range) between contact checks."""
+BISECTION_STEPS = 8
+THUMB_OPPOSITION_ABD_RAD = np.radians(60.0)
+THUMB_OPPOSITION_TWIST_RAD = np.radians(30.0)
+"""The thumb's CMC abduction and twist at full opposition (level 1)."""
+MAX_SQUEEZE_RAD = 0.8
+TIP_BAND_M = (-0.002, 0.005)
+"""A fingertip counts as touching when its clearance lies in this band."""
+
+
+class MeshDistance:
+    """Exact signed distance (positive outside) and closest points to a watertight triangle mesh."""
+
+    def __init__(self, mesh: trimesh.Trimesh):
+        if not mesh.is_watertight:
+            raise ValueError("mesh: finger closure needs a watertight mesh (the sign comes from its winding number)")
+        tri = np.asarray(mesh.triangles, dtype=np.float64)
+        self.a, self.b, self.c = tri[:, 0], tri[:, 1], tri[:, 2]
+
+    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distances (N,) and closest surface points (N, 3) of points (N, 3)."""
+        p = np.asarray(points, dtype=np.float64)[:, None]
+        closest = _closest_on_triangles(p, self.a[None], self.b[None], self.c[None])
+        dist2 = np.sum((p - closest) ** 2, axis=-1)
+        best = np.argmin(dist2, axis=1)
+        rows = np.arange(len(best))
+        inside = _winding_number(p, self.a[None], self.b[None], self.c[None]) > 0.5
+        return np.where(inside, -1.0, 1.0) * np.sqrt(dist2[rows, best]), closest[rows, best]
+
+    def outward_normal(self, points: np.ndarray) -> np.ndarray:
+        sd, closest = self(points)
+        d = (np.asarray(points) - closest) * np.sign(sd)[:, None]
+        return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+
+
+def _closest_on_triangles(p, a, b, c):
+    """Closest points on triangles (Ericson, Real-Time Collision Detection 5.1.5), broadcast."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.sum(ab * ap, -1), np.sum(ac * ap, -1)
+    bp = p - b
+    d3, d4 = np.sum(ab * bp, -1), np.sum(ac * bp, -1)
+    cp = p - c
+    d5, d6 = np.sum(ab * cp, -1), np.sum(ac * cp, -1)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    denom = np.maximum(va + vb + vc, 1e-30)
+    v, w = vb / denom, vc / denom
+    out = a + v[..., None] * ab + w[..., None] * ac  # interior
+    # Edges, then vertices, overwrite the interior answer where their Voronoi region holds.
+    t_bc = (d4 - d3) / np.maximum((d4 - d3) + (d5 - d6), 1e-30)
+    edge_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+    out = np.where(edge_bc[..., None], b + t_bc[..., None] * (c - b), out)
+    t_ac = d2 / np.maximum(d2 - d6, 1e-30)
+    edge_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    out = np.where(edge_ac[..., None], a + t_ac[..., None] * ac, out)
+    t_ab = d1 / np.maximum(d1 - d3, 1e-30)
+    edge_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+    out = np.where(edge_ab[..., None], a + t_ab[..., None] * ab, out)
+    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
+    return out
+
+
+def _winding_number(p, a, b, c):
+    """Generalised winding number (Jacobson et al. 2013): 1 inside a closed mesh, 0 outside."""
+    ra, rb, rc = a - p, b - p, c - p
+    la, lb, lc = (np.linalg.norm(r, axis=-1) for r in (ra, rb, rc))
+    det = np.sum(ra * np.cross(rb, rc), axis=-1)
+    den = la * lb * lc + np.sum(ra * rb, -1) * lc + np.sum(rb * rc, -1) * la + np.sum(rc * ra, -1) * lb
+    return np.sum(2.0 * np.arctan2(det, den), axis=-1) / (4.0 * np.pi)
+
+
+@dataclass(frozen=True)
+class FingerGrasp:
+    """The result of closing one hand. Angle arrays cover both hands (``hands.DOF_NAMES``); the other
+    hand's entries are the start angles. Per-finger arrays are in ``hands.FINGERS`` order."""
+
+    side: int
+    angles: np.ndarray
+    squeeze_angles: np.ndarray
+    hand_rot: np.ndarray
+    """(30, 4) the contact pose."""
+    squeeze_hand_rot: np.ndarray
+    """(30, 4) the pressed targets (PD targets, not a pose to display)."""
+    tip_clearance_m: np.ndarray
+    min_clearance_m: np.ndarray
+    """Deepest point of each finger's capsules in the contact pose (negative: inside)."""
+    in_contact: np.ndarray
+    thumb_opposition: float
+
+
+class _Hand:
+    """One side's finger geometry against one object, for angle vectors of that hand."""
+
+    def __init__(self, sdf: MeshDistance, wrist_pos: np.ndarray, wrist_rot: np.ndarray, side: int):
+        self.sdf = sdf
+        self.side = side
+        self.wrist_pos = np.tile(np.asarray(wrist_pos, dtype=np.float64), (2, 1))
+        self.wrist_rot = np.tile(np.asarray(wrist_rot, dtype=np.float64), (2, 1))
+        self._t = np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT)
+
+    def clearance(self, angles: np.ndarray, finger: int) -> tuple[np.ndarray, float, np.ndarray]:
+        """Per-segment minimum clearance (3,), fingertip clearance and fingertip point of one finger."""
+        a, b, radius = hands.finger_capsules(self.wrist_pos, self.wrist_rot, hands.angles_to_hand_rot(angles[None])[0])
+        joints = self.side * hands.JOINTS_PER_HAND + 3 * finger + np.arange(3)
+        pts = a[joints, None] + self._t[None, :, None] * (b - a)[joints, None]
+        sd, _ = self.sdf(pts.reshape(-1, 3))
+        seg = (sd.reshape(3, -1) - radius[joints, None]).min(axis=1)
+        tip_clear = float(sd[-1] - radius[joints[-1]])
+        return seg, tip_clear, pts[-1, -1]
+
+
+def _flex_dofs(side: int, finger: int) -> np.ndarray:
+    """(3,) the flexion DoF of each of the finger's joints (the thumb's CMC: its flexion hinge)."""
+    joints = side * hands.JOINTS_PER_HAND + 3 * finger + np.arange(3)
+    return np.array([np.flatnonzero((hands.DOF_JOINT == j) & (hands.DOF_KIND == "flex"))[0] for j in joints])
+
+
+def _curl(hand: _Hand, start: np.ndarray, finger: int, gap_m: float) -> np.ndarray:
+    """Close one finger from ``start``; return its angles at first contact of each phalanx."""
+    dofs = _flex_dofs(hand.side, finger)
+    span = hands.DOF_UPPER_RAD[dofs] - start[dofs]
+    s = np.zeros(3)
+    active = span > 0
+
+    def at(curl):
+        out = start.copy()
+        out[dofs] = start[dofs] + curl * span
+        return out
+
+    def touching(curl, moving):
+        return moving & (hand.clearance(at(curl), finger)[0] < gap_m)
+
+    while active.any():
+        # Segment i moves while any of joints 0..i does; the others' clearances are settled.
+        moving = np.cumsum(active) > 0
+        step = np.where(active, np.minimum(CURL_STEP, 1.0 - s), 0.0)
+        hit = touching(s + step, moving)
+        if not hit.any():
+            s = s + step
+            active &= s < 1.0 - 1e-9
+            continue
+        lo, hi = 0.0, 1.0
+        for _ in range(BISECTION_STEPS):
+            mid = 0.5 * (lo + hi)
+            mid_hit = touching(s + mid * step, moving)
+            if mid_hit.any():
+                hi, hit = mid, mid_hit
+            else:
+                lo = mid
+        s = s + lo * step
+        # A touching phalanx stops itself and every joint proximal to it; distal joints go on.
+        active[: np.flatnonzero(hit).max() + 1] = False
+    return at(s)
+
+
+def _squeeze(hand: _Hand, contact: np.ndarray, finger: int, depth_m: float) -> np.ndarray:
+    dofs = _flex_dofs(hand.side, finger)
+
+    def at(delta):
+        out = contact.copy()
+        out[dofs] = np.minimum(contact[dofs] + delta, hands.DOF_UPPER_RAD[dofs])
+        return out
+
+    lo, hi = 0.0, MAX_SQUEEZE_RAD
+    if hand.clearance(at(hi), finger)[0].min() > -depth_m:
+        return at(hi)
+    for _ in range(2 * BISECTION_STEPS):
+        mid = 0.5 * (lo + hi)
+        if hand.clearance(at(mid), finger)[0].min() > -depth_m:
+            lo = mid
+        else:
+            hi = mid
+    return at(hi)
+
+
+def close_hand(object_mesh: trimesh.Trimesh, wrist_pos: np.ndarray, wrist_rot: np.ndarray, side: str, *,
+               start_angles: np.ndarray | None = None, squeeze_depth_m: float = 0.006, gap_m: float = 0.0005,
+               opposition_levels: int = 5) -> FingerGrasp:
+    """Close one hand's fingers onto an object.
+
+    Args:
+        object_mesh: watertight mesh at its world pose, metres.
+        wrist_pos, wrist_rot: (3,), (4,) world pose of the hand's wrist body (skeleton joint 20 or 21).
+        side: "L" or "R".
+        start_angles: (42,) the open hand to close from (default: flat fingers, abduction and the
+            thumb's twist at zero); a finger that already intersects the object there stays put.
+        squeeze_depth_m: how far inside the surface the squeeze targets put each touching finger's
+            deepest point.
+        gap_m: clearance at which a phalanx counts as touching.
+        opposition_levels: thumb opposition levels tried, evenly from 0 (in the palm plane) to 1.
+    """
+    s = {"L": 0, "R": 1}[side]
+    hand = _Hand(MeshDistance(object_mesh), wrist_pos, wrist_rot, s)
+    start = np.zeros(hands.NUM_FINGER_DOFS) if start_angles is None else np.asarray(start_angles, dtype=np.float64).copy()
+    angles = start.copy()
+    normals = []
+    for f in range(4):
+        closed = _curl(hand, start, f, gap_m)
+        dofs = _flex_dofs(s, f)
+        angles[dofs] = closed[dofs]
+        seg, tip_clear, tip = hand.clearance(angles, f)
+        if TIP_BAND_M[0] <= tip_clear <= TIP_BAND_M[1]:
+            normals.append(hand.sdf.outward_normal(tip[None])[0])
+    thumb = 4
+    cmc = s * hands.JOINTS_PER_HAND + 12
+    abd = np.flatnonzero((hands.DOF_JOINT == cmc) & (hands.DOF_KIND == "abd"))[0]
+    twist = np.flatnonzero((hands.DOF_JOINT == cmc) & (hands.DOF_KIND == "twist"))[0]
+    finger_normal = np.mean(normals, axis=0) if normals else np.zeros(3)
+    best = None
+    for level in np.linspace(0.0, 1.0, opposition_levels):
+        trial = start.copy()
+        trial[abd] = start[abd] + level * THUMB_OPPOSITION_ABD_RAD
+        trial[twist] = start[twist] + level * THUMB_OPPOSITION_TWIST_RAD
+        if hand.clearance(trial, thumb)[0].min() < TIP_BAND_M[0]:
+            continue  # this opposition already drives the thumb into the object
+        closed = _curl(hand, trial, thumb, gap_m)
+        _, tip_clear, tip = hand.clearance(closed, thumb)
+        touching = TIP_BAND_M[0] <= tip_clear <= TIP_BAND_M[1]
+        # Prefer a touching thumb tip whose surface normal opposes the fingers' the most.
+        score = (0 if touching else 1, float(hand.sdf.outward_normal(tip[None])[0] @ finger_normal) if touching else abs(tip_clear))
+        if best is None or score < best[0]:
+            best = (score, closed, level)
+    thumb_dofs = np.flatnonzero(hands.DOF_JOINT // 3 == cmc // 3)
+    opposition = 0.0
+    if best is not None:
+        angles[thumb_dofs] = best[1][thumb_dofs]
+        opposition = float(best[2])
+
+    squeeze = angles.copy()
+    tip_clear = np.empty(5)
+    min_clear = np.empty(5)
+    for f in range(5):
+        seg, tip_clear[f], _ = hand.clearance(angles, f)
+        min_clear[f] = seg.min()
+        if TIP_BAND_M[0] <= tip_clear[f] <= TIP_BAND_M[1] or min_clear[f] < gap_m:
+            dofs = _flex_dofs(s, f)
+            squeeze[dofs] = _squeeze(hand, angles, f, squeeze_depth_m)[dofs]
+    in_contact = (tip_clear >= TIP_BAND_M[0]) & (tip_clear <= TIP_BAND_M[1])
+    return FingerGrasp(side=s, angles=angles, squeeze_angles=squeeze, hand_rot=hands.angles_to_hand_rot(angles[None])[0],
+                       squeeze_hand_rot=hands.angles_to_hand_rot(squeeze[None])[0], tip_clearance_m=tip_clear,
+                       min_clearance_m=min_clear, in_contact=in_contact, thumb_opposition=opposition)
