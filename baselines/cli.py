@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
 
 from zerohoi_env.cli import Command
 
@@ -13,7 +17,8 @@ def register_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", required=True, help="task name or bundle folder")
     p.add_argument("--algo", default="ppo", choices=["ppo"], help="training algorithm (default ppo)")
     p.add_argument("--timesteps", type=int, required=True, help="total env steps (a resumed run continues to this total)")
-    p.add_argument("--out", required=True, help="run folder (checkpoints, curve, TensorBoard); reused to resume")
+    p.add_argument("--out", required=True, help="run folder (checkpoints, curve, TensorBoard); a run folder given again resumes")
+    p.add_argument("--overwrite", action="store_true", help="start afresh over an existing --out (replaced once training ends)")
     p.add_argument("--n-envs", type=int, default=2, help="SubprocVecEnv workers (default 2)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper"], help="hyperparameter preset (default cpu)")
@@ -28,6 +33,7 @@ def register_train(p: argparse.ArgumentParser) -> None:
 
 def run_train(args: argparse.Namespace) -> int:
     from baselines import ppo
+    from zerohoi_env.io import check_output, staged_folder
 
     config = ppo.preset(
         args.preset,
@@ -37,10 +43,11 @@ def run_train(args: argparse.Namespace) -> int:
         init_noise=args.init_noise,
         net_arch=None if args.net_arch is None else [int(x) for x in args.net_arch.split(",")],
     )
-    res = ppo.train(
+    out = Path(args.out)
+    train = lambda folder: ppo.train(
         args.task,
         args.timesteps,
-        args.out,
+        folder,
         n_envs=args.n_envs,
         seed=args.seed,
         config=config,
@@ -48,6 +55,19 @@ def run_train(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         command="zerohoi " + " ".join(sys.argv[1:]),
     )
+    if ppo.is_run_folder(out) and not args.overwrite:
+        res = train(out)
+        if res.trained_timesteps == 0:  # e.g. a resume with the total already reached
+            print(
+                f"{out}: already at {res.num_timesteps} steps (--timesteps {args.timesteps}); nothing to train, raise --timesteps to go on"
+            )
+            return 0
+    else:
+        check_output(out, args.overwrite)
+        # A fresh run over an old one trains beside it: the old run stays until the new one ends.
+        with staged_folder(out) as staging:
+            res = train(staging)
+        res = replace(res, out=out, best_path=out / res.best_path.name, last_path=out / res.last_path.name)
     last = res.curve[-1] if res.curve else {}
     print(
         f"trained {res.num_timesteps} steps in {res.wall_s:.0f} s; last rollout: return {last.get('ep_return_mean', float('nan')):.3f}, "
@@ -77,6 +97,8 @@ def register_eval(p: argparse.ArgumentParser) -> None:
     p.add_argument("--index", type=int, default=0, help="importers: which sequence of the file or folder")
     p.add_argument("--up", choices=["z", "y"], help="generic importer: the file's up axis (default z)")
     p.add_argument("--out", default="zerohoi_eval", help="folder for the motions and metrics (default zerohoi_eval)")
+    p.add_argument("--overwrite", action="store_true", help="replace motions (and --video) of the same task, method and seed")
+    p.add_argument("--strict", action="store_true", help="refuse a PPO policy whose record names another task (default: a warning)")
     p.add_argument("--json", action="store_true", help="print machine-readable results")
 
 
@@ -88,15 +110,75 @@ def _fmt(value) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
-def run_eval(args: argparse.Namespace) -> int:
-    from pathlib import Path
+def _outcome_line(outcome: dict) -> str:
+    """``success`` with its reason: where and why the episode ended, or how far the object ended."""
+    from baselines.rollout import SUCCESS_OBJECT_ERR_M
 
-    from baselines.evaluate import default_motion_path, evaluate
-    from zerohoi_env.io import atomic_write_bytes
+    steps, total = outcome.get("episode_len"), outcome.get("reference_len")
+    err = outcome.get("final_object_pos_err_m")
+    err_text = "n/a" if err is None else f"{100 * err:.1f} cm"
+    limit = f"{100 * SUCCESS_OBJECT_ERR_M:g} cm"
+    if outcome.get("success"):
+        return f"yes (ran to the reference's end, frame {total}; the object ended {err_text} from its reference, within {limit})"
+    if outcome.get("sim_unstable"):
+        return f"no (the simulation went unstable by frame {steps} of {total})"
+    if outcome.get("terminated_early"):
+        reason = TERMINATION_REASONS.get(outcome.get("termination"), str(outcome.get("termination")))
+        return f"no (terminated at frame {steps} of {total}: {reason})"
+    return f"no (ran to the reference's end, frame {total}, but the object ended {err_text} from its reference; success needs less than {limit})"
+
+
+TERMINATION_REASONS = {
+    "fall": "fall, the humanoid fell",
+    "body_deviation": "body_deviation, a body drifted too far from its reference",
+    "object_deviation": "object_deviation, the object drifted too far from its reference",
+    "unstable": "unstable, the simulation diverged",
+}
+"""Plain words for ``outcome["termination"]`` (the env's codes, zerohoi_env.envs.constants.TERMINATIONS)."""
+
+
+def _check_policy_task(method: str, task: str, strict: bool) -> None:
+    """A PPO policy only tracks the task it was trained on: say so when its record names another."""
+    from baselines import ppo
+    from baselines.evaluate import parse_method
+
+    spec = parse_method(method)
+    if spec.kind != "ppo" or not spec.arg:
+        return  # the shipped policy is looked up by the task's own name
+    trained_on = ppo.policy_task(ppo.resolve_checkpoint(spec.arg))
+    if trained_on is None or trained_on == task:
+        return
+    message = f"--method {method}: the policy was trained on task {trained_on}, not {task}"
+    if strict:
+        raise ValueError(message + " (refused by --strict)")
+    print(f"zerohoi eval: warning: {message}; its scores say little about {task}", file=sys.stderr)
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    from types import SimpleNamespace
+
+    from baselines.evaluate import default_motion_path, evaluate, parse_method
+    from zerohoi_env.io import OutputExistsError, atomic_write_bytes, check_output, staged_folder
+    from zerohoi_env.task_index import TaskHeader, find_task
 
     if args.episodes < 1:
         raise ValueError(f"--episodes: expected at least 1, got {args.episodes}")
+    task_dir = find_task(args.task)
+    task_name = TaskHeader.read(task_dir).name
+    _check_policy_task(args.method, task_name, args.strict)
     out = Path(args.out)
+    # The --out folder collects the motions of many evaluations: only the files of this task,
+    # method and seed would be replaced, and those only with --overwrite, checked before running.
+    replace_file = out.exists() and not out.is_dir()
+    if replace_file:
+        check_output(out, args.overwrite)
+    for k in range(args.episodes):
+        planned = default_motion_path(out, SimpleNamespace(task=task_name, method=args.method, seed=args.seed + k))
+        for path in (planned, planned.with_suffix(".json")):
+            if path.exists() and not args.overwrite:
+                raise OutputExistsError(f"--out {out}: {path.name} exists (this task, method and seed); pass --overwrite to replace it")
+    if args.video:
+        check_output(args.video, args.overwrite, flag="--video", folder=False)
     results = []
     for k in range(args.episodes):
         res = evaluate(
@@ -113,17 +195,30 @@ def run_eval(args: argparse.Namespace) -> int:
             index=args.index,
             up=args.up,
         )
-        motion_path = res.motion.save(default_motion_path(out, res))
-        record = {**res.to_json(), "motion_file": str(motion_path)}
-        atomic_write_bytes(motion_path.with_suffix(".json"), (json.dumps(record, indent=2, sort_keys=True) + "\n").encode())
-        results.append(record)
+        results.append(res)
+    # The mesh and task travel with the motion, so that `zerohoi score MOTION` needs no --object.
+    mesh = str((task_dir / "object.obj").resolve())
+    imported = parse_method(args.method).kind in ("chois", "hoidiff", "generic")
+    with staged_folder(out) if replace_file else _as_is(out) as folder:
+        records = []
+        for res in results:
+            motion = res.motion.replace(meta={**res.motion.meta, "task_dir": str(task_dir.resolve())})
+            if not imported:  # an importer's motion keeps the mesh it came with (or none), as eval scored it
+                motion = motion.replace(object_mesh=mesh)
+            written = motion.save(default_motion_path(folder, res))
+            record = {**res.to_json(), "motion_file": str(out / written.name)}
+            atomic_write_bytes(written.with_suffix(".json"), (json.dumps(record, indent=2, sort_keys=True) + "\n").encode())
+            records.append(record)
+    results = records
     if args.json:
         json.dump(results if len(results) > 1 else results[0], sys.stdout, indent=2, sort_keys=True)
         print()
         return 0
     for r in results:
         print(f"{r['task']}  {r['method']}  seed {r['seed']}  ({r['seconds']:.2f} s)  -> {r['motion_file']}")
-        for key in ("success", "episode_len", "label_agreement"):
+        if "success" in r["outcome"]:
+            print(f"  {'success':<18} {_outcome_line(r['outcome'])}")
+        for key in ("episode_len", "label_agreement"):
             if key in r["outcome"]:
                 print(f"  {key:<18} {_fmt(r['outcome'][key])}")
         for name, s in r["scores"].items():
@@ -131,15 +226,24 @@ def run_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _as_is(folder: Path) -> Iterator[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    yield folder
+
+
 def register_export(p: argparse.ArgumentParser) -> None:
     p.add_argument("kind", choices=["chois-waypoints"], help="what to export")
     p.add_argument("task", help="task name or bundle folder")
     p.add_argument("--out", required=True, help="output file (.json)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
 
 
 def run_export(args: argparse.Namespace) -> int:
     from baselines.export import write_chois_waypoints
+    from zerohoi_env.io import check_output
 
+    check_output(args.out, args.overwrite, folder=False)
     print(f"wrote {write_chois_waypoints(args.task, args.out)}")
     return 0
 

@@ -369,9 +369,7 @@ def load_policy(path: str | os.PathLike, deterministic: bool = True, seed: int =
     """
     import torch
 
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint: {path}: no such file")
+    path = resolve_checkpoint(path)
     if path.suffix == ".pt":
         meta_path = path.with_suffix(".json")
         if not meta_path.is_file():
@@ -413,6 +411,41 @@ def load_policy(path: str | os.PathLike, deterministic: bool = True, seed: int =
     raise ValueError(f"checkpoint: expected a .pt policy or an SB3 .zip checkpoint, got {path}")
 
 
+def is_run_folder(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a :func:`train` run folder (which ``zerohoi train`` resumes)."""
+    return (Path(path) / "config.json").is_file() and (Path(path) / "curve.json").is_file()
+
+
+def resolve_checkpoint(path: str | os.PathLike) -> Path:
+    """The policy file of ``ppo:PATH``: the file itself, or a run folder's ``best.pt``."""
+    path = Path(path)
+    if path.is_dir():
+        if (path / "best.pt").is_file():
+            return path / "best.pt"
+        what = "a run folder with no best.pt yet" if is_run_folder(path) else "a folder, not a zerohoi train run (no best.pt)"
+        raise FileNotFoundError(f"checkpoint: {path}: {what}")
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint: {path}: no such file or run folder")
+    return path
+
+
+def policy_task(path: str | os.PathLike) -> str | None:
+    """The task a policy file was trained on, from its record (``.pt``: its JSON; ``.zip``: the run's
+    ``curve.json``), as a task name; None when nothing records it."""
+    path = Path(path)
+    records = [path.with_suffix(".json")] if path.suffix == ".pt" else [p / "curve.json" for p in (path.parent, path.parent.parent)]
+    for record in records:
+        if record.is_file():
+            try:
+                data = json.loads(record.read_text())
+            except (OSError, json.JSONDecodeError):
+                return None
+            task = (data.get("record") or {}).get("task") if path.suffix == ".pt" else data.get("task")
+            # train() records the --task as given: a name or a bundle folder, which is named by the task
+            return Path(task).name if isinstance(task, str) and task else None
+    return None
+
+
 class _SB3Actor:
     """The mean action of an SB3 policy as a torch callable."""
 
@@ -433,6 +466,8 @@ class TrainResult:
     curve: list[dict]
     best_path: Path
     last_path: Path
+    trained_timesteps: int = 0
+    """Steps trained by this call (0 when a resumed run had already reached ``timesteps``)."""
 
 
 def _save_json(path: Path, data: Any) -> None:
@@ -539,7 +574,8 @@ def train(
                 save_all(tag_best=better)
                 self.last_save = self.model.num_timesteps
 
-    remaining = timesteps - model.num_timesteps
+    start_timesteps = int(model.num_timesteps)
+    remaining = timesteps - start_timesteps
     try:
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=_Curve(), reset_num_timesteps=False, progress_bar=progress, tb_log_name="ppo")
@@ -559,4 +595,5 @@ def train(
         curve=state["rows"],
         best_path=out / "best.pt",
         last_path=out / "last.pt",
+        trained_timesteps=int(model.num_timesteps) - start_timesteps,
     )

@@ -26,6 +26,8 @@ The outcome of an episode (the paper's physics-stage questions):
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,8 +70,16 @@ def _action_space_sampler(env, seed: int) -> Policy:
 
 
 def load_callable(spec: str) -> Policy:
-    """The callable named ``module:function``, with a clear error when it cannot be imported."""
+    """The callable named ``module:function``, with a clear error when it cannot be imported.
+
+    Modules are also looked up in the current folder, as ``python -m`` would: a console script
+    such as ``zerohoi`` does not put it on ``sys.path``, and ``mypkg.policy:act`` next to you
+    should work without ``PYTHONPATH=.``.
+    """
     module_name, _, attr = spec.partition(":")
+    cwd = os.getcwd()
+    if cwd not in sys.path and "" not in sys.path:
+        sys.path.append(cwd)
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
@@ -102,11 +112,24 @@ def make_policy(spec, task_name: str, seed: int = 0, deterministic: bool = True)
     raise ValueError(f"method: {spec.kind!r} is not a physics method")
 
 
+def check_video_path(path: str | Path) -> Path:
+    """``path`` once a file can be created there (checked before a rollout, not after it), else a
+    ValueError that names the path and the reason: a codec is blamed only when it is the codec."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.touch()
+        tmp.unlink()
+    except OSError as exc:
+        raise ValueError(f"video: cannot write {path} ({exc.strerror or exc})") from None
+    return path
+
+
 def _write_video(frames: list[np.ndarray], path: str | Path, fps: float) -> None:
     import cv2
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = check_video_path(path)
     height, width = frames[0].shape[:2]
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
@@ -127,6 +150,8 @@ def run_episode(
     video: str | None = None,
 ) -> Episode:
     """One episode of the loaded task from ``reset(seed=seed)`` to termination or the reference's end."""
+    if video:
+        check_video_path(video)
     env = make_env(bundle, action_mode=action_mode, init_noise=init_noise, render_mode="rgb_array" if video else None)
     try:
         if policy == "random":

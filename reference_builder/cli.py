@@ -13,7 +13,8 @@ from zerohoi_env.cli import Command
 
 def register_build(p: argparse.ArgumentParser) -> None:
     p.add_argument("prompt", help='the interaction, e.g. "a man is lifting a barbell with both hands"')
-    p.add_argument("--out", required=True, help="bundle folder to write (replaced atomically)")
+    p.add_argument("--out", required=True, help="bundle folder to write (an existing one only with --overwrite)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out or --preview (atomically, once the build is done)")
     p.add_argument("--name", help="task name (default: from the --out folder name)")
     p.add_argument("--object", dest="object_mesh", metavar="MESH", help="your own object mesh (obj, ply, stl, glb, off)")
     p.add_argument("--category", help="object category of --object (its size and grasp); default: from the prompt")
@@ -48,7 +49,13 @@ def register_build(p: argparse.ArgumentParser) -> None:
 
 def run_build(args: argparse.Namespace) -> int:
     from reference_builder.pipeline import BuildConfig, build
+    from zerohoi_env.io import check_output
 
+    # Checked before the build, not after: a build takes minutes, and its end is no time to learn
+    # that the folder was taken.
+    check_output(args.out, args.overwrite)
+    if args.preview:
+        check_output(args.preview, args.overwrite, flag="--preview", folder=False)
     fields = {k: v for k, v in vars(args).items() if k in BuildConfig.__dataclass_fields__}
     cfg = BuildConfig(**fields, progress=not args.quiet)
     result = build(args.prompt, cfg)
