@@ -47,8 +47,9 @@ WRIST_BODIES = (L_WRIST, R_WRIST)
 """The skeleton body each hand's fingers hang off (left, right)."""
 DENSITY_KG_M3 = 1000.0
 FINGER_ARMATURE_KG_M2 = 0.002
-"""Armature of every finger hinge: the phalanges alone (about 1e-5 kg m^2) would need a far smaller
-time step than the body's 1/150 s at these gains; this keeps kp / armature below (150 rad/s)^2 / 4."""
+"""Armature of every finger hinge, kg m^2. The phalanges' own inertia (about 1e-5 kg m^2) is far
+too small for the body's 1/150 s step at these gains; with this the stiffest hinge (kp 12) has
+sqrt(kp / armature) = 77 rad/s, 0.5 rad per step. Other values are untried."""
 
 # Directions in the left wrist frame: fingers along +y, palm normal -z, thumb side +x.
 _THUMB_DIR = np.array([0.62, 0.78, -0.02]) / np.linalg.norm([0.62, 0.78, -0.02])
@@ -101,7 +102,7 @@ HAND_TABLE: tuple[FingerJoint, ...] = (
     *_finger("Pinky", (-0.053, 0.072, -0.013), (0.033, 0.020, 0.015), (0.0085, 0.0078, 0.0072), (-30.0, 10.0), (22.0, 30.0, 15.0)),
     *_finger("Ring", (-0.034, 0.080, -0.012), (0.042, 0.027, 0.017), (0.0095, 0.0088, 0.0080), (-20.0, 10.0), (18.0, 28.0, 14.0)),
     # Thumb: CMC saddle joint with an opposition twist (3 DoF), MCP and IP flexion (1 each).
-    FingerJoint("Thumb1", (0.014, 0.016, -0.012), ("abd", "flex", "twist"), ((-15.0, 70.0), (-20.0, 50.0), (-20.0, 45.0)),
+    FingerJoint("Thumb1", (0.014, 0.016, -0.011), ("abd", "flex", "twist"), ((-15.0, 70.0), (-20.0, 50.0), (-20.0, 45.0)),
                 (20.0, 10.0, 10.0), 12.0, 0.20, 6.0, 0.0120),
     FingerJoint("Thumb2", tuple(_THUMB_LENGTHS_M[0] * _THUMB_DIR), ("flex",), ((-10.0, 60.0),), (10.0,), 8.0, 0.15, 4.0, 0.0105),
     FingerJoint("Thumb3", tuple(_THUMB_LENGTHS_M[1] * _THUMB_DIR), ("flex",), ((-20.0, 80.0),), (10.0,), 4.0, 0.08, 2.0, 0.0095),
@@ -129,9 +130,10 @@ PALM_FACE_DEPTH_M = float(PALM_BOX_HALF_M[2] - PALM_BOX_CENTER_LEFT_M[2])
 
 FOREARM_TAPER = ((0.10, 0.45, 0.036), (0.45, 0.93, 0.022))
 """Proposed forearm (Elbow body) capsules: (start, end) as fractions of the elbow-to-wrist bone and
-the radius in metres. The wrist-side capsule is no thicker than the palm's face depth, so a palm
-laid flat on a surface leaves the last 14 cm of the forearm within 2.4 mm of that plane (the
-forearm bone sinks 8 mm toward the elbow) instead of the single 4 cm capsule's 1.6 cm under it."""
+the radius in metres. With the wrist straight and the palm laid flat on a surface, the wrist-side
+capsule (its last 12 cm) stays within 2.4 mm of that plane (the bone sinks 8 mm toward the elbow),
+where today's single 4 cm capsule lies 2.1 cm under the palm face; the elbow-side 3.6 cm capsule
+still dips 1.9 cm, so a palm-flat reference needs about 8 degrees of wrist extension to clear it."""
 
 MIRROR = np.diag([1.0, -1.0, 1.0])
 
