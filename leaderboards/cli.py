@@ -6,6 +6,7 @@ Only argparse is imported at module level; everything else is imported when a co
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shlex
@@ -92,7 +93,13 @@ def register_benchmark(p: argparse.ArgumentParser) -> None:
         help="run a local Ray with the real HOME (default: a temporary HOME that stops Ray's cloud-metadata probe)",
     )
     p.add_argument("--db", default=DEFAULT_DB, help=f"results database (default {DEFAULT_DB})")
-    p.add_argument("--out", default="report", help="report folder: index.html, leaderboard.md, rollouts/ (default report; '' for none)")
+    p.add_argument(
+        "--out",
+        default="report",
+        help="report folder: index.html, leaderboard.md, rollouts/ (default report; '' for none); an earlier report there is "
+        "updated, anything else kept unless --overwrite",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace an --out that is not a zerohoi report (once the run ends)")
     p.add_argument("--no-rollouts", action="store_true", help="do not save rollout motions")
     p.add_argument(
         "--videos",
@@ -110,6 +117,25 @@ def register_benchmark(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--all-metrics", action="store_true", help="print every metric, not only FS, IV, CP, success")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _is_report(path: Path) -> bool:
+    return (path / "index.html").is_file() and (path / "leaderboard.md").is_file()
+
+
+def _report_target(out: str | None, overwrite: bool):
+    """How to write a report to ``out``: an earlier report is updated in place (its rollouts and
+    videos stay, the pages are rewritten from the database, which holds every run); anything else
+    there is refused unless ``overwrite``, then replaced only once the new report is complete."""
+    from zerohoi_env.io import check_output, set_aside
+
+    if out is None:
+        return contextlib.nullcontext()
+    path = Path(out)
+    if path.is_dir() and _is_report(path):
+        return contextlib.nullcontext()
+    check_output(path, overwrite)
+    return set_aside(path)
 
 
 def run_benchmark(args: argparse.Namespace) -> int:
@@ -137,14 +163,15 @@ def run_benchmark(args: argparse.Namespace) -> int:
         ray_memory_mb=args.ray_memory_mb,
     )
     start = time.perf_counter()
-    outcome = run(cfg, _command_line(args, "benchmark"), progress=not args.no_progress)
-    elapsed = time.perf_counter() - start
-    tasks = sorted({j.task for j in outcome.jobs})
-    with Store(cfg.db) as store:
-        board = aggregate.build(store.latest_results(methods=outcome.methods, tasks=tasks), methods=outcome.methods)
-        failed = [j for j in store.jobs(outcome.run_id) if j["status"] == "failed"]
-        if cfg.out is not None:
-            paths = report.write_report(cfg.out, board, store.runs(), store.artefacts(latest_only=True), failed)
+    with _report_target(cfg.out, args.overwrite):
+        outcome = run(cfg, _command_line(args, "benchmark"), progress=not args.no_progress)
+        elapsed = time.perf_counter() - start
+        tasks = sorted({j.task for j in outcome.jobs})
+        with Store(cfg.db) as store:
+            board = aggregate.build(store.latest_results(methods=outcome.methods, tasks=tasks), methods=outcome.methods)
+            failed = [j for j in store.jobs(outcome.run_id) if j["status"] == "failed"]
+            if cfg.out is not None:
+                paths = report.write_report(cfg.out, board, store.runs(), store.artefacts(latest_only=True), failed)
     metrics = None if args.all_metrics else [m for m in TERMINAL_METRICS if m in board.metric_names]
     print(report.markdown(board, metrics=metrics, failed_jobs=failed))
     print(
@@ -165,7 +192,8 @@ def register_leaderboard(p: argparse.ArgumentParser) -> None:
     show.add_argument("--methods", type=_csv, default=None)
     show.add_argument("--tasks", type=_csv, default=None)
     show.add_argument("--all-metrics", action="store_true")
-    show.add_argument("--out", default=None, help="also write index.html and leaderboard.md here")
+    show.add_argument("--out", default=None, help="also write index.html and leaderboard.md here (an earlier report is updated)")
+    show.add_argument("--overwrite", action="store_true", help="replace an --out that is not a zerohoi report")
 
     check = sub.add_parser("check", help="regression gate: current results against a committed baseline")
     check.add_argument("--baseline", default=DEFAULT_BASELINE, help="baseline JSON (default: the committed one)")
@@ -184,6 +212,7 @@ def register_leaderboard(p: argparse.ArgumentParser) -> None:
     export.add_argument("--format", choices=("json", "csv"), default="json")
     export.add_argument("--latest", action="store_true", help="CSV: only the current result per job")
     export.add_argument("-o", "--output", default=None, help="file to write (default: stdout)")
+    export.add_argument("--overwrite", action="store_true", help="replace an existing --output file")
 
     imp = sub.add_parser("import", help="add the runs of a JSON export to a database")
     imp.add_argument("file")
@@ -205,7 +234,7 @@ def run_leaderboard(args: argparse.Namespace) -> int:
 def _show(args) -> int:
     from leaderboards import aggregate, report
 
-    with _existing_db(args.db) as store:
+    with _existing_db(args.db) as store, _report_target(args.out or None, args.overwrite):
         board = aggregate.build(store.latest_results(methods=args.methods, tasks=args.tasks), methods=args.methods)
         failed = [
             j
@@ -244,8 +273,10 @@ def _check(args) -> int:
 
 
 def _export(args) -> int:
-    from zerohoi_env.io import atomic_write_text
+    from zerohoi_env.io import atomic_write_text, check_output
 
+    if args.output:
+        check_output(args.output, args.overwrite, flag="--output", folder=False)
     with _existing_db(args.db) as store:
         text = json.dumps(store.export_json(), indent=1) + "\n" if args.format == "json" else store.export_csv(latest_only=args.latest)
     if args.output:
@@ -264,7 +295,9 @@ def _import(args) -> int:
         raise StoreError(f"{args.file}: not a readable JSON export ({exc})") from exc
     with Store(args.db) as store:
         ids = store.import_json(data)
-    print(f"imported {len(ids)} runs into {args.db}")
+    runs = data.get("runs") if isinstance(data, dict) else None
+    known = len(runs) - len(ids) if isinstance(runs, list) else 0
+    print(f"imported {len(ids)} runs into {args.db}" + (f" ({known} already there, skipped)" if known else ""))
     return 0
 
 

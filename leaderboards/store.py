@@ -469,13 +469,23 @@ class Store:
         return {"format": EXPORT_FORMAT, "schema_version": SCHEMA_VERSION, "runs": runs}
 
     def import_json(self, data: Mapping) -> list[int]:
-        """Add the runs of an ``export_json`` document as new runs; returns their new ids."""
+        """Add the runs of an ``export_json`` document as new runs; returns their new ids. Runs
+        already in the store (same host, pid, start time, command and config) are skipped, so
+        importing a file twice is the same as importing it once."""
         if not isinstance(data, Mapping) or data.get("format") != EXPORT_FORMAT:
             raise StoreError(f"import: expected a JSON export with format {EXPORT_FORMAT!r}")
         new_ids = []
         try:
             with self.transaction() as c:
                 for run in data["runs"]:
+                    # A run is the same run when it started on the same host, in the same process,
+                    # at the same second with the same command: importing it again adds nothing.
+                    same = c.execute(
+                        "SELECT id FROM runs WHERE host = ? AND pid = ? AND started_at = ? AND command = ? AND config_hash = ?",
+                        (run["host"], int(run["pid"]), run["started_at"], run["command"], run["config_hash"]),
+                    ).fetchone()
+                    if same is not None:
+                        continue
                     cur = c.execute(
                         "INSERT INTO runs (command, code_version, package_versions, config, config_hash,"
                         " host, pid, started_at, finished_at, status) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",

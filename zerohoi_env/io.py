@@ -134,10 +134,7 @@ def _swap_in(staged: Path, path: Path) -> None:
             os.replace(old, path)
         raise
     if old is not None:
-        if old.is_dir() and not old.is_symlink():
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            old.unlink(missing_ok=True)
+        _remove(old)
 
 
 @contextlib.contextmanager
@@ -166,3 +163,31 @@ def atomic_write_folder(path: str | os.PathLike, files: dict[str, bytes]) -> Pat
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(data)
     return path
+
+
+@contextlib.contextmanager
+def set_aside(path: str | os.PathLike) -> Iterator[Path]:
+    """Move whatever is at ``path`` to a hidden sibling for the block, so that a writer which needs
+    the real path while it works can start afresh there: the old content is removed when the block
+    ends without an error, and put back (the new, partial one removed) when it fails."""
+    path = Path(path)
+    aside = path.with_name(f".{path.name}.replaced-{os.getpid()}")
+    moved = path.exists() or path.is_symlink()
+    if moved:
+        os.replace(path, aside)
+    try:
+        yield path
+    except BaseException:
+        if moved:
+            _remove(path)
+            os.replace(aside, path)
+        raise
+    if moved:
+        _remove(aside)
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    elif path.exists() or path.is_symlink():
+        path.unlink()
