@@ -96,6 +96,18 @@ def register_eval(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=float, help="importers: the file's frame rate (HOI-Diff default 20)")
     p.add_argument("--index", type=int, default=0, help="importers: which sequence of the file or folder")
     p.add_argument("--up", choices=["z", "y"], help="generic importer: the file's up axis (default z)")
+    p.add_argument("--ground-truth", action="store_true", help="CHOIS importer: read CHOIS's ground truth (gt npz, *_gt meshes)")
+    p.add_argument("--joint-regressor", help="CHOIS importer: SMPL-X model .npz (J_regressor) for results without npz")
+    p.add_argument("--hoidiff-version", choices=["2024", "head"], help="HOI-Diff importer: the release that wrote the file")
+    p.add_argument(
+        "--align",
+        choices=["none", "first-frame", "procrustes"],
+        default="none",
+        help="importers: put the motion in the task's frame (tracking metrics need it; default none)",
+    )
+    p.add_argument(
+        "--refine", choices=["pd", "track", "track:test"], help="importers: refine the motion in physics, FS/IV/CP before and after"
+    )
     p.add_argument("--out", default="zerohoi_eval", help="folder for the motions and metrics (default zerohoi_eval)")
     p.add_argument("--overwrite", action="store_true", help="replace motions (and --video) of the same task, method and seed")
     p.add_argument("--strict", action="store_true", help="refuse a PPO policy whose record names another task (default: a warning)")
@@ -194,6 +206,11 @@ def run_eval(args: argparse.Namespace) -> int:
             fps=args.fps,
             index=args.index,
             up=args.up,
+            ground_truth=args.ground_truth,
+            joint_regressor=args.joint_regressor,
+            hoidiff_version=args.hoidiff_version,
+            align=args.align,
+            refine=args.refine,
         )
         results.append(res)
     # The mesh and task travel with the motion, so that `zerohoi score MOTION` needs no --object.
@@ -221,8 +238,19 @@ def run_eval(args: argparse.Namespace) -> int:
         for key in ("episode_len", "label_agreement"):
             if key in r["outcome"]:
                 print(f"  {key:<18} {_fmt(r['outcome'][key])}")
+        for text in r.get("warnings", []):
+            print(f"  warning: {text}")
+        not_comparable = r.get("not_comparable", {})
         for name, s in r["scores"].items():
-            print(f"  {name:<18} {_fmt(s['value']):>10} {s['unit']:<9} {s['definition']}")
+            value = "not comparable" if name in not_comparable else _fmt(s["value"])
+            print(f"  {name:<18} {value:>10} {s['unit']:<9} {s['definition']}")
+        if not_comparable:
+            print(f"  ({next(iter(not_comparable.values()))})")
+        if "refined" in r:
+            ref = r["refined"]
+            print(f"  refined in physics ({ref['mode']}):  {'imported':>10} {'refined':>10}")
+            for name in ref["before"]:
+                print(f"  {name:<18} {_fmt(ref['before'][name]):>10} {_fmt(ref['after'][name]):>10} {r['scores'][name]['unit']}")
     return 0
 
 

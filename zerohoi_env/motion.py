@@ -32,6 +32,26 @@ class MotionFormatError(ValueError):
     """A motion's arrays or file are malformed. The message names the field and the first bad frame."""
 
 
+def _is_mesh(value: Any) -> bool:
+    # Duck-typed so that the core does not import trimesh for a type check.
+    return hasattr(value, "vertices") and hasattr(value, "faces") and not isinstance(value, (str, os.PathLike))
+
+
+def _scalar(members: dict, key: str, path: Path, kind: type):
+    """A 0-d (or one-element) member as ``kind`` (float, int or str), else a MotionFormatError."""
+    value = np.asarray(members[key])
+    if value.size != 1:
+        raise MotionFormatError(f"{path}: {key}: expected a scalar, got an array of shape {_shape_str(value.shape)}")
+    item = value.reshape(-1)[0]
+    if kind is str:
+        if value.dtype.kind != "U":
+            raise MotionFormatError(f"{path}: {key}: expected a string, got dtype {value.dtype}")
+        return str(item)
+    if value.dtype.kind not in "biuf" or (kind is int and value.dtype.kind == "f" and item != int(item)):
+        raise MotionFormatError(f"{path}: {key}: expected {'an integer' if kind is int else 'a number'}, got {item!r}")
+    return kind(item)
+
+
 def _shape_str(shape: tuple) -> str:
     return "(" + ", ".join(str(s) for s in shape) + ")"
 
@@ -74,7 +94,8 @@ class HOIMotion:
             rotations are given; the only human data for joints-only methods. When both are given
             (a retargeted import) the given joints are what the metrics score.
         object_pos, object_rot: (T, 3) and (T, 4) object pose, ``world = R(q) @ v_local + p``.
-        object_mesh: path of the object mesh the pose refers to (informational), or None.
+        object_mesh: the object mesh the pose refers to: its path, or a ``trimesh.Trimesh`` held in
+            memory (the Python API's meshes; not written by :meth:`save`), or None.
         contact_forces: (T, 24, 3) force in newtons that the object exerts on each body (simulated
             rollouts only).
         meta: JSON-serialisable provenance (method, prompt, seed, source file, versions).
@@ -120,8 +141,8 @@ class HOIMotion:
             contact_forces = _check_array("contact_forces", contact_forces, (NUM_BODIES, 3), num_frames)
         if num_frames < 2:
             raise MotionFormatError(f"T: a motion needs at least 2 frames, got {num_frames}")
-        if object_mesh is not None and not isinstance(object_mesh, (str, os.PathLike)):
-            raise MotionFormatError(f"object_mesh: expected a path or None, got {type(object_mesh).__name__}")
+        if object_mesh is not None and not isinstance(object_mesh, (str, os.PathLike)) and not _is_mesh(object_mesh):
+            raise MotionFormatError(f"object_mesh: expected a path, a trimesh.Trimesh or None, got {type(object_mesh).__name__}")
         meta = dict(meta or {})
         try:
             json.dumps(meta)
@@ -135,7 +156,7 @@ class HOIMotion:
         self._fk: tuple[np.ndarray, np.ndarray] | None = None
         self.object_pos = object_pos
         self.object_rot = object_rot
-        self.object_mesh = None if object_mesh is None else str(object_mesh)
+        self.object_mesh = object_mesh if object_mesh is None or _is_mesh(object_mesh) else str(object_mesh)
         self.contact_forces = contact_forces
         self.meta = meta
 
@@ -290,7 +311,7 @@ class HOIMotion:
             "fps": np.array(self.fps, dtype=np.float64),
             "meta": np.array(json.dumps(self.meta, sort_keys=True)),
         }
-        if self.object_mesh is not None:
+        if isinstance(self.object_mesh, str):
             members["object_mesh"] = np.array(self.object_mesh)
         for key in self._ARRAY_FIELDS:
             value = self._joints if key == "joints" else getattr(self, key)
@@ -313,19 +334,22 @@ class HOIMotion:
         members = read_npz_file(path, MotionFormatError)
         if "schema_version" not in members:
             raise MotionFormatError(f"{path}: schema_version: missing (not a zerohoi motion file)")
-        version = int(members["schema_version"])
+        version = _scalar(members, "schema_version", path, int)
         if version != SCHEMA_VERSION:
             raise MotionFormatError(f"{path}: schema_version: unknown version {version} (this zerohoi reads {SCHEMA_VERSION})")
         if "fps" not in members:
             raise MotionFormatError(f"{path}: fps: missing")
+        fps = _scalar(members, "fps", path, float)
         try:
-            meta = json.loads(str(members["meta"])) if "meta" in members else {}
+            meta = json.loads(_scalar(members, "meta", path, str)) if "meta" in members else {}
         except json.JSONDecodeError as exc:
             raise MotionFormatError(f"{path}: meta: invalid JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise MotionFormatError(f"{path}: meta: expected a JSON object, got {type(meta).__name__}")
         arrays = {k: members[k] for k in cls._ARRAY_FIELDS if k in members}
-        mesh = str(members["object_mesh"]) if "object_mesh" in members else None
+        mesh = _scalar(members, "object_mesh", path, str) if "object_mesh" in members else None
         try:
-            return cls(fps=float(members["fps"]), object_mesh=mesh, meta=meta, **arrays)
+            return cls(fps=fps, object_mesh=mesh, meta=meta, **arrays)
         except MotionFormatError as exc:
             raise MotionFormatError(f"{path}: {exc}") from None
 

@@ -7,26 +7,30 @@ Motion files for the motion-prior stage (``zerohoi build --motion FILE``):
 
 Other methods' results (``zerohoi eval --method chois:DIR`` and friends):
 
-- :func:`load_chois`: CHOIS ``<seq>.npz`` (``global_jpos``) plus its per-frame object meshes.
-- :func:`load_hoidiff`: HOI-Diff ``results.npy``, read with a restricted unpickler.
+- :func:`load_chois`: CHOIS's results folder (``res_npz_files/<set>/<seq>.npz`` with
+  ``global_jpos``, and the per-sequence mesh folders that give the object's poses).
+- :func:`load_hoidiff`: HOI-Diff ``results.npy`` (2024 release or head), read with a restricted
+  unpickler.
 - :func:`load_generic`: joints (T, 24|22, 3) with optional object poses, axis convention and fps
   given by the caller.
 
 The results are joints-only; :func:`retarget_motion` (:mod:`.retarget`, the one joints-to-rotations
 solver) adds skeleton rotations so that any of them can be tracked in the simulator. The axis
-conventions, the frame rate and the floor rule are stated once, in :mod:`.common`.
+conventions, the frame rate and the floor rule are stated once, in :mod:`.common`. Imported
+motions stay in the peer's frame; :func:`align_motion` (:mod:`.align`) puts one in a task's.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from zerohoi_env.formats.align import ALIGN_MODES, align_motion
 from zerohoi_env.formats.amass import load_amass
 from zerohoi_env.formats.bvh import load_bvh
 from zerohoi_env.formats.chois import load_chois
 from zerohoi_env.formats.common import MotionImportError
 from zerohoi_env.formats.generic import load_generic
-from zerohoi_env.formats.hoidiff import HOIDIFF_FPS, load_hoidiff
+from zerohoi_env.formats.hoidiff import HOIDIFF_FPS, HOIDIFF_VERSIONS, load_hoidiff
 from zerohoi_env.formats.humanml3d import load_humanml3d
 from zerohoi_env.formats.retarget import RetargetConfig, retarget, retarget_motion
 from zerohoi_env.formats.safe_pickle import UnsafePickleError
@@ -64,11 +68,14 @@ def load_motion_file(path: str | Path, fmt: str | None = None, scale: float | No
 
 
 __all__ = [
+    "ALIGN_MODES",
     "HOIDIFF_FPS",
+    "HOIDIFF_VERSIONS",
     "MOTION_FORMATS",
     "MotionImportError",
     "RetargetConfig",
     "UnsafePickleError",
+    "align_motion",
     "guess_format",
     "load_amass",
     "load_bvh",

@@ -1,5 +1,5 @@
 """What every reader shares: the axis conventions, the frame rate, the floor, the two hand joints,
-mesh lookup and the one error type."""
+mesh lookup, numeric checks of foreign arrays and the one error type."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from zerohoi_env import rotations as rot
-from zerohoi_env.motion import HOIMotion
+from zerohoi_env.motion import HOIMotion, MotionFormatError
 from zerohoi_env.objects import MESH_SUFFIXES
 from zerohoi_env.skeleton import (
     ANKLE_HEIGHT_M,
@@ -24,6 +24,7 @@ from zerohoi_env.skeleton import (
     R_WRIST,
     REST_OFFSETS,
     forward_kinematics,
+    rest_pose,
 )
 from zerohoi_env.task_index import REFERENCE_FPS
 
@@ -34,7 +35,7 @@ The SMPL canonical frame (AMASS bodies, HumanML3D, HOI-Diff) and BVH files share
 Y_UP_TO_Z_UP_QUAT = rot.from_matrix(Y_UP_TO_Z_UP)
 
 
-class MotionImportError(ValueError):
+class MotionImportError(MotionFormatError):
     """A motion file that cannot be imported; the message names the file and the problem."""
 
 
@@ -84,13 +85,43 @@ def find_mesh(mesh_dir: str | os.PathLike, name: str) -> Path:
     """``mesh_dir/<name>.<ext>`` or ``mesh_dir/<name>/<name>.<ext>`` (BEHAVE's layout)."""
     mesh_dir = Path(mesh_dir)
     if not mesh_dir.is_dir():
-        raise FileNotFoundError(f"mesh_dir: {mesh_dir} is not a folder")
+        raise MotionImportError(f"mesh_dir: {mesh_dir} is not a folder")
     for folder in (mesh_dir, mesh_dir / name):
         for suffix in MESH_SUFFIXES:
             candidate = folder / f"{name}{suffix}"
             if candidate.is_file():
                 return candidate
-    raise FileNotFoundError(f"mesh_dir: no mesh for object {name!r} in {mesh_dir} (looked for {name}.obj/.ply/... and {name}/{name}.*)")
+    raise MotionImportError(f"mesh_dir: no mesh for object {name!r} in {mesh_dir} (looked for {name}.obj/.ply/... and {name}/{name}.*)")
+
+
+def numeric_array(value, name: str, ndim: int | None = None) -> np.ndarray:
+    """``value`` as a finite float64 array, or :class:`MotionImportError` naming ``name``: foreign
+    files hold whatever their writer put there (strings, ragged lists, objects, NaN)."""
+    try:
+        arr = np.asarray(value)
+        kind = arr.dtype.kind
+        arr = arr.astype(np.float64) if kind in "biuf" else None
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise MotionImportError(f"{name}: not a numeric array ({type(exc).__name__}: {exc})") from None
+    if arr is None:
+        raise MotionImportError(f"{name}: expected numbers, got an array of dtype {np.asarray(value).dtype}")
+    if ndim is not None and arr.ndim != ndim:
+        raise MotionImportError(f"{name}: expected {ndim} dimensions, got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise MotionImportError(f"{name}: holds NaN or inf")
+    return arr
+
+
+def _rest_lowest_joint_height() -> float:
+    root, local = rest_pose(1)
+    joints, _ = forward_kinematics(root, local)
+    return float(joints[0, :, 2].min())
+
+
+LOWEST_JOINT_HEIGHT_M = _rest_lowest_joint_height()
+"""Height of the lowest joint (the toes) of our standing rest pose, 2.8 cm: the floor convention of
+this project and of CHOIS (the toe joints sit above the floor, not on it). Readers of sources that
+put the lowest joint at height 0 (HumanML3D, HOI-Diff) lift their motions by this much."""
 
 
 def at_reference_fps(motion: HOIMotion) -> HOIMotion:
