@@ -12,7 +12,7 @@ import trimesh
 from tests.zerohoi_env.formats.conftest import asymmetric_object, known_motion, object_track
 from zerohoi_env import rotations as rot
 from zerohoi_env.formats import UnsafePickleError, load_chois, load_generic, load_hoidiff
-from zerohoi_env.formats.common import HAND_OFFSET_M, Y_UP_TO_Z_UP
+from zerohoi_env.formats.common import HAND_OFFSET_M, LOWEST_JOINT_HEIGHT_M, Y_UP_TO_Z_UP
 from zerohoi_env.formats.safe_pickle import load_pickled_npy
 
 
@@ -114,13 +114,14 @@ def test_hoidiff_results_convert_to_z_up_with_hands_and_object(tmp_path):
     verts = np.asarray(trimesh.load(tmp_path / "meshes" / "boxlarge.obj", process=False).vertices)
     for m, (joints, _, _, r_yup, t_yup) in zip(motions, truth):
         n = m.num_frames
-        np.testing.assert_allclose(m.joints[:, :22], joints[:n, :22], atol=1e-5)
+        lift = np.array([0.0, 0.0, LOWEST_JOINT_HEIGHT_M])  # HOI-Diff's floor (lowest joint at 0) to ours
+        np.testing.assert_allclose(m.joints[:, :22], joints[:n, :22] + lift, atol=1e-5)
         fore = m.joints[:, 21] - m.joints[:, 19]
         np.testing.assert_allclose(
             m.joints[:, 23], m.joints[:, 21] + HAND_OFFSET_M * fore / np.linalg.norm(fore, axis=-1, keepdims=True), atol=1e-9
         )
         # World points by HOI-Diff's own rule, then rotated to z up.
-        want = ((verts - verts.mean(axis=0)) @ np.transpose(r_yup[:n], (0, 2, 1)) + t_yup[:n, None]) @ Y_UP_TO_Z_UP.T
+        want = ((verts - verts.mean(axis=0)) @ np.transpose(r_yup[:n], (0, 2, 1)) + t_yup[:n, None]) @ Y_UP_TO_Z_UP.T + lift
         np.testing.assert_allclose(m.object_vertices(verts), want, atol=1e-4)
         assert m.meta["text"] == "a person lifts a box" and m.object_mesh.endswith("boxlarge.obj")
 
