@@ -26,7 +26,8 @@ def _png(fig) -> str:
 
 
 def bar_chart_png(board: Leaderboard, metric: str) -> str | None:
-    """Bars of the overall mean per method with ± std error bars; None when no method has a value."""
+    """Bars of the overall mean per method, ± std error bars over seeds (none for one seed); None
+    when no method has a value."""
     from matplotlib.figure import Figure
 
     meta = board.meta(metric)
@@ -38,7 +39,10 @@ def bar_chart_png(board: Leaderboard, metric: str) -> str | None:
     fig = Figure(figsize=(max(3.5, 0.9 * len(board.methods) + 1.5), 3.0))
     ax = fig.add_subplot()
     x = np.arange(len(board.methods))
-    ax.bar(x, np.nan_to_num(means), yerr=stds, capsize=3, color="#4c72b0")
+    # An error bar only where there is a spread to show: one seed has none.
+    spread = [c is not None and c.n > 1 for c in cells]
+    yerr = np.where(spread, stds, np.nan) if any(spread) else None
+    ax.bar(x, np.nan_to_num(means), yerr=yerr, capsize=3 if any(spread) else 0, color="#4c72b0")
     for xi, m in zip(x, means):
         if np.isnan(m):
             ax.text(xi, 0, "n/a", ha="center", va="bottom", fontsize=8)

@@ -20,6 +20,57 @@ from zerohoi_env.io import atomic_write_text
 #: Metrics drawn as charts in the HTML report (the tables hold every metric).
 CHART_METRICS = HEADLINE_METRICS + ("success",)
 
+FLOORS = ("zero-action", "random")
+"""Sanity floors: they show what tracking adds, and are never marked best (a method that drops
+the object at once has no hand-object overlap, so it would win IV)."""
+
+NOT_COMPLETED = "†"
+THUMBNAIL_FRAMES = 4
+
+
+def _success(board: Leaderboard, method: str, task: str | None) -> float | None:
+    if "success" not in board.metric_names:
+        return None
+    cell = board.overall.get((method, "success")) if task is None else board.per_task.get((method, task, "success"))
+    return None if cell is None else cell.mean
+
+
+def completed(board: Leaderboard, method: str, task: str | None = None) -> bool:
+    """Whether ``method`` completed the task (overall: any task) in at least one seed; a method
+    without an episode outcome (the reference, imported motions) has nothing to fail."""
+    success = _success(board, method, task)
+    return success is None or success > 0
+
+
+def best(board: Leaderboard, metric: str, task: str | None = None) -> set[str]:
+    """The methods to mark best for ``metric``: the best mean among those that are no floor and
+    completed the task (:func:`completed`); nothing when fewer than two methods have a value or
+    all values tie."""
+    cells = {m: (board.overall.get((m, metric)) if task is None else board.per_task.get((m, task, metric))) for m in board.methods}
+    means = {m: c.mean for m, c in cells.items() if c is not None and c.mean is not None}
+    if len(means) < 2 or len(set(means.values())) == 1:
+        return set()
+    ranked = {m: v for m, v in means.items() if m not in FLOORS and completed(board, m, task)}
+    if not ranked:
+        return set()
+    target = max(ranked.values()) if board.meta(metric).higher_is_better else min(ranked.values())
+    return {m for m, v in ranked.items() if v == target}
+
+
+def _cell_text(board: Leaderboard, method: str, metric: str, task: str | None) -> str:
+    cell = board.overall.get((method, metric)) if task is None else board.per_task.get((method, task, metric))
+    text = fmt_cell(cell)
+    if metric != "success" and text != "n/a" and not completed(board, method, task):
+        text += f" {NOT_COMPLETED}"
+    return text
+
+
+def _legend(board: Leaderboard) -> str:
+    return (
+        f"Bold: best among the methods that completed the task (success > 0 in a seed); {NOT_COMPLETED}: did not complete it, "
+        f"not ranked; the floors {' and '.join(FLOORS)} are never ranked."
+    )
+
 
 def fmt_value(v: float | None) -> str:
     """1 decimal from 10 up, 2 decimals down to 0.1, 3 significant digits below (like the paper)."""
@@ -82,10 +133,10 @@ def markdown(board: Leaderboard, metrics: Sequence[str] | None = None, failed_jo
         for method in board.methods:
             cells = []
             for name in metrics:
-                text = fmt_cell(board.overall.get((method, name)))
-                cells.append(f"**{text}**" if method in board.best(name) else text)
+                text = _cell_text(board, method, name, None)
+                cells.append(f"**{text}**" if method in best(board, name) else text)
             rows.append([method] + cells)
-        lines += _md_table(["Method"] + _header(board, metrics), rows) + [""]
+        lines += _md_table(["Method"] + _header(board, metrics), rows) + ["", _legend(board), ""]
     for w in board.warnings():
         lines.append(f"> warning: {w}")
     if board.warnings():
@@ -109,8 +160,8 @@ def markdown(board: Leaderboard, metrics: Sequence[str] | None = None, failed_jo
                     continue
                 cells = []
                 for name in metrics:
-                    text = fmt_cell(board.per_task.get((method, task, name)))
-                    cells.append(f"**{text}**" if method in board.best(name, task) else text)
+                    text = _cell_text(board, method, name, task)
+                    cells.append(f"**{text}**" if method in best(board, name, task) else text)
                 rows.append([method] + cells)
             lines += _md_table(["Method"] + _header(board, metrics), rows) + [""]
 
@@ -139,6 +190,11 @@ code,pre{background:#f6f6f6;padding:.1em .3em}
 pre{white-space:pre-wrap;padding:.5em}
 img{max-width:100%}
 .charts{display:flex;flex-wrap:wrap;gap:1em}
+.scroll{max-width:100%;overflow-x:auto}
+.thumbs{display:flex;flex-wrap:wrap;gap:.8em}
+figure{margin:0}
+figcaption{font-size:.85em;color:#555}
+.legend{font-size:.9em;color:#555}
 """
 
 
@@ -154,7 +210,8 @@ def _html_table(table_id: str, header: Sequence[str], rows: Sequence[tuple[str, 
         tds = "".join(f'<td class="best">{t}</td>' if best else f"<td>{t}</td>" for t, best in cells)
         body.append(f"<tr><td>{label_html}</td>{tds}</tr>")
     cls = f' class="{css_class}"' if css_class else ""
-    return f'<table id="{_e(table_id)}"{cls}><thead><tr>{head}</tr></thead><tbody>{"".join(body)}</tbody></table>'
+    # Wide tables scroll inside their own box instead of widening the page.
+    return f'<div class="scroll"><table id="{_e(table_id)}"{cls}><thead><tr>{head}</tr></thead><tbody>{"".join(body)}</tbody></table></div>'
 
 
 def _run_links(board: Leaderboard, method: str) -> str:
@@ -169,8 +226,10 @@ def html_report(
     failed_jobs: Sequence[Mapping] = (),
     base_dir: str | os.PathLike = ".",
     title: str = "zerohoi leaderboard",
+    thumbnails: Mapping[tuple[str, str], str] | None = None,
 ) -> str:
-    """A self-contained HTML page; artefact links are made relative to ``base_dir``."""
+    """A self-contained HTML page; artefact links are made relative to ``base_dir``;
+    ``thumbnails`` maps (method, task) to a base64 PNG contact sheet (:func:`thumbnails_of`)."""
     from leaderboards import charts as charts_mod
 
     metrics = board.metric_names
@@ -190,9 +249,10 @@ def html_report(
         )
         rows = []
         for method in board.methods:
-            cells = [(_e(fmt_cell(board.overall.get((method, m)))), method in board.best(m)) for m in metrics]
+            cells = [(_e(_cell_text(board, method, m, None)), method in best(board, m)) for m in metrics]
             rows.append((_e(method), cells + [(_run_links(board, method), False)]))
         parts.append(_html_table("overall", header, rows))
+        parts.append(f'<p class="legend">{_e(_legend(board))}</p>')
     else:
         parts.append("<p>No results stored yet.</p>")
     for w in board.warnings():
@@ -233,13 +293,22 @@ def html_report(
             for method in board.methods:
                 if (method, task) not in board.seeds:
                     continue
-                cells = [(_e(fmt_cell(board.per_task.get((method, task, m)))), method in board.best(m, task)) for m in metrics]
+                cells = [(_e(_cell_text(board, method, m, task)), method in best(board, m, task)) for m in metrics]
                 links = []
                 for a in art_by_key.get((method, task), []):
                     rel = os.path.relpath(a["path"], base_dir) if os.path.isabs(a["path"]) else a["path"]
                     links.append(f'<a href="{_e(rel)}">{_e(a["kind"])} s{_e(a["seed"])}</a>')
                 rows.append((_e(method), cells + [(" ".join(links), False)]))
             parts.append(_html_table(f"task-table-{task}", ["Method"] + _header(board, metrics) + ["Artefacts"], rows))
+            sheets = [(m, (thumbnails or {}).get((m, task))) for m in board.methods]
+            figures = [
+                f'<figure><img alt="{_e(m)} on {_e(task)}, contact sheet" src="data:image/png;base64,{png}">'
+                f"<figcaption>{_e(m)}</figcaption></figure>"
+                for m, png in sheets
+                if png
+            ]
+            if figures:
+                parts.append(f'<div class="thumbs" id="thumbs-{_e(task)}">{"".join(figures)}</div>')
 
     if failed_jobs:
         parts.append(f"<h2>Failed jobs ({len(failed_jobs)})</h2><ul>")
@@ -271,11 +340,37 @@ def write_report(
     artefacts: Sequence[Mapping] = (),
     failed_jobs: Sequence[Mapping] = (),
     title: str = "zerohoi leaderboard",
+    thumbnails: bool = True,
 ) -> dict[str, Path]:
-    """Write ``leaderboard.md`` and ``index.html`` into ``out_dir`` (atomically, each)."""
+    """Write ``leaderboard.md`` and ``index.html`` into ``out_dir`` (atomically, each), with a
+    contact sheet per rollout artefact when ``thumbnails``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     md_path, html_path = out / "leaderboard.md", out / "index.html"
     atomic_write_text(md_path, markdown(board, failed_jobs=failed_jobs) + "\n")
-    atomic_write_text(html_path, html_report(board, runs, artefacts, failed_jobs, base_dir=out, title=title))
+    sheets = thumbnails_of(artefacts) if thumbnails else {}
+    atomic_write_text(html_path, html_report(board, runs, artefacts, failed_jobs, base_dir=out, title=title, thumbnails=sheets))
     return {"markdown": md_path, "html": html_path}
+
+
+def thumbnails_of(artefacts: Sequence[Mapping], width: int = 200, height: int = 150) -> dict[tuple[str, str], str]:
+    """A base64 PNG contact sheet (:data:`THUMBNAIL_FRAMES` frames, reference ghost) of the first
+    seed's rollout per (method, task). A rollout that cannot be drawn (its task is not found, no
+    offscreen GL) gets none: the report is still written, with its links."""
+    import base64
+
+    from baselines import view
+
+    view.use_offscreen_gl()
+    first: dict[tuple[str, str], Mapping] = {}
+    for a in sorted((a for a in artefacts if a["kind"] == "rollout"), key=lambda a: a["seed"]):
+        first.setdefault((a["method"], a["task"]), a)
+    out = {}
+    for key, a in first.items():
+        try:
+            scene = view.load_scene(a["path"])
+            png = view.sheet_png(scene, width, height, ghost=scene.bundle is not None, count=THUMBNAIL_FRAMES)
+        except Exception:  # one missing thumbnail must not cost the whole report
+            continue
+        out[key] = base64.b64encode(png).decode("ascii")
+    return out

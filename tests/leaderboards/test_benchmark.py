@@ -126,11 +126,14 @@ def test_seeds_vary_the_initial_state_of_physics_methods(tmp_path, box_lift_task
     with Store(cfg.db) as store:
         mpjpe = {(r.method, r.seed): r.value for r in store.latest_results() if r.metric == "MPJPE"}
         board_text = report.markdown(aggregate.build(store.latest_results()), metrics=["MPJPE"])
+        success = {r.seed: r.value for r in store.latest_results() if r.metric == "success" and r.method == "pd-playback"}
     assert mpjpe[("kinematic", 0)] == mpjpe[("kinematic", 1)] == 0.0
     assert mpjpe[("pd-playback", 0)] != mpjpe[("pd-playback", 1)]
     mean = (mpjpe[("pd-playback", 0)] + mpjpe[("pd-playback", 1)]) / 2
     std = abs(mpjpe[("pd-playback", 0)] - mpjpe[("pd-playback", 1)]) / 2**0.5
-    assert f"| pd-playback | {report.fmt_value(mean)} ± {report.fmt_value(std)} |" in board_text
+    # pd-playback completes BoxLift in neither seed: its cell carries the "not completed" mark.
+    mark = "" if any(success.values()) else f" {report.NOT_COMPLETED}"
+    assert f"| pd-playback | {report.fmt_value(mean)} ± {report.fmt_value(std)}{mark} |" in board_text
 
 
 def metrics_version(name):
