@@ -236,6 +236,8 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
     if not isinstance(seed, numbers.Integral) or isinstance(seed, bool) or seed < 0:
         raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
     seed = int(seed)
+    if spec.kind not in IMPORT_KINDS and (opts.align != "none" or opts.refine is not None):
+        raise ValueError(f"align, refine: only imported motions (chois:, hoidiff:, generic:) are aligned or refined, not {method!r}")
     bundle = task if isinstance(task, TaskBundle) else load_task(task)
     start = time.perf_counter()
     if spec.kind == "kinematic":
@@ -249,8 +251,6 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
             from zerohoi_env.formats.align import align_motion
 
             motion = align_motion(motion, bundle.reference, opts.align)
-    elif opts.align != "none" or opts.refine is not None:
-        raise ValueError(f"align, refine: only imported motions (chois:, hoidiff:, generic:) are aligned or refined, not {method!r}")
     elif spec.kind == "track":
         motion, outcome = _tracked(bundle, spec.arg or "cpu", seed, opts)
         object_mesh = bundle.object_mesh

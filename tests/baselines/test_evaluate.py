@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.evaluate import METHODS, EvalOptions, MethodSpec, evaluate, parse_method
+from baselines.evaluate import METHODS, TRACKING_METRICS, EvalOptions, MethodSpec, evaluate, parse_method
 
 
 def test_method_strings_parse_to_their_kinds():
@@ -80,7 +80,10 @@ def test_chois_import_round_trip_matches_a_direct_score_on_the_same_arrays(tmp_p
     )
     assert set(res.scores) == set(direct)
     for name in direct:
-        assert res.scores[name]["value"] == pytest.approx(direct[name]["value"], rel=1e-5, abs=1e-5), name
+        if name in TRACKING_METRICS:  # unaligned: the importer cannot know it is in the task's frame
+            assert res.scores[name]["value"] is None and name in res.not_comparable
+        else:
+            assert res.scores[name]["value"] == pytest.approx(direct[name]["value"], rel=1e-5, abs=1e-5), name
 
 
 def test_generic_y_up_joints_of_the_reference_track_it_exactly(tmp_path):
@@ -92,7 +95,7 @@ def test_generic_y_up_joints_of_the_reference_track_it_exactly(tmp_path):
 
     ref = load_task("BoxHold").reference
     np.save(tmp_path / "j.npy", ref.joints @ Y_UP_TO_Z_UP)  # ours = M theirs  =>  theirs = ours @ M
-    res = evaluate("BoxHold", f"generic:{tmp_path / 'j.npy'}", up="y")
+    res = evaluate("BoxHold", f"generic:{tmp_path / 'j.npy'}", up="y", align="procrustes")
     assert res.scores["MPJPE"]["value"] == pytest.approx(0.0, abs=1e-6)
     assert res.scores["FS"]["value"] == pytest.approx(evaluate("BoxHold", "kinematic").scores["FS"]["value"], abs=1e-9)
     assert res.scores["CP"]["value"] is None  # no object in the file: object metrics are not available
