@@ -281,7 +281,7 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
 
 
 def not_comparable_reason(motion: HOIMotion) -> str:
-    frame = "its window's canonical first pose" if motion.meta.get("method") == "chois" else "the peer's own frame"
+    frame = "its window's canonical first pose" if str(motion.meta.get("method", "")).startswith("chois") else "the peer's own frame"
     return (
         f"not comparable: the imported motion is in {frame}, not the task's; "
         "pass align='first-frame' or 'procrustes' (--align) to put it in the task's frame"
