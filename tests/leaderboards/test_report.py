@@ -146,3 +146,49 @@ def test_html_report_loads_in_headless_chromium_without_errors(tmp_path):
         finally:
             browser.close()
     assert errors == []
+
+
+def _dropping_rows():
+    """tracker completes the task; drop (and the random floor) let the box fall: no hand in it."""
+    out = []
+    for method, iv, cp, success in (("tracker", 3.0, 90.0, 100.0), ("drop", 0.0, 10.0, 0.0), ("random", 0.0, 5.0, 0.0)):
+        for metric, value, unit, hib in (("IV", iv, "cm^3", False), ("CP", cp, "%", True), ("success", success, "%", True)):
+            out.append(ResultRow(1, method, "BoxHold", 0, metric, value, unit, f"{metric}@v1", hib, "h" * 12))
+    return out
+
+
+def test_best_is_only_among_methods_that_completed_the_task():
+    board = aggregate.build(_dropping_rows())
+    assert board.best("IV") == {"drop", "random"}  # the raw ranking crowns the methods that dropped the box
+    assert report.best(board, "IV") == {"tracker"} and report.best(board, "IV", "BoxHold") == {"tracker"}
+    assert report.best(board, "success") == {"tracker"}
+    text = report.markdown(board, metrics=["IV", "CP", "success"])
+    assert "| tracker | **3.00** | **90.0** | **100.0** |" in text
+    assert f"| drop | 0.00 {report.NOT_COMPLETED} | 10.0 {report.NOT_COMPLETED} | 0.00 |" in text
+
+
+def test_wide_report_fits_1280_px_with_thumbnails(tmp_path):
+    executable, sync_api = _browser()
+    from zerohoi_env.tasks import load_task
+
+    rows = _dropping_rows()
+    for k in range(14):  # more metric columns than fit 1280 px
+        rows += [ResultRow(1, m, "BoxHold", 0, f"extra_metric_{k}", 1.0 + k, "mm", "x@v1", False, "h" * 12) for m in ("tracker", "drop")]
+    rollout = load_task("BoxHold").reference.replace(meta={"task": "BoxHold"}).save(tmp_path / "rollouts" / "tracker-s0.npz")
+    artefacts = [{"kind": "rollout", "path": str(rollout), "method": "tracker", "task": "BoxHold", "seed": 0, "run_id": 1}]
+    paths = report.write_report(tmp_path / "report", aggregate.build(rows), [], artefacts)
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=executable, args=CHROMIUM_FLAGS)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 900})
+            page.goto(paths["html"].as_uri(), wait_until="load")
+            assert page.evaluate("document.documentElement.scrollWidth") <= 1280  # the page itself never scrolls sideways
+            boxes = page.locator(".scroll").evaluate_all("els => els.map(e => [e.scrollWidth, e.clientWidth])")
+            assert any(scroll > client for scroll, client in boxes)  # the wide table scrolls inside its box
+            thumb = page.locator("#thumbs-BoxHold img")
+            assert thumb.count() == 1 and thumb.evaluate("i => i.naturalWidth") == 4 * 200  # 4 frames of 200 px
+            page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
+        finally:
+            browser.close()
+    shot = __import__("cv2").imread(str(tmp_path / "report.png"))
+    assert shot.shape[1] == 1280
