@@ -101,6 +101,7 @@ def test_fast_path_equals_brute_force_inside_test_on_random_poses():
 
 def test_voxels_are_cached_on_disk_and_reloaded(monkeypatch, tmp_path):
     monkeypatch.setenv("ZEROHOI_CACHE", str(tmp_path))
+    sdf_mod.clear_memory_caches()  # an earlier test may hold this mesh in memory (any test order)
     mesh = trimesh.creation.box(extents=(0.05, 0.06, 0.07))
     first = iv.object_voxels(mesh, 0.01)
     files = list((tmp_path / "metrics").glob("voxels_*surface.npz"))

@@ -86,6 +86,7 @@ def test_penetration_is_zero_away_from_the_object():
 
 def test_grid_sdf_is_cached_on_disk(monkeypatch, tmp_path):
     monkeypatch.setenv("ZEROHOI_CACHE", str(tmp_path))
+    sdf.clear_memory_caches()  # an earlier test may hold this mesh in memory (any test order)
     mesh = trimesh.creation.box(extents=(0.05, 0.06, 0.07))
     config = sdf.SDFGridConfig(max_nodes_per_axis=16)
     first = sdf.grid_sdf(mesh, config)
