@@ -29,12 +29,28 @@ def test_analytic_hand_inside_test_agrees_with_trimesh_contains(seed):
 
 
 def test_mass_and_height_of_an_average_adult():
-    assert 60.0 < body.total_mass_kg() < 80.0
+    """Mass from every primitive's volume (capsule: cylinder + sphere; box: 8 * half extents),
+    summed here one by one, and the rest-pose height from the primitives' top and bottom."""
+    volume = 0.0
+    for c in body.CAPSULES:
+        length = float(np.linalg.norm(np.subtract(c.b, c.a)))
+        volume += np.pi * c.radius_m**2 * length + 4.0 / 3.0 * np.pi * c.radius_m**3
+    for b in body.BOXES:
+        volume += 8.0 * b.half_m[0] * b.half_m[1] * b.half_m[2]
+    assert body.total_mass_kg() == pytest.approx(1000.0 * volume, rel=1e-12)
+    assert body.total_mass_kg() == pytest.approx(70.786, abs=5e-4)  # the documented ~70 kg adult
     joints, global_rot = forward_kinematics(*rest_pose(1))
+    z = joints[0, :, 2]  # the zero pose: every body's axes are the world's
+    top = max(
+        [z[c.body] + max(c.a[2], c.b[2]) + c.radius_m for c in body.CAPSULES] + [z[b.body] + b.center[2] + b.half_m[2] for b in body.BOXES]
+    )
+    bottom = min(
+        [z[c.body] + min(c.a[2], c.b[2]) - c.radius_m for c in body.CAPSULES] + [z[b.body] + b.center[2] - b.half_m[2] for b in body.BOXES]
+    )
     mesh = body.body_mesh(joints[0], global_rot[0])
-    height = mesh.bounds[1, 2] - mesh.bounds[0, 2]
-    assert 1.6 < height < 1.9
-    assert abs(mesh.bounds[0, 2]) < 1e-6  # soles on the floor
+    assert mesh.bounds[1, 2] == pytest.approx(top, abs=1e-9) and mesh.bounds[0, 2] == pytest.approx(bottom, abs=1e-9)
+    assert top - bottom == pytest.approx(1.709, abs=1e-9)
+    assert abs(mesh.bounds[0, 2]) < 1e-9  # soles on the floor
 
 
 def test_capsule_mass_matches_the_formula():

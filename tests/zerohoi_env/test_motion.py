@@ -1,6 +1,7 @@
 import io
 import pickle
 import zipfile
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -166,9 +167,13 @@ def test_load_rejects_truncated_non_zip_unknown_version_and_pickles(tmp_path):
             np.save(b, arr)
             zf.writestr(key + ".npy", b.getvalue())
         zf.writestr("meta_extra.npy", buf.getvalue())
-    with pytest.raises(MotionFormatError, match="pickled object"):
+    # ... and never handed to pickle: unpickling would fail the test, not raise MotionFormatError
+    with (
+        mock.patch.object(pickle, "load", side_effect=AssertionError("a member was unpickled")),
+        mock.patch.object(pickle, "loads", side_effect=AssertionError("a member was unpickled")),
+        pytest.raises(MotionFormatError, match="pickled object"),
+    ):
         HOIMotion.load(tmp_path / "p.npz")
-    assert pickle  # the module is imported only to document that no pickle is ever loaded
 
 
 def test_save_is_atomic(tmp_path, monkeypatch):
