@@ -21,6 +21,7 @@ import numpy as np
 
 from zerohoi_env import rotations as rot
 from zerohoi_env.io import atomic_write_bytes, read_npz_file, write_npz_bytes
+from zerohoi_env.hands import NUM_FINGER_JOINTS, relaxed_hand_rot
 from zerohoi_env.skeleton import NUM_BODIES, forward_kinematics
 
 SCHEMA_VERSION = 1
@@ -98,6 +99,10 @@ class HOIMotion:
             memory (the Python API's meshes; not written by :meth:`save`), or None.
         contact_forces: (T, 24, 3) force in newtons that the object exerts on each body (simulated
             rollouts only).
+        hand_rot: (T, 30, 4) wxyz finger-joint rotations relative to their parents, SMPL-X/MANO
+            order (:data:`zerohoi_env.hands.FINGER_JOINT_NAMES`); needs body rotations. None means
+            the relaxed default hand (:attr:`hand_rot_or_relaxed`). The 24 body joints, and so FS
+            and CP, do not depend on it.
         meta: JSON-serialisable provenance (method, prompt, seed, source file, versions).
     """
 
@@ -112,6 +117,7 @@ class HOIMotion:
         object_mesh: str | None = None,
         contact_forces: np.ndarray | None = None,
         meta: dict | None = None,
+        hand_rot: np.ndarray | None = None,
     ):
         try:
             fps = float(fps)
@@ -139,6 +145,10 @@ class HOIMotion:
             object_rot = _check_quats("object_rot", _check_array("object_rot", object_rot, (4,), num_frames))
         if contact_forces is not None:
             contact_forces = _check_array("contact_forces", contact_forces, (NUM_BODIES, 3), num_frames)
+        if hand_rot is not None:
+            if local_rot is None:
+                raise MotionFormatError("hand_rot: finger rotations need the body rotations (root_pos + local_rot)")
+            hand_rot = _check_quats("hand_rot", _check_array("hand_rot", hand_rot, (NUM_FINGER_JOINTS, 4), num_frames))
         if num_frames < 2:
             raise MotionFormatError(f"T: a motion needs at least 2 frames, got {num_frames}")
         if object_mesh is not None and not isinstance(object_mesh, (str, os.PathLike)) and not _is_mesh(object_mesh):
@@ -158,6 +168,7 @@ class HOIMotion:
         self.object_rot = object_rot
         self.object_mesh = object_mesh if object_mesh is None or _is_mesh(object_mesh) else str(object_mesh)
         self.contact_forces = contact_forces
+        self.hand_rot = hand_rot
         self.meta = meta
 
     # ------------------------------------------------------------------ derived values
@@ -179,6 +190,11 @@ class HOIMotion:
     @property
     def has_object(self) -> bool:
         return self.object_pos is not None
+
+    @property
+    def hand_rot_or_relaxed(self) -> np.ndarray:
+        """(T, 30, 4) the finger rotations, or the relaxed default hand where the motion has none."""
+        return self.hand_rot if self.hand_rot is not None else relaxed_hand_rot(self.num_frames)
 
     def _forward(self) -> tuple[np.ndarray, np.ndarray]:
         if self._fk is None:
@@ -218,6 +234,7 @@ class HOIMotion:
             object_mesh=self.object_mesh,
             contact_forces=self.contact_forces,
             meta=self.meta,
+            hand_rot=self.hand_rot,
         )
 
     def replace(self, **changes: Any) -> HOIMotion:
@@ -233,7 +250,7 @@ class HOIMotion:
         """Frames ``start:stop`` as a new motion."""
         s = slice(start, stop)
         fields = self._fields()
-        for key in ("root_pos", "local_rot", "joints", "object_pos", "object_rot", "contact_forces"):
+        for key in ("root_pos", "local_rot", "joints", "object_pos", "object_rot", "contact_forces", "hand_rot"):
             if fields[key] is not None:
                 fields[key] = fields[key][s]
         return HOIMotion(**fields)
@@ -299,10 +316,11 @@ class HOIMotion:
             object_mesh=self.object_mesh,
             contact_forces=linear(self.contact_forces),
             meta=meta,
+            hand_rot=rotations(self.hand_rot),
         )
 
     # ------------------------------------------------------------------ file format
-    _ARRAY_FIELDS = ("root_pos", "local_rot", "joints", "object_pos", "object_rot", "contact_forces")
+    _ARRAY_FIELDS = ("root_pos", "local_rot", "joints", "object_pos", "object_rot", "contact_forces", "hand_rot")
 
     def to_bytes(self) -> bytes:
         """The ``.npz`` file's bytes (deterministic: same motion, same bytes)."""
@@ -363,6 +381,7 @@ class HOIMotion:
             "has_rotations": self.has_rotations,
             "has_object": self.has_object,
             "has_contact_forces": self.contact_forces is not None,
+            "has_hand_rot": self.hand_rot is not None,
             "joints_bbox_min_m": np.round(j.reshape(-1, 3).min(axis=0), 4).tolist(),
             "joints_bbox_max_m": np.round(j.reshape(-1, 3).max(axis=0), 4).tolist(),
         }

@@ -9,6 +9,10 @@ Folder layout::
     milestones.npz   HOIMotion of the sparse keyframes before interpolation
     object.obj       visual mesh (watertight, remeshed), vertex colours when textured
     collision/       hull_00.obj ... convex hulls (at most 12)
+    grip.npz         optional: ``hand_rot`` (T, 30, 4), the finger PD targets of a fingered body:
+                     the reference's finger pose pressed a stated depth into the object on the
+                     frames a hand holds it (the squeeze that makes friction hold), the reference's
+                     own finger pose elsewhere
     build_log.json   optional: timings, host, versions (not part of the bundle's identity)
 
 Bundles are found in the package's ``zerohoi_env/data/tasks/`` and in every folder listed in
@@ -28,7 +32,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from zerohoi_env.io import atomic_write_folder
+from zerohoi_env.io import atomic_write_folder, read_npz_file, write_npz_bytes
 from zerohoi_env.motion import HOIMotion, MotionFormatError
 from zerohoi_env.objects import ObjectMeshError, convex_decomposition, mesh_hash, read_mesh, watertight_problems
 from zerohoi_env.skeleton import LABEL_PARTS
@@ -62,6 +66,15 @@ def _obj_bytes(mesh: trimesh.Trimesh) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
+def _read_grip(path: Path) -> np.ndarray | None:
+    if not path.is_file():
+        return None
+    members = read_npz_file(path, TaskFormatError)
+    if "hand_rot" not in members:
+        raise TaskFormatError(f"{path}: missing array 'hand_rot' (the finger PD targets, (T, 30, 4))")
+    return members["hand_rot"]
+
+
 def _load_obj(path: Path) -> trimesh.Trimesh:
     return read_mesh(path, TaskFormatError, process=False)
 
@@ -84,6 +97,8 @@ class TaskBundle:
     object_scale: float = 1.0
     symmetry: dict[str, Any] = field(default_factory=lambda: {"type": "none"})
     provenance: dict[str, Any] = field(default_factory=dict)
+    grip: np.ndarray | None = None
+    """(T, 30, 4) finger PD targets (``grip.npz``); None: the reference's finger pose."""
 
     def __post_init__(self) -> None:
         self.milestone_frames = np.asarray(self.milestone_frames, dtype=np.int64)
@@ -116,6 +131,16 @@ class TaskBundle:
             raise TaskFormatError(f"object.obj: not watertight ({'; '.join(problems)})")
         if not 1 <= len(self.collision) <= 12:
             raise TaskFormatError(f"collision: expected 1 to 12 convex hulls, got {len(self.collision)}")
+        if self.grip is not None:
+            try:
+                self.reference.replace(hand_rot=self.grip)
+            except MotionFormatError as exc:
+                raise TaskFormatError(f"grip.npz: {str(exc).replace('hand_rot: ', '', 1)}") from None
+
+    @property
+    def finger_targets(self) -> np.ndarray:
+        """(T, 30, 4) the finger PD targets: ``grip`` where given, else the reference's finger pose."""
+        return self.grip if self.grip is not None else self.reference.hand_rot_or_relaxed
 
     # ------------------------------------------------------------------ serialisation
     def task_json(self) -> dict[str, Any]:
@@ -149,6 +174,8 @@ class TaskBundle:
         }
         for i, hull in enumerate(self.collision):
             out[f"collision/hull_{i:02d}.obj"] = _obj_bytes(hull)
+        if self.grip is not None:
+            out["grip.npz"] = write_npz_bytes({"hand_rot": np.asarray(self.grip, dtype=np.float32)})
         return out
 
     def content_hash(self) -> str:
@@ -196,6 +223,7 @@ class TaskBundle:
                 object_scale=float(obj.get("scale", 1.0)),
                 symmetry=obj.get("symmetry", {"type": "none"}),
                 provenance=meta.get("provenance", {}),
+                grip=_read_grip(path / "grip.npz"),
             )
         except TaskFormatError as exc:
             raise TaskFormatError(f"{path}: {exc}") from None
@@ -217,6 +245,7 @@ def make_bundle(
     num_milestones: int = 4,
     symmetry: dict[str, Any] | None = None,
     provenance: dict[str, Any] | None = None,
+    grip: np.ndarray | None = None,
 ) -> TaskBundle:
     """A bundle from a reference motion and an object mesh: the general constructor (procedural
     tasks, tasks built from imported motions, tests).
@@ -249,4 +278,5 @@ def make_bundle(
         hand_contact=hand_contact,
         symmetry=symmetry or {"type": "none"},
         provenance=provenance or {"motion": {"backend": "procedural"}, "object": {"backend": "primitive"}},
+        grip=grip,
     )

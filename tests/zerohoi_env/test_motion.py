@@ -189,3 +189,32 @@ def test_save_is_atomic(tmp_path, monkeypatch):
         _motion(seed=1).save(target)
     assert target.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["m.npz"]
+
+
+def test_hand_rot_round_trips_and_is_optional(tmp_path):
+    from zerohoi_env import hands
+    from zerohoi_env.skeleton import rest_pose
+
+    root, local = rest_pose(3)
+    curled = hands.angles_to_hand_rot(np.tile(np.radians(30.0) * np.ones(hands.NUM_FINGER_DOFS), (3, 1)))
+    m = HOIMotion(30.0, root_pos=root, local_rot=local, hand_rot=curled)
+    back = HOIMotion.load(m.save(tmp_path / "h.npz"))
+    np.testing.assert_allclose(back.hand_rot, curled, atol=1e-7)
+    assert back.summary()["has_hand_rot"] is True
+    # A motion without fingers (every file written before hand_rot existed) is the relaxed hand.
+    plain = HOIMotion.load(HOIMotion(30.0, root_pos=root, local_rot=local).save(tmp_path / "p.npz"))
+    assert plain.hand_rot is None
+    np.testing.assert_array_equal(plain.hand_rot_or_relaxed, hands.relaxed_hand_rot(3))
+    assert m.slice(1, 3).hand_rot.shape == (2, 30, 4) and m.resample(15.0).hand_rot.shape == (2, 30, 4)
+
+
+def test_hand_rot_is_validated():
+    from zerohoi_env.skeleton import rest_pose
+
+    root, local = rest_pose(3)
+    with pytest.raises(MotionFormatError, match=r"hand_rot: expected shape \(T, 30, 4\)"):
+        HOIMotion(30.0, root_pos=root, local_rot=local, hand_rot=np.ones((3, 15, 4)))
+    with pytest.raises(MotionFormatError, match="hand_rot: non-unit quaternion at frame 0"):
+        HOIMotion(30.0, root_pos=root, local_rot=local, hand_rot=np.ones((3, 30, 4)))
+    with pytest.raises(MotionFormatError, match="hand_rot: finger rotations need the body rotations"):
+        HOIMotion(30.0, joints=np.zeros((3, 24, 3)), hand_rot=np.tile([1.0, 0, 0, 0], (3, 30, 1)))

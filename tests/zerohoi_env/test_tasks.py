@@ -92,3 +92,20 @@ def test_save_replaces_atomically(bundle, tmp_path, monkeypatch):
         bundle.save(target)
     assert sorted(p.name for p in target.rglob("*")) == before
     assert [p.name for p in tmp_path.iterdir()] == ["t"]
+
+
+def test_grip_targets_round_trip_and_leave_bundles_without_them_unchanged(tmp_path):
+    from zerohoi_env import hands
+    from zerohoi_env.tasks import TaskBundle, TaskFormatError, load_task
+
+    bundle = load_task("BoxHold")
+    assert bundle.grip is None
+    np.testing.assert_array_equal(bundle.finger_targets, hands.relaxed_hand_rot(bundle.reference.num_frames))
+    squeeze = hands.angles_to_hand_rot(np.full((bundle.reference.num_frames, hands.NUM_FINGER_DOFS), 0.4))
+    bundle.grip = squeeze
+    loaded = TaskBundle.load(bundle.save(tmp_path / "BoxHold"))
+    np.testing.assert_allclose(loaded.finger_targets, squeeze, atol=1e-7)
+    assert loaded.content_hash() == bundle.content_hash() != load_task("BoxHold").content_hash()
+    (tmp_path / "BoxHold" / "grip.npz").write_bytes(b"not a zip")
+    with pytest.raises(TaskFormatError, match="grip.npz"):
+        TaskBundle.load(tmp_path / "BoxHold")
