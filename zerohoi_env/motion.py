@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from zerohoi_env import rotations as rot
-from zerohoi_env.io import atomic_write_bytes, read_npz_file, write_npz_bytes
 from zerohoi_env.hands import NUM_FINGER_JOINTS, relaxed_hand_rot
+from zerohoi_env.io import atomic_write_bytes, read_npz_file, write_npz_bytes
 from zerohoi_env.skeleton import NUM_BODIES, forward_kinematics
 
 SCHEMA_VERSION = 1
