@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 import metrics
-from metrics import skating
+from metrics import sdf, skating
 from tests.metrics.metrics_helpers import set_foot, sliding_xy
 from zerohoi_env import objects
 from zerohoi_env import rotations as rot
@@ -182,6 +182,7 @@ def test_bad_config_and_cli_values(tmp_path, capsys):
 
 def test_prepare_object_fills_the_disk_cache(monkeypatch, tmp_path):
     monkeypatch.setenv("ZEROHOI_CACHE", str(tmp_path))
+    sdf.clear_memory_caches()  # an earlier test may hold this mesh in memory (any test order)
     box = trimesh.creation.box(extents=(0.07, 0.05, 0.06))
     metrics.prepare_object(box)
     names = sorted(p.name.split("_")[0] for p in (tmp_path / "metrics").iterdir())

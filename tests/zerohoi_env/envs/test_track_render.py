@@ -51,3 +51,39 @@ def test_record_video_writes_a_file(tmp_path):
     env.close()
     videos = list(folder.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 0
+
+
+def test_the_ghost_is_drawn_at_the_reference_pose():
+    """The ghost's pixels (where the image differs from the same view rendered without it) lie on
+    the silhouette of the humanoid and object rendered, as segmentation, at the reference pose of
+    this frame, and their centroid is that silhouette's."""
+    import mujoco
+
+    env = HOITrackEnv(task="BoxHold", render_mode="rgb_array", width=160, height=120)
+    env.reset(seed=0)
+    for _ in range(15):
+        env.step(np.zeros(69, np.float32))
+    with_ghost = env.render().astype(int)
+    model, camera = env.model, env._camera
+    plain = mujoco.Renderer(model, 120, 160)
+    plain.update_scene(env.data, camera)
+    without = plain.render().astype(int)
+    fixed = mujoco.MjvCamera()  # the tracking camera's view of this frame, held still
+    fixed.type = mujoco.mjtCamera.mjCAMERA_FREE
+    fixed.lookat[:], fixed.distance, fixed.azimuth, fixed.elevation = camera.lookat, camera.distance, camera.azimuth, camera.elevation
+    ghost = np.abs(with_ghost - without).sum(axis=-1) > 30
+    ref = mujoco.MjData(model)
+    ref.qpos[:] = env.ref.qpos[env._t]
+    mujoco.mj_kinematics(model, ref)
+    plain.enable_segmentation_rendering()
+    plain.update_scene(ref, fixed)
+    seg = plain.render()
+    plain.close()
+    env.close()
+    body_of_geom = model.geom_bodyid[np.clip(seg[..., 0], 0, None)]
+    humanoid = (seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM) & (body_of_geom > 0)  # every body but the world (floor)
+    assert ghost.sum() > 100 and humanoid.sum() > 100
+    assert (ghost & humanoid).sum() / ghost.sum() > 0.9  # the ghost lies on the reference pose
+    assert (ghost & humanoid).sum() / humanoid.sum() > 0.3  # and covers much of it (not where it blends into the body)
+    yx = np.argwhere(ghost).mean(axis=0)
+    np.testing.assert_allclose(yx, np.argwhere(humanoid).mean(axis=0), atol=3.0)  # centroids within 3 px (of 160 x 120)
