@@ -63,8 +63,11 @@ def test_the_ghost_is_drawn_at_the_reference_pose():
     env.reset(seed=0)
     for _ in range(15):
         env.step(np.zeros(69, np.float32))
+    model = env.model
+    env.data.qpos[1] += 0.6  # move the simulated humanoid 0.6 m sideways: the ghost stays at the reference
+    mujoco.mj_forward(model, env.data)
     with_ghost = env.render().astype(int)
-    model, camera = env.model, env._camera
+    camera = env._camera
     plain = mujoco.Renderer(model, 120, 160)
     plain.update_scene(env.data, camera)
     without = plain.render().astype(int)
@@ -75,15 +78,20 @@ def test_the_ghost_is_drawn_at_the_reference_pose():
     ref = mujoco.MjData(model)
     ref.qpos[:] = env.ref.qpos[env._t]
     mujoco.mj_kinematics(model, ref)
+
+    def silhouette(data):
+        plain.update_scene(data, fixed)
+        seg = plain.render()
+        body_of_geom = model.geom_bodyid[np.clip(seg[..., 0], 0, None)]
+        return (seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM) & (body_of_geom > 0)  # every body but the world (floor)
+
     plain.enable_segmentation_rendering()
-    plain.update_scene(ref, fixed)
-    seg = plain.render()
+    reference, simulated = silhouette(ref), silhouette(env.data)
     plain.close()
     env.close()
-    body_of_geom = model.geom_bodyid[np.clip(seg[..., 0], 0, None)]
-    humanoid = (seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM) & (body_of_geom > 0)  # every body but the world (floor)
-    assert ghost.sum() > 100 and humanoid.sum() > 100
-    assert (ghost & humanoid).sum() / ghost.sum() > 0.9  # the ghost lies on the reference pose
-    assert (ghost & humanoid).sum() / humanoid.sum() > 0.3  # and covers much of it (not where it blends into the body)
-    yx = np.argwhere(ghost).mean(axis=0)
-    np.testing.assert_allclose(yx, np.argwhere(humanoid).mean(axis=0), atol=3.0)  # centroids within 3 px (of 160 x 120)
+    assert ghost.sum() > 100 and reference.sum() > 100
+    assert (ghost & reference).sum() / ghost.sum() > 0.8  # the ghost lies on the reference pose (the rest: its shadow)
+    assert (ghost & reference).sum() / reference.sum() > 0.3  # and covers much of it (not where it blends into the body)
+    centroid = np.argwhere(ghost).mean(axis=0)
+    assert np.linalg.norm(centroid - np.argwhere(reference).mean(axis=0)) < 5.0  # pixels (of 160 x 120)
+    assert np.linalg.norm(centroid - np.argwhere(simulated).mean(axis=0)) > 15.0
