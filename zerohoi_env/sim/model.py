@@ -100,6 +100,10 @@ class SimConfig:
     friction: float = 1.0
     self_collision: bool = True
     impratio: float = 10.0
+    fingers: bool = False
+    """Articulated hands (:mod:`zerohoi_env.hands`): 15 finger joints per hand (42 PD hinges after
+    the body's 69), a palm box and a tapered forearm instead of the rigid hand blocks. Opt-in until
+    the env's observation and action carry the fingers (the next env version)."""
 
     @property
     def substeps(self) -> int:
@@ -147,11 +151,14 @@ def _body_xml(b: int, cfg: SimConfig, indent: str) -> list[str]:
     else:
         for axis, vec in zip(HINGE_AXES, np.eye(3)):
             lines.append(f'{inner}<joint name="{name}_{axis}" type="hinge" axis="{_fmt(vec)}" armature="{cfg.armature:g}"/>')
+    hand_part = cfg.fingers and body_group(name) in ("Elbow", "Wrist", "Hand")
+    if hand_part:
+        lines += _fingered_hand_xml(name, inner)
     for k, cap in enumerate(body_geom.CAPSULES):
-        if cap.body == b:
+        if cap.body == b and not hand_part:
             lines.append(f'{inner}<geom name="{name}_cap{k}" type="capsule" fromto="{_fmt(cap.a + cap.b)}" size="{cap.radius_m:g}"/>')
     for k, box in enumerate(body_geom.BOXES):
-        if box.body == b:
+        if box.body == b and not hand_part:
             lines.append(f'{inner}<geom name="{name}_box{k}" type="box" pos="{_fmt(box.center)}" size="{_fmt(box.half_m)}"/>')
     for child in CHILDREN[b]:
         lines += _body_xml(child, cfg, inner)
@@ -159,7 +166,29 @@ def _body_xml(b: int, cfg: SimConfig, indent: str) -> list[str]:
     return lines
 
 
-def _actuators_xml() -> list[str]:
+HAND_POINT_INERTIAL = '<inertial pos="0 0 0" mass="0.01" diaginertia="1e-6 1e-6 1e-6"/>'
+"""The ``L_Hand``/``R_Hand`` body of a fingered model: its geometry is the fingers' (on the wrist),
+but it keeps its three PD hinges so that the 69-hinge layout stays; the hinges' armature, not this
+token mass, sets their dynamics."""
+
+
+def _fingered_hand_xml(name: str, indent: str) -> list[str]:
+    """Geoms (and finger bodies) of the forearm, wrist and hand-point bodies of a fingered model."""
+    from zerohoi_env import hands
+    from zerohoi_env.sim import hands as sim_hands
+
+    side, group = name.split("_", 1)
+    if group == "Elbow":
+        return [
+            f'{indent}<geom name="{name}_forearm{k}" type="capsule" fromto="{_fmt(a)} {_fmt(b)}" size="{r:g}"/>'
+            for k, (a, b, r) in enumerate(hands.forearm_capsules(side))
+        ]
+    if group == "Wrist":
+        return sim_hands.palm_geom_xml(side, indent) + sim_hands.finger_bodies_xml(side, indent)
+    return [indent + HAND_POINT_INERTIAL]
+
+
+def _actuators_xml(cfg: SimConfig) -> list[str]:
     lines = []
     for b in range(1, NUM_BODIES):
         name = BODY_NAMES[b]
@@ -170,17 +199,26 @@ def _actuators_xml() -> list[str]:
                 f'    <position name="{name}_{axis}" joint="{name}_{axis}" kp="{kp:g}" kv="{kd:g}" '
                 f'forcelimited="true" forcerange="{-limit:g} {limit:g}"/>'
             )
+    if cfg.fingers:
+        from zerohoi_env.sim import hands as sim_hands
+
+        lines += sim_hands.finger_actuators_xml("L") + sim_hands.finger_actuators_xml("R")
     return lines
 
 
-def _contact_sensors_xml() -> list[str]:
+def _contact_sensors_xml(cfg: SimConfig) -> list[str]:
     """Per body: the net force the object exerts on it (world frame, N) and whether it touches the floor.
 
     MuJoCo's contact sensors reduce the matching contacts in C after each constraint solve
     (``reduce="netforce"`` sums them in the world frame; the force is the one body1 exerts on
     body2), so the env reads all 24 forces as one slice of ``sensordata``.
     """
-    lines = [f'    <contact name="object_on_{n}" body1="object" body2="{n}" data="force" reduce="netforce" num="1"/>' for n in BODY_NAMES]
+    # A fingered wrist counts its fingers' contacts too (its subtree: palm, phalanges, hand point).
+    lines = [
+        f'    <contact name="object_on_{n}" body1="object" {"subtree2" if cfg.fingers and n.endswith("_Wrist") else "body2"}="{n}" '
+        'data="force" reduce="netforce" num="1"/>'
+        for n in BODY_NAMES
+    ]
     lines += [f'    <contact name="floor_{n}" body1="{n}" geom2="floor" data="found" reduce="netforce" num="1"/>' for n in BODY_NAMES]
     return lines
 
@@ -193,6 +231,11 @@ def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml
     excludes = []
     if exclude and cfg.self_collision:
         excludes = [f'    <exclude body1="{a}" body2="{b}"/>' for a, b in excluded_body_pairs()]
+    if cfg.fingers:
+        from zerohoi_env.sim import hands as sim_hands
+
+        for side in ("L", "R"):
+            excludes += sim_hands.finger_excludes_xml(side, f"{side}_Wrist", forearm_body=f"{side}_Elbow")
     lines = [
         '<mujoco model="zerohoi_humanoid">',
         '  <compiler angle="radian" autolimits="true"/>',
@@ -215,12 +258,12 @@ def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml
         *(object_xml or []),
         "  </worldbody>",
         "  <actuator>",
-        *_actuators_xml(),
+        *_actuators_xml(cfg),
         "  </actuator>",
         "  <contact>",
         *excludes,
         "  </contact>",
-        *(["  <sensor>", *_contact_sensors_xml(), "  </sensor>"] if object_xml else []),
+        *(["  <sensor>", *_contact_sensors_xml(cfg), "  </sensor>"] if object_xml else []),
         "</mujoco>",
     ]
     return "\n".join(lines)
@@ -264,6 +307,9 @@ class SimModel:
             the floor.
         object_force_adr, floor_found_adr: ``sensordata`` offsets of the 24 x 3 object forces and
             the 24 floor-contact counts (models with an object).
+        finger_qpos (42,), finger_dof (42,): the finger hinges in ``hands.DOF_NAMES`` order (empty
+            without fingers); their actuators follow the body's 69, so ``ctrl[69 + i]`` drives
+            finger hinge ``i``.
     """
 
     def __init__(self, xml: str, cfg: SimConfig, has_object: bool):
@@ -290,6 +336,15 @@ class SimModel:
             slot_of_body[self.object_body] = OBJECT_SLOT
             self.object_force_adr = int(m.sensor_adr[m.sensor(f"object_on_{BODY_NAMES[0]}").id])
             self.floor_found_adr = int(m.sensor_adr[m.sensor(f"floor_{BODY_NAMES[0]}").id])
+        finger_hinges = []
+        if cfg.fingers:
+            from zerohoi_env import hands
+
+            finger_hinges = [m.joint(n).id for n in hands.DOF_NAMES]
+            for j, name in enumerate(hands.FINGER_JOINT_NAMES):
+                slot_of_body[m.body(name).id] = hands.WRIST_BODIES[j // hands.JOINTS_PER_HAND]
+        self.finger_qpos = m.jnt_qposadr[finger_hinges].astype(np.int64)
+        self.finger_dof = m.jnt_dofadr[finger_hinges].astype(np.int64)
         self.geom_slot = slot_of_body[m.geom_bodyid]
         self.geom_slot[m.geom("floor").id] = FLOOR_SLOT
         self.kp = m.actuator_gainprm[:, 0].copy()

@@ -75,14 +75,22 @@ class ReferenceArrays:
     object_rotmat: np.ndarray
     object_vel: np.ndarray
     object_angvel: np.ndarray
+    finger: np.ndarray
+    """(T, 42) the reference's finger hinge angles ((T, 0) for a model without fingers)."""
+    finger_target: np.ndarray
+    """(T, 42) the finger PD targets (a bundle's grip where given, else ``finger``)."""
 
     @property
     def num_frames(self) -> int:
         return self.hinge.shape[0]
 
 
-def prepare_reference(motion: HOIMotion, sim: SimModel) -> ReferenceArrays:
-    """Precompute every per-frame reference quantity of ``motion`` for the model ``sim``."""
+def prepare_reference(motion: HOIMotion, sim: SimModel, finger_targets: np.ndarray | None = None) -> ReferenceArrays:
+    """Precompute every per-frame reference quantity of ``motion`` for the model ``sim``.
+
+    ``finger_targets`` (T, 30, 4), for a fingered model: the finger PD targets (a bundle's
+    :attr:`~zerohoi_env.tasks.TaskBundle.finger_targets`); default the motion's own finger pose.
+    """
     if not motion.has_rotations or not motion.has_object:
         raise ValueError("motion: the tracking reference needs body rotations and an object pose")
     fps = float(motion.fps)
@@ -102,6 +110,14 @@ def prepare_reference(motion: HOIMotion, sim: SimModel) -> ReferenceArrays:
     qpos[:, sim.hinge_qpos] = hinge
     qpos[:, sim.object_qpos[:3]] = motion.object_pos
     qpos[:, sim.object_qpos[3:]] = object_quat
+    finger = np.zeros((num, 0))
+    finger_target = finger
+    if sim.finger_qpos.size:
+        from zerohoi_env.sim.hands import hand_rot_to_finger_hinges
+
+        finger = hand_rot_to_finger_hinges(motion.hand_rot_or_relaxed)
+        finger_target = finger if finger_targets is None else hand_rot_to_finger_hinges(finger_targets)
+        qpos[:, sim.finger_qpos] = finger
     qvel = np.zeros((num, m.nv))
     for t in range(num - 1):
         mujoco.mj_differentiatePos(m, qvel[t], 1.0 / fps, qpos[t], qpos[t + 1])
@@ -122,4 +138,6 @@ def prepare_reference(motion: HOIMotion, sim: SimModel) -> ReferenceArrays:
         object_rotmat=rot.to_matrix(object_quat),
         object_vel=backward_velocity(motion.object_pos, fps),
         object_angvel=angular_velocity(object_quat, fps),
+        finger=finger,
+        finger_target=finger_target,
     )

@@ -167,3 +167,51 @@ def test_rest_pose_helper_matches_model_zero_state():
     root, local = rest_pose(1)
     sim = build_humanoid()
     np.testing.assert_allclose(sim.model.qpos0[:3], root[0], atol=1e-12)
+
+
+def test_the_fingered_body_puts_the_finger_bodies_where_the_hand_fk_says():
+    from zerohoi_env import hands
+    from zerohoi_env.sim.hands import hand_rot_to_finger_hinges
+    from zerohoi_env.sim.model import build_humanoid
+    from zerohoi_env.skeleton import forward_kinematics, rest_pose
+
+    sim = build_humanoid(SimConfig(fingers=True))
+    m, d = sim.model, mujoco.MjData(sim.model)
+    assert m.nu == 69 + hands.NUM_FINGER_DOFS and sim.finger_qpos.shape == (hands.NUM_FINGER_DOFS,)
+    root, local = rest_pose(1)
+    curled = hands.angles_to_hand_rot(np.tile(np.radians(40.0) * np.ones(hands.NUM_FINGER_DOFS), (1, 1)))
+    d.qpos[:3] = root[0]
+    d.qpos[sim.finger_qpos] = hand_rot_to_finger_hinges(curled)[0]
+    mujoco.mj_kinematics(m, d)
+    joints, grot = forward_kinematics(root, local)
+    idx = list(hands.WRIST_BODIES)
+    expected, _, _ = hands.finger_forward_kinematics(joints[:, idx], grot[:, idx], curled)
+    got = np.array([d.xpos[m.body(n).id] for n in hands.FINGER_JOINT_NAMES])
+    np.testing.assert_allclose(got, expected[0], atol=1e-9)
+
+
+def test_the_fingered_wrist_sensor_sums_the_objects_force_on_palm_and_fingers():
+    from zerohoi_env import hands
+    from zerohoi_env.sim.contacts import object_forces
+    from zerohoi_env.tasks import load_task
+
+    bundle = load_task("BoxHold")
+    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], SimConfig(fingers=True))
+    m, d = sim.model, mujoco.MjData(sim.model)
+    ref = prepare_reference(bundle.reference, sim)
+    d.qpos[:] = ref.qpos[0]
+    d.qpos[sim.finger_qpos] = np.radians(60.0) * (hands.DOF_KIND == "flex")  # fingers curl into the box
+    mujoco.mj_forward(m, d)
+    left = {m.body("L_Wrist").id, m.body("L_Hand").id} | {m.body(n).id for n in hands.FINGER_JOINT_NAMES[:15]}
+    total, f6, fingers_touch = np.zeros(3), np.zeros(6), False
+    for i in range(d.ncon):
+        c = d.contact[i]
+        b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+        if sim.object_body in (b1, b2) and (b1 in left or b2 in left):
+            mujoco.mj_contactForce(m, d, i, f6)
+            # mj_contactForce is geom1's force on geom2 in the contact frame (rows of frame).
+            world = c.frame.reshape(3, 3).T @ f6[:3]
+            total += world if b1 == sim.object_body else -world
+            fingers_touch |= m.body(b1 if b2 == sim.object_body else b2).name not in ("L_Wrist", "L_Hand")
+    assert fingers_touch
+    np.testing.assert_allclose(object_forces(sim, d)[hands.WRIST_BODIES[0]], total, atol=1e-6)

@@ -1,0 +1,157 @@
+"""Grip without balance: does PD playback keep the object in the hands when balance plays no part?
+
+The humanoid's root is held on the reference path (its position and orientation are set from the
+reference before every physics substep), and the 69 body hinges play the reference back through
+their PD controllers, so only the grip decides whether the object stays. Two bodies in the same
+run, on every paper task of the built-in suite (BoxHold, the smoke task, is left out):
+
+- ``rigid``: the v0 body, rigid hand blocks (``SimConfig()``);
+- ``fingers``: the articulated hands (``SimConfig(fingers=True)``). For each hand the task says is
+  in contact, its fingers are closed onto the object (:func:`reference_builder.finger_grasp.close_hand`)
+  at the middle frame of the hand's contact frames (palm centre within ``CONTACT_DISTANCE_M`` of
+  the object's surface); on those frames the finger PD targets are the squeezed pose (pressed
+  ``SQUEEZE_DEPTH_M`` into the surface, in the wrist's frame), elsewhere the relaxed hand.
+
+A task is held when the object stays within 5 cm of its reference for the whole clip. Target of
+the hands issue: all 11 paper tasks held with fingers.
+
+    python benchmarks/grip.py [--tasks A,B] [--squeeze-m 0.006]
+
+Ends with ``RESULT tasks=.. held=.. max_err_cm=.. rigid_held=..``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from reference_builder.finger_grasp import close_hand  # noqa: E402
+from zerohoi_env import hands  # noqa: E402
+from zerohoi_env import rotations as rot  # noqa: E402
+from zerohoi_env.sim.hands import hand_rot_to_finger_hinges  # noqa: E402
+from zerohoi_env.sim.model import SimConfig, build_task_model  # noqa: E402
+from zerohoi_env.sim.reference import prepare_reference  # noqa: E402
+from zerohoi_env.tasks import TaskBundle, list_tasks  # noqa: E402
+
+HELD_ERR_M = 0.05
+CONTACT_DISTANCE_M = 0.04
+SQUEEZE_DEPTH_M = 0.006
+SMOKE_TASK = "BoxHold"
+
+
+def palm_centres(bundle: TaskBundle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Wrist positions (T, 2, 3), wrist rotations (T, 2, 4) and palm-face centres (T, 2, 3)."""
+    ref = bundle.reference
+    idx = list(hands.WRIST_BODIES)
+    pos, q = ref.joints[:, idx], ref.global_rot[:, idx]
+    centre = np.stack([hands.PALM_BOX_CENTER_LEFT_M, hands.PALM_BOX_CENTER_LEFT_M @ hands.MIRROR])
+    centre = centre - np.array([0.0, 0.0, hands.PALM_BOX_HALF_M[2]])
+    return pos, q, pos + rot.rotate(q, np.broadcast_to(centre, q.shape[:-1] + (3,)))
+
+
+def grip_targets(bundle: TaskBundle, squeeze_m: float) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Finger start angles (T, 42) and PD targets (T, 42) for the task, and what was done per hand."""
+    ref = bundle.reference
+    num = ref.num_frames
+    relaxed = hand_rot_to_finger_hinges(hands.relaxed_hand_rot(num))
+    start, target = relaxed.copy(), relaxed.copy()
+    verts = ref.object_vertices(bundle.object_mesh.vertices)
+    wrist_pos, wrist_rot, palm = palm_centres(bundle)
+    report = {}
+    for s, side in enumerate(hands.SIDES):
+        if not bundle.hand_contact["left" if s == 0 else "right"]:
+            continue
+        dist = np.linalg.norm(verts - palm[:, s, None], axis=-1).min(axis=1)
+        frames = np.flatnonzero(dist < CONTACT_DISTANCE_M)
+        if frames.size == 0:
+            report[side] = "no contact frame"
+            continue
+        mid = int(frames[len(frames) // 2])
+        mesh = bundle.object_mesh.copy()
+        mesh.apply_transform(_pose(ref.object_pos[mid], ref.object_rot[mid]))
+        grasp = close_hand(mesh, wrist_pos[mid, s], wrist_rot[mid, s], side, squeeze_depth_m=squeeze_m)
+        own = slice(s * hands.DOFS_PER_HAND, (s + 1) * hands.DOFS_PER_HAND)
+        start[np.ix_(frames, np.arange(own.start, own.stop))] = grasp.angles[own]
+        target[np.ix_(frames, np.arange(own.start, own.stop))] = grasp.squeeze_angles[own]
+        report[side] = f"{int(grasp.in_contact.sum())}/5 fingers on, frames {frames[0]}-{frames[-1]}"
+    return start, target, report
+
+
+def _pose(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rot.to_matrix(quat)
+    m[:3, 3] = pos
+    return m
+
+
+def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_target=None) -> np.ndarray:
+    """Object position error (T,) in metres of root-held PD playback; NaN after a blow-up."""
+    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
+    ref = prepare_reference(bundle.reference, sim)
+    m, d = sim.model, mujoco.MjData(sim.model)
+    d.qpos[:] = ref.qpos[0]
+    d.qvel[:] = ref.qvel[0]
+    nb = sim.hinge_qpos.size
+    if cfg.fingers:
+        d.qpos[sim.finger_qpos] = finger_start[0]
+    mujoco.mj_forward(m, d)
+    err = np.full(ref.num_frames, np.nan)
+    err[0] = 0.0
+    rq, rd = sim.root_qpos, sim.root_dof
+    for t in range(1, ref.num_frames):
+        d.ctrl[:nb] = ref.hinge[t]
+        if cfg.fingers:
+            d.ctrl[nb:] = finger_target[t]
+        for k in range(sim.substeps):
+            w = (k + 1) / sim.substeps
+            d.qpos[rq[:3]] = (1 - w) * ref.qpos[t - 1, rq[:3]] + w * ref.qpos[t, rq[:3]]
+            d.qpos[rq[3:]] = rot.slerp(ref.qpos[t - 1, rq[3:]], ref.qpos[t, rq[3:]], w)
+            d.qvel[rd] = ref.qvel[t - 1, rd]
+            mujoco.mj_step(m, d)
+        if not np.isfinite(d.qpos).all():
+            break
+        err[t] = np.linalg.norm(d.qpos[sim.object_qpos[:3]] - ref.object_pos[t])
+    return err
+
+
+def held_frames(err: np.ndarray) -> int:
+    bad = ~(err <= HELD_ERR_M)
+    return int(np.argmax(bad)) if bad.any() else len(err)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--tasks", default="", help="comma-separated task names (default: the paper tasks of the suite)")
+    p.add_argument("--squeeze-m", type=float, default=SQUEEZE_DEPTH_M)
+    args = p.parse_args()
+    names = args.tasks.split(",") if args.tasks else [n for n in sorted(list_tasks()) if n != SMOKE_TASK]
+    print(f"{'task':<16} {'body':<8} {'held':>9} {'max_err_cm':>10} {'s':>6}  grasp")
+    rows = []
+    for name in names:
+        bundle = TaskBundle.load(name)
+        num = bundle.reference.num_frames
+        t0 = time.perf_counter()
+        rigid = playback(bundle, SimConfig())
+        t1 = time.perf_counter()
+        start, target, report = grip_targets(bundle, args.squeeze_m)
+        fingered = playback(bundle, SimConfig(fingers=True), start, target)
+        t2 = time.perf_counter()
+        for body, err, secs, note in (("rigid", rigid, t1 - t0, ""), ("fingers", fingered, t2 - t1, str(report))):
+            held = held_frames(err)
+            print(f"{name:<16} {body:<8} {held:>4}/{num:<4} {np.nanmax(err) * 100:>10.1f} {secs:>6.1f}  {note}", flush=True)
+        rows.append((held_frames(rigid) == num, held_frames(fingered) == num, float(np.nanmax(fingered))))
+    held = sum(r[1] for r in rows)
+    print(
+        f"RESULT tasks={len(rows)} held={held} max_err_cm={100 * max(r[2] for r in rows):.1f} "
+        f"rigid_held={sum(r[0] for r in rows)} squeeze_m={args.squeeze_m:g}"
+    )
+
+
+if __name__ == "__main__":
+    main()
