@@ -46,7 +46,7 @@ class TrackerConfig:
     """Predictive sampling (MJPC) over PD-target offsets from the reference hinge angles.
 
     Attributes:
-        num_samples: candidates per iteration, the nominal plan included.
+        num_samples: candidates per iteration, the nominal plan and the zero plan included.
         horizon_steps: 30 Hz steps each candidate is rolled out for.
         num_knots: knots of the piecewise-linear offset plan over the horizon (1 = constant).
         iterations: sample-and-select rounds per control step (each around the previous best).
@@ -57,6 +57,15 @@ class TrackerConfig:
         squeeze_m: how far (m) the PD targets of a hand in reference contact are moved into the
             object (along the inward surface normal, by damped least squares on the arm's
             Jacobian): the reference puts palms *on* the surface, which makes no squeeze.
+        grip_force_n, support, gravity_comp: static PD-target offsets ``Kp^-1 J^T F`` at the
+            reference pose: a contacting hand pushing ``grip_force_n`` N along the horizontal part
+            of the inward normal, and ``support`` times its share of the object's weight upward;
+            and ``Kp^-1`` times the gravity torques of trunk, head and arms. Off by default: on
+            the 12 tasks (``test``) they made BoxHold's box steadier (6 -> 4-5 cm) but MopFloor and
+            WoodenBoxRaise fell (4 of 12 instead of 5).
+        hand_noise_m: std (m) of extra candidate noise in hand space (x, y, z per hand), mapped to
+            the arm hinges by damped least squares on the arm Jacobian at the current state (0:
+            off; 0.02 with no hinge noise: 2 of 5 two-handed/holding tasks, as with hinge noise).
         checkpoint_every: control steps between checkpoint writes (when a checkpoint is given).
         nthread: rollout threads (0: the calling thread).
     """
@@ -68,11 +77,17 @@ class TrackerConfig:
     arm_noise_std_rad: float = 0.03
     body_noise_std_rad: float = 0.01
     squeeze_m: float = 0.03
+    grip_force_n: float = 0.0
+    support: float = 0.0
+    gravity_comp: bool = False
+    hand_noise_m: float = 0.0
     checkpoint_every: int = 10
     nthread: int = 1
     weights: CostWeights = field(default_factory=CostWeights)
 
     def __post_init__(self):
+        if self.num_samples < 2:
+            raise ValueError(f"num_samples: expected >= 2 (the nominal and the zero plan), got {self.num_samples}")
         for name in ("num_samples", "horizon_steps", "num_knots", "iterations", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")

@@ -60,6 +60,8 @@ SUCCESS_OBJECT_ERR_M = 0.10
 HAND_CONTACT_M = 0.05  # CP's threshold: a reference hand this close to the surface holds the object
 SQUEEZE_DAMPING_M = 0.05
 ARM_CHAINS = {side: [f"{side}_{part}" for part in ("Thorax", "Shoulder", "Elbow", "Wrist", "Hand")] for side in "LR"}
+SPINE = ["Torso", "Spine", "Chest"]
+UPPER_BODY = SPINE + ["Neck", "Head"] + ARM_CHAINS["L"] + ARM_CHAINS["R"]
 CHECKPOINT_VERSION = 1
 
 EngineFactory = Callable[[mujoco.MjModel, int], RolloutEngine]
@@ -131,32 +133,67 @@ def _reference_com(model: mujoco.MjModel, layout: SensorLayout, qpos: np.ndarray
 
 
 def squeeze_offsets(
-    model: mujoco.MjModel, sim, ref: ReferenceArrays, mesh: trimesh.Trimesh, contact: np.ndarray, squeeze_m: float
+    model: mujoco.MjModel,
+    sim,
+    ref: ReferenceArrays,
+    mesh: trimesh.Trimesh,
+    contact: np.ndarray,
+    squeeze_m: float,
+    grip_force_n: float = 0.0,
+    support: float = 0.0,
+    gravity_comp: bool = False,
 ) -> np.ndarray:
-    """(T, 69) hinge offsets (rad) that move each contacting hand ``squeeze_m`` into the object
-    along the inward normal of the nearest surface point, at the reference pose."""
+    """(T, 69) hinge offsets (rad) added to the reference PD targets, at the reference pose:
+
+    * each contacting hand moved ``squeeze_m`` into the object along the inward normal of the
+      nearest surface point (damped least squares on the arm's Jacobian);
+    * the static offsets ``Kp^-1 J^T F`` that make that hand push with ``F``: ``grip_force_n``
+      inward, and ``support`` times the object's weight shared by the contacting hands, upward
+      (through the spine and the arm, so they do not sag under it);
+    * with ``gravity_comp``, ``Kp^-1`` times the gravity torques of the trunk, head and arms (the
+      chains hanging from the pelvis, where the fixed-base gravity torque is the right one).
+    """
     out = np.zeros((ref.num_frames, NUM_HINGES))
-    if squeeze_m <= 0.0 or not contact.any():
+    forced = grip_force_n > 0.0 or support > 0.0
+    if not gravity_comp and ((squeeze_m <= 0.0 and not forced) or not contact.any()):
         return out
     data = mujoco.MjData(model)
     jac = np.zeros((3, model.nv))
     hinge_of_dof = {int(dof): i for i, dof in enumerate(sim.hinge_dof)}
-    for t in np.flatnonzero(contact.any(axis=1)):
+    kp_of_dof = {int(dof): float(sim.kp[i]) for i, dof in enumerate(sim.hinge_dof)}
+    dofs_of = lambda names: [int(model.jnt_dofadr[model.joint(f"{n}_{a}").id]) for n in names for a in HINGE_AXES]  # noqa: E731
+    upper = [d for d in dofs_of(UPPER_BODY)]
+    weight = sim.object_mass_kg * 9.81
+    for t in range(ref.num_frames):
+        hands = contact[t]
+        if not gravity_comp and not hands.any():
+            continue
         data.qpos[:] = ref.qpos[t]
+        data.qvel[:] = 0.0
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
+        if gravity_comp:
+            mujoco.mj_rne(model, data, 0, data.qfrc_bias)
+            for d in upper:
+                out[t, hinge_of_dof[d]] += data.qfrc_bias[d] / kp_of_dof[d]
         for side, hand in (("L", L_HAND), ("R", R_HAND)):
-            if not contact[t, 0 if side == "L" else 1]:
+            if not hands[0 if side == "L" else 1]:
                 continue
             body = sim.body_ids[hand]
             local = ref.object_rotmat[t].T @ (data.xpos[body] - ref.object_pos[t])
             _, _, face = trimesh.proximity.closest_point(mesh, local[None])
             inward = -(ref.object_rotmat[t] @ mesh.face_normals[face[0]])
             mujoco.mj_jacBody(model, data, jac, None, body)
-            dofs = [int(model.jnt_dofadr[model.joint(f"{n}_{a}").id]) for n in ARM_CHAINS[side] for a in HINGE_AXES]
-            j = jac[:, dofs]
-            dq = j.T @ np.linalg.solve(j @ j.T + SQUEEZE_DAMPING_M**2 * np.eye(3), squeeze_m * inward)
-            out[t, [hinge_of_dof[d] for d in dofs]] += dq
+            dofs = dofs_of(ARM_CHAINS[side])
+            if squeeze_m > 0.0:
+                j = jac[:, dofs]
+                dq = j.T @ np.linalg.solve(j @ j.T + SQUEEZE_DAMPING_M**2 * np.eye(3), squeeze_m * inward)
+                out[t, [hinge_of_dof[d] for d in dofs]] += dq
+            if forced:
+                force = grip_force_n * inward * np.array([1.0, 1.0, 0.0]) + support * weight / hands.sum() * np.array([0.0, 0.0, 1.0])
+                chain = dofs_of(SPINE) + dofs
+                for d in chain:
+                    out[t, hinge_of_dof[d]] += float(jac[:, d] @ force) / kp_of_dof[d]
     return out
 
 
@@ -183,7 +220,9 @@ def build_problem(
         layout=layout,
         ref=ref,
         targets=targets,
-        squeeze=squeeze_offsets(model, sim, ref, bundle.object_mesh, contact, config.squeeze_m),
+        squeeze=squeeze_offsets(
+            model, sim, ref, bundle.object_mesh, contact, config.squeeze_m, config.grip_force_n, config.support, config.gravity_comp
+        ),
         labels=rw.ContactLabels.from_lists(bundle.contact, bundle.separate),
         reward_weights=reward_weights or rw.RewardWeights(),
     )
@@ -301,6 +340,10 @@ class Planner:
         self.interp = interpolation_matrix(np.arange(config.horizon_steps, dtype=float), times)  # (H, K)
         self.shift = interpolation_matrix(np.minimum(times + 1.0, config.horizon_steps - 1), times)  # (K, K)
         self.noise_std = np.where(arm_masks(), config.arm_noise_std_rad, config.body_noise_std_rad)
+        m, sim = problem.model, problem.sim
+        hinge_of_dof = {int(dof): i for i, dof in enumerate(sim.hinge_dof)}
+        self.arm_dofs = [[int(m.jnt_dofadr[m.joint(f"{n}_{a}").id]) for n in ARM_CHAINS[side] for a in HINGE_AXES] for side in "LR"]
+        self.arm_hinges = [[hinge_of_dof[d] for d in dofs] for dofs in self.arm_dofs]
 
     def window(self, t: int) -> np.ndarray:
         return np.minimum(np.arange(t + 1, t + 1 + self.c.horizon_steps), self.p.last)
@@ -328,17 +371,37 @@ class Planner:
         )
         return cost.sum(axis=1)
 
+    def hand_noise_map(self, data: mujoco.MjData) -> np.ndarray:
+        """(6, 69) hinge offsets per metre of left/right hand displacement (x, y, z), by damped
+        least squares on each arm's Jacobian at the current state."""
+        m = self.p.model
+        out = np.zeros((6, NUM_HINGES))
+        jac = np.zeros((3, m.nv))
+        for k, hand in enumerate((L_HAND, R_HAND)):
+            mujoco.mj_jacBody(m, data, jac, None, self.p.sim.body_ids[hand])
+            j = jac[:, self.arm_dofs[k]]
+            out[3 * k : 3 * k + 3, self.arm_hinges[k]] = np.linalg.solve(j @ j.T + SQUEEZE_DAMPING_M**2 * np.eye(3), j)
+        return out
+
+    def sample_noise(self, state: TrackState, shape: tuple, data: mujoco.MjData) -> np.ndarray:
+        noise = state.rng.standard_normal((self.c.num_samples - 2, *shape)) * self.noise_std
+        if self.c.hand_noise_m > 0.0:
+            hand = state.rng.standard_normal((self.c.num_samples - 2, shape[0], 6)) * self.c.hand_noise_m
+            noise = noise + hand @ self.hand_noise_map(data)
+        return noise
+
     def plan(self, state: TrackState, data: mujoco.MjData) -> np.ndarray:
-        """The best plan (K, 69) found around ``state.knots`` (the nominal is always a candidate,
-        so the chosen plan is never worse than keeping it)."""
+        """The best plan (K, 69) found around ``state.knots``; the nominal and the zero plan (the
+        reference plus the hold offsets alone) are always candidates, so the chosen plan is never
+        worse than either over the horizon."""
         m = self.p.model
         full = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
         mujoco.mj_getState(m, data, full, STATE_SPEC)
         warm = data.qacc_warmstart.copy()
         nominal = state.knots
         for _ in range(self.c.iterations):
-            noise = state.rng.standard_normal((self.c.num_samples - 1, *nominal.shape)) * self.noise_std
-            candidates = np.concatenate([nominal[None], nominal[None] + noise])
+            noise = self.sample_noise(state, nominal.shape, data)
+            candidates = np.concatenate([nominal[None], np.zeros_like(nominal)[None], nominal[None] + noise])
             nominal = candidates[int(np.argmin(self.evaluate(state, candidates, full, warm)))]
         return nominal
 
