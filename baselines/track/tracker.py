@@ -4,8 +4,9 @@ At every 30 Hz control step the tracker chooses the humanoid's PD targets as the
 angles of the coming frames plus an *offset plan*, found by predictive sampling, the simplest
 planner of MuJoCo MPC (Howell et al. 2022, google-deepmind/mujoco_mpc,
 ``mjpc/planners/sampling/planner.cc``): the nominal plan is a few knots of offsets spread over the
-horizon (piecewise linear between them); ``num_samples - 1`` Gaussian perturbations of it plus the
-nominal itself are rolled out from the current state (:mod:`baselines.track.engine`), each is
+horizon (piecewise linear between them); ``num_samples - 2`` Gaussian perturbations of it plus the
+nominal itself and the zero plan (reference plus hold offsets alone, so a poor plan found on a
+short horizon is dropped again: BoxHold 107 -> 6.7 cm, ``test`` preset) are rolled out from the current state (:mod:`baselines.track.engine`), each is
 scored by the cost of :mod:`baselines.track.cost` (the env's own reward terms plus object, grip
 and balance terms), the best becomes the nominal, the first step of it is executed, and the plan
 is shifted one step forward in time (the knots resampled at ``t + 1``, the last one held). Sampling
