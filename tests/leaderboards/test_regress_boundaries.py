@@ -82,3 +82,18 @@ def test_mixed_definitions_are_refused():
     assert compare(base, mixed, TOL, strict=True).failed[0].status == "changed-definition"
     with pytest.raises(GateError, match="mix definitions"):
         baseline_document(mixed, "v", "c")
+
+
+def test_file_errors_name_their_option(tmp_path):
+    from leaderboards.regress import load_baseline, load_tolerances
+
+    with pytest.raises(GateError, match="^--tolerance .*: no such file"):
+        load_tolerances(tmp_path / "none.json")
+    with pytest.raises(GateError, match="^--baseline .*: no such file"):
+        load_baseline(tmp_path / "none.json")
+
+
+def test_a_baseline_without_a_value_is_new_with_a_note():
+    base = [BaselineEntry("m", "T", "FS", None, "u", "FS@v1", False, "h1", (0,))]
+    (c,) = compare(base, [row("FS", 1.0, False)], TOL).comparisons
+    assert (c.status, c.failed, c.current, c.note) == ("new", False, 1.0, "baseline had no value")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from metrics import cp, iv, scoring
+from metrics import cp, iv, scoring, sdf
 from tests.metrics.metrics_helpers import standing
 from tests.metrics.test_iv import BOX, BOX_HALF, PITCH, left_hand_aabbs, zero_pose
 from zerohoi_env import rotations as rot
@@ -122,3 +122,22 @@ def test_iv_is_the_exact_voxel_count_and_max_differs_from_mean(depth):
     np.testing.assert_allclose(per_frame, [count * voxel_cm3, 0.0], rtol=1e-12, atol=0)
     assert iv.interpenetration_volume(m, BOX) == pytest.approx(count * voxel_cm3 / 2, rel=1e-12)
     assert iv.interpenetration_volume_max(m, BOX) == pytest.approx(count * voxel_cm3, rel=1e-12)
+
+
+def test_hand_vertex_distance_over_several_chunks():
+    rng = np.random.default_rng(0)
+    frames = 150  # more than two chunks of 64 frames, and more frames than joints
+    j = standing(frames)
+    j[:, 22] = rng.normal(size=(frames, 3))
+    j[:, 23] = rng.normal(size=(frames, 3))
+    verts = rng.normal(size=(frames, 5, 3))
+    brute = np.array([[np.linalg.norm(verts[t] - j[t, h], axis=1).min() for h in (22, 23)] for t in range(frames)])
+    np.testing.assert_allclose(cp.hand_vertex_distance(j, verts), brute, rtol=1e-12)
+    np.testing.assert_allclose(cp.hand_vertex_distance(j, verts, chunk_frames=7), brute, rtol=1e-12)
+
+
+def test_config_errors_name_their_field():
+    with pytest.raises(ValueError, match="contact_threshold_m"):
+        scoring.ScoreConfig(contact_threshold_m=0.0)
+    with pytest.raises(ValueError, match="spacing_m"):
+        sdf.SDFGridConfig(spacing_m=-1.0)
