@@ -135,8 +135,14 @@ class HOIMotion:
         num_frames = None
         if root_pos is not None:
             root_pos = _check_array("root_pos", root_pos, (3,), None)
+            local_rot = _check_array("local_rot", local_rot, (NUM_BODIES, 4), None)
+            if len(root_pos) != len(local_rot):
+                # Neither is known to be the right one (a file truncated in either): name both.
+                raise MotionFormatError(
+                    f"root_pos and local_rot: {len(root_pos)} and {len(local_rot)} frames; every field needs the same frame count"
+                )
             num_frames = root_pos.shape[0]
-            local_rot = _check_quats("local_rot", _check_array("local_rot", local_rot, (NUM_BODIES, 4), num_frames))
+            local_rot = _check_quats("local_rot", local_rot)
         if joints is not None:
             joints = _check_array("joints", joints, (NUM_BODIES, 3), num_frames)
             num_frames = joints.shape[0]

@@ -218,3 +218,11 @@ def test_hand_rot_is_validated():
         HOIMotion(30.0, root_pos=root, local_rot=local, hand_rot=np.ones((3, 30, 4)))
     with pytest.raises(MotionFormatError, match="hand_rot: finger rotations need the body rotations"):
         HOIMotion(30.0, joints=np.zeros((3, 24, 3)), hand_rot=np.tile([1.0, 0, 0, 0], (3, 30, 1)))
+
+
+def test_a_truncated_root_pos_names_both_frame_counts():
+    from zerohoi_env.skeleton import rest_pose
+
+    root, local = rest_pose(5)
+    with pytest.raises(MotionFormatError, match="root_pos and local_rot: 3 and 5 frames"):
+        HOIMotion(30.0, root_pos=root[:3], local_rot=local)
