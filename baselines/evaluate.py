@@ -109,17 +109,34 @@ class EvalResult:
 
 @dataclass(frozen=True)
 class MethodSpec:
-    """A parsed method string: its ``kind`` and the argument after the colon (or None)."""
+    """A parsed method string: its ``kind``, the argument after the colon (or None), and the
+    physics refinement a ``+refine:MODE`` suffix asks for (imports only)."""
 
     kind: str
     arg: str | None = None
+    refine: str | None = None
+
+
+REFINE_SUFFIX = "+refine:"
+"""``chois:DIR+refine:pd`` is the refined motion of ``chois:DIR`` as a method of its own, so that
+``zerohoi benchmark --methods chois:DIR,chois:DIR+refine:pd`` stores both rows side by side."""
 
 
 def parse_method(method: str) -> MethodSpec:
-    """``"ppo:runs/x.zip"`` -> ``MethodSpec("ppo", "runs/x.zip")``; ``"pkg.mod:fn"`` -> ``("callable", ...)``."""
+    """``"ppo:runs/x.zip"`` -> ``MethodSpec("ppo", "runs/x.zip")``; ``"pkg.mod:fn"`` -> ``("callable", ...)``;
+    ``"chois:DIR+refine:pd"`` -> ``MethodSpec("chois", "DIR", refine="pd")``."""
     if not isinstance(method, str) or not method.strip():
         raise ValueError(f"method: expected a non-empty string, got {method!r}")
     method = method.strip()
+    base, found, mode = method.rpartition(REFINE_SUFFIX)
+    if found:
+        spec = parse_method(base)
+        if spec.kind not in IMPORT_KINDS or mode not in REFINE_MODES:
+            raise ValueError(
+                f"method: {method!r}: '{REFINE_SUFFIX}MODE' follows an imported method (chois:, hoidiff:, generic:) "
+                f"with MODE one of {', '.join(REFINE_MODES)}"
+            )
+        return MethodSpec(spec.kind, spec.arg, refine=mode)
     if method in METHODS:
         return MethodSpec(method)
     head, sep, tail = method.partition(":")
@@ -236,6 +253,10 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
     if not isinstance(seed, numbers.Integral) or isinstance(seed, bool) or seed < 0:
         raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
     seed = int(seed)
+    if spec.refine is not None:
+        if opts.refine not in (None, spec.refine):
+            raise ValueError(f"refine: {opts.refine!r} contradicts the method's {REFINE_SUFFIX}{spec.refine}")
+        opts.refine = spec.refine
     if spec.kind not in IMPORT_KINDS and (opts.align != "none" or opts.refine is not None):
         raise ValueError(f"align, refine: only imported motions (chois:, hoidiff:, generic:) are aligned or refined, not {method!r}")
     bundle = task if isinstance(task, TaskBundle) else load_task(task)
@@ -275,9 +296,23 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
     if spec.kind in IMPORT_KINDS:
         _imported_checks(result, spec, opts)
         if opts.refine is not None:
-            _refine(result, opts.refine, seed)
+            refine_task = _refine(result, opts.refine, seed)
+            if spec.refine is not None:
+                _as_refined(result, refine_task, bundle, opts)
     result.seconds = time.perf_counter() - start
     return result
+
+
+def _as_refined(result: EvalResult, refine_task: TaskBundle, bundle: TaskBundle, opts: EvalOptions) -> None:
+    """Make the refined motion the result (the ``+refine:MODE`` methods), scored like every motion
+    of this method: against the task's reference, tracking metrics only when aligned."""
+    refined = result.refined_motion.replace(meta={**result.refined_motion.meta, "method": result.method})
+    result.motion = refined
+    result.outcome = result.refined["outcome"]
+    result.scores = score_motion(refined, refine_task.object_mesh, bundle.reference)
+    if opts.align == "none":
+        for name in TRACKING_METRICS:
+            result.scores[name] = {**result.scores[name], "value": None}
 
 
 def not_comparable_reason(motion: HOIMotion) -> str:
@@ -319,8 +354,9 @@ def _imported_checks(result: EvalResult, spec: MethodSpec, opts: EvalOptions) ->
             result.not_comparable[name] = reason
 
 
-def _refine(result: EvalResult, mode: str, seed: int) -> None:
-    """Track the imported motion in physics (its own task) and report FS, IV, CP before and after."""
+def _refine(result: EvalResult, mode: str, seed: int) -> TaskBundle:
+    """Track the imported motion in physics (its own task) and report FS, IV, CP before and after;
+    returns that task."""
     from reference_builder.from_motion import task_from_motion
 
     motion = result.motion
@@ -344,6 +380,7 @@ def _refine(result: EvalResult, mode: str, seed: int) -> None:
         "scores": after,
     }
     result.refined_motion = refined
+    return bundle
 
 
 def _tracked(bundle: TaskBundle, preset: str, seed: int, opts: EvalOptions) -> tuple[HOIMotion, dict]:

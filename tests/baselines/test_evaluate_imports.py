@@ -74,3 +74,15 @@ def test_refine_pd_reports_both_rows_and_lowers_the_interpenetration(tmp_path):
     assert ref["before"]["IV"] > 0.0
     assert ref["after"]["IV"] < ref["before"]["IV"]
     assert res.refined_motion.num_frames > 1 and res.to_json()["refined"]["after"] == ref["after"]
+
+
+def test_a_refine_suffix_makes_the_refined_motion_a_method_of_its_own(tmp_path):
+    bundle, npz, meshes = _chois_in_peer_frame(tmp_path, frames=30, push_m=0.06)
+    both = evaluate(bundle, f"chois:{npz}", mesh_dir=str(meshes), object_mesh=bundle.object_mesh, refine="pd")
+    refined = evaluate(bundle, f"chois:{npz}+refine:pd", mesh_dir=str(meshes), object_mesh=bundle.object_mesh)
+    np.testing.assert_array_equal(refined.motion.joints, both.refined_motion.joints)
+    assert refined.scores["IV"]["value"] == pytest.approx(both.refined["after"]["IV"])
+    assert refined.outcome == both.refined["outcome"] and refined.motion.meta["method"] == refined.method
+    assert all(refined.scores[name]["value"] is None for name in TRACKING_METRICS)  # not aligned
+    with pytest.raises(ValueError, match="follows an imported method"):
+        evaluate(bundle, "kinematic+refine:pd")
