@@ -19,34 +19,47 @@ FOOT_BODIES = np.array(FOOT_JOINTS)
 NON_FOOT_BODIES = np.setdiff1d(np.arange(NUM_BODIES), FOOT_BODIES)
 """Bodies that end the episode ("fall") when low and touching the floor."""
 
-OBS_LAYOUT: tuple[tuple[str, int], ...] = (
-    ("root_height", 1),
-    ("root_rot6d", 6),
-    ("object_rot6d", 6),
-    ("root_linvel", 3),
-    ("object_linvel", 3),
-    ("root_angvel", 3),
-    ("object_angvel", 3),
-    ("key_body_pos", 3 * len(KEY_BODIES)),
-    ("object_pos", 3),
-    ("hand_contact_force", 6),
-    ("target_body_pos", 3 * NUM_BODIES),
-    ("target_object_pos", 3),
-    ("joint_angles", NUM_HINGES),
-    ("joint_vel", NUM_HINGES),
-    ("target_joint_angles", NUM_HINGES),
-    ("target_root_rot6d", 6),
-    ("target_object_rot6d", 6),
-    ("progress", 1),
-)
-"""(name, size) of the observation slices in order (the table is in ``HOITrackEnv``'s docstring);
-``kernel.observe`` assembles the vector in this order."""
-OBS_SLICES: dict[str, slice] = {}
-_start = 0
-for _name, _size in OBS_LAYOUT:
-    OBS_SLICES[_name] = slice(_start, _start + _size)
-    _start += _size
-OBS_SIZE = _start
+
+def obs_layout(num_actuated: int = NUM_HINGES) -> tuple[tuple[str, int], ...]:
+    """(name, size) of the observation slices in order (the table is in ``HOITrackEnv``'s
+    docstring) for a body with ``num_actuated`` PD hinges: 69, or 111 with the articulated hands,
+    whose 42 finger hinges follow the body's in the joint blocks. ``kernel.observe`` assembles the
+    vector in this order."""
+    return (
+        ("root_height", 1),
+        ("root_rot6d", 6),
+        ("object_rot6d", 6),
+        ("root_linvel", 3),
+        ("object_linvel", 3),
+        ("root_angvel", 3),
+        ("object_angvel", 3),
+        ("key_body_pos", 3 * len(KEY_BODIES)),
+        ("object_pos", 3),
+        ("hand_contact_force", 6),
+        ("target_body_pos", 3 * NUM_BODIES),
+        ("target_object_pos", 3),
+        ("joint_angles", num_actuated),
+        ("joint_vel", num_actuated),
+        ("target_joint_angles", num_actuated),
+        ("target_root_rot6d", 6),
+        ("target_object_rot6d", 6),
+        ("progress", 1),
+    )
+
+
+def obs_slices(layout: tuple[tuple[str, int], ...]) -> dict[str, slice]:
+    """Each slice name of ``layout`` -> its slice of the observation vector."""
+    out, start = {}, 0
+    for name, size in layout:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+OBS_LAYOUT = obs_layout()
+"""The registered ids' observation layout (the 69-hinge body)."""
+OBS_SLICES = obs_slices(OBS_LAYOUT)
+OBS_SIZE = sum(size for _, size in OBS_LAYOUT)
 
 # Status codes of kernel.post_step.
 UNSTABLE, RUNNING, FALL, BODY_DEVIATION, OBJECT_DEVIATION = -1, 0, 1, 2, 3

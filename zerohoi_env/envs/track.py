@@ -20,14 +20,14 @@ from zerohoi_env.envs.constants import (
     HAND_BODIES,
     KEY_BODIES,
     NON_FOOT_BODIES,
-    OBS_SIZE,
     RUNNING,
     TERMINATIONS,
     UNSTABLE,
+    obs_layout,
 )
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.sim.contacts import object_forces
-from zerohoi_env.sim.model import NUM_HINGES, SimConfig, build_task_model
+from zerohoi_env.sim.model import SimConfig, build_task_model
 from zerohoi_env.sim.reference import hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import NUM_BODIES
 from zerohoi_env.tasks import TaskBundle
@@ -91,6 +91,13 @@ class HOITrackEnv(gym.Env):
     =======  ===================  ======================================================
 
     ``zerohoi_env.envs.constants.OBS_SLICES`` maps each name to its slice.
+
+    **Articulated hands** (opt-in preview of the next version: ``sim_config=SimConfig(fingers=True)``):
+    the action and the three joint blocks of the observation gain the 42 finger hinges after the
+    body's 69 (``Box(-1, 1, (111,))``, 470 values; ``env.obs_layout``), whose residual base is the
+    bundle's finger PD targets (:attr:`~zerohoi_env.tasks.TaskBundle.finger_targets`: the squeezed
+    grip on contact frames). The reward is unchanged (the paper tracks the body skeleton only);
+    ``rollout_motion()`` carries ``hand_rot``.
 
     Body positions, rotations, angular velocities and contact forces are MuJoCo's values at the
     last physics substep (1/150 s before the end of the step, as Gymnasium's MuJoCo envs read
@@ -174,16 +181,21 @@ class HOITrackEnv(gym.Env):
         self.sim = build_task_model(self.bundle.collision, self.bundle.object_mesh, self.reference.object_pos[0], self.sim_config)
         self.model = self.sim.model
         self.data = mujoco.MjData(self.model)
-        self.ref = prepare_reference(self.reference, self.sim)
+        self.ref = prepare_reference(self.reference, self.sim, self.bundle.finger_targets if self.sim_config.fingers else None)
         self.labels = rw.ContactLabels.from_lists(self.bundle.contact, self.bundle.separate)
         self.metadata = dict(self.metadata, render_fps=self.ref.fps)
 
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (NUM_HINGES,), np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32)
-
         s = self.sim
+        # The PD hinges the action drives: the body's 69, then (articulated hands) the 42 fingers'.
+        self._hinge_qpos = np.concatenate([s.hinge_qpos, s.finger_qpos]).astype(np.int64)
+        self._hinge_dof = np.concatenate([s.hinge_dof, s.finger_dof]).astype(np.int64)
+        self.num_actuated = len(self._hinge_qpos)
+        self.obs_layout = obs_layout(self.num_actuated)
+        self.obs_size = sum(size for _, size in self.obs_layout)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (self.num_actuated,), np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.obs_size,), np.float32)
+
         self._body_ids = s.body_ids
-        self._hinge_qpos, self._hinge_dof = s.hinge_qpos, s.hinge_dof
         self._obj_qpos = s.object_qpos
         self._nsub = s.substeps
         self._fps = self.ref.fps
@@ -206,7 +218,7 @@ class HOITrackEnv(gym.Env):
             ),
             quat=np.concatenate([ref.body_quat, ref.object_quat[:, None]], axis=1),
             mats=np.stack([ref.body_rotmat[:, 0], ref.object_rotmat], axis=1),
-            hinge=ref.hinge,
+            hinge=np.concatenate([ref.hinge, ref.finger_target], axis=1),
         )
         w, tc = self.weights, self.track_config
         self._consts = kernel.StepConstants(
@@ -214,8 +226,8 @@ class HOITrackEnv(gym.Env):
             key_rows=np.append(KEY_BODIES, NUM_BODIES).astype(np.int64),
             hand_bodies=HAND_BODIES.astype(np.int64),
             non_foot=NON_FOOT_BODIES.astype(np.int64),
-            hinge_qpos=s.hinge_qpos.astype(np.int64),
-            hinge_dof=s.hinge_dof.astype(np.int64),
+            hinge_qpos=self._hinge_qpos,
+            hinge_dof=self._hinge_dof,
             part_matrix=self.labels.matrix,
             part_separate=self.labels.separate,
             lambdas=np.array([rw.body_lambdas(w), rw.object_lambdas(w)], dtype=np.float64),
@@ -259,8 +271,8 @@ class HOITrackEnv(gym.Env):
         d.qpos[:] = ref.qpos[start]
         d.qvel[:] = ref.qvel[start]
         if self.init_noise > 0:
-            d.qpos[self._hinge_qpos] += self.np_random.normal(0.0, self.init_noise, NUM_HINGES)
-            d.qvel[self._hinge_dof] += self.np_random.normal(0.0, self.init_noise, NUM_HINGES)
+            d.qpos[self._hinge_qpos] += self.np_random.normal(0.0, self.init_noise, self.num_actuated)
+            d.qvel[self._hinge_dof] += self.np_random.normal(0.0, self.init_noise, self.num_actuated)
         d.ctrl[:] = d.qpos[self._hinge_qpos]
         mujoco.mj_forward(m, d)
         self._t = start
@@ -273,7 +285,7 @@ class HOITrackEnv(gym.Env):
         self._n_log = 1
         self._needs_reset = False
         self._termination = ""
-        obs = np.empty(OBS_SIZE, np.float32)
+        obs = np.empty(self.obs_size, np.float32)
         kernel.observe(obs, self._consts, self._ref, start, self._prev_pos, self._prev_vel, d.xmat, d.cvel, d.qpos, d.qvel, d.sensordata)
         self._last_obs = obs
         return obs, {"frame": start, "termination": "", "sim_unstable": False}
@@ -282,8 +294,8 @@ class HOITrackEnv(gym.Env):
         if self._needs_reset:
             raise gym.error.ResetNeeded("step() called before reset() or after the episode ended; call reset()")
         action = np.asarray(action)
-        if action.shape != (NUM_HINGES,):
-            raise ValueError(f"action: expected shape ({NUM_HINGES},), got {action.shape}")
+        if action.shape != (self.num_actuated,):
+            raise ValueError(f"action: expected shape ({self.num_actuated},), got {action.shape}")
         if action.dtype != np.float32 and action.dtype != np.float64:
             action = action.astype(np.float64)
         m, d = self.model, self.data
@@ -298,7 +310,7 @@ class HOITrackEnv(gym.Env):
         self._t = t
         if self._bad_state_count() > self._warn0:
             return self._unstable(t)
-        obs = np.empty(OBS_SIZE, np.float32)
+        obs = np.empty(self.obs_size, np.float32)
         status, r_body, r_obj, r_reg, r_contact, label_match, mpjpe, obj_pos_err, obj_rot_err = kernel.post_step(
             obs,
             self._consts,
@@ -377,7 +389,12 @@ class HOITrackEnv(gym.Env):
             raise ValueError("rollout_motion: the episode has fewer than 2 frames; call reset() and step() first")
         q = self._qpos_log[:n]
         rq = self.sim.root_qpos
-        local = hinges_to_local_rot(q[:, rq[3:]], q[:, self._hinge_qpos])
+        local = hinges_to_local_rot(q[:, rq[3:]], q[:, self.sim.hinge_qpos])
+        hand_rot = None
+        if self.sim.finger_qpos.size:
+            from zerohoi_env.sim.hands import finger_hinges_to_hand_rot
+
+            hand_rot = finger_hinges_to_hand_rot(q[:, self.sim.finger_qpos])
         return HOIMotion(
             fps=self._fps,
             root_pos=q[:, rq[:3]].copy(),
@@ -385,6 +402,7 @@ class HOITrackEnv(gym.Env):
             object_pos=q[:, self._obj_qpos[:3]].copy(),
             object_rot=q[:, self._obj_qpos[3:]] / np.linalg.norm(q[:, self._obj_qpos[3:]], axis=1, keepdims=True),
             contact_forces=self._force_log[:n].copy(),
+            hand_rot=hand_rot,
             meta={
                 "method": "simulation",
                 "task": self.bundle.name,

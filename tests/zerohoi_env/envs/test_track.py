@@ -322,3 +322,26 @@ def test_sb3_subproc_vec_env_runs_100_steps():
         obs, rewards, dones, infos = venv.step(np.stack([venv.action_space.sample() for _ in range(2)]))
     assert obs.shape == (2, OBS_SIZE) and np.isfinite(obs).all()
     venv.close()
+
+
+def test_the_fingered_body_adds_the_finger_hinges_to_action_and_observation():
+    from gymnasium.utils.env_checker import check_env
+
+    from zerohoi_env import hands
+    from zerohoi_env.envs.constants import obs_slices
+    from zerohoi_env.sim.model import SimConfig
+
+    env = HOITrackEnv("BoxHold", sim_config=SimConfig(fingers=True))
+    n = 69 + hands.NUM_FINGER_DOFS
+    assert env.action_space.shape == (n,) and env.observation_space.shape == (OBS_SIZE + 3 * hands.NUM_FINGER_DOFS,)
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    joints = obs_slices(env.obs_layout)["joint_angles"]
+    # The reset state is the reference's first frame: the relaxed hand's finger angles (BoxHold has no grip).
+    relaxed = hands.hand_rot_to_angles(hands.relaxed_hand_rot(1))[0]
+    np.testing.assert_allclose(obs[joints][69:], relaxed, atol=1e-6)
+    for _ in range(3):
+        env.step(np.zeros(n, np.float32))
+    motion = env.rollout_motion()
+    assert motion.hand_rot.shape == (4, 30, 4)
+    env.close()
