@@ -137,7 +137,7 @@ def test_hand_vertex_distance_over_several_chunks():
 
 
 def test_config_errors_name_their_field():
-    with pytest.raises(ValueError, match="contact_threshold_m"):
+    with pytest.raises(ValueError, match="^contact_threshold_m must be"):
         scoring.ScoreConfig(contact_threshold_m=0.0)
-    with pytest.raises(ValueError, match="spacing_m"):
+    with pytest.raises(ValueError, match="^spacing_m must be"):
         sdf.SDFGridConfig(spacing_m=-1.0)
