@@ -95,7 +95,10 @@ def test_ship_writes_weights_and_a_record_compared_with_pd_playback(run, tmp_pat
     assert set(comp["mean"]) == {"ppo", "pd-playback"} and comp["per_seed"]["pd-playback"][0]["seed"] == 0
     pd = evaluate("BoxHold", "pd-playback", seed=0, init_noise=0.02)
     assert comp["per_seed"]["pd-playback"][0]["MPJPE"] == pytest.approx(pd.scores["MPJPE"]["value"])
-    assert comp["beats_pd_playback"]["MPJPE"] == (comp["mean"]["ppo"]["MPJPE"] < comp["mean"]["pd-playback"]["MPJPE"])
+    # The ppo row and the verdict, recomputed from the shipped weights themselves.
+    mine = evaluate("BoxHold", f"ppo:{target}", seed=0, init_noise=0.02)
+    assert comp["per_seed"]["ppo"][0]["MPJPE"] == pytest.approx(mine.scores["MPJPE"]["value"])
+    assert comp["beats_pd_playback"]["MPJPE"] == (mine.scores["MPJPE"]["value"] < pd.scores["MPJPE"]["value"])
     row = comp["per_seed"]["pd-playback"][0]
     if row["common_frames"] == pd.motion.num_frames:
         assert row["MPJPE_common_frames"] == pytest.approx(pd.scores["MPJPE"]["value"])
