@@ -6,16 +6,19 @@ their PD controllers, so only the grip decides whether the object stays. Two bod
 run, on every paper task of the built-in suite (BoxHold, the smoke task, is left out):
 
 - ``rigid``: the v0 body, rigid hand blocks (``SimConfig()``);
-- ``fingers``: the articulated hands (``SimConfig(fingers=True)``). For each hand the task says is
-  in contact, its fingers are closed onto the object (:func:`reference_builder.finger_grasp.close_hand`)
-  at the middle frame of the hand's contact frames (palm centre within ``CONTACT_DISTANCE_M`` of
-  the object's surface); on those frames the finger PD targets are the squeezed pose (pressed
-  ``SQUEEZE_DEPTH_M`` into the surface, in the wrist's frame), elsewhere the relaxed hand.
+- ``fingers``: the articulated hands (``SimConfig(fingers=True)``). A bundle built with finger
+  closure (``grip.npz``, the reference's ``hand_rot``) is played with them: the fingers start in the
+  reference's finger pose and track the bundle's grip targets. For an older bundle without them, for
+  each hand the task says is in contact, its fingers are closed onto the object
+  (:func:`reference_builder.finger_grasp.close_hand`) at the middle frame of the hand's contact
+  frames (palm centre within ``CONTACT_DISTANCE_M`` of the object's surface); on those frames the
+  finger PD targets are the squeezed pose (pressed ``SQUEEZE_DEPTH_M`` into the surface, in the
+  wrist's frame), elsewhere the relaxed hand (``--recompute`` forces this path).
 
 A task is held when the object stays within 5 cm of its reference for the whole clip. Target of
 the hands issue: all 11 paper tasks held with fingers.
 
-    python benchmarks/grip.py [--tasks A,B] [--squeeze-m 0.006]
+    python benchmarks/grip.py [--tasks A,B or folders] [--squeeze-m 0.006] [--recompute]
 
 Ends with ``RESULT tasks=.. held=.. max_err_cm=.. rigid_held=..``.
 """
@@ -53,6 +56,17 @@ def palm_centres(bundle: TaskBundle) -> tuple[np.ndarray, np.ndarray, np.ndarray
     centre = np.stack([hands.PALM_BOX_CENTER_LEFT_M, hands.PALM_BOX_CENTER_LEFT_M @ hands.MIRROR])
     centre = centre - np.array([0.0, 0.0, hands.PALM_BOX_HALF_M[2]])
     return pos, q, pos + rot.rotate(q, np.broadcast_to(centre, q.shape[:-1] + (3,)))
+
+
+def bundle_grip_targets(bundle: TaskBundle) -> tuple[np.ndarray, np.ndarray, dict] | None:
+    """The bundle's own finger start angles and PD targets (T, 42), or None when it has no grip."""
+    if bundle.grip is None:
+        return None
+    start = hand_rot_to_finger_hinges(bundle.reference.hand_rot_or_relaxed)
+    target = hand_rot_to_finger_hinges(bundle.grip)
+    hands_prov = bundle.provenance.get("fingers", {}).get("hands", {})
+    report = {k: f"bundle grip, {v.get('closures', 0)} closures, touching {v.get('fingers_touching', [])}" for k, v in hands_prov.items()}
+    return start, target, report
 
 
 def grip_targets(bundle: TaskBundle, squeeze_m: float) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -129,6 +143,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", default="", help="comma-separated task names (default: the paper tasks of the suite)")
     p.add_argument("--squeeze-m", type=float, default=SQUEEZE_DEPTH_M)
+    p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
     args = p.parse_args()
     names = args.tasks.split(",") if args.tasks else [n for n in sorted(list_tasks()) if n != SMOKE_TASK]
     print(f"{'task':<16} {'body':<8} {'held':>9} {'max_err_cm':>10} {'s':>6}  grasp")
@@ -139,12 +154,13 @@ def main() -> None:
         t0 = time.perf_counter()
         rigid = playback(bundle, SimConfig())
         t1 = time.perf_counter()
-        start, target, report = grip_targets(bundle, args.squeeze_m)
+        own = None if args.recompute else bundle_grip_targets(bundle)
+        start, target, report = own if own is not None else grip_targets(bundle, args.squeeze_m)
         fingered = playback(bundle, SimConfig(fingers=True), start, target)
         t2 = time.perf_counter()
         for body, err, secs, note in (("rigid", rigid, t1 - t0, ""), ("fingers", fingered, t2 - t1, str(report))):
             held = held_frames(err)
-            print(f"{name:<16} {body:<8} {held:>4}/{num:<4} {np.nanmax(err) * 100:>10.1f} {secs:>6.1f}  {note}", flush=True)
+            print(f"{bundle.name:<16} {body:<8} {held:>4}/{num:<4} {np.nanmax(err) * 100:>10.1f} {secs:>6.1f}  {note}", flush=True)
         rows.append((held_frames(rigid) == num, held_frames(fingered) == num, float(np.nanmax(fingered))))
     held = sum(r[1] for r in rows)
     print(

@@ -26,6 +26,7 @@ import numpy as np
 import trimesh
 
 from zerohoi_env import hands
+from zerohoi_env import rotations as rot
 
 SAMPLES_PER_SEGMENT = 5
 CURL_STEP = 0.025
@@ -55,13 +56,41 @@ class MeshDistance:
         dist2 = np.sum((p - closest) ** 2, axis=-1)
         best = np.argmin(dist2, axis=1)
         rows = np.arange(len(best))
-        inside = _winding_number(p, self.a[None], self.b[None], self.c[None]) > 0.5
+        inside = self._inside(p)
         return np.where(inside, -1.0, 1.0) * np.sqrt(dist2[rows, best]), closest[rows, best]
+
+    def _inside(self, p: np.ndarray) -> np.ndarray:
+        return _winding_number(p, self.a[None], self.b[None], self.c[None]) > 0.5
 
     def outward_normal(self, points: np.ndarray) -> np.ndarray:
         sd, closest = self(points)
         d = (np.asarray(points) - closest) * np.sign(sd)[:, None]
         return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+
+
+class LocalMeshDistance(MeshDistance):
+    """:class:`MeshDistance` of the triangles within ``radius_m`` of ``center`` (a hand's reach).
+
+    Distances are exact for points within ``reach_m`` of the centre whose nearest surface point is
+    closer than ``radius_m - reach_m`` (every nearer triangle is kept). The winding number sums the
+    kept triangles' and, for the rest, their winding number at the centre (exact there; elsewhere off
+    by how much the far triangles' solid angle changes within the reach, small next to the 0.5
+    threshold for a reach well inside the radius)."""
+
+    def __init__(self, mesh: trimesh.Trimesh, center: np.ndarray, radius_m: float = 0.4):
+        super().__init__(mesh)
+        center = np.asarray(center, dtype=np.float64)
+        near = np.linalg.norm(_closest_on_triangles(center[None, None], self.a[None], self.b[None], self.c[None])[0] - center, axis=-1)
+        keep = near <= radius_m
+        far = ~keep
+        self.rest = (
+            float(_winding_number(center[None, None], self.a[None, far], self.b[None, far], self.c[None, far])[0]) if far.any() else 0.0
+        )
+        self.a, self.b, self.c = self.a[keep], self.b[keep], self.c[keep]
+        self.kept = int(keep.sum())
+
+    def _inside(self, p: np.ndarray) -> np.ndarray:
+        return _winding_number(p, self.a[None], self.b[None], self.c[None]) + self.rest > 0.5
 
 
 def _closest_on_triangles(p, a, b, c):
@@ -205,9 +234,18 @@ def _squeeze(hand: _Hand, contact: np.ndarray, finger: int, depth_m: float) -> n
     return at(hi)
 
 
-def close_hand(object_mesh: trimesh.Trimesh, wrist_pos: np.ndarray, wrist_rot: np.ndarray, side: str, *,
-               start_angles: np.ndarray | None = None, squeeze_depth_m: float = 0.006, gap_m: float = 0.0005,
-               opposition_levels: int = 5) -> FingerGrasp:
+def close_hand(
+    object_mesh: trimesh.Trimesh,
+    wrist_pos: np.ndarray,
+    wrist_rot: np.ndarray,
+    side: str,
+    *,
+    start_angles: np.ndarray | None = None,
+    squeeze_depth_m: float = 0.006,
+    gap_m: float = 0.0005,
+    opposition_levels: int = 5,
+    distance: MeshDistance | None = None,
+) -> FingerGrasp:
     """Close one hand's fingers onto an object.
 
     Args:
@@ -220,9 +258,11 @@ def close_hand(object_mesh: trimesh.Trimesh, wrist_pos: np.ndarray, wrist_rot: n
             deepest point.
         gap_m: clearance at which a phalanx counts as touching.
         opposition_levels: thumb opposition levels tried, evenly from 0 (in the palm plane) to 1.
+        distance: the object's signed distance when already built (e.g. a :class:`LocalMeshDistance`
+            around the wrist); default ``MeshDistance(object_mesh)``.
     """
     s = {"L": 0, "R": 1}[side]
-    hand = _Hand(MeshDistance(object_mesh), wrist_pos, wrist_rot, s)
+    hand = _Hand(distance if distance is not None else MeshDistance(object_mesh), wrist_pos, wrist_rot, s)
     start = np.zeros(hands.NUM_FINGER_DOFS) if start_angles is None else np.asarray(start_angles, dtype=np.float64).copy()
     angles = start.copy()
     normals = []
@@ -268,6 +308,155 @@ def close_hand(object_mesh: trimesh.Trimesh, wrist_pos: np.ndarray, wrist_rot: n
             dofs = _flex_dofs(s, f)
             squeeze[dofs] = _squeeze(hand, angles, f, squeeze_depth_m)[dofs]
     in_contact = (tip_clear >= TIP_BAND_M[0]) & (tip_clear <= TIP_BAND_M[1])
-    return FingerGrasp(side=s, angles=angles, squeeze_angles=squeeze, hand_rot=hands.angles_to_hand_rot(angles[None])[0],
-                       squeeze_hand_rot=hands.angles_to_hand_rot(squeeze[None])[0], tip_clearance_m=tip_clear,
-                       min_clearance_m=min_clear, in_contact=in_contact, thumb_opposition=opposition)
+    return FingerGrasp(
+        side=s,
+        angles=angles,
+        squeeze_angles=squeeze,
+        hand_rot=hands.angles_to_hand_rot(angles[None])[0],
+        squeeze_hand_rot=hands.angles_to_hand_rot(squeeze[None])[0],
+        tip_clearance_m=tip_clear,
+        min_clearance_m=min_clear,
+        in_contact=in_contact,
+        thumb_opposition=opposition,
+    )
+
+
+# ------------------------------------------------------------------ grasps along a reference motion
+
+CONTACT_GAP_M = 0.02
+"""A hand holds the object on the frames where its palm face is within this of the surface."""
+BLEND_FRAMES = 5
+"""Frames over which the hand turns from relaxed to its grasp before a contact span (and back after)."""
+REUSE_POSITION_M = 0.0015
+REUSE_ANGLE_DEG = 2.0
+"""A key frame reuses an earlier key's closure when the object sits within these of it in the wrist's frame."""
+HAND_REACH_RADIUS_M = 0.4
+"""Closures see the object's triangles within this of the wrist (a fingertip reaches 0.2 m)."""
+
+
+@dataclass(frozen=True)
+class ReferenceGrasp:
+    """Finger poses of a whole reference: what the hands show and what their PD targets press to."""
+
+    hand_rot: np.ndarray
+    """(T, 30, 4) the contact poses on the holding frames, relaxed elsewhere, blended between."""
+    grip: np.ndarray
+    """(T, 30, 4) the squeezed finger PD targets (the same blend)."""
+    provenance: dict
+
+
+def _relative_pose(wrist_pos, wrist_rot, object_pos, object_rot):
+    inv = rot.conjugate(wrist_rot)
+    return rot.rotate(inv, object_pos - wrist_pos), rot.multiply(inv, object_rot)
+
+
+def _palm_face_grid(side: int) -> np.ndarray:
+    """(15, 3) points on the palm face of one hand (3 across, 5 along), in its wrist frame."""
+    c, h = hands.PALM_BOX_CENTER_LEFT_M, hands.PALM_BOX_HALF_M
+    x, y = np.meshgrid(np.linspace(c[0] - 0.8 * h[0], c[0] + 0.8 * h[0], 3), np.linspace(c[1] - 0.9 * h[1], c[1] + 0.9 * h[1], 5))
+    grid = np.stack([x.ravel(), y.ravel(), np.full(x.size, -hands.PALM_FACE_DEPTH_M)], axis=1)
+    return grid if side == 0 else grid @ hands.MIRROR
+
+
+def _blend_weights(mask: np.ndarray, blend: int) -> np.ndarray:
+    """(T,) 1 on the masked frames, ramping linearly to 0 over ``blend`` frames outside them."""
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return np.zeros(mask.shape)
+    dist = np.abs(np.arange(mask.size)[:, None] - idx[None]).min(axis=1)
+    return np.clip(1.0 - dist / (blend + 1.0), 0.0, 1.0)
+
+
+def _interpolate_keys(keys: np.ndarray, values: np.ndarray, num: int) -> np.ndarray:
+    """(num, D) per-frame values, linear between key frames and held beyond the first and last."""
+    t = np.arange(num)
+    return np.stack([np.interp(t, keys, values[:, d]) for d in range(values.shape[1])], axis=1)
+
+
+def grasp_reference(
+    motion, object_mesh: trimesh.Trimesh, sides, key_frames, *, squeeze_depth_m: float = 0.006, progress=None
+) -> ReferenceGrasp:
+    """Close each holding hand's fingers onto the object along a reference motion.
+
+    Args:
+        motion: the reference ``HOIMotion`` (body and object poses).
+        object_mesh: the object's watertight mesh in its own frame.
+        sides: hand indices (0 left, 1 right) labelled in contact with the object.
+        key_frames: frames at which to close (the milestones); of them, those where the palm holds
+            the object (``CONTACT_GAP_M``) are used, or the middle holding frame when none is.
+        squeeze_depth_m: depth of the squeezed PD targets (see :func:`close_hand`).
+        progress: optional callable(str) told about each closure.
+
+    The closure is done in the object's frame (the wrist pose relative to the object) and reused
+    for a key frame whose relative pose is within ``REUSE_POSITION_M``/``REUSE_ANGLE_DEG`` of a
+    closed one. On holding frames the angles are interpolated linearly between the keys.
+    """
+    num = motion.num_frames
+    relaxed = np.tile(hands.RELAXED_ANGLES_RAD, (num, 1))
+    angles, squeeze = relaxed.copy(), relaxed.copy()
+    sdf = MeshDistance(object_mesh)
+    joints, grot = motion.joints, motion.global_rot
+    prov = {
+        "backend": "finger-closure (reference_builder.finger_grasp)",
+        "squeeze_depth_m": squeeze_depth_m,
+        "contact_gap_m": CONTACT_GAP_M,
+        "blend_frames": BLEND_FRAMES,
+        "hands": {},
+    }
+    key_frames = np.asarray(key_frames, dtype=int)
+    for s in sides:
+        side = hands.SIDES[s]
+        body = hands.WRIST_BODIES[s]
+        rel_pos, rel_rot = _relative_pose(joints[:, body], grot[:, body], motion.object_pos, motion.object_rot)
+        # Wrist pose in the object's frame.
+        w_rot = rot.conjugate(rel_rot)
+        w_pos = -rot.rotate(w_rot, rel_pos)
+        grid = _palm_face_grid(s)
+        palm = w_pos[:, None] + rot.rotate(w_rot[:, None], np.broadcast_to(grid, (num, *grid.shape)))
+        palm_sd, _ = sdf(palm.reshape(-1, 3))
+        holding = palm_sd.reshape(num, -1).min(axis=1) < CONTACT_GAP_M
+        name = "left" if s == 0 else "right"
+        if not holding.any():
+            prov["hands"][name] = {"holding_frames": 0}
+            continue
+        keys = [int(k) for k in key_frames if 0 <= k < num and holding[k]]
+        if not keys:
+            idx = np.flatnonzero(holding)
+            keys = [int(idx[len(idx) // 2])]
+        closed: list[tuple[int, FingerGrasp]] = []
+        key_grasps, reused = [], []
+        for k in keys:
+            match = None
+            for k0, g in closed:
+                dp = np.linalg.norm(rel_pos[k] - rel_pos[k0])
+                da = float(np.degrees(rot.angle_between(rel_rot[k], rel_rot[k0])))
+                if dp <= REUSE_POSITION_M and da <= REUSE_ANGLE_DEG:
+                    match = g
+                    break
+            if match is None:
+                if progress is not None:
+                    progress(f"{side} hand, frame {k}")
+                local = LocalMeshDistance(object_mesh, w_pos[k], HAND_REACH_RADIUS_M)
+                match = close_hand(object_mesh, w_pos[k], w_rot[k], side, squeeze_depth_m=squeeze_depth_m, distance=local)
+                closed.append((k, match))
+            else:
+                reused.append(k)
+            key_grasps.append(match)
+        own = slice(s * hands.DOFS_PER_HAND, (s + 1) * hands.DOFS_PER_HAND)
+        ka = np.stack([g.angles[own] for g in key_grasps])
+        ks = np.stack([g.squeeze_angles[own] for g in key_grasps])
+        weight = _blend_weights(holding, BLEND_FRAMES)[:, None]
+        angles[:, own] = (1 - weight) * relaxed[:, own] + weight * _interpolate_keys(np.array(keys), ka, num)
+        squeeze[:, own] = (1 - weight) * relaxed[:, own] + weight * _interpolate_keys(np.array(keys), ks, num)
+        idx = np.flatnonzero(holding)
+        prov["hands"][name] = {
+            "holding_frames": int(holding.sum()),
+            "holding_span": [int(idx[0]), int(idx[-1])],
+            "key_frames": keys,
+            "closures": len(closed),
+            "reused_frames": reused,
+            "fingers_touching": [int(g.in_contact.sum()) for g in key_grasps],
+            "thumb_opposition": [round(g.thumb_opposition, 2) for g in key_grasps],
+            "min_clearance_mm": [round(1000 * float(g.min_clearance_m.min()), 2) for g in key_grasps],
+        }
+    return ReferenceGrasp(hands.angles_to_hand_rot(angles), hands.angles_to_hand_rot(squeeze), prov)

@@ -2,8 +2,19 @@
 
 Each category names, in its template's construction frame, the surface point each palm touches,
 the inward surface normal there (from the palm into the object) and the direction the fingers
-point. The hand side of that contact is the palm face of ``zerohoi_env.body``'s palm box: its
-centre, its outward normal (the wrist body's local -z) and the finger direction (local +-y).
+point. The hand side of that contact is the palm face of the articulated hand's palm box
+(:mod:`zerohoi_env.hands`, the one definition of the palm): its centre, ``PALM_FACE_DEPTH_M`` below
+the wrist axis, its outward normal (the wrist body's local -z) and the finger direction (local +-y).
+
+Two refinements for the fingered hand (issue 13, "Hands that can hold"):
+
+- a *handle* contact (a pole, a bar, a neck, a grip) touches the palm face under the knuckles,
+  ``HANDLE_SET_BACK_M`` short of the mean finger knuckle (``HANDLE_Y_M`` from the wrist along the
+  fingers) instead of at the palm centre, so the fingers wrap around it and the thumb base stays
+  clear of it;
+- a *pressed* contact (the palms of a two-handed hold of a box or a ball) puts the palm face
+  ``press_m`` inside the surface (``PALM_PRESS_M``), so that PD tracking of the reference squeezes
+  the object between the palms.
 
 - :func:`palm_frames` poses the palm contacts of a motion.
 - :func:`place_object` is the milestone stage's heuristic: given the contact labels' hand flags,
@@ -16,17 +27,26 @@ centre, its outward normal (the wrist body's local -z) and the finger direction 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from zerohoi_env import hands
 from zerohoi_env import rotations as rot
 from zerohoi_env.skeleton import L_WRIST, R_WRIST
 
-PALM_POINT_LOCAL = np.array([[-0.006, 0.045, -0.019], [-0.006, -0.045, -0.019]])
+_PALM_FACE_LEFT = hands.PALM_BOX_CENTER_LEFT_M * np.array([1.0, 1.0, 0.0]) - np.array([0.0, 0.0, hands.PALM_FACE_DEPTH_M])
+PALM_POINT_LOCAL = np.stack([_PALM_FACE_LEFT, hands.MIRROR @ _PALM_FACE_LEFT])
 """Centre of the palm face of each hand, in the Wrist body's frame (left, right), metres."""
 PALM_NORMAL_LOCAL = np.array([0.0, 0.0, -1.0])
 FINGER_LOCAL = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
+_KNUCKLES = [row for row in hands.HAND_TABLE if row.name[-1] == "1" and not row.name.startswith("Thumb")]
+HANDLE_SET_BACK_M = 0.007
+"""How far short of the mean finger knuckle (MCP joint centre) a handle touches the palm face."""
+HANDLE_Y_M = float(np.mean([row.offset_m[1] for row in _KNUCKLES])) - HANDLE_SET_BACK_M
+"""Distance from the wrist along the fingers at which a handle touches the palm face (0.072 m)."""
+PALM_PRESS_M = 0.003
+"""How far inside the surface a pressed contact (two-handed palm hold) puts the palm face."""
 _LEVER_M = 0.1
 
 
@@ -38,6 +58,16 @@ class HandContact:
     """Inward surface normal at the point (from the palm into the object)."""
     finger: tuple[float, float, float]
     """Direction the fingers point along, in the object frame."""
+    handle: bool = False
+    """A handle: it touches the palm face under the knuckles (``HANDLE_Y_M``), not at its centre."""
+    press_m: float = 0.0
+    """How far inside the surface the palm face goes (a squeezing two-handed hold)."""
+
+    def palm_point(self) -> np.ndarray:
+        """Where the palm centre (``PALM_POINT_LOCAL``) goes, construction frame: the contact
+        point, moved back along the fingers for a handle and pressed along the normal."""
+        shift = HANDLE_Y_M - PALM_POINT_LOCAL[0, 1] if self.handle else 0.0
+        return np.asarray(self.point, float) - shift * np.asarray(self.finger, float) + self.press_m * np.asarray(self.normal, float)
 
 
 @dataclass(frozen=True)
@@ -52,10 +82,14 @@ class GraspSpec:
     """Top point of a seat (sitting on it), construction frame."""
 
 
+def _pressed(c: HandContact) -> HandContact:
+    return replace(c, press_m=PALM_PRESS_M)
+
+
 def _side(half: float, inward_y: float = -1.0) -> tuple[HandContact, HandContact]:
     return (
-        HandContact((0.0, half, 0.0), (0.0, inward_y, 0.0), (1.0, 0.0, 0.0)),
-        HandContact((0.0, -half, 0.0), (0.0, -inward_y, 0.0), (1.0, 0.0, 0.0)),
+        _pressed(HandContact((0.0, half, 0.0), (0.0, inward_y, 0.0), (1.0, 0.0, 0.0))),
+        _pressed(HandContact((0.0, -half, 0.0), (0.0, -inward_y, 0.0), (1.0, 0.0, 0.0))),
     )
 
 
@@ -65,43 +99,49 @@ def _ball(radius: float) -> GraspSpec:
 
 
 def _pole(z: float, radius: float) -> HandContact:
-    return HandContact((0.0, -radius, z), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0))
+    return HandContact((0.0, -radius, z), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), handle=True)
+
+
+def _microphone_radius(z: float) -> float:
+    """The microphone template's tapered handle (a cone, 2.2 cm radius 10 cm above its apex at -0.2)."""
+    return 0.022 * (z + 0.2) / 0.3
 
 
 GRASPS: dict[str, GraspSpec] = {
     # Boxes are held by their two ends (the faces across the longest side, local +-x).
     # ... low on the end faces, so an overhead hold keeps the box above the head within reach.
     "wooden_box": GraspSpec(
-        HandContact((0.225, 0.0, -0.07), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
-        HandContact((-0.225, 0.0, -0.07), (1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
+        _pressed(HandContact((0.225, 0.0, -0.07), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0))),
+        _pressed(HandContact((-0.225, 0.0, -0.07), (1.0, 0.0, 0.0), (0.0, -1.0, 0.0))),
         HandContact((0.0, 0.0, -0.15), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)),
         seat=(0.0, 0.0, 0.15),
     ),
     "box": GraspSpec(*_side(0.15), HandContact((0.0, 0.0, -0.15), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)), seat=(0.0, 0.0, 0.15)),
     "barbell": GraspSpec(
-        HandContact((0.30, 0.0, 0.015), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0)),
-        HandContact((-0.30, 0.0, 0.015), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0)),
-        HandContact((0.0, 0.0, 0.015), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0)),
+        HandContact((0.30, 0.0, 0.015), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0), handle=True),
+        HandContact((-0.30, 0.0, 0.015), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0), handle=True),
+        HandContact((0.0, 0.0, 0.015), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0), handle=True),
     ),
     "guitar": GraspSpec(
         # Fretting hand behind the neck, strumming hand on the top over the sound hole.
-        HandContact((0.20, 0.0, -0.0175), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+        HandContact((0.20, 0.0, -0.0175), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), handle=True),
         HandContact((-0.17, 0.0, 0.05), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0)),
-        HandContact((0.20, 0.0, -0.0175), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+        HandContact((0.20, 0.0, -0.0175), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), handle=True),
         anchor="left",
     ),
     "umbrella": GraspSpec(None, None, _pole(-0.48, 0.018)),
-    "microphone": GraspSpec(None, None, _pole(-0.03, 0.019)),
+    # The grip centred on the handle below the head (the hand spans z -0.06..0.02).
+    "microphone": GraspSpec(None, None, _pole(-0.02, _microphone_radius(-0.02))),
     "flag": GraspSpec(None, None, _pole(0.35, 0.015)),
     "mop": GraspSpec(
-        HandContact((0.0, 0.0125, 1.25), (0.0, -1.0, 0.0), (1.0, 0.0, 0.0)),
-        HandContact((0.0, -0.0125, 1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)),
+        HandContact((0.0, 0.0125, 1.25), (0.0, -1.0, 0.0), (1.0, 0.0, 0.0), handle=True),
+        HandContact((0.0, -0.0125, 1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), handle=True),
         _pole(1.1, 0.0125),
     ),
     "camera": GraspSpec(
-        HandContact((0.0, 0.065, 0.0), (0.0, -1.0, 0.0), (1.0, 0.0, 0.0)),
-        HandContact((0.03, -0.0675, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)),
-        HandContact((0.03, -0.0675, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)),
+        _pressed(HandContact((0.0, 0.065, 0.0), (0.0, -1.0, 0.0), (1.0, 0.0, 0.0))),
+        HandContact((0.045, -0.0675, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), handle=True),
+        HandContact((0.045, -0.0675, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), handle=True),
     ),
     "chair": GraspSpec(*_side(0.23), HandContact((-0.2125, 0.0, 0.9), (0.0, 0.0, -1.0), (1.0, 0.0, 0.0)), seat=(0.0, 0.0, 0.45)),
     "yoga_ball": _ball(0.275),
@@ -118,7 +158,9 @@ def grasp_spec(category: str) -> GraspSpec:
 
 def _mirror(c: HandContact) -> HandContact:
     flip = np.array([1.0, -1.0, 1.0])
-    return HandContact(tuple(np.asarray(c.point) * flip), tuple(np.asarray(c.normal) * flip), tuple(np.asarray(c.finger) * flip))
+    return replace(
+        c, point=tuple(np.asarray(c.point) * flip), normal=tuple(np.asarray(c.normal) * flip), finger=tuple(np.asarray(c.finger) * flip)
+    )
 
 
 def contacts_for(spec: GraspSpec, left: bool, right: bool) -> dict[int, HandContact]:
@@ -147,7 +189,7 @@ def palm_frames(joints: np.ndarray, global_rot: np.ndarray) -> tuple[np.ndarray,
 def _correspondences(contacts: dict[int, HandContact], offset: np.ndarray):
     src, keys = [], []
     for hand, c in contacts.items():
-        p = np.asarray(c.point) + offset
+        p = c.palm_point() + offset
         src += [p, p + _LEVER_M * np.asarray(c.normal), p + _LEVER_M * np.asarray(c.finger)]
         keys.append(hand)
     return np.array(src), keys
@@ -180,8 +222,9 @@ def place_object(
 def palm_targets(
     object_pos: np.ndarray, object_rot: np.ndarray, contact: HandContact, frame_offset_m=(0.0, 0.0, 0.0)
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """World palm centre, outward palm normal and finger direction (each (T, 3)) for a contact."""
-    p = np.asarray(contact.point) + np.asarray(frame_offset_m, dtype=np.float64)
+    """World palm centre, outward palm normal and finger direction (each (T, 3)) for a contact
+    (the centre moved back from a handle and pressed in, :meth:`HandContact.palm_point`)."""
+    p = contact.palm_point() + np.asarray(frame_offset_m, dtype=np.float64)
     point = object_pos + rot.rotate(object_rot, np.broadcast_to(p, object_pos.shape))
     normal = rot.rotate(object_rot, np.broadcast_to(np.asarray(contact.normal, float), object_pos.shape))
     finger = rot.rotate(object_rot, np.broadcast_to(np.asarray(contact.finger, float), object_pos.shape))

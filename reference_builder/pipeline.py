@@ -34,7 +34,7 @@ SELF_CONSISTENCY_NOTE = (
     "independent observation); only image or video input from a generator gives the paper's full "
     "zero-shot path"
 )
-STAGES = ("prompt", "contacts", "object", "motion", "milestones", "pose_uplift", "pose6d", "interpolation", "export")
+STAGES = ("prompt", "contacts", "object", "motion", "milestones", "pose_uplift", "pose6d", "interpolation", "fingers", "export")
 
 
 class BuildError(ValueError):
@@ -71,6 +71,10 @@ class BuildConfig:
     pose6d_max_deviation_m: float = 0.15
     uplift_iterations: int = 300
     foot_lock: bool = True
+    fingers: bool = True
+    """Close the holding hands' fingers onto the object (``hand_rot`` in the reference, ``grip.npz``)."""
+    squeeze_depth_m: float = 0.006
+    """How far inside the surface the grip targets put each touching finger (finger_grasp.close_hand)."""
     max_hulls: int = 12
     preview: str | None = None
     progress: bool = True
@@ -328,6 +332,17 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
 
     reference, interp_prov = st.run("interpolation", dense)
 
+    def fingers():
+        if not cfg.fingers:
+            return reference, None, {"backend": "none (relaxed hands)"}
+        from reference_builder.finger_grasp import grasp_reference
+
+        sides = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
+        g = grasp_reference(reference, mesh, sides, frames, squeeze_depth_m=cfg.squeeze_depth_m)
+        return reference.replace(hand_rot=g.hand_rot), (g.grip if sides else None), g.provenance
+
+    reference, grip, fingers_prov = st.run("fingers", fingers)
+
     def export():
         hulls = objects.convex_decomposition(mesh, max_hulls=cfg.max_hulls)
         k = len(frames)
@@ -360,6 +375,7 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
             "pose_uplift": uplift_prov,
             "pose6d": pose6d_prov,
             "interpolation": interp_prov,
+            "fingers": fingers_prov,
             "seed": int(cfg.seed),
             "note": "generator milestones: independent 2D observations" if generated else SELF_CONSISTENCY_NOTE,
         }
@@ -381,6 +397,7 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
             object_scale=1.0,
             symmetry=mesh.metadata.get("symmetry", {"type": "none"}),
             provenance=provenance,
+            grip=grip,
         )
         return bundle, checks
 
