@@ -104,8 +104,12 @@ def _pose(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     return m
 
 
-def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_target=None) -> np.ndarray:
-    """Object position error (T,) in metres of root-held PD playback; NaN after a blow-up."""
+def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_target=None, slip=None) -> np.ndarray:
+    """Object position error (T,) in metres of root-held PD playback; NaN after a blow-up.
+
+    ``slip``, a (T,) array, receives the in-hand error: the object's position in the frame of the
+    holding wrist, against the reference's (the smaller over the hands in contact), which leaves out
+    the arm's own tracking error."""
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
     ref = prepare_reference(bundle.reference, sim)
     m, d = sim.model, mujoco.MjData(sim.model)
@@ -118,6 +122,15 @@ def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_targe
     err = np.full(ref.num_frames, np.nan)
     err[0] = 0.0
     rq, rd = sim.root_qpos, sim.root_dof
+    sides = [s for s, k in enumerate(("left", "right")) if bundle.hand_contact[k]]
+    wrist_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{hands.SIDES[s]}_Wrist") for s in sides]
+    r = bundle.reference
+    rel_ref = [
+        rot.rotate(rot.conjugate(r.global_rot[:, hands.WRIST_BODIES[s]]), r.object_pos - r.joints[:, hands.WRIST_BODIES[s]]) for s in sides
+    ]
+    if slip is not None:
+        slip[:] = np.nan
+        slip[0] = 0.0
     for t in range(1, ref.num_frames):
         d.ctrl[:nb] = ref.hinge[t]
         if cfg.fingers:
@@ -131,6 +144,11 @@ def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_targe
         if not np.isfinite(d.qpos).all():
             break
         err[t] = np.linalg.norm(d.qpos[sim.object_qpos[:3]] - ref.object_pos[t])
+        if slip is not None and sides:
+            obj = d.qpos[sim.object_qpos[:3]]
+            slip[t] = min(
+                np.linalg.norm(rot.rotate(rot.conjugate(d.xquat[b]), obj - d.xpos[b]) - rr[t]) for b, rr in zip(wrist_ids, rel_ref)
+            )
     return err
 
 
@@ -146,21 +164,30 @@ def main() -> None:
     p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
     args = p.parse_args()
     names = args.tasks.split(",") if args.tasks else [n for n in sorted(list_tasks()) if n != SMOKE_TASK]
-    print(f"{'task':<16} {'body':<8} {'held':>9} {'max_err_cm':>10} {'s':>6}  grasp")
+    print(f"{'task':<16} {'body':<8} {'held':>9} {'max_err_cm':>10} {'slip_held':>9} {'max_slip_cm':>11} {'s':>6}  grasp")
     rows = []
     for name in names:
         bundle = TaskBundle.load(name)
         num = bundle.reference.num_frames
         t0 = time.perf_counter()
-        rigid = playback(bundle, SimConfig())
+        rigid_slip, finger_slip = np.zeros(num), np.zeros(num)
+        rigid = playback(bundle, SimConfig(), slip=rigid_slip)
         t1 = time.perf_counter()
         own = None if args.recompute else bundle_grip_targets(bundle)
         start, target, report = own if own is not None else grip_targets(bundle, args.squeeze_m)
-        fingered = playback(bundle, SimConfig(fingers=True), start, target)
+        fingered = playback(bundle, SimConfig(fingers=True), start, target, slip=finger_slip)
         t2 = time.perf_counter()
-        for body, err, secs, note in (("rigid", rigid, t1 - t0, ""), ("fingers", fingered, t2 - t1, str(report))):
+        for body, err, sl, secs, note in (
+            ("rigid", rigid, rigid_slip, t1 - t0, ""),
+            ("fingers", fingered, finger_slip, t2 - t1, str(report)),
+        ):
             held = held_frames(err)
-            print(f"{bundle.name:<16} {body:<8} {held:>4}/{num:<4} {np.nanmax(err) * 100:>10.1f} {secs:>6.1f}  {note}", flush=True)
+            slip_cm = np.nanmax(sl) * 100 if np.isfinite(sl).any() else float("nan")
+            print(
+                f"{bundle.name:<16} {body:<8} {held:>4}/{num:<4} {np.nanmax(err) * 100:>10.1f} {held_frames(sl):>4}/{num:<4} {slip_cm:>11.1f} "
+                f"{secs:>6.1f}  {note}",
+                flush=True,
+            )
         rows.append((held_frames(rigid) == num, held_frames(fingered) == num, float(np.nanmax(fingered))))
     held = sum(r[1] for r in rows)
     print(
