@@ -1,9 +1,15 @@
-"""Prompt parsing: the object phrase, the action, the handedness and an optional duration.
+"""Prompt parsing: the object phrase, the action, the handedness, spatial modifiers and a duration.
 
 A small lexicon, matched on word boundaries with the longest phrase first ("yoga ball" before
 "ball", "wooden box" before "box"), so that the paper's prompts ("a man is walking forward with an
 umbrella in his right hand") parse without a language model. The object phrase is what the paper
 sends to its text-to-3D model; the action picks the motion primitive.
+
+No silent fallbacks (issue 16): the action comes from :mod:`reference_builder.vocabulary` (the
+lexicon, then a sentence-embedding matcher when installed) and a prompt with no supported action is
+refused, never read as "hold"; the match is recorded in ``action_match``. An object phrase with no
+procedural template is refused unless the user gives its mesh (``object_mesh``), and then any
+category name goes (``--category suitcase``, or the prompt's object phrase, or the file name).
 """
 
 from __future__ import annotations
@@ -15,7 +21,7 @@ from reference_builder.templates import CATEGORIES
 
 
 class PromptError(ValueError):
-    """A prompt the builder cannot use (empty, or naming no known object)."""
+    """A prompt the builder cannot use (empty, naming no known object, or no supported action)."""
 
 
 OBJECT_PHRASES: dict[str, str] = {
@@ -117,10 +123,15 @@ ACTION_WORDS: dict[str, str] = {
     "holding": "hold",
     "holds": "hold",
     "hold": "hold",
+    "pushing": "push",
+    "pushes": "push",
+    "push": "push",
+    "shoving": "push",
+    "shoves": "push",
 }
 """Phrase -> action; earlier, longer and more specific phrases win (see :func:`_find_action`)."""
 
-ACTIONS: tuple[str, ...] = ("sit", "raise", "lift", "play", "speak", "mop", "wave", "photo", "bounce", "carry", "walk", "hold")
+ACTIONS: tuple[str, ...] = ("sit", "raise", "lift", "push", "play", "speak", "mop", "wave", "photo", "bounce", "carry", "walk", "hold")
 """Actions in priority order: a prompt naming several ("walking ... holding") takes the first."""
 
 _HANDS = (
@@ -128,6 +139,24 @@ _HANDS = (
     (r"\b(his|her|their|the|one's)? ?right hand\b", "right"),
     (r"\b(his|her|their|the|one's)? ?left hand\b", "left"),
 )
+MODIFIERS: dict[str, str] = {
+    "from the floor": "from_floor",
+    "off the floor": "from_floor",
+    "from the ground": "from_floor",
+    "off the ground": "from_floor",
+    "up from the floor": "from_floor",
+    "above his head": "overhead",
+    "above her head": "overhead",
+    "above their head": "overhead",
+    "above the head": "overhead",
+    "over his head": "overhead",
+    "over her head": "overhead",
+    "overhead": "overhead",
+}
+"""Spatial phrases: ``from_floor`` (the object starts on the floor; the person bends to reach it)
+and ``overhead`` (the object goes above the head: the raise primitive)."""
+PERSON_WORDS = ("man", "woman", "person", "boy", "girl", "child", "kid", "guy", "lady", "someone", "human", "people", "athlete")
+_NOUN_STOP = r"(?:from|with|in|on|onto|above|over|under|across|along|to|towards|toward|into|while|and|for|at|by|off|up|down|around)"
 _DURATION = re.compile(r"\b(?:for\s+)?(\d+(?:\.\d+)?)\s*(seconds?|secs?|s)\b", re.IGNORECASE)
 
 
@@ -140,6 +169,12 @@ class ParsedPrompt:
     hands: str | None
     """"left", "right", "both", or None when the prompt does not say."""
     duration_s: float | None
+    modifiers: tuple[str, ...] = ()
+    """Spatial modifiers found in the prompt (:data:`MODIFIERS`)."""
+    action_match: dict | None = None
+    """How the action was chosen (``vocabulary.ActionMatch.as_dict``): method, phrase, similarity."""
+    template: bool = True
+    """Whether the category has a procedural template (False: the user's mesh only)."""
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -159,32 +194,92 @@ def _find_phrase(text: str, phrases) -> tuple[str, int] | None:
     return best
 
 
-def _find_action(text: str) -> str:
+def _find_action(text: str) -> str | None:
+    """The lexicon's action for ``text`` (None when no phrase is known; see vocabulary.py)."""
     found = {ACTION_WORDS[p] for p in ACTION_WORDS if re.search(r"\b" + re.escape(p) + r"\b", text)}
     for action in ACTIONS:
         if action in found:
             return action
-    return "hold"
+    return None
 
 
-def parse_prompt(text: str, object_category: str | None = None) -> ParsedPrompt:
-    """Parse ``text``. ``object_category`` (from ``--object``/``--category``) overrides the lexicon."""
+def category_name(text: str) -> str:
+    """A category key from a free name ("Shopping cart" -> "shopping_cart")."""
+    return re.sub(r"[^a-z0-9]+", "_", text.strip().lower()).strip("_")
+
+
+def object_noun_phrase(norm: str) -> str | None:
+    """The first noun phrase after an article that is not the person ("a man is pushing a shopping
+    cart" -> "shopping cart"), cut at a preposition; None when there is none."""
+    tokens = re.findall(r"[a-z][a-z\-]*", norm)
+    for i, tok in enumerate(tokens):
+        if tok not in ("a", "an", "the", "his", "her", "their", "some"):
+            continue
+        words = []
+        for w in tokens[i + 1 : i + 4]:
+            if re.fullmatch(_NOUN_STOP, w) or w in ("is", "are", "was", "who", "that", "a", "an", "the"):
+                break
+            words.append(w)
+        if words and not set(words) & set(PERSON_WORDS) and words[0] not in ("right", "left", "both", "two", "floor", "ground", "head"):
+            return " ".join(words)
+    return None
+
+
+def _action_query(norm: str, phrase: str | None) -> str:
+    """The action phrase for the embedding matcher: the prompt with the object as "it" and the hand,
+    duration and spatial phrases removed."""
+    q = norm
+    if phrase:
+        q = re.sub(r"\b(?:a|an|the|his|her|their)?\s*" + re.escape(phrase) + r"\b", "it", q)
+    for pattern, _ in _HANDS:
+        q = re.sub(r"\b(?:with|in|using)\s+" + pattern, "", q)
+    q = _DURATION.sub("", q)
+    for mod in sorted(MODIFIERS, key=len, reverse=True):
+        q = q.replace(mod, "")
+    return re.sub(r"\s+", " ", q).strip(" .,")
+
+
+def parse_prompt(text: str, object_category: str | None = None, object_mesh: str | None = None, matcher=None) -> ParsedPrompt:
+    """Parse ``text``. ``object_category`` (``--category``) overrides the lexicon; with
+    ``object_mesh`` (``--object``) any category name goes. ``matcher``: a
+    ``vocabulary`` matcher (default :func:`vocabulary.default_matcher`)."""
+    from reference_builder import vocabulary
+
     if not isinstance(text, str) or not text.strip():
         raise PromptError("the prompt is empty; describe the interaction, e.g. 'a man is lifting a barbell with both hands'")
     norm = _normalise(text)
     found = _find_phrase(norm, OBJECT_PHRASES)
+    known = ", ".join(CATEGORIES)
     if object_category is not None:
-        if object_category not in CATEGORIES:
-            raise PromptError(f"unknown object category {object_category!r}; known categories: {', '.join(CATEGORIES)}")
-        category, phrase = object_category, (found[0] if found else object_category.replace("_", " "))
-    elif found is None:
-        raise PromptError(
-            f"no known object in the prompt {text.strip()!r}; known categories: {', '.join(CATEGORIES)} "
-            "(or give your own mesh with --object MESH --category NAME)"
-        )
-    else:
+        category = category_name(object_category)
+        if category in CATEGORIES:
+            phrase = found[0] if found else category.replace("_", " ")
+        elif object_mesh is None or not category:
+            raise PromptError(
+                f"unknown object category {object_category!r}: it has no procedural template (known categories: {known}); "
+                "give its mesh with --object MESH --category NAME"
+            )
+        else:
+            phrase = category.replace("_", " ") if re.search(r"\b" + re.escape(category.replace("_", " ")) + r"\b", norm) else None
+            phrase = phrase or (found[0] if found else None) or object_noun_phrase(norm) or category.replace("_", " ")
+    elif found is not None:
         phrase = found[0]
         category = OBJECT_PHRASES[phrase]
+    elif object_mesh is not None:
+        from pathlib import Path
+
+        stem = category_name(Path(object_mesh).stem)
+        phrase = stem.replace("_", " ") if stem and re.search(r"\b" + re.escape(stem.replace("_", " ")) + r"\b", norm) else None
+        phrase = phrase or object_noun_phrase(norm) or stem.replace("_", " ")
+        category = category_name(phrase)
+        if not category:
+            raise PromptError(f"cannot name the object of {text.strip()!r}; give --category NAME with --object")
+    else:
+        noun = object_noun_phrase(norm)
+        what = f"no procedural template for {noun!r}" if noun else "no known object"
+        raise PromptError(
+            f"{what} in the prompt {text.strip()!r}; known categories: {known} (or give your own mesh with --object MESH --category NAME)"
+        )
     hands = None
     for pattern, value in _HANDS:
         if re.search(pattern, norm):
@@ -196,6 +291,17 @@ def parse_prompt(text: str, object_category: str | None = None) -> ParsedPrompt:
         duration = float(m.group(1))
         if duration <= 0:
             raise PromptError(f"the prompt's duration must be positive, got {m.group(0)!r}")
+    modifiers = tuple(dict.fromkeys(v for k, v in sorted(MODIFIERS.items(), key=lambda kv: -len(kv[0])) if k in norm))
+    matcher = matcher if matcher is not None else vocabulary.default_matcher()
+    match = matcher.match(norm, _action_query(norm, phrase))
     return ParsedPrompt(
-        text=text.strip(), category=category, object_phrase=phrase, action=_find_action(norm), hands=hands, duration_s=duration
+        text=text.strip(),
+        category=category,
+        object_phrase=phrase,
+        action=match.action,
+        hands=hands,
+        duration_s=duration,
+        modifiers=modifiers,
+        action_match=match.as_dict(),
+        template=category in CATEGORIES,
     )

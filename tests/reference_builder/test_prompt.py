@@ -43,7 +43,9 @@ def test_unknown_object_lists_categories_and_the_object_option():
 
 
 def test_category_override_for_a_user_mesh():
-    p = parse_prompt("a man is riding a unicycle", object_category="cylinder")
+    p = parse_prompt("a man is holding a unicycle", object_category="cylinder")
     assert p.category == "cylinder"
+    with pytest.raises(PromptError, match="ride, which has no motion primitive"):
+        parse_prompt("a man is riding a unicycle", object_category="cylinder")
     with pytest.raises(PromptError, match="unknown object category"):
         parse_prompt("a man", object_category="unicycle")
