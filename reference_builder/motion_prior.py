@@ -28,11 +28,36 @@ class PriorResult:
     provenance: dict = field(default_factory=dict)
 
 
-def primitive_for(action: str, category: str) -> str:
-    name = primitives.ACTION_PRIMITIVE.get(action, "stand_hold")
+def primitive_for(action: str, category: str, modifiers=()) -> str:
+    """The primitive of a parsed action (``primitives.ACTION_PRIMITIVE``; ``from_floor`` picks
+    ``primitives.FROM_FLOOR``). Refuses what it cannot do instead of substituting another motion."""
+    if action not in primitives.ACTION_PRIMITIVE:
+        raise primitives.PrimitiveError(
+            f"no motion primitive for the action {action!r}; supported actions: {', '.join(primitives.ACTION_PRIMITIVE)}"
+        )
+    if "from_floor" in modifiers and action in primitives.FROM_FLOOR:
+        return primitives.FROM_FLOOR[action]
+    name = primitives.ACTION_PRIMITIVE[action]
     if name == "sit_down" and grasp.grasp_spec(category).seat is None:
-        return "stand_hold"
+        raise primitives.PrimitiveError(
+            f"cannot sit on a {category.replace('_', ' ')}: it has no seat; seats: "
+            + ", ".join(c for c, g in grasp.GRASPS.items() if g.seat is not None)
+        )
     return name
+
+
+def _notes(parsed, name: str) -> dict:
+    out = {}
+    if parsed.action in primitives.SUBSTITUTES:
+        out["substitute"] = primitives.SUBSTITUTES[parsed.action]
+    mods = tuple(getattr(parsed, "modifiers", ()) or ())
+    used = [m for m in mods if (m == "from_floor" and name.endswith("_from_floor")) or (m == "overhead" and "raise" in name)]
+    if mods:
+        out["modifiers"] = list(mods)
+    ignored = [m for m in mods if m not in used]
+    if ignored:
+        out["modifiers_ignored"] = ignored
+    return out
 
 
 class PrimitivePrior:
@@ -45,7 +70,7 @@ class PrimitivePrior:
         self.speed_m_s = speed_m_s
 
     def generate(self, parsed, labels, template, duration_s, seed) -> PriorResult:
-        name = self.primitive or primitive_for(parsed.action, parsed.category)
+        name = self.primitive or primitive_for(parsed.action, parsed.category, tuple(getattr(parsed, "modifiers", ()) or ()))
         res = primitives.generate(
             name,
             template.metadata.get("category", parsed.category),
@@ -57,7 +82,7 @@ class PrimitivePrior:
             seed=seed,
             speed_m_s=self.speed_m_s,
         )
-        return PriorResult(res.motion, {"backend": self.name, "primitive": name, **res.params})
+        return PriorResult(res.motion, {"backend": self.name, "primitive": name, **res.params, **_notes(parsed, name)})
 
 
 class FilePrior:

@@ -194,6 +194,8 @@ class Context:
     left: bool
     right: bool
     rng: np.random.Generator
+    size: np.ndarray | None = None
+    """Bounding-box extents of the template (metres)."""
 
     def local(self, construction_point) -> np.ndarray:
         return np.asarray(construction_point, dtype=np.float64) + self.offset
@@ -218,6 +220,19 @@ _FRONT_HOLD: dict[str, tuple[tuple[float, float, float], np.ndarray]] = {
 }
 
 
+def _front_spec(ctx: Context) -> tuple[tuple[float, float, float], np.ndarray]:
+    """Where a two-handed hold puts the object's centre (pelvis frame) and how it is turned: the
+    category's entry, or, for an object with no template (a user mesh), its longer horizontal axis
+    across the body (``mesh_grasp.across_axis``) and its back face 14 cm in front of the pelvis."""
+    if ctx.category in _FRONT_HOLD or ctx.size is None:
+        return _FRONT_HOLD.get(ctx.category, ((0.35, 0.0, 0.22), rot.identity()))
+    from reference_builder.mesh_grasp import across_axis
+
+    a = across_axis(ctx.size)
+    depth = float(ctx.size[1 - a])
+    return (max(0.33, 0.14 + 0.5 * depth), 0.0, 0.22), (_R_ACROSS if a == 0 else rot.identity())
+
+
 def _front_hold(ctx: Context, plan: BodyPlan):
     if ctx.left != ctx.right:
         # One hand: palm up under the object at the side of the body (a ball, a box), or a
@@ -231,7 +246,7 @@ def _front_hold(ctx: Context, plan: BodyPlan):
         else:
             palm_world = plan.pelvis + np.array([0.30, 0.18 * s, 0.12])
         return pose_from_anchor(palm_world, ctx.local(contact.point), q), q
-    rel, q = _FRONT_HOLD.get(ctx.category, ((0.35, 0.0, 0.22), rot.identity()))
+    rel, q = _front_spec(ctx)
     return _held_in_front(ctx, plan, np.asarray(rel), q)
 
 
@@ -260,7 +275,7 @@ def _lift(ctx: Context, plan: BodyPlan):
         return _barbell_lift(ctx, plan)
     t = ctx.times
     d = t[-1]
-    rel_top, q = _FRONT_HOLD.get(ctx.category, ((0.35, 0.0, 0.22), rot.identity()))
+    rel_top, q = _front_spec(ctx)
     low = np.asarray(rel_top) + np.array([0.02, 0.0, -0.3])
     rel = keyframe_path(t, [(0.15 * d, low), (0.5 * d, np.asarray(rel_top)), (0.75 * d, np.asarray(rel_top)), (0.95 * d, low)])
     return plan.pelvis + rel, np.broadcast_to(q, (len(t), 4)).copy()
@@ -271,7 +286,7 @@ def _raise(ctx: Context, plan: BodyPlan):
     the trunk leans back a little while the object is up."""
     t = ctx.times
     d = t[-1]
-    rel_chest, q = _FRONT_HOLD.get(ctx.category, ((0.35, 0.0, 0.22), rot.identity()))
+    rel_chest, q = _front_spec(ctx)
     chest = np.asarray(rel_chest, dtype=float)
     high_front = np.array([0.29, 0.0, 0.89])
     over = np.array([0.0, 0.0, 0.98])
@@ -350,6 +365,93 @@ def _sit_support(ctx: Context, plan: BodyPlan):
     return None
 
 
+PUSH_HAND_HEIGHT_M = 1.0
+"""Preferred height of the pushing hands above the floor (lower on a lower object)."""
+PUSH_GAP_M = 0.3
+"""Distance from the pelvis to the object's back face while pushing."""
+
+
+def push_contacts(size_m, offset) -> dict[int, grasp.HandContact]:
+    """Palms pressed on the back face (local -x) of an object pushed along +x, fingers up, 40 cm
+    apart at most, at :data:`PUSH_HAND_HEIGHT_M` or 5 cm below the top of a lower object."""
+    size = np.asarray(size_m, dtype=float)
+    half = 0.5 * size
+    z = float(np.clip(PUSH_HAND_HEIGHT_M - half[2], -half[2] + 0.03, half[2] - 0.05))
+    y = float(min(0.2, max(half[1] - 0.03, 0.0)))
+    out = {}
+    for side, sy in ((0, y), (1, -y)):
+        p = np.array([-half[0], sy, z]) - np.asarray(offset, dtype=float)
+        out[side] = grasp.HandContact(tuple(p), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0), press_m=grasp.PALM_PRESS_M)
+    return out
+
+
+def _push(ctx: Context, plan: BodyPlan):
+    """The object slides on the floor (resting on it, unrotated) its back face :data:`PUSH_GAP_M`
+    ahead of the pelvis; the trunk leans into it, more for a low object."""
+    size = np.asarray(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), dtype=float)
+    n = len(ctx.times)
+    pos = np.zeros((n, 3))
+    pos[:, 0] = plan.pelvis[:, 0] + PUSH_GAP_M + 0.5 * size[0]
+    pos[:, 1] = 0.0
+    pos[:, 2] = 0.5 * size[2]
+    hand_z = float(np.clip(PUSH_HAND_HEIGHT_M, 0.08, size[2] - 0.05))
+    low = float(np.clip((0.9 - hand_z) / 0.6, 0.0, 1.0))
+    plan.lean_rad[:] += np.radians(12.0 + 40.0 * low)
+    plan.pelvis[:, 2] -= 0.2 * low
+    plan.pelvis[:, 0] -= 0.1 * low
+    plan.arm_swing_rad[:] = 0.0
+    return pos, rot.identity((n,))
+
+
+def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndarray, reach_s: float = 0.35):
+    """ "From the floor": the object rests on the floor in front, the person bends (pelvis down and
+    back, trunk forward) to reach it, and it rises to the held pose ``top_rel`` (pelvis frame).
+
+    The object path is the rest pose on the floor until ``reach_s`` of the duration, then a
+    minimum-jerk rise; the body plan is the squat-and-bend profile over the same keys, so the
+    palms (IK to the grasp points) follow the object all the way down and up."""
+    t = ctx.times
+    d = t[-1]
+    size = np.asarray(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), dtype=float)
+    n = len(t)
+    q = np.broadcast_to(q_top, (n, 4)).copy()
+    # Resting height of the turned object: its lowest point on the floor.
+    corners = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1).T * size
+    lowest = float(rot.rotate(np.broadcast_to(q_top, (8, 4)), corners)[:, 2].min())
+    floor_pos = np.array([0.42 + 0.5 * float(size.min()), 0.0, -lowest])
+    bend = keyframe_path(
+        t, [(0.0, np.array([0.0])), (0.2 * d, np.array([1.0])), (reach_s * d, np.array([1.0])), (0.7 * d, np.array([0.0]))]
+    )[:, 0]
+    grasp_h = max(floor_pos[2], 0.1)
+    depth = float(np.clip((0.75 - grasp_h) / 0.6, 0.3, 1.0))
+    plan.pelvis[:, 2] -= 0.38 * depth * bend
+    plan.pelvis[:, 0] -= 0.12 * depth * bend
+    plan.lean_rad[:] = plan.lean_rad + np.radians(45.0) * depth * bend
+    top_world = plan.pelvis + np.asarray(top_rel)
+    rise = keyframe_path(t, [(reach_s * d, np.array([0.0])), (0.75 * d, np.array([1.0]))])[:, 0]
+    pos = floor_pos[None] + rise[:, None] * (top_world - floor_pos[None])
+    return pos, q
+
+
+def _lift_from_floor(ctx: Context, plan: BodyPlan):
+    rel, q = _front_spec(ctx)
+    return floor_lift(ctx, plan, np.asarray(rel, dtype=float), q)
+
+
+def _raise_from_floor(ctx: Context, plan: BodyPlan):
+    """From the floor to the chest (first half), then overhead (the raise path, time-shifted)."""
+    t = ctx.times
+    d = t[-1]
+    rel, q = _front_spec(ctx)
+    pos_floor, _ = floor_lift(ctx, plan, np.asarray(rel, dtype=float), q, reach_s=0.25)
+    high_front = np.array([0.29, 0.0, 0.89])
+    over = np.array([0.0, 0.0, 0.98])
+    chest = np.asarray(rel, dtype=float)
+    up = keyframe_path(t, [(0.55 * d, chest), (0.7 * d, high_front), (0.8 * d, over)])
+    pos = np.where((t >= 0.55 * d)[:, None], plan.pelvis + up, pos_floor)
+    return pos, np.broadcast_to(q, (len(t), 4)).copy()
+
+
 PrimitiveFn = Callable[[Context, BodyPlan], tuple[np.ndarray, np.ndarray] | None]
 
 PRIMITIVES: dict[str, tuple[str, PrimitiveFn, float]] = {
@@ -365,6 +467,9 @@ PRIMITIVES: dict[str, tuple[str, PrimitiveFn, float]] = {
     "mop": ("stand", _mop, 3.5),
     "wave_flag": ("stand", _wave, 3.0),
     "take_photo": ("stand", _photo, 3.5),
+    "push": ("push", _push, 4.0),
+    "lift_from_floor": ("stand", _lift_from_floor, 4.0),
+    "raise_from_floor": ("stand", _raise_from_floor, 5.0),
 }
 
 ACTION_PRIMITIVE: dict[str, str] = {
@@ -380,9 +485,14 @@ ACTION_PRIMITIVE: dict[str, str] = {
     "carry": "carry",
     "walk": "walk_hold",
     "hold": "stand_hold",
+    "push": "push",
 }
 """The primitive each parsed action maps to (``bounce`` holds: intermittent contact is a failure
-case of the paper's tracker, so the suite holds the ball)."""
+case of the paper's tracker, so the suite holds the ball; recorded as a substitute, see
+:data:`SUBSTITUTES`)."""
+SUBSTITUTES: dict[str, str] = {"bounce": "the ball is held, not bounced (intermittent contact is not supported)"}
+FROM_FLOOR: dict[str, str] = {"lift": "lift_from_floor", "hold": "lift_from_floor", "carry": "lift_from_floor", "raise": "raise_from_floor"}
+"""The primitive of an action with the ``from_floor`` modifier (the object starts on the floor)."""
 
 
 def sitting_plan(times: np.ndarray, rng: np.random.Generator, seat_top_m: float, seat_x_m: float) -> BodyPlan:
@@ -422,11 +532,14 @@ def generate(
     times = np.arange(num) / FPS
     offset = np.asarray(frame_offset_m, dtype=np.float64)
     size = np.asarray(size_m, dtype=np.float64)
-    ctx = Context(times, category, offset, bool(left), bool(right), rng)
+    ctx = Context(times, category, offset, bool(left), bool(right), rng, size)
     params: dict = {"duration_s": duration, "seed": int(seed)}
     if body == "walk":
         plan = walking_plan(times, rng, speed_m_s=speed_m_s)
         params["speed_m_s"] = speed_m_s
+    elif body == "push":
+        plan = walking_plan(times, rng, speed_m_s=0.5 * speed_m_s)
+        params["speed_m_s"] = 0.5 * speed_m_s
     elif body == "sit":
         spec = grasp.grasp_spec(category)
         if spec.seat is None:
@@ -453,7 +566,10 @@ def generate(
     else:
         object_pos, object_rot = path
         object_rot = rot.normalize(object_rot)
-        for side, contact in grasp.contacts_for(grasp.grasp_spec(category), ctx.left, ctx.right).items():
+        held = grasp.contacts_for(grasp.grasp_spec(category), ctx.left, ctx.right)
+        if name == "push":
+            held = {k: v for k, v in push_contacts(size, offset).items() if (ctx.left, ctx.right)[k]}
+        for side, contact in held.items():
             point, normal, finger = grasp.palm_targets(object_pos, object_rot, contact, offset)
             if name == "strum_guitar" and side == 1:
                 strum = 0.035 * np.sin(2 * np.pi * 2.0 * times)

@@ -342,6 +342,10 @@ def category_size_m(category: str) -> float:
     return float(max(_BUILDERS[category]().extents))
 
 
+USER_SIZE_RANGE_M = (0.02, 3.0)
+"""Plausible largest extent of a user mesh kept at its own scale (metres)."""
+
+
 def load_user_template(path: str, category: str | None = None, keep_scale: bool = False, max_edge_m: float = 0.01) -> trimesh.Trimesh:
     """A user mesh as a template: repaired by ``objects.load_mesh``, scaled so that its largest
     extent matches its category's template (unless ``keep_scale``), centred, remeshed and given the
@@ -352,9 +356,22 @@ def load_user_template(path: str, category: str | None = None, keep_scale: bool 
         raise TemplateError(f"cannot use {path} as an object template: {exc}") from None
     except Exception as exc:  # trimesh and pymeshlab raise many types for unreadable files
         raise TemplateError(f"cannot read object mesh {path}: {type(exc).__name__}: {exc}".replace("\n", " ")) from None
-    if category is not None and not keep_scale:
+    scale = "file"
+    if category is not None and not keep_scale and category in _BUILDERS:
         target = category_size_m(category)
         mesh.apply_scale(target / float(max(mesh.extents)))
+        scale = f"the {category} template's largest extent ({target:.3f} m)"
+    elif not keep_scale:
+        # No template to scale to (any category name goes with a mesh): the file's own scale,
+        # which must then be a plausible size in metres (--keep-scale takes it as it is).
+        largest = float(max(mesh.extents))
+        if not USER_SIZE_RANGE_M[0] <= largest <= USER_SIZE_RANGE_M[1]:
+            what = f"category {category!r} has no template to scale it to"
+            raise TemplateError(
+                f"{path}: its largest extent is {largest:.4g} units and {what}; save the mesh in metres "
+                f"(largest extent {USER_SIZE_RANGE_M[0]}..{USER_SIZE_RANGE_M[1]} m) or name a known --category to scale it to"
+            )
     finished = _finish(mesh, category or "user", max_edge_m)
     finished.metadata["source"] = str(path)
+    finished.metadata["scale_source"] = scale
     return finished
