@@ -12,9 +12,15 @@ reference ends) and ``baselines.track.track`` (the ``--preset``, seed 0), both s
 * ``FS`` mm/frame, ``MPJPE`` mm against the reference (over the frames a run reached, so a PD run
   that terminated early looks better than it is), ``s/sim_s`` wall seconds per simulated second.
 
-Usage: ``MUJOCO_GL=egl OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/track_suite.py [--tasks A,B] [--preset cpu|test] [--frames N]``
+With ``--fingers`` each task is also run on the articulated-hand body (``SimConfig(fingers=True)``,
+``TrackerConfig(fingers=True)``; methods ``track+fingers`` and ``pd+fingers``), in the same run;
+``--grip-contact``/``--grip-noise`` set the fingered tracker's grip (``TrackerConfig``), and
+``--skip-rigid`` leaves the rigid rows out.
+
+Usage: ``MUJOCO_GL=egl OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/track_suite.py [--tasks A,B] [--preset cpu|test] [--frames N] [--fingers]``
 Ends with ``RESULT tasks=.. success=.. cp_contact_min=.. iv_not_worse=.. fs_mean=.. mpjpe_mm=.. s_per_sim_s=..``
-(the track figures) followed by the same figures for PD playback, prefixed ``pd_``.
+(the track figures) followed by the same figures for PD playback, prefixed ``pd_``, and with
+``--fingers`` those of the fingered body, prefixed ``fingers_`` and ``pd_fingers_``.
 """
 
 from __future__ import annotations
@@ -28,14 +34,15 @@ from baselines.track import TrackerConfig, track
 from metrics import score
 from metrics.scoring import score_with_frames
 from zerohoi_env.envs.track import HOITrackEnv
+from zerohoi_env.sim.model import SimConfig
 from zerohoi_env.tasks import TaskBundle, list_tasks
 
 SUCCESS_OBJECT_ERR_M = 0.10
 
 
-def pd_playback(bundle: TaskBundle, num_frames: int):
+def pd_playback(bundle: TaskBundle, num_frames: int, fingers: bool = False):
     """(motion, success, seconds) of the env's zero-residual rollout."""
-    env = HOITrackEnv(bundle)
+    env = HOITrackEnv(bundle, sim_config=SimConfig(fingers=fingers))
     env.reset(seed=0)
     started, steps, terminated = time.perf_counter(), 0, False
     while steps < num_frames - 1:
@@ -89,31 +96,41 @@ def main() -> None:
     parser.add_argument("--preset", default="cpu", choices=("cpu", "test"))
     parser.add_argument("--frames", type=int, default=None, help="simulate only the first N frames of each task")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--fingers", action="store_true", help="also run the articulated-hand body (rows track+fingers, pd+fingers)")
+    parser.add_argument("--skip-rigid", action="store_true", help="with --fingers: leave the rigid-hand rows out")
+    parser.add_argument("--grip-contact", type=float, default=0.0, help="TrackerConfig.grip_contact of the fingered tracker")
+    parser.add_argument("--grip-noise", type=float, default=0.0, help="TrackerConfig.grip_noise of the fingered tracker")
     args = parser.parse_args()
     config = getattr(TrackerConfig, args.preset)()
-    header = f"{'task':16s} {'method':11s} {'ok':>3s} {'frames':>6s} {'obj_cm':>6s} {'CP_ref%':>7s} {'IV':>7s} {'IV_kin':>7s} {'FS':>6s} {'MPJPE':>6s} {'s/sim_s':>7s}"
+    bodies = ([] if args.skip_rigid and args.fingers else [False]) + ([True] if args.fingers else [])
+    finger_config = getattr(TrackerConfig, args.preset)(fingers=True, grip_contact=args.grip_contact, grip_noise=args.grip_noise)
+    names = {False: ("track", "pd-playback"), True: ("track+fingers", "pd+fingers")}
+    header = f"{'task':16s} {'method':13s} {'ok':>3s} {'frames':>6s} {'obj_cm':>6s} {'CP_ref%':>7s} {'IV':>7s} {'IV_kin':>7s} {'FS':>6s} {'MPJPE':>6s} {'s/sim_s':>7s}"
     print(header)
-    rows: dict[str, list[dict]] = {"track": [], "pd-playback": []}
+    rows: dict[str, list[dict]] = {method: [] for fingers in bodies for method in names[fingers]}
     for name in args.tasks.split(","):
         bundle = TaskBundle.load(name)
         n = bundle.reference.num_frames if args.frames is None else min(args.frames, bundle.reference.num_frames)
         _, ref_frames = score_with_frames(bundle.reference, bundle.object_mesh)
         ref_contact = ref_frames["contact"][:n] > 0.5
         iv_kin = score(bundle.reference, bundle.object_mesh)["IV"]["value"]
-        pd_motion, pd_ok, pd_speed = pd_playback(bundle, n)
-        result = track(bundle, config, args.seed, num_frames=n, progress=False)
-        for method, motion, ok, speed in (
-            ("track", result.motion, result.outcome["success"], result.outcome["s_per_sim_s"]),
-            ("pd-playback", pd_motion, pd_ok, pd_speed),
-        ):
-            r = row(bundle, motion, ok, speed, ref_contact, iv_kin, n)
-            rows[method].append(r)
-            print(
-                f"{name:16s} {method:11s} {'yes' if r['success'] else 'no':>3s} {r['frames']:6d} {r['obj_err_cm']:6.1f} {r['CP_ref']:7.1f} "
-                f"{r['IV']:7.2f} {r['IV_kin']:7.2f} {r['FS']:6.3f} {r['MPJPE']:6.1f} {r['s_per_sim_s']:7.2f}",
-                flush=True,
-            )
-    print(f"RESULT {summary(rows['track'])} {summary(rows['pd-playback'], 'pd_')}")
+        for fingers in bodies:
+            pd_motion, pd_ok, pd_speed = pd_playback(bundle, n, fingers)
+            result = track(bundle, finger_config if fingers else config, args.seed, num_frames=n, progress=False)
+            track_name, pd_name = names[fingers]
+            for method, motion, ok, speed in (
+                (track_name, result.motion, result.outcome["success"], result.outcome["s_per_sim_s"]),
+                (pd_name, pd_motion, pd_ok, pd_speed),
+            ):
+                r = row(bundle, motion, ok, speed, ref_contact, iv_kin, n)
+                rows[method].append(r)
+                print(
+                    f"{name:16s} {method:13s} {'yes' if r['success'] else 'no':>3s} {r['frames']:6d} {r['obj_err_cm']:6.1f} {r['CP_ref']:7.1f} "
+                    f"{r['IV']:7.2f} {r['IV_kin']:7.2f} {r['FS']:6.3f} {r['MPJPE']:6.1f} {r['s_per_sim_s']:7.2f}",
+                    flush=True,
+                )
+    prefixes = {"track": "", "pd-playback": "pd_", "track+fingers": "fingers_", "pd+fingers": "pd_fingers_"}
+    print("RESULT " + " ".join(summary(found, prefixes[method]) for method, found in rows.items()))
 
 
 if __name__ == "__main__":

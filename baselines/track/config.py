@@ -66,6 +66,14 @@ class TrackerConfig:
         hand_noise_m: std (m) of extra candidate noise in hand space (x, y, z per hand), mapped to
             the arm hinges by damped least squares on the arm Jacobian at the current state (0:
             off; 0.02 with no hinge noise: 2 of 5 two-handed/holding tasks, as with hinge noise).
+        fingers: simulate the articulated-hand body (``SimConfig(fingers=True)``, the env's
+            ``sim_config``): the 42 finger PD targets are the bundle's finger targets
+            (``TaskBundle.finger_targets``) plus ``grip`` times each hand's closing direction.
+        grip_contact: the grip (0: the finger targets, 1: every flex hinge at its upper limit)
+            added in the frames where a labelled hand touches the object in the reference, as a
+            hold offset (part of the zero plan).
+        grip_noise: std of the knot noise on one extra plan column per hand, the grip offset
+            (0: the grip is not sampled); the finger targets are clipped to the hinge ranges.
         checkpoint_every: control steps between checkpoint writes (when a checkpoint is given).
         nthread: rollout threads (0: the calling thread).
     """
@@ -81,6 +89,9 @@ class TrackerConfig:
     support: float = 0.0
     gravity_comp: bool = False
     hand_noise_m: float = 0.0
+    fingers: bool = False
+    grip_contact: float = 0.0
+    grip_noise: float = 0.0
     checkpoint_every: int = 10
     nthread: int = 1
     weights: CostWeights = field(default_factory=CostWeights)
@@ -91,6 +102,9 @@ class TrackerConfig:
         for name in ("num_samples", "horizon_steps", "num_knots", "iterations", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        for name in ("grip_contact", "grip_noise"):
+            if getattr(self, name) and not self.fingers:
+                raise ValueError(f"{name}: needs fingers=True (it moves the finger targets), got {getattr(self, name)}")
         if self.num_knots > self.horizon_steps:
             raise ValueError(f"num_knots: at most horizon_steps ({self.horizon_steps}), got {self.num_knots}")
 

@@ -23,6 +23,12 @@ Two things the plain reference cannot give, added deterministically to the PD ta
   the hand Jacobian at the reference pose;
 * *balance* is left to the cost (centre of mass over the feet, pelvis height, the env's fall rule).
 
+With ``TrackerConfig(fingers=True)`` the simulated body is the articulated-hand one (the env's
+``SimConfig(fingers=True)``): the 42 finger PD targets are the bundle's finger targets plus, per
+hand, a *grip* scalar times its closing direction (every flex hinge toward its upper limit), held
+at ``grip_contact`` in the hand's reference contact frames and, with ``grip_noise``, sampled as one
+extra plan column per hand (cheap: 2 columns next to the body's 69).
+
 Determinism: one ``numpy`` generator seeded with ``seed`` draws the initial-state noise and every
 candidate's noise; rollouts are per-candidate single-threaded C, so the output is bit-identical
 for a seed. Resumability: every ``checkpoint_every`` steps the plan, the generator state, the
@@ -48,6 +54,7 @@ import trimesh
 from baselines.track.config import TrackerConfig
 from baselines.track.cost import OBJECT, Targets, entity_velocities, fallen, step_costs
 from baselines.track.engine import STATE_SPEC, MujocoRolloutEngine, RolloutEngine, SensorLayout, tracking_model
+from zerohoi_env import hands
 from zerohoi_env import rewards as rw
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.sim.model import HINGE_AXES, NUM_HINGES, SimConfig, build_task_model
@@ -115,12 +122,35 @@ class Problem:
     ref: ReferenceArrays
     targets: Targets
     squeeze: np.ndarray  # (T, 69) rad added to the reference targets
+    hold_grip: np.ndarray  # (T, 2) grip of the left/right hand in the zero plan (fingered body)
     labels: rw.ContactLabels
     reward_weights: rw.RewardWeights
 
     @property
     def last(self) -> int:
         return self.ref.num_frames - 1
+
+    @property
+    def fingered(self) -> bool:
+        return bool(self.sim.finger_qpos.size)
+
+    @property
+    def actuated_qpos(self) -> np.ndarray:
+        """qpos addresses of the PD hinges in actuator order (the body's 69, then the fingers')."""
+        return np.concatenate([self.sim.hinge_qpos, self.sim.finger_qpos]).astype(np.int64)
+
+    @property
+    def actuated_dof(self) -> np.ndarray:
+        return np.concatenate([self.sim.hinge_dof, self.sim.finger_dof]).astype(np.int64)
+
+
+def grip_directions() -> np.ndarray:
+    """(2, 42) finger-target change per unit grip of the left/right hand: every flex hinge of the
+    hand from its relaxed angle to its upper limit (abduction and twist unchanged)."""
+    flex = hands.DOF_KIND == "flex"
+    side = np.arange(hands.NUM_FINGER_DOFS) // hands.DOFS_PER_HAND
+    close = np.where(flex, hands.DOF_UPPER_RAD - hands.RELAXED_ANGLES_RAD, 0.0)
+    return np.stack([close * (side == s) for s in range(2)])
 
 
 def _reference_com(model: mujoco.MjModel, layout: SensorLayout, qpos: np.ndarray) -> np.ndarray:
@@ -201,9 +231,13 @@ def squeeze_offsets(
 def build_problem(
     bundle: TaskBundle, config: TrackerConfig, reward_weights: rw.RewardWeights | None = None, sim_config: SimConfig | None = None
 ) -> Problem:
-    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], sim_config or SimConfig())
+    """The task's models and targets; ``sim_config`` defaults to ``SimConfig(fingers=config.fingers)``."""
+    sim_config = sim_config or SimConfig(fingers=config.fingers)
+    if sim_config.fingers != config.fingers:
+        raise ValueError(f"sim_config: fingers={sim_config.fingers} but the tracker's config has fingers={config.fingers}")
+    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], sim_config)
     model, layout = tracking_model(sim)
-    ref = prepare_reference(bundle.reference, sim)
+    ref = prepare_reference(bundle.reference, sim, bundle.finger_targets if sim_config.fingers else None)
     contact = hand_contact_frames(ref, bundle.object_mesh, (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right"))))
     cat = lambda body, obj: np.concatenate([body, obj[:, None]], axis=1)  # noqa: E731
     targets = Targets(
@@ -224,6 +258,7 @@ def build_problem(
         squeeze=squeeze_offsets(
             model, sim, ref, bundle.object_mesh, contact, config.squeeze_m, config.grip_force_n, config.support, config.gravity_comp
         ),
+        hold_grip=config.grip_contact * contact.astype(np.float64),
         labels=rw.ContactLabels.from_lists(bundle.contact, bundle.separate),
         reward_weights=reward_weights or rw.RewardWeights(),
     )
@@ -235,7 +270,7 @@ class TrackState:
     """What the control loop carries from one step to the next (and what a checkpoint holds)."""
 
     t: int
-    knots: np.ndarray  # (K, 69) offset plan, rad
+    knots: np.ndarray  # (K, 69) offset plan, rad (K, 71 with fingers: then the two grips)
     rng: np.random.Generator
     sim_state: np.ndarray  # mjSTATE_INTEGRATION of the simulated humanoid
     prev_pos: np.ndarray  # (25, 3) entity positions at the last step
@@ -256,20 +291,21 @@ def _get_state(model, data) -> np.ndarray:
 def initial_state(problem: Problem, config: TrackerConfig, seed: int, init_noise: float) -> TrackState:
     """The reference's first frame (root, hinges, finite-difference velocities, object), with
     seeded Gaussian noise of std ``init_noise`` (rad, rad/s) on the hinges, as the env does."""
-    m, ref, sim = problem.model, problem.ref, problem.sim
+    m, ref = problem.model, problem.ref
     rng = np.random.default_rng(seed)
     data = mujoco.MjData(m)
     data.qpos[:] = ref.qpos[0]
     data.qvel[:] = ref.qvel[0]
-    if init_noise > 0:
-        data.qpos[sim.hinge_qpos] += rng.normal(0.0, init_noise, NUM_HINGES)
-        data.qvel[sim.hinge_dof] += rng.normal(0.0, init_noise, NUM_HINGES)
-    data.ctrl[:] = data.qpos[sim.hinge_qpos]
+    qadr, dadr = problem.actuated_qpos, problem.actuated_dof
+    if init_noise > 0:  # as the env: every PD hinge (the fingers' too)
+        data.qpos[qadr] += rng.normal(0.0, init_noise, len(qadr))
+        data.qvel[dadr] += rng.normal(0.0, init_noise, len(dadr))
+    data.ctrl[:] = data.qpos[qadr]
     mujoco.mj_forward(m, data)
     sensors = problem.layout.split(data.sensordata)
     return TrackState(
         t=0,
-        knots=np.zeros((config.num_knots, NUM_HINGES)),
+        knots=np.zeros((config.num_knots, NUM_HINGES + 2 * problem.fingered)),
         rng=rng,
         sim_state=_get_state(m, data),
         prev_pos=sensors["pos"].copy(),
@@ -341,6 +377,17 @@ class Planner:
         self.interp = interpolation_matrix(np.arange(config.horizon_steps, dtype=float), times)  # (H, K)
         self.shift = interpolation_matrix(np.minimum(times + 1.0, config.horizon_steps - 1), times)  # (K, K)
         self.noise_std = np.where(arm_masks(), config.arm_noise_std_rad, config.body_noise_std_rad)
+        ref = problem.ref
+        self.base = ref.hinge + problem.squeeze  # (T, nu) the zero plan's PD targets
+        self.grip = None
+        if problem.fingered:
+            self.noise_std = np.append(self.noise_std, [config.grip_noise, config.grip_noise])
+            self.grip = grip_directions()
+            self.finger_lo, self.finger_hi = hands.DOF_LOWER_RAD, hands.DOF_UPPER_RAD
+            fingers = np.clip(ref.finger_target + problem.hold_grip @ self.grip, self.finger_lo, self.finger_hi)
+            self.base = np.concatenate([self.base, fingers], axis=1)
+            # The env's residual base (its action is measured from these targets).
+            self.env_base = np.concatenate([ref.hinge, ref.finger_target], axis=1)
         m, sim = problem.model, problem.sim
         hinge_of_dof = {int(dof): i for i, dof in enumerate(sim.hinge_dof)}
         self.arm_dofs = [[int(m.jnt_dofadr[m.joint(f"{n}_{a}").id]) for n in ARM_CHAINS[side] for a in HINGE_AXES] for side in "LR"]
@@ -350,13 +397,24 @@ class Planner:
         return np.minimum(np.arange(t + 1, t + 1 + self.c.horizon_steps), self.p.last)
 
     def base_targets(self, frames: np.ndarray) -> np.ndarray:
-        return self.p.ref.hinge[frames] + self.p.squeeze[frames]
+        return self.base[frames]
+
+    def controls(self, frames: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """PD targets (..., H, nu) of plan offsets (..., H, 69 or 71) over ``frames``, and the env's
+        residual action (the targets' offset from the env's base, divided by its scale) for the
+        body's hinges (rigid body: the plan's hinge offsets) and the fingers'."""
+        if self.grip is None:
+            return self.base[frames] + offsets, offsets / RESIDUAL_SCALE_RAD
+        body = self.base[frames, :NUM_HINGES] + offsets[..., :NUM_HINGES]
+        fingers = np.clip(self.base[frames, NUM_HINGES:] + offsets[..., NUM_HINGES:] @ self.grip, self.finger_lo, self.finger_hi)
+        action = np.concatenate([offsets[..., :NUM_HINGES], fingers - self.env_base[frames, NUM_HINGES:]], axis=-1) / RESIDUAL_SCALE_RAD
+        return np.concatenate([body, fingers], axis=-1), action
 
     def evaluate(self, state: TrackState, candidates: np.ndarray, full_state: np.ndarray, warmstart: np.ndarray) -> np.ndarray:
-        """(S,) horizon cost of candidate plans (S, K, 69) from the current state."""
+        """(S,) horizon cost of candidate plans (S, K, 69 or 71) from the current state."""
         frames = self.window(state.t)
         offsets = np.einsum("hk,skj->shj", self.interp, candidates)
-        ctrl = self.base_targets(frames)[None] + offsets
+        ctrl, action = self.controls(frames, offsets)
         _, sens = self.engine.rollout(full_state, np.repeat(ctrl, self.nsub, axis=1), warmstart)
         sensors = self.p.layout.split(sens[:, self.nsub - 1 :: self.nsub])
         vel, vel_before = entity_velocities(sensors["pos"], state.prev_pos, state.prev_vel, self.fps)
@@ -364,7 +422,7 @@ class Planner:
             sensors,
             vel,
             vel_before,
-            offsets / RESIDUAL_SCALE_RAD,
+            action,
             self.p.targets.window(frames),
             self.p.labels,
             self.p.reward_weights,
@@ -376,7 +434,7 @@ class Planner:
         """(6, 69) hinge offsets per metre of left/right hand displacement (x, y, z), by damped
         least squares on each arm's Jacobian at the current state."""
         m = self.p.model
-        out = np.zeros((6, NUM_HINGES))
+        out = np.zeros((6, len(self.noise_std)))
         jac = np.zeros((3, m.nv))
         for k, hand in enumerate((L_HAND, R_HAND)):
             mujoco.mj_jacBody(m, data, jac, None, self.p.sim.body_ids[hand])
@@ -411,7 +469,7 @@ class Planner:
         m = self.p.model
         best = self.plan(state, data)
         frames = self.window(state.t)
-        data.ctrl[:] = self.base_targets(frames[:1])[0] + self.interp[0] @ best
+        data.ctrl[:] = self.controls(frames[:1], (self.interp[0] @ best)[None])[0][0]
         mujoco.mj_step(m, data, nstep=self.nsub)
         state.t += 1
         if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
@@ -434,6 +492,11 @@ def to_motion(problem: Problem, state: TrackState, meta: dict) -> HOIMotion:
     sim = problem.sim
     q = np.asarray(state.qpos_log)
     obj_q = q[:, sim.object_qpos[3:]]
+    hand_rot = None
+    if problem.fingered:
+        from zerohoi_env.sim.hands import finger_hinges_to_hand_rot
+
+        hand_rot = finger_hinges_to_hand_rot(q[:, sim.finger_qpos])
     return HOIMotion(
         fps=problem.ref.fps,
         root_pos=q[:, sim.root_qpos[:3]].copy(),
@@ -441,6 +504,7 @@ def to_motion(problem: Problem, state: TrackState, meta: dict) -> HOIMotion:
         object_pos=q[:, sim.object_qpos[:3]].copy(),
         object_rot=obj_q / np.linalg.norm(obj_q, axis=1, keepdims=True),
         contact_forces=np.asarray(state.force_log),
+        hand_rot=hand_rot,
         meta=meta,
     )
 

@@ -8,10 +8,12 @@ import pytest
 from baselines.track import TrackerConfig, track
 from baselines.track.cost import entity_velocities, reward_log_terms
 from baselines.track.engine import MujocoRolloutEngine
-from baselines.track.tracker import RESIDUAL_SCALE_RAD, build_problem, initial_state
+from baselines.track.tracker import RESIDUAL_SCALE_RAD, Planner, build_problem, grip_directions, initial_state
 from metrics import score
+from zerohoi_env import hands
 from zerohoi_env import rewards as rw
 from zerohoi_env.envs.track import HOITrackEnv
+from zerohoi_env.sim.model import SimConfig
 from zerohoi_env.tasks import TaskBundle
 
 TASK = "BoxHold"
@@ -94,14 +96,49 @@ def test_stop_and_resume_equals_an_uninterrupted_run(bundle, tmp_path):
         track(bundle, config, seed=4, num_frames=frames, checkpoint=path, progress=False)
 
 
-def test_cost_is_the_envs_reward_on_the_same_states(bundle):
+def test_fingered_run_is_bit_identical_and_moves_the_fingers(bundle):
+    config = TrackerConfig.test(fingers=True, grip_contact=0.3, grip_noise=0.2)
+    runs = [track(bundle, config, seed=0, init_noise=0.02, num_frames=10, progress=False) for _ in range(2)]
+    _same(*(r.motion for r in runs))
+    assert runs[0].motion.hand_rot is not None and runs[0].motion.hand_rot.shape == (10, hands.NUM_FINGER_JOINTS, 4)
+    assert runs[0].motion.meta["config"]["fingers"] is True
+
+
+def test_grip_needs_fingers():
+    with pytest.raises(ValueError, match="^grip_noise"):
+        TrackerConfig.test(grip_noise=0.1)
+    with pytest.raises(ValueError, match="^grip_contact"):
+        TrackerConfig.test(grip_contact=0.5)
+
+
+def test_finger_targets_are_the_bundles_plus_the_grip(bundle):
+    """Zero plan without grip: the bundle's finger targets (the env's residual base, so zero finger
+    action); a grip of 1 on the left hand closes its flex hinges to their upper limits only."""
+    problem = build_problem(bundle, TrackerConfig.test(fingers=True))
+    planner = Planner(problem, TrackerConfig.test(fingers=True), engine=None)
+    frames = np.arange(3)
+    zero = np.zeros((1, 3, 69 + 2))
+    ctrl, action = planner.controls(frames, zero)
+    np.testing.assert_array_equal(ctrl[0, :, 69:], problem.ref.finger_target[frames])
+    np.testing.assert_array_equal(action[0, :, 69:], 0.0)
+    zero[..., 69] = 1.0
+    ctrl, action = planner.controls(frames, zero)
+    flex = hands.DOF_KIND == "flex"
+    left = np.arange(42) < 21
+    np.testing.assert_allclose(ctrl[0, :, 69:][:, flex & left], np.broadcast_to(hands.DOF_UPPER_RAD[flex & left], (3, (flex & left).sum())))
+    np.testing.assert_array_equal(ctrl[0, :, 69:][:, ~(flex & left)], problem.ref.finger_target[frames][:, ~(flex & left)])
+    assert (grip_directions()[0, flex & left] > 0).all() and (grip_directions()[1, left] == 0).all()
+
+
+@pytest.mark.parametrize("fingers", [False, True], ids=["rigid", "fingered"])
+def test_cost_is_the_envs_reward_on_the_same_states(bundle, fingers):
     """The env's info terms after random residual actions equal the cost's reward terms computed
-    from a rollout of the same PD targets through the tracker's engine."""
-    config = TrackerConfig.test()
+    from a rollout of the same PD targets through the tracker's engine (on either body)."""
+    config = TrackerConfig.test(fingers=fingers)
     problem = build_problem(bundle, config)
-    env = HOITrackEnv(bundle)
+    env = HOITrackEnv(bundle, sim_config=SimConfig(fingers=fingers))
     env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1, 1, (6, 69))
+    actions = np.random.default_rng(0).uniform(-1, 1, (6, env.action_space.shape[0]))
     infos = [env.step(a)[4] for a in actions]
 
     state = initial_state(problem, config, seed=0, init_noise=0.0)
@@ -112,7 +149,7 @@ def test_cost_is_the_envs_reward_on_the_same_states(bundle):
     full = np.empty(mujoco.mj_stateSize(problem.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_getState(problem.model, data, full, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     frames = np.arange(1, len(actions) + 1)
-    ctrl = problem.ref.hinge[frames] + RESIDUAL_SCALE_RAD * actions
+    ctrl = np.concatenate([problem.ref.hinge, problem.ref.finger_target], axis=1)[frames] + RESIDUAL_SCALE_RAD * actions
     nsub = problem.sim.substeps
     _, sens = MujocoRolloutEngine(problem.model).rollout(full, np.repeat(ctrl[None], nsub, axis=1), data.qacc_warmstart.copy())
     sensors = problem.layout.split(sens[:, nsub - 1 :: nsub])
