@@ -117,3 +117,10 @@ def test_a_policy_from_another_observation_layout_is_refused(run, tmp_path):
     (tmp_path / "p.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="observation layout"):
         ppo.load_policy(tmp_path / "p.pt")
+
+
+def test_a_resume_at_the_total_already_reached_trains_nothing(run):
+    out, config, _ = run
+    done = ppo.train("BoxHold", 1024, out, n_envs=1, seed=0, config=config, progress=False)
+    # The fixture's run (or the resume test's) already reached at least 1,024 steps.
+    assert done.trained_timesteps == 0 and done.num_timesteps >= 1024
