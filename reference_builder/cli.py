@@ -44,6 +44,11 @@ def register_build(p: argparse.ArgumentParser) -> None:
     p.add_argument("--uplift-iterations", type=int, default=300)
     p.add_argument("--no-foot-lock", dest="foot_lock", action="store_false")
     p.add_argument("--preview", metavar="PNG", help="write a contact sheet of the milestones with the fitted object outline")
+    p.add_argument(
+        "--allow-no-contact",
+        action="store_true",
+        help="keep a reference whose labelled holding hand never touches the object (warns loudly; default: refuse the build)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

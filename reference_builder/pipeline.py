@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from reference_builder import contacts, interpolate, milestones2d, motion_prior, pose_uplift, prompt, symmetry, templates
+from reference_builder import checks as build_checks
+from reference_builder import contacts, interpolate, mesh_grasp, milestones2d, motion_prior, pose_uplift, prompt, symmetry, templates
 from zerohoi_env import objects
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
@@ -76,6 +77,8 @@ class BuildConfig:
     squeeze_depth_m: float = 0.006
     """How far inside the surface the grip targets put each touching finger (finger_grasp.close_hand)."""
     max_hulls: int = 12
+    allow_no_contact: bool = False
+    """Keep (with a loud warning) a reference whose labelled holding hand never touches the object."""
     preview: str | None = None
     progress: bool = True
 
@@ -102,6 +105,9 @@ class BuildResult:
             f"hands     left={b.hand_contact['left']} right={b.hand_contact['right']}",
             f"motion    {b.provenance['motion'].get('primitive', b.provenance['motion'].get('file', ''))} ({b.provenance['motion']['backend']})",
             f"6-DoF     {b.provenance['pose6d']['backend']}",
+            f"action    {(b.provenance['prompt'].get('action_match') or {}).get('method', '-')}: {b.provenance['prompt'].get('action')} "
+            f"from {(b.provenance['prompt'].get('action_match') or {}).get('matched', '-')!r} "
+            f"(similarity {(b.provenance['prompt'].get('action_match') or {}).get('similarity', float('nan')):.2f})",
             "checks    " + "  ".join(f"{k}={v}" for k, v in self.checks.items()),
             "time      " + "  ".join(f"{k}={v:.1f}s" for k, v in self.timings_s.items()),
         ]
@@ -272,14 +278,15 @@ def build(text: str, config: BuildConfig | None = None) -> BuildResult:
         raise BuildError(f"--object {cfg.object_mesh}: no such file")
     st = _Stages(cfg.progress)
     try:
-        return _build(text, cfg, st)
+        with mesh_grasp.scope():  # issue 16: a mesh grasp registered by this build is removed after it
+            return _build(text, cfg, st)
     finally:
         st.close()
 
 
 def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
     source = _milestone_source(cfg)  # fails fast on a bad --images/--video/--keypoints
-    parsed = st.run("prompt", prompt.parse_prompt, text, cfg.category)
+    parsed = st.run("prompt", prompt.parse_prompt, text, cfg.category, cfg.object_mesh)
     llm = {}
     if cfg.llm_url:
         llm = {
@@ -291,6 +298,8 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
     labeller = contacts.make_labeller("llm" if cfg.llm_url else "rules", **llm)
     labels = st.run("contacts", labeller.labels, parsed)
     mesh, object_prov = st.run("object", _template, cfg, parsed)
+    # issue 16: a user mesh whose category has no fitting template grasp gets one from the mesh
+    labels, object_prov = mesh_grasp.apply(mesh, parsed, labels, object_prov, user_mesh=cfg.object_mesh is not None)
     prior_backend = (
         motion_prior.make_prior("file", path=cfg.motion_file, fmt=cfg.motion_format) if cfg.motion_file else motion_prior.make_prior()
     )
@@ -402,6 +411,10 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
         return bundle, checks
 
     bundle, checks = st.run("export", export)
+    # issue 16: labels that say a hand holds the object need a reference in which it touches it
+    contact_check = build_checks.hand_contact(reference, mesh, labels, allow=cfg.allow_no_contact)
+    checks.update(contact_check)
+    bundle.provenance["checks"].update(contact_check)
     path = None
     if cfg.out is not None:
         log = {

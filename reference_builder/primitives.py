@@ -371,6 +371,17 @@ PUSH_GAP_M = 0.3
 """Distance from the pelvis to the object's back face while pushing."""
 
 
+def bend_for_reach(hand_z_m: float) -> tuple[float, float, float]:
+    """(trunk lean rad, pelvis height m, hand x ahead of the pelvis m) that bring the hands to a
+    height of ``hand_z_m`` in front of the body: shoulders about 0.42 m above the hands, a 0.5 m
+    trunk, leaning from 12 degrees (hands at 0.85 m or higher) to 75 (hands at 0.1 m), the pelvis no
+    lower than 0.5 m (a squat)."""
+    u = float(np.clip((0.85 - hand_z_m) / 0.75, 0.0, 1.0))
+    lean = np.radians(12.0 + 63.0 * u)
+    pelvis_z = float(np.clip(hand_z_m + 0.42 - 0.5 * np.cos(lean), 0.5, STAND_PELVIS_Z))
+    return float(lean), pelvis_z, float(0.5 * np.sin(lean) + 0.12)
+
+
 def push_contacts(size_m, offset) -> dict[int, grasp.HandContact]:
     """Palms pressed on the back face (local -x) of an object pushed along +x, fingers up, 40 cm
     apart at most, at :data:`PUSH_HAND_HEIGHT_M` or 5 cm below the top of a lower object."""
@@ -390,16 +401,14 @@ def _push(ctx: Context, plan: BodyPlan):
     ahead of the pelvis; the trunk leans into it, more for a low object."""
     size = np.asarray(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), dtype=float)
     n = len(ctx.times)
-    pos = np.zeros((n, 3))
-    pos[:, 0] = plan.pelvis[:, 0] + PUSH_GAP_M + 0.5 * size[0]
-    pos[:, 1] = 0.0
-    pos[:, 2] = 0.5 * size[2]
-    hand_z = float(np.clip(PUSH_HAND_HEIGHT_M, 0.08, size[2] - 0.05))
-    low = float(np.clip((0.9 - hand_z) / 0.6, 0.0, 1.0))
-    plan.lean_rad[:] += np.radians(12.0 + 40.0 * low)
-    plan.pelvis[:, 2] -= 0.2 * low
-    plan.pelvis[:, 0] -= 0.1 * low
+    hand_z = float(np.clip(PUSH_HAND_HEIGHT_M, 0.03, size[2] - 0.05))
+    lean, pelvis_z, reach_x = bend_for_reach(hand_z)
+    plan.lean_rad[:] += lean
+    plan.pelvis[:, 2] += pelvis_z - STAND_PELVIS_Z
     plan.arm_swing_rad[:] = 0.0
+    pos = np.zeros((n, 3))
+    pos[:, 0] = plan.pelvis[:, 0] + max(reach_x, PUSH_GAP_M) + 0.5 * size[0]
+    pos[:, 2] = 0.5 * size[2]
     return pos, rot.identity((n,))
 
 
@@ -418,15 +427,15 @@ def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndar
     # Resting height of the turned object: its lowest point on the floor.
     corners = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1).T * size
     lowest = float(rot.rotate(np.broadcast_to(q_top, (8, 4)), corners)[:, 2].min())
-    floor_pos = np.array([0.42 + 0.5 * float(size.min()), 0.0, -lowest])
+    floor_pos = np.array([0.0, 0.0, -lowest])
+    floor_pos[0] = bend_for_reach(float(floor_pos[2]))[2] - 0.05
     bend = keyframe_path(
         t, [(0.0, np.array([0.0])), (0.2 * d, np.array([1.0])), (reach_s * d, np.array([1.0])), (0.7 * d, np.array([0.0]))]
     )[:, 0]
-    grasp_h = max(floor_pos[2], 0.1)
-    depth = float(np.clip((0.75 - grasp_h) / 0.6, 0.3, 1.0))
-    plan.pelvis[:, 2] -= 0.38 * depth * bend
-    plan.pelvis[:, 0] -= 0.12 * depth * bend
-    plan.lean_rad[:] = plan.lean_rad + np.radians(45.0) * depth * bend
+    lean, pelvis_z, reach_x = bend_for_reach(float(floor_pos[2]))
+    plan.pelvis[:, 2] += (pelvis_z - STAND_PELVIS_Z) * bend
+    plan.pelvis[:, 0] -= 0.05 * bend
+    plan.lean_rad[:] = plan.lean_rad + lean * bend
     top_world = plan.pelvis + np.asarray(top_rel)
     rise = keyframe_path(t, [(reach_s * d, np.array([0.0])), (0.75 * d, np.array([1.0]))])[:, 0]
     pos = floor_pos[None] + rise[:, None] * (top_world - floor_pos[None])

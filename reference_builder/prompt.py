@@ -269,8 +269,11 @@ def parse_prompt(text: str, object_category: str | None = None, object_mesh: str
         from pathlib import Path
 
         stem = category_name(Path(object_mesh).stem)
+        noun = object_noun_phrase(norm)
         phrase = stem.replace("_", " ") if stem and re.search(r"\b" + re.escape(stem.replace("_", " ")) + r"\b", norm) else None
-        phrase = phrase or object_noun_phrase(norm) or stem.replace("_", " ")
+        if noun and phrase and phrase in noun:
+            phrase = noun  # "shopping cart" for cart.obj
+        phrase = phrase or noun or stem.replace("_", " ")
         category = category_name(phrase)
         if not category:
             raise PromptError(f"cannot name the object of {text.strip()!r}; give --category NAME with --object")
