@@ -4,7 +4,8 @@ Cost on this machine (one core of a 2-core box shared with other jobs, mujoco 4.
 235 us per physics step unloaded): one control step rolls out ``num_samples x horizon_steps x 5``
 physics steps, so the ``cpu`` preset (64 x 8) costs about 18 s of wall time per simulated second
 unloaded (20-50 s measured under load); ``test`` (12 x 4) 1.5-3.7 s per simulated second
-(``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average).
+(``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average). The fingered body
+(``fingers=True``) costs about 2.3x as much per step (``test``: 6.1 against 2.7 in the same run).
 """
 
 from __future__ import annotations
@@ -74,6 +75,9 @@ class TrackerConfig:
             hold offset (part of the zero plan).
         grip_noise: std of the knot noise on one extra plan column per hand, the grip offset
             (0: the grip is not sampled); the finger targets are clipped to the hinge ranges.
+            Both off by default: on the 12 tasks (``test``, fingered) ``grip_contact=0.3`` held 2
+            of 12 instead of 5 (closing fingers push the objects, placed for the rigid palm, away)
+            and ``grip_noise=0.2`` 4 of 12 (MopFloor's mop ended 11 cm off instead of 9).
         checkpoint_every: control steps between checkpoint writes (when a checkpoint is given).
         nthread: rollout threads (0: the calling thread).
     """
