@@ -42,8 +42,10 @@ def main() -> None:
                 path = simulate_hold("L", WRIST_POS, wrist_rot, mesh, 0.3, grasp.angles, target, 3.0)
                 drift_mm = 1000.0 * float(np.linalg.norm(path[-1] - path[0]))
                 result[f"{name}_{label}_drift_mm"] = round(drift_mm, 2)
-                print(f"{name:10s} {label:9s} fingertips touching {int(grasp.in_contact.sum())}/5  "
-                      f"closure {build_s:.2f} s  drift after 3 s {drift_mm:.2f} mm")
+                print(
+                    f"{name:10s} {label:9s} fingertips touching {int(grasp.in_contact.sum())}/5  "
+                    f"closure {build_s:.2f} s  drift after 3 s {drift_mm:.2f} mm"
+                )
     print("RESULT " + " ".join(f"{k}={v}" for k, v in result.items()))
 
 

@@ -85,8 +85,14 @@ class FingerJoint:
     """Radius of the capsule from this joint to the next (or to the fingertip point)."""
 
 
-def _finger(name: str, knuckle: tuple[float, float, float], lengths: tuple[float, float, float], radii: tuple[float, float, float],
-            abd_deg: tuple[float, float], relaxed_deg: tuple[float, float, float]) -> tuple[FingerJoint, ...]:
+def _finger(
+    name: str,
+    knuckle: tuple[float, float, float],
+    lengths: tuple[float, float, float],
+    radii: tuple[float, float, float],
+    abd_deg: tuple[float, float],
+    relaxed_deg: tuple[float, float, float],
+) -> tuple[FingerJoint, ...]:
     mcp = FingerJoint(f"{name}1", knuckle, ("abd", "flex"), (abd_deg, (-20.0, 90.0)), (0.0, relaxed_deg[0]), 8.0, 0.15, 4.0, radii[0])
     pip = FingerJoint(f"{name}2", (0.0, lengths[0], 0.0), ("flex",), ((0.0, 105.0),), (relaxed_deg[1],), 5.0, 0.10, 2.5, radii[1])
     dip = FingerJoint(f"{name}3", (0.0, lengths[1], 0.0), ("flex",), ((-10.0, 85.0),), (relaxed_deg[2],), 3.0, 0.06, 1.5, radii[2])
@@ -102,8 +108,17 @@ HAND_TABLE: tuple[FingerJoint, ...] = (
     *_finger("Pinky", (-0.053, 0.072, -0.013), (0.033, 0.020, 0.015), (0.0085, 0.0078, 0.0072), (-30.0, 10.0), (22.0, 30.0, 15.0)),
     *_finger("Ring", (-0.034, 0.080, -0.012), (0.042, 0.027, 0.017), (0.0095, 0.0088, 0.0080), (-20.0, 10.0), (18.0, 28.0, 14.0)),
     # Thumb: CMC saddle joint with an opposition twist (3 DoF), MCP and IP flexion (1 each).
-    FingerJoint("Thumb1", (0.014, 0.016, -0.011), ("abd", "flex", "twist"), ((-15.0, 70.0), (-20.0, 50.0), (-20.0, 45.0)),
-                (20.0, 10.0, 10.0), 12.0, 0.20, 6.0, 0.0120),
+    FingerJoint(
+        "Thumb1",
+        (0.014, 0.016, -0.011),
+        ("abd", "flex", "twist"),
+        ((-15.0, 70.0), (-20.0, 50.0), (-20.0, 45.0)),
+        (20.0, 10.0, 10.0),
+        12.0,
+        0.20,
+        6.0,
+        0.0120,
+    ),
     FingerJoint("Thumb2", tuple(_THUMB_LENGTHS_M[0] * _THUMB_DIR), ("flex",), ((-10.0, 60.0),), (10.0,), 8.0, 0.15, 4.0, 0.0105),
     FingerJoint("Thumb3", tuple(_THUMB_LENGTHS_M[1] * _THUMB_DIR), ("flex",), ((-20.0, 80.0),), (10.0,), 4.0, 0.08, 2.0, 0.0095),
 )
@@ -118,7 +133,9 @@ HAND_TABLE: tuple[FingerJoint, ...] = (
 | thumb MCP    | flexion                | -10..60                               | 8          | 0.15 | 4         |
 | thumb IP     | flexion                | -20..80                               | 4          | 0.08 | 2         |
 """
-TIP_OFFSETS_LEFT_M = np.array([[0.0, 0.016, 0.0], [0.0, 0.018, 0.0], [0.0, 0.015, 0.0], [0.0, 0.017, 0.0], _THUMB_LENGTHS_M[2] * _THUMB_DIR])
+TIP_OFFSETS_LEFT_M = np.array(
+    [[0.0, 0.016, 0.0], [0.0, 0.018, 0.0], [0.0, 0.015, 0.0], [0.0, 0.017, 0.0], _THUMB_LENGTHS_M[2] * _THUMB_DIR]
+)
 """From each finger's third joint to its fingertip point (the distal capsule's end-cap centre), left hand."""
 
 PALM_BOX_CENTER_LEFT_M = np.array([-0.0205, 0.038, -0.008])
@@ -158,12 +175,20 @@ def _build_dofs():
                 kp.append(row.kp)
                 kd.append(row.kd)
                 limit.append(row.force_limit_nm)
-    return (tuple(names), np.array(joint), np.array(axes), np.array(lower), np.array(upper), np.array(relaxed),
-            np.array(kp), np.array(kd), np.array(limit))
+    return (
+        tuple(names),
+        np.array(joint),
+        np.array(axes),
+        np.array(lower),
+        np.array(upper),
+        np.array(relaxed),
+        np.array(kp),
+        np.array(kd),
+        np.array(limit),
+    )
 
 
-(DOF_NAMES, DOF_JOINT, DOF_AXIS, DOF_LOWER_RAD, DOF_UPPER_RAD, RELAXED_ANGLES_RAD,
- DOF_KP, DOF_KD, DOF_FORCE_LIMIT_NM) = _build_dofs()
+(DOF_NAMES, DOF_JOINT, DOF_AXIS, DOF_LOWER_RAD, DOF_UPPER_RAD, RELAXED_ANGLES_RAD, DOF_KP, DOF_KD, DOF_FORCE_LIMIT_NM) = _build_dofs()
 """Per hinge (42 = 2 x 21, ``DOF_NAMES`` order): its finger joint, axis in that joint's frame,
 limits, relaxed angle, PD gains and force limit."""
 NUM_FINGER_DOFS = len(DOF_NAMES)
@@ -190,7 +215,11 @@ def _joint_frames() -> tuple[np.ndarray, np.ndarray]:
         first = axes[0]
         # Complete with the finger's (or thumb's) long axis, which is orthogonal to every hinge
         # axis but the twist.
-        along = np.array([0.0, 1.0, 0.0]) if FINGERS[(j % JOINTS_PER_HAND) // 3] != "Thumb" else _THUMB_DIR @ (MIRROR if j >= JOINTS_PER_HAND else np.eye(3))
+        along = (
+            np.array([0.0, 1.0, 0.0])
+            if FINGERS[(j % JOINTS_PER_HAND) // 3] != "Thumb"
+            else _THUMB_DIR @ (MIRROR if j >= JOINTS_PER_HAND else np.eye(3))
+        )
         second = axes[1] if len(axes) > 1 else along - np.dot(along, first) * first
         second = second / np.linalg.norm(second)
         frames[j] = np.stack([first, second, np.cross(first, second)], axis=1)
@@ -250,14 +279,19 @@ def _wrist_arrays(wrist_pos, wrist_rot, hand_rot) -> tuple[np.ndarray, np.ndarra
     if single:
         wrist_pos, wrist_rot, hand_rot = wrist_pos[None], wrist_rot[None], hand_rot[None]
     num = wrist_pos.shape[0]
-    for name, arr, shape in (("wrist_pos", wrist_pos, (num, 2, 3)), ("wrist_rot", wrist_rot, (num, 2, 4)),
-                             ("hand_rot", hand_rot, (num, NUM_FINGER_JOINTS, 4))):
+    for name, arr, shape in (
+        ("wrist_pos", wrist_pos, (num, 2, 3)),
+        ("wrist_rot", wrist_rot, (num, 2, 4)),
+        ("hand_rot", hand_rot, (num, NUM_FINGER_JOINTS, 4)),
+    ):
         if arr.shape != shape:
             raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
     return wrist_pos, wrist_rot, hand_rot, single
 
 
-def finger_forward_kinematics(wrist_pos: np.ndarray, wrist_rot: np.ndarray, hand_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def finger_forward_kinematics(
+    wrist_pos: np.ndarray, wrist_rot: np.ndarray, hand_rot: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World finger joints from the two wrists' world poses and the local finger rotations.
 
     Args:

@@ -47,7 +47,9 @@ def _segment_depth_m(mesh: trimesh.Trimesh, angles: np.ndarray, wrist_rot: np.nd
 
 
 def _tip_clearance_m(mesh, angles, wrist_rot, side: int = 0) -> np.ndarray:
-    _, _, tips = hands.finger_forward_kinematics(np.tile(WRIST_POS, (2, 1)), np.tile(wrist_rot, (2, 1)), hands.angles_to_hand_rot(angles[None])[0])
+    _, _, tips = hands.finger_forward_kinematics(
+        np.tile(WRIST_POS, (2, 1)), np.tile(wrist_rot, (2, 1)), hands.angles_to_hand_rot(angles[None])[0]
+    )
     own = slice(5 * side, 5 * (side + 1))
     return -trimesh.proximity.signed_distance(mesh, tips[own]) - hands.SEGMENT_RADIUS_M[hands.TIP_JOINTS[own]]
 

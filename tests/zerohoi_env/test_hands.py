@@ -118,7 +118,7 @@ def test_mjcf_hand_matches_numpy_fk(side):
     hand_rot = hands.angles_to_hand_rot(angles)
     hinges = sim_hands.hand_rot_to_finger_hinges(hand_rot)
     s = 0 if side == "L" else 1
-    for name, value in zip(sim_hands.finger_hinge_names(side), hinges[0, s * 21:(s + 1) * 21]):
+    for name, value in zip(sim_hands.finger_hinge_names(side), hinges[0, s * 21 : (s + 1) * 21]):
         data.qpos[model.jnt_qposadr[model.joint(name).id]] = value
     mujoco.mj_forward(model, data)
     pos, glob, tips = hands.finger_forward_kinematics(np.tile(wrist_pos, (2, 1)), np.tile(wrist_quat, (2, 1)), hand_rot[0])
@@ -127,7 +127,7 @@ def test_mjcf_hand_matches_numpy_fk(side):
     sim_quat = np.array([data.xquat[model.body(n).id] for n in sim_hands.finger_body_names(side)])
     sim_tips = np.array([data.site_xpos[model.site(f"{side}_{f}_tip").id] for f in hands.FINGERS])
     assert np.abs(sim_pos - pos[own]).max() < 1e-6
-    assert np.abs(sim_tips - tips[s * 5:(s + 1) * 5]).max() < 1e-6
+    assert np.abs(sim_tips - tips[s * 5 : (s + 1) * 5]).max() < 1e-6
     assert rot.angle_between(sim_quat, glob[own]).max() < 1e-6
     assert model.nu == 21 and np.allclose(sim_hands.finger_hinges_to_hand_rot(hinges), rot.positive_w(hand_rot))
 

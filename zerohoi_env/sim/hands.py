@@ -35,28 +35,31 @@ def _fmt(values) -> str:
 
 def finger_body_names(side: str) -> tuple[str, ...]:
     s = _side(side)
-    return hands.FINGER_JOINT_NAMES[s * hands.JOINTS_PER_HAND:(s + 1) * hands.JOINTS_PER_HAND]
+    return hands.FINGER_JOINT_NAMES[s * hands.JOINTS_PER_HAND : (s + 1) * hands.JOINTS_PER_HAND]
 
 
 def finger_hinge_names(side: str) -> tuple[str, ...]:
     s = _side(side)
-    return hands.DOF_NAMES[s * hands.DOFS_PER_HAND:(s + 1) * hands.DOFS_PER_HAND]
+    return hands.DOF_NAMES[s * hands.DOFS_PER_HAND : (s + 1) * hands.DOFS_PER_HAND]
 
 
 def palm_geom_xml(side: str, indent: str = "      ") -> list[str]:
     """The palm box geom, to go inside the wrist body (``body.py`` may own it instead)."""
     s = _side(side)
     center = hands.PALM_BOX_CENTER_LEFT_M @ (hands.MIRROR if s else np.eye(3))
-    return [f'{indent}<geom name="{side}_palm" type="box" pos="{_fmt(center)}" size="{_fmt(hands.PALM_BOX_HALF_M)}" '
-            f'density="{hands.DENSITY_KG_M3:g}"/>']
+    return [
+        f'{indent}<geom name="{side}_palm" type="box" pos="{_fmt(center)}" size="{_fmt(hands.PALM_BOX_HALF_M)}" '
+        f'density="{hands.DENSITY_KG_M3:g}"/>'
+    ]
 
 
 def finger_bodies_xml(side: str, indent: str = "      ", armature: float = hands.FINGER_ARMATURE_KG_M2) -> list[str]:
     """The nested finger bodies of one hand, to be inserted inside its wrist body."""
     s = _side(side)
     first = s * hands.JOINTS_PER_HAND
-    pos, _, tips = hands.finger_forward_kinematics(np.zeros((2, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)),
-                                                   np.tile([1.0, 0.0, 0.0, 0.0], (hands.NUM_FINGER_JOINTS, 1)))
+    pos, _, tips = hands.finger_forward_kinematics(
+        np.zeros((2, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), np.tile([1.0, 0.0, 0.0, 0.0], (hands.NUM_FINGER_JOINTS, 1))
+    )
     lines: list[str] = []
     for f in range(len(hands.FINGERS)):
         depth = indent
@@ -67,11 +70,15 @@ def finger_bodies_xml(side: str, indent: str = "      ", armature: float = hands
             inner = depth + "  "
             for d in np.flatnonzero(hands.DOF_JOINT == j):
                 lo, hi = hands.DOF_LOWER_RAD[d], hands.DOF_UPPER_RAD[d]
-                lines.append(f'{inner}<joint name="{hands.DOF_NAMES[d]}" type="hinge" axis="{_fmt(hands.DOF_AXIS[d])}" '
-                             f'limited="true" range="{lo:.9g} {hi:.9g}" armature="{armature:g}"/>')
+                lines.append(
+                    f'{inner}<joint name="{hands.DOF_NAMES[d]}" type="hinge" axis="{_fmt(hands.DOF_AXIS[d])}" '
+                    f'limited="true" range="{lo:.9g} {hi:.9g}" armature="{armature:g}"/>'
+                )
             end = (tips[first // 3 + f] if k == 2 else pos[j + 1]) - pos[j]
-            lines.append(f'{inner}<geom name="{name}_cap" type="capsule" fromto="0 0 0 {_fmt(end)}" '
-                         f'size="{hands.SEGMENT_RADIUS_M[j]:g}" density="{hands.DENSITY_KG_M3:g}"/>')
+            lines.append(
+                f'{inner}<geom name="{name}_cap" type="capsule" fromto="0 0 0 {_fmt(end)}" '
+                f'size="{hands.SEGMENT_RADIUS_M[j]:g}" density="{hands.DENSITY_KG_M3:g}"/>'
+            )
             if k == 2:
                 lines.append(f'{inner}<site name="{side}_{hands.FINGERS[f]}_tip" pos="{_fmt(end)}" size="0.003"/>')
             depth = inner
@@ -86,8 +93,10 @@ def finger_actuators_xml(side: str, indent: str = "    ") -> list[str]:
     lines = []
     for d in range(s * hands.DOFS_PER_HAND, (s + 1) * hands.DOFS_PER_HAND):
         limit = hands.DOF_FORCE_LIMIT_NM[d]
-        lines.append(f'{indent}<position name="{hands.DOF_NAMES[d]}" joint="{hands.DOF_NAMES[d]}" kp="{hands.DOF_KP[d]:g}" '
-                     f'kv="{hands.DOF_KD[d]:g}" forcelimited="true" forcerange="{-limit:g} {limit:g}"/>')
+        lines.append(
+            f'{indent}<position name="{hands.DOF_NAMES[d]}" joint="{hands.DOF_NAMES[d]}" kp="{hands.DOF_KP[d]:g}" '
+            f'kv="{hands.DOF_KD[d]:g}" forcelimited="true" forcerange="{-limit:g} {limit:g}"/>'
+        )
     return lines
 
 
@@ -101,7 +110,7 @@ def finger_exclusion_pairs(side: str, hand_body: str, forearm_body: str | None =
     against the forearm, whose capsule reaches past the wrist.
     """
     bodies = (hand_body,) + finger_body_names(side)
-    pairs = [(a, b) for i, a in enumerate(bodies) for b in bodies[i + 1:]]
+    pairs = [(a, b) for i, a in enumerate(bodies) for b in bodies[i + 1 :]]
     if forearm_body is not None:
         pairs += [(forearm_body, b) for b in finger_body_names(side)]
     return pairs
@@ -121,8 +130,14 @@ def finger_hinges_to_hand_rot(hinges: np.ndarray) -> np.ndarray:
     return rot.positive_w(hands.angles_to_hand_rot(hinges))
 
 
-def welded_hand_xml(side: str, wrist_pos: np.ndarray, wrist_quat: np.ndarray, cfg: SimConfig = SimConfig(),
-                    object_lines: list[str] = (), asset_lines: list[str] = ()) -> str:
+def welded_hand_xml(
+    side: str,
+    wrist_pos: np.ndarray,
+    wrist_quat: np.ndarray,
+    cfg: SimConfig = SimConfig(),
+    object_lines: list[str] = (),
+    asset_lines: list[str] = (),
+) -> str:
     """A stand-alone model: one hand on a wrist welded to the world (with its forearm stub), an
     optional object, and the task model's physics options and geom defaults. For grasp checks."""
     s = _side(side)
@@ -137,7 +152,9 @@ def welded_hand_xml(side: str, wrist_pos: np.ndarray, wrist_quat: np.ndarray, cf
         f'    <geom condim="3" friction="{cfg.friction:g} 0.005 0.0001" solref="0.02 1" density="{hands.DENSITY_KG_M3:g}" '
         'contype="2" conaffinity="3"/>',
         "  </default>",
-        "  <asset>", *asset_lines, "  </asset>",
+        "  <asset>",
+        *asset_lines,
+        "  </asset>",
         "  <worldbody>",
         f'    <body name="{name}" pos="{_fmt(wrist_pos)}" quat="{_fmt(wrist_quat)}">',
         f'      <geom name="{side}_forearm" type="capsule" fromto="{_fmt(elbow_offset + forearm[0])} {_fmt(elbow_offset + forearm[1])}" '
@@ -147,15 +164,28 @@ def welded_hand_xml(side: str, wrist_pos: np.ndarray, wrist_quat: np.ndarray, cf
         "    </body>",
         *object_lines,
         "  </worldbody>",
-        "  <actuator>", *finger_actuators_xml(side), "  </actuator>",
-        "  <contact>", *finger_excludes_xml(side, name), "  </contact>",
+        "  <actuator>",
+        *finger_actuators_xml(side),
+        "  </actuator>",
+        "  <contact>",
+        *finger_excludes_xml(side, name),
+        "  </contact>",
         "</mujoco>",
     ]
     return "\n".join(lines)
 
 
-def simulate_hold(side: str, wrist_pos: np.ndarray, wrist_quat: np.ndarray, object_mesh, object_mass_kg: float,
-                  start_angles: np.ndarray, target_angles: np.ndarray, seconds: float, cfg: SimConfig = SimConfig()) -> np.ndarray:
+def simulate_hold(
+    side: str,
+    wrist_pos: np.ndarray,
+    wrist_quat: np.ndarray,
+    object_mesh,
+    object_mass_kg: float,
+    start_angles: np.ndarray,
+    target_angles: np.ndarray,
+    seconds: float,
+    cfg: SimConfig = SimConfig(),
+) -> np.ndarray:
     """Hold an object with a welded hand under gravity; the object's centre-of-mass path (N, 3).
 
     The object (a watertight mesh at its world pose, colliding as its convex hull) starts at rest,
@@ -177,8 +207,9 @@ def simulate_hold(side: str, wrist_pos: np.ndarray, wrist_quat: np.ndarray, obje
         '      <geom name="object_hull" type="mesh" mesh="object_hull" contype="1" conaffinity="3"/>',
         "    </body>",
     ]
-    model = mujoco.MjModel.from_xml_string(welded_hand_xml(side, wrist_pos, wrist_quat, cfg, body,
-                                                           [f'    <mesh name="object_hull" vertex="{_fmt(hull.vertices)}"/>']))
+    model = mujoco.MjModel.from_xml_string(
+        welded_hand_xml(side, wrist_pos, wrist_quat, cfg, body, [f'    <mesh name="object_hull" vertex="{_fmt(hull.vertices)}"/>'])
+    )
     data = mujoco.MjData(model)
     hinge_qpos = np.array([model.jnt_qposadr[model.joint(n).id] for n in finger_hinge_names(side)])
     own = slice(s * hands.DOFS_PER_HAND, (s + 1) * hands.DOFS_PER_HAND)
