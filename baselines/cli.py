@@ -276,6 +276,33 @@ def run_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def register_ship(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", help="a 'zerohoi train' run folder")
+    p.add_argument("--task", required=True)
+    p.add_argument("--which", default="best", choices=["best", "last"])
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--init-noise", type=float, default=0.02)
+    p.add_argument("--command", help="the training command to record")
+
+
+def run_ship(args: argparse.Namespace) -> int:
+    from baselines.ship import ship
+
+    target = ship(args.run_dir, args.task, args.which, args.seeds, args.init_noise, args.command)
+    means = json.loads(target.with_suffix(".json").read_text())["comparison"]["mean"]
+    for name, m in means.items():
+        print(
+            f"{name:<12} MPJPE {m['MPJPE']:.1f} mm (common frames {m['MPJPE_common_frames']:.1f})  "
+            f"episode_len {m['episode_len']:.1f}  success {m['success']:.2f}  "
+            f"object_err {m['object_pos_error']:.1f} cm"
+        )
+    print(f"shipped {target}")
+    return 0
+
+
 train = Command("train a PPO tracker on a task (resumable, TensorBoard, policy-only export)", register_train, run_train)
-eval_ = Command("run a method on a task (kinematic, pd-playback, ppo, imports, module:function) and score it", register_eval, run_eval)
+eval_ = Command(
+    "run a method on a task (kinematic, pd-playback, track, ppo, imports, module:function) and score it", register_eval, run_eval
+)
 export = Command("export a task for other methods (chois-waypoints)", register_export, run_export)
+ship = Command("ship a trained run as the task's built-in PPO policy, with its comparison to pd-playback", register_ship, run_ship)

@@ -12,7 +12,6 @@ the policy beats pd-playback on MPJPE and episode length.
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 from pathlib import Path
@@ -22,7 +21,6 @@ import numpy as np
 from baselines.evaluate import evaluate
 from baselines.ppo import POLICY_DIR
 from metrics import mpjpe_mm
-from zerohoi_env.cli import Command
 from zerohoi_env.io import atomic_write_bytes
 from zerohoi_env.tasks import load_task
 
@@ -104,28 +102,3 @@ def ship(
     atomic_write_bytes(target.with_suffix(".json"), (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode())
     target.with_suffix(".json").chmod(0o644)
     return target
-
-
-def register(p: argparse.ArgumentParser) -> None:
-    p.add_argument("run_dir", help="a 'zerohoi train' run folder")
-    p.add_argument("--task", required=True)
-    p.add_argument("--which", default="best", choices=["best", "last"])
-    p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--init-noise", type=float, default=0.02)
-    p.add_argument("--command", help="the training command to record")
-
-
-def run(args: argparse.Namespace) -> int:
-    target = ship(args.run_dir, args.task, args.which, args.seeds, args.init_noise, args.command)
-    means = json.loads(target.with_suffix(".json").read_text())["comparison"]["mean"]
-    for name, m in means.items():
-        print(
-            f"{name:<12} MPJPE {m['MPJPE']:.1f} mm (common frames {m['MPJPE_common_frames']:.1f})  "
-            f"episode_len {m['episode_len']:.1f}  success {m['success']:.2f}  "
-            f"object_err {m['object_pos_error']:.1f} cm"
-        )
-    print(f"shipped {target}")
-    return 0
-
-
-ship_command = Command("ship a trained run as the task's built-in PPO policy, with its comparison to pd-playback", register, run)

@@ -120,5 +120,38 @@ def run_tasks(args: argparse.Namespace) -> int:
     return 0
 
 
+def register_suite(parser: argparse.ArgumentParser) -> None:
+    from reference_builder.suite import PROCEDURAL_TASK
+
+    parser.add_argument("names", nargs="*", help=f"tasks to build (default: all, {PROCEDURAL_TASK} included)")
+    parser.add_argument("--out", default=None, help="folder to write into (default: the package's data/tasks)")
+    parser.add_argument("--pose6d", default="fit", choices=("gt", "fit", "auto"))
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def run_suite(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from reference_builder.suite import PROCEDURAL_TASK, SUITE, build_suite
+    from zerohoi_env.task_index import builtin_tasks_dir
+
+    names = args.names or [PROCEDURAL_TASK, *SUITE]
+    out_dir = Path(args.out) if args.out else builtin_tasks_dir()
+    if PROCEDURAL_TASK in names:
+        from zerohoi_env.procedural import box_hold_bundle
+
+        print(f"{PROCEDURAL_TASK}: wrote {box_hold_bundle().save(out_dir / PROCEDURAL_TASK)}")
+    rest = [n for n in names if n != PROCEDURAL_TASK]
+    for name, res in (build_suite(out_dir, rest, args.pose6d, args.seed) if rest else {}).items():
+        print(
+            f"{name}: "
+            + "  ".join(f"{k}={v:.2f}s" for k, v in res.timings_s.items())
+            + "  "
+            + "  ".join(f"{k}={v}" for k, v in res.checks.items())
+        )
+    return 0
+
+
 build = Command("build a TaskBundle from a text prompt (offline, stage by stage, with provenance)", register_build, run_build)
 tasks = Command("list registered tasks, or show one task's contact labels and provenance", register_tasks, run_tasks)
+suite = Command("rebuild the built-in task suite (the paper's prompts and the procedural BoxHold)", register_suite, run_suite)

@@ -14,11 +14,9 @@ seated person) take the prior's pose, as each bundle's ``provenance.pose6d.repla
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
-from zerohoi_env.cli import Command
-from zerohoi_env.tasks import builtin_tasks_dir
+from zerohoi_env.task_index import builtin_tasks_dir
 
 SUITE: dict[str, str] = {
     "GuitarPlay": "a man is playing the guitar",
@@ -62,31 +60,3 @@ def build_suite(
         )
         results[name] = build(SUITE[name], cfg)
     return results
-
-
-def register(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("names", nargs="*", help=f"tasks to build (default: all, {PROCEDURAL_TASK} included)")
-    parser.add_argument("--out", default=None, help="folder to write into (default: the package's data/tasks)")
-    parser.add_argument("--pose6d", default="fit", choices=("gt", "fit", "auto"))
-    parser.add_argument("--seed", type=int, default=0)
-
-
-def run(args: argparse.Namespace) -> int:
-    names = args.names or [PROCEDURAL_TASK, *SUITE]
-    out_dir = Path(args.out) if args.out else builtin_tasks_dir()
-    if PROCEDURAL_TASK in names:
-        from zerohoi_env.procedural import box_hold_bundle
-
-        print(f"{PROCEDURAL_TASK}: wrote {box_hold_bundle().save(out_dir / PROCEDURAL_TASK)}")
-    rest = [n for n in names if n != PROCEDURAL_TASK]
-    for name, res in (build_suite(out_dir, rest, args.pose6d, args.seed) if rest else {}).items():
-        print(
-            f"{name}: "
-            + "  ".join(f"{k}={v:.2f}s" for k, v in res.timings_s.items())
-            + "  "
-            + "  ".join(f"{k}={v}" for k, v in res.checks.items())
-        )
-    return 0
-
-
-suite = Command("rebuild the built-in task suite (the paper's prompts and the procedural BoxHold)", register, run)

@@ -3,7 +3,8 @@
 Each package declares its subcommands as entry points of the group ``zerohoi.commands`` (in
 ``pyproject.toml``), each pointing at a :class:`Command` (its help line, ``register(parser)`` that
 adds arguments without heavy imports, and ``run(args) -> int``). Only the chosen subcommand's
-module is imported, so ``zerohoi --help`` stays fast whatever the packages below it import.
+module is imported (``zerohoi --help`` imports the command modules, which import nothing heavy),
+so the dispatcher stays fast whatever the packages below it import.
 """
 
 from __future__ import annotations
@@ -77,7 +78,13 @@ def _parser(available: dict[str, EntryPoint], selected: str | None) -> argparse.
             command.register(p)
             p.set_defaults(_run=command.run)
         else:
-            sub.add_parser(name, help=f"(from {ep.module.split('.')[0]})")
+            # The command modules import nothing heavy at module level, so listing every help line
+            # costs ~0.1 s; one that cannot be loaded is still listed, with its package.
+            try:
+                help_text = ep.load().help if selected is None else None
+            except Exception:  # noqa: BLE001 (a broken plug-in must not break the listing)
+                help_text = f"(from {ep.module.split('.')[0]}; cannot be loaded)"
+            sub.add_parser(name, help=help_text)
     return parser
 
 
