@@ -117,7 +117,7 @@ def test_finger_targets_are_the_bundles_plus_the_grip(bundle):
     problem = build_problem(bundle, TrackerConfig.test(fingers=True))
     planner = Planner(problem, TrackerConfig.test(fingers=True), engine=None)
     frames = np.arange(3)
-    zero = np.zeros((1, 3, 69 + 2 + 1))  # hinges, the two grips, the squeeze scale
+    zero = np.zeros((1, 3, 69 + 2))
     ctrl, action = planner.controls(frames, zero)
     np.testing.assert_array_equal(ctrl[0, :, 69:], problem.ref.finger_target[frames])
     np.testing.assert_array_equal(action[0, :, 69:], 0.0)
