@@ -15,7 +15,11 @@ reference ends) and ``baselines.track.track`` (the ``--preset``, seed 0), both s
 With ``--fingers`` each task is also run on the articulated-hand body (``SimConfig(fingers=True)``,
 ``TrackerConfig(fingers=True)``; methods ``track+fingers`` and ``pd+fingers``), in the same run;
 ``--grip-contact``/``--grip-noise`` set the fingered tracker's grip (``TrackerConfig``), and
-``--skip-rigid`` leaves the rigid rows out.
+``--skip-rigid`` leaves the rigid rows out. ``--lookahead N`` turns on the tracker's PD safeguard on
+both bodies (``TrackerConfig.lookahead_steps``, with ``--lookahead-top``); ``--seeds N`` runs the
+tracker with seeds ``--seed`` to ``--seed + N - 1`` (they differ in the sampling) and counts a task
+as held only when every seed holds it: the row is the worst seed's, ``seeds_cm`` every seed's final
+object error.
 
 Usage: ``MUJOCO_GL=egl OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/track_suite.py [--tasks A,B] [--preset cpu|test] [--frames N] [--fingers]``
 Ends with ``RESULT tasks=.. success=.. cp_contact_min=.. iv_not_worse=.. fs_mean=.. mpjpe_mm=.. s_per_sim_s=..``
@@ -96,16 +100,22 @@ def main() -> None:
     parser.add_argument("--preset", default="cpu", choices=("cpu", "test"))
     parser.add_argument("--frames", type=int, default=None, help="simulate only the first N frames of each task")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, default=1, help="tracker seeds per task (a task counts as held when all hold)")
     parser.add_argument("--fingers", action="store_true", help="also run the articulated-hand body (rows track+fingers, pd+fingers)")
     parser.add_argument("--skip-rigid", action="store_true", help="with --fingers: leave the rigid-hand rows out")
     parser.add_argument("--grip-contact", type=float, default=0.0, help="TrackerConfig.grip_contact of the fingered tracker")
     parser.add_argument("--grip-noise", type=float, default=0.0, help="TrackerConfig.grip_noise of the fingered tracker")
+    parser.add_argument(
+        "--lookahead", type=int, default=None, help="TrackerConfig.lookahead_steps (the PD safeguard; default: the preset's)"
+    )
+    parser.add_argument("--lookahead-top", type=int, default=None, help="TrackerConfig.lookahead_top (default: the preset's)")
     args = parser.parse_args()
-    config = getattr(TrackerConfig, args.preset)()
+    guard = {k: v for k, v in (("lookahead_steps", args.lookahead), ("lookahead_top", args.lookahead_top)) if v is not None}
+    config = getattr(TrackerConfig, args.preset)(**guard)
     bodies = ([] if args.skip_rigid and args.fingers else [False]) + ([True] if args.fingers else [])
-    finger_config = getattr(TrackerConfig, args.preset)(fingers=True, grip_contact=args.grip_contact, grip_noise=args.grip_noise)
+    finger_config = getattr(TrackerConfig, args.preset)(fingers=True, grip_contact=args.grip_contact, grip_noise=args.grip_noise, **guard)
     names = {False: ("track", "pd-playback"), True: ("track+fingers", "pd+fingers")}
-    header = f"{'task':16s} {'method':13s} {'ok':>3s} {'frames':>6s} {'obj_cm':>6s} {'CP_ref%':>7s} {'IV':>7s} {'IV_kin':>7s} {'FS':>6s} {'MPJPE':>6s} {'s/sim_s':>7s}"
+    header = f"{'task':16s} {'method':13s} {'ok':>3s} {'frames':>6s} {'obj_cm':>6s} {'CP_ref%':>7s} {'IV':>7s} {'IV_kin':>7s} {'FS':>6s} {'MPJPE':>6s} {'s/sim_s':>7s} seeds_cm"
     print(header)
     rows: dict[str, list[dict]] = {method: [] for fingers in bodies for method in names[fingers]}
     for name in args.tasks.split(","):
@@ -116,21 +126,32 @@ def main() -> None:
         iv_kin = score(bundle.reference, bundle.object_mesh)["IV"]["value"]
         for fingers in bodies:
             pd_motion, pd_ok, pd_speed = pd_playback(bundle, n, fingers)
-            result = track(bundle, finger_config if fingers else config, args.seed, num_frames=n, progress=False)
+            runs = [
+                track(bundle, finger_config if fingers else config, seed, num_frames=n, progress=False)
+                for seed in range(args.seed, args.seed + args.seeds)
+            ]
+            result = min(runs, key=lambda r: (r.outcome["success"], -r.outcome["object_err_final_m"]))
+            seeds_cm = "/".join(f"{100 * r.outcome['object_err_final_m']:.0f}" for r in runs)
             track_name, pd_name = names[fingers]
-            for method, motion, ok, speed in (
-                (track_name, result.motion, result.outcome["success"], result.outcome["s_per_sim_s"]),
-                (pd_name, pd_motion, pd_ok, pd_speed),
+            for method, motion, ok, speed, note in (
+                (track_name, result.motion, all(r.outcome["success"] for r in runs), result.outcome["s_per_sim_s"], seeds_cm),
+                (pd_name, pd_motion, pd_ok, pd_speed, "-"),
             ):
                 r = row(bundle, motion, ok, speed, ref_contact, iv_kin, n)
                 rows[method].append(r)
                 print(
                     f"{name:16s} {method:13s} {'yes' if r['success'] else 'no':>3s} {r['frames']:6d} {r['obj_err_cm']:6.1f} {r['CP_ref']:7.1f} "
-                    f"{r['IV']:7.2f} {r['IV_kin']:7.2f} {r['FS']:6.3f} {r['MPJPE']:6.1f} {r['s_per_sim_s']:7.2f}",
+                    f"{r['IV']:7.2f} {r['IV_kin']:7.2f} {r['FS']:6.3f} {r['MPJPE']:6.1f} {r['s_per_sim_s']:7.2f} {note}",
                     flush=True,
                 )
     prefixes = {"track": "", "pd-playback": "pd_", "track+fingers": "fingers_", "pd+fingers": "pd_fingers_"}
-    print("RESULT " + " ".join(summary(found, prefixes[method]) for method, found in rows.items()))
+    # Tasks PD playback holds and the tracker (on the same body) does not: the safeguard's aim is 0.
+    lost = {names[f][0]: sum(p["success"] and not t["success"] for t, p in zip(rows[names[f][0]], rows[names[f][1]])) for f in bodies}
+    print(
+        "RESULT "
+        + " ".join(summary(found, prefixes[method]) for method, found in rows.items())
+        + "".join(f" {prefixes[method]}lost_vs_pd={n}" for method, n in lost.items())
+    )
 
 
 if __name__ == "__main__":

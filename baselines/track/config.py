@@ -78,6 +78,15 @@ class TrackerConfig:
             Both off by default: on the 12 tasks (``test``, fingered) ``grip_contact=0.3`` held 2
             of 12 instead of 5 (closing fingers push the objects, placed for the rigid palm, away)
             and ``grip_noise=0.2`` 4 of 12 (MopFloor's mop ended 11 cm off instead of 9).
+        lookahead_steps: the PD safeguard (0: off). The candidates also include the exact PD
+            playback plan (zero offsets, no squeeze, no grip: the env's zero action); the
+            ``lookahead_top`` best by the horizon cost, the zero plan and the PD plan are rolled out
+            again for ``horizon_steps + lookahead_steps`` steps (each plan's last knot held), and
+            the cheapest over that longer horizon is kept, so a short-horizon choice that loses
+            the object a little later than the horizon sees gives way to playback.
+        lookahead_top: how many of the best short-horizon candidates the safeguard re-rolls.
+        squeeze_noise: std of the knot noise on the squeeze scale column (0: not sampled; the
+            zero plan squeezes fully, the PD plan not at all).
         checkpoint_every: control steps between checkpoint writes (when a checkpoint is given).
         nthread: rollout threads (0: the calling thread).
     """
@@ -96,13 +105,22 @@ class TrackerConfig:
     fingers: bool = False
     grip_contact: float = 0.0
     grip_noise: float = 0.0
+    lookahead_steps: int = 0
+    lookahead_top: int = 2
+    squeeze_noise: float = 0.0
     checkpoint_every: int = 10
     nthread: int = 1
     weights: CostWeights = field(default_factory=CostWeights)
 
     def __post_init__(self):
-        if self.num_samples < 2:
-            raise ValueError(f"num_samples: expected >= 2 (the nominal and the zero plan), got {self.num_samples}")
+        fixed = 2 + (self.lookahead_steps > 0)
+        if self.num_samples < fixed:
+            raise ValueError(f"num_samples: expected >= {fixed} (the nominal, the zero and the PD plan), got {self.num_samples}")
+        for name in ("lookahead_steps", "squeeze_noise"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
+        if self.lookahead_top < 1:
+            raise ValueError(f"lookahead_top: expected >= 1, got {self.lookahead_top}")
         for name in ("num_samples", "horizon_steps", "num_knots", "iterations", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")

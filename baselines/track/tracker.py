@@ -70,7 +70,7 @@ SQUEEZE_DAMPING_M = 0.05
 ARM_CHAINS = {side: [f"{side}_{part}" for part in ("Thorax", "Shoulder", "Elbow", "Wrist", "Hand")] for side in "LR"}
 SPINE = ["Torso", "Spine", "Chest"]
 UPPER_BODY = SPINE + ["Neck", "Head"] + ARM_CHAINS["L"] + ARM_CHAINS["R"]
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: the squeeze scale column of the plan
 
 EngineFactory = Callable[[mujoco.MjModel, int], RolloutEngine]
 
@@ -270,7 +270,8 @@ class TrackState:
     """What the control loop carries from one step to the next (and what a checkpoint holds)."""
 
     t: int
-    knots: np.ndarray  # (K, 69) offset plan, rad (K, 71 with fingers: then the two grips)
+    knots: np.ndarray  # (K, 70) offset plan: 69 hinge offsets (rad), then the squeeze scale (K, 72
+    # with fingers: the two grips before the squeeze column)
     rng: np.random.Generator
     sim_state: np.ndarray  # mjSTATE_INTEGRATION of the simulated humanoid
     prev_pos: np.ndarray  # (25, 3) entity positions at the last step
@@ -305,7 +306,7 @@ def initial_state(problem: Problem, config: TrackerConfig, seed: int, init_noise
     sensors = problem.layout.split(data.sensordata)
     return TrackState(
         t=0,
-        knots=np.zeros((config.num_knots, NUM_HINGES + 2 * problem.fingered)),
+        knots=np.zeros((config.num_knots, NUM_HINGES + 2 * problem.fingered + 1)),
         rng=rng,
         sim_state=_get_state(m, data),
         prev_pos=sensors["pos"].copy(),
@@ -376,44 +377,62 @@ class Planner:
         times = knot_times(config.horizon_steps, config.num_knots)
         self.interp = interpolation_matrix(np.arange(config.horizon_steps, dtype=float), times)  # (H, K)
         self.shift = interpolation_matrix(np.minimum(times + 1.0, config.horizon_steps - 1), times)  # (K, K)
+        self.times = times
+        self._interp = {config.horizon_steps: self.interp}
         self.noise_std = np.where(arm_masks(), config.arm_noise_std_rad, config.body_noise_std_rad)
         ref = problem.ref
-        self.base = ref.hinge + problem.squeeze  # (T, nu) the zero plan's PD targets
+        # The plan's last column scales the hold offsets (squeeze, hold grip): offset 0 is the
+        # zero plan (scale 1), -1 the PD playback plan (the env's zero action).
+        self.hinge, self.squeeze, self.hold = ref.hinge, problem.squeeze, problem.hold_grip
         self.grip = None
         if problem.fingered:
             self.noise_std = np.append(self.noise_std, [config.grip_noise, config.grip_noise])
             self.grip = grip_directions()
             self.finger_lo, self.finger_hi = hands.DOF_LOWER_RAD, hands.DOF_UPPER_RAD
-            fingers = np.clip(ref.finger_target + problem.hold_grip @ self.grip, self.finger_lo, self.finger_hi)
-            self.base = np.concatenate([self.base, fingers], axis=1)
-            # The env's residual base (its action is measured from these targets).
-            self.env_base = np.concatenate([ref.hinge, ref.finger_target], axis=1)
+            self.finger_target = ref.finger_target
+        self.ncols = len(self.noise_std) + 1
+        self.safeguard = config.lookahead_steps > 0
         m, sim = problem.model, problem.sim
         hinge_of_dof = {int(dof): i for i, dof in enumerate(sim.hinge_dof)}
         self.arm_dofs = [[int(m.jnt_dofadr[m.joint(f"{n}_{a}").id]) for n in ARM_CHAINS[side] for a in HINGE_AXES] for side in "LR"]
         self.arm_hinges = [[hinge_of_dof[d] for d in dofs] for dofs in self.arm_dofs]
 
-    def window(self, t: int) -> np.ndarray:
-        return np.minimum(np.arange(t + 1, t + 1 + self.c.horizon_steps), self.p.last)
+    def window(self, t: int, horizon: int | None = None) -> np.ndarray:
+        return np.minimum(np.arange(t + 1, t + 1 + (horizon or self.c.horizon_steps)), self.p.last)
 
-    def base_targets(self, frames: np.ndarray) -> np.ndarray:
-        return self.base[frames]
+    def interpolation(self, horizon: int) -> np.ndarray:
+        """(horizon, K) plan weights; past the planning horizon the last knot is held."""
+        if horizon not in self._interp:
+            self._interp[horizon] = interpolation_matrix(np.arange(horizon, dtype=float), self.times)
+        return self._interp[horizon]
+
+    def pd_plan(self) -> np.ndarray:
+        """(K, ncols) the PD playback plan: no offsets, hold offsets scaled to zero."""
+        out = np.zeros((self.c.num_knots, self.ncols))
+        out[:, -1] = -1.0
+        return out
 
     def controls(self, frames: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """PD targets (..., H, nu) of plan offsets (..., H, 69 or 71) over ``frames``, and the env's
+        """PD targets (..., H, nu) of plan offsets (..., H, 70 or 72) over ``frames``, and the env's
         residual action (the targets' offset from the env's base, divided by its scale) for the
-        body's hinges (rigid body: the plan's hinge offsets) and the fingers'."""
+        body's hinges (the plan's hinge offsets: the squeeze is not counted) and the fingers'."""
+        scale = 1.0 + offsets[..., -1:]
+        body = self.hinge[frames] + scale * self.squeeze[frames] + offsets[..., :NUM_HINGES]
         if self.grip is None:
-            return self.base[frames] + offsets, offsets / RESIDUAL_SCALE_RAD
-        body = self.base[frames, :NUM_HINGES] + offsets[..., :NUM_HINGES]
-        fingers = np.clip(self.base[frames, NUM_HINGES:] + offsets[..., NUM_HINGES:] @ self.grip, self.finger_lo, self.finger_hi)
-        action = np.concatenate([offsets[..., :NUM_HINGES], fingers - self.env_base[frames, NUM_HINGES:]], axis=-1) / RESIDUAL_SCALE_RAD
+            return body, offsets[..., :NUM_HINGES] / RESIDUAL_SCALE_RAD
+        grip = scale * self.hold[frames] + offsets[..., NUM_HINGES:-1]
+        fingers = np.clip(self.finger_target[frames] + grip @ self.grip, self.finger_lo, self.finger_hi)
+        action = np.concatenate([offsets[..., :NUM_HINGES], fingers - self.finger_target[frames]], axis=-1) / RESIDUAL_SCALE_RAD
         return np.concatenate([body, fingers], axis=-1), action
 
-    def evaluate(self, state: TrackState, candidates: np.ndarray, full_state: np.ndarray, warmstart: np.ndarray) -> np.ndarray:
-        """(S,) horizon cost of candidate plans (S, K, 69 or 71) from the current state."""
-        frames = self.window(state.t)
-        offsets = np.einsum("hk,skj->shj", self.interp, candidates)
+    def evaluate(
+        self, state: TrackState, candidates: np.ndarray, full_state: np.ndarray, warmstart: np.ndarray, horizon: int | None = None
+    ) -> np.ndarray:
+        """(S,) cost of candidate plans (S, K, 70 or 72) from the current state over ``horizon``
+        steps (default: the planning horizon)."""
+        horizon = horizon or self.c.horizon_steps
+        frames = self.window(state.t, horizon)
+        offsets = np.einsum("hk,skj->shj", self.interpolation(horizon), candidates)
         ctrl, action = self.controls(frames, offsets)
         _, sens = self.engine.rollout(full_state, np.repeat(ctrl, self.nsub, axis=1), warmstart)
         sensors = self.p.layout.split(sens[:, self.nsub - 1 :: self.nsub])
@@ -442,26 +461,41 @@ class Planner:
             out[3 * k : 3 * k + 3, self.arm_hinges[k]] = np.linalg.solve(j @ j.T + SQUEEZE_DAMPING_M**2 * np.eye(3), j)
         return out
 
-    def sample_noise(self, state: TrackState, shape: tuple, data: mujoco.MjData) -> np.ndarray:
-        noise = state.rng.standard_normal((self.c.num_samples - 2, *shape)) * self.noise_std
+    def sample_noise(self, state: TrackState, num: int, data: mujoco.MjData) -> np.ndarray:
+        """(num, K, ncols) knot noise; the squeeze column's is drawn last (none at std 0)."""
+        knots = self.c.num_knots
+        noise = state.rng.standard_normal((num, knots, len(self.noise_std))) * self.noise_std
         if self.c.hand_noise_m > 0.0:
-            hand = state.rng.standard_normal((self.c.num_samples - 2, shape[0], 6)) * self.c.hand_noise_m
+            hand = state.rng.standard_normal((num, knots, 6)) * self.c.hand_noise_m
             noise = noise + hand @ self.hand_noise_map(data)
-        return noise
+        column = np.zeros((num, knots, 1))
+        if self.c.squeeze_noise > 0.0:
+            column = state.rng.standard_normal((num, knots, 1)) * self.c.squeeze_noise
+        return np.concatenate([noise, column], axis=-1)
 
     def plan(self, state: TrackState, data: mujoco.MjData) -> np.ndarray:
-        """The best plan (K, 69) found around ``state.knots``; the nominal and the zero plan (the
+        """The best plan (K, ncols) found around ``state.knots``; the nominal and the zero plan (the
         reference plus the hold offsets alone) are always candidates, so the chosen plan is never
-        worse than either over the horizon."""
+        worse than either over the horizon. With the safeguard the PD plan is one too, and the
+        choice is made over the longer horizon among the best few, the zero and the PD plan."""
         m = self.p.model
         full = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
         mujoco.mj_getState(m, data, full, STATE_SPEC)
         warm = data.qacc_warmstart.copy()
         nominal = state.knots
+        fixed = [nominal, np.zeros_like(nominal)] + ([self.pd_plan()] if self.safeguard else [])
         for _ in range(self.c.iterations):
-            noise = self.sample_noise(state, nominal.shape, data)
-            candidates = np.concatenate([nominal[None], np.zeros_like(nominal)[None], nominal[None] + noise])
-            nominal = candidates[int(np.argmin(self.evaluate(state, candidates, full, warm)))]
+            noise = self.sample_noise(state, self.c.num_samples - len(fixed), data)
+            candidates = np.concatenate([np.stack(fixed), nominal[None] + noise])
+            costs = self.evaluate(state, candidates, full, warm)
+            if not self.safeguard:
+                nominal = candidates[int(np.argmin(costs))]
+            else:
+                best = np.argsort(costs, kind="stable")[: self.c.lookahead_top]
+                pick = np.concatenate([best, [i for i in (1, 2) if i not in best]]).astype(np.int64)
+                longer = self.evaluate(state, candidates[pick], full, warm, self.c.horizon_steps + self.c.lookahead_steps)
+                nominal = candidates[pick[int(np.argmin(longer))]]
+            fixed[0] = nominal
         return nominal
 
     def step(self, state: TrackState, data: mujoco.MjData) -> None:

@@ -117,7 +117,7 @@ def test_finger_targets_are_the_bundles_plus_the_grip(bundle):
     problem = build_problem(bundle, TrackerConfig.test(fingers=True))
     planner = Planner(problem, TrackerConfig.test(fingers=True), engine=None)
     frames = np.arange(3)
-    zero = np.zeros((1, 3, 69 + 2))
+    zero = np.zeros((1, 3, 69 + 2 + 1))  # hinges, the two grips, the squeeze scale
     ctrl, action = planner.controls(frames, zero)
     np.testing.assert_array_equal(ctrl[0, :, 69:], problem.ref.finger_target[frames])
     np.testing.assert_array_equal(action[0, :, 69:], 0.0)
@@ -183,3 +183,30 @@ def test_cost_is_the_envs_reward_on_the_same_states(bundle, fingers):
         ref.angvel[0, :24],
     )
     assert r_body == pytest.approx(infos[h]["r_body"], rel=1e-9)
+
+
+@pytest.mark.parametrize("fingers", [False, True], ids=["rigid", "fingered"])
+def test_pd_plan_is_the_envs_zero_action(bundle, fingers):
+    """The safeguard's PD plan gives the env's zero-action PD targets (no squeeze, no grip) and a
+    zero action; the zero plan keeps the squeeze."""
+    config = TrackerConfig.test(fingers=fingers, lookahead_steps=6, grip_contact=0.3 if fingers else 0.0)
+    problem = build_problem(bundle, config)
+    planner = Planner(problem, config, engine=None)
+    frames = np.arange(20, 24)
+    pd = np.einsum("hk,kj->hj", planner.interp, planner.pd_plan())[None]
+    ctrl, action = planner.controls(frames, pd)
+    env_base = np.concatenate([problem.ref.hinge, problem.ref.finger_target], axis=1) if fingers else problem.ref.hinge
+    np.testing.assert_array_equal(ctrl[0], env_base[frames])
+    np.testing.assert_array_equal(action, 0.0)
+    ctrl, _ = planner.controls(frames, np.zeros_like(pd))
+    np.testing.assert_allclose(ctrl[0, :, :69], (problem.ref.hinge + problem.squeeze)[frames])
+    assert np.abs(problem.squeeze[frames]).max() > 0.0
+
+
+def test_safeguard_run_is_bit_identical_and_resumes(bundle, tmp_path):
+    config = TrackerConfig.test(lookahead_steps=6, checkpoint_every=4)
+    whole = track(bundle, config, seed=3, num_frames=12, progress=False)
+    _same(whole.motion, track(bundle, config, seed=3, num_frames=12, progress=False).motion)
+    path = tmp_path / "ckpt.npz"
+    track(bundle, config, seed=3, num_frames=12, checkpoint=path, stop_after=5, progress=False)
+    _same(whole.motion, track(bundle, config, seed=3, num_frames=12, checkpoint=path, progress=False).motion)
