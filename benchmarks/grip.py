@@ -1,7 +1,8 @@
 """Grip without balance: does PD playback keep the object in the hands when balance plays no part?
 
 The humanoid's root is held on the reference path (its position and orientation are set from the
-reference before every physics substep), and the 69 body hinges play the reference back through
+reference before every physics substep, with a large root armature so that it does not fall
+between them, see ``ROOT_HOLD_ARMATURE``), and the 69 body hinges play the reference back through
 their PD controllers, so only the grip decides whether the object stays. Two bodies in the same
 run, on every paper task of the built-in suite (BoxHold, the smoke task, is left out):
 
@@ -46,6 +47,13 @@ HELD_ERR_M = 0.05
 CONTACT_DISTANCE_M = 0.04
 SQUEEZE_DEPTH_M = 0.006
 SMOKE_TASK = "BoxHold"
+ROOT_HOLD_ARMATURE = 1e4
+"""Armature (kg, kg m^2) put on the root's six DoFs for this harness only, so that the root is a
+kinematic driver: setting the root's qpos/qvel before each substep alone lets it fall under the
+body's weight within the substep and snaps it back at the next, which shakes the hands by about
+0.2 mm at 150 Hz and walked the microphone out of a closed hand at about 0.2 cm per frame (held
+13 of 90 frames; 90 of 90 in the wrist's frame with this armature, and with gravity compensation
+of the body apart from the right arm). 1e3 and 1e5 hold too."""
 
 
 def palm_centres(bundle: TaskBundle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -113,6 +121,7 @@ def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_targe
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
     ref = prepare_reference(bundle.reference, sim)
     m, d = sim.model, mujoco.MjData(sim.model)
+    m.dof_armature[sim.root_dof] = ROOT_HOLD_ARMATURE
     d.qpos[:] = ref.qpos[0]
     d.qvel[:] = ref.qvel[0]
     nb = sim.hinge_qpos.size
