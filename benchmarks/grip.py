@@ -19,7 +19,7 @@ run, on every paper task of the built-in suite (BoxHold, the smoke task, is left
 A task is held when the object stays within 5 cm of its reference for the whole clip. Target of
 the hands issue: all 11 paper tasks held with fingers.
 
-    python benchmarks/grip.py [--tasks A,B or folders] [--squeeze-m 0.006] [--recompute]
+    python benchmarks/grip.py [--tasks A,B or folders] [--squeeze-m 0.006] [--recompute] [--no-lead]
 
 Ends with ``RESULT tasks=.. held=.. max_err_cm=.. rigid_held=..``.
 """
@@ -112,12 +112,17 @@ def _pose(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     return m
 
 
-def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_target=None, slip=None) -> np.ndarray:
+def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_target=None, slip=None, lead: bool = True) -> np.ndarray:
     """Object position error (T,) in metres of root-held PD playback; NaN after a blow-up.
 
     ``slip``, a (T,) array, receives the in-hand error: the object's position in the frame of the
     holding wrist, against the reference's (the smaller over the hands in contact), which leaves out
-    the arm's own tracking error."""
+    the arm's own tracking error.
+
+    ``lead``: the body's PD targets lead the reference by ``kd / kp`` times its hinge velocity (the
+    mean of the forward differences into and out of the frame). MuJoCo's position actuator damps
+    the absolute joint velocity, so a plain target lags a moving reference by ``kd / kp`` = 0.1 s
+    times its speed: about 5.5 cm at the microphone's wrist in frames 10-24, with any gain scale."""
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
     ref = prepare_reference(bundle.reference, sim)
     m, d = sim.model, mujoco.MjData(sim.model)
@@ -125,6 +130,9 @@ def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_targe
     d.qpos[:] = ref.qpos[0]
     d.qvel[:] = ref.qvel[0]
     nb = sim.hinge_qpos.size
+    hinge_vel = ref.qvel[:, sim.hinge_dof]
+    hinge_vel = 0.5 * (hinge_vel + np.concatenate([hinge_vel[:1], hinge_vel[:-1]]))
+    lead_s = -m.actuator_biasprm[:nb, 2] / m.actuator_gainprm[:nb, 0] if lead else np.zeros(nb)
     if cfg.fingers:
         d.qpos[sim.finger_qpos] = finger_start[0]
     mujoco.mj_forward(m, d)
@@ -141,7 +149,7 @@ def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_targe
         slip[:] = np.nan
         slip[0] = 0.0
     for t in range(1, ref.num_frames):
-        d.ctrl[:nb] = ref.hinge[t]
+        d.ctrl[:nb] = ref.hinge[t] + lead_s * hinge_vel[t]
         if cfg.fingers:
             d.ctrl[nb:] = finger_target[t]
         for k in range(sim.substeps):
@@ -170,6 +178,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", default="", help="comma-separated task names (default: the paper tasks of the suite)")
     p.add_argument("--squeeze-m", type=float, default=SQUEEZE_DEPTH_M)
+    p.add_argument("--no-lead", action="store_true", help="plain PD targets (no kd/kp velocity lead, see playback)")
     p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
     args = p.parse_args()
     names = args.tasks.split(",") if args.tasks else [n for n in sorted(list_tasks()) if n != SMOKE_TASK]
@@ -180,11 +189,11 @@ def main() -> None:
         num = bundle.reference.num_frames
         t0 = time.perf_counter()
         rigid_slip, finger_slip = np.zeros(num), np.zeros(num)
-        rigid = playback(bundle, SimConfig(), slip=rigid_slip)
+        rigid = playback(bundle, SimConfig(), slip=rigid_slip, lead=not args.no_lead)
         t1 = time.perf_counter()
         own = None if args.recompute else bundle_grip_targets(bundle)
         start, target, report = own if own is not None else grip_targets(bundle, args.squeeze_m)
-        fingered = playback(bundle, SimConfig(fingers=True), start, target, slip=finger_slip)
+        fingered = playback(bundle, SimConfig(fingers=True), start, target, slip=finger_slip, lead=not args.no_lead)
         t2 = time.perf_counter()
         for body, err, sl, secs, note in (
             ("rigid", rigid, rigid_slip, t1 - t0, ""),
