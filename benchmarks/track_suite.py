@@ -15,8 +15,8 @@ reference ends) and ``baselines.track.track`` (the ``--preset``, seed 0), both s
 With ``--fingers`` each task is also run on the articulated-hand body (``SimConfig(fingers=True)``,
 ``TrackerConfig(fingers=True)``; methods ``track+fingers`` and ``pd+fingers``), in the same run;
 ``--grip-contact``/``--grip-noise`` set the fingered tracker's grip (``TrackerConfig``), and
-``--skip-rigid`` leaves the rigid rows out. ``--lookahead N`` turns on the tracker's PD safeguard on
-both bodies (``TrackerConfig.lookahead_steps``, with ``--lookahead-top``); ``--seeds N`` runs the
+``--skip-rigid`` leaves the rigid rows out. ``--lookahead N`` sets the tracker's PD safeguard on
+both bodies (``TrackerConfig.lookahead_steps``, 0: off; with ``--lookahead-top``); ``--seeds N`` runs the
 tracker with seeds ``--seed`` to ``--seed + N - 1`` (they differ in the sampling) and counts a task
 as held only when every seed holds it: the row is the worst seed's, ``seeds_cm`` every seed's final
 object error.

@@ -83,7 +83,11 @@ class TrackerConfig:
             ``lookahead_top`` best by the horizon cost, the zero plan and the PD plan are rolled out
             again for ``horizon_steps + lookahead_steps`` steps (each plan's last knot held), and
             the cheapest over that longer horizon is kept, so a short-horizon choice that loses
-            the object a little later than the horizon sees gives way to playback.
+            the object a little later than the horizon sees gives way to playback. 12 (with
+            ``lookahead_top`` 2) on the 12 tasks (``test``, seed 0): rigid 6 of 12 (off: 5;
+            GuitarPlay added), fingered 7 of 12 (off: 5; VolleyballHold, WoodenBoxRaise and
+            YogaBallHold added, MopFloor lost at 13 cm), no task that PD playback holds lost on
+            either body, about 1.6x the cost (3.7 and 8.6 s per simulated second, off: 2.4, 5.3).
         lookahead_top: how many of the best short-horizon candidates the safeguard re-rolls.
         squeeze_noise: std of the knot noise on the squeeze scale column (0: not sampled; the
             zero plan squeezes fully, the PD plan not at all).
@@ -105,7 +109,7 @@ class TrackerConfig:
     fingers: bool = False
     grip_contact: float = 0.0
     grip_noise: float = 0.0
-    lookahead_steps: int = 0
+    lookahead_steps: int = 12
     lookahead_top: int = 2
     squeeze_noise: float = 0.0
     checkpoint_every: int = 10
