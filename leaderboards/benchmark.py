@@ -23,8 +23,10 @@ from typing import Any, TextIO
 from leaderboards.jobs import Job, config_hash, run_job
 from leaderboards.store import JobRecord, Store
 
-DEFAULT_METHODS = ("kinematic", "pd-playback", "zero-action", "random")
-"""Methods run when none are named; ``ppo`` joins them when every selected task ships a policy."""
+DEFAULT_METHODS = ("kinematic", "pd-playback", "track:test", "zero-action", "random")
+"""Methods run when none are named: the paper's "w/o physics tracking" row (kinematic), its "Ours"
+row (the training-free tracker, its fast preset), pd-playback and the floors; ``ppo`` joins them
+when every selected task ships a policy."""
 SEEDED_INIT_NOISE_RAD = 0.02
 VERSIONED_PACKAGES = (
     "zerohoi",
