@@ -170,7 +170,7 @@ def run_eval(args: argparse.Namespace) -> int:
     from types import SimpleNamespace
 
     from baselines.evaluate import default_motion_path, evaluate, parse_method
-    from zerohoi_env.io import OutputExistsError, atomic_write_bytes, check_output, staged_folder
+    from zerohoi_env.io import OutputExistsError, atomic_write_json, check_output, staged_folder
     from zerohoi_env.task_index import TaskHeader, find_task
 
     if args.episodes < 1:
@@ -224,7 +224,7 @@ def run_eval(args: argparse.Namespace) -> int:
                 motion = motion.replace(object_mesh=mesh)
             written = motion.save(default_motion_path(folder, res))
             record = {**res.to_json(), "motion_file": str(out / written.name)}
-            atomic_write_bytes(written.with_suffix(".json"), (json.dumps(record, indent=2, sort_keys=True) + "\n").encode())
+            atomic_write_json(written.with_suffix(".json"), record)
             records.append(record)
     results = records
     if args.json:

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from zerohoi_env.io import atomic_write_bytes, write_npz_bytes
+from zerohoi_env.io import atomic_write_bytes, atomic_write_json, write_npz_bytes
 
 POLICY_DIR = Path(__file__).parent / "policies"
 ACTIVATIONS = ("relu", "tanh", "elu")
@@ -304,7 +304,7 @@ def export_policy(model, normalizer: ObsNormalizer | None, path: str | os.PathLi
         "num_timesteps": int(model.num_timesteps),
         "record": record or {},
     }
-    atomic_write_bytes(path.with_suffix(".json"), (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode())
+    atomic_write_json(path.with_suffix(".json"), meta)
     for p in (path, path.with_suffix(".json")):
         p.chmod(0o644)
     return path
@@ -471,7 +471,7 @@ class TrainResult:
 
 
 def _save_json(path: Path, data: Any) -> None:
-    atomic_write_bytes(path, (json.dumps(data, indent=2, sort_keys=True) + "\n").encode())
+    atomic_write_json(path, data)
 
 
 def train(

@@ -21,7 +21,7 @@ import numpy as np
 from baselines.evaluate import evaluate
 from baselines.ppo import POLICY_DIR
 from metrics import mpjpe_mm
-from zerohoi_env.io import atomic_write_bytes
+from zerohoi_env.io import atomic_write_json
 from zerohoi_env.tasks import load_task
 
 COMPARED_SCORES = ("MPJPE", "object_pos_error", "FS", "CP", "IV")
@@ -97,8 +97,8 @@ def ship(
         "checkpoint": which,
         "curve": curve["rows"],
     }
-    atomic_write_bytes(target.with_suffix(".json"), (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode())
+    atomic_write_json(target.with_suffix(".json"), meta)
     meta["comparison"] = compare(task, target, seeds, init_noise)
-    atomic_write_bytes(target.with_suffix(".json"), (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode())
+    atomic_write_json(target.with_suffix(".json"), meta)
     target.with_suffix(".json").chmod(0o644)
     return target
