@@ -23,18 +23,26 @@ class ContactCheckError(ValueError):
     """A reference whose labelled holding hand does not touch the object."""
 
 
-def hand_contact_shares(reference, mesh, threshold_m: float = CONTACT_THRESHOLD_M) -> np.ndarray:
-    """(2,) share of frames in which the left / right hand point is within ``threshold_m`` of the object."""
+def hand_contact_shares(reference, mesh, threshold_m: float = CONTACT_THRESHOLD_M, frames: np.ndarray | None = None) -> np.ndarray:
+    """(2,) share of ``frames`` (a (T,) mask; None: all) in which the left / right hand point is
+    within ``threshold_m`` of the object."""
     from metrics.cp import hand_vertex_distance
 
     verts = reference.object_vertices(np.asarray(mesh.vertices))
     dist = hand_vertex_distance(reference.joints, verts)
+    if frames is not None and np.any(frames):
+        dist = dist[np.asarray(frames, dtype=bool)]
     return (dist < threshold_m).mean(axis=0)
 
 
-def hand_contact(reference, mesh, labels, allow: bool = False, min_share: float = MIN_CONTACT_SHARE) -> dict:
-    """The check's record (``hand_contact_share``, and ``hand_contact_warning`` when allowed to fail)."""
-    shares = hand_contact_shares(reference, mesh)
+def hand_contact(
+    reference, mesh, labels, allow: bool = False, min_share: float = MIN_CONTACT_SHARE, frames: np.ndarray | None = None
+) -> dict:
+    """The check's record (``hand_contact_share``, and ``hand_contact_warning`` when allowed to fail).
+
+    ``frames``: the frames in which the motion says the hands hold the object (a throw's hands
+    before the release, a floor lift's after the reach); None: all of them."""
+    shares = hand_contact_shares(reference, mesh, frames=frames)
     out: dict = {"hand_contact_share": {"left": round(float(shares[0]), 3), "right": round(float(shares[1]), 3)}}
     bad = [
         f"the {side} hand touches it in {100 * shares[i]:.0f}% of the frames"

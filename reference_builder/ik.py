@@ -109,3 +109,35 @@ def twist_to_parent(local_rot: np.ndarray, body: int) -> np.ndarray:
     local[:, parent] = rot.normalize(rot.multiply(local[:, parent], twist))
     local[:, body] = rot.normalize(rot.multiply(rot.conjugate(twist), local[:, body]))
     return local
+
+
+def hold_relative_to_object(
+    root_pos: np.ndarray,
+    local_rot: np.ndarray,
+    chain: tuple[int, int, int],
+    wrist_rel_pos: np.ndarray,
+    wrist_rel_rot: np.ndarray,
+    object_pos: np.ndarray,
+    object_rot: np.ndarray,
+    weight: np.ndarray,
+) -> np.ndarray:
+    """Local rotations with the wrist of ``chain`` put back at a pose given in the object's frame
+    (``wrist_rel_pos`` (T, 3), ``wrist_rel_rot`` (T, 4): typically the motion prior's grasp), blended
+    by ``weight`` (T,) in [0, 1] from the current wrist pose; frames of zero weight are unchanged.
+
+    This is how a held object stays in the hands of a reference whose arms were reconstructed from
+    milestones: the elbow keeps the side it bends to (the pole is the current elbow direction)."""
+    local = np.array(local_rot, dtype=np.float64, copy=True)
+    on = np.flatnonzero(np.asarray(weight) > 0)
+    if len(on) == 0:
+        return local
+    a, b, c = chain
+    joints, grot = forward_kinematics(root_pos[on], local[on])
+    w = np.asarray(weight, dtype=np.float64)[on, None]
+    want_pos = object_pos[on] + rot.rotate(object_rot[on], wrist_rel_pos[on])
+    want_rot = rot.multiply(object_rot[on], wrist_rel_rot[on])
+    target = joints[:, c] + w * (want_pos - joints[:, c])
+    end_rot = rot.slerp(grot[:, c], want_rot, w[:, 0])
+    pole = joints[:, b] - joints[:, a]
+    local[on] = twist_to_parent(two_bone_ik(root_pos[on], local[on], chain, target, pole, end_rot=end_rot), c)
+    return local

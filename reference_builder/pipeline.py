@@ -250,14 +250,53 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_pos_k, prior_ro
     return pos, q, prov
 
 
-def _holding_hands(category: str, labels) -> tuple[int, ...]:
-    from reference_builder import grasp
+HOLD_BLEND_FRAMES = 5
+"""Frames over which the hands' IK correction blends in before a hold starts and out after it ends."""
 
-    contacts_ = grasp.contacts_for(grasp.grasp_spec(category), labels.left_hand, labels.right_hand)
-    spec = grasp.grasp_spec(category)
-    if spec.anchor != "both" and len(contacts_) == 2:
-        return (0,) if spec.anchor == "left" else (1,)
-    return tuple(sorted(contacts_))
+
+def hold_weight(hold_s, num_frames: int, fps: float) -> np.ndarray:
+    """(T,) weight of the hands' hold: 1 inside the prior's hold window ``hold_s`` ([start, end]
+    seconds; None: the whole motion), ramping to 0 over :data:`HOLD_BLEND_FRAMES` outside it."""
+    if hold_s is None:
+        return np.ones(num_frames)
+    t = np.arange(num_frames) / fps
+    ramp_s = HOLD_BLEND_FRAMES / fps
+    before = (float(hold_s[0]) - t) / ramp_s
+    after = (t - float(hold_s[1])) / ramp_s
+    return np.clip(1.0 - np.maximum(before, after), 0.0, 1.0)
+
+
+def _object_path(frames: np.ndarray, pos_keys: np.ndarray, rot_keys: np.ndarray, prior: HOIMotion) -> tuple[np.ndarray, np.ndarray]:
+    """Dense object poses: the motion prior's path corrected by the milestones' residuals (offsets by
+    cubic spline, rotation residuals by slerp), as ``interpolate_human`` does for the body, so a
+    thrown, kicked or pushed object follows its planned path between sparse milestones; every
+    milestone pose is reproduced exactly."""
+    num = prior.num_frames
+    d_pos = pos_keys - prior.object_pos[frames]
+    d_rot = rot.multiply(rot.normalize(rot_keys), rot.conjugate(prior.object_rot[frames]))
+    pos = prior.object_pos + interpolate.spline_keys(frames, d_pos, num)
+    q = rot.normalize(rot.multiply(interpolate.slerp_keys(frames, d_rot, num), prior.object_rot))
+    pos[frames] = pos_keys
+    q[frames] = rot.normalize(rot_keys)
+    return pos, q
+
+
+def _hands_on_object(root, local, prior: HOIMotion, obj_pos, obj_rot, sides: tuple[int, ...], weight: np.ndarray) -> np.ndarray:
+    """The reference's arms, solved by IK so each holding wrist keeps its pose relative to the object
+    that it has in the motion prior (the primitive's grasp) while ``weight`` > 0: arms uplifted
+    from small milestone renders are often centimetres off, and the object pose is what the 6-DoF
+    stage observed."""
+    from reference_builder import ik
+    from zerohoi_env.skeleton import L_WRIST, R_WRIST
+
+    inv = rot.conjugate(prior.object_rot)
+    for side in sides:
+        wrist = (L_WRIST, R_WRIST)[side]
+        rel_pos = rot.rotate(inv, prior.joints[:, wrist] - prior.object_pos)
+        rel_rot = rot.multiply(inv, prior.global_rot[:, wrist])
+        chain = ik.LEFT_ARM if side == 0 else ik.RIGHT_ARM
+        local = ik.hold_relative_to_object(root, local, chain, rel_pos, rel_rot, obj_pos, obj_rot, weight)
+    return local
 
 
 def _checks(reference: HOIMotion, mesh) -> dict:
@@ -315,15 +354,14 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
     )
 
     def dense():
-        from zerohoi_env.skeleton import forward_kinematics
-
         root, local = interpolate.interpolate_human(frames, root_keys, up.local_rot, prior.num_frames, prior=prior)
         lock = {}
         if cfg.foot_lock:
             local, lock = interpolate.lock_feet(root, local, prior.fps)
-        joints, grot = forward_kinematics(root, local)
-        hands = _holding_hands(parsed.category, labels)
-        pos, q = interpolate.interpolate_object(frames, obj_pos_k, obj_rot_k, joints, grot, hands)
+        pos, q = _object_path(frames, obj_pos_k, obj_rot_k, prior)
+        hold = hold_weight(prior_res.provenance.get("hold_s"), prior.num_frames, prior.fps)
+        sides = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
+        local = _hands_on_object(root, local, prior, pos, q, sides, hold)
         ref = HOIMotion(
             fps=prior.fps,
             root_pos=root,
@@ -335,7 +373,8 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
         )
         return ref, {
             "backend": "residual-slerp-spline" + ("+foot-lock" if cfg.foot_lock else ""),
-            "object": "attached to hands " + str(list(hands)) if hands else "interpolated",
+            "object": "the prior's path with the milestones' residuals",
+            "hands": f"arm IK keeps the prior's grasp of hands {list(sides)} in {int((hold > 0).sum())} frames" if sides else "none",
             "foot_lock": lock,
         }
 
@@ -412,7 +451,8 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
 
     bundle, checks = st.run("export", export)
     # issue 16: labels that say a hand holds the object need a reference in which it touches it
-    contact_check = build_checks.hand_contact(reference, mesh, labels, allow=cfg.allow_no_contact)
+    hold = hold_weight(prior_res.provenance.get("hold_s"), reference.num_frames, reference.fps) >= 1.0
+    contact_check = build_checks.hand_contact(reference, mesh, labels, allow=cfg.allow_no_contact, frames=hold)
     checks.update(contact_check)
     bundle.provenance["checks"].update(contact_check)
     path = None
