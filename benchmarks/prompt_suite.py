@@ -3,9 +3,10 @@ with simple kinematic predicates of its primitive; print the share that build an
 refusals with their reasons, and a ``RESULT`` line.
 
 Builds use small settings (3 milestones, 96 px renders, 40 uplift iterations, 3 cm remesh, the
-renderer's object pose, relaxed fingers): this checks what the prompt turns into, not image quality.
+renderer's object pose, relaxed fingers): this checks what the prompt turns into, not image quality;
+``--full`` builds with the defaults instead (to time a real build: the RESULT line's median).
 
-    python benchmarks/prompt_suite.py [--quick] [--file PROMPTS] [--vocab auto|lexicon|embedding]
+    python benchmarks/prompt_suite.py [--quick] [--match REGEX] [--full] [--file PROMPTS] [--vocab auto|lexicon|embedding]
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+
+
+SMALL = dict(milestones=3, image_size=96, uplift_iterations=40, max_edge_m=0.03, pose6d="gt", progress=False, fingers=False)
 
 
 def read_prompts(path: Path) -> list[tuple[str, dict]]:
@@ -54,32 +58,77 @@ def make_mesh(spec: str, folder: Path, stem: str) -> str:
     return str(path)
 
 
+def _surface_below_m(mesh, pos, q, point) -> float:
+    """Height of the posed object's surface straight below ``point`` (-inf when there is none)."""
+    from zerohoi_env import rotations as rot
+
+    local_origin = rot.rotate(rot.conjugate(q), np.asarray(point) - pos)
+    local_down = rot.rotate(rot.conjugate(q), np.array([0.0, 0.0, -1.0]))
+    locs, _, _ = mesh.ray.intersects_location(local_origin[None], local_down[None], multiple_hits=False)
+    if len(locs) == 0:
+        return -np.inf
+    return float((rot.rotate(q, locs[0]) + pos)[2])
+
+
+def reference_iv_cm3(bundle) -> float:
+    """The reference's hand-object IV (metrics.iv, relaxed hands), cm^3. Reported, not a pass
+    criterion: the two-handed palm holds of ``grasp.py`` press the palm face 3 mm into the surface on
+    purpose (issue 13: PD tracking then squeezes the object), which puts tens of cm^3 of surface
+    voxels of a flat face inside the palm box, against issue 16's 5 cm^3."""
+    from metrics.iv import interpenetration_volume
+
+    if not (bundle.hand_contact["left"] or bundle.hand_contact["right"]):
+        return 0.0
+    return interpenetration_volume(bundle.reference, bundle.object_mesh)
+
+
 def predicates(bundle) -> dict[str, bool]:
-    """Kinematic predicates of the bundle's primitive (metres, world frame, floor at z = 0)."""
+    """Kinematic predicates of the bundle's primitive (metres, world frame, floor at z = 0), as
+    issue 16 states them: the labelled hands touch the object in at least half of their held
+    frames, and per primitive (from the floor: the object starts within 3 cm of the floor and ends
+    >= 0.5 m higher while the pelvis dips >= 0.25 m; push: the object moves >= 0.5 m along the
+    facing direction on the floor; carry: both feet step and the object stays within 10 cm of the
+    hands; ...). Reference IV is measured apart (:func:`reference_iv_cm3`)."""
+    from metrics.cp import hand_vertex_distance
+    from zerohoi_env import rotations as rot
+
     ref = bundle.reference
     prim = bundle.provenance["motion"].get("primitive", "")
     j = ref.joints
+    verts = ref.object_vertices(np.asarray(bundle.object_mesh.vertices))
+    low_z = verts[:, :, 2].min(axis=1)
     obj_z = ref.object_pos[:, 2]
-    half_h = 0.5 * float(bundle.object_mesh.extents[2])
+    hands = [i for i, side in enumerate(("left", "right")) if bundle.hand_contact[side]]
+    heading = rot.rotate(rot.from_yaw(rot.yaw(ref.local_rot[0, 0])), np.array([1.0, 0.0, 0.0]))
     out = {}
     shares = bundle.provenance["checks"].get("hand_contact_share", {})
-    for side in ("left", "right"):
-        if bundle.hand_contact[side]:
-            out[f"{side}_hand_touches"] = shares.get(side, 0.0) >= 0.5
-    if prim in ("lift", "lift_from_floor"):
+    for i in hands:
+        side = ("left", "right")[i]
+        out[f"{side}_hand_touches"] = shares.get(side, 0.0) >= 0.5
+    if prim == "lift":
         out["object_rises_15cm"] = obj_z.max() - obj_z[0] > 0.15
     if prim.startswith("raise"):
+        half_h = 0.5 * float(bundle.object_mesh.extents[2])
         out["object_above_head"] = (obj_z - half_h).max() > j[:, 15, 2].max() - 0.05
     if prim.endswith("_from_floor"):
-        out["starts_on_floor"] = abs(obj_z[0] - half_h) < 0.05
-        out["pelvis_bends_down"] = ref.root_pos[:, 2].min() < ref.root_pos[0, 2] - 0.15
+        out["starts_within_3cm_of_floor"] = abs(low_z[0]) <= 0.03
+        out["ends_50cm_higher"] = low_z[-1] - low_z[0] >= 0.5
+        out["pelvis_dips_25cm"] = ref.root_pos[:, 2].min() <= ref.root_pos[0, 2] - 0.25
     if prim == "push":
-        out["object_stays_on_floor"] = np.ptp(obj_z) < 0.03
-        out["object_moves_forward_50cm"] = ref.object_pos[-1, 0] - ref.object_pos[0, 0] > 0.5
+        out["object_stays_on_floor"] = np.ptp(low_z) < 0.03 and abs(low_z[0]) <= 0.03
+        out["object_moves_forward_50cm"] = float((ref.object_pos[-1] - ref.object_pos[0]) @ heading) >= 0.5
     if prim in ("walk_hold", "carry"):
-        out["walks_1m"] = ref.root_pos[-1, 0] - ref.root_pos[0, 0] > 1.0
+        out["walks_1m"] = float((ref.root_pos[-1] - ref.root_pos[0]) @ heading) > 1.0
+        steps = np.linalg.norm(j[-1, [7, 8], :2] - j[0, [7, 8], :2], axis=-1)
+        out["both_feet_step"] = bool(np.all(steps > 0.2))
+        near = hand_vertex_distance(j, verts)[:, hands]
+        out["object_within_10cm_of_hands"] = bool(np.all(near <= 0.10))
     if prim == "sit_down":
-        out["pelvis_lowers_30cm"] = ref.root_pos[-1, 2] < ref.root_pos[0, 2] - 0.3
+        # Seats differ in height (a yoga ball's top is 10 cm above a chair's seat), so the pelvis is
+        # checked against the surface under it, not against a fixed drop.
+        seat_z = _surface_below_m(bundle.object_mesh, ref.object_pos[-1], ref.object_rot[-1], ref.root_pos[-1])
+        out["pelvis_lowers_20cm"] = ref.root_pos[-1, 2] < ref.root_pos[0, 2] - 0.2
+        out["pelvis_on_the_seat"] = 0.0 < ref.root_pos[-1, 2] - seat_z < 0.3
     return out
 
 
@@ -87,6 +136,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--file", default=str(HERE / "prompts.txt"))
     ap.add_argument("--quick", action="store_true", help="every third prompt")
+    ap.add_argument("--match", default=None, help="only the prompts matching this regular expression")
+    ap.add_argument("--full", action="store_true", help="the default build settings instead of the small ones (to time a real build)")
     ap.add_argument("--vocab", choices=("auto", "lexicon", "embedding"), default="auto")
     args = ap.parse_args(argv)
     os.environ["ZEROHOI_VOCAB"] = args.vocab
@@ -95,8 +146,11 @@ def main(argv=None) -> int:
     prompts = read_prompts(Path(args.file))
     if args.quick:
         prompts = prompts[::3]
-    small = dict(milestones=3, image_size=96, uplift_iterations=40, max_edge_m=0.03, pose6d="gt", progress=False, fingers=False)
-    built = passed = 0
+    if args.match:
+        prompts = [(t, o) for t, o in prompts if re.search(args.match, t)]
+    small = {"progress": False} if args.full else SMALL
+    built = passed = iv_ok = 0
+    seconds = []
     refusals, failures = [], []
     t_all = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
@@ -114,7 +168,10 @@ def main(argv=None) -> int:
                 print(f"REFUSED {text!r}: {exc}", flush=True)
                 continue
             built += 1
+            seconds.append(time.perf_counter() - t0)
             preds = predicates(res.bundle)
+            iv = reference_iv_cm3(res.bundle)
+            iv_ok += iv <= 5.0
             ok = all(preds.values())
             passed += ok
             if not ok:
@@ -122,7 +179,7 @@ def main(argv=None) -> int:
             am = res.bundle.provenance["prompt"].get("action_match") or {}
             print(
                 f"{'PASS' if ok else 'FAIL'} {text!r}: {res.bundle.provenance['motion'].get('primitive')} "
-                f"[{am.get('method')} {am.get('similarity')}] {preds} ({time.perf_counter() - t0:.1f} s)",
+                f"[{am.get('method')} {am.get('similarity')}] {preds} IV {iv:.1f} cm3 ({seconds[-1]:.1f} s)",
                 flush=True,
             )
     n = len(prompts)
@@ -133,7 +190,8 @@ def main(argv=None) -> int:
         print(f"  failed predicates {text!r}: {bad}")
     print(
         f"RESULT prompts={n} built={built} passed={passed} refused={len(refusals)} "
-        f"pass_share={passed / max(n, 1):.3f} vocab={args.vocab} seconds={time.perf_counter() - t_all:.0f}"
+        f"pass_share={passed / max(n, 1):.3f} iv_le_5cm3={iv_ok}/{built} median_build_s={np.median(seconds) if seconds else 0:.1f} "
+        f"vocab={args.vocab} seconds={time.perf_counter() - t_all:.0f}"
     )
     return 0
 

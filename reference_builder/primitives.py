@@ -78,6 +78,8 @@ class BodyPlan:
     feet: np.ndarray  # (T, 2, 3) ankle targets
     arm_swing_rad: np.ndarray  # (T, 2) free-arm swing (forward positive)
     head_pitch_rad: np.ndarray  # (T,) nod (positive looks down)
+    hip_pitch_rad: np.ndarray | None = None
+    """(T,) forward tilt of the pelvis itself (bending at the hips to reach low); None: upright."""
 
 
 def standing_plan(times: np.ndarray, rng: np.random.Generator, sway_m: float = 0.006) -> BodyPlan:
@@ -158,6 +160,8 @@ def compose(plan: BodyPlan, palms: dict[int, tuple[np.ndarray, np.ndarray, np.nd
     for body, share in ((3, 0.3), (6, 0.35), (9, 0.35)):
         local[:, body] = _ax("y", share * plan.lean_rad)
     local[:, 15] = _ax("y", plan.head_pitch_rad - plan.lean_rad * 0.5)
+    if plan.hip_pitch_rad is not None:
+        local[:, 0] = _ax("y", plan.hip_pitch_rad)
     for side in (0, 1):
         if side not in palms:
             _free_arm(local, side, plan.arm_swing_rad[:, side])
@@ -196,6 +200,9 @@ class Context:
     rng: np.random.Generator
     size: np.ndarray | None = None
     """Bounding-box extents of the template (metres)."""
+    hold_s: tuple[float, float] | None = None
+    """When the holding hands are on the object (start, end seconds), set by a primitive whose
+    hands reach for it or let it go; None: throughout."""
 
     def local(self, construction_point) -> np.ndarray:
         return np.asarray(construction_point, dtype=np.float64) + self.offset
@@ -367,19 +374,6 @@ def _sit_support(ctx: Context, plan: BodyPlan):
 
 PUSH_HAND_HEIGHT_M = 1.0
 """Preferred height of the pushing hands above the floor (lower on a lower object)."""
-PUSH_GAP_M = 0.3
-"""Distance from the pelvis to the object's back face while pushing."""
-
-
-def bend_for_reach(hand_z_m: float) -> tuple[float, float, float]:
-    """(trunk lean rad, pelvis height m, hand x ahead of the pelvis m) that bring the hands to a
-    height of ``hand_z_m`` in front of the body: shoulders about 0.42 m above the hands, a 0.5 m
-    trunk, leaning from 12 degrees (hands at 0.85 m or higher) to 75 (hands at 0.1 m), the pelvis no
-    lower than 0.5 m (a squat)."""
-    u = float(np.clip((0.85 - hand_z_m) / 0.75, 0.0, 1.0))
-    lean = np.radians(12.0 + 63.0 * u)
-    pelvis_z = float(np.clip(hand_z_m + 0.42 - 0.5 * np.cos(lean), 0.5, STAND_PELVIS_Z))
-    return float(lean), pelvis_z, float(0.5 * np.sin(lean) + 0.12)
 
 
 def push_contacts(size_m, offset) -> dict[int, grasp.HandContact]:
@@ -396,46 +390,154 @@ def push_contacts(size_m, offset) -> dict[int, grasp.HandContact]:
     return out
 
 
+PUSH_KNEE_CLEARANCE_M = 0.2
+"""Least distance from the standing knees to the back face of a pushed object: a walking knee
+swings forward of its standing place by about this much."""
+
+
 def _push(ctx: Context, plan: BodyPlan):
-    """The object slides on the floor (resting on it, unrotated) its back face :data:`PUSH_GAP_M`
-    ahead of the pelvis; the trunk leans into it, more for a low object."""
+    """The object slides on the floor (resting on it, unrotated) ahead of the walking person, palms
+    on its back face (:func:`push_contacts`); the pelvis height and trunk pitch come from
+    :func:`crouch_for_reach` for those palms (a low box is pushed bent over, a cart upright), and
+    the object is as near as the walking knees allow."""
     size = np.asarray(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), dtype=float)
     n = len(ctx.times)
-    hand_z = float(np.clip(PUSH_HAND_HEIGHT_M, 0.03, size[2] - 0.05))
-    lean, pelvis_z, reach_x = bend_for_reach(hand_z)
-    plan.lean_rad[:] += lean
-    plan.pelvis[:, 2] += pelvis_z - STAND_PELVIS_Z
+    contacts = {k: v for k, v in push_contacts(size, ctx.offset).items() if (ctx.left, ctx.right)[k]}
+    spot, crouch = floor_spot(size, rot.identity(), contacts, ctx.offset, clearance_m=PUSH_KNEE_CLEARANCE_M)
+    walk_x = plan.pelvis[:, 0].copy()
+    plan.pelvis[:, 0] += crouch.pelvis[0]
+    plan.pelvis[:, 2] += crouch.pelvis[2] - STAND_PELVIS_Z
+    plan.lean_rad[:] += (1 - HIP_SHARE) * crouch.pitch_rad
+    plan.hip_pitch_rad = np.full(n, HIP_SHARE * crouch.pitch_rad)
     plan.arm_swing_rad[:] = 0.0
     pos = np.zeros((n, 3))
-    pos[:, 0] = plan.pelvis[:, 0] + max(reach_x, PUSH_GAP_M) + 0.5 * size[0]
-    pos[:, 2] = 0.5 * size[2]
+    pos[:, 0] = walk_x + spot[0]
+    pos[:, 2] = spot[2]
     return pos, rot.identity((n,))
 
 
-def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndarray, reach_s: float = 0.35):
-    """ "From the floor": the object rests on the floor in front, the person bends (pelvis down and
-    back, trunk forward) to reach it, and it rises to the held pose ``top_rel`` (pelvis frame).
+ARM_LENGTH_M = float(np.linalg.norm(REST_OFFSETS[18]) + np.linalg.norm(REST_OFFSETS[20]))
+"""Shoulder to wrist with the arm straight (0.51 m)."""
+REACH_SHARE = 0.96
+"""A wrist target counts as reachable within this share of :data:`ARM_LENGTH_M` from the shoulder."""
+KNEE_CLEARANCE_M = 0.08
+"""Least distance from the knee joints, forward, to the back face of an object on the floor."""
+_CROUCH_Z_M = np.linspace(STAND_PELVIS_Z, 0.45, 25)
+_CROUCH_PITCH_RAD = np.radians(np.linspace(0.0, 90.0, 37))
+HIP_SHARE = 0.55
+"""Share of a crouch's forward trunk pitch taken at the hips (the pelvis tilts); the spine bends the rest."""
+HIPS_BACK_M = 0.12
+"""How far the pelvis moves back at a full forward pitch (the counterweight of a bending trunk)."""
 
-    The object path is the rest pose on the floor until ``reach_s`` of the duration, then a
-    minimum-jerk rise; the body plan is the squat-and-bend profile over the same keys, so the
-    palms (IK to the grasp points) follow the object all the way down and up."""
+
+@dataclass(frozen=True)
+class Crouch:
+    pelvis: np.ndarray
+    """Pelvis position (3,), the person's feet at their standing footprint."""
+    pitch_rad: float
+    """Forward trunk pitch: :data:`HIP_SHARE` of it at the hips, the rest as spine lean."""
+    knee_x_m: float
+    """Forwardmost knee joint (x) in this pose."""
+    reach_m: float
+    """Largest shoulder-to-wrist-target distance."""
+
+    @property
+    def reachable(self) -> bool:
+        return self.reach_m <= REACH_SHARE * ARM_LENGTH_M
+
+
+def _crouch_grid():
+    """Every (pelvis height, trunk pitch) of the search grid: pelvis positions, pitches, shoulders
+    (N, 2, 3) and forwardmost knee x (N,), by the same trunk and leg model as :func:`compose`."""
+    from zerohoi_env.skeleton import forward_kinematics
+
+    z, pitch = (a.ravel() for a in np.meshgrid(_CROUCH_Z_M, _CROUCH_PITCH_RAD, indexing="ij"))
+    n = len(z)
+    pelvis = np.stack([-HIPS_BACK_M * np.sin(np.minimum(pitch, np.pi / 2)), np.zeros(n), z], axis=-1)
+    feet = np.broadcast_to(FOOT_REST, (n, 2, 3)).copy()
+    plan = BodyPlan(np.zeros(n), pelvis, (1 - HIP_SHARE) * pitch, feet, np.zeros((n, 2)), np.zeros(n), HIP_SHARE * pitch)
+    joints, _ = forward_kinematics(*compose(plan, {}))
+    return pelvis, pitch, joints[:, [16, 17]], joints[:, [4, 5], 0].max(axis=1)
+
+
+_GRID: list = []
+
+
+def crouch_for_reach(wrist_targets_m: np.ndarray, hands: tuple[int, ...]) -> Crouch:
+    """IK on the pelvis height and trunk pitch: the highest, most upright standing-footprint pose
+    whose shoulders reach the wrist targets (``wrist_targets_m`` (2, 3), rows for ``hands``), by a
+    search over a grid of pelvis heights (standing down to a 0.45 m squat) and forward trunk
+    pitches (0 to 90 degrees) that weighs squatting and bending equally; the nearest miss when
+    none reaches."""
+    if not _GRID:
+        _GRID.append(_crouch_grid())
+    pelvis, pitch, shoulders, knee_x = _GRID[0]
+    idx = list(hands)
+    dist = np.linalg.norm(shoulders[:, idx] - np.asarray(wrist_targets_m)[idx][None], axis=-1).max(axis=1)
+    cost = ((STAND_PELVIS_Z - pelvis[:, 2]) / 0.45) ** 2 + (pitch / np.radians(90.0)) ** 2
+    ok = dist <= REACH_SHARE * ARM_LENGTH_M
+    i = int(np.argmin(np.where(ok, cost, np.inf))) if ok.any() else int(np.argmin(dist))
+    return Crouch(pelvis[i].copy(), float(pitch[i]), float(knee_x[i]), float(dist[i]))
+
+
+def _wrists_for(object_pos: np.ndarray, q: np.ndarray, contacts: dict[int, grasp.HandContact], offset) -> np.ndarray:
+    """(2, 3) wrist positions that put the palms on ``contacts`` of an object at one pose."""
+    out = np.zeros((2, 3))
+    for side, c in contacts.items():
+        point, normal, finger = grasp.palm_targets(object_pos[None], q[None], c, offset)
+        out[side] = grasp.wrist_pose_for_palm(point, normal, finger, side)[0][0]
+    return out
+
+
+def floor_spot(
+    size_m, q: np.ndarray, contacts: dict[int, grasp.HandContact], offset, clearance_m: float = KNEE_CLEARANCE_M
+) -> tuple[np.ndarray, Crouch]:
+    """Where an object rests on the floor in front (its centre, its lowest point on the floor) and
+    the crouch that reaches it: the nearest spot, from 0.2 m ahead, whose back face clears the
+    knees by ``clearance_m`` and whose grasp the shoulders reach (else the nearest miss)."""
+    size = np.asarray(size_m, dtype=float)
+    corners = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1).T * size
+    turned = rot.rotate(np.broadcast_to(q, (8, 4)), corners)
+    back = float(-turned[:, 0].min())
+    best = None
+    for x in np.arange(0.2, 0.9, 0.02):
+        pos = np.array([x, 0.0, -float(turned[:, 2].min())])
+        crouch = crouch_for_reach(_wrists_for(pos, q, contacts, offset), tuple(contacts))
+        if crouch.reachable and x - back >= crouch.knee_x_m + clearance_m:
+            return pos, crouch
+        if best is None or crouch.reach_m < best[1].reach_m:
+            best = (pos, crouch)
+    return best
+
+
+FLOOR_REACH_SHARE = 0.25
+"""Share of a floor lift's duration after which the hands are on the object (the crouch is done)."""
+
+
+def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndarray, reach_s: float = 0.35):
+    """ "From the floor": the object rests on the floor in front (:func:`floor_spot`), the person
+    crouches (pelvis down and back, hips and spine bent, by :func:`crouch_for_reach`) until the
+    palms are on its grasp points, and it rises to the held pose ``top_rel`` (pelvis frame) while the
+    body straightens.
+
+    The crouch eases in over the first quarter of the duration (the arms reach for the grasp), holds
+    until ``reach_s`` of it, and eases out by 70 %; the object rests until ``reach_s``, then rises
+    with a minimum-jerk profile. Returns the object path; ``plan`` is changed in place."""
     t = ctx.times
     d = t[-1]
-    size = np.asarray(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), dtype=float)
     n = len(t)
     q = np.broadcast_to(q_top, (n, 4)).copy()
-    # Resting height of the turned object: its lowest point on the floor.
-    corners = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1).T * size
-    lowest = float(rot.rotate(np.broadcast_to(q_top, (8, 4)), corners)[:, 2].min())
-    floor_pos = np.array([0.0, 0.0, -lowest])
-    floor_pos[0] = bend_for_reach(float(floor_pos[2]))[2] - 0.05
+    contacts = grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right)
+    floor_pos, crouch = floor_spot(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), q_top, contacts, ctx.offset)
+    reached_s = FLOOR_REACH_SHARE * d
     bend = keyframe_path(
-        t, [(0.0, np.array([0.0])), (0.2 * d, np.array([1.0])), (reach_s * d, np.array([1.0])), (0.7 * d, np.array([0.0]))]
+        t, [(0.0, np.array([0.0])), (reached_s, np.array([1.0])), (reach_s * d, np.array([1.0])), (0.7 * d, np.array([0.0]))]
     )[:, 0]
-    lean, pelvis_z, reach_x = bend_for_reach(float(floor_pos[2]))
-    plan.pelvis[:, 2] += (pelvis_z - STAND_PELVIS_Z) * bend
-    plan.pelvis[:, 0] -= 0.05 * bend
-    plan.lean_rad[:] = plan.lean_rad + lean * bend
+    ctx.hold_s = (reached_s, d)
+    plan.pelvis[:, 0] += crouch.pelvis[0] * bend
+    plan.pelvis[:, 2] += (crouch.pelvis[2] - STAND_PELVIS_Z) * bend
+    plan.lean_rad[:] = plan.lean_rad + (1 - HIP_SHARE) * crouch.pitch_rad * bend
+    plan.hip_pitch_rad = HIP_SHARE * crouch.pitch_rad * bend
     top_world = plan.pelvis + np.asarray(top_rel)
     rise = keyframe_path(t, [(reach_s * d, np.array([0.0])), (0.75 * d, np.array([1.0]))])[:, 0]
     pos = floor_pos[None] + rise[:, None] * (top_world - floor_pos[None])
@@ -585,6 +687,8 @@ def generate(
                 point = point + strum[:, None] * rot.rotate(object_rot, np.broadcast_to([0.0, 1.0, 0.0], point.shape))
             palms[side] = (point, normal, finger)
     root, local = compose(plan, palms)
+    if ctx.hold_s is not None:
+        params["hold_s"] = [round(float(x), 4) for x in ctx.hold_s]
     motion = HOIMotion(
         fps=FPS,
         root_pos=root,
