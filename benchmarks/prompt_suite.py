@@ -123,6 +123,17 @@ def predicates(bundle) -> dict[str, bool]:
         out["both_feet_step"] = bool(np.all(steps > 0.2))
         near = hand_vertex_distance(j, verts)[:, hands]
         out["object_within_10cm_of_hands"] = bool(np.all(near <= 0.10))
+    if prim == "kick":
+        moved = np.linalg.norm(ref.object_pos - ref.object_pos[0], axis=-1) > 0.01
+        start = int(np.argmax(moved)) if moved.any() else len(moved) - 1
+        feet = j[max(start - 1, 0), [7, 8, 10, 11]]
+        out["starts_within_3cm_of_floor"] = abs(low_z[0]) <= 0.03
+        out["a_foot_reaches_it_as_it_starts"] = float(np.linalg.norm(verts[max(start - 1, 0)][None] - feet[:, None], axis=-1).min()) <= 0.05
+        out["object_moves_forward_1m"] = float((ref.object_pos[-1] - ref.object_pos[0]) @ heading) >= 1.0
+    if prim == "throw":
+        out["object_moves_forward_2m"] = float((ref.object_pos[-1] - ref.object_pos[0]) @ heading) >= 2.0
+        out["object_leaves_the_hands_1m"] = bool(hand_vertex_distance(j[-2:], verts[-2:])[-1, hands].min() >= 1.0)
+        out["object_flies_30cm_up"] = obj_z.max() - obj_z[0] >= 0.3
     if prim == "sit_down":
         # Seats differ in height (a yoga ball's top is 10 cm above a chair's seat), so the pelvis is
         # checked against the surface under it, not against a fixed drop.

@@ -203,6 +203,9 @@ class Context:
     hold_s: tuple[float, float] | None = None
     """When the holding hands are on the object (start, end seconds), set by a primitive whose
     hands reach for it or let it go; None: throughout."""
+    carrier: tuple[np.ndarray, np.ndarray] | None = None
+    """Where the palms go instead of onto the object path (pos (T, 3), rot (T, 4)): the hand path of
+    a throw, which goes on after the object has left it; None: the object path."""
 
     def local(self, construction_point) -> np.ndarray:
         return np.asarray(construction_point, dtype=np.float64) + self.offset
@@ -426,6 +429,8 @@ _CROUCH_Z_M = np.linspace(STAND_PELVIS_Z, 0.45, 25)
 _CROUCH_PITCH_RAD = np.radians(np.linspace(0.0, 90.0, 37))
 HIP_SHARE = 0.55
 """Share of a crouch's forward trunk pitch taken at the hips (the pelvis tilts); the spine bends the rest."""
+NEAR_WEIGHT_PER_M = 0.5
+"""Crouch cost per metre of distance to an object on the floor: a nearer spot wins a near tie."""
 HIPS_BACK_M = 0.12
 """How far the pelvis moves back at a full forward pitch (the counterweight of a bending trunk)."""
 
@@ -440,6 +445,8 @@ class Crouch:
     """Forwardmost knee joint (x) in this pose."""
     reach_m: float
     """Largest shoulder-to-wrist-target distance."""
+    cost: float
+    """How far the pose is from standing upright (0; 2 at the deepest squat fully bent)."""
 
     @property
     def reachable(self) -> bool:
@@ -477,7 +484,7 @@ def crouch_for_reach(wrist_targets_m: np.ndarray, hands: tuple[int, ...]) -> Cro
     cost = ((STAND_PELVIS_Z - pelvis[:, 2]) / 0.45) ** 2 + (pitch / np.radians(90.0)) ** 2
     ok = dist <= REACH_SHARE * ARM_LENGTH_M
     i = int(np.argmin(np.where(ok, cost, np.inf))) if ok.any() else int(np.argmin(dist))
-    return Crouch(pelvis[i].copy(), float(pitch[i]), float(knee_x[i]), float(dist[i]))
+    return Crouch(pelvis[i].copy(), float(pitch[i]), float(knee_x[i]), float(dist[i]), float(cost[i]))
 
 
 def _wrists_for(object_pos: np.ndarray, q: np.ndarray, contacts: dict[int, grasp.HandContact], offset) -> np.ndarray:
@@ -493,21 +500,24 @@ def floor_spot(
     size_m, q: np.ndarray, contacts: dict[int, grasp.HandContact], offset, clearance_m: float = KNEE_CLEARANCE_M
 ) -> tuple[np.ndarray, Crouch]:
     """Where an object rests on the floor in front (its centre, its lowest point on the floor) and
-    the crouch that reaches it: the nearest spot, from 0.2 m ahead, whose back face clears the
-    knees by ``clearance_m`` and whose grasp the shoulders reach (else the nearest miss)."""
+    the crouch that reaches it: of the spots from 0.2 to 0.9 m ahead whose back face clears the
+    knees by ``clearance_m`` and whose grasp the shoulders reach, the one with the most upright
+    crouch (a nearer one on a tie: :data:`NEAR_WEIGHT_PER_M`); else the nearest miss."""
     size = np.asarray(size_m, dtype=float)
     corners = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1).T * size
     turned = rot.rotate(np.broadcast_to(q, (8, 4)), corners)
     back = float(-turned[:, 0].min())
-    best = None
+    best, miss = None, None
     for x in np.arange(0.2, 0.9, 0.02):
         pos = np.array([x, 0.0, -float(turned[:, 2].min())])
         crouch = crouch_for_reach(_wrists_for(pos, q, contacts, offset), tuple(contacts))
         if crouch.reachable and x - back >= crouch.knee_x_m + clearance_m:
-            return pos, crouch
-        if best is None or crouch.reach_m < best[1].reach_m:
-            best = (pos, crouch)
-    return best
+            score = crouch.cost + NEAR_WEIGHT_PER_M * x
+            if best is None or score < best[0]:
+                best = (score, pos, crouch)
+        elif miss is None or crouch.reach_m < miss[1].reach_m:
+            miss = (pos, crouch)
+    return (best[1], best[2]) if best is not None else miss
 
 
 FLOOR_REACH_SHARE = 0.25
@@ -563,6 +573,140 @@ def _raise_from_floor(ctx: Context, plan: BodyPlan):
     return pos, np.broadcast_to(q, (len(t), 4)).copy()
 
 
+GRAVITY_M_S2 = 9.81
+ROLL_TIME_S = 0.8
+"""Time constant of a rolling object's exponential slow-down on the floor."""
+
+
+def free_flight(t: np.ndarray, start_pos: np.ndarray, start_vel: np.ndarray, rest_z_m: float) -> np.ndarray:
+    """(T, 3) positions of an object let go at t = 0 (earlier rows: ``start_pos``): a ballistic arc
+    until its centre comes down to ``rest_z_m`` (it rests on the floor), then a roll along the
+    landing velocity's horizontal part, slowing down exponentially (:data:`ROLL_TIME_S`)."""
+    tt = np.clip(t, 0.0, None)
+    vz = float(start_vel[2])
+    drop = float(start_pos[2] - rest_z_m)
+    t_land = (vz + np.sqrt(max(vz**2 + 2 * GRAVITY_M_S2 * max(drop, 0.0), 0.0))) / GRAVITY_M_S2
+    fly = np.minimum(tt, t_land)
+    pos = start_pos + fly[:, None] * start_vel
+    pos[:, 2] -= 0.5 * GRAVITY_M_S2 * fly**2
+    roll = np.clip(tt - t_land, 0.0, None)
+    travel = ROLL_TIME_S * (1.0 - np.exp(-roll / ROLL_TIME_S))
+    pos[:, :2] += travel[:, None] * np.asarray(start_vel[:2])[None]
+    pos[tt >= t_land, 2] = rest_z_m
+    return pos
+
+
+def rolling_rotation(path: np.ndarray, radius_m: float) -> np.ndarray:
+    """(T, 4) rotations of a ball of ``radius_m`` rolling without slipping along ``path`` (T, 3) on
+    the floor: each step turns it about the horizontal axis across the step by distance / radius."""
+    step = np.diff(path[:, :2], axis=0, prepend=path[:1, :2])
+    axis = np.stack([-step[:, 1], step[:, 0], np.zeros(len(step))], axis=-1)
+    dq = rot.from_axis_angle(axis / max(radius_m, 1e-3))
+    q = rot.identity((len(path),))
+    for i in range(1, len(path)):
+        q[i] = rot.multiply(dq[i], q[i - 1])
+    return rot.normalize(q)
+
+
+THROW_RELEASE_DEG = -15.0
+"""Arm angle from the vertical (behind negative) at which a throw lets go: the arc's tangent then
+points 15 degrees above the horizon."""
+
+
+def _throw(ctx: Context, plan: BodyPlan):
+    """Overhead throw: the object goes from the chest to a wind-up behind the head, then swings
+    forward on an arc about the shoulders (two hands) or the throwing shoulder (one hand) with a
+    minimum-jerk angle; it leaves the hands at :data:`THROW_RELEASE_DEG` with the arc's velocity and
+    flies (:func:`free_flight`), while the hands follow through down in front. The object turns with
+    the arc so the palms stay behind it."""
+    t = ctx.times
+    d = t[-1]
+    n = len(t)
+    one = ctx.left != ctx.right
+    s = 1.0 if ctx.left else -1.0
+    contacts = grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right)
+    grip_m = max(float(np.linalg.norm(c.palm_point() + ctx.offset)) for c in contacts.values())
+    pivot = np.array([-0.03, 0.17 * s if one else 0.0, 0.45])
+    radius = 0.42 + grip_m
+    start_deg, end_deg = -70.0, 100.0
+    t0, t1 = 0.35 * d, 0.35 * d + 0.45
+    u = (t - t0) / (t1 - t0)
+    theta = np.radians(start_deg + (end_deg - start_deg) * min_jerk(u))
+    # Before the swing the object comes up from the chest to the wind-up.
+    chest, _ = _front_spec(ctx)
+    wind = pivot + radius * np.array([np.sin(np.radians(start_deg)), 0.0, np.cos(np.radians(start_deg))])
+    arc = pivot + radius * np.stack([np.sin(theta), np.zeros(n), np.cos(theta)], axis=-1)
+    lift = keyframe_path(t, [(0.05 * d, np.asarray(chest, dtype=float)), (t0, wind)])
+    rel = np.where((t < t0)[:, None], lift, arc)
+    tilt = np.where(t < t0, np.radians(start_deg) * min_jerk((t - 0.05 * d) / (t0 - 0.05 * d)), theta)
+    _, q0 = _front_spec(ctx)
+    q = rot.multiply(_ax("y", tilt), np.broadcast_to(q0, (n, 4)))
+    carrier = (plan.pelvis + rel, q)
+    release = int(np.argmax((t >= t0) & (theta >= np.radians(THROW_RELEASE_DEG))))
+    ctx.hold_s = (0.0, float(t[release]))
+    ctx.carrier = carrier
+    dtheta = np.gradient(theta, t)[release]
+    vel = radius * dtheta * np.array([np.cos(theta[release]), 0.0, -np.sin(theta[release])])
+    size = np.asarray(ctx.size if ctx.size is not None else (0.2, 0.2, 0.2), dtype=float)
+    pos = carrier[0].copy()
+    after = t >= t[release]
+    pos[after] = free_flight(t[after] - t[release], carrier[0][release], vel, 0.5 * float(size[2]))
+    q_obj = q.copy()
+    q_obj[after] = q[release]
+    plan.lean_rad[:] = np.radians(10.0) * np.sin(np.clip(theta, 0.0, np.pi / 2)) * (t >= t0) - np.radians(6.0) * (t < t0) * min_jerk(
+        (t - 0.05 * d) / (t0 - 0.05 * d)
+    )
+    return pos, q_obj
+
+
+KICK_FOOT = 1
+"""The kicking foot (right); the left one stands."""
+TOE_AHEAD_M = 0.14
+"""How far in front of the ankle joint the toe cap strikes."""
+KICK_ARC_PER_M2 = 0.8
+"""Curvature of the kicking ankle's path (height gain per squared metre from the strike point):
+the heel comes up about 0.3 m behind, the follow-through about 0.1 m."""
+
+
+def _kick(ctx: Context, plan: BodyPlan):
+    """Kick: the object rests on the floor in front of the kicking foot; that ankle swings back,
+    then forward on a low arc through the object (its x by minimum jerk, its height a parabola
+    lowest where the toe meets the object) to a follow-through and back down; the pelvis shifts over
+    the standing foot. The object is still until the toe reaches it, then leaves at 1.3 times the
+    foot's speed and rolls (:func:`free_flight`, :func:`rolling_rotation`)."""
+    t = ctx.times
+    d = t[-1]
+    n = len(t)
+    size = np.asarray(ctx.size if ctx.size is not None else (0.2, 0.2, 0.2), dtype=float)
+    half = 0.5 * size
+    foot0 = FOOT_REST[KICK_FOOT].copy()
+    hit_x = foot0[0] + 0.28
+    ball = np.array([hit_x + TOE_AHEAD_M + half[0], foot0[1], half[2]])
+    t0, t1 = 0.3 * d, 0.3 * d + 0.55
+    back_x, through_x = foot0[0] - 0.3, hit_x + 0.35
+    u = (t - t0) / (t1 - t0)
+    x = back_x + (through_x - back_x) * min_jerk(u)
+    low_z = ANKLE_HEIGHT_M + 0.025
+    arc_z = low_z + KICK_ARC_PER_M2 * (x - hit_x) ** 2
+    wind = keyframe_path(t, [(0.1 * d, foot0), (t0, np.array([back_x, foot0[1], low_z + KICK_ARC_PER_M2 * (back_x - hit_x) ** 2]))])
+    settle = keyframe_path(
+        t, [(t1, np.array([through_x, foot0[1], low_z + KICK_ARC_PER_M2 * (through_x - hit_x) ** 2])), (t1 + 0.5, foot0)]
+    )
+    swing = np.stack([x, np.full(n, foot0[1]), arc_z], axis=-1)
+    plan.feet[:, KICK_FOOT] = np.where((t < t0)[:, None], wind, np.where((t <= t1)[:, None], swing, settle))
+    # Weight over the standing foot, a slight lean back through the kick.
+    shift = keyframe_path(t, [(0.0, np.array([0.0])), (0.25 * d, np.array([1.0])), (t1 + 0.3, np.array([1.0])), (d, np.array([0.0]))])[:, 0]
+    plan.pelvis[:, 1] += 0.07 * shift * (1.0 if KICK_FOOT == 1 else -1.0)
+    plan.pelvis[:, 2] -= 0.04 * shift
+    plan.lean_rad[:] -= np.radians(6.0) * shift
+    hit = int(np.argmax((t >= t0) & (x >= hit_x)))
+    foot_speed = float(np.gradient(x, t)[hit])
+    pos = np.broadcast_to(ball, (n, 3)).copy()
+    after = t >= t[hit]
+    pos[after] = free_flight(t[after] - t[hit], ball, np.array([1.3 * foot_speed, 0.0, 0.0]), float(half[2]))
+    return pos, rolling_rotation(pos, float(half[2]))
+
+
 PrimitiveFn = Callable[[Context, BodyPlan], tuple[np.ndarray, np.ndarray] | None]
 
 PRIMITIVES: dict[str, tuple[str, PrimitiveFn, float]] = {
@@ -581,6 +725,8 @@ PRIMITIVES: dict[str, tuple[str, PrimitiveFn, float]] = {
     "push": ("push", _push, 4.0),
     "lift_from_floor": ("stand", _lift_from_floor, 4.0),
     "raise_from_floor": ("stand", _raise_from_floor, 5.0),
+    "throw": ("stand", _throw, 3.0),
+    "kick": ("stand", _kick, 3.0),
 }
 
 ACTION_PRIMITIVE: dict[str, str] = {
@@ -597,6 +743,8 @@ ACTION_PRIMITIVE: dict[str, str] = {
     "walk": "walk_hold",
     "hold": "stand_hold",
     "push": "push",
+    "throw": "throw",
+    "kick": "kick",
 }
 """The primitive each parsed action maps to (``bounce`` holds: intermittent contact is a failure
 case of the paper's tracker, so the suite holds the ball; recorded as a substitute, see
@@ -680,8 +828,9 @@ def generate(
         held = grasp.contacts_for(grasp.grasp_spec(category), ctx.left, ctx.right)
         if name == "push":
             held = {k: v for k, v in push_contacts(size, offset).items() if (ctx.left, ctx.right)[k]}
+        hand_pos, hand_rot = ctx.carrier if ctx.carrier is not None else (object_pos, object_rot)
         for side, contact in held.items():
-            point, normal, finger = grasp.palm_targets(object_pos, object_rot, contact, offset)
+            point, normal, finger = grasp.palm_targets(hand_pos, rot.normalize(hand_rot), contact, offset)
             if name == "strum_guitar" and side == 1:
                 strum = 0.035 * np.sin(2 * np.pi * 2.0 * times)
                 point = point + strum[:, None] * rot.rotate(object_rot, np.broadcast_to([0.0, 1.0, 0.0], point.shape))

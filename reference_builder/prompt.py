@@ -128,10 +128,37 @@ ACTION_WORDS: dict[str, str] = {
     "push": "push",
     "shoving": "push",
     "shoves": "push",
+    "throwing": "throw",
+    "throws": "throw",
+    "throw": "throw",
+    "tossing": "throw",
+    "tosses": "throw",
+    "toss": "throw",
+    "hurls": "throw",
+    "hurling": "throw",
+    "kicking": "kick",
+    "kicks": "kick",
+    "kick": "kick",
 }
 """Phrase -> action; earlier, longer and more specific phrases win (see :func:`_find_action`)."""
 
-ACTIONS: tuple[str, ...] = ("sit", "raise", "lift", "push", "play", "speak", "mop", "wave", "photo", "bounce", "carry", "walk", "hold")
+ACTIONS: tuple[str, ...] = (
+    "sit",
+    "kick",
+    "throw",
+    "raise",
+    "lift",
+    "push",
+    "play",
+    "speak",
+    "mop",
+    "wave",
+    "photo",
+    "bounce",
+    "carry",
+    "walk",
+    "hold",
+)
 """Actions in priority order: a prompt naming several ("walking ... holding") takes the first."""
 
 _HANDS = (
@@ -155,6 +182,8 @@ MODIFIERS: dict[str, str] = {
 }
 """Spatial phrases: ``from_floor`` (the object starts on the floor; the person bends to reach it)
 and ``overhead`` (the object goes above the head: the raise primitive)."""
+FOOT_ACTIONS = ("kick",)
+"""Actions done with the feet: no hand holds the object unless the prompt names one."""
 PERSON_WORDS = ("man", "woman", "person", "boy", "girl", "child", "kid", "guy", "lady", "someone", "human", "people", "athlete")
 _NOUN_STOP = r"(?:from|with|in|on|onto|above|over|under|across|along|to|towards|toward|into|while|and|for|at|by|off|up|down|around)"
 _DURATION = re.compile(r"\b(?:for\s+)?(\d+(?:\.\d+)?)\s*(seconds?|secs?|s)\b", re.IGNORECASE)
@@ -167,7 +196,8 @@ class ParsedPrompt:
     object_phrase: str
     action: str
     hands: str | None
-    """"left", "right", "both", or None when the prompt does not say."""
+    """"left", "right", "both", "none" (an action done with the feet: :data:`FOOT_ACTIONS`), or None
+    when the prompt does not say."""
     duration_s: float | None
     modifiers: tuple[str, ...] = ()
     """Spatial modifiers found in the prompt (:data:`MODIFIERS`)."""
@@ -297,6 +327,8 @@ def parse_prompt(text: str, object_category: str | None = None, object_mesh: str
     modifiers = tuple(dict.fromkeys(v for k, v in sorted(MODIFIERS.items(), key=lambda kv: -len(kv[0])) if k in norm))
     matcher = matcher if matcher is not None else vocabulary.default_matcher()
     match = matcher.match(norm, _action_query(norm, phrase))
+    if hands is None and match.action in FOOT_ACTIONS:
+        hands = "none"
     return ParsedPrompt(
         text=text.strip(),
         category=category,

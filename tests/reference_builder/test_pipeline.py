@@ -38,10 +38,15 @@ def test_bundle_loads_with_provenance_of_every_stage(built):
     log = json.loads((out / "build_log.json").read_text())
     assert set(log["timings_s"]) == set(STAGES)
     assert (root / "preview.png").stat().st_size > 0
-    # The reference passes through the milestones (upper body; foot locking may touch the legs).
+    # The reference passes through the milestones (upper body; foot locking may touch the legs),
+    # except the holding right arm, which IK puts back on the prior's grasp of the object.
     ref_j = b.reference.joints[b.milestone_frames]
     ms_j = forward_kinematics(b.milestones.root_pos, b.milestones.local_rot)[0]
-    assert np.abs(ref_j[:, 12:] - ms_j[:, 12:]).max() < 1e-6
+    right_arm = [17, 19, 21, 23]
+    rest = [i for i in range(12, 24) if i not in right_arm]
+    assert np.abs(ref_j[:, rest] - ms_j[:, rest]).max() < 1e-6
+    assert np.abs(ref_j[:, right_arm] - ms_j[:, right_arm]).max() < 0.1
+    assert b.provenance["checks"]["hand_contact_share"]["right"] == 1.0
     assert np.abs(b.reference.object_pos[b.milestone_frames] - b.milestones.object_pos).max() < 1e-6
     assert b.provenance["checks"]["FS"] < 0.1  # a standing hold
 

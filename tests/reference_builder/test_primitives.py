@@ -106,3 +106,105 @@ def test_bad_primitive_inputs(box):
         _run("stand_hold", "wooden_box", True, True, box, duration_s=0.1)
     with pytest.raises(primitives.PrimitiveError, match="not a seat"):
         _run("sit_down", "flag", False, False, make_template("flag", max_edge_m=0.1))
+
+
+# --------------------------------------------------------------------------- issue 16 primitives
+
+
+def _hand_distance(m, mesh):
+    from metrics.cp import hand_vertex_distance
+
+    return hand_vertex_distance(m.joints, m.object_vertices(np.asarray(mesh.vertices)))
+
+
+def _lowest_z(m, mesh):
+    return m.object_vertices(np.asarray(mesh.vertices))[:, :, 2].min(axis=1)
+
+
+def test_crouch_for_reach_stands_for_a_high_target_and_reaches_a_low_one():
+    high = primitives.crouch_for_reach(np.array([[0.25, 0.2, 1.0], [0.25, -0.2, 1.0]]), (0, 1))
+    assert high.reachable and high.pitch_rad == 0.0 and high.pelvis[2] == pytest.approx(primitives.STAND_PELVIS_Z)
+    low_targets = np.array([[0.45, 0.17, 0.2], [0.45, -0.17, 0.2]])
+    low = primitives.crouch_for_reach(low_targets, (0, 1))
+    # Pose the body as the crouch says and measure the shoulders independently of the search.
+    n = 1
+    share = primitives.HIP_SHARE
+    plan = primitives.BodyPlan(
+        np.zeros(n),
+        low.pelvis[None],
+        np.array([(1 - share) * low.pitch_rad]),
+        primitives.FOOT_REST[None].copy(),
+        np.zeros((n, 2)),
+        np.zeros(n),
+        np.array([share * low.pitch_rad]),
+    )
+    joints, _ = forward_kinematics(*primitives.compose(plan, {}))
+    reach = np.linalg.norm(joints[0, [16, 17]] - low_targets, axis=-1)
+    arm = np.linalg.norm(REST_OFFSETS[18]) + np.linalg.norm(REST_OFFSETS[20])
+    assert np.all(reach <= 0.96 * arm + 1e-9) and low.pelvis[2] < 0.8
+    assert np.abs(joints[0, [7, 8]] - primitives.FOOT_REST).max() < 1e-6  # feet stay on their footprint
+
+
+def test_pick_up_from_the_floor_bends_down_to_an_object_on_the_floor():
+    box = make_template("box", max_edge_m=0.05)
+    res = primitives.generate("lift_from_floor", "box", box.metadata["frame_offset_m"], box.metadata["size_m"], True, True)
+    m = res.motion
+    low = _lowest_z(m, box)
+    assert abs(low[0]) < 0.03 and low[-1] - low[0] >= 0.5
+    assert m.root_pos[:, 2].min() <= m.root_pos[0, 2] - 0.25
+    start, end = res.params["hold_s"]
+    held = (np.arange(m.num_frames) / 30.0 >= start) & (np.arange(m.num_frames) / 30.0 <= end)
+    assert 0 < start < 0.4 * m.duration_s and held.sum() > 0.6 * m.num_frames
+    assert (_hand_distance(m, box)[held] < 0.05).all()
+    # The knees never reach into the box resting on the floor.
+    back = m.object_pos[:, 0] - 0.15
+    resting = low < 0.01
+    assert (m.joints[resting][:, [4, 5], 0].max(axis=1) < back[resting]).all()
+
+
+def test_push_slides_a_low_box_on_the_floor_bent_over_and_a_cart_less_so():
+    box = make_template("box", max_edge_m=0.05)
+    m = _run("push", "box", True, True, box)
+    low = _lowest_z(m, box)
+    assert np.abs(low).max() < 1e-3 and m.object_pos[-1, 0] - m.object_pos[0, 0] >= 0.5
+    assert (_hand_distance(m, box) < 0.05).mean() > 0.9
+    assert m.root_pos[:, 2].max() < primitives.STAND_PELVIS_Z - 0.2  # a 30 cm box is pushed bent over
+    import trimesh
+
+    cart = trimesh.creation.box((0.7, 0.5, 0.9)).subdivide_to_size(0.03)  # CP counts vertices
+    c = primitives.generate("push", "cart", (0.0, 0.0, 0.0), (0.7, 0.5, 0.9), True, True).motion
+    assert (_hand_distance(c, cart) < 0.05).mean() > 0.9
+    assert m.root_pos[:, 2].max() < c.root_pos[:, 2].min() - 0.02  # the lower object, the deeper crouch
+
+
+def test_throw_lets_go_and_the_object_flies_a_ballistic_arc():
+    ball = make_template("volleyball", max_edge_m=0.05)
+    res = primitives.generate("throw", "volleyball", ball.metadata["frame_offset_m"], ball.metadata["size_m"], False, True)
+    m = res.motion
+    t = np.arange(m.num_frames) / 30.0
+    start, release = res.params["hold_s"]
+    assert start == 0.0 and 0.3 * m.duration_s < release < 0.7 * m.duration_s
+    d = _hand_distance(m, ball)[:, 1]
+    assert (d[t <= release] < 0.05).all() and d[-1] > 2.0
+    # In the air the height's second difference is -g dt^2; later it rests on the floor.
+    z = m.object_pos[:, 2]
+    air = np.flatnonzero((t > release) & (z > 0.11))
+    acc = (z[air[1:-1] + 1] - 2 * z[air[1:-1]] + z[air[1:-1] - 1]) * 30.0**2
+    assert np.allclose(acc, -9.81, atol=1e-6) and len(air) > 10
+    assert z[-1] == pytest.approx(0.105, abs=1e-3) and m.object_pos[-1, 0] - m.object_pos[0, 0] > 2.0
+
+
+def test_kick_strikes_a_ball_on_the_floor_which_rolls_away():
+    ball = make_template("volleyball", max_edge_m=0.05)
+    m = _run("kick", "volleyball", False, False, ball)
+    verts = m.object_vertices(np.asarray(ball.vertices))
+    moved = np.linalg.norm(m.object_pos - m.object_pos[0], axis=-1) > 1e-6
+    first = int(np.argmax(moved))
+    toe = m.joints[first - 1, 11]
+    assert 0 < first < m.num_frames - 10 and np.linalg.norm(verts[first - 1] - toe, axis=-1).min() < 0.05
+    assert np.abs(m.object_pos[:, 2] - 0.105).max() < 1e-3 and m.object_pos[-1, 0] - m.object_pos[0, 0] > 1.0
+    # Rolling without slipping: the turn about +y equals the distance over the radius.
+    travelled = m.object_pos[-1, 0] - m.object_pos[0, 0]
+    expected = rot.from_axis_angle(np.array([0.0, travelled / 0.105, 0.0]))
+    assert rot.angle_between(m.object_rot[-1:], expected[None])[0] < 1e-3
+    assert np.abs(m.joints[:, 7] - m.joints[:1, 7]).max() < 1e-9  # the standing (left) foot stays put

@@ -10,10 +10,18 @@ from reference_builder.prompt import PromptError, parse_prompt
 LEX = vocabulary.LexiconMatcher()
 
 
-@pytest.mark.parametrize("text", ["a man kicks a football", "a man throws a ball", "a man drags a box"])
+@pytest.mark.parametrize("text", ["a man catches a football", "a man rides a box", "a man drags a box"])
 def test_lexicon_refuses_unsupported_verbs(text):
-    with pytest.raises(PromptError, match="no motion primitive; supported actions: sit, raise"):
+    with pytest.raises(PromptError, match="no motion primitive; supported actions: sit, kick, throw, raise"):
         parse_prompt(text, matcher=LEX)
+
+
+def test_kick_is_done_with_the_feet_and_throw_with_the_hands():
+    kick = parse_prompt("a man kicks a football", matcher=LEX)
+    assert kick.action == "kick" and kick.hands == "none"
+    throw = parse_prompt("a man throws a ball with his right hand", matcher=LEX)
+    assert throw.action == "throw" and throw.hands == "right"
+    assert parse_prompt("a man throws a ball", matcher=LEX).hands is None  # the labeller's default (both)
 
 
 def test_lexicon_refuses_unknown_verbs_instead_of_holding():
