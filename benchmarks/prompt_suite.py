@@ -123,6 +123,20 @@ def predicates(bundle) -> dict[str, bool]:
         out["both_feet_step"] = bool(np.all(steps > 0.2))
         near = hand_vertex_distance(j, verts)[:, hands]
         out["object_within_10cm_of_hands"] = bool(np.all(near <= 0.10))
+    if prim == "put_down":
+        out["starts_50cm_higher"] = low_z[0] - low_z[-1] >= 0.5
+        out["ends_within_3cm_of_floor"] = abs(low_z[-1]) <= 0.03
+        out["pelvis_dips_25cm"] = ref.root_pos[:, 2].min() <= ref.root_pos[0, 2] - 0.25
+        out["hands_let_go_10cm"] = bool(hand_vertex_distance(j[-2:], verts[-2:])[-1, hands].min() >= 0.1)
+    if prim == "pull":
+        out["object_stays_on_floor"] = np.ptp(low_z) < 0.03 and abs(low_z[0]) <= 0.03
+        out["object_moves_back_50cm"] = float((ref.object_pos[-1] - ref.object_pos[0]) @ heading) <= -0.5
+    if prim == "drink":
+        # At its most tilted the vessel touches the face (the head capsule is about 10 cm around joint 15).
+        tilt = rot.angle_between(ref.object_rot, ref.object_rot[:1])
+        most = int(np.argmax(tilt))
+        out["tilts_60deg"] = bool(np.degrees(tilt[most]) >= 60.0)
+        out["at_the_face_15cm"] = float(np.linalg.norm(verts[most] - j[most, 15], axis=-1).min()) <= 0.15
     if prim == "kick":
         moved = np.linalg.norm(ref.object_pos - ref.object_pos[0], axis=-1) > 0.01
         start = int(np.argmax(moved)) if moved.any() else len(moved) - 1

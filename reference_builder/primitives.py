@@ -203,6 +203,9 @@ class Context:
     hold_s: tuple[float, float] | None = None
     """When the holding hands are on the object (start, end seconds), set by a primitive whose
     hands reach for it or let it go; None: throughout."""
+    contacts: dict[int, grasp.HandContact] | None = None
+    """The palms' contacts, set by a primitive that holds the object otherwise than by the
+    category's grasp (push: the back face); None: ``grasp.contacts_for`` of the category."""
     carrier: tuple[np.ndarray, np.ndarray] | None = None
     """Where the palms go instead of onto the object path (pos (T, 3), rot (T, 4)): the hand path of
     a throw, which goes on after the object has left it; None: the object path."""
@@ -406,6 +409,7 @@ def _push(ctx: Context, plan: BodyPlan):
     size = np.asarray(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), dtype=float)
     n = len(ctx.times)
     contacts = {k: v for k, v in push_contacts(size, ctx.offset).items() if (ctx.left, ctx.right)[k]}
+    ctx.contacts = contacts
     spot, crouch = floor_spot(size, rot.identity(), contacts, ctx.offset, clearance_m=PUSH_KNEE_CLEARANCE_M)
     walk_x = plan.pelvis[:, 0].copy()
     plan.pelvis[:, 0] += crouch.pelvis[0]
@@ -524,7 +528,7 @@ FLOOR_REACH_SHARE = 0.25
 """Share of a floor lift's duration after which the hands are on the object (the crouch is done)."""
 
 
-def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndarray, reach_s: float = 0.35):
+def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndarray, reach_s: float = 0.35, down: bool = False):
     """ "From the floor": the object rests on the floor in front (:func:`floor_spot`), the person
     crouches (pelvis down and back, hips and spine bent, by :func:`crouch_for_reach`) until the
     palms are on its grasp points, and it rises to the held pose ``top_rel`` (pelvis frame) while the
@@ -532,9 +536,11 @@ def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndar
 
     The crouch eases in over the first quarter of the duration (the arms reach for the grasp), holds
     until ``reach_s`` of it, and eases out by 70 %; the object rests until ``reach_s``, then rises
-    with a minimum-jerk profile. Returns the object path; ``plan`` is changed in place."""
-    t = ctx.times
-    d = t[-1]
+    with a minimum-jerk profile. ``down``: the same timeline run backwards (put down: from the held
+    pose to the floor, then the hands let go and the person stands up). Returns the object path;
+    ``plan`` is changed in place."""
+    d = ctx.times[-1]
+    t = d - ctx.times if down else ctx.times
     n = len(t)
     q = np.broadcast_to(q_top, (n, 4)).copy()
     contacts = grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right)
@@ -543,7 +549,7 @@ def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndar
     bend = keyframe_path(
         t, [(0.0, np.array([0.0])), (reached_s, np.array([1.0])), (reach_s * d, np.array([1.0])), (0.7 * d, np.array([0.0]))]
     )[:, 0]
-    ctx.hold_s = (reached_s, d)
+    ctx.hold_s = (0.0, d - reached_s) if down else (reached_s, d)
     plan.pelvis[:, 0] += crouch.pelvis[0] * bend
     plan.pelvis[:, 2] += (crouch.pelvis[2] - STAND_PELVIS_Z) * bend
     plan.lean_rad[:] = plan.lean_rad + (1 - HIP_SHARE) * crouch.pitch_rad * bend
@@ -557,6 +563,74 @@ def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndar
 def _lift_from_floor(ctx: Context, plan: BodyPlan):
     rel, q = _front_spec(ctx)
     return floor_lift(ctx, plan, np.asarray(rel, dtype=float), q)
+
+
+def _put_down(ctx: Context, plan: BodyPlan):
+    rel, q = _front_spec(ctx)
+    return floor_lift(ctx, plan, np.asarray(rel, dtype=float), q, down=True)
+
+
+def _pull(ctx: Context, plan: BodyPlan):
+    """The person walks backwards (the ``pull`` body plan) holding the object by its grasp points
+    (a box by its sides), or, where those are out of reach from a standing footprint (a chair's
+    side grasp is at its legs), by the near face where a push puts the palms; it slides on the floor
+    after them, as near as the knees allow, with the pelvis height and trunk pitch of
+    :func:`crouch_for_reach` for that grasp."""
+    size = np.asarray(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), dtype=float)
+    n = len(ctx.times)
+    contacts = grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right)
+    spot, crouch = floor_spot(size, rot.identity(), contacts, ctx.offset, clearance_m=PUSH_KNEE_CLEARANCE_M)
+    if not crouch.reachable:
+        contacts = {k: v for k, v in push_contacts(size, ctx.offset).items() if (ctx.left, ctx.right)[k]}
+        spot, crouch = floor_spot(size, rot.identity(), contacts, ctx.offset, clearance_m=PUSH_KNEE_CLEARANCE_M)
+    ctx.contacts = contacts
+    walk_x = plan.pelvis[:, 0].copy()
+    plan.pelvis[:, 0] += crouch.pelvis[0]
+    plan.pelvis[:, 2] += crouch.pelvis[2] - STAND_PELVIS_Z
+    plan.lean_rad[:] = (1 - HIP_SHARE) * crouch.pitch_rad
+    plan.hip_pitch_rad = np.full(n, HIP_SHARE * crouch.pitch_rad)
+    plan.arm_swing_rad[:] = 0.0
+    pos = np.zeros((n, 3))
+    pos[:, 0] = walk_x + spot[0]
+    pos[:, 2] = spot[2]
+    return pos, rot.identity((n,))
+
+
+def side_grip(spec: grasp.GraspSpec, left: bool, right: bool) -> dict[int, grasp.HandContact]:
+    """One hand around the side of a vessel: that hand's contact of the two-handed side hold, when
+    the category has one; otherwise its usual grasp (:func:`grasp.contacts_for`)."""
+    if left != right:
+        own = spec.left if left else spec.right
+        if own is not None:
+            return {0 if left else 1: own}
+    return grasp.contacts_for(spec, left, right)
+
+
+DRINK_TILT_DEG = 110.0
+"""How far a drinking vessel turns from upright at the mouth (its bottom up and forward)."""
+MOUTH_FROM_PELVIS_M = np.array([0.12, 0.0, 0.6])
+"""The mouth, in front of the face, from the standing pelvis."""
+
+
+def _drink(ctx: Context, plan: BodyPlan):
+    """Drink: a vessel held upright at the side of the body is brought up until its top rim is at
+    the mouth and tilted :data:`DRINK_TILT_DEG` about the side axis (bottom up and forward), held
+    while the head tips back, then lowered again. The hand holds it by its side (the category's
+    side grasp of that hand, else its one-hand grasp)."""
+    t = ctx.times
+    d = t[-1]
+    s = 1.0 if ctx.left and not ctx.right else -1.0
+    size = np.asarray(ctx.size if ctx.size is not None else (0.1, 0.1, 0.2), dtype=float)
+    rim = np.array([0.0, 0.0, 0.5 * size[2]])  # top centre, centred frame
+    up = keyframe_path(
+        t, [(0.15 * d, np.array([0.0])), (0.45 * d, np.array([1.0])), (0.75 * d, np.array([1.0])), (0.95 * d, np.array([0.0]))]
+    )[:, 0]
+    q = _ax("y", -np.radians(DRINK_TILT_DEG) * up)
+    side = np.array([0.30, 0.2 * s, 0.05 + 0.5 * size[2]])
+    rim_rel = side + up[:, None] * (MOUTH_FROM_PELVIS_M - side)
+    plan.head_pitch_rad[:] = -np.radians(15.0) * up
+    ctx.contacts = side_grip(grasp.grasp_spec(ctx.category), ctx.left, ctx.right)
+    return pose_from_anchor(plan.pelvis + rim_rel, rim, q), q
 
 
 def _raise_from_floor(ctx: Context, plan: BodyPlan):
@@ -725,6 +799,9 @@ PRIMITIVES: dict[str, tuple[str, PrimitiveFn, float]] = {
     "push": ("push", _push, 4.0),
     "lift_from_floor": ("stand", _lift_from_floor, 4.0),
     "raise_from_floor": ("stand", _raise_from_floor, 5.0),
+    "put_down": ("stand", _put_down, 4.0),
+    "pull": ("pull", _pull, 4.0),
+    "drink": ("stand", _drink, 3.5),
     "throw": ("stand", _throw, 3.0),
     "kick": ("stand", _kick, 3.0),
 }
@@ -745,6 +822,9 @@ ACTION_PRIMITIVE: dict[str, str] = {
     "push": "push",
     "throw": "throw",
     "kick": "kick",
+    "put_down": "put_down",
+    "pull": "pull",
+    "drink": "drink",
 }
 """The primitive each parsed action maps to (``bounce`` holds: intermittent contact is a failure
 case of the paper's tracker, so the suite holds the ball; recorded as a substitute, see
@@ -796,9 +876,11 @@ def generate(
     if body == "walk":
         plan = walking_plan(times, rng, speed_m_s=speed_m_s)
         params["speed_m_s"] = speed_m_s
-    elif body == "push":
-        plan = walking_plan(times, rng, speed_m_s=0.5 * speed_m_s)
-        params["speed_m_s"] = 0.5 * speed_m_s
+    elif body in ("push", "pull"):
+        # Pushing walks forwards, pulling backwards, both at half the walking speed.
+        sign = 1.0 if body == "push" else -1.0
+        plan = walking_plan(times, rng, speed_m_s=0.5 * sign * speed_m_s)
+        params["speed_m_s"] = 0.5 * sign * speed_m_s
     elif body == "sit":
         spec = grasp.grasp_spec(category)
         if spec.seat is None:
@@ -825,9 +907,7 @@ def generate(
     else:
         object_pos, object_rot = path
         object_rot = rot.normalize(object_rot)
-        held = grasp.contacts_for(grasp.grasp_spec(category), ctx.left, ctx.right)
-        if name == "push":
-            held = {k: v for k, v in push_contacts(size, offset).items() if (ctx.left, ctx.right)[k]}
+        held = ctx.contacts if ctx.contacts is not None else grasp.contacts_for(grasp.grasp_spec(category), ctx.left, ctx.right)
         hand_pos, hand_rot = ctx.carrier if ctx.carrier is not None else (object_pos, object_rot)
         for side, contact in held.items():
             point, normal, finger = grasp.palm_targets(hand_pos, rot.normalize(hand_rot), contact, offset)

@@ -139,6 +139,27 @@ ACTION_WORDS: dict[str, str] = {
     "kicking": "kick",
     "kicks": "kick",
     "kick": "kick",
+    "puts down": "put_down",
+    "putting down": "put_down",
+    "put down": "put_down",
+    "sets down": "put_down",
+    "setting down": "put_down",
+    "lowers": "put_down",
+    "puts": "put_down",
+    "putting": "put_down",
+    "sets": "put_down",
+    "places": "put_down",
+    "placing": "put_down",
+    "pulling": "pull",
+    "pulls": "pull",
+    "pull": "pull",
+    "dragging": "pull",
+    "drags": "pull",
+    "drag": "pull",
+    "drinking": "drink",
+    "drinks": "drink",
+    "drink": "drink",
+    "sips": "drink",
 }
 """Phrase -> action; earlier, longer and more specific phrases win (see :func:`_find_action`)."""
 
@@ -146,6 +167,9 @@ ACTIONS: tuple[str, ...] = (
     "sit",
     "kick",
     "throw",
+    "drink",
+    "put_down",
+    "pull",
     "raise",
     "lift",
     "push",
@@ -182,8 +206,9 @@ MODIFIERS: dict[str, str] = {
 }
 """Spatial phrases: ``from_floor`` (the object starts on the floor; the person bends to reach it)
 and ``overhead`` (the object goes above the head: the raise primitive)."""
-FOOT_ACTIONS = ("kick",)
-"""Actions done with the feet: no hand holds the object unless the prompt names one."""
+ACTION_HANDS: dict[str, str] = {"kick": "none", "drink": "right"}
+"""The hands of an action when the prompt names none (the rule labeller's defaults hold for the
+others): a kick is done with the feet, a drink with one hand."""
 PERSON_WORDS = ("man", "woman", "person", "boy", "girl", "child", "kid", "guy", "lady", "someone", "human", "people", "athlete")
 _NOUN_STOP = r"(?:from|with|in|on|onto|above|over|under|across|along|to|towards|toward|into|while|and|for|at|by|off|up|down|around)"
 _DURATION = re.compile(r"\b(?:for\s+)?(\d+(?:\.\d+)?)\s*(seconds?|secs?|s)\b", re.IGNORECASE)
@@ -196,8 +221,8 @@ class ParsedPrompt:
     object_phrase: str
     action: str
     hands: str | None
-    """"left", "right", "both", "none" (an action done with the feet: :data:`FOOT_ACTIONS`), or None
-    when the prompt does not say."""
+    """"left", "right", "both", "none" (an action done with the feet), or None when the prompt does
+    not say (and :data:`ACTION_HANDS` has no default for the action)."""
     duration_s: float | None
     modifiers: tuple[str, ...] = ()
     """Spatial modifiers found in the prompt (:data:`MODIFIERS`)."""
@@ -327,8 +352,8 @@ def parse_prompt(text: str, object_category: str | None = None, object_mesh: str
     modifiers = tuple(dict.fromkeys(v for k, v in sorted(MODIFIERS.items(), key=lambda kv: -len(kv[0])) if k in norm))
     matcher = matcher if matcher is not None else vocabulary.default_matcher()
     match = matcher.match(norm, _action_query(norm, phrase))
-    if hands is None and match.action in FOOT_ACTIONS:
-        hands = "none"
+    if hands is None:
+        hands = ACTION_HANDS.get(match.action)
     return ParsedPrompt(
         text=text.strip(),
         category=category,

@@ -49,13 +49,14 @@ EXEMPLARS: dict[str, tuple[str, ...]] = {
     "push": ("pushes it", "shoves it forward", "pushes it across the floor", "slides it along the floor"),
     "throw": ("throws it", "tosses it", "hurls it", "throws it forward"),
     "kick": ("kicks it", "kicks it with the foot", "boots it forward"),
+    "put_down": ("puts it down", "sets it down on the floor", "lowers it to the ground"),
+    "pull": ("pulls it towards himself", "drags it along the floor", "tugs it backwards"),
+    "drink": ("drinks from it", "sips from it", "takes a drink from it"),
 }
 UNSUPPORTED: dict[str, tuple[str, ...]] = {
     # Actions the builder knows it cannot do: a prompt nearer to one of these is refused.
     "catch": ("catches it",),
-    "pull": ("pulls it towards himself",),
     "eat": ("eats it",),
-    "drink": ("drinks from it",),
     "ride": ("rides it",),
     "dance": ("dances with it",),
     "jump": ("jumps over it",),
@@ -68,9 +69,7 @@ UNSUPPORTED_WORDS: dict[str, str] = {
     word: action
     for action, words in {
         "catch": ("catch", "catches", "catching"),
-        "pull": ("pull", "pulls", "pulling", "drag", "drags", "dragging"),
         "eat": ("eats", "eating"),
-        "drink": ("drinks", "drinking"),
         "ride": ("ride", "rides", "riding"),
         "dance": ("dances", "dancing"),
         "jump": ("jumps", "jumping"),
