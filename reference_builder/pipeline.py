@@ -107,7 +107,8 @@ class BuildResult:
             f"6-DoF     {b.provenance['pose6d']['backend']}",
             f"action    {(b.provenance['prompt'].get('action_match') or {}).get('method', '-')}: {b.provenance['prompt'].get('action')} "
             f"from {(b.provenance['prompt'].get('action_match') or {}).get('matched', '-')!r} "
-            f"(similarity {(b.provenance['prompt'].get('action_match') or {}).get('similarity', float('nan')):.2f})",
+            f"(similarity {(b.provenance['prompt'].get('action_match') or {}).get('similarity', float('nan')):.2f}) "
+            f"-> primitive {(b.provenance['prompt'].get('action_match') or {}).get('primitive', '-')}",
             "checks    " + "  ".join(f"{k}={v}" for k, v in self.checks.items()),
             "time      " + "  ".join(f"{k}={v:.1f}s" for k, v in self.timings_s.items()),
         ]
@@ -299,6 +300,15 @@ def _hands_on_object(root, local, prior: HOIMotion, obj_pos, obj_rot, sides: tup
     return local
 
 
+def _prompt_record(parsed: prompt.ParsedPrompt, motion_prov: dict) -> dict:
+    """The parsed prompt for ``task.json``, its ``action_match`` naming the motion primitive the
+    action was turned into (the similarity is the match's), so one record says what was chosen."""
+    out = parsed.as_dict()
+    if out.get("action_match") is not None and "primitive" in motion_prov:
+        out["action_match"] = {**out["action_match"], "primitive": motion_prov["primitive"]}
+    return out
+
+
 def _checks(reference: HOIMotion, mesh) -> dict:
     import metrics
 
@@ -405,7 +415,7 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
         )
         generated = cfg.images is not None or cfg.video is not None
         provenance = {
-            "prompt": parsed.as_dict(),
+            "prompt": _prompt_record(parsed, prior_res.provenance),
             "contacts": {"backend": labels.backend, **labels.details},
             "object": object_prov,
             "motion": prior_res.provenance,

@@ -35,6 +35,9 @@ def test_bundle_loads_with_provenance_of_every_stage(built):
         assert stage in b.provenance
     assert "self-consistency" in b.provenance["note"]
     assert b.provenance["pose6d"]["backend"].startswith("ground-truth")
+    match = b.provenance["prompt"]["action_match"]  # what was chosen for the action, and how near
+    assert match["action"] == "hold" and match["primitive"] == b.provenance["motion"]["primitive"] == "stand_hold"
+    assert match["method"] == "lexicon" and match["similarity"] == 1.0
     log = json.loads((out / "build_log.json").read_text())
     assert set(log["timings_s"]) == set(STAGES)
     assert (root / "preview.png").stat().st_size > 0
@@ -108,3 +111,37 @@ def test_user_mesh_is_scaled_to_the_category(tmp_path):
     )
     assert max(res.bundle.object_mesh.extents) == pytest.approx(0.21, abs=0.005)
     assert res.bundle.provenance["object"]["backend"] == "mesh-file"
+
+
+def test_hold_weight_is_one_in_the_window_and_ramps_outside_it():
+    from reference_builder.pipeline import HOLD_BLEND_FRAMES, hold_weight
+
+    w = hold_weight([1.0, 2.0], 90, 30.0)
+    assert np.all(w[30:61] == 1.0) and np.all(w[: 30 - HOLD_BLEND_FRAMES] == 0.0) and np.all(w[61 + HOLD_BLEND_FRAMES :] == 0.0)
+    assert w[27] == pytest.approx(1.0 - 3 / HOLD_BLEND_FRAMES) and w[63] == pytest.approx(1.0 - 3 / HOLD_BLEND_FRAMES)
+    assert np.all(hold_weight(None, 10, 30.0) == 1.0)
+
+
+SMALL_CFG = dict(milestones=3, image_size=96, uplift_iterations=40, max_edge_m=0.04, pose6d="gt", progress=False, fingers=False)
+
+
+def test_floor_pick_up_builds_a_crouch_with_the_hands_on_the_box():
+    b = build("a man picks up a box from the floor", BuildConfig(**SMALL_CFG)).bundle
+    ref = b.reference
+    low = ref.object_vertices(np.asarray(b.object_mesh.vertices))[:, :, 2].min(axis=1)
+    assert abs(low[0]) <= 0.03 and low[-1] - low[0] >= 0.5
+    assert ref.root_pos[:, 2].min() <= ref.root_pos[0, 2] - 0.25
+    assert b.provenance["motion"]["primitive"] == "lift_from_floor" and b.provenance["motion"]["hold_s"][0] > 0
+    assert min(b.provenance["checks"]["hand_contact_share"].values()) >= 0.9  # over the held frames
+
+
+def test_thrown_ball_leaves_the_hands_of_the_reference():
+    from metrics.cp import hand_vertex_distance
+
+    b = build("a man throws a ball", BuildConfig(**SMALL_CFG)).bundle
+    ref = b.reference
+    verts = ref.object_vertices(np.asarray(b.object_mesh.vertices))
+    d = hand_vertex_distance(ref.joints, verts)
+    release = int(round(b.provenance["motion"]["hold_s"][1] * 30.0))
+    assert (d[:release] < 0.05).all() and d[-1].min() > 1.0
+    assert ref.object_pos[-1, 0] - ref.object_pos[0, 0] > 2.0
