@@ -153,8 +153,12 @@ ARM_POLES = np.array([[-0.4, 0.7, -1.0], [-0.4, -0.7, -1.0]])
 LEG_POLE = np.array([1.0, 0.0, 0.0])
 
 
-def compose(plan: BodyPlan, palms: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
-    """Root positions and local rotations from a plan and the palm poses of the holding hands."""
+def compose(
+    plan: BodyPlan, palms: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]], reach: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Root positions and local rotations from a plan and the palm poses of the holding hands;
+    ``reach`` (T,) in [0, 1] blends each holding arm (slerp of its local rotations) from hanging
+    free (0) to its palm pose (1), so hands reach for an object and let go of it."""
     num = len(plan.times)
     local = rot.identity((num, NUM_BODIES))
     for body, share in ((3, 0.3), (6, 0.35), (9, 0.35)):
@@ -174,9 +178,28 @@ def compose(plan: BodyPlan, palms: dict[int, tuple[np.ndarray, np.ndarray, np.nd
         # Elbow away from the held surface (against the palm normal) as well as down and out,
         # so the forearm leaves the object at an angle instead of lying along it.
         pole = ARM_POLES[side] + 1.5 * -normal
+        free = local.copy()
+        _free_arm(free, side, plan.arm_swing_rad[:, side])
         local = ik.two_bone_ik(root, local, chain, wrist, pole, end_rot=wrist_rot)
         local = ik.twist_to_parent(local, chain[2])
+        if reach is not None:
+            for body in chain:
+                local[:, body] = rot.slerp(free[:, body], local[:, body], reach)
     return root, local
+
+
+REACH_BLEND_S = 0.4
+"""How long a hand takes to reach for the object before its hold starts, and to hang free after."""
+
+
+def reach_weight(times: np.ndarray, hold_s: tuple[float, float] | None) -> np.ndarray | None:
+    """(T,) arm blend of :func:`compose`: 1 in the hold window, a minimum-jerk ramp of
+    :data:`REACH_BLEND_S` outside it; None without a window (the hands hold throughout)."""
+    if hold_s is None:
+        return None
+    before = min_jerk((times - (hold_s[0] - REACH_BLEND_S)) / REACH_BLEND_S)
+    after = 1.0 - min_jerk((times - hold_s[1]) / REACH_BLEND_S)
+    return np.minimum(np.where(times < hold_s[0], before, 1.0), np.where(times > hold_s[1], after, 1.0))
 
 
 def pose_from_anchor(anchor_world: np.ndarray, anchor_local: np.ndarray, object_rot: np.ndarray) -> np.ndarray:
@@ -915,7 +938,7 @@ def generate(
                 strum = 0.035 * np.sin(2 * np.pi * 2.0 * times)
                 point = point + strum[:, None] * rot.rotate(object_rot, np.broadcast_to([0.0, 1.0, 0.0], point.shape))
             palms[side] = (point, normal, finger)
-    root, local = compose(plan, palms)
+    root, local = compose(plan, palms, reach_weight(times, ctx.hold_s))
     if ctx.hold_s is not None:
         params["hold_s"] = [round(float(x), 4) for x in ctx.hold_s]
     motion = HOIMotion(

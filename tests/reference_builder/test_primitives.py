@@ -208,3 +208,38 @@ def test_kick_strikes_a_ball_on_the_floor_which_rolls_away():
     expected = rot.from_axis_angle(np.array([0.0, travelled / 0.105, 0.0]))
     assert rot.angle_between(m.object_rot[-1:], expected[None])[0] < 1e-3
     assert np.abs(m.joints[:, 7] - m.joints[:1, 7]).max() < 1e-9  # the standing (left) foot stays put
+
+
+def test_put_down_ends_on_the_floor_and_the_hands_let_go_of_it():
+    box = make_template("box", max_edge_m=0.05)
+    res = primitives.generate("put_down", "box", box.metadata["frame_offset_m"], box.metadata["size_m"], True, True)
+    m = res.motion
+    low = _lowest_z(m, box)
+    assert low[0] >= 0.5 and abs(low[-1]) < 1e-6 and m.root_pos[:, 2].min() <= m.root_pos[0, 2] - 0.25
+    start, end = res.params["hold_s"]
+    t = np.arange(m.num_frames) / 30.0
+    d = _hand_distance(m, box)
+    assert start == 0.0 and (d[t <= end] < 0.05).all()
+    assert d[-1].min() > 0.3  # standing again, arms hanging free
+    free = primitives.compose(primitives.standing_plan(t[-1:], np.random.default_rng(0)), {})[1]
+    assert rot.angle_between(m.local_rot[-1, [16, 18]], free[0, [16, 18]]).max() < 1e-6
+
+
+def test_pull_walks_backwards_and_the_box_follows_on_the_floor():
+    box = make_template("box", max_edge_m=0.05)
+    m = _run("pull", "box", True, True, box)
+    assert m.root_pos[-1, 0] - m.root_pos[0, 0] < -0.8 and m.object_pos[-1, 0] - m.object_pos[0, 0] < -0.8
+    assert np.abs(_lowest_z(m, box)).max() < 1e-6 and (_hand_distance(m, box) < 0.05).all()
+    assert (m.joints[:, [4, 5], 0].max(axis=1) < m.object_pos[:, 0] - 0.15).all()  # knees behind the box
+
+
+def test_drink_tilts_the_bottle_at_the_mouth_in_one_hand():
+    bottle = make_template("cylinder", max_edge_m=0.05)
+    m = _run("drink", "cylinder", False, True, bottle)
+    tilt = np.degrees(rot.angle_between(m.object_rot, m.object_rot[:1]))
+    most = int(np.argmax(tilt))
+    assert tilt[most] == pytest.approx(primitives.DRINK_TILT_DEG, abs=0.5) and tilt[0] < 1e-6
+    half = 0.5 * bottle.metadata["size_m"][2]
+    rim = m.object_pos[most] + rot.rotate(m.object_rot[most], np.array([0.0, 0.0, half]))
+    assert np.linalg.norm(rim - (m.root_pos[most] + primitives.MOUTH_FROM_PELVIS_M)) < 1e-6
+    assert (_hand_distance(m, bottle)[:, 1] < 0.05).all()
