@@ -11,17 +11,39 @@ is the median of ``--repeats`` repeats. Times are the CPU time of this thread
 (``time.thread_time``), so that other processes do not inflate them; the process is pinned to
 one core.
 
-Run: ``python benchmarks/env_step.py [--steps 1000] [--repeats 5]``. The last line is
-``RESULT steps_per_s=... overhead_us=... overhead_vs_humanoid=... physics_ratio=... humanoid_v5_steps_per_s=...``
-where ``physics_ratio`` is our step time over the raw ``mj_step`` time of its substeps.
+The v1 physics (issue 18): the fingered body under ``SimConfig.v1()`` (or ``--substeps N`` of it)
+against the v0 body (``SimConfig()``) in the same run. Both models step through the same seeded
+uniform random residual actions (the env's mapping: reference hinge angles of the next frame + 0.5
+rad * a, the fingers about the bundle's finger targets) in episodes of ``--physics-steps`` policy
+steps from the reference's first frame; the two are interleaved step by step (their order
+alternating) so that both see the same machine, and each ``mj_step(nstep)`` call is timed alone.
+``physics_vs_v0`` is the ratio of the mean CPU times per 30 Hz step (the median over repeats);
+MuJoCo's own timers (``data.timer``, wall clock) split both into stages (shares of their sum).
+Stability: uniform random actions in both action modes (residual and absolute, the env's
+scales), 300 policy steps with no termination, on BoxHold and WoodenBoxRaise; an episode is stable when MuJoCo flags no bad position, velocity or
+acceleration and |qacc| stays at most the env's ``max_abs_qacc``. ``--full`` runs 20 episodes per
+task and mode (the issue's target) and the fidelity check: root-held PD playback of every built-in
+reference (the root set on the reference path before each substep with a large root armature, as
+``benchmarks/grip.py`` does; body targets led by ``kd/kp`` times the reference velocity; fingers
+tracking the bundle's finger targets), mean object and body position errors of the candidate over
+those of the same fingered body under v0's settings (``SimConfig(fingers=True)``).
+
+Run: ``python benchmarks/env_step.py [--steps 1000] [--repeats 5] [--full] [--substeps 5]``. The last
+line is ``RESULT steps_per_s=... overhead_us=... overhead_vs_humanoid=... physics_ratio=...
+humanoid_v5_steps_per_s=... physics_us_per_step=... physics_v0_us_per_step=... physics_vs_v0=...
+stable=N/M`` (and with ``--full`` ``fidelity_obj=... fidelity_body=...``, ratios to the reference
+body, target within 1 +- 0.1), where ``physics_ratio`` is our v0 env step time over the raw
+``mj_step`` time of its substeps.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import time
+from dataclasses import replace
 
 import gymnasium as gym
 import mujoco
@@ -76,11 +98,175 @@ def measure(env_id: str, nstep: int, steps: int, repeats: int, seed: int = 0, **
     return {"step_us": statistics.median(step_us), "raw_us": statistics.median(raw_us), "overhead_us": statistics.median(overhead_us)}
 
 
+STABILITY_TASKS = ("BoxHold", "WoodenBoxRaise")
+STABILITY_STEPS = 300
+TIMER_STAGES = ("POSITION", "VELOCITY", "ACTUATION", "CONSTRAINT", "ADVANCE")
+
+
+class PhysicsRun:
+    """One task model under one ``SimConfig``, stepped with the env's action mapping."""
+
+    def __init__(self, task: str, cfg):
+        from zerohoi_env.sim.model import build_task_model
+        from zerohoi_env.sim.reference import prepare_reference
+        from zerohoi_env.tasks import TaskBundle
+
+        bundle = TaskBundle.load(task)
+        self.sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
+        self.ref = prepare_reference(bundle.reference, self.sim, bundle.finger_targets if cfg.fingers else None)
+        self.model, self.data = self.sim.model, mujoco.MjData(self.sim.model)
+        self.base = np.concatenate([self.ref.hinge, self.ref.finger_target], axis=1)
+        self.actuated = np.concatenate([self.sim.hinge_qpos, self.sim.finger_qpos]).astype(np.int64)
+        warn = mujoco.mjtWarning
+        self.warnings = (warn.mjWARN_BADQPOS, warn.mjWARN_BADQVEL, warn.mjWARN_BADQACC)
+
+    def reset(self) -> None:
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[:], d.qvel[:] = self.ref.qpos[0], self.ref.qvel[0]
+        d.ctrl[:] = d.qpos[self.actuated]
+        mujoco.mj_forward(self.model, d)
+
+    def set_action(self, k: int, a: np.ndarray, mode: str = "residual") -> None:
+        t = min(k + 1, self.ref.num_frames - 1)
+        if mode == "residual":
+            self.data.ctrl[:] = self.base[t] + 0.5 * a
+        else:
+            self.data.ctrl[:] = math.pi * a
+
+    def bad(self, max_abs_qacc: float) -> bool:
+        d = self.data
+        return (
+            any(d.warning[w].number for w in self.warnings) or not np.isfinite(d.qvel).all() or float(np.abs(d.qacc).max()) > max_abs_qacc
+        )
+
+
+def physics_cost(task: str, candidate, steps: int, episodes: int, repeats: int, seed: int = 0) -> dict:
+    """Mean CPU us per 30 Hz step of the v0 body and the candidate, interleaved, and their ratio."""
+    from zerohoi_env.sim.model import SimConfig
+
+    runs = {"v0": PhysicsRun(task, SimConfig()), "candidate": PhysicsRun(task, candidate)}
+    nu = max(r.model.nu for r in runs.values())
+    stage = {n: getattr(mujoco.mjtTimer, f"mjTIMER_{n}") for n in TIMER_STAGES}
+    ratios, means, stages = [], {n: [] for n in runs}, {n: dict.fromkeys(TIMER_STAGES, 0.0) for n in runs}
+    counts = {n: 0 for n in runs}
+    for rep in range(repeats):
+        spent = {n: 0.0 for n in runs}
+        for e in range(episodes):
+            rng = np.random.default_rng(seed + 1000 * rep + e)
+            for r in runs.values():
+                r.reset()
+            for k in range(steps):
+                a = rng.uniform(-1.0, 1.0, nu)
+                order = list(runs.items()) if k % 2 == 0 else list(runs.items())[::-1]
+                for name, r in order:
+                    r.set_action(k, a[: r.model.nu])
+                    t0 = time.thread_time()
+                    mujoco.mj_step(r.model, r.data, nstep=r.sim.substeps)
+                    spent[name] += time.thread_time() - t0
+            for name, r in runs.items():
+                for key, timer in stage.items():
+                    stages[name][key] += r.data.timer[timer].duration
+                counts[name] += steps
+        for name in runs:
+            means[name].append(spent[name] / (episodes * steps) * 1e6)
+        ratios.append(means["candidate"][-1] / means["v0"][-1])
+    print(f"physics per 30 Hz step ({task}, residual random actions, {repeats} x {episodes} x {steps} steps):")
+    for name, r in runs.items():
+        total = sum(stages[name].values())
+        split = "  ".join(f"{k.lower()} {100 * v / total:4.1f}%" for k, v in stages[name].items())
+        print(f"  {name:9s} nv={r.model.nv:3d} substeps={r.sim.substeps}  us {np.round(means[name], 1).tolist()}   mj_step stages: {split}")
+    print(f"  candidate / v0 per repeat: {np.round(ratios, 3).tolist()}")
+    return {
+        "candidate_us": statistics.median(means["candidate"]),
+        "v0_us": statistics.median(means["v0"]),
+        "ratio": statistics.median(ratios),
+    }
+
+
+def stability(candidate, episodes: int, max_abs_qacc: float, steps: int = STABILITY_STEPS) -> tuple[int, int]:
+    """Random-action episodes (both modes, ``STABILITY_TASKS``) that stay stable, and how many ran."""
+    stable = total = 0
+    for task in STABILITY_TASKS:
+        r = PhysicsRun(task, candidate)
+        for mode in ("residual", "absolute"):
+            ok = 0
+            for e in range(episodes):
+                rng = np.random.default_rng(e)
+                r.reset()
+                for k in range(steps):
+                    r.set_action(k, rng.uniform(-1.0, 1.0, r.model.nu), mode)
+                    mujoco.mj_step(r.model, r.data, nstep=r.sim.substeps)
+                    if r.bad(max_abs_qacc):
+                        break
+                else:
+                    ok += 1
+            print(f"stability {task:15s} {mode:8s} {ok}/{episodes}")
+            stable, total = stable + ok, total + episodes
+    return stable, total
+
+
+ROOT_HOLD_ARMATURE = 1e4
+
+
+def pinned_playback(task: str, cfg) -> tuple[float, float]:
+    """Root-held PD playback of a task's reference: mean object and mean body position errors (m)."""
+    from zerohoi_env import rotations as rot
+    from zerohoi_env.sim.model import gains
+    from zerohoi_env.skeleton import BODY_NAMES, NUM_BODIES
+
+    r = PhysicsRun(task, cfg)
+    sim, ref, m, d = r.sim, r.ref, r.model, r.data
+    m.dof_armature[sim.root_dof] = ROOT_HOLD_ARMATURE
+    r.reset()
+    nb = sim.hinge_qpos.size
+    vel = ref.qvel[:, sim.hinge_dof]
+    vel = 0.5 * (vel + np.concatenate([vel[:1], vel[:-1]]))
+    lead = np.repeat([gains(BODY_NAMES[b])[1] / gains(BODY_NAMES[b])[0] for b in range(1, NUM_BODIES)], 3)
+    rq, rd = sim.root_qpos, sim.root_dof
+    obj, body = [], []
+    for t in range(1, ref.num_frames):
+        d.ctrl[:nb] = ref.hinge[t] + lead * vel[t]
+        d.ctrl[nb:] = ref.finger_target[t]
+        for k in range(sim.substeps):
+            w = (k + 1) / sim.substeps
+            d.qpos[rq[:3]] = (1 - w) * ref.qpos[t - 1, rq[:3]] + w * ref.qpos[t, rq[:3]]
+            d.qpos[rq[3:]] = rot.slerp(ref.qpos[t - 1, rq[3:]], ref.qpos[t, rq[3:]], w)
+            d.qvel[rd] = ref.qvel[t - 1, rd]
+            mujoco.mj_step(m, d)
+        if not np.isfinite(d.qpos).all():
+            return float("inf"), float("inf")
+        obj.append(np.linalg.norm(d.qpos[sim.object_qpos[:3]] - ref.object_pos[t]))
+        body.append(np.linalg.norm(d.xpos[sim.body_ids] - ref.body_pos[t], axis=-1).mean())
+    return float(np.mean(obj)), float(np.mean(body))
+
+
+def fidelity(candidate) -> tuple[float, float]:
+    """Suite-mean object and body errors of root-held PD playback, candidate over the fingered body
+    under v0's settings."""
+    from zerohoi_env.sim.model import SimConfig
+    from zerohoi_env.tasks import list_tasks
+
+    reference = SimConfig(fingers=True)
+    rows = []
+    for task in sorted(list_tasks()):
+        ro, rb = pinned_playback(task, reference)
+        co, cb = pinned_playback(task, candidate)
+        rows.append((ro, rb, co, cb))
+        print(f"fidelity {task:16s} object err cm {100 * ro:7.2f} -> {100 * co:7.2f}   body err cm {100 * rb:5.2f} -> {100 * cb:5.2f}")
+    a = np.array(rows)
+    return float(a[:, 2].mean() / a[:, 0].mean()), float(a[:, 3].mean() / a[:, 1].mean())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--task", default="BoxHold")
+    parser.add_argument("--substeps", type=int, default=0, help="substeps of the v1 candidate per 30 Hz step (default SimConfig.v1()'s)")
+    parser.add_argument("--physics-steps", type=int, default=100, help="policy steps per physics-cost episode")
+    parser.add_argument("--physics-episodes", type=int, default=3)
+    parser.add_argument("--full", action="store_true", help="20 stability episodes per task and mode, and the fidelity check")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -94,6 +280,18 @@ def main() -> None:
     probe.close()
     humanoid = measure("Humanoid-v5", frame_skip, args.steps, args.repeats)
 
+    from zerohoi_env.envs.track import TrackConfig
+
+    candidate = SimConfig.v1()
+    if args.substeps:
+        candidate = replace(candidate, timestep_s=1.0 / (candidate.policy_hz * args.substeps))
+    physics = physics_cost(args.task, candidate, args.physics_steps, args.physics_episodes, args.repeats)
+    stable, total = stability(candidate, 20 if args.full else 3, TrackConfig().max_abs_qacc)
+    extra = ""
+    if args.full:
+        obj, body = fidelity(candidate)
+        extra = f" fidelity_obj={obj:.3f} fidelity_body={body:.3f}"
+
     for name, r in (("ZeroHOI/" + args.task, ours), ("Humanoid-v5", humanoid)):
         print(
             f"{name:22s} step {r['step_us']:8.1f} us   raw mj_step {r['raw_us']:8.1f} us   "
@@ -102,7 +300,9 @@ def main() -> None:
     print(
         f"RESULT steps_per_s={1e6 / ours['step_us']:.1f} overhead_us={ours['overhead_us']:.1f} "
         f"overhead_vs_humanoid={ours['overhead_us'] / humanoid['overhead_us']:.2f} "
-        f"physics_ratio={ours['step_us'] / ours['raw_us']:.3f} humanoid_v5_steps_per_s={1e6 / humanoid['step_us']:.1f}"
+        f"physics_ratio={ours['step_us'] / ours['raw_us']:.3f} humanoid_v5_steps_per_s={1e6 / humanoid['step_us']:.1f} "
+        f"physics_us_per_step={physics['candidate_us']:.1f} physics_v0_us_per_step={physics['v0_us']:.1f} "
+        f"physics_vs_v0={physics['ratio']:.3f} stable={stable}/{total}{extra}"
     )
 
 

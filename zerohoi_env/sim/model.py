@@ -20,6 +20,26 @@ Model choices (``SimConfig``) and why:
   lets the free root spin up in absolute mode, so it is only an opt-in for residual-mode training
   (``SimConfig(integrator="implicitfast")``). The measurements behind this choice are in
   ``benchmarks/README.md``; ``tests/zerohoi_env/sim/test_model.py`` repeats a short version.
+* ``SimConfig.v1()``, the articulated-hands body's physics (issue 18; the defaults above stay v0's):
+  ``implicitfast`` at 1/150 s x 5 with each hinge's PD damping ``kd`` as the joint's passive
+  ``damping`` instead of the actuator's ``kv`` (``pd_damping="joint"``; the force limit then bounds
+  the ``kp`` term alone). What spun the free root up under ``implicitfast`` is the force limit: a
+  saturated actuator's force does not depend on the velocity (MuJoCo also leaves its derivative out
+  of the implicit step), so a saturated PD joint has no damping at all. With random +-pi targets
+  about 60 % of the actuators are saturated; the limbs whip at up to hundreds of rad/s and the
+  Coriolis terms, explicit in ``implicitfast``, spin the root up (|w| 10-50 rad/s, then NaN within
+  100 steps; 3-10 rad/s with joint damping). Joint damping acts always and is always in the
+  implicit step; with it ``implicitfast`` kept 80 of 80 random-action episodes stable (both modes,
+  BoxHold and WoodenBoxRaise, 300 steps), 80 of 80 at 1/90 s and 79 of 80 at 1/60 s. The fingered
+  body then costs about v0's step (0.9-1.1x, against 2.3-2.5x with ``implicit``); root-held PD
+  playback of the built-in references moves its object and body errors by +6 % and +3 % (halving
+  the step of the ``implicit`` reference moves them by -5 % and +5 %). Code that reads ``kd`` from
+  ``actuator_biasprm`` must read ``dof_damping`` (or :func:`gains`) under this setting.
+  Fewer substeps are cheaper and stay stable (3: 0.55-0.70x v0, 2: 0.43-0.51x) but change the
+  simulation: +13 % and +27 % object error, WoodenBoxRaise's two-handed box dropping at frame ~24
+  instead of ~88; pyramidal cones drop it at once. Where the time goes: the Newton solve with
+  elliptic cones is about 60 % of a substep, the position stage (kinematics, collision, inertia)
+  25 %, ``implicitfast`` itself under 10 %.
 * Ankle gains are 2000/200 rather than the trackers' 800/80: a 70 kg body leaning about its
   ankles has a toppling stiffness m g h of about 650 N m/rad, so with 800 the zero-residual PD
   playback of a standing hold with the arms forward tipped over within 2 s; 1500 was the least
@@ -40,6 +60,7 @@ Model choices (``SimConfig``) and why:
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -76,6 +97,9 @@ FORCE_LIMIT_FRACTION_RAD = 0.5
 """Each actuator's torque limit is ``kp`` times this angle (e.g. 400 N m at the hips, 150 N m at
 the wrists): saturation starts at half a radian of tracking error."""
 
+PD_DAMPING = ("actuator", "joint")
+"""``SimConfig.pd_damping`` values."""
+
 FLOOR_SLOT = NUM_BODIES + 1
 OBJECT_SLOT = NUM_BODIES
 """``geom_slot`` values: 0..23 humanoid bodies in SMPL order, 24 the object, 25 the floor."""
@@ -104,6 +128,18 @@ class SimConfig:
     """Articulated hands (:mod:`zerohoi_env.hands`): 15 finger joints per hand (42 PD hinges after
     the body's 69), a palm box and a tapered forearm instead of the rigid hand blocks. Opt-in until
     the env's observation and action carry the fingers (the next env version)."""
+
+    pd_damping: str = "actuator"
+    """Where the PD damping ``kd`` lives: ``"actuator"`` (v0) in the position actuator (``kv``),
+    inside its force limit; ``"joint"`` as the hinge's passive ``damping`` of the same ``kd``,
+    outside the force limit (see the module docstring: what lets ``implicitfast`` stay stable)."""
+
+    @classmethod
+    def v1(cls) -> SimConfig:
+        """The articulated-hands body's physics (issue 18): ``implicitfast``, the PD damping in the
+        joints, 1/150 s x 5 substeps. Stable in both action modes and faithful to the fingered body
+        under v0's settings at about 0.4x its cost (module docstring, ``benchmarks/README.md``)."""
+        return cls(integrator="implicitfast", fingers=True, pd_damping="joint")
 
     @property
     def substeps(self) -> int:
@@ -150,10 +186,11 @@ def _body_xml(b: int, cfg: SimConfig, indent: str) -> list[str]:
         lines.append(f'{inner}<freejoint name="root"/>')
     else:
         for axis, vec in zip(HINGE_AXES, np.eye(3)):
-            lines.append(f'{inner}<joint name="{name}_{axis}" type="hinge" axis="{_fmt(vec)}" armature="{cfg.armature:g}"/>')
+            damping = f' damping="{gains(name)[1]:g}"' if cfg.pd_damping == "joint" else ""
+            lines.append(f'{inner}<joint name="{name}_{axis}" type="hinge" axis="{_fmt(vec)}" armature="{cfg.armature:g}"{damping}/>')
     hand_part = cfg.fingers and body_group(name) in ("Elbow", "Wrist", "Hand")
     if hand_part:
-        lines += _fingered_hand_xml(name, inner)
+        lines += _fingered_hand_xml(name, inner, cfg)
     for k, cap in enumerate(body_geom.CAPSULES):
         if cap.body == b and not hand_part:
             lines.append(f'{inner}<geom name="{name}_cap{k}" type="capsule" fromto="{_fmt(cap.a + cap.b)}" size="{cap.radius_m:g}"/>')
@@ -172,7 +209,7 @@ but it keeps its three PD hinges so that the 69-hinge layout stays; the hinges' 
 token mass, sets their dynamics."""
 
 
-def _fingered_hand_xml(name: str, indent: str) -> list[str]:
+def _fingered_hand_xml(name: str, indent: str, cfg: SimConfig) -> list[str]:
     """Geoms (and finger bodies) of the forearm, wrist and hand-point bodies of a fingered model."""
     from zerohoi_env import hands
     from zerohoi_env.sim import hands as sim_hands
@@ -184,8 +221,33 @@ def _fingered_hand_xml(name: str, indent: str) -> list[str]:
             for k, (a, b, r) in enumerate(hands.forearm_capsules(side))
         ]
     if group == "Wrist":
-        return sim_hands.palm_geom_xml(side, indent) + sim_hands.finger_bodies_xml(side, indent)
+        fingers = sim_hands.finger_bodies_xml(side, indent)
+        if cfg.pd_damping == "joint":
+            fingers = _finger_kd_in_joints(fingers)
+        return sim_hands.palm_geom_xml(side, indent) + fingers
     return [indent + HAND_POINT_INERTIAL]
+
+
+_NAME_ATTR = re.compile(r'<(joint|position) name="([^"]+)"')
+_KV_ATTR = re.compile(r' kv="[^"]*"')
+
+
+def _finger_kd_in_joints(lines: list[str]) -> list[str]:
+    """Finger MJCF lines (``sim/hands.py``'s) with each hinge's ``kd`` moved from its position
+    actuator's ``kv`` to the hinge's ``damping`` (``SimConfig.pd_damping="joint"``)."""
+    from zerohoi_env import hands
+
+    kd = dict(zip(hands.DOF_NAMES, hands.DOF_KD))
+    out = []
+    for line in lines:
+        match = _NAME_ATTR.search(line)
+        if match and match.group(2) in kd:
+            if match.group(1) == "joint":
+                line = line.replace("/>", f' damping="{kd[match.group(2)]:g}"/>', 1)
+            else:
+                line = _KV_ATTR.sub(' kv="0"', line, count=1)
+        out.append(line)
+    return out
 
 
 def _actuators_xml(cfg: SimConfig) -> list[str]:
@@ -193,6 +255,8 @@ def _actuators_xml(cfg: SimConfig) -> list[str]:
     for b in range(1, NUM_BODIES):
         name = BODY_NAMES[b]
         kp, kd = gains(name)
+        if cfg.pd_damping == "joint":
+            kd = 0.0
         limit = kp * FORCE_LIMIT_FRACTION_RAD
         for axis in HINGE_AXES:
             lines.append(
@@ -202,7 +266,8 @@ def _actuators_xml(cfg: SimConfig) -> list[str]:
     if cfg.fingers:
         from zerohoi_env.sim import hands as sim_hands
 
-        lines += sim_hands.finger_actuators_xml("L") + sim_hands.finger_actuators_xml("R")
+        fingers = sim_hands.finger_actuators_xml("L") + sim_hands.finger_actuators_xml("R")
+        lines += _finger_kd_in_joints(fingers) if cfg.pd_damping == "joint" else fingers
     return lines
 
 
@@ -225,6 +290,8 @@ def _contact_sensors_xml(cfg: SimConfig) -> list[str]:
 
 def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml: list[str] | None = None, exclude: bool = True) -> str:
     """MJCF text of the humanoid on a floor, optionally with an object body and its mesh assets."""
+    if cfg.pd_damping not in PD_DAMPING:
+        raise ValueError(f"pd_damping: expected one of {PD_DAMPING}, got {cfg.pd_damping!r}")
     # Humanoid geoms: contype 2, conaffinity 1|2 (self-collision when enabled); floor and object
     # collide with everything.
     body_affinity = 3 if cfg.self_collision else 1

@@ -215,3 +215,37 @@ def test_the_fingered_wrist_sensor_sums_the_objects_force_on_palm_and_fingers():
             fingers_touch |= m.body(b1 if b2 == sim.object_body else b2).name not in ("L_Wrist", "L_Hand")
     assert fingers_touch
     np.testing.assert_allclose(object_forces(sim, d)[hands.WRIST_BODIES[0]], total, atol=1e-6)
+
+
+def test_the_v1_config_moves_the_pd_damping_into_the_joints_and_v0_keeps_it_in_the_actuators():
+    v0, v1 = build_humanoid(SimConfig(fingers=True)).model, build_humanoid(SimConfig.v1()).model
+    assert SimConfig().pd_damping == "actuator" and SimConfig.v1().fingers and SimConfig.v1().integrator == "implicitfast"
+    kd = -v0.actuator_biasprm[:, 2]
+    assert (kd > 0).all() and not v0.dof_damping.any()
+    assert not v1.actuator_biasprm[:, 2].any()
+    np.testing.assert_array_equal(v1.dof_damping[v1.jnt_dofadr[v1.actuator_trnid[:, 0]]], kd)
+    np.testing.assert_array_equal(v1.actuator_gainprm, v0.actuator_gainprm)
+    np.testing.assert_array_equal(v1.actuator_forcerange, v0.actuator_forcerange)
+    with pytest.raises(ValueError, match="pd_damping"):
+        build_humanoid(SimConfig(pd_damping="both"))
+
+
+@pytest.mark.parametrize("task", ["BoxHold", "WoodenBoxRaise"])
+@pytest.mark.parametrize("absolute", [False, True])
+def test_v1_random_actions_stay_stable(task, absolute):
+    """``implicitfast`` with the damping in the joints: no blow-up in either action mode (with the
+    damping in the force-limited actuators the free root spins up in absolute mode)."""
+    bundle = TaskBundle.load(task)
+    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], SimConfig.v1())
+    m, d = sim.model, mujoco.MjData(sim.model)
+    ref = prepare_reference(bundle.reference, sim, bundle.finger_targets)
+    base = np.concatenate([ref.hinge, ref.finger_target], axis=1)
+    rng = np.random.default_rng(5)
+    d.qpos[:], d.qvel[:] = ref.qpos[0], ref.qvel[0]
+    bad = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+    for k in range(300):
+        a = rng.uniform(-1, 1, m.nu)
+        d.ctrl[:] = np.pi * a if absolute else base[min(k + 1, ref.num_frames - 1)] + 0.5 * a
+        mujoco.mj_step(m, d, nstep=sim.substeps)
+        assert np.isfinite(d.qvel).all() and np.abs(d.qacc).max() < 1e6, f"step {k}"
+        assert not any(d.warning[w].number for w in bad), f"step {k}"
