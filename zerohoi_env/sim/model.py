@@ -31,7 +31,7 @@ Model choices (``SimConfig``) and why:
   100 steps; 3-10 rad/s with joint damping). Joint damping acts always and is always in the
   implicit step; with it ``implicitfast`` kept 80 of 80 random-action episodes stable (both modes,
   BoxHold and WoodenBoxRaise, 300 steps), 80 of 80 at 1/90 s and 79 of 80 at 1/60 s. The fingered
-  body then costs about v0's step (0.9-1.1x, against 2.3-2.5x with ``implicit``); root-held PD
+  body then costs about v0's step (0.9-1.2x, against 2.3-2.7x with ``implicit``); root-held PD
   playback of the built-in references moves its object and body errors by +6 % and +3 % (halving
   the step of the ``implicit`` reference moves them by -5 % and +5 %). Code that reads ``kd`` from
   ``actuator_biasprm`` must read ``dof_damping`` (or :func:`gains`) under this setting.
