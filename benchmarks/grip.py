@@ -1,13 +1,14 @@
 """Grip without balance: does PD playback keep the object in the hands when balance plays no part?
 
-The humanoid's root is held on the reference path (its position and orientation are set from the
-reference before every physics substep, with a large root armature so that it does not fall
-between them, see ``ROOT_HOLD_ARMATURE``), and the 69 body hinges play the reference back through
-their PD controllers, so only the grip decides whether the object stays. Two bodies in the same
+The humanoid's root is held on the reference path (:func:`zerohoi_env.sim.playback.root_held_playback`)
+and the 69 body hinges play the reference back through their PD controllers, with the feedforward
+of :mod:`zerohoi_env.sim.feedforward` (velocity lead, upper-body inverse dynamics, grip forces;
+``--no-lead``, ``--no-inverse-dynamics``, ``--no-grip`` turn each off), so only the grip decides
+whether the object stays. Two bodies in the same
 run, on every paper task of the built-in suite (BoxHold, the smoke task, is left out):
 
 - ``rigid``: the v0 body, rigid hand blocks (``SimConfig()``);
-- ``fingers``: the articulated hands (``SimConfig(fingers=True)``). A bundle built with finger
+- ``fingers``: the articulated hands (``SimConfig.v1()``). A bundle built with finger
   closure (``grip.npz``, the reference's ``hand_rot``) is played with them: the fingers start in the
   reference's finger pose and track the bundle's grip targets. For an older bundle without them, for
   each hand the task says is in contact, its fingers are closed onto the object
@@ -19,7 +20,7 @@ run, on every paper task of the built-in suite (BoxHold, the smoke task, is left
 A task is held when the object stays within 5 cm of its reference for the whole clip. Target of
 the hands issue: all 11 paper tasks held with fingers.
 
-    python benchmarks/grip.py [--tasks A,B or folders] [--squeeze-m 0.006] [--recompute] [--no-lead]
+    python benchmarks/grip.py [--tasks A,B or folders] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--no-grip]
 
 Ends with ``RESULT tasks=.. held=.. max_err_cm=.. rigid_held=..``.
 """
@@ -32,28 +33,21 @@ import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from reference_builder.finger_grasp import close_hand  # noqa: E402
 from zerohoi_env import hands  # noqa: E402
 from zerohoi_env import rotations as rot  # noqa: E402
+from zerohoi_env.sim.feedforward import FeedforwardConfig  # noqa: E402
+from zerohoi_env.sim.grip import GripConfig  # noqa: E402
 from zerohoi_env.sim.hands import hand_rot_to_finger_hinges  # noqa: E402
-from zerohoi_env.sim.model import SimConfig, build_task_model  # noqa: E402
-from zerohoi_env.sim.reference import prepare_reference  # noqa: E402
+from zerohoi_env.sim.model import SimConfig  # noqa: E402
+from zerohoi_env.sim.playback import held_frames, root_held_playback  # noqa: E402
 from zerohoi_env.tasks import TaskBundle, list_tasks  # noqa: E402
 
-HELD_ERR_M = 0.05
 CONTACT_DISTANCE_M = 0.04
 SQUEEZE_DEPTH_M = 0.006
 SMOKE_TASK = "BoxHold"
-ROOT_HOLD_ARMATURE = 1e4
-"""Armature (kg, kg m^2) put on the root's six DoFs for this harness only, so that the root is a
-kinematic driver: setting the root's qpos/qvel before each substep alone lets it fall under the
-body's weight within the substep and snaps it back at the next, which shakes the hands by about
-0.2 mm at 150 Hz and walked the microphone out of a closed hand at about 0.2 cm per frame (held
-13 of 90 frames; 90 of 90 in the wrist's frame with this armature, and with gravity compensation
-of the body apart from the right arm). 1e3 and 1e5 hold too."""
 
 
 def palm_centres(bundle: TaskBundle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -112,88 +106,29 @@ def _pose(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     return m
 
 
-def playback(bundle: TaskBundle, cfg: SimConfig, finger_start=None, finger_target=None, slip=None, lead: bool = True) -> np.ndarray:
-    """Object position error (T,) in metres of root-held PD playback; NaN after a blow-up.
-
-    ``slip``, a (T,) array, receives the in-hand error: the object's position in the frame of the
-    holding wrist, against the reference's (the smaller over the hands in contact), which leaves out
-    the arm's own tracking error.
-
-    ``lead``: the body's PD targets lead the reference by ``kd / kp`` times its hinge velocity (the
-    mean of the forward differences into and out of the frame). MuJoCo's position actuator damps
-    the absolute joint velocity, so a plain target lags a moving reference by ``kd / kp`` = 0.1 s
-    times its speed: about 5.5 cm at the microphone's wrist in frames 10-24, with any gain scale."""
-    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
-    ref = prepare_reference(bundle.reference, sim)
-    m, d = sim.model, mujoco.MjData(sim.model)
-    m.dof_armature[sim.root_dof] = ROOT_HOLD_ARMATURE
-    d.qpos[:] = ref.qpos[0]
-    d.qvel[:] = ref.qvel[0]
-    nb = sim.hinge_qpos.size
-    hinge_vel = ref.qvel[:, sim.hinge_dof]
-    hinge_vel = 0.5 * (hinge_vel + np.concatenate([hinge_vel[:1], hinge_vel[:-1]]))
-    lead_s = -m.actuator_biasprm[:nb, 2] / m.actuator_gainprm[:nb, 0] if lead else np.zeros(nb)
-    if cfg.fingers:
-        d.qpos[sim.finger_qpos] = finger_start[0]
-    mujoco.mj_forward(m, d)
-    err = np.full(ref.num_frames, np.nan)
-    err[0] = 0.0
-    rq, rd = sim.root_qpos, sim.root_dof
-    sides = [s for s, k in enumerate(("left", "right")) if bundle.hand_contact[k]]
-    wrist_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{hands.SIDES[s]}_Wrist") for s in sides]
-    r = bundle.reference
-    rel_ref = [
-        rot.rotate(rot.conjugate(r.global_rot[:, hands.WRIST_BODIES[s]]), r.object_pos - r.joints[:, hands.WRIST_BODIES[s]]) for s in sides
-    ]
-    if slip is not None:
-        slip[:] = np.nan
-        slip[0] = 0.0
-    for t in range(1, ref.num_frames):
-        d.ctrl[:nb] = ref.hinge[t] + lead_s * hinge_vel[t]
-        if cfg.fingers:
-            d.ctrl[nb:] = finger_target[t]
-        for k in range(sim.substeps):
-            w = (k + 1) / sim.substeps
-            d.qpos[rq[:3]] = (1 - w) * ref.qpos[t - 1, rq[:3]] + w * ref.qpos[t, rq[:3]]
-            d.qpos[rq[3:]] = rot.slerp(ref.qpos[t - 1, rq[3:]], ref.qpos[t, rq[3:]], w)
-            d.qvel[rd] = ref.qvel[t - 1, rd]
-            mujoco.mj_step(m, d)
-        if not np.isfinite(d.qpos).all():
-            break
-        err[t] = np.linalg.norm(d.qpos[sim.object_qpos[:3]] - ref.object_pos[t])
-        if slip is not None and sides:
-            obj = d.qpos[sim.object_qpos[:3]]
-            slip[t] = min(
-                np.linalg.norm(rot.rotate(rot.conjugate(d.xquat[b]), obj - d.xpos[b]) - rr[t]) for b, rr in zip(wrist_ids, rel_ref)
-            )
-    return err
-
-
-def held_frames(err: np.ndarray) -> int:
-    bad = ~(err <= HELD_ERR_M)
-    return int(np.argmax(bad)) if bad.any() else len(err)
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", default="", help="comma-separated task names (default: the paper tasks of the suite)")
     p.add_argument("--squeeze-m", type=float, default=SQUEEZE_DEPTH_M)
-    p.add_argument("--no-lead", action="store_true", help="plain PD targets (no kd/kp velocity lead, see playback)")
+    p.add_argument("--no-lead", action="store_true", help="no kd/kp velocity lead in the PD targets (zerohoi_env.sim.feedforward)")
+    p.add_argument("--no-inverse-dynamics", action="store_true", help="no upper-body inverse-dynamics feedforward")
+    p.add_argument("--no-grip", action="store_true", help="no grip forces (zerohoi_env.sim.grip)")
     p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
     args = p.parse_args()
     names = args.tasks.split(",") if args.tasks else [n for n in sorted(list_tasks()) if n != SMOKE_TASK]
     print(f"{'task':<16} {'body':<8} {'held':>9} {'max_err_cm':>10} {'slip_held':>9} {'max_slip_cm':>11} {'s':>6}  grasp")
+    ff = FeedforwardConfig(not args.no_lead, not args.no_inverse_dynamics, GripConfig(enabled=not args.no_grip))
     rows = []
     for name in names:
         bundle = TaskBundle.load(name)
         num = bundle.reference.num_frames
         t0 = time.perf_counter()
         rigid_slip, finger_slip = np.zeros(num), np.zeros(num)
-        rigid = playback(bundle, SimConfig(), slip=rigid_slip, lead=not args.no_lead)
+        rigid = root_held_playback(bundle, SimConfig(), slip=rigid_slip, ff=ff)
         t1 = time.perf_counter()
         own = None if args.recompute else bundle_grip_targets(bundle)
         start, target, report = own if own is not None else grip_targets(bundle, args.squeeze_m)
-        fingered = playback(bundle, SimConfig(fingers=True), start, target, slip=finger_slip, lead=not args.no_lead)
+        fingered = root_held_playback(bundle, SimConfig.v1(), start, target, slip=finger_slip, ff=ff)
         t2 = time.perf_counter()
         for body, err, sl, secs, note in (
             ("rigid", rigid, rigid_slip, t1 - t0, ""),

@@ -1,0 +1,138 @@
+"""Grip through the arms: PD-target offsets that make the palms carry and squeeze the held object.
+
+A reference puts the palms *on* the object's surface, so PD tracking of it presses with no force
+at all and a two-handed box slides out between the palms. This is a Jacobian-transpose force
+controller (Khatib's operational-space statics, ``tau = J^T F``) on top of the PD targets:
+
+* each palm in contact pushes on the object with its share of ``m (a_ref - g)``, the force that
+  carries the object along its reference path (weight plus acceleration);
+* two palms that face each other also squeeze along the line between them, by the normal force
+  that lets friction carry the tangential load ``safety`` times over;
+* MuJoCo's position actuator applies ``kp (ctrl - q) - kd qdot``, so adding ``tau / kp`` to a
+  hinge's target adds exactly ``tau`` to its torque (still clipped by the actuator's force limit).
+
+The forces are the humanoid's own actuator torques along the arm chains (spine to wrist), not
+external forces: nothing is applied to the object except through contact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from zerohoi_env import hands
+from zerohoi_env import rotations as rot
+
+GRAVITY_M_S2 = np.array([0.0, 0.0, -9.81])
+PALM_NORMAL_LOCAL = np.array([0.0, 0.0, -1.0])
+"""The palm face's outward normal in the wrist frame (the palm box's -z face, both sides)."""
+CONTACT_DISTANCE_M = 0.04
+"""A reference frame is a grip frame for a hand labelled in contact when its palm face centre is
+within this distance of the object's surface (vertices)."""
+
+
+@dataclass(frozen=True)
+class GripConfig:
+    """The grip controller's settings; ``enabled=False`` leaves the PD targets untouched."""
+
+    enabled: bool = True
+    friction: float = 1.0
+    """Coefficient assumed for palm-object friction (the model's, ``SimConfig.friction``)."""
+    safety: float = 6.0
+    """Squeeze so that friction could carry this many times the tangential load. The palms touch
+    along edges and fingertips, and the load has a moment about the line between them, so the
+    simple share needs a large margin: root-held PD playback of WoodenBoxRaise (4.7 kg) drops the
+    box at frame 77 of 120 with 2, 94 with 4 and holds it with 6 (``benchmarks/grip.py``)."""
+    max_squeeze_n: float = 400.0
+    """Cap on each palm's squeeze force (about what an adult's two-handed press gives)."""
+
+
+PALM_FACE_LOCAL_M = np.stack([hands.PALM_BOX_CENTER_LEFT_M, hands.PALM_BOX_CENTER_LEFT_M @ hands.MIRROR]) - np.array(
+    [0.0, 0.0, hands.PALM_BOX_HALF_M[2]]
+)
+"""The palm face centres (left, right) in their wrist frames."""
+
+
+def palm_face_centres(wrist_pos: np.ndarray, wrist_rot: np.ndarray) -> np.ndarray:
+    """Palm face centres (..., 2, 3) in metres from wrist positions (..., 2, 3) and rotations (..., 2, 4)."""
+    return wrist_pos + rot.rotate(wrist_rot, np.broadcast_to(PALM_FACE_LOCAL_M, wrist_rot.shape[:-1] + (3,)))
+
+
+def grip_frames(palm_m: np.ndarray, object_vertices_m: np.ndarray, in_contact: tuple[bool, bool]) -> np.ndarray:
+    """(T, 2) bool: the frames on which each hand grips, from reference palm centres (T, 2, 3),
+    the posed object vertices (T, V, 3) and the task's per-hand contact flags (left, right)."""
+    out = np.zeros(palm_m.shape[:2], dtype=bool)
+    for s in range(2):
+        if in_contact[s]:
+            dist = np.linalg.norm(object_vertices_m - palm_m[:, s, None], axis=-1).min(axis=1)
+            out[:, s] = dist < CONTACT_DISTANCE_M
+    return out
+
+
+def carry_load_n(mass_kg: float, object_pos_m: np.ndarray, fps: float) -> np.ndarray:
+    """(T, 3) force in newtons the hands must exert on the object to move it along its reference
+    positions (T, 3): ``m (a - g)``, with ``a`` the central second difference (zero at the ends)."""
+    accel = np.zeros_like(object_pos_m)
+    if len(object_pos_m) > 2:
+        accel[1:-1] = (object_pos_m[2:] - 2.0 * object_pos_m[1:-1] + object_pos_m[:-2]) * fps**2
+    return mass_kg * (accel - GRAVITY_M_S2)
+
+
+def hand_forces(palm_m: np.ndarray, normal: np.ndarray, load_n: np.ndarray, cfg: GripConfig) -> np.ndarray:
+    """Force (k, 3) in newtons each of k = 1 or 2 gripping palms exerts on the object.
+
+    ``palm_m`` (k, 3) palm face centres, ``normal`` (k, 3) their outward unit normals, ``load_n``
+    (3,) the carry load. The load is shared equally; two palms add an equal and opposite squeeze
+    along the line between them, scaled by how squarely they face each other (``-n_L . n_R``,
+    clipped at 0: two palms on top of a bar do not squeeze it), large enough that friction
+    ``cfg.friction`` carries each palm's tangential share ``cfg.safety`` times."""
+    k = len(palm_m)
+    share = np.broadcast_to(load_n / max(k, 1), (k, 3)).copy()
+    if k != 2:
+        return share
+    gap = palm_m[1] - palm_m[0]
+    length = np.linalg.norm(gap)
+    facing = max(0.0, -float(normal[0] @ normal[1]))
+    if length < 1e-6 or facing == 0.0:
+        return share
+    u = gap / length
+    along = float(share[0] @ u)
+    tangential = np.linalg.norm(share[0] - along * u)
+    squeeze = min(cfg.safety * tangential / cfg.friction + abs(along), cfg.max_squeeze_n) * facing
+    share[0] += squeeze * u
+    share[1] -= squeeze * u
+    return share
+
+
+class GripController:
+    """Per-step PD-target offsets (nb,) for a :class:`~zerohoi_env.sim.model.SimModel`'s body hinges."""
+
+    def __init__(self, sim, active: np.ndarray, load_n: np.ndarray, cfg: GripConfig = GripConfig()):
+        """``active`` (T, 2) grip frames and ``load_n`` (T, 3) carry loads of the reference."""
+        m = sim.model
+        self.sim, self.cfg = sim, cfg
+        self.active, self.load = np.asarray(active, bool), np.asarray(load_n, float)
+        self.wrist = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{side}_Wrist") for side in hands.SIDES]
+        nb = sim.hinge_qpos.size
+        self.inv_kp = 1.0 / m.actuator_gainprm[:nb, 0]
+        self._jac = np.zeros((3, m.nv))
+
+    def offsets(self, data: mujoco.MjData, t: int) -> np.ndarray:
+        """Target offsets (nb,) in radians for reference frame ``t`` at the current state ``data``
+        (positions and ``xpos``/``xquat`` as after ``mj_forward`` or a step)."""
+        nb = self.sim.hinge_qpos.size
+        sides = np.flatnonzero(self.active[t]) if self.cfg.enabled else []
+        if len(sides) == 0:
+            return np.zeros(nb)
+        wpos = np.stack([data.xpos[self.wrist[s]] for s in sides])
+        wquat = np.stack([data.xquat[self.wrist[s]] for s in sides])
+        palm = wpos + rot.rotate(wquat, PALM_FACE_LOCAL_M[sides])
+        normal = rot.rotate(wquat, np.broadcast_to(PALM_NORMAL_LOCAL, (len(sides), 3)))
+        forces = hand_forces(palm, normal, self.load[t], self.cfg)
+        tau = np.zeros(self.sim.model.nv)
+        for s, p, f in zip(sides, palm, forces):
+            mujoco.mj_jac(self.sim.model, data, self._jac, None, p, self.wrist[s])
+            tau += self._jac.T @ f
+        return tau[self.sim.hinge_dof] * self.inv_kp
