@@ -109,8 +109,16 @@ def main() -> None:
         "--lookahead", type=int, default=None, help="TrackerConfig.lookahead_steps (the PD safeguard; default: the preset's)"
     )
     parser.add_argument("--lookahead-top", type=int, default=None, help="TrackerConfig.lookahead_top (default: the preset's)")
+    parser.add_argument("--feedforward", type=int, default=None, choices=(0, 1), help="TrackerConfig.feedforward (default: the preset's)")
+    parser.add_argument("--squeeze-m", type=float, default=None, help="TrackerConfig.squeeze_m (default: the preset's)")
     args = parser.parse_args()
-    guard = {k: v for k, v in (("lookahead_steps", args.lookahead), ("lookahead_top", args.lookahead_top)) if v is not None}
+    overrides = (
+        ("lookahead_steps", args.lookahead),
+        ("lookahead_top", args.lookahead_top),
+        ("feedforward", None if args.feedforward is None else bool(args.feedforward)),
+        ("squeeze_m", args.squeeze_m),
+    )
+    guard = {k: v for k, v in overrides if v is not None}
     config = getattr(TrackerConfig, args.preset)(**guard)
     bodies = ([] if args.skip_rigid and args.fingers else [False]) + ([True] if args.fingers else [])
     finger_config = getattr(TrackerConfig, args.preset)(fingers=True, grip_contact=args.grip_contact, grip_noise=args.grip_noise, **guard)

@@ -58,16 +58,15 @@ class TrackerConfig:
         squeeze_m: how far (m) the PD targets of a hand in reference contact are moved into the
             object (along the inward surface normal, by damped least squares on the arm's
             Jacobian): the reference puts palms *on* the surface, which makes no squeeze.
-        grip_force_n, support, gravity_comp: static PD-target offsets ``Kp^-1 J^T F`` at the
-            reference pose: a contacting hand pushing ``grip_force_n`` N along the horizontal part
-            of the inward normal, and ``support`` times its share of the object's weight upward;
-            and ``Kp^-1`` times the gravity torques of trunk, head and arms. Off by default: on
-            the 12 tasks (``test``) they made BoxHold's box steadier (6 -> 4-5 cm) but MopFloor and
-            WoodenBoxRaise fell (4 of 12 instead of 5).
+        feedforward: the zero action's body targets are the reference hinges plus the feedforward
+            of :mod:`zerohoi_env.sim.feedforward` (velocity lead, upper-body inverse dynamics,
+            the grip's carry and squeeze forces: the v1 env's residual base); the sampled offsets
+            and the PD safeguard's plan are relative to it. (It replaces the earlier static
+            ``grip_force_n``/``support``/``gravity_comp`` offsets, which held 4 of 12 instead of 5.)
         hand_noise_m: std (m) of extra candidate noise in hand space (x, y, z per hand), mapped to
             the arm hinges by damped least squares on the arm Jacobian at the current state (0:
             off; 0.02 with no hinge noise: 2 of 5 two-handed/holding tasks, as with hinge noise).
-        fingers: simulate the articulated-hand body (``SimConfig(fingers=True)``, the env's
+        fingers: simulate the articulated-hand body (``SimConfig.v1()``, the v1 env's
             ``sim_config``): the 42 finger PD targets are the bundle's finger targets
             (``TaskBundle.finger_targets``) plus ``grip`` times each hand's closing direction.
         grip_contact: the grip (0: the finger targets, 1: every flex hinge at its upper limit)
@@ -102,9 +101,7 @@ class TrackerConfig:
     arm_noise_std_rad: float = 0.03
     body_noise_std_rad: float = 0.01
     squeeze_m: float = 0.03
-    grip_force_n: float = 0.0
-    support: float = 0.0
-    gravity_comp: bool = False
+    feedforward: bool = False
     hand_noise_m: float = 0.0
     fingers: bool = False
     grip_contact: float = 0.0

@@ -24,7 +24,7 @@ Two things the plain reference cannot give, added deterministically to the PD ta
 * *balance* is left to the cost (centre of mass over the feet, pelvis height, the env's fall rule).
 
 With ``TrackerConfig(fingers=True)`` the simulated body is the articulated-hand one (the env's
-``SimConfig(fingers=True)``): the 42 finger PD targets are the bundle's finger targets plus, per
+``SimConfig.v1()``): the 42 finger PD targets are the bundle's finger targets plus, per
 hand, a *grip* scalar times its closing direction (every flex hinge toward its upper limit), held
 at ``grip_contact`` in the hand's reference contact frames and, with ``grip_noise``, sampled as one
 extra plan column per hand (cheap: 2 columns next to the body's 69).
@@ -57,6 +57,7 @@ from baselines.track.engine import STATE_SPEC, MujocoRolloutEngine, RolloutEngin
 from zerohoi_env import hands
 from zerohoi_env import rewards as rw
 from zerohoi_env.motion import HOIMotion
+from zerohoi_env.sim.feedforward import feedforward_offsets
 from zerohoi_env.sim.model import HINGE_AXES, NUM_HINGES, SimConfig, build_task_model
 from zerohoi_env.sim.reference import ReferenceArrays, hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import BODY_INDEX, L_HAND, NUM_BODIES, R_HAND
@@ -121,7 +122,8 @@ class Problem:
     layout: SensorLayout
     ref: ReferenceArrays
     targets: Targets
-    squeeze: np.ndarray  # (T, 69) rad added to the reference targets
+    base: np.ndarray  # (T, 69) rad: the zero action's body targets (reference hinges + feedforward)
+    squeeze: np.ndarray  # (T, 69) rad added to them by the hold offsets
     hold_grip: np.ndarray  # (T, 2) grip of the left/right hand in the zero plan (fingered body)
     labels: rw.ContactLabels
     reward_weights: rw.RewardWeights
@@ -164,51 +166,24 @@ def _reference_com(model: mujoco.MjModel, layout: SensorLayout, qpos: np.ndarray
 
 
 def squeeze_offsets(
-    model: mujoco.MjModel,
-    sim,
-    ref: ReferenceArrays,
-    mesh: trimesh.Trimesh,
-    contact: np.ndarray,
-    squeeze_m: float,
-    grip_force_n: float = 0.0,
-    support: float = 0.0,
-    gravity_comp: bool = False,
+    model: mujoco.MjModel, sim, ref: ReferenceArrays, mesh: trimesh.Trimesh, contact: np.ndarray, squeeze_m: float
 ) -> np.ndarray:
-    """(T, 69) hinge offsets (rad) added to the reference PD targets, at the reference pose:
-
-    * each contacting hand moved ``squeeze_m`` into the object along the inward normal of the
-      nearest surface point (damped least squares on the arm's Jacobian);
-    * the static offsets ``Kp^-1 J^T F`` that make that hand push with ``F``: ``grip_force_n``
-      inward, and ``support`` times the object's weight shared by the contacting hands, upward
-      (through the spine and the arm, so they do not sag under it);
-    * with ``gravity_comp``, ``Kp^-1`` times the gravity torques of the trunk, head and arms (the
-      chains hanging from the pelvis, where the fixed-base gravity torque is the right one).
-    """
+    """(T, 69) hinge offsets (rad) that move each contacting hand ``squeeze_m`` into the object
+    along the inward normal of the nearest surface point, by damped least squares on the arm's
+    Jacobian at the reference pose."""
     out = np.zeros((ref.num_frames, NUM_HINGES))
-    forced = grip_force_n > 0.0 or support > 0.0
-    if not gravity_comp and ((squeeze_m <= 0.0 and not forced) or not contact.any()):
+    if squeeze_m <= 0.0 or not contact.any():
         return out
     data = mujoco.MjData(model)
     jac = np.zeros((3, model.nv))
     hinge_of_dof = {int(dof): i for i, dof in enumerate(sim.hinge_dof)}
-    kp_of_dof = {int(dof): float(sim.kp[i]) for i, dof in enumerate(sim.hinge_dof)}
     dofs_of = lambda names: [int(model.jnt_dofadr[model.joint(f"{n}_{a}").id]) for n in names for a in HINGE_AXES]  # noqa: E731
-    upper = [d for d in dofs_of(UPPER_BODY)]
-    weight = sim.object_mass_kg * 9.81
-    for t in range(ref.num_frames):
-        hands = contact[t]
-        if not gravity_comp and not hands.any():
-            continue
+    for t in np.flatnonzero(contact.any(axis=1)):
         data.qpos[:] = ref.qpos[t]
-        data.qvel[:] = 0.0
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        if gravity_comp:
-            mujoco.mj_rne(model, data, 0, data.qfrc_bias)
-            for d in upper:
-                out[t, hinge_of_dof[d]] += data.qfrc_bias[d] / kp_of_dof[d]
-        for side, hand in (("L", L_HAND), ("R", R_HAND)):
-            if not hands[0 if side == "L" else 1]:
+        for k, (side, hand) in enumerate((("L", L_HAND), ("R", R_HAND))):
+            if not contact[t, k]:
                 continue
             body = sim.body_ids[hand]
             local = ref.object_rotmat[t].T @ (data.xpos[body] - ref.object_pos[t])
@@ -216,23 +191,29 @@ def squeeze_offsets(
             inward = -(ref.object_rotmat[t] @ mesh.face_normals[face[0]])
             mujoco.mj_jacBody(model, data, jac, None, body)
             dofs = dofs_of(ARM_CHAINS[side])
-            if squeeze_m > 0.0:
-                j = jac[:, dofs]
-                dq = j.T @ np.linalg.solve(j @ j.T + SQUEEZE_DAMPING_M**2 * np.eye(3), squeeze_m * inward)
-                out[t, [hinge_of_dof[d] for d in dofs]] += dq
-            if forced:
-                force = grip_force_n * inward * np.array([1.0, 1.0, 0.0]) + support * weight / hands.sum() * np.array([0.0, 0.0, 1.0])
-                chain = dofs_of(SPINE) + dofs
-                for d in chain:
-                    out[t, hinge_of_dof[d]] += float(jac[:, d] @ force) / kp_of_dof[d]
+            j = jac[:, dofs]
+            dq = j.T @ np.linalg.solve(j @ j.T + SQUEEZE_DAMPING_M**2 * np.eye(3), squeeze_m * inward)
+            out[t, [hinge_of_dof[d] for d in dofs]] += dq
     return out
+
+
+def base_targets(sim, ref: ReferenceArrays, bundle: TaskBundle, config: TrackerConfig) -> np.ndarray:
+    """(T, 69) the body's PD targets of the zero action: the reference hinges, plus (with
+    ``config.feedforward``) the offsets of :mod:`zerohoi_env.sim.feedforward`, as the v1 env's
+    residual base has them."""
+    if not config.feedforward:
+        return ref.hinge
+    verts = bundle.reference.object_vertices(bundle.object_mesh.vertices)
+    sides = (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right")))
+    return ref.hinge + feedforward_offsets(sim, ref, verts, sides)
 
 
 def build_problem(
     bundle: TaskBundle, config: TrackerConfig, reward_weights: rw.RewardWeights | None = None, sim_config: SimConfig | None = None
 ) -> Problem:
-    """The task's models and targets; ``sim_config`` defaults to ``SimConfig(fingers=config.fingers)``."""
-    sim_config = sim_config or SimConfig(fingers=config.fingers)
+    """The task's models and targets; ``sim_config`` defaults to the env's body: ``SimConfig.v1()``
+    (the v1 env's) with fingers, ``SimConfig()`` (v0's) without."""
+    sim_config = sim_config or (SimConfig.v1() if config.fingers else SimConfig())
     if sim_config.fingers != config.fingers:
         raise ValueError(f"sim_config: fingers={sim_config.fingers} but the tracker's config has fingers={config.fingers}")
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], sim_config)
@@ -255,9 +236,8 @@ def build_problem(
         layout=layout,
         ref=ref,
         targets=targets,
-        squeeze=squeeze_offsets(
-            model, sim, ref, bundle.object_mesh, contact, config.squeeze_m, config.grip_force_n, config.support, config.gravity_comp
-        ),
+        base=base_targets(sim, ref, bundle, config),
+        squeeze=squeeze_offsets(model, sim, ref, bundle.object_mesh, contact, config.squeeze_m),
         hold_grip=config.grip_contact * contact.astype(np.float64),
         labels=rw.ContactLabels.from_lists(bundle.contact, bundle.separate),
         reward_weights=reward_weights or rw.RewardWeights(),
@@ -383,7 +363,7 @@ class Planner:
         ref = problem.ref
         # The plan's last column scales the hold offsets (squeeze, hold grip): offset 0 is the
         # zero plan (scale 1), -1 the PD playback plan (the env's zero action).
-        self.hinge, self.squeeze, self.hold = ref.hinge, problem.squeeze, problem.hold_grip
+        self.hinge, self.squeeze, self.hold = problem.base, problem.squeeze, problem.hold_grip
         self.grip = None
         if problem.fingered:
             self.noise_std = np.append(self.noise_std, [config.grip_noise, config.grip_noise])
