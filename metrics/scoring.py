@@ -6,7 +6,9 @@ or mesh, tracking errors without a reference, jitter of a motion shorter than 4 
 of :data:`METRIC_INFO` is always present, so tables have a fixed schema. A definition version names
 the rule that produced the number (``@chois`` = CHOIS's evaluation code, ``@gmd`` = GMD's,
 ``@zerohoi`` = ours, ``-hand`` = our hand volumes in place of MANO); a stored result can be checked
-against it, and a change to a rule must bump its version.
+against it, and a change to a rule must bump its version. ``IV``/``IV_max`` are
+``@zerohoi-hand-v2`` (the articulated hands, fingers posed by ``hand_rot``); ``IV_v1``/``IV_max_v1``
+keep the rigid-box ``@zerohoi-hand-v1`` rule, so that results scored before it stay comparable.
 
 Tracking errors compare the motion with ``reference`` frame by frame over the frames both have
 (a rollout that ends early is scored on its frames); a reference at another frame rate is first
@@ -30,8 +32,10 @@ from zerohoi_env.motion import HOIMotion
 
 METRIC_INFO: dict[str, dict] = {
     "FS": {"unit": "mm/frame", "definition": "FS@chois-v1", "higher_is_better": False},
-    "IV": {"unit": "cm^3", "definition": "IV@zerohoi-hand-v1", "higher_is_better": False},
-    "IV_max": {"unit": "cm^3", "definition": "IV_max@zerohoi-hand-v1", "higher_is_better": False},
+    "IV": {"unit": "cm^3", "definition": "IV@zerohoi-hand-v2", "higher_is_better": False},
+    "IV_max": {"unit": "cm^3", "definition": "IV_max@zerohoi-hand-v2", "higher_is_better": False},
+    "IV_v1": {"unit": "cm^3", "definition": "IV@zerohoi-hand-v1", "higher_is_better": False},
+    "IV_max_v1": {"unit": "cm^3", "definition": "IV_max@zerohoi-hand-v1", "higher_is_better": False},
     "CP": {"unit": "%", "definition": "CP@chois-v1", "higher_is_better": True},
     "CP_surface": {"unit": "%", "definition": "CP_surface@zerohoi-v1", "higher_is_better": True},
     "penetration_depth": {"unit": "m", "definition": "penetration@zerohoi-hand-sdf-v1", "higher_is_better": False},
@@ -46,8 +50,10 @@ METRIC_INFO: dict[str, dict] = {
 
 METRIC_DESCRIPTIONS: dict[str, str] = {
     "FS": "foot sliding of ankles and toes near the estimated floor (CHOIS)",
-    "IV": "mean hand-object interpenetration volume, object surface voxels inside the hands (ObMan rule)",
+    "IV": "mean hand-object interpenetration volume, object surface voxels inside the articulated hands (ObMan rule)",
     "IV_max": "largest per-frame IV",
+    "IV_v1": "IV with the rigid v1 hand boxes (palm and finger box), for results scored before the fingered hands",
+    "IV_max_v1": "largest per-frame IV_v1",
     "CP": "frames with a hand point within 5 cm of an object vertex (CHOIS)",
     "CP_surface": "frames with a hand point within 5 cm of (or inside) the object surface",
     "penetration_depth": "mean depth of hand surface points inside the object",
@@ -78,7 +84,7 @@ class ScoreConfig:
 
 
 _AFFECTS = {
-    "iv_pitch_m": ("IV", "IV_max"),
+    "iv_pitch_m": ("IV", "IV_max", "IV_v1", "IV_max_v1"),
     "contact_threshold_m": ("CP", "CP_surface"),
     "sdf": ("penetration_depth",),
 }
@@ -170,9 +176,12 @@ def score_with_frames(
 
     mesh = resolve_object_mesh(motion, object_mesh)
     if motion.has_object and mesh is not None:
-        iv_frames = iv.iv_per_frame_cm3(motion, mesh, config.iv_pitch_m)
+        iv_frames = iv.iv_per_frame_cm3(motion, mesh, config.iv_pitch_m, hand_model="v2")
         values["IV"], values["IV_max"] = float(iv_frames.mean()), float(iv_frames.max())
         frames["IV_cm3"] = iv_frames
+        iv_v1 = iv.iv_per_frame_cm3(motion, mesh, config.iv_pitch_m, hand_model="v1")
+        values["IV_v1"], values["IV_max_v1"] = float(iv_v1.mean()), float(iv_v1.max())
+        frames["IV_v1_cm3"] = iv_v1
         vertex_dist = cp.hand_vertex_distance_posed(joints, np.asarray(mesh.vertices), motion.object_pos, motion.object_rot)
         contact = cp.contact_frames(vertex_dist, config.contact_threshold_m)
         values["CP"] = float(100.0 * contact.mean())
@@ -208,7 +217,7 @@ def score(motion: HOIMotion, object_mesh=None, reference: HOIMotion | None = Non
         motion: the motion to judge.
         object_mesh: the object as a closed ``trimesh.Trimesh`` or a mesh path; defaults to the
             motion's ``object_mesh`` path. Without a mesh or without an object pose the object
-            metrics (IV, IV_max, CP, CP_surface, penetration_depth) are None.
+            metrics (IV, IV_max, IV_v1, IV_max_v1, CP, CP_surface, penetration_depth) are None.
         reference: the motion it should have followed; enables MPJPE, root and object errors.
         config: metric parameters (defaults: the published definitions).
     """

@@ -118,10 +118,10 @@ def test_iv_is_the_exact_voxel_count_and_max_differs_from_mean(depth):
     assert count > 0 and brute_force_voxel_count(apart, (palm, fingers)) == 0
     voxel_cm3 = PITCH**3 * 1e6  # 0.125 cm^3
     m = zero_pose(object_pos=np.stack([sunk, apart]), object_rot=rot.identity((2,)))
-    per_frame = iv.iv_per_frame_cm3(m, BOX)
+    per_frame = iv.iv_per_frame_cm3(m, BOX, hand_model="v1")
     np.testing.assert_allclose(per_frame, [count * voxel_cm3, 0.0], rtol=1e-12, atol=0)
-    assert iv.interpenetration_volume(m, BOX) == pytest.approx(count * voxel_cm3 / 2, rel=1e-12)
-    assert iv.interpenetration_volume_max(m, BOX) == pytest.approx(count * voxel_cm3, rel=1e-12)
+    assert iv.interpenetration_volume(m, BOX, hand_model="v1") == pytest.approx(count * voxel_cm3 / 2, rel=1e-12)
+    assert iv.interpenetration_volume_max(m, BOX, hand_model="v1") == pytest.approx(count * voxel_cm3, rel=1e-12)
 
 
 def test_hand_vertex_distance_over_several_chunks():

@@ -49,9 +49,9 @@ def sunk_box(depth_m):
 @pytest.mark.parametrize("depth", [0.005, 0.01])
 def test_surface_voxel_iv_within_one_voxel_layer_of_analytic_overlap(depth):
     m, posed, analytic, layer = sunk_box(depth)
-    value = iv.interpenetration_volume(m, BOX)
+    value = iv.interpenetration_volume(m, BOX, hand_model="v1")
     assert abs(value - analytic) <= layer
-    assert iv.interpenetration_volume_max(m, BOX) == pytest.approx(value)
+    assert iv.interpenetration_volume_max(m, BOX, hand_model="v1") == pytest.approx(value)
     # the ObMan rule on the posed world meshes counts the same voxels (grids coincide here)
     hands = body.hand_meshes(m.joints[0], m.global_rot[0])
     assert iv.intersection_volume_cm3(hands, posed) == pytest.approx(value)
@@ -62,14 +62,14 @@ def test_solid_variant_and_exact_boolean_agree_with_analytic_overlap(depth):
     m, posed, analytic, layer = sunk_box(depth)
     hands = body.hand_meshes(m.joints[0], m.global_rot[0])
     assert iv.intersection_volume_exact_cm3(hands, posed) == pytest.approx(analytic, rel=1e-4)
-    solid = iv.iv_per_frame_cm3(m, BOX, filled=True)
+    solid = iv.iv_per_frame_cm3(m, BOX, filled=True, hand_model="v1")
     assert np.all(np.abs(solid - analytic) <= layer)
 
 
 def test_zero_when_apart():
     m, posed, analytic, _ = sunk_box(-0.02)
     assert analytic == 0.0
-    assert iv.interpenetration_volume(m, BOX) == 0.0
+    assert iv.interpenetration_volume(m, BOX, hand_model="v1") == 0.0
     hands = body.hand_meshes(m.joints[0], m.global_rot[0])
     assert iv.intersection_volume_cm3(hands, posed) == 0.0
     assert iv.intersection_volume_exact_cm3(hands, posed) == 0.0
@@ -78,7 +78,9 @@ def test_zero_when_apart():
 def test_joints_only_motion_poses_hands_from_elbow_wrist_hand():
     m, _, _, _ = sunk_box(0.01)
     joints_only = HOIMotion(30.0, joints=m.joints, object_pos=m.object_pos, object_rot=m.object_rot)
-    assert iv.interpenetration_volume(joints_only, BOX) == pytest.approx(iv.interpenetration_volume(m, BOX))
+    assert iv.interpenetration_volume(joints_only, BOX, hand_model="v1") == pytest.approx(
+        iv.interpenetration_volume(m, BOX, hand_model="v1")
+    )
 
 
 def test_fast_path_equals_brute_force_inside_test_on_random_poses():

@@ -157,13 +157,15 @@ def test_non_default_parameters_are_written_into_the_definitions(tmp_path, capsy
     wide = metrics.score(m, SMALL_BOX, config=metrics.ScoreConfig(contact_threshold_m=0.08))
     assert wide["CP"]["definition"] == "CP@chois-v1+contact_threshold_m=0.08"
     assert wide["CP"]["value"] == 100.0  # the nearest corner is 7.1 cm away
-    assert wide["IV"]["definition"] == "IV@zerohoi-hand-v1" and wide["FS"]["definition"] == "FS@chois-v1"
+    assert wide["IV"]["definition"] == "IV@zerohoi-hand-v2" and wide["FS"]["definition"] == "FS@chois-v1"
+    assert wide["IV_v1"]["definition"] == "IV@zerohoi-hand-v1" and wide["IV_max_v1"]["definition"] == "IV_max@zerohoi-hand-v1"
     path = tmp_path / "m.npz"
     m.save(path)
     SMALL_BOX.export(tmp_path / "box.obj")
     assert main(["score", str(path), "--object", str(tmp_path / "box.obj"), "--iv-pitch-m", "0.01", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)["metrics"]
-    assert out["IV"]["definition"] == "IV@zerohoi-hand-v1+iv_pitch_m=0.01"
+    assert out["IV"]["definition"] == "IV@zerohoi-hand-v2+iv_pitch_m=0.01"
+    assert out["IV_max_v1"]["definition"] == "IV_max@zerohoi-hand-v1+iv_pitch_m=0.01"
     # the file holds float32 poses and the CLI loads the mesh through objects.load_mesh
     stored, loaded = HOIMotion.load(path), objects.load_mesh(tmp_path / "box.obj")
     assert out["IV"]["value"] == pytest.approx(metrics.interpenetration_volume(stored, loaded, pitch_m=0.01))
