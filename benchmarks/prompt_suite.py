@@ -216,7 +216,7 @@ def main(argv=None) -> int:
     print(
         f"RESULT prompts={n} built={built} passed={passed} refused={len(refusals)} "
         f"pass_share={passed / max(n, 1):.3f} iv_le_5cm3={iv_ok}/{built} median_build_s={np.median(seconds) if seconds else 0:.1f} "
-        f"vocab={args.vocab} seconds={time.perf_counter() - t_all:.0f}"
+        f"settings={'full' if args.full else 'small'} vocab={args.vocab} seconds={time.perf_counter() - t_all:.0f}"
     )
     return 0
 
