@@ -4,9 +4,9 @@ ContactOpt (Grady et al., 2021) reports ObMan's intersection volume: the object 
 at a 0.5 cm pitch with trimesh (``mesh.voxelized(pitch).points``: the centres of the *surface*
 voxels, not filled), the centres inside the closed MANO hand mesh are counted, and the count times
 pitch^3 is the volume. :func:`intersection_volume_cm3` is that rule literally, for one frame and
-any closed hand mesh. The MANO hand is a licensed model, so our IV uses the hand volumes of
-:mod:`zerohoi_env.body` (a palm box and a finger box per hand): comparable in kind with published
-IV numbers, not digit for digit, hence its definition name ``IV@zerohoi-hand-v1``.
+any closed hand mesh. The MANO hand is a licensed model, so our IV uses our own hand volumes
+(below): comparable in kind with published IV numbers, not digit for digit, hence the definition
+names ``IV@zerohoi-hand-v2`` (articulated hands) and ``IV@zerohoi-hand-v1`` (rigid boxes).
 
 Because only surface voxels count, IV measures the object's surface shell (one voxel thick)
 inside the hand: a hand pushed 2 cm into a solid box scores the same as one pushed 0.5 cm (the
@@ -16,9 +16,10 @@ the true overlap volume, and :func:`intersection_volume_exact_cm3` (a manifold3d
 exact cross-check used in the tests.
 
 For a sequence, the voxels are computed once per object in its own frame (cached in memory and on
-disk by content hash) and each frame's hand boxes are mapped into that frame; the voxel-lattice
-cells of each box's bounding box are the candidates, and the analytic box test decides. A voxel
-inside both the palm and the finger box of a hand, or inside both hands, counts once.
+disk by content hash) and each frame's hand volumes are mapped into that frame; the voxels of the
+lattice cells (v1) or blocks (v2) that each volume's bounding box meets are the candidates, and
+the analytic inside test decides. A voxel inside several volumes of a hand, or inside both hands,
+counts once.
 
 Two hand models (``hand_model``), each its own definition:
 
@@ -26,8 +27,8 @@ Two hand models (``hand_model``), each its own definition:
   articulated hands of :mod:`zerohoi_env.hands`, each a palm box on the wrist and 15 finger
   capsules posed by the motion's ``hand_rot`` (the relaxed hand where it has none), with the inside
   test of :func:`zerohoi_env.hands.points_in_hands`. The candidates of each primitive are the
-  voxels of the lattice blocks (``BLOCK_CELLS`` cells a side) its bounding box meets, gathered for
-  many frames at once (:func:`voxels_in_articulated_hands_per_frame`).
+  voxels of the lattice blocks (``BLOCK_CELLS`` cells a side) its bounding box meets, tested in a
+  loop compiled with numba on first use (:func:`voxels_in_articulated_hands_per_frame`).
 * ``"v1"`` (``IV@zerohoi-hand-v1``): the rigid hand boxes of :mod:`zerohoi_env.body` (a palm box and
   a finger box per hand), :func:`voxels_in_hands_per_frame`; kept so that old results can be
   recomputed and compared.
@@ -35,6 +36,7 @@ Two hand models (``hand_model``), each its own definition:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -54,10 +56,9 @@ HAND_MODELS = ("v1", "v2")
 (``IV@zerohoi-hand-v2``)."""
 DEFAULT_HAND_MODEL = "v2"
 BLOCK_CELLS = 2
-"""Edge of the v2 candidate blocks in lattice cells (1 cm at the 0.5 cm pitch; 1 to 8 measured, 2 and 3 fastest)."""
-CHUNK_FRAMES = 256
-"""Frames whose v2 candidates are gathered and tested together (at most; bounds the memory)."""
-_MARK_CELLS = 1 << 23
+"""Edge of the v2 candidate blocks in lattice cells (1 cm at the 0.5 cm pitch; 1 to 4 measured, 2 and 3 fastest)."""
+CHUNK_FRAMES = 1024
+"""Frames whose v2 hand primitives are posed together (bounds the memory)."""
 
 
 def _hand_list(hand_mesh) -> list:
@@ -184,12 +185,6 @@ def voxels_in_hands_per_frame(
     return counts
 
 
-def _ragged_arange(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For counts (P,): the owner row of every item and the item's position within its row."""
-    owner = np.repeat(np.arange(len(counts)), counts)
-    return owner, np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts)
-
-
 def voxel_blocks(voxels_local: np.ndarray, pitch_m: float, block_cells: int = BLOCK_CELLS) -> dict[str, np.ndarray]:
     """The voxels grouped by lattice block: blocks of ``block_cells`` lattice cells a side.
 
@@ -217,23 +212,55 @@ def voxel_blocks(voxels_local: np.ndarray, pitch_m: float, block_cells: int = BL
     }
 
 
-def _candidates(blocks: dict[str, np.ndarray], lo: np.ndarray, hi: np.ndarray, block_cells: int) -> tuple[np.ndarray, np.ndarray]:
-    """The voxels of the blocks that lattice ranges [lo, hi) (P, 3) meet: (range row, position in
-    ``blocks["order"]``) of each, grouped by range row."""
-    blo = lo // block_cells
-    dims = (hi - 1) // block_cells + 1 - blo
-    pair, off = _ragged_arange(np.prod(dims, axis=1))
-    d1, d2 = dims[pair, 1], dims[pair, 2]
-    off, k = np.divmod(off, d2)
-    i, j = np.divmod(off, d1)
-    bs = blocks["block_shape"]
-    b = blo[pair]
-    flat = ((b[:, 0] + i) * bs[1] + b[:, 1] + j) * bs[2] + b[:, 2] + k
-    count = blocks["count"][flat]
-    keep = count > 0
-    pair, flat, count = pair[keep], flat[keep], count[keep]
-    owner, off = _ragged_arange(count)
-    return pair[owner], blocks["start"][flat][owner] + off
+def _count_inside(pair_frame, lo, hi, is_box, a, ab, radius, c, rotation, half, blocks, block_cells, stamp, counts):
+    """For each (frame, primitive) pair: test the voxels of the blocks its lattice range [lo, hi)
+    meets and count those inside, once per frame (``stamp[v]`` holds the last frame that counted
+    voxel v). The inside tests are :func:`zerohoi_env.hands.points_in_hands`' arithmetic."""
+    block_shape, order, points, start, count = blocks
+    for p in range(pair_frame.shape[0]):
+        t = pair_frame[p]
+        for bx in range(lo[p, 0] // block_cells, (hi[p, 0] - 1) // block_cells + 1):
+            for by in range(lo[p, 1] // block_cells, (hi[p, 1] - 1) // block_cells + 1):
+                for bz in range(lo[p, 2] // block_cells, (hi[p, 2] - 1) // block_cells + 1):
+                    blk = (bx * block_shape[1] + by) * block_shape[2] + bz
+                    for i in range(start[blk], start[blk] + count[blk]):
+                        v = order[i]
+                        if stamp[v] == t:
+                            continue
+                        inside = True
+                        if is_box[p]:
+                            for ax in range(3):
+                                local = 0.0
+                                for j in range(3):
+                                    local += (points[i, j] - c[p, j]) * rotation[p, j, ax]
+                                if abs(local) > half[p, ax]:
+                                    inside = False
+                                    break
+                        else:
+                            d0, d1, d2 = points[i, 0] - a[p, 0], points[i, 1] - a[p, 1], points[i, 2] - a[p, 2]
+                            u = (d0 * ab[p, 0] + d1 * ab[p, 1] + d2 * ab[p, 2]) / (ab[p, 0] ** 2 + ab[p, 1] ** 2 + ab[p, 2] ** 2)
+                            u = min(max(u, 0.0), 1.0)
+                            e0, e1, e2 = d0 - u * ab[p, 0], d1 - u * ab[p, 1], d2 - u * ab[p, 2]
+                            inside = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) <= radius[p]
+                        if inside:
+                            stamp[v] = t
+                            counts[t] += 1
+
+
+_COMPILED: dict = {}
+
+
+def _count_inside_compiled():
+    """:func:`_count_inside` compiled with numba on first use (cached on disk where numba finds a
+    writable folder), so that importing :mod:`metrics` does not import numba."""
+    if "kernel" not in _COMPILED:
+        from numba import njit
+
+        try:
+            _COMPILED["kernel"] = njit(cache=True)(_count_inside)
+        except RuntimeError:  # no writable cache folder
+            _COMPILED["kernel"] = njit(_count_inside)
+    return _COMPILED["kernel"]
 
 
 def voxels_in_articulated_hands_per_frame(
@@ -258,8 +285,8 @@ def voxels_in_articulated_hands_per_frame(
     :func:`~zerohoi_env.hands.finger_capsules`) are mapped into the object frame; the voxels of
     the lattice blocks that each primitive's bounding box meets are its candidates, and the
     inside test of :func:`zerohoi_env.hands.points_in_hands` (distance to the capsule's segment
-    <= radius; ``|R^T (p - c)| <= half`` for the box) decides. A voxel inside several primitives
-    of a frame counts once.
+    <= radius; ``|R^T (p - c)| <= half`` for the box) decides, in a compiled loop. A voxel inside
+    several primitives of a frame counts once.
     """
     wrist_pos, wrist_rot, hand_rot, _ = hands._wrist_arrays(wrist_pos, wrist_rot, hand_rot)
     num_frames, num_voxels = wrist_pos.shape[0], len(voxels_local)
@@ -267,12 +294,14 @@ def voxels_in_articulated_hands_per_frame(
     if num_voxels == 0 or num_frames == 0:
         return counts
     blocks = voxel_blocks(voxels_local, pitch_m, block_cells)
-    origin, shape, points = blocks["origin"], blocks["shape"], blocks["points"]
+    origin, shape = blocks["origin"], blocks["shape"]
+    packed = tuple(blocks[k] for k in ("block_shape", "order", "points", "start", "count"))
+    kernel = _count_inside_compiled()
+    stamp = np.full(num_voxels, -1, dtype=np.int64)
     num_caps = hands.NUM_FINGER_JOINTS
-    chunk = int(np.clip(_MARK_CELLS // num_voxels, 1, CHUNK_FRAMES))
-    mark = np.zeros((chunk, num_voxels), dtype=bool)  # a voxel inside several primitives of a frame counts once
-    for s in range(0, num_frames, chunk):
-        e = min(s + chunk, num_frames)
+    is_box = np.arange(num_caps + 2) >= num_caps
+    for s in range(0, num_frames, CHUNK_FRAMES):
+        e = min(s + CHUNK_FRAMES, num_frames)
         a, b, radius = hands.finger_capsules(wrist_pos[s:e], wrist_rot[s:e], hand_rot[s:e])
         centers, rotations, half = hands.palm_boxes(wrist_pos[s:e], wrist_rot[s:e])
         r_obj, pos = rot.to_matrix(object_rot[s:e]), object_pos[s:e, None]
@@ -285,35 +314,32 @@ def voxels_in_articulated_hands_per_frame(
         box_hi = np.concatenate([np.maximum(a_l, b_l) + radius[:, None], c_l + extent], axis=1)
         lo = np.maximum(np.ceil((box_lo - origin) / pitch_m - 1e-9).astype(np.int64), 0)
         hi = np.minimum(np.floor((box_hi - origin) / pitch_m + 1e-9).astype(np.int64) + 1, shape)
-        meets = np.all(hi > lo, axis=-1)
-        hit_frames, hit_rows = [], []
-        # capsules: distance from the segment a-b <= radius
-        frame, prim = np.nonzero(meets[:, :num_caps])
-        if frame.size:
-            pair, row = _candidates(blocks, lo[frame, prim], hi[frame, prim], block_cells)
-            ca = a_l[frame, prim]
-            ab = b_l[frame, prim] - ca
-            ab2 = np.einsum("ij,ij->i", ab, ab)[pair]
-            ap = points[row] - ca[pair]
-            dot = np.einsum("ij,ij->i", ap, ab[pair])
-            u = np.clip(dot / ab2, 0.0, 1.0)  # the closest point of the segment, a + u (b - a)
-            dist2 = np.einsum("ij,ij->i", ap, ap) - 2.0 * u * dot + u * u * ab2
-            inside = dist2 <= (radius[prim] ** 2)[pair]
-            hit_frames.append(frame[pair[inside]])
-            hit_rows.append(row[inside])
-        # palm boxes: |R^T (p - c)| <= half on every axis
-        frame, prim = np.nonzero(meets[:, num_caps:])
-        if frame.size:
-            pair, row = _candidates(blocks, lo[frame, prim + num_caps], hi[frame, prim + num_caps], block_cells)
-            local = np.einsum("nj,nji->ni", points[row] - c_l[frame, prim][pair], r_l[frame, prim][pair])
-            inside = np.all(np.abs(local) <= half[prim][pair], axis=1)
-            hit_frames.append(frame[pair[inside]])
-            hit_rows.append(row[inside])
-        if hit_frames:
-            ft, rows = np.concatenate(hit_frames), np.concatenate(hit_rows)
-            mark[ft, rows] = True
-            counts[s:e] = np.count_nonzero(mark[: e - s], axis=1)
-            mark[ft, rows] = False
+        frame, prim = np.nonzero(np.all(hi > lo, axis=-1))
+        if frame.size == 0:
+            continue
+        # One row per primitive, capsules then boxes, padded with the other kind's fields.
+        n = e - s
+        pa = np.concatenate([a_l, c_l], axis=1)  # a capsule's start, a box's centre
+        pab = np.concatenate([b_l - a_l, np.zeros((n, 2, 3))], axis=1)
+        prad = np.concatenate([radius, np.zeros(2)])
+        prot = np.concatenate([np.zeros((n, num_caps, 3, 3)), r_l], axis=1)
+        phalf = np.concatenate([np.zeros((num_caps, 3)), half])
+        kernel(
+            frame + s,
+            lo[frame, prim],
+            hi[frame, prim],
+            is_box[prim],
+            pa[frame, prim],
+            pab[frame, prim],
+            prad[prim],
+            pa[frame, prim],
+            prot[frame, prim],
+            phalf[prim],
+            packed,
+            block_cells,
+            stamp,
+            counts,
+        )
     return counts
 
 

@@ -67,7 +67,7 @@ def left_hand_mesh(motion, frame):
     return trimesh.boolean.union(parts, engine="manifold")
 
 
-def test_lattice_count_equals_points_in_hands_on_every_voxel_for_random_poses_and_fingers():
+def test_lattice_count_equals_points_in_hands_on_every_voxel_for_random_poses_and_fingers(monkeypatch):
     rng = np.random.default_rng(11)
     num = 16
     root, local = rest_pose(num)
@@ -86,6 +86,8 @@ def test_lattice_count_equals_points_in_hands_on_every_voxel_for_random_poses_an
             voxels, wrist_pos, wrist_rot, m.hand_rot, m.object_pos, m.object_rot, PITCH, block
         )
         np.testing.assert_array_equal(counts, brute)
+    np.testing.assert_allclose(iv.iv_per_frame_cm3(m, mesh), brute * PITCH**3 * 1e6, rtol=1e-12)
+    monkeypatch.setattr(iv, "CHUNK_FRAMES", 5)  # the frames posed 5 at a time: each frame still counts its own voxels
     np.testing.assert_allclose(iv.iv_per_frame_cm3(m, mesh), brute * PITCH**3 * 1e6, rtol=1e-12)
 
 
