@@ -2,8 +2,9 @@
 
 :func:`hand_contact`: every hand the contact labels say holds the object must touch it in the
 reference, by CP's rule (the hand point, joint 22/23, within 5 cm of an object vertex), in at
-least :data:`MIN_CONTACT_SHARE` of the frames. A build that fails it is refused with a message
-naming the hand and its share, unless ``allow`` (``--allow-no-contact``), which keeps the bundle,
+least :data:`MIN_CONTACT_SHARE` of the frames in which the motion holds it (all of them, or the
+primitive's hold window: a throw lets go, a floor lift reaches first). A build that fails it is
+refused with a message naming the hand and its share, unless ``allow`` (``--allow-no-contact``), which keeps the bundle,
 prints a loud warning and records it in ``provenance.checks``.
 """
 
@@ -45,7 +46,7 @@ def hand_contact(
     shares = hand_contact_shares(reference, mesh, frames=frames)
     out: dict = {"hand_contact_share": {"left": round(float(shares[0]), 3), "right": round(float(shares[1]), 3)}}
     bad = [
-        f"the {side} hand touches it in {100 * shares[i]:.0f}% of the frames"
+        f"the {side} hand touches it in {100 * shares[i]:.0f}% of the frames it holds it in"
         for i, (side, on) in enumerate((("left", labels.left_hand), ("right", labels.right_hand)))
         if on and shares[i] < min_share
     ]
