@@ -23,7 +23,7 @@ Method strings (``METHODS`` lists the built-in names):
 ``module:function``  any Python callable ``obs -> action`` (residual mode unless ``action_mode``)
 =================  ==========================================================================
 
-Physics methods run one episode of ``ZeroHOI/Track-v0`` from ``reset(seed=seed)``; with
+Physics methods run one episode of ``ZeroHOI/Track-v1`` (a PPO policy: the version it was trained on, v0 for the shipped ones) from ``reset(seed=seed)``; with
 ``init_noise`` > 0 the seed perturbs the initial state, otherwise every seed starts at the
 reference's first frame exactly (the paper's start). Tracking metrics compare the motion with the
 reference over the frames both have (a rollout that terminates early is compared on the frames it
@@ -278,7 +278,7 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
     else:
         from baselines.rollout import make_policy, run_episode
 
-        policy, action_mode = make_policy(spec, bundle.name, seed=seed, deterministic=opts.deterministic)
+        policy, action_mode, version = make_policy(spec, bundle.name, seed=seed, deterministic=opts.deterministic)
         episode = run_episode(
             bundle,
             policy,
@@ -286,6 +286,7 @@ def evaluate(task: str | Path | TaskBundle, method: str, seed: int = 0, **option
             action_mode=opts.action_mode or action_mode,
             init_noise=opts.init_noise,
             video=opts.video,
+            version=version,
         )
         motion, outcome, object_mesh = episode.motion, episode.outcome, bundle.object_mesh
     meta = dict(motion.meta)

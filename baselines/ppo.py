@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from zerohoi_env.envs.registration import ENV_VERSIONS, VERSION
 from zerohoi_env.io import atomic_write_bytes, atomic_write_json, write_npz_bytes
 
 POLICY_DIR = Path(__file__).parent / "policies"
@@ -73,6 +74,9 @@ class PPOConfig:
     """Training episodes start with this seeded initial-state noise (robustness to the
     benchmark's ``init_noise`` seeds); evaluation uses whatever the caller asks."""
     random_start: bool = False
+    env_version: int = VERSION
+    """The env version trained on (``ZeroHOI/<Task>-v<env_version>``); a policy only fits its own.
+    Policies recorded before versions existed were trained on v0."""
 
     def validate(self) -> PPOConfig:
         if self.activation not in ACTIVATIONS:
@@ -146,6 +150,7 @@ def _env_factory(task: str, config: PPOConfig, seed: int, rank: int):
 
         env = make_env(
             task,
+            version=config.env_version,
             action_mode=config.action_mode,
             init_noise=config.init_noise,
             random_start=config.random_start,
@@ -297,7 +302,7 @@ def export_policy(model, normalizer: ObsNormalizer | None, path: str | os.PathLi
     atomic_write_bytes(path, buf.getvalue())
     meta = {
         "format": "zerohoi-ppo-policy-v1",
-        "obs_layout": current_obs_layout(),
+        "obs_layout": current_obs_layout(config.env_version),
         "config": asdict(config),
         "obs_dim": int(model.observation_space.shape[0]),
         "action_dim": int(model.action_space.shape[0]),
@@ -310,12 +315,16 @@ def export_policy(model, normalizer: ObsNormalizer | None, path: str | os.PathLi
     return path
 
 
-def current_obs_layout() -> list[list]:
-    """The env's observation layout ``[[name, size], ...]``: a policy only fits the layout it
-    was trained on, so it is recorded with the weights and checked when they are loaded."""
-    from zerohoi_env.envs.constants import OBS_LAYOUT
+def current_obs_layout(version: int = VERSION) -> list[list]:
+    """Env version ``version``'s observation layout ``[[name, size], ...]``: a policy only fits
+    the layout it was trained on, so it is recorded with the weights and checked when they are loaded."""
+    from zerohoi_env.envs.constants import obs_layout
+    from zerohoi_env.envs.track import version_defaults
+    from zerohoi_env.hands import NUM_FINGER_DOFS
+    from zerohoi_env.sim.model import NUM_HINGES
 
-    return [[name, int(size)] for name, size in OBS_LAYOUT]
+    sim, _ = version_defaults(version)
+    return [[name, int(size)] for name, size in obs_layout(NUM_HINGES + NUM_FINGER_DOFS * sim.fingers)]
 
 
 @dataclass
@@ -328,6 +337,7 @@ class LoadedPolicy:
     deterministic: bool = True
     log_std: np.ndarray | None = None
     seed: int = 0
+    env_version: int = VERSION
 
     def __post_init__(self):
         self._rng = np.random.default_rng(self.seed)
@@ -377,7 +387,10 @@ def load_policy(path: str | os.PathLike, deterministic: bool = True, seed: int =
         meta = json.loads(meta_path.read_text())
         if meta.get("format") != "zerohoi-ppo-policy-v1":
             raise ValueError(f"checkpoint: {meta_path}: unknown format {meta.get('format')!r}")
-        if meta.get("obs_layout") not in (None, current_obs_layout()):
+        version = int(meta["config"].get("env_version", 0))
+        if version not in ENV_VERSIONS:
+            raise ValueError(f"checkpoint: {path} was trained on env version {version}, which this zerohoi does not have ({ENV_VERSIONS})")
+        if meta.get("obs_layout") not in (None, current_obs_layout(version)):
             raise ValueError(f"checkpoint: {path} was trained on another observation layout of the env than this zerohoi's; retrain it")
         tensors = torch.load(path, map_location="cpu", weights_only=True)
         normalizer = None
@@ -390,6 +403,7 @@ def load_policy(path: str | os.PathLike, deterministic: bool = True, seed: int =
             deterministic=deterministic,
             log_std=tensors["log_std"].numpy() if "log_std" in tensors else None,
             seed=seed,
+            env_version=version,
         )
     if path.suffix == ".zip":
         from stable_baselines3 import PPO
@@ -398,15 +412,16 @@ def load_policy(path: str | os.PathLike, deterministic: bool = True, seed: int =
         norm_path = path.with_name(path.stem + ".obsnorm.npz")
         normalizer = ObsNormalizer.from_arrays(dict(np.load(norm_path))) if norm_path.is_file() else None
         configs = [p / "config.json" for p in (path.parent, path.parent.parent) if (p / "config.json").is_file()]
-        mode = json.loads(configs[0].read_text()).get("action_mode", "residual") if configs else "residual"
+        run_config = json.loads(configs[0].read_text()) if configs else {}
         actor = _SB3Actor(model)
         return LoadedPolicy(
             actor=actor,
             normalizer=normalizer,
-            action_mode=mode,
+            action_mode=run_config.get("action_mode", "residual"),
             deterministic=deterministic,
             log_std=model.policy.log_std.detach().numpy(),
             seed=seed,
+            env_version=int(run_config.get("env_version", 0)),
         )
     raise ValueError(f"checkpoint: expected a .pt policy or an SB3 .zip checkpoint, got {path}")
 

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from zerohoi_env.envs.registration import make_env
+from zerohoi_env.envs.registration import VERSION, make_env
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.rewards import ContactLabels, RewardWeights, labelled_part_forces, part_touches
 from zerohoi_env.tasks import TaskBundle
@@ -90,25 +90,26 @@ def load_callable(spec: str) -> Policy:
     return fn
 
 
-def make_policy(spec, task_name: str, seed: int = 0, deterministic: bool = True) -> tuple[Policy | str, str]:
-    """``(policy, action_mode)`` for a parsed method (:class:`baselines.evaluate.MethodSpec`) on the named task.
+def make_policy(spec, task_name: str, seed: int = 0, deterministic: bool = True) -> tuple[Policy | str, str, int]:
+    """``(policy, action_mode, env_version)`` for a parsed method (:class:`baselines.evaluate.MethodSpec`)
+    on the named task: a PPO policy runs on the env version it was trained on, the rest on the latest.
 
     ``random`` returns the marker ``"random"``: its sampler needs the env's action space and is
     built in :func:`run_episode`.
     """
     if spec.kind == "pd-playback":
-        return (lambda obs: None), "residual"
+        return (lambda obs: None), "residual", VERSION
     if spec.kind == "zero-action":
-        return (lambda obs: None), "absolute"
+        return (lambda obs: None), "absolute", VERSION
     if spec.kind == "random":
-        return "random", "residual"
+        return "random", "residual", VERSION
     if spec.kind == "callable":
-        return load_callable(spec.arg), "residual"
+        return load_callable(spec.arg), "residual", VERSION
     if spec.kind == "ppo":
         from baselines import ppo
 
         loaded = ppo.load_policy(spec.arg if spec.arg else ppo.shipped_policy_path(task_name), deterministic=deterministic)
-        return loaded.act, loaded.action_mode
+        return loaded.act, loaded.action_mode, loaded.env_version
     raise ValueError(f"method: {spec.kind!r} is not a physics method")
 
 
@@ -148,11 +149,13 @@ def run_episode(
     action_mode: str = "residual",
     init_noise: float = 0.0,
     video: str | None = None,
+    version: int = VERSION,
 ) -> Episode:
-    """One episode of the loaded task from ``reset(seed=seed)`` to termination or the reference's end."""
+    """One episode of the loaded task from ``reset(seed=seed)`` to termination or the reference's
+    end, on env version ``version``."""
     if video:
         check_video_path(video)
-    env = make_env(bundle, action_mode=action_mode, init_noise=init_noise, render_mode="rgb_array" if video else None)
+    env = make_env(bundle, action_mode=action_mode, init_noise=init_noise, render_mode="rgb_array" if video else None, version=version)
     try:
         if policy == "random":
             policy = _action_space_sampler(env, seed)

@@ -2,7 +2,7 @@
 
 The humanoid's root is held on the reference path (:func:`zerohoi_env.sim.playback.root_held_playback`)
 and the 69 body hinges play the reference back through their PD controllers, with the feedforward
-of :mod:`zerohoi_env.sim.feedforward` (velocity lead, upper-body inverse dynamics, grip forces;
+of :mod:`zerohoi_env.sim.feedforward` (velocity lead, arm inverse dynamics, grip forces;
 ``--no-lead``, ``--no-inverse-dynamics``, ``--no-grip`` turn each off), so only the grip decides
 whether the object stays. Two bodies in the same
 run, on every paper task of the built-in suite (BoxHold, the smoke task, is left out):
@@ -111,7 +111,7 @@ def main() -> None:
     p.add_argument("--tasks", default="", help="comma-separated task names (default: the paper tasks of the suite)")
     p.add_argument("--squeeze-m", type=float, default=SQUEEZE_DEPTH_M)
     p.add_argument("--no-lead", action="store_true", help="no kd/kp velocity lead in the PD targets (zerohoi_env.sim.feedforward)")
-    p.add_argument("--no-inverse-dynamics", action="store_true", help="no upper-body inverse-dynamics feedforward")
+    p.add_argument("--no-inverse-dynamics", action="store_true", help="no inverse-dynamics feedforward of the arms")
     p.add_argument("--no-grip", action="store_true", help="no grip forces (zerohoi_env.sim.grip)")
     p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
     args = p.parse_args()

@@ -12,8 +12,11 @@ reference ends) and ``baselines.track.track`` (the ``--preset``, seed 0), both s
 * ``FS`` mm/frame, ``MPJPE`` mm against the reference (over the frames a run reached, so a PD run
   that terminated early looks better than it is), ``s/sim_s`` wall seconds per simulated second.
 
-With ``--fingers`` each task is also run on the articulated-hand body (``SimConfig(fingers=True)``,
-``TrackerConfig(fingers=True)``; methods ``track+fingers`` and ``pd+fingers``), in the same run;
+The rows ``track`` and ``pd-playback`` are the v0 env's rigid body and residual base
+(``TrackerConfig(fingers=False, feedforward=False)``, ``HOITrackEnv(version=0)``). With
+``--fingers`` each task is also run on the v1 env's (the articulated hands on ``SimConfig.v1()``,
+the feedforward base: ``TrackerConfig()``'s default, ``HOITrackEnv(version=1)``; methods
+``track+fingers`` and ``pd+fingers``), in the same run;
 ``--grip-contact``/``--grip-noise`` set the fingered tracker's grip (``TrackerConfig``), and
 ``--skip-rigid`` leaves the rigid rows out. ``--lookahead N`` sets the tracker's PD safeguard on
 both bodies (``TrackerConfig.lookahead_steps``, 0: off; with ``--lookahead-top``); ``--seeds N`` runs the
@@ -38,15 +41,14 @@ from baselines.track import TrackerConfig, track
 from metrics import score
 from metrics.scoring import score_with_frames
 from zerohoi_env.envs.track import HOITrackEnv
-from zerohoi_env.sim.model import SimConfig
 from zerohoi_env.tasks import TaskBundle, list_tasks
 
 SUCCESS_OBJECT_ERR_M = 0.10
 
 
 def pd_playback(bundle: TaskBundle, num_frames: int, fingers: bool = False):
-    """(motion, success, seconds) of the env's zero-residual rollout."""
-    env = HOITrackEnv(bundle, sim_config=SimConfig(fingers=fingers))
+    """(motion, success, seconds) of the env's zero-residual rollout: v1 with fingers, v0 without."""
+    env = HOITrackEnv(bundle, version=1 if fingers else 0)
     env.reset(seed=0)
     started, steps, terminated = time.perf_counter(), 0, False
     while steps < num_frames - 1:
@@ -119,7 +121,7 @@ def main() -> None:
         ("squeeze_m", args.squeeze_m),
     )
     guard = {k: v for k, v in overrides if v is not None}
-    config = getattr(TrackerConfig, args.preset)(**guard)
+    config = getattr(TrackerConfig, args.preset)(**{"fingers": False, "feedforward": False, **guard})
     bodies = ([] if args.skip_rigid and args.fingers else [False]) + ([True] if args.fingers else [])
     finger_config = getattr(TrackerConfig, args.preset)(fingers=True, grip_contact=args.grip_contact, grip_noise=args.grip_noise, **guard)
     names = {False: ("track", "pd-playback"), True: ("track+fingers", "pd+fingers")}

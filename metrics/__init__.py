@@ -2,8 +2,9 @@
 
 Pure functions on joint arrays, object vertices or meshes and :class:`zerohoi_env.motion.HOIMotion`;
 :func:`score` gathers them with units and definition versions. Imports only the core
-(``zerohoi_env.skeleton``, ``rotations``, ``motion``, ``body``, ``objects``), numpy, scipy and
-trimesh (scikit-learn only as the FS floor estimate's test oracle).
+(``zerohoi_env.skeleton``, ``rotations``, ``motion``, ``body``, ``hands``, ``objects``), numpy,
+scipy and trimesh, and numba for IV v2's inside test (compiled on first use; scikit-learn only as
+the FS floor estimate's test oracle).
 """
 
 _EXPORTS: dict[str, str] = {

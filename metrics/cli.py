@@ -24,7 +24,7 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--contact-threshold-m", type=float, default=None, help="CP distance threshold in metres (default 0.05, CHOIS)")
 
 
-OBJECT_METRICS = ("IV", "IV_max", "CP", "CP_surface", "penetration_depth")
+OBJECT_METRICS = ("IV", "IV_max", "IV_v1", "IV_max_v1", "CP", "CP_surface", "penetration_depth")
 REFERENCE_METRICS = ("MPJPE", "root_error", "object_pos_error", "object_rot_error")
 
 

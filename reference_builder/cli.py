@@ -127,6 +127,9 @@ def register_suite(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="folder to write into (default: the package's data/tasks)")
     parser.add_argument("--pose6d", default="fit", choices=("gt", "fit", "auto"))
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--grasps-only", action="store_true", help="close the fingers of the existing bundles (the fingers stage alone), motion untouched"
+    )
 
 
 def run_suite(args: argparse.Namespace) -> int:
@@ -137,6 +140,15 @@ def run_suite(args: argparse.Namespace) -> int:
 
     names = args.names or [PROCEDURAL_TASK, *SUITE]
     out_dir = Path(args.out) if args.out else builtin_tasks_dir()
+    if args.grasps_only:
+        from reference_builder.suite import add_grasps
+        from zerohoi_env.tasks import TaskBundle
+
+        for name in names:
+            bundle = add_grasps(TaskBundle.load(name))
+            touching = {k: v.get("fingers_touching") for k, v in bundle.provenance["fingers"].get("hands", {}).items()}
+            print(f"{name}: wrote {bundle.save(out_dir / name)}  fingers touching {touching}", flush=True)
+        return 0
     if PROCEDURAL_TASK in names:
         from zerohoi_env.procedural import box_hold_bundle
 

@@ -4,8 +4,10 @@ Cost on this machine (one core of a 2-core box shared with other jobs, mujoco 4.
 235 us per physics step unloaded): one control step rolls out ``num_samples x horizon_steps x 5``
 physics steps, so the ``cpu`` preset (64 x 8) costs about 18 s of wall time per simulated second
 unloaded (20-50 s measured under load); ``test`` (12 x 4) 1.5-3.7 s per simulated second
-(``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average). The fingered body
-(``fingers=True``) costs about 2.3x as much per step (``test``: 6.1 against 2.7 in the same run).
+(``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average, rigid hands). The
+default body is the v1 env's (``fingers=True``: ``SimConfig.v1()``, about the rigid body's cost
+per physics step; ``test`` 6.6 s per simulated second on the 12 tasks under load, with the
+feedforward and the episode-level PD check).
 """
 
 from __future__ import annotations
@@ -59,16 +61,17 @@ class TrackerConfig:
             object (along the inward surface normal, by damped least squares on the arm's
             Jacobian): the reference puts palms *on* the surface, which makes no squeeze.
         feedforward: the zero action's body targets are the reference hinges plus the feedforward
-            of :mod:`zerohoi_env.sim.feedforward` (velocity lead, upper-body inverse dynamics,
+            of :mod:`zerohoi_env.sim.feedforward` (velocity lead, arm inverse dynamics,
             the grip's carry and squeeze forces: the v1 env's residual base); the sampled offsets
             and the PD safeguard's plan are relative to it. (It replaces the earlier static
             ``grip_force_n``/``support``/``gravity_comp`` offsets, which held 4 of 12 instead of 5.)
         hand_noise_m: std (m) of extra candidate noise in hand space (x, y, z per hand), mapped to
             the arm hinges by damped least squares on the arm Jacobian at the current state (0:
             off; 0.02 with no hinge noise: 2 of 5 two-handed/holding tasks, as with hinge noise).
-        fingers: simulate the articulated-hand body (``SimConfig.v1()``, the v1 env's
-            ``sim_config``): the 42 finger PD targets are the bundle's finger targets
+        fingers: simulate the articulated-hand body (``SimConfig.v1()``, the v1 env's; the
+            default): the 42 finger PD targets are the bundle's finger targets
             (``TaskBundle.finger_targets``) plus ``grip`` times each hand's closing direction.
+            ``fingers=False, feedforward=False`` is the v0 env's rigid body and residual base.
         grip_contact: the grip (0: the finger targets, 1: every flex hinge at its upper limit)
             added in the frames where a labelled hand touches the object in the reference, as a
             hold offset (part of the zero plan).
@@ -90,6 +93,14 @@ class TrackerConfig:
         lookahead_top: how many of the best short-horizon candidates the safeguard re-rolls.
         squeeze_noise: std of the knot noise on the squeeze scale column (0: not sampled; the
             zero plan squeezes fully, the PD plan not at all).
+        keep_best: the PD safeguard at the episode level (SAMCON keeps the best of its sampled
+            trajectories): once the whole clip is tracked, PD playback from the same initial state
+            is simulated too, and of the two episodes the one with the smaller tracking error
+            (mean object error plus MPJPE, a fall or blow-up infinite) is returned
+            (``outcome["selected"]``: "track" or "pd"). Costs one PD episode (about 0.1 s per
+            simulated second). The per-step safeguard alone still lost WoodenBoxRaise, which
+            v1's PD playback holds: sampled offsets that look better over 16 steps tip the body
+            over later.
         checkpoint_every: control steps between checkpoint writes (when a checkpoint is given).
         nthread: rollout threads (0: the calling thread).
     """
@@ -101,14 +112,15 @@ class TrackerConfig:
     arm_noise_std_rad: float = 0.03
     body_noise_std_rad: float = 0.01
     squeeze_m: float = 0.03
-    feedforward: bool = False
+    feedforward: bool = True
     hand_noise_m: float = 0.0
-    fingers: bool = False
+    fingers: bool = True
     grip_contact: float = 0.0
     grip_noise: float = 0.0
     lookahead_steps: int = 12
     lookahead_top: int = 2
     squeeze_noise: float = 0.0
+    keep_best: bool = True
     checkpoint_every: int = 10
     nthread: int = 1
     weights: CostWeights = field(default_factory=CostWeights)

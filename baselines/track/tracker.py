@@ -480,8 +480,11 @@ class Planner:
 
     def step(self, state: TrackState, data: mujoco.MjData) -> None:
         """Plan, execute one 30 Hz step on ``data`` and advance ``state`` in place."""
+        self.execute(state, data, self.plan(state, data))
+
+    def execute(self, state: TrackState, data: mujoco.MjData, best: np.ndarray) -> None:
+        """Execute the first 30 Hz step of the plan ``best`` (K, ncols) on ``data``; advance ``state``."""
         m = self.p.model
-        best = self.plan(state, data)
         frames = self.window(state.t)
         data.ctrl[:] = self.controls(frames[:1], (self.interp[0] @ best)[None])[0][0]
         mujoco.mj_step(m, data, nstep=self.nsub)
@@ -534,6 +537,27 @@ def outcome(problem: Problem, state: TrackState) -> dict:
         "object_err_final_m": err,
         "mpjpe_sim_mm": 1000.0 * float(np.mean(state.mpjpe_log)) if state.mpjpe_log else 0.0,
     }
+
+
+def episode_error_m(problem: Problem, state: TrackState) -> float:
+    """The whole episode's tracking error: mean object position error plus mean MPJPE (m) over
+    the simulated frames; infinite after a fall or a blow-up."""
+    if state.fell or state.unstable:
+        return float("inf")
+    q = np.asarray(state.qpos_log)
+    obj = np.linalg.norm(q[:, problem.sim.object_qpos[:3]] - problem.ref.object_pos[: len(q)], axis=-1).mean()
+    return float(obj + (np.mean(state.mpjpe_log) if state.mpjpe_log else 0.0))
+
+
+def pd_episode(problem: Problem, config: TrackerConfig, planner: Planner, seed: int, init_noise: float, end: int) -> TrackState:
+    """PD playback (the PD safeguard's plan at every step) from the tracker's own initial state."""
+    state = initial_state(problem, config, seed, init_noise)
+    data = mujoco.MjData(problem.model)
+    mujoco.mj_setState(problem.model, data, state.sim_state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    plan = planner.pd_plan()
+    while state.t < end and not state.unstable:
+        planner.execute(state, data, plan)
+    return state
 
 
 # ---------------------------------------------------------------------- the public entry point
@@ -623,6 +647,15 @@ def track(
         "config": dataclasses.asdict(config),
         "simulator": f"mujoco {mujoco.__version__}",
     }
+    complete = state.t >= end or state.unstable
+    selected = {}
+    if complete and config.keep_best:
+        pd = pd_episode(problem, config, planner, seed, init_noise, end)
+        errors = {"track": episode_error_m(problem, state), "pd": episode_error_m(problem, pd)}
+        chosen = "pd" if errors["pd"] < errors["track"] else "track"
+        state = pd if chosen == "pd" else state
+        selected = {"selected": chosen, "episode_error_m": errors}
+        seconds = time.perf_counter() - started
     out = outcome(problem, state)
-    out.update(seconds=seconds, s_per_sim_s=seconds / (steps / problem.ref.fps) if steps else 0.0)
-    return TrackResult(motion=to_motion(problem, state, meta), outcome=out, complete=state.t >= end or state.unstable)
+    out.update(selected, seconds=seconds, s_per_sim_s=seconds / (steps / problem.ref.fps) if steps else 0.0)
+    return TrackResult(motion=to_motion(problem, state, meta), outcome=out, complete=complete)

@@ -10,6 +10,7 @@ import torch
 
 from baselines import ppo
 from baselines.evaluate import evaluate
+from zerohoi_env.envs.registration import VERSION
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +30,9 @@ def test_training_writes_checkpoints_curve_and_policy_only_weights(run):
     assert [r["timesteps"] for r in curve] == [512, 1024]
     tensors = torch.load(out / "last.pt", weights_only=True)
     assert not any(k.startswith(("mlp_extractor.value_net", "value_net")) for k in tensors)
-    assert tensors["mlp_extractor.policy_net.0.weight"].shape == (64, 344)
+    obs_dim = sum(size for _, size in ppo.current_obs_layout(config.env_version))
+    assert config.env_version == VERSION and obs_dim == 470  # trained on the latest env, v1
+    assert tensors["mlp_extractor.policy_net.0.weight"].shape == (64, obs_dim)
 
 
 def test_resume_continues_to_the_new_total(run):
@@ -45,11 +48,13 @@ def test_resume_continues_to_the_new_total(run):
 def test_exported_policy_acts_like_the_sb3_model(run):
     from stable_baselines3 import PPO
 
-    out, _, _ = run
+    out, config, _ = run
     model = PPO.load(out / "checkpoints" / "last.zip", device="cpu")
     loaded = ppo.load_policy(out / "last.pt")
+    assert loaded.env_version == config.env_version
     norm = loaded.normalizer
-    obs = np.random.default_rng(0).normal(0.0, 1.0, (5, 344)).astype(np.float32)
+    obs_dim = sum(size for _, size in ppo.current_obs_layout(config.env_version))
+    obs = np.random.default_rng(0).normal(0.0, 1.0, (5, obs_dim)).astype(np.float32)
     want, _ = model.predict(norm(obs), deterministic=True)
     got = np.stack([loaded.act(o) for o in obs])
     np.testing.assert_allclose(got, want, atol=1e-5)

@@ -13,7 +13,6 @@ from metrics import score
 from zerohoi_env import hands
 from zerohoi_env import rewards as rw
 from zerohoi_env.envs.track import HOITrackEnv
-from zerohoi_env.sim.model import SimConfig
 from zerohoi_env.tasks import TaskBundle
 
 TASK = "BoxHold"
@@ -74,7 +73,10 @@ def perturbed(bundle):
 def test_perturbed_start_pose_is_recovered(bundle, perturbed):
     err = np.linalg.norm(perturbed.motion.joints - bundle.reference.joints[:CLIP], axis=-1).mean(axis=1)
     assert err[0] > 0.05  # the noise moved the body
-    assert err[5:12].max() < 0.8 * err[0] and not perturbed.outcome["fell"]
+    assert not perturbed.outcome["fell"]
+    # From the same perturbed start, PD playback tracks worse (the second method of the comparison).
+    errors = perturbed.outcome["episode_error_m"]
+    assert perturbed.outcome["selected"] == "track" and errors["track"] < 0.9 * errors["pd"]
 
 
 @pytest.mark.xfail(strict=True, reason="known: from a 0.1 rad perturbed start the test preset drops the box (0.5 m off at frame 40)")
@@ -106,9 +108,9 @@ def test_fingered_run_is_bit_identical_and_moves_the_fingers(bundle):
 
 def test_grip_needs_fingers():
     with pytest.raises(ValueError, match="^grip_noise"):
-        TrackerConfig.test(grip_noise=0.1)
+        TrackerConfig.test(fingers=False, grip_noise=0.1)
     with pytest.raises(ValueError, match="^grip_contact"):
-        TrackerConfig.test(grip_contact=0.5)
+        TrackerConfig.test(fingers=False, grip_contact=0.5)
 
 
 def test_finger_targets_are_the_bundles_plus_the_grip(bundle):
@@ -134,9 +136,11 @@ def test_finger_targets_are_the_bundles_plus_the_grip(bundle):
 def test_cost_is_the_envs_reward_on_the_same_states(bundle, fingers):
     """The env's info terms after random residual actions equal the cost's reward terms computed
     from a rollout of the same PD targets through the tracker's engine (on either body)."""
-    config = TrackerConfig.test(fingers=fingers)
+    # Each body on its env version: rigid on v0 (no feedforward), fingered on v1 (SimConfig.v1()
+    # and the feedforward residual base, which the tracker's base then matches).
+    config = TrackerConfig.test(fingers=fingers, feedforward=fingers)
     problem = build_problem(bundle, config)
-    env = HOITrackEnv(bundle, sim_config=SimConfig(fingers=fingers))
+    env = HOITrackEnv(bundle, version=1 if fingers else 0)
     env.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-1, 1, (6, env.action_space.shape[0]))
     infos = [env.step(a)[4] for a in actions]
@@ -149,7 +153,7 @@ def test_cost_is_the_envs_reward_on_the_same_states(bundle, fingers):
     full = np.empty(mujoco.mj_stateSize(problem.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_getState(problem.model, data, full, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     frames = np.arange(1, len(actions) + 1)
-    ctrl = np.concatenate([problem.ref.hinge, problem.ref.finger_target], axis=1)[frames] + RESIDUAL_SCALE_RAD * actions
+    ctrl = np.concatenate([problem.base, problem.ref.finger_target], axis=1)[frames] + RESIDUAL_SCALE_RAD * actions
     nsub = problem.sim.substeps
     _, sens = MujocoRolloutEngine(problem.model).rollout(full, np.repeat(ctrl[None], nsub, axis=1), data.qacc_warmstart.copy())
     sensors = problem.layout.split(sens[:, nsub - 1 :: nsub])
@@ -189,17 +193,18 @@ def test_cost_is_the_envs_reward_on_the_same_states(bundle, fingers):
 def test_pd_plan_is_the_envs_zero_action(bundle, fingers):
     """The safeguard's PD plan gives the env's zero-action PD targets (no squeeze, no grip) and a
     zero action; the zero plan keeps the squeeze."""
-    config = TrackerConfig.test(fingers=fingers, lookahead_steps=6, grip_contact=0.3 if fingers else 0.0)
+    config = TrackerConfig.test(fingers=fingers, feedforward=fingers, lookahead_steps=6, grip_contact=0.3 if fingers else 0.0)
     problem = build_problem(bundle, config)
     planner = Planner(problem, config, engine=None)
     frames = np.arange(20, 24)
     pd = np.einsum("hk,kj->hj", planner.interp, planner.pd_plan())[None]
     ctrl, action = planner.controls(frames, pd)
-    env_base = np.concatenate([problem.ref.hinge, problem.ref.finger_target], axis=1) if fingers else problem.ref.hinge
+    # The env's residual base: the reference hinges plus (fingered: the v1 env's) feedforward.
+    env_base = np.concatenate([problem.base, problem.ref.finger_target], axis=1) if fingers else problem.ref.hinge
     np.testing.assert_array_equal(ctrl[0], env_base[frames])
     np.testing.assert_array_equal(action, 0.0)
     ctrl, _ = planner.controls(frames, np.zeros_like(pd))
-    np.testing.assert_allclose(ctrl[0, :, :69], (problem.ref.hinge + problem.squeeze)[frames])
+    np.testing.assert_allclose(ctrl[0, :, :69], (problem.base + problem.squeeze)[frames])
     assert np.abs(problem.squeeze[frames]).max() > 0.0
 
 

@@ -57,7 +57,7 @@ def obs_slices(layout: tuple[tuple[str, int], ...]) -> dict[str, slice]:
 
 
 OBS_LAYOUT = obs_layout()
-"""The registered ids' observation layout (the 69-hinge body)."""
+"""The v0 ids' observation layout (the 69-hinge rigid-hand body); v1's is ``obs_layout(111)``."""
 OBS_SLICES = obs_slices(OBS_LAYOUT)
 OBS_SIZE = sum(size for _, size in OBS_LAYOUT)
 

@@ -45,8 +45,8 @@ class StepConstants(NamedTuple):
     key_rows: np.ndarray  # (6,) entity rows of key_body_pos then the object
     hand_bodies: np.ndarray  # (2, 2) entity rows of (L_Wrist, L_Hand), (R_Wrist, R_Hand)
     non_foot: np.ndarray  # (k,) entity rows the fall rule checks
-    hinge_qpos: np.ndarray  # (69,) int64
-    hinge_dof: np.ndarray  # (69,) int64
+    hinge_qpos: np.ndarray  # (n,) int64: the PD hinges, 69 (v0) or 111 (v1)
+    hinge_dof: np.ndarray  # (n,) int64
     part_matrix: np.ndarray  # (P, 24) float64 labelled part x body
     part_separate: np.ndarray  # (P,) float64, 1.0 for "separate"
     lambdas: np.ndarray  # (2, 4) exponent weights: body, object x (pos, rot, vel, angvel)
@@ -70,7 +70,7 @@ class Reference(NamedTuple):
     state: np.ndarray  # (T, 75, 3) entity positions, then velocities, then angular velocities
     quat: np.ndarray  # (T, 25, 4) wxyz
     mats: np.ndarray  # (T, 2, 3, 3) root and object rotation matrices
-    hinge: np.ndarray  # (T, 69) rad
+    hinge: np.ndarray  # (T, n) rad
 
 
 @_compiled
@@ -95,7 +95,7 @@ def _heading(obs, k, cos, sin, x, y, z):
 
 @_compiled
 def observe(obs, c, ref, t, pos, vel, xmat, cvel, qpos, qvel, sensordata):
-    """Fill ``obs`` (344,) float32 for frame ``t`` from the entity positions and velocities
+    """Fill ``obs`` (344 or 470,) float32 for frame ``t`` from the entity positions and velocities
     (25, 3); angular velocities, orientations and hinges are read from the MuJoCo arrays. The
     blocks follow ``OBS_LAYOUT``."""
     nxt = t + 1 if t < c.last_frame else c.last_frame

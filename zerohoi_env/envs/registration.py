@@ -1,8 +1,9 @@
-"""Gymnasium ids of the tracking env: ``ZeroHOI/Track-v0`` and one ``ZeroHOI/<Name>-v0`` per task.
+"""Gymnasium ids of the tracking env: ``ZeroHOI/Track-vN`` and one ``ZeroHOI/<Name>-vN`` per task
+and version (:data:`ENV_VERSIONS`; :data:`VERSION` is the latest).
 
 ``import zerohoi_env`` registers them (Gymnasium 1.x loads no plugin entry points by itself), so
-``gym.register_envs(zerohoi_env)`` followed by ``gym.make("ZeroHOI/BoxHold-v0")`` works, as does
-``gym.make("zerohoi_env:ZeroHOI/BoxHold-v0")``, which performs the import. Entry points are
+``gym.register_envs(zerohoi_env)`` followed by ``gym.make("ZeroHOI/BoxHold-v1")`` works, as does
+``gym.make("zerohoi_env:ZeroHOI/BoxHold-v1")``, which performs the import. Entry points are
 strings and bundles are read only as far as their header, so registering imports neither MuJoCo
 nor the env module.
 
@@ -19,20 +20,29 @@ from zerohoi_env.task_index import TaskFormatError, TaskHeader, list_tasks
 
 ENTRY_POINT = "zerohoi_env.envs.track:HOITrackEnv"
 NAMESPACE = "ZeroHOI"
-VERSION = 0
+VERSION = 1
 TRACK_ID = f"{NAMESPACE}/Track-v{VERSION}"
 """The id that takes any task: ``gym.make(TRACK_ID, task="name, bundle folder or TaskBundle")``."""
 
 
-def task_env_id(name: str) -> str:
-    """The registered id of a named task, ``ZeroHOI/<Name>-v<VERSION>``."""
-    return f"{NAMESPACE}/{name}-v{VERSION}"
+ENV_VERSIONS = (0, 1)
+"""Every registered version; ``HOITrackEnv(version=...)`` maps each to its settings."""
+
+
+def track_id(version: int = VERSION) -> str:
+    """``ZeroHOI/Track-v<version>``."""
+    return f"{NAMESPACE}/Track-v{version}"
+
+
+def task_env_id(name: str, version: int = VERSION) -> str:
+    """The registered id of a named task, ``ZeroHOI/<Name>-v<version>``."""
+    return f"{NAMESPACE}/{name}-v{version}"
 
 
 def register_envs() -> list[str]:
-    """Register :data:`TRACK_ID` and ``ZeroHOI/<Name>-v<VERSION>`` for every bundle of
-    :func:`zerohoi_env.tasks.list_tasks` (built-ins and ``ZEROHOI_TASK_PATH`` ones) not yet
-    registered.
+    """Register ``ZeroHOI/Track-vN`` and ``ZeroHOI/<Name>-vN`` for every version of
+    :data:`ENV_VERSIONS` and every bundle of :func:`zerohoi_env.tasks.list_tasks` (built-ins and
+    ``ZEROHOI_TASK_PATH`` ones) not yet registered.
 
     A task id's ``max_episode_steps`` is its reference length minus one: the number of policy
     steps from the first frame to the last. Returns the ids registered by this call.
@@ -40,33 +50,41 @@ def register_envs() -> list[str]:
     from gymnasium.envs.registration import register, registry
 
     added = []
-    if TRACK_ID not in registry:
-        register(id=TRACK_ID, entry_point=ENTRY_POINT)
-        added.append(TRACK_ID)
+    for version in ENV_VERSIONS:
+        if track_id(version) not in registry:
+            register(id=track_id(version), entry_point=ENTRY_POINT, kwargs={"version": version})
+            added.append(track_id(version))
     for name, path in list_tasks().items():
-        env_id = task_env_id(name)
-        if env_id in registry:
+        if all(task_env_id(name, v) in registry for v in ENV_VERSIONS):
             continue
         try:
             num_frames = TaskHeader.read(path).num_frames
         except TaskFormatError:
             num_frames = None  # an unreadable bundle fails with its own message at make() time
-        register(
-            id=env_id,
-            entry_point=ENTRY_POINT,
-            kwargs={"task": str(path)},
-            max_episode_steps=None if num_frames is None else max(num_frames - 1, 1),
-        )
-        added.append(env_id)
+        for version in ENV_VERSIONS:
+            env_id = task_env_id(name, version)
+            if env_id in registry:
+                continue
+            register(
+                id=env_id,
+                entry_point=ENTRY_POINT,
+                kwargs={"task": str(path), "version": version},
+                max_episode_steps=None if num_frames is None else max(num_frames - 1, 1),
+            )
+            added.append(env_id)
     return added
 
 
-def make_env(task, action_mode: str = "residual", init_noise: float = 0.0, render_mode: str | None = None, **kwargs):
-    """``gymnasium.make(TRACK_ID, ...)`` for a task name, a bundle folder or a loaded ``TaskBundle``
-    (passed through, so that a job loads its bundle once)."""
+def make_env(
+    task, action_mode: str = "residual", init_noise: float = 0.0, render_mode: str | None = None, version: int = VERSION, **kwargs
+):
+    """``gymnasium.make("ZeroHOI/Track-v<version>", ...)`` for a task name, a bundle folder or a
+    loaded ``TaskBundle`` (passed through, so that a job loads its bundle once)."""
     import gymnasium
 
+    if version not in ENV_VERSIONS:
+        raise ValueError(f"version: expected one of {ENV_VERSIONS}, got {version!r}")
     register_envs()
     if isinstance(task, (str, os.PathLike, Path)):
         task = str(task)
-    return gymnasium.make(TRACK_ID, task=task, action_mode=action_mode, init_noise=init_noise, render_mode=render_mode, **kwargs)
+    return gymnasium.make(track_id(version), task=task, action_mode=action_mode, init_noise=init_noise, render_mode=render_mode, **kwargs)

@@ -1,7 +1,8 @@
 """``HOITrackEnv``: a PD-controlled MuJoCo humanoid tracks a TaskBundle's human and object reference.
 
-The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v0", task=...)``
-or ``gymnasium.make("ZeroHOI/<Name>-v0")`` after ``import zerohoi_env`` (which registers the ids).
+The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v1", task=...)``
+or ``gymnasium.make("ZeroHOI/<Name>-v1")`` after ``import zerohoi_env`` (which registers the ids;
+``-v0`` is the rigid-hand first release, kept for the policies trained on it).
 """
 
 from __future__ import annotations
@@ -25,12 +26,23 @@ from zerohoi_env.envs.constants import (
     UNSTABLE,
     obs_layout,
 )
+from zerohoi_env.envs.registration import ENV_VERSIONS, VERSION
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.sim.contacts import object_forces
+from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
 from zerohoi_env.sim.model import SimConfig, build_task_model
 from zerohoi_env.sim.reference import hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import NUM_BODIES
 from zerohoi_env.tasks import TaskBundle
+
+
+def version_defaults(version: int) -> tuple[SimConfig, FeedforwardConfig | None]:
+    """The physics and the residual base's feedforward of env version ``version``."""
+    if version == 0:
+        return SimConfig(), None
+    if version == 1:
+        return SimConfig.v1(), FeedforwardConfig()
+    raise ValueError(f"version: expected one of {ENV_VERSIONS}, got {version!r}")
 
 
 @dataclass(frozen=True)
@@ -54,6 +66,7 @@ class HOITrackEnv(gym.Env):
     intrinsic Euler axes, mapped to the position actuators' targets each 30 Hz step:
 
     * ``action_mode="residual"`` (default): target = reference hinge angles of the next frame
+      (v1: plus the feedforward offsets of :mod:`zerohoi_env.sim.feedforward`, ``feedforward``)
       + ``residual_scale_rad`` (0.5) * a. The zero action plays the reference back through the
       PD controllers (the ``pd-playback`` baseline), which gives PPO a sensible starting policy;
       that is why it is the default.
@@ -92,11 +105,12 @@ class HOITrackEnv(gym.Env):
 
     ``zerohoi_env.envs.constants.OBS_SLICES`` maps each name to its slice.
 
-    **Articulated hands** (opt-in preview of the next version: ``sim_config=SimConfig(fingers=True)``):
+    **Articulated hands** (v1; ``SimConfig.v1()``):
     the action and the three joint blocks of the observation gain the 42 finger hinges after the
     body's 69 (``Box(-1, 1, (111,))``, 470 values; ``env.obs_layout``), whose residual base is the
     bundle's finger PD targets (:attr:`~zerohoi_env.tasks.TaskBundle.finger_targets`: the squeezed
-    grip on contact frames). The reward is unchanged (the paper tracks the body skeleton only);
+    grip on contact frames), while the observation's ``target_joint_angles`` hold the reference's own
+    finger pose (``hand_rot``). The reward is unchanged (the paper tracks the body skeleton only);
     ``rollout_motion()`` carries ``hand_rot``.
 
     Body positions, rotations, angular velocities and contact forces are MuJoCo's values at the
@@ -130,6 +144,12 @@ class HOITrackEnv(gym.Env):
 
     * v0: the first release: 24-body capsule humanoid with rigid hands, 69 hinges, the 344-value
       observation above, the paper's product reward, ``implicit`` 1/150 s x 5 substeps.
+    * v1: the articulated hands (111 actions, 470 observations), their physics
+      (:meth:`SimConfig.v1`: ``implicitfast`` with the PD damping in the joints, about v0's cost
+      per step although the body has 42 more hinges) and the feedforward residual base
+      (``FeedforwardConfig()``: velocity lead, arm inverse dynamics, the grip's carry and
+      squeeze forces), so that the zero action holds the object. Reward and termination unchanged. v0 stays registered for the PPO policies
+      trained on it; :data:`zerohoi_env.envs.registration.ENV_VERSIONS` holds each version's settings.
 
     Args:
         task: a registered task name, a bundle folder, or a loaded ``TaskBundle``.
@@ -138,6 +158,9 @@ class HOITrackEnv(gym.Env):
         reward_weights, sim_config, track_config: override the defaults of
             :class:`zerohoi_env.rewards.RewardWeights`, :class:`zerohoi_env.sim.model.SimConfig`
             and :class:`TrackConfig`.
+        feedforward: added to the residual base (None: the version's; v0 has none).
+        version: the env version whose settings fill ``sim_config`` and ``feedforward`` when
+            they are not given (:func:`version_defaults`; the registered ids pass theirs).
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 30}
@@ -153,6 +176,8 @@ class HOITrackEnv(gym.Env):
         reward_weights: rw.RewardWeights | None = None,
         sim_config: SimConfig | None = None,
         track_config: TrackConfig | None = None,
+        feedforward: FeedforwardConfig | None = None,
+        version: int = VERSION,
         width: int = 480,
         height: int = 360,
     ):
@@ -174,7 +199,10 @@ class HOITrackEnv(gym.Env):
         self.render_mode = render_mode
         self.reward_mode = reward_mode
         self.weights = reward_weights or rw.RewardWeights()
-        self.sim_config = sim_config or SimConfig()
+        default_sim, default_feedforward = version_defaults(version)
+        self.version = version
+        self.sim_config = sim_config or default_sim
+        feedforward = feedforward or default_feedforward
         self.track_config = track_config or TrackConfig()
         self.width, self.height = int(width), int(height)
 
@@ -218,7 +246,7 @@ class HOITrackEnv(gym.Env):
             ),
             quat=np.concatenate([ref.body_quat, ref.object_quat[:, None]], axis=1),
             mats=np.stack([ref.body_rotmat[:, 0], ref.object_rotmat], axis=1),
-            hinge=np.concatenate([ref.hinge, ref.finger_target], axis=1),
+            hinge=np.concatenate([ref.hinge, ref.finger], axis=1),
         )
         w, tc = self.weights, self.track_config
         self._consts = kernel.StepConstants(
@@ -245,7 +273,15 @@ class HOITrackEnv(gym.Env):
             max_abs_qacc=tc.max_abs_qacc,
         )
         self._scale = tc.residual_scale_rad if action_mode == "residual" else tc.absolute_scale_rad
-        self._base = self._ref.hinge if action_mode == "residual" else np.zeros_like(self._ref.hinge)
+        self.feedforward = feedforward
+        # The observation's targets are the reference pose; the residual base holds the PD
+        # targets: the fingers' squeezed grip (the bundle's finger targets), the body's feedforward.
+        base = np.concatenate([ref.hinge, ref.finger_target], axis=1)
+        if feedforward is not None:
+            hand_contact = (self.bundle.hand_contact["left"], self.bundle.hand_contact["right"])
+            verts = self.reference.object_vertices(self.bundle.object_mesh.vertices)
+            base[:, : s.hinge_qpos.size] += feedforward_offsets(s, ref, verts, hand_contact, feedforward)
+        self._base = base if action_mode == "residual" else np.zeros_like(base)
         self._prev_pos = np.zeros((NUM_BODIES + 1, 3))
         self._prev_vel = np.zeros((NUM_BODIES + 1, 3))
         self._forces = object_forces(self.sim, self.data)  # a view: always the latest sensor values

@@ -9,10 +9,10 @@ form one (T, nb) table computed once per task:
 
 * velocity lead ``(kd / kp) qdot_ref`` (central differences), which cancels the damping lag
   (``kd`` the actuator's ``kv`` or the hinge's damping, :attr:`SimConfig.pd_damping`);
-* inverse dynamics of the upper body (``mj_inverse`` with contacts and dampers off): the torques of the trunk,
-  neck, head and arm hinges that produce the reference accelerations against gravity. The legs
-  are left out: their torques depend on the ground reaction that contact-free inverse dynamics
-  cannot know;
+* inverse dynamics of the arms (``mj_inverse`` with contacts and dampers off): the torques of the
+  arm hinges (collar to hand) that produce the reference accelerations against gravity. The legs
+  and the trunk are left out: their torques depend on the ground reaction that contact-free
+  inverse dynamics cannot know;
 * the grip (:mod:`zerohoi_env.sim.grip`): ``J^T F`` of the palms' carry and squeeze forces.
 """
 
@@ -28,7 +28,7 @@ from zerohoi_env.sim.grip import GripConfig, GripController, carry_load_n, grip_
 from zerohoi_env.sim.model import body_group
 from zerohoi_env.sim.reference import ReferenceArrays
 
-UPPER_BODY_GROUPS = ("Torso", "Spine", "Chest", "Neck", "Head", "Thorax", "Shoulder", "Elbow", "Wrist", "Hand")
+ARM_GROUPS = ("Thorax", "Shoulder", "Elbow", "Wrist", "Hand")
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,12 @@ class FeedforwardConfig:
     velocity_lead: bool = True
     inverse_dynamics: bool = True
     grip: GripConfig = field(default_factory=GripConfig)
+    inverse_dynamics_groups: tuple[str, ...] = ARM_GROUPS
+    """The body groups (``sim.model.KP_KD`` keys) whose hinges get the inverse-dynamics torques:
+    the arms. With the trunk, neck and head too, root-held playback tracks a little better, but
+    with a free root WoodenBoxRaise's zero action falls at step 106 (body deviation) instead of
+    keeping the box within 8.4 cm to the end: trunk torques from contact-free inverse dynamics push
+    against the legs, which have none."""
 
 
 def central_velocity(qvel_forward: np.ndarray) -> np.ndarray:
@@ -74,7 +80,7 @@ def feedforward_offsets(
     want_grip = cfg.grip.enabled and any(hand_contact) and sim.has_object
     if not (cfg.inverse_dynamics or want_grip):
         return out
-    upper = np.array([body_group(m.joint(m.dof_jntid[i]).name.rsplit("_", 1)[0]) in UPPER_BODY_GROUPS for i in sim.hinge_dof])
+    driven = np.array([body_group(m.joint(m.dof_jntid[i]).name.rsplit("_", 1)[0]) in cfg.inverse_dynamics_groups for i in sim.hinge_dof])
     qacc = central_acceleration(ref.qvel, ref.fps)
     wrists = list(hands.WRIST_BODIES)
     active = grip_frames(palm_face_centres(ref.body_pos[:, wrists], ref.body_quat[:, wrists]), object_vertices_m, hand_contact)
@@ -91,7 +97,7 @@ def feedforward_offsets(
             d.qacc[:] = qacc[t]
             mujoco.mj_inverse(m, d)
             if cfg.inverse_dynamics:
-                out[t, upper] += d.qfrc_inverse[sim.hinge_dof][upper] / kp[upper]
+                out[t, driven] += d.qfrc_inverse[sim.hinge_dof][driven] / kp[driven]
             if want_grip:
                 out[t] += grip.offsets(d, t)
     finally:

@@ -126,8 +126,8 @@ class SimConfig:
     impratio: float = 10.0
     fingers: bool = False
     """Articulated hands (:mod:`zerohoi_env.hands`): 15 finger joints per hand (42 PD hinges after
-    the body's 69), a palm box and a tapered forearm instead of the rigid hand blocks. Opt-in until
-    the env's observation and action carry the fingers (the next env version)."""
+    the body's 69), a palm box and a tapered forearm instead of the rigid hand blocks (the v1 env's
+    body, :meth:`v1`)."""
 
     pd_damping: str = "actuator"
     """Where the PD damping ``kd`` lives: ``"actuator"`` (v0) in the position actuator (``kv``),

@@ -48,7 +48,7 @@ def root_held_playback(
     of the 24 body frames from the reference's (MPJPE).
 
     The body's PD targets are the reference hinges plus :func:`feedforward_offsets` (velocity lead,
-    upper-body inverse dynamics, grip forces; ``ff`` turns each off)."""
+    arm inverse dynamics, grip forces; ``ff`` turns each off)."""
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
     ref = prepare_reference(bundle.reference, sim)
     r = bundle.reference

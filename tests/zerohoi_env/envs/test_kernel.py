@@ -1,6 +1,7 @@
 """The compiled step kernel against a numpy re-implementation built on ``zerohoi_env.rewards``:
 the same observation table, reward terms and tracking errors, on simulated states of random
-episodes (contacts, slips and terminations included)."""
+episodes (contacts, slips and terminations included), on every env version (v0's 69 rigid-hand
+hinges, v1's 111 with the fingers and the feedforward residual base)."""
 
 import math
 
@@ -11,10 +12,49 @@ import pytest
 import zerohoi_env.envs  # noqa: F401  (registers the ids)
 from zerohoi_env import rewards as rw
 from zerohoi_env.envs import kernel
-from zerohoi_env.envs.constants import KEY_BODIES, OBS_SIZE
+from zerohoi_env.envs.constants import KEY_BODIES, obs_layout
+from zerohoi_env.envs.registration import ENV_VERSIONS, task_env_id
 from zerohoi_env.envs.track import HOITrackEnv
 from zerohoi_env.sim.contacts import object_forces
+from zerohoi_env.sim.feedforward import feedforward_offsets
 from zerohoi_env.skeleton import L_HAND, L_WRIST, NUM_BODIES, R_HAND, R_WRIST
+
+
+def obs_size(env: HOITrackEnv) -> int:
+    """The observation length of the env's layout."""
+    return sum(size for _, size in obs_layout(env.num_actuated))
+
+
+def actuated_qpos_dof(env: HOITrackEnv) -> tuple[np.ndarray, np.ndarray]:
+    """qpos and dof addresses of the PD hinges the action drives: the body's, then the fingers'."""
+    s = env.sim
+    return np.concatenate([s.hinge_qpos, s.finger_qpos]).astype(np.int64), np.concatenate([s.hinge_dof, s.finger_dof]).astype(np.int64)
+
+
+def reference_targets(env: HOITrackEnv) -> np.ndarray:
+    """(T, n) PD targets of the actuated hinges: the body's reference angles, then the fingers'
+    targets (the bundle's squeezed grip)."""
+    return np.concatenate([env.ref.hinge, env.ref.finger_target], axis=1)
+
+
+def reference_angles(env: HOITrackEnv) -> np.ndarray:
+    """(T, n) reference angles of the actuated hinges (the observation's targets): the body's,
+    then the reference's own finger pose."""
+    return np.concatenate([env.ref.hinge, env.ref.finger], axis=1)
+
+
+def numpy_base(env: HOITrackEnv) -> np.ndarray:
+    """(T, n) the residual base: the reference targets plus, where the env has a feedforward, its
+    offsets on the body hinges; zero in absolute mode."""
+    base = reference_targets(env)
+    if env.action_mode == "absolute":
+        return np.zeros_like(base)
+    if env.feedforward is not None:
+        b = env.bundle
+        verts = env.reference.object_vertices(b.object_mesh.vertices)
+        hand_contact = (b.hand_contact["left"], b.hand_contact["right"])
+        base[:, : env.sim.hinge_qpos.size] += feedforward_offsets(env.sim, env.ref, verts, hand_contact, env.feedforward)
+    return base
 
 
 def numpy_observation(env: HOITrackEnv, pos, vel, angvel) -> np.ndarray:
@@ -31,7 +71,8 @@ def numpy_observation(env: HOITrackEnv, pos, vel, angvel) -> np.ndarray:
         return (np.atleast_2d(v) @ heading).ravel()
 
     forces = object_forces(env.sim, d)
-    hinge = d.qpos[env.sim.hinge_qpos]
+    qpos_adr, dof_adr = actuated_qpos_dof(env)
+    hinge = d.qpos[qpos_adr]
     ref_pos = np.concatenate([ref.body_pos[nxt], ref.object_pos[nxt][None]])
     ref_mats = np.stack([ref.body_rotmat[nxt, 0], ref.object_rotmat[nxt]])
     parts = [
@@ -49,8 +90,8 @@ def numpy_observation(env: HOITrackEnv, pos, vel, angvel) -> np.ndarray:
         local(ref_pos[:NUM_BODIES] - pos[:NUM_BODIES]),
         local(ref_pos[NUM_BODIES] - pos[NUM_BODIES]),
         hinge,
-        d.qvel[env.sim.hinge_dof],
-        ref.hinge[nxt] - hinge,
+        d.qvel[dof_adr],
+        reference_angles(env)[nxt] - hinge,
         (mats[0].T @ ref_mats[0])[:, :2].ravel(),
         (mats[1].T @ ref_mats[1])[:, :2].ravel(),
         [t / last],
@@ -81,10 +122,18 @@ def numpy_terms(env: HOITrackEnv, action, pos, vel, prev_vel) -> dict[str, float
     }
 
 
+@pytest.mark.parametrize("version", ENV_VERSIONS)
 @pytest.mark.parametrize("task", ["BoxHold", "MicrophoneSpeak"])
 @pytest.mark.parametrize("action_mode", ["residual", "absolute"])
-def test_kernel_matches_numpy_on_simulated_episodes(task, action_mode):
-    env = HOITrackEnv(task=task, action_mode=action_mode)
+def test_kernel_matches_numpy_on_simulated_episodes(task, action_mode, version):
+    env = HOITrackEnv(task=task, action_mode=action_mode, version=version)
+    n = env.action_space.shape[0]
+    assert obs_size(env) == env.observation_space.shape[0]
+    base = numpy_base(env)
+    np.testing.assert_allclose(env._base, base, rtol=0, atol=1e-12)
+    if version >= 1 and action_mode == "residual":
+        assert np.abs(base[:, : env.sim.hinge_qpos.size] - env.ref.hinge).max() > 1e-3, "v1's residual base has the feedforward offsets"
+    scale_rad = env.track_config.residual_scale_rad if action_mode == "residual" else env.track_config.absolute_scale_rad
     ids = np.append(env.sim.body_ids, env.sim.object_body)
     rng = np.random.default_rng(3)
     scale = 0.3 if action_mode == "residual" else 0.05
@@ -94,8 +143,11 @@ def test_kernel_matches_numpy_on_simulated_episodes(task, action_mode):
     np.testing.assert_allclose(obs, numpy_observation(env, pos, vel, env.data.cvel[ids, :3]), rtol=0, atol=2e-6)
     seen_end = 0
     for _ in range(120):
-        action = (scale * rng.standard_normal(69)).astype(np.float32)
+        action = (scale * rng.standard_normal(n)).astype(np.float32)
+        t = env._t + 1
         obs, reward, terminated, truncated, info = env.step(action)
+        if not info["sim_unstable"]:  # the PD targets this step set (an unstable step leaves the state reset)
+            np.testing.assert_allclose(env.data.ctrl, base[t] + scale_rad * np.clip(action.astype(np.float64), -1, 1), rtol=0, atol=1e-12)
         new_pos = env.data.xpos[ids].copy()
         new_vel = (new_pos - pos) * env.ref.fps
         expected = numpy_terms(env, action, new_pos, new_vel, vel)
@@ -112,25 +164,27 @@ def test_kernel_matches_numpy_on_simulated_episodes(task, action_mode):
     assert seen_end >= 1, "the episodes should include an ending (a reset state) to cover it"
 
 
-def test_set_targets_clips_and_returns_the_clipped_norm():
+@pytest.mark.parametrize("n", [69, 111])
+def test_set_targets_clips_and_returns_the_clipped_norm(n):
     rng = np.random.default_rng(0)
-    action = rng.uniform(-3, 3, 69).astype(np.float32)
-    base = rng.standard_normal(69)
-    ctrl = np.empty(69)
+    action = rng.uniform(-3, 3, n).astype(np.float32)
+    base = rng.standard_normal(n)
+    ctrl = np.empty(n)
     norm = kernel.set_targets(ctrl, action, base, 0.5)
     clipped = np.clip(action.astype(np.float64), -1, 1)
     np.testing.assert_allclose(ctrl, base + 0.5 * clipped, rtol=0, atol=1e-15)
     assert norm == pytest.approx(np.linalg.norm(clipped), rel=1e-12)
 
 
-def test_non_finite_acceleration_is_reported_unstable_and_changes_nothing():
-    env = HOITrackEnv(task="BoxHold")
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_non_finite_acceleration_is_reported_unstable_and_changes_nothing(version):
+    env = HOITrackEnv(task="BoxHold", version=version)
     env.reset(seed=0)
     d = env.data
     prev = env._prev_pos.copy()
     qacc = d.qacc.copy()
     qacc[3] = np.nan
-    obs = np.zeros(OBS_SIZE, np.float32)
+    obs = np.zeros(obs_size(env), np.float32)
     status, *terms = kernel.post_step(
         obs,
         env._consts,
@@ -155,20 +209,26 @@ def test_non_finite_acceleration_is_reported_unstable_and_changes_nothing():
     assert not obs.any() and np.array_equal(env._prev_pos, prev) and not env._qpos_log[1].any()
 
 
-@pytest.mark.parametrize("bad", [np.zeros(68), np.zeros((69, 1)), [0.0] * 70])
-def test_a_wrongly_shaped_action_is_a_value_error(bad):
-    env = gym.make("ZeroHOI/BoxHold-v0").unwrapped
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+@pytest.mark.parametrize(
+    "bad", [lambda n: np.zeros(n - 1), lambda n: np.zeros((n, 1)), lambda n: [0.0] * (n + 1)], ids=["short", "2d", "long"]
+)
+def test_a_wrongly_shaped_action_is_a_value_error(bad, version):
+    env = gym.make(task_env_id("BoxHold", version)).unwrapped
+    n = env.action_space.shape[0]
     env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"action: expected shape \(69,\)"):
-        env.step(bad)
+    with pytest.raises(ValueError, match=rf"action: expected shape \({n},\)"):
+        env.step(bad(n))
 
 
-def test_integer_and_list_actions_are_taken_as_floats():
-    env = HOITrackEnv(task="BoxHold")
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_integer_and_list_actions_are_taken_as_floats(version):
+    env = HOITrackEnv(task="BoxHold", version=version)
+    n = env.action_space.shape[0]
     env.reset(seed=0)
-    a = env.step(np.zeros(69, dtype=np.int64))
+    a = env.step(np.zeros(n, dtype=np.int64))
     env.reset(seed=0)
-    b = env.step([0.0] * 69)
+    b = env.step([0.0] * n)
     np.testing.assert_array_equal(a[0], b[0])
     assert a[1] == b[1]
 
@@ -191,15 +251,17 @@ def test_the_kernel_works_where_numba_finds_no_writable_cache_folder():
     assert out[3] == "NullCache"
 
 
-def test_a_nan_action_is_a_value_error_and_the_next_good_action_steps_normally():
-    env = HOITrackEnv(task="BoxHold")
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_a_nan_action_is_a_value_error_and_the_next_good_action_steps_normally(version):
+    env = HOITrackEnv(task="BoxHold", version=version)
+    n = env.action_space.shape[0]
     env.reset(seed=0)
-    bad = np.zeros(69, np.float32)
-    bad[[4, 60]] = np.nan
-    with pytest.raises(ValueError, match=r"action: NaN at indices \[4, 60\]"):
+    bad = np.zeros(n, np.float32)
+    bad[[4, 60, n - 1]] = np.nan
+    with pytest.raises(ValueError, match=rf"action: NaN at indices \[4, 60, {n - 1}\]"):
         env.step(bad)
-    obs, _, terminated, _, info = env.step(np.zeros(69, np.float32))
-    reference = HOITrackEnv(task="BoxHold")
+    obs, _, terminated, _, info = env.step(np.zeros(n, np.float32))
+    reference = HOITrackEnv(task="BoxHold", version=version)
     reference.reset(seed=0)
-    np.testing.assert_array_equal(obs, reference.step(np.zeros(69, np.float32))[0])
+    np.testing.assert_array_equal(obs, reference.step(np.zeros(n, np.float32))[0])
     assert info["frame"] == 1 and not terminated

@@ -1,5 +1,7 @@
 """HOITrackEnv: Gymnasium/SB3 conformance, PD playback, termination, contact rules, determinism,
-rollouts and the golden rollout."""
+rollouts and the golden rollout. The generic rules run on every env version (v0: rigid hands, 69
+actions, 344 observations; v1: articulated hands and the feedforward residual base, 111 and 470);
+the golden rollout is v0's."""
 
 import math
 import os
@@ -13,14 +15,16 @@ import trimesh
 
 import zerohoi_env.envs  # noqa: F401  (registers the ids)
 from zerohoi_env import rotations as rot
-from zerohoi_env.envs.constants import OBS_SIZE, OBS_SLICES, TERMINATIONS
-from zerohoi_env.envs.registration import TRACK_ID, task_env_id
+from zerohoi_env.envs.constants import TERMINATIONS, obs_layout, obs_slices
+from zerohoi_env.envs.registration import ENV_VERSIONS, TRACK_ID, VERSION, task_env_id, track_id
 from zerohoi_env.envs.track import HOITrackEnv, TrackConfig
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, forward_kinematics, rest_pose
 from zerohoi_env.tasks import TaskBundle, TaskFormatError, list_tasks, make_bundle
 
 GOLDEN = Path(__file__).parent / "golden" / "boxhold_30_steps.npz"
+SIZES = {0: (69, 344), 1: (111, 470)}
+"""(action, observation) sizes of each env version."""
 INFO_FLOATS = ("r_body", "r_obj", "r_reg", "r_contact", "mpjpe_m", "object_pos_err_m", "object_rot_err_rad", "label_match")
 
 
@@ -62,20 +66,72 @@ def _lying_bundle():
     return _bundle("Lying", np.array([0.0, 0.0, 0.08]), local, [2.0, 0.0, 0.1], (0.2, 0.2, 0.2), [], ["Pelvis"])
 
 
-@pytest.fixture(scope="module")
-def box_env():
-    env = gym.make("ZeroHOI/BoxHold-v0")
+def zeros(env) -> np.ndarray:
+    """The zero action of ``env``'s action space."""
+    return np.zeros(env.action_space.shape, np.float32)
+
+
+def slices(env) -> dict[str, slice]:
+    """The observation slices of ``env``'s body (69 or 111 actuated hinges)."""
+    return obs_slices(obs_layout(env.unwrapped.num_actuated))
+
+
+@pytest.fixture(scope="module", params=ENV_VERSIONS, ids=lambda v: f"v{v}")
+def box_env(request):
+    env = gym.make(task_env_id("BoxHold", request.param))
     yield env
     env.close()
 
 
-def test_ids_are_registered_for_every_task():
+def test_ids_are_registered_for_every_task_and_version():
     registry = gym.envs.registration.registry
-    assert TRACK_ID in registry
-    for name, path in list_tasks().items():
-        spec = registry[task_env_id(name)]
-        assert spec.kwargs["task"] == str(path)
-        assert spec.max_episode_steps == TaskBundle.load(path).reference.num_frames - 1
+    assert ENV_VERSIONS == (0, 1) and VERSION == 1 and TRACK_ID == track_id(VERSION) == "ZeroHOI/Track-v1"
+    for version in ENV_VERSIONS:
+        assert registry[track_id(version)].kwargs["version"] == version
+        for name, path in list_tasks().items():
+            spec = registry[task_env_id(name, version)]
+            assert spec.kwargs["task"] == str(path) and spec.kwargs["version"] == version
+            assert spec.max_episode_steps == TaskBundle.load(path).reference.num_frames - 1
+    assert task_env_id("BoxHold") == "ZeroHOI/BoxHold-v1" and task_env_id("BoxHold", 0) == "ZeroHOI/BoxHold-v0"
+
+
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_each_versions_ids_make_its_action_and_observation_sizes(version):
+    n_action, n_obs = SIZES[version]
+    for env in (gym.make(f"ZeroHOI/BoxHold-v{version}"), gym.make(f"ZeroHOI/Track-v{version}", task="BoxHold")):
+        u = env.unwrapped
+        assert u.version == version and u.sim_config.fingers == (version >= 1) and (u.feedforward is not None) == (version >= 1)
+        assert env.action_space.shape == (n_action,) and env.observation_space.shape == (n_obs,)
+        assert u.num_actuated == n_action and u.obs_layout == obs_layout(n_action) and sum(n for _, n in u.obs_layout) == n_obs
+        obs, _ = env.reset(seed=0)
+        assert obs.shape == (n_obs,)
+        env.close()
+    assert HOITrackEnv("BoxHold").version == VERSION  # the class default is the latest version
+
+
+def test_an_unknown_version_is_a_value_error_naming_the_known_ones():
+    from zerohoi_env.envs import make_env
+
+    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1\), got 2"):
+        HOITrackEnv("BoxHold", version=2)
+    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1\), got 2"):
+        make_env("BoxHold", version=2)
+
+
+def _final_object_error(version: int) -> float:
+    env = HOITrackEnv("BoxHold", version=version)
+    env.reset(seed=0)
+    while True:
+        *_, terminated, truncated, info = env.step(zeros(env))
+        assert not terminated, info["termination"]
+        if truncated:
+            return info["object_pos_err_m"]
+
+
+def test_v1s_zero_action_holds_the_box_closer_to_its_reference_than_v0s():
+    # Measured when v1 was made: 3.3 cm (v1) against 10.8 cm (v0) at the last step.
+    v0, v1 = _final_object_error(0), _final_object_error(1)
+    assert v1 < v0 and v1 < 0.06, (v0, v1)
 
 
 def test_importing_the_package_registers_the_ids_without_loading_the_simulator():
@@ -85,7 +141,7 @@ def test_importing_the_package_registers_the_ids_without_loading_the_simulator()
     code = (
         "import sys, gymnasium as gym, zerohoi_env, zerohoi_env.skeleton, zerohoi_env.motion, zerohoi_env.body, zerohoi_env.tasks\n"
         "gym.register_envs(zerohoi_env)\n"
-        "assert 'ZeroHOI/BoxHold-v0' in gym.registry and 'ZeroHOI/Track-v0' in gym.registry\n"
+        "assert all(i in gym.registry for i in ('ZeroHOI/BoxHold-v0', 'ZeroHOI/Track-v0', 'ZeroHOI/BoxHold-v1', 'ZeroHOI/Track-v1'))\n"
         "assert 'mujoco' not in sys.modules and 'zerohoi_env.envs.track' not in sys.modules, 'registration loaded the env'\n"
         "assert 'trimesh' not in sys.modules or 'zerohoi_env.tasks' in sys.modules\n"
     )
@@ -96,36 +152,43 @@ def test_make_env_takes_a_loaded_bundle_as_it_is():
     from zerohoi_env.envs import make_env
 
     bundle = TaskBundle.load("BoxHold")
-    env = make_env(bundle)
-    try:
-        assert env.unwrapped.bundle is bundle
-    finally:
-        env.close()
+    for version, env in ((VERSION, make_env(bundle)), (0, make_env(bundle, version=0))):
+        try:
+            assert env.unwrapped.bundle is bundle and env.unwrapped.version == version
+            assert env.spec.id == track_id(version)
+        finally:
+            env.close()
 
 
-@pytest.mark.parametrize("name", sorted(list_tasks()))
-def test_check_env_on_every_builtin_task(name):
+# v1 on every built-in task, v0 (whose physics the v1 runs cover apart from the hands) on two.
+CHECK_ENV_CASES = [(name, VERSION) for name in sorted(list_tasks())] + [("BoxHold", 0), ("MicrophoneSpeak", 0)]
+
+
+@pytest.mark.parametrize(("name", "version"), CHECK_ENV_CASES)
+def test_check_env_on_every_builtin_task(name, version):
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make(task_env_id(name))
+    env = gym.make(task_env_id(name, version))
     with pytest.warns(UserWarning):  # only the unbounded-observation-space notices
         check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(env.unwrapped, warn=False)
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (OBS_SIZE,) and obs.dtype == np.float32
+    assert obs.shape == (SIZES[version][1],) and obs.dtype == np.float32
+    assert env.action_space.shape == (SIZES[version][0],)
     for _ in range(3):
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert np.isfinite(obs).all() and np.isfinite(reward)
     env.close()
 
 
-def test_track_id_takes_a_task_name_or_path_and_the_documented_options():
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_track_id_takes_a_task_name_or_path_and_the_documented_options(version):
     path = list_tasks()["BoxHold"]
-    env = gym.make(TRACK_ID, task=str(path), action_mode="absolute", init_noise=0.01, random_start=True, reward_mode="sum")
+    env = gym.make(track_id(version), task=str(path), action_mode="absolute", init_noise=0.01, random_start=True, reward_mode="sum")
     obs, info = env.reset(seed=1)
     assert 0 <= info["frame"] < env.unwrapped.reference.num_frames - 1
-    assert obs[OBS_SLICES["progress"]][0] == pytest.approx(info["frame"] / (env.unwrapped.reference.num_frames - 1))
+    assert obs[slices(env)["progress"]][0] == pytest.approx(info["frame"] / (env.unwrapped.reference.num_frames - 1))
     assert env.unwrapped.bundle.name == "BoxHold"
     with pytest.raises(ValueError, match="action_mode"):
         HOITrackEnv(task="BoxHold", action_mode="delta")
@@ -140,10 +203,10 @@ def test_pd_playback_of_the_standing_hold_stays_standing(box_env):
     ref = box_env.unwrapped.reference
     steps = 0
     while True:
-        obs, reward, terminated, truncated, info = box_env.step(np.zeros(69, np.float32))
+        obs, reward, terminated, truncated, info = box_env.step(zeros(box_env))
         steps += 1
         assert not terminated, info["termination"]
-        assert abs(obs[OBS_SLICES["root_height"]][0] - ref.root_pos[info["frame"], 2]) < 0.05
+        assert abs(obs[slices(box_env)["root_height"]][0] - ref.root_pos[info["frame"], 2]) < 0.05
         assert info["mpjpe_m"] < 0.1
         assert set(INFO_FLOATS) <= set(info) and all(isinstance(info[k], float) for k in INFO_FLOATS)
         assert info["sim_unstable"] is False and info["termination"] == ""
@@ -152,22 +215,26 @@ def test_pd_playback_of_the_standing_hold_stays_standing(box_env):
     assert steps == ref.num_frames - 1
 
 
-def test_observation_targets_are_zero_when_the_state_is_the_reference():
-    env = HOITrackEnv(task="BoxHold")
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_observation_targets_are_zero_when_the_state_is_the_reference(version):
+    env = HOITrackEnv(task="BoxHold", version=version)
     obs, _ = env.reset(seed=0)
+    sl = obs_slices(env.obs_layout)
+    assert sl == slices(env) and sl["target_joint_angles"].stop - sl["target_joint_angles"].start == env.num_actuated
     # BoxHold stands still, so the next frame's reference equals the initial state.
     for key in ("target_body_pos", "target_joint_angles", "target_object_pos"):
-        np.testing.assert_allclose(obs[OBS_SLICES[key]], 0.0, atol=1e-5)
-    np.testing.assert_allclose(obs[OBS_SLICES["target_root_rot6d"]], [1, 0, 0, 1, 0, 0], atol=1e-6)
-    assert obs[OBS_SLICES["root_height"]][0] == pytest.approx(env.reference.root_pos[0, 2], abs=1e-6)
+        np.testing.assert_allclose(obs[sl[key]], 0.0, atol=1e-5)
+    np.testing.assert_allclose(obs[sl["target_root_rot6d"]], [1, 0, 0, 1, 0, 0], atol=1e-6)
+    assert obs[sl["root_height"]][0] == pytest.approx(env.reference.root_pos[0, 2], abs=1e-6)
 
 
-def test_hand_on_object_counts_and_foot_on_floor_does_not():
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_hand_on_object_counts_and_foot_on_floor_does_not(version):
     feet = ["L_Ankle", "R_Ankle", "L_Toe", "R_Toe"]
-    env = HOITrackEnv(task=_hand_on_box_bundle(contact=["L_Wrist"], separate=feet))
+    env = HOITrackEnv(task=_hand_on_box_bundle(contact=["L_Wrist"], separate=feet), version=version)
     env.reset(seed=0)
     for _ in range(20):
-        _, _, terminated, _, info = env.step(np.zeros(69, np.float32))
+        _, _, terminated, _, info = env.step(zeros(env))
         assert not terminated
     forces = env.rollout_motion().contact_forces[-1]
     hand = forces[BODY_INDEX["L_Wrist"]] + forces[BODY_INDEX["L_Hand"]]
@@ -175,10 +242,10 @@ def test_hand_on_object_counts_and_foot_on_floor_does_not():
     assert np.abs(forces[[BODY_INDEX[f] for f in feet]]).max() == 0.0
     assert info["r_contact"] == 1.0 and info["label_match"] == 1.0
     # The same scene labelled "the left ankle touches the object": the floor contact is not it.
-    env2 = HOITrackEnv(task=_hand_on_box_bundle(contact=["L_Ankle"], separate=[]))
+    env2 = HOITrackEnv(task=_hand_on_box_bundle(contact=["L_Ankle"], separate=[]), version=version)
     env2.reset(seed=0)
     for _ in range(20):
-        _, _, _, _, info2 = env2.step(np.zeros(69, np.float32))
+        _, _, _, _, info2 = env2.step(zeros(env2))
     assert info2["r_contact"] == pytest.approx(math.exp(-3.0)) and info2["label_match"] == 0.0
 
 
@@ -188,44 +255,48 @@ def _teleported_step(env, root_shift=(0.0, 0.0, 0.0), object_shift=(0.0, 0.0, 0.
     d.qpos[env.unwrapped.sim.root_qpos[:3]] += root_shift
     d.qpos[env.unwrapped.sim.object_qpos[:3]] += object_shift
     mujoco.mj_forward(env.unwrapped.model, d)
-    result = env.step(np.zeros(69, np.float32))
+    result = env.step(zeros(env))
     assert result[-1]["termination"] in ("", *TERMINATIONS.values())
     return result
 
 
-def test_termination_at_half_a_metre_of_body_deviation():
-    env = HOITrackEnv(task="BoxHold")
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_termination_at_half_a_metre_of_body_deviation(version):
+    env = HOITrackEnv(task="BoxHold", version=version)
     *_, terminated, _, info = _teleported_step(env, root_shift=(0.0, 0.45, 0.0), object_shift=(0.0, 0.45, 0.0))
     assert not terminated and 0.4 < info["mpjpe_m"] < 0.5
     *_, terminated, _, info = _teleported_step(env, root_shift=(0.0, 0.55, 0.0), object_shift=(0.0, 0.55, 0.0))
     assert terminated and info["termination"] == "body_deviation"
 
 
-def test_termination_when_the_object_leaves_its_reference():
-    env = HOITrackEnv(task="BoxHold")
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_termination_when_the_object_leaves_its_reference(version):
+    env = HOITrackEnv(task="BoxHold", version=version)
     *_, terminated, _, info = _teleported_step(env, object_shift=(0.6, 0.0, 0.0))
     assert terminated and info["termination"] == "object_deviation" and info["object_pos_err_m"] > 0.5
 
 
-def test_fall_rule_low_body_touching_the_floor():
-    env = HOITrackEnv(task=_lying_bundle())
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_fall_rule_low_body_touching_the_floor(version):
+    env = HOITrackEnv(task=_lying_bundle(), version=version)
     env.reset(seed=0)
-    *_, terminated, _, info = env.step(np.zeros(69, np.float32))
+    *_, terminated, _, info = env.step(zeros(env))
     assert terminated and info["termination"] == "fall"
     assert info["mpjpe_m"] < 0.1  # it is the fall rule, not the deviation rule, that fired
 
 
-def test_unstable_simulation_ends_the_episode_without_raising():
-    env = HOITrackEnv(task="BoxHold")
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_unstable_simulation_ends_the_episode_without_raising(version):
+    env = HOITrackEnv(task="BoxHold", version=version)
     env.reset(seed=0)
     env.data.qvel[6] = np.nan
-    obs, reward, terminated, truncated, info = env.step(np.zeros(69, np.float32))
+    obs, reward, terminated, truncated, info = env.step(zeros(env))
     assert terminated and info["sim_unstable"] is True and info["termination"] == "unstable"
     assert np.isfinite(obs).all() and reward == 0.0
 
 
 def _run(env, actions, seed):
-    """Observations (n+1, 344), rewards (n,) and the float info terms (n, 8) of an episode."""
+    """Observations (n+1, obs size), rewards (n,) and the float info terms (n, 8) of an episode."""
     obs, _ = env.reset(seed=seed)
     out, rewards, terms = [obs], [], []
     for a in actions:
@@ -238,42 +309,48 @@ def _run(env, actions, seed):
     return np.array(out), np.array(rewards), np.array(terms)
 
 
-def test_same_seed_and_actions_are_bit_identical_and_the_seed_matters():
-    actions = (0.05 * np.random.default_rng(5).uniform(-1, 1, (12, 69))).astype(np.float32)
-    a = _run(HOITrackEnv(task="BoxHold", init_noise=0.02), actions, seed=7)
-    b = _run(HOITrackEnv(task="BoxHold", init_noise=0.02), actions, seed=7)
-    c = _run(HOITrackEnv(task="BoxHold", init_noise=0.02), actions, seed=8)
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_same_seed_and_actions_are_bit_identical_and_the_seed_matters(version):
+    n = SIZES[version][0]
+    actions = (0.05 * np.random.default_rng(5).uniform(-1, 1, (12, n))).astype(np.float32)
+    a = _run(HOITrackEnv(task="BoxHold", init_noise=0.02, version=version), actions, seed=7)
+    b = _run(HOITrackEnv(task="BoxHold", init_noise=0.02, version=version), actions, seed=7)
+    c = _run(HOITrackEnv(task="BoxHold", init_noise=0.02, version=version), actions, seed=8)
+    assert len(a[1]) == 12
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x, y)
     assert not np.array_equal(a[0][0], c[0][0])
 
 
-def _golden_actions():
-    """A fixed 30-step sequence: small sinusoids on the leg hinges."""
+def _golden_actions(version: int):
+    """A fixed 30-step sequence: small sinusoids on the leg hinges, zero on the rest (fingers too)."""
     k = np.arange(30)[:, None]
     j = np.arange(69)[None, :]
     legs = np.zeros(69)
     for b in ("L_Hip", "R_Hip", "L_Knee", "R_Knee", "L_Ankle", "R_Ankle", "L_Toe", "R_Toe"):
         i = BODY_INDEX[b] - 1
         legs[3 * i : 3 * i + 3] = 1.0
-    return (0.03 * np.sin(0.2 * k + 0.7 * j) * legs).astype(np.float32)
+    body = 0.03 * np.sin(0.2 * k + 0.7 * j) * legs
+    return np.pad(body, ((0, 0), (0, SIZES[version][0] - 69))).astype(np.float32)
 
 
-def test_golden_rollout_of_boxhold():
-    # Without the object rule, so that the 30 steps run whatever the (unsqueezed) box does.
-    env = gym.make("ZeroHOI/BoxHold-v0", track_config=TrackConfig(object_termination_distance_m=math.inf))
-    obs, rewards, terms = _run(env, _golden_actions(), seed=0)
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_golden_rollout_of_boxhold(version):
+    # Without the object rule, so that the 30 steps run whatever the box does.
+    golden_file = GOLDEN if version == 0 else GOLDEN.with_name(f"boxhold_30_steps_v{version}.npz")
+    env = gym.make(f"ZeroHOI/BoxHold-v{version}", track_config=TrackConfig(object_termination_distance_m=math.inf))
+    obs, rewards, terms = _run(env, _golden_actions(version), seed=0)
     qpos = env.unwrapped.data.qpos.copy()
     bundle_hash = env.unwrapped.bundle.content_hash()
     if os.environ.get("ZEROHOI_UPDATE_GOLDEN") == "1":
-        GOLDEN.parent.mkdir(exist_ok=True)
-        np.savez(GOLDEN, obs=obs, rewards=rewards, terms=terms, qpos=qpos, bundle_hash=bundle_hash, mujoco=mujoco.__version__)
-    golden = np.load(GOLDEN)
+        golden_file.parent.mkdir(exist_ok=True)
+        np.savez(golden_file, obs=obs, rewards=rewards, terms=terms, qpos=qpos, bundle_hash=bundle_hash, mujoco=mujoco.__version__)
+    golden = np.load(golden_file)
     assert str(golden["bundle_hash"]) == bundle_hash, "BoxHold changed: regenerate with ZEROHOI_UPDATE_GOLDEN=1 after review"
     assert len(rewards) == 30
     made_with = f"golden made with mujoco {golden['mujoco']}, running {mujoco.__version__}"
     np.testing.assert_allclose(obs, golden["obs"], atol=1e-6, err_msg=made_with)
-    # The product reward is tiny here (the box has slipped), so compare it and its terms relatively.
+    # The product reward can be tiny (a box that slipped), so compare it and its terms relatively.
     np.testing.assert_allclose(rewards, golden["rewards"], rtol=1e-6, atol=1e-12, err_msg=made_with)
     np.testing.assert_allclose(terms, golden["terms"], rtol=1e-6, atol=1e-9, err_msg=made_with)
     np.testing.assert_allclose(qpos, golden["qpos"], atol=1e-6, err_msg=made_with)
@@ -282,7 +359,7 @@ def test_golden_rollout_of_boxhold():
 def test_rollout_motion_is_the_simulated_episode(box_env):
     box_env.reset(seed=3)
     for _ in range(10):
-        box_env.step(np.zeros(69, np.float32))
+        box_env.step(zeros(box_env))
     env = box_env.unwrapped
     motion = env.rollout_motion()
     assert motion.num_frames == 11 and motion.fps == 30.0
@@ -295,51 +372,66 @@ def test_rollout_motion_is_the_simulated_episode(box_env):
     np.testing.assert_allclose(motion.object_pos[-1], d.xpos[env.sim.object_body], atol=1e-9)
     assert np.linalg.norm(motion.contact_forces, axis=-1).max() > 1.0  # the arms touch the box
     HOIMotion(**{k: getattr(motion, k) for k in ("fps", "root_pos", "local_rot", "object_pos", "object_rot")})
+    if env.sim_config.fingers:
+        assert motion.hand_rot.shape[0] == 11
+    else:
+        assert motion.hand_rot is None
 
 
-@pytest.mark.parametrize("mode", ["sync", "async"])
-def test_make_vec_runs_100_steps(mode):
-    envs = gym.make_vec("ZeroHOI/BoxHold-v0", num_envs=2, vectorization_mode=mode)
+@pytest.mark.parametrize(("mode", "version"), [("sync", 0), ("sync", 1), ("async", 1)])
+def test_make_vec_runs_100_steps(mode, version):
+    envs = gym.make_vec(task_env_id("BoxHold", version), num_envs=2, vectorization_mode=mode)
+    assert envs.action_space.shape == (2, SIZES[version][0])
     envs.reset(seed=0)
     for _ in range(100):
         obs, rewards, terminated, truncated, infos = envs.step(envs.action_space.sample())
-    assert obs.shape == (2, OBS_SIZE) and np.isfinite(obs).all()
+    assert obs.shape == (2, SIZES[version][1]) and np.isfinite(obs).all()
     envs.close()
 
 
-def _make_boxhold():
+def _make_boxhold_v0():
+    return gym.make(task_env_id("BoxHold", 0))
 
-    return gym.make("ZeroHOI/BoxHold-v0")
+
+def _make_boxhold_v1():
+    return gym.make(task_env_id("BoxHold", 1))
 
 
-def test_sb3_subproc_vec_env_runs_100_steps():
+@pytest.mark.parametrize("version", ENV_VERSIONS)
+def test_sb3_subproc_vec_env_runs_100_steps(version):
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    venv = SubprocVecEnv([_make_boxhold, _make_boxhold], start_method="fork")
+    make = {0: _make_boxhold_v0, 1: _make_boxhold_v1}[version]
+    venv = SubprocVecEnv([make, make], start_method="fork")
+    assert venv.action_space.shape == (SIZES[version][0],)
     venv.seed(0)
     venv.reset()
     for _ in range(100):
         obs, rewards, dones, infos = venv.step(np.stack([venv.action_space.sample() for _ in range(2)]))
-    assert obs.shape == (2, OBS_SIZE) and np.isfinite(obs).all()
+    assert obs.shape == (2, SIZES[version][1]) and np.isfinite(obs).all()
     venv.close()
 
 
-def test_the_fingered_body_adds_the_finger_hinges_to_action_and_observation():
+def test_v1s_fingered_body_adds_the_finger_hinges_to_v0s_action_and_observation():
     from gymnasium.utils.env_checker import check_env
 
     from zerohoi_env import hands
-    from zerohoi_env.envs.constants import obs_slices
     from zerohoi_env.sim.model import SimConfig
 
-    env = HOITrackEnv("BoxHold", sim_config=SimConfig(fingers=True))
-    n = 69 + hands.NUM_FINGER_DOFS
-    assert env.action_space.shape == (n,) and env.observation_space.shape == (OBS_SIZE + 3 * hands.NUM_FINGER_DOFS,)
+    v0 = HOITrackEnv("BoxHold", version=0)
+    env = HOITrackEnv("BoxHold", version=1)
+    n = v0.action_space.shape[0] + hands.NUM_FINGER_DOFS
+    assert env.action_space.shape == (n,) and env.observation_space.shape == (v0.observation_space.shape[0] + 3 * hands.NUM_FINGER_DOFS,)
+    # v0 with the fingered body (the preview before v1): the same spaces, without v1's feedforward.
+    preview = HOITrackEnv("BoxHold", version=0, sim_config=SimConfig(fingers=True))
+    assert preview.action_space == env.action_space and preview.observation_space == env.observation_space
+    assert preview.feedforward is None and env.feedforward is not None
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=0)
     joints = obs_slices(env.obs_layout)["joint_angles"]
     # The reset state is the reference's first frame: the relaxed hand's finger angles (BoxHold has no grip).
     relaxed = hands.hand_rot_to_angles(hands.relaxed_hand_rot(1))[0]
-    np.testing.assert_allclose(obs[joints][69:], relaxed, atol=1e-6)
+    np.testing.assert_allclose(obs[joints][env.sim.hinge_qpos.size :], relaxed, atol=1e-6)
     for _ in range(3):
         env.step(np.zeros(n, np.float32))
     motion = env.rollout_motion()

@@ -86,19 +86,21 @@ def _grip_targets(bundle):
 
 
 def test_grip_forces_keep_the_two_handed_box_that_plain_pd_drops(box):
-    """The 4.7 kg box between the palms, root held: held for the whole clip with the feedforward,
-    lost early without the grip term (the issue's 5 cm band)."""
-    if box.grip is None:
-        pytest.skip("WoodenBoxRaise was built without finger closure")
+    """The 4.7 kg box between the palms, root held: in the hands' grip (its wrist-frame error
+    within the issue's 5 cm band) for the whole clip with the feedforward, lost early without the
+    grip term."""
+    assert box.grip is not None, "the built-in WoodenBoxRaise carries its finger closure (grip.npz)"
     start, target = _grip_targets(box)
     cfg = SimConfig.v1()
-    with_grip = root_held_playback(box, cfg, start, target)
-    without = root_held_playback(box, cfg, start, target, ff=FeedforwardConfig(grip=GripConfig(enabled=False)))
-    assert held_frames(with_grip) == box.reference.num_frames
-    assert held_frames(without) < box.reference.num_frames // 2
+    num = box.reference.num_frames
+    slip_with, slip_without = np.zeros(num), np.zeros(num)
+    root_held_playback(box, cfg, start, target, slip=slip_with)
+    without = root_held_playback(box, cfg, start, target, slip=slip_without, ff=FeedforwardConfig(grip=GripConfig(enabled=False)))
+    assert held_frames(slip_with) == num
+    assert held_frames(without) < num // 2 and held_frames(slip_without) < num // 2
 
 
-def test_upper_body_inverse_dynamics_cuts_the_root_held_tracking_error(box):
+def test_arm_inverse_dynamics_cuts_the_root_held_tracking_error(box):
     cfg = SimConfig()
     off = FeedforwardConfig(velocity_lead=False, inverse_dynamics=False, grip=GripConfig(enabled=False))
     on = FeedforwardConfig(velocity_lead=False, inverse_dynamics=True, grip=GripConfig(enabled=False))
@@ -106,4 +108,12 @@ def test_upper_body_inverse_dynamics_cuts_the_root_held_tracking_error(box):
     root_held_playback(box, cfg, ff=off, body_err=err_off)
     root_held_playback(box, cfg, ff=on, body_err=err_on)
     # The first 20 frames, before the box (dropped either way without grip) can hit the arms.
-    assert np.nanmean(err_on[1:20]) < 0.7 * np.nanmean(err_off[1:20])
+    assert np.nanmean(err_on[1:20]) < 0.9 * np.nanmean(err_off[1:20])
+
+
+def test_a_single_hand_carries_the_moment_of_an_off_centre_load():
+    from zerohoi_env.sim.grip import carry_moment
+
+    # A 1 kg pole held at its end, its centre of mass 0.5 m further along +x: by hand,
+    # M = (0.5, 0, 0) x (0, 0, 9.81) = (0, -4.905, 0) N m, which turns the pole's far end up.
+    np.testing.assert_allclose(carry_moment([0.0, 0.0, 1.0], [0.5, 0.0, 1.0], [0.0, 0.0, G]), [0.0, -0.5 * G, 0.0])
