@@ -76,6 +76,11 @@ class BuildConfig:
     """Close the holding hands' fingers onto the object (``hand_rot`` in the reference, ``grip.npz``)."""
     squeeze_depth_m: float = 0.006
     """How far inside the surface the grip targets put each touching finger (finger_grasp.close_hand)."""
+    finger_keys: str = "middle"
+    """Where the fingers are closed: ``"middle"`` once per hand, at its middle holding frame (the
+    interpolation keeps each holding wrist fixed relative to the object in the hold window, so one
+    closure holds for all of it), or ``"milestones"`` at every milestone that holds (a closure costs
+    10-60 s on one core: "a person lifts a box" took 566 s of its 574 s build in this stage)."""
     max_hulls: int = 12
     allow_no_contact: bool = False
     """Keep (with a loud warning) a reference whose labelled holding hand never touches the object."""
@@ -396,7 +401,10 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
         from reference_builder.finger_grasp import grasp_reference
 
         sides = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
-        g = grasp_reference(reference, mesh, sides, frames, squeeze_depth_m=cfg.squeeze_depth_m)
+        if cfg.finger_keys not in ("middle", "milestones"):
+            raise ValueError(f"finger_keys: expected 'middle' or 'milestones', got {cfg.finger_keys!r}")
+        keys = frames if cfg.finger_keys == "milestones" else ()
+        g = grasp_reference(reference, mesh, sides, keys, squeeze_depth_m=cfg.squeeze_depth_m)
         return reference.replace(hand_rot=g.hand_rot), (g.grip if sides else None), g.provenance
 
     reference, grip, fingers_prov = st.run("fingers", fingers)
