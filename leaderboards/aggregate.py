@@ -83,12 +83,15 @@ class Leaderboard:
                 )
         for m in self.metrics:
             if len(m.definitions) > 1:
-                out.append(f"metric {m.name}: rows mix definitions {', '.join(m.definitions)}")
+                out.append(f"metric {m.name}: rows mix definitions {', '.join(m.definitions)}; not ranked (re-run with --force)")
         return out
 
     def best(self, metric: str, task: str | None = None) -> set[str]:
-        """Methods with the best mean for ``metric`` (overall when task is None)."""
+        """Methods with the best mean for ``metric`` (overall when task is None); none when the
+        metric's rows mix definitions (``IV@zerohoi-hand-v1`` and ``-v2`` values are not comparable)."""
         meta = self.meta(metric)
+        if len(meta.definitions) > 1:
+            return set()
         cells = {m: (self.overall.get((m, metric)) if task is None else self.per_task.get((m, task, metric))) for m in self.methods}
         means = {m: c.mean for m, c in cells.items() if c is not None and c.mean is not None}
         if len(means) < 2 or len(set(means.values())) == 1:

@@ -87,6 +87,25 @@ def test_mixed_bundle_versions_are_flagged():
     assert "> warning: task Lift" in report.markdown(board)
 
 
+def test_a_metric_whose_rows_mix_definitions_is_not_ranked():
+    # pd-playback has the better IV under v1 (0.5 against ppo's 9.0 cm^3 under v2); mixing the two
+    # definitions must neither bold a method nor hide the warning.
+    rows = _rows() + [
+        ResultRow(2, "ppo", task, seed, metric, value, unit, definition, hib, "hash-" + "0" * 12)
+        for task in ("BoxHold", "Lift")
+        for seed in (0, 1)
+        for metric, value, unit, definition, hib in (
+            ("FS", 0.1, "mm/frame", "FS@chois-v1", False),
+            ("IV", 9.0, "cm^3", "IV@zerohoi-hand-v2", False),
+            ("CP", 99.0, "%", "CP@chois-v1", True),
+        )
+    ]
+    board = aggregate.build(rows)
+    assert board.best("IV") == set() and board.best("IV", "Lift") == set()
+    assert board.best("FS") == {"ppo"}  # a metric with one definition is still ranked
+    assert any("metric IV: rows mix definitions IV@zerohoi-hand-v1, IV@zerohoi-hand-v2; not ranked" in w for w in board.warnings())
+
+
 def _browser():
     executable = shutil.which("chromium")
     if executable is None:
