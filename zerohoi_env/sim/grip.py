@@ -7,8 +7,10 @@ controller (Khatib's operational-space statics, ``tau = J^T F``) on top of the P
 * each palm in contact pushes on the object with its share of ``m (a_ref - g)``, the force that
   carries the object along its reference path (weight plus acceleration);
 * two palms that face each other also squeeze along the line between them, by the normal force
-  that lets friction carry the tangential load ``safety`` times over; a single palm also exerts
-  the load's moment about it (through the wrist and forearm), as a flag held at its pole's end needs;
+  that lets friction carry the tangential load ``safety`` times over (a single hand's grip is its
+  fingers' closure; giving it the load's moment about the palm as well, ``(com - palm) x F``
+  through the wrist, left FlagWave's zero action 44 cm off its reference instead of 35 and changed
+  no other task, so it is not done);
 * MuJoCo's position actuator applies ``kp (ctrl - q) - kd qdot``, so adding ``tau / kp`` to a
   hinge's target adds exactly ``tau`` to its torque (still clipped by the actuator's force limit).
 
@@ -107,13 +109,6 @@ def hand_forces(palm_m: np.ndarray, normal: np.ndarray, load_n: np.ndarray, cfg:
     return share
 
 
-def carry_moment(palm_m: np.ndarray, com_m: np.ndarray, force_n: np.ndarray) -> np.ndarray:
-    """Moment (3,) in N m a single holding hand must exert on the object (about the palm point)
-    so that its force ``force_n`` at ``palm_m`` does not turn the object about its centre of
-    mass ``com_m``: ``(com - palm) x F`` (a flag held at the end of its pole)."""
-    return np.cross(np.asarray(com_m) - np.asarray(palm_m), np.asarray(force_n))
-
-
 class GripController:
     """Per-step PD-target offsets (nb,) for a :class:`~zerohoi_env.sim.model.SimModel`'s body hinges."""
 
@@ -126,7 +121,6 @@ class GripController:
         nb = sim.hinge_qpos.size
         self.inv_kp = 1.0 / m.actuator_gainprm[:nb, 0]
         self._jac = np.zeros((3, m.nv))
-        self._jacr = np.zeros((3, m.nv))
 
     def offsets(self, data: mujoco.MjData, t: int) -> np.ndarray:
         """Target offsets (nb,) in radians for reference frame ``t`` at the current state ``data``
@@ -142,8 +136,6 @@ class GripController:
         forces = hand_forces(palm, normal, self.load[t], self.cfg)
         tau = np.zeros(self.sim.model.nv)
         for s, p, f in zip(sides, palm, forces):
-            mujoco.mj_jac(self.sim.model, data, self._jac, self._jacr, p, self.wrist[s])
+            mujoco.mj_jac(self.sim.model, data, self._jac, None, p, self.wrist[s])
             tau += self._jac.T @ f
-            if len(sides) == 1:  # one hand also carries the load's moment about the palm
-                tau += self._jacr.T @ carry_moment(p, data.xipos[self.sim.object_body], f)
         return tau[self.sim.hinge_dof] * self.inv_kp

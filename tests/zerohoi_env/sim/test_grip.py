@@ -109,11 +109,3 @@ def test_arm_inverse_dynamics_cuts_the_root_held_tracking_error(box):
     root_held_playback(box, cfg, ff=on, body_err=err_on)
     # The first 20 frames, before the box (dropped either way without grip) can hit the arms.
     assert np.nanmean(err_on[1:20]) < 0.9 * np.nanmean(err_off[1:20])
-
-
-def test_a_single_hand_carries_the_moment_of_an_off_centre_load():
-    from zerohoi_env.sim.grip import carry_moment
-
-    # A 1 kg pole held at its end, its centre of mass 0.5 m further along +x: by hand,
-    # M = (0.5, 0, 0) x (0, 0, 9.81) = (0, -4.905, 0) N m, which turns the pole's far end up.
-    np.testing.assert_allclose(carry_moment([0.0, 0.0, 1.0], [0.5, 0.0, 1.0], [0.0, 0.0, G]), [0.0, -0.5 * G, 0.0])
