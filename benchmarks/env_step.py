@@ -1,4 +1,4 @@
-"""Env step speed of ``ZeroHOI/BoxHold-v0`` against Gymnasium's Humanoid-v5, on one core.
+"""Env step speed of ``ZeroHOI/BoxHold-v1`` (the latest id) against Gymnasium's Humanoid-v5, on one core.
 
 For each env (made with ``gymnasium.make``, default wrappers) it runs random actions (seeded),
 resetting when an episode ends, and times the ``step`` calls alone. Right after each step it
@@ -272,9 +272,10 @@ def main() -> None:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
 
     import zerohoi_env.envs  # noqa: F401  (registers the ZeroHOI ids)
+    from zerohoi_env.envs.registration import VERSION
     from zerohoi_env.sim.model import SimConfig
 
-    ours = measure(f"ZeroHOI/{args.task}-v0", SimConfig().substeps, args.steps, args.repeats)
+    ours = measure(f"ZeroHOI/{args.task}-v{VERSION}", SimConfig.v1().substeps, args.steps, args.repeats)
     probe = gym.make("Humanoid-v5")
     frame_skip = probe.unwrapped.frame_skip
     probe.close()

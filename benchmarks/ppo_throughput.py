@@ -68,7 +68,7 @@ def main() -> None:
         return VecMonitor(SubprocVecEnv([make] * args.n_envs, start_method="forkserver"))
 
     zerohoi_rate = _measure(ours, args.steps, args.repeats)
-    print(f"ZeroHOI/{args.task}-v0  PPO cpu preset, {args.n_envs} workers: {zerohoi_rate:8.1f} env steps/s")
+    print(f"ZeroHOI/{args.task}-v{config.env_version}  PPO cpu preset, {args.n_envs} workers: {zerohoi_rate:8.1f} env steps/s")
     humanoid_rate = _measure(humanoid, args.steps, args.repeats)
     print(f"Humanoid-v5            PPO cpu preset, {args.n_envs} workers: {humanoid_rate:8.1f} env steps/s")
     ratio = zerohoi_rate / humanoid_rate
