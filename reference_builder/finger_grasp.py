@@ -13,9 +13,9 @@ that the finger's deepest point would sit ``squeeze_depth_m`` inside the surface
 those targets presses the finger on with a force of about kp times the angle shortfall over the
 lever, which is what holds an object by friction.
 
-Distances use an exact point-to-triangle search with the generalised winding number for the sign
-(small point sets against meshes of a few thousand faces), written here so that the tests can check
-the result with trimesh's independent signed distance.
+Distances use an exact point-to-triangle search with the generalised winding number for the sign,
+both over a bounding-volume hierarchy of the triangles (:class:`MeshDistance`), written here so that
+the tests can check the result with trimesh's independent signed distance.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
@@ -41,26 +42,128 @@ TIP_BAND_M = (-0.002, 0.005)
 
 
 class MeshDistance:
-    """Exact signed distance (positive outside) and closest points to a watertight triangle mesh."""
+    """Exact signed distance (positive outside) and closest points to a watertight triangle mesh.
+
+    A bounding-volume hierarchy over the triangles (median splits, leaves of ``LEAF_TRIANGLES``)
+    answers both queries without visiting every triangle, with the answers of the full sums:
+
+    - closest point: an upper bound from the triangles of the 4 nearest centroids, then the exact
+      closest point on every triangle of the leaves whose box lies within that bound (so every
+      triangle at least as near as the bound is among them); ties go to the lowest triangle index.
+    - sign: the generalised winding number, summed exactly (Jacobson et al. 2013, section 3.3): a
+      node whose box, grown by ``FAR_MARGIN`` of its diagonal, excludes the point adds the winding
+      number of its boundary's fan cap instead of its triangles' (patch and reversed cap differ by
+      a closed surface inside the box, whose winding number outside it is 0).
+
+    Measured (2 shared cores): ``MUJOCO_GL=egl taskset -c 0 zerohoi build "a person lifts a box" --out /tmp/x``
+    (default settings; a box of ~29,000 triangles after remeshing) took 4 min 33 s, its fingers stage
+    237 s and 12.7 GB of memory with the former brute-force (points x triangles) sums, and 39 s, 3.8 s
+    and 0.8 GB with this hierarchy, writing byte-identical reference.npz and grip.npz.
+    """
+
+    LEAF_TRIANGLES = 16
+    FAR_MARGIN = 0.01
+    CHUNK_POINTS = 256
 
     def __init__(self, mesh: trimesh.Trimesh):
         if not mesh.is_watertight:
             raise ValueError("mesh: finger closure needs a watertight mesh (the sign comes from its winding number)")
-        tri = np.asarray(mesh.triangles, dtype=np.float64)
+        self._build(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
+
+    def _build(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        tri = vertices[faces]
+        centroids = tri.mean(axis=1)
+        order = np.arange(len(faces))
+        # Nodes in creation order: their triangles are order[start:end]; leaves have no children.
+        start, end, left = [0], [len(faces)], [-1]
+        i = 0
+        while i < len(start):
+            s, e = start[i], end[i]
+            if e - s > self.LEAF_TRIANGLES:
+                idx = order[s:e]
+                c = centroids[idx]
+                mid = (e - s) // 2
+                order[s:e] = idx[np.argpartition(c[:, int(np.argmax(np.ptp(c, axis=0)))], mid)]
+                left[i] = len(start)
+                start += [s, s + mid]
+                end += [s + mid, e]
+                left += [-1, -1]
+            i += 1
+        self.order = order  # the mesh's index of each stored triangle (stored in leaf order)
+        tri, faces = tri[order], faces[order]
         self.a, self.b, self.c = tri[:, 0], tri[:, 1], tri[:, 2]
+        self._centroids = cKDTree(centroids[order])
+        self.start, self.end, self.left = np.array(start), np.array(end), np.array(left)
+        self.lo = np.array([tri[s:e].reshape(-1, 3).min(axis=0) for s, e in zip(start, end)])
+        self.hi = np.array([tri[s:e].reshape(-1, 3).max(axis=0) for s, e in zip(start, end)])
+        grow = self.FAR_MARGIN * np.linalg.norm(self.hi - self.lo, axis=1, keepdims=True)
+        self.far_lo, self.far_hi = self.lo - grow, self.hi + grow
+        # Each node's far-field triangles: its boundary's reversed fan cap where that has fewer
+        # triangles than the node, else the node's own; caps are stored after the mesh's triangles.
+        caps = []
+        self.far_start, self.far_count = self.start.copy(), self.end - self.start
+        offset = len(faces)
+        for n, (s, e) in enumerate(zip(start, end)):
+            cap = _reversed_fan_cap(faces[s:e])
+            if len(cap) < e - s:
+                caps.append(cap)
+                self.far_start[n], self.far_count[n] = offset, len(cap)
+                offset += len(cap)
+        wind = np.concatenate([tri, vertices[np.concatenate(caps)]]) if caps else tri
+        self.wa, self.wb, self.wc = wind[:, 0], wind[:, 1], wind[:, 2]
 
     def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distances (N,) and closest surface points (N, 3) of points (N, 3)."""
-        p = np.asarray(points, dtype=np.float64)[:, None]
-        closest = _closest_on_triangles(p, self.a[None], self.b[None], self.c[None])
-        dist2 = np.sum((p - closest) ** 2, axis=-1)
-        best = np.argmin(dist2, axis=1)
-        rows = np.arange(len(best))
-        inside = self._inside(p)
-        return np.where(inside, -1.0, 1.0) * np.sqrt(dist2[rows, best]), closest[rows, best]
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        dist, closest = np.empty(len(p)), np.empty((len(p), 3))
+        for s in range(0, len(p), self.CHUNK_POINTS):
+            chunk = p[s : s + self.CHUNK_POINTS]
+            d, closest[s : s + len(chunk)] = self._closest(chunk)
+            dist[s : s + len(chunk)] = np.where(self._inside(chunk), -d, d)
+        return dist, closest
+
+    def _closest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k = min(4, len(self.a))
+        near = self._centroids.query(p, k=k)[1].reshape(len(p), k)
+        q = _closest_on_triangles(p[:, None], self.a[near], self.b[near], self.c[near])
+        bound2 = (np.sqrt(np.sum((p[:, None] - q) ** 2, axis=-1).min(axis=1)) * (1 + 1e-9) + 1e-12) ** 2
+        # Descend to the leaves whose box lies within each point's bound.
+        pt, node = np.arange(len(p)), np.zeros(len(p), dtype=np.int64)
+        leaf_pt, leaf_node = [], []
+        while pt.size:
+            gap = np.maximum(np.maximum(self.lo[node] - p[pt], p[pt] - self.hi[node]), 0.0)
+            keep = np.sum(gap * gap, axis=1) <= bound2[pt]
+            pt, node = pt[keep], node[keep]
+            leaf = self.left[node] < 0
+            leaf_pt.append(pt[leaf])
+            leaf_node.append(node[leaf])
+            pt, node = np.repeat(pt[~leaf], 2), (self.left[node[~leaf]][:, None] + np.arange(2)).ravel()
+        leaf_node = np.concatenate(leaf_node)
+        owner, tri = _expand(np.concatenate(leaf_pt), self.start[leaf_node], self.end[leaf_node] - self.start[leaf_node])
+        q = _closest_on_triangles(p[owner], self.a[tri], self.b[tri], self.c[tri])
+        dist2 = np.sum((p[owner] - q) ** 2, axis=-1)
+        ranked = np.lexsort((self.order[tri], dist2, owner))
+        first = ranked[np.flatnonzero(np.r_[True, np.diff(owner[ranked]) != 0])]
+        return np.sqrt(dist2[first]), q[first]
+
+    def _winding(self, p: np.ndarray) -> np.ndarray:
+        """(N,) generalised winding number of the stored triangles at points (N, 3)."""
+        pt, node = np.arange(len(p)), np.zeros(len(p), dtype=np.int64)
+        sum_pt, sum_start, sum_count = [], [], []
+        while pt.size:
+            far = np.any((p[pt] < self.far_lo[node]) | (p[pt] > self.far_hi[node]), axis=1)
+            leaf = ~far & (self.left[node] < 0)
+            sum_pt += [pt[far], pt[leaf]]
+            sum_start += [self.far_start[node[far]], self.start[node[leaf]]]
+            sum_count += [self.far_count[node[far]], self.end[node[leaf]] - self.start[node[leaf]]]
+            down = ~far & ~leaf
+            pt, node = np.repeat(pt[down], 2), (self.left[node[down]][:, None] + np.arange(2)).ravel()
+        owner, tri = _expand(np.concatenate(sum_pt), np.concatenate(sum_start), np.concatenate(sum_count))
+        each = _winding_number(p[owner, None], self.wa[tri, None], self.wb[tri, None], self.wc[tri, None])
+        return np.bincount(owner, weights=each, minlength=len(p))
 
     def _inside(self, p: np.ndarray) -> np.ndarray:
-        return _winding_number(p, self.a[None], self.b[None], self.c[None]) > 0.5
+        return self._winding(p) > 0.5
 
     def outward_normal(self, points: np.ndarray) -> np.ndarray:
         sd, closest = self(points)
@@ -78,19 +181,47 @@ class LocalMeshDistance(MeshDistance):
     threshold for a reach well inside the radius)."""
 
     def __init__(self, mesh: trimesh.Trimesh, center: np.ndarray, radius_m: float = 0.4):
-        super().__init__(mesh)
+        if not mesh.is_watertight:
+            raise ValueError("mesh: finger closure needs a watertight mesh (the sign comes from its winding number)")
+        vertices, faces = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+        a, b, c = (vertices[faces[:, i]] for i in range(3))
         center = np.asarray(center, dtype=np.float64)
-        near = np.linalg.norm(_closest_on_triangles(center[None, None], self.a[None], self.b[None], self.c[None])[0] - center, axis=-1)
+        near = np.linalg.norm(_closest_on_triangles(center[None, None], a[None], b[None], c[None])[0] - center, axis=-1)
         keep = near <= radius_m
         far = ~keep
-        self.rest = (
-            float(_winding_number(center[None, None], self.a[None, far], self.b[None, far], self.c[None, far])[0]) if far.any() else 0.0
-        )
-        self.a, self.b, self.c = self.a[keep], self.b[keep], self.c[keep]
+        self.rest = float(_winding_number(center[None, None], a[None, far], b[None, far], c[None, far])[0]) if far.any() else 0.0
+        self._build(vertices, faces[keep])
         self.kept = int(keep.sum())
 
     def _inside(self, p: np.ndarray) -> np.ndarray:
-        return _winding_number(p, self.a[None], self.b[None], self.c[None]) + self.rest > 0.5
+        return self._winding(p) + self.rest > 0.5
+
+
+def _expand(owner: np.ndarray, start: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flatten index ranges ``start[i]:start[i] + count[i]``, each tagged with ``owner[i]``."""
+    total = int(count.sum())
+    first = np.cumsum(count) - count
+    return np.repeat(owner, count), np.arange(total) + np.repeat(start - first, count)
+
+
+def _reversed_fan_cap(faces: np.ndarray) -> np.ndarray:
+    """(K, 3) vertex triples: the fan from one boundary vertex over the boundary of a triangle set,
+    oriented so that its winding number equals the set's at any point outside their convex hull."""
+    edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    lo, hi = edges.min(axis=1), edges.max(axis=1)
+    key, inverse = np.unique(lo * (int(faces.max()) + 1) + hi, return_inverse=True)
+    # Net multiplicity of each undirected edge in the set's boundary (+: from lower to higher index).
+    net = np.bincount(inverse.ravel(), weights=np.where(edges[:, 0] < edges[:, 1], 1.0, -1.0), minlength=len(key)).round().astype(np.int64)
+    first = np.zeros(len(key), dtype=np.int64)
+    first[inverse.ravel()] = np.arange(len(edges))  # one directed edge of each undirected one
+    i, j = lo[first], hi[first]
+    i, j = np.where(net > 0, i, j), np.where(net > 0, j, i)
+    i, j = np.repeat(i, np.abs(net)), np.repeat(j, np.abs(net))
+    if i.size == 0:
+        return np.empty((0, 3), dtype=np.int64)
+    o = i[0]
+    fan = (i != o) & (j != o)
+    return np.stack([np.full(int(fan.sum()), o), i[fan], j[fan]], axis=1)
 
 
 def _closest_on_triangles(p, a, b, c):

@@ -54,6 +54,112 @@ def _tip_clearance_m(mesh, angles, wrist_rot, side: int = 0) -> np.ndarray:
     return -trimesh.proximity.signed_distance(mesh, tips[own]) - hands.SEGMENT_RADIUS_M[hands.TIP_JOINTS[own]]
 
 
+class _BruteDistance:
+    """The oracle: every point against every triangle (what MeshDistance computed before its hierarchy)."""
+
+    def __init__(self, mesh):
+        tri = np.asarray(mesh.triangles, dtype=np.float64)
+        self.a, self.b, self.c = tri[:, 0], tri[:, 1], tri[:, 2]
+        self.rest = 0.0
+
+    def winding(self, points):
+        p = np.asarray(points, dtype=np.float64)[:, None]
+        return finger_grasp._winding_number(p, self.a[None], self.b[None], self.c[None]) + self.rest
+
+    def __call__(self, points):
+        p = np.asarray(points, dtype=np.float64)[:, None]
+        closest = finger_grasp._closest_on_triangles(p, self.a[None], self.b[None], self.c[None])
+        dist2 = np.sum((p - closest) ** 2, axis=-1)
+        best = np.argmin(dist2, axis=1)
+        rows = np.arange(len(best))
+        return np.where(self.winding(points) > 0.5, -1.0, 1.0) * np.sqrt(dist2[rows, best]), closest[rows, best]
+
+    outward_normal = finger_grasp.MeshDistance.outward_normal
+
+
+class _BruteLocalDistance(_BruteDistance):
+    def __init__(self, mesh, center, radius_m):
+        super().__init__(mesh)
+        center = np.asarray(center, dtype=np.float64)
+        near = np.linalg.norm(
+            finger_grasp._closest_on_triangles(center[None, None], self.a[None], self.b[None], self.c[None])[0] - center, axis=-1
+        )
+        far = near > radius_m
+        self.rest = float(finger_grasp._winding_number(center[None, None], self.a[None, far], self.b[None, far], self.c[None, far])[0])
+        self.a, self.b, self.c = self.a[~far], self.b[~far], self.c[~far]
+
+
+def _l_prism() -> trimesh.Trimesh:
+    outline = np.array([[0, 0], [0.12, 0], [0.12, 0.04], [0.04, 0.04], [0.04, 0.1], [0, 0.1]])
+    return trimesh.creation.extrude_triangulation(outline, np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5]]), 0.05)
+
+
+def _remeshed_box() -> trimesh.Trimesh:
+    box = trimesh.creation.box([0.2, 0.15, 0.1])
+    return trimesh.Trimesh(*trimesh.remesh.subdivide_to_size(box.vertices, box.faces, max_edge=0.01))
+
+
+SHAPES = {
+    "box": lambda: trimesh.creation.box([0.16, 0.05, 0.06]),
+    "cylinder": lambda: trimesh.creation.cylinder(radius=0.03, height=0.2, sections=32),
+    "sphere": lambda: trimesh.creation.icosphere(3, radius=0.05),
+    "torus": lambda: trimesh.creation.torus(0.06, 0.02),
+    "l_prism": _l_prism,
+    "remeshed_box": _remeshed_box,
+}
+
+
+def _near_and_far_points(mesh: trimesh.Trimesh, num: int = 300) -> np.ndarray:
+    """Points within 1e-5..1e-2 of the surface on both sides, on the vertices, and in a box around the mesh."""
+    rng = np.random.default_rng(1)
+    surface, face = trimesh.sample.sample_surface(mesh, num, seed=2)
+    offset = rng.choice([-1.0, 1.0], num) * 10.0 ** rng.uniform(-5, -2, num)
+    near = surface + offset[:, None] * mesh.face_normals[face]
+    far = rng.uniform(mesh.bounds[0] - 0.1, mesh.bounds[1] + 0.1, (num, 3))
+    return np.concatenate([near, mesh.vertices[:50] + rng.normal(scale=0.003, size=(min(50, len(mesh.vertices)), 3)), far])
+
+
+@pytest.mark.parametrize("name", sorted(SHAPES))
+def test_hierarchy_gives_the_brute_force_distances_closest_points_and_signs(name):
+    mesh = SHAPES[name]()
+    points = _near_and_far_points(mesh)
+    fast, brute = finger_grasp.MeshDistance(mesh), _BruteDistance(mesh)
+    sd, closest = fast(points)
+    sd_ref, closest_ref = brute(points)
+    assert np.abs(sd - sd_ref).max() <= 1e-12
+    assert np.all(np.sign(sd) == np.sign(sd_ref))
+    assert np.abs(closest - closest_ref).max() <= 1e-12  # ties go to the lowest triangle index in both
+    assert np.abs(fast._winding(points) - brute.winding(points)).max() <= 1e-9
+
+
+def test_local_hierarchy_gives_the_brute_force_answers():
+    mesh = _remeshed_box()
+    center = np.array([0.1, 0.02, 0.0])
+    fast, brute = finger_grasp.LocalMeshDistance(mesh, center, 0.12), _BruteLocalDistance(mesh, center, 0.12)
+    assert fast.kept == len(brute.a) < len(mesh.faces) and fast.rest == brute.rest != 0.0
+    points = center + np.random.default_rng(3).uniform(-0.06, 0.06, (400, 3))
+    sd, closest = fast(points)
+    sd_ref, closest_ref = brute(points)
+    assert np.abs(sd - sd_ref).max() <= 1e-12 and np.abs(closest - closest_ref).max() <= 1e-12
+    assert np.abs(fast._winding(points) + fast.rest - brute.winding(points)).max() <= 1e-9
+
+
+@pytest.mark.parametrize("name", ["box", "sphere"])
+def test_close_hand_gives_the_brute_force_grasp(name):
+    wrist_rot = rot.identity()
+    mesh = OBJECTS[name](wrist_rot)
+    fast = finger_grasp.close_hand(mesh, WRIST_POS, wrist_rot, "L", opposition_levels=3)
+    brute = finger_grasp.close_hand(mesh, WRIST_POS, wrist_rot, "L", opposition_levels=3, distance=_BruteDistance(mesh))
+    assert np.abs(fast.angles - brute.angles).max() <= 1e-9
+    assert np.abs(fast.squeeze_angles - brute.squeeze_angles).max() <= 1e-9
+    # The hand's local view (grasp_reference's): a radius that drops part of the sphere.
+    local = finger_grasp.LocalMeshDistance(mesh, WRIST_POS, 0.1)
+    local_brute = _BruteLocalDistance(mesh, WRIST_POS, 0.1)
+    fast = finger_grasp.close_hand(mesh, WRIST_POS, wrist_rot, "L", opposition_levels=3, distance=local)
+    brute = finger_grasp.close_hand(mesh, WRIST_POS, wrist_rot, "L", opposition_levels=3, distance=local_brute)
+    assert np.abs(fast.angles - brute.angles).max() <= 1e-9
+
+
 def test_own_signed_distance_agrees_with_trimesh():
     mesh = OBJECTS["sphere"](rot.identity())
     points = np.random.default_rng(0).uniform(-0.08, 0.08, (300, 3)) + mesh.centroid
