@@ -253,7 +253,39 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_pos_k, prior_ro
     if bad:
         pos[bad], q[bad] = prior_pos_k[bad], prior_rot_k[bad]
         prov["replaced_by_prior"] = bad
+    pos, snapped = snap_to_floor(pos, q, prior_pos_k, prior_rot_k, np.asarray(mesh.vertices))
+    if snapped:
+        prov["floor_snapped"] = snapped
     return pos, q, prov
+
+
+FLOOR_REST_M = 0.03
+"""A milestone's object rests on the floor when the prior puts its lowest point this close to it."""
+
+
+def lowest_point_m(pos: np.ndarray, quat: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """(K,) height in metres of the lowest vertex of the object at poses ``pos`` (K, 3), ``quat`` (K, 4)."""
+    return pos[:, 2] + np.min(rot.rotate(quat[:, None], vertices[None])[..., 2], axis=1)
+
+
+def snap_to_floor(
+    pos: np.ndarray, quat: np.ndarray, prior_pos: np.ndarray, prior_quat: np.ndarray, vertices: np.ndarray
+) -> tuple[np.ndarray, list[int]]:
+    """Fitted object positions (K, 3) with the floor as a constraint the image cannot see: where
+    the prior rests the object on the floor (lowest point within :data:`FLOOR_REST_M`), its lowest
+    point goes to the prior's height (clipped at 0); elsewhere an object fitted below the floor is
+    raised onto it. A monocular fit trades size against distance along the viewing ray, which
+    left "a man picks up a box from the floor" starting 3-10 cm above it. Returns the positions
+    and the snapped milestone indices."""
+    fitted = lowest_point_m(pos, quat, vertices)
+    prior = lowest_point_m(prior_pos, prior_quat, vertices)
+    resting = prior < FLOOR_REST_M
+    target = np.where(resting, np.maximum(prior, 0.0), np.maximum(fitted, 0.0))
+    lift = target - fitted
+    moved = np.flatnonzero(np.abs(lift) > 1e-9)
+    out = pos.copy()
+    out[moved, 2] += lift[moved]
+    return out, [int(i) for i in moved]
 
 
 HOLD_BLEND_FRAMES = 5

@@ -145,3 +145,17 @@ def test_thrown_ball_leaves_the_hands_of_the_reference():
     release = int(round(b.provenance["motion"]["hold_s"][1] * 30.0))
     assert (d[:release] < 0.05).all() and d[-1].min() > 1.0
     assert ref.object_pos[-1, 0] - ref.object_pos[0, 0] > 2.0
+
+
+def test_snap_to_floor_rests_floor_objects_on_it_and_lifts_those_below_it():
+    from reference_builder.pipeline import snap_to_floor
+
+    # A 0.2 m cube (half-height 0.1 m), identity rotation: its lowest point is z - 0.1.
+    verts = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
+    prior = np.array([[0.0, 0.0, 0.1], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])  # on the floor, held, held
+    fitted = np.array([[0.3, 0.2, 0.18], [0.0, 0.0, 0.05], [0.1, 0.0, 0.9]])  # 8 cm up, 5 cm under, fine
+    out, snapped = snap_to_floor(fitted, quat, prior, quat, verts)
+    # By hand: the resting one comes down to z = 0.1 (x, y kept), the sunken one up to 0.1, the third stays.
+    np.testing.assert_allclose(out, [[0.3, 0.2, 0.1], [0.0, 0.0, 0.1], [0.1, 0.0, 0.9]], atol=1e-12)
+    assert snapped == [0, 1]
