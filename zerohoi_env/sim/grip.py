@@ -46,8 +46,9 @@ class GripConfig:
     safety: float = 6.0
     """Squeeze so that friction could carry this many times the tangential load. The palms touch
     along edges and fingertips, and the load has a moment about the line between them, so the
-    simple share needs a large margin: root-held PD playback of WoodenBoxRaise (4.7 kg) drops the
-    box at frame 77 of 120 with 2, 94 with 4 and holds it with 6 (``benchmarks/grip.py``)."""
+    simple share needs a large margin: root-held PD playback of WoodenBoxRaise (4.7 kg; measured on
+    the fingered body under ``implicit``, with the trunk in the inverse dynamics) drops the box at
+    frame 77 of 120 with 2, 94 with 4 and holds it with 6 (``benchmarks/grip.py``)."""
     max_squeeze_n: float = 400.0
     """Cap on each palm's squeeze force (about what an adult's two-handed press gives)."""
 
