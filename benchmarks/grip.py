@@ -13,7 +13,7 @@ run, on every paper task of the built-in suite (BoxHold, the smoke task, is left
   reference's finger pose and track the bundle's grip targets. For an older bundle without them, for
   each hand the task says is in contact, its fingers are closed onto the object
   (:func:`reference_builder.finger_grasp.close_hand`) at the middle frame of the hand's contact
-  frames (palm centre within ``CONTACT_DISTANCE_M`` of the object's surface); on those frames the
+  frames (:func:`zerohoi_env.sim.grip.grip_frames`: palm face centre within 4 cm of the object's surface); on those frames the
   finger PD targets are the squeezed pose (pressed ``SQUEEZE_DEPTH_M`` into the surface, in the
   wrist's frame), elsewhere the relaxed hand (``--recompute`` forces this path).
 
@@ -39,25 +39,14 @@ from reference_builder.finger_grasp import close_hand  # noqa: E402
 from zerohoi_env import hands  # noqa: E402
 from zerohoi_env import rotations as rot  # noqa: E402
 from zerohoi_env.sim.feedforward import FeedforwardConfig  # noqa: E402
-from zerohoi_env.sim.grip import GripConfig  # noqa: E402
+from zerohoi_env.sim.grip import GripConfig, grip_frames, palm_face_centres  # noqa: E402
 from zerohoi_env.sim.hands import hand_rot_to_finger_hinges  # noqa: E402
 from zerohoi_env.sim.model import SimConfig  # noqa: E402
 from zerohoi_env.sim.playback import held_frames, root_held_playback  # noqa: E402
 from zerohoi_env.tasks import TaskBundle, list_tasks  # noqa: E402
 
-CONTACT_DISTANCE_M = 0.04
 SQUEEZE_DEPTH_M = 0.006
 SMOKE_TASK = "BoxHold"
-
-
-def palm_centres(bundle: TaskBundle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Wrist positions (T, 2, 3), wrist rotations (T, 2, 4) and palm-face centres (T, 2, 3)."""
-    ref = bundle.reference
-    idx = list(hands.WRIST_BODIES)
-    pos, q = ref.joints[:, idx], ref.global_rot[:, idx]
-    centre = np.stack([hands.PALM_BOX_CENTER_LEFT_M, hands.PALM_BOX_CENTER_LEFT_M @ hands.MIRROR])
-    centre = centre - np.array([0.0, 0.0, hands.PALM_BOX_HALF_M[2]])
-    return pos, q, pos + rot.rotate(q, np.broadcast_to(centre, q.shape[:-1] + (3,)))
 
 
 def bundle_grip_targets(bundle: TaskBundle) -> tuple[np.ndarray, np.ndarray, dict] | None:
@@ -77,14 +66,15 @@ def grip_targets(bundle: TaskBundle, squeeze_m: float) -> tuple[np.ndarray, np.n
     num = ref.num_frames
     relaxed = hand_rot_to_finger_hinges(hands.relaxed_hand_rot(num))
     start, target = relaxed.copy(), relaxed.copy()
-    verts = ref.object_vertices(bundle.object_mesh.vertices)
-    wrist_pos, wrist_rot, palm = palm_centres(bundle)
+    wrists = list(hands.WRIST_BODIES)
+    wrist_pos, wrist_rot = ref.joints[:, wrists], ref.global_rot[:, wrists]
+    in_contact = (bundle.hand_contact["left"], bundle.hand_contact["right"])
+    holding = grip_frames(palm_face_centres(wrist_pos, wrist_rot), ref.object_vertices(bundle.object_mesh.vertices), in_contact)
     report = {}
     for s, side in enumerate(hands.SIDES):
-        if not bundle.hand_contact["left" if s == 0 else "right"]:
+        if not in_contact[s]:
             continue
-        dist = np.linalg.norm(verts - palm[:, s, None], axis=-1).min(axis=1)
-        frames = np.flatnonzero(dist < CONTACT_DISTANCE_M)
+        frames = np.flatnonzero(holding[:, s])
         if frames.size == 0:
             report[side] = "no contact frame"
             continue
