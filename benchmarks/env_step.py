@@ -206,39 +206,29 @@ def stability(candidate, episodes: int, max_abs_qacc: float, steps: int = STABIL
     return stable, total
 
 
-ROOT_HOLD_ARMATURE = 1e4
-
-
 def pinned_playback(task: str, cfg) -> tuple[float, float]:
-    """Root-held PD playback of a task's reference: mean object and mean body position errors (m)."""
-    from zerohoi_env import rotations as rot
-    from zerohoi_env.sim.model import gains
-    from zerohoi_env.skeleton import BODY_NAMES, NUM_BODIES
+    """Root-held PD playback of a task's reference (:func:`zerohoi_env.sim.playback.root_held_playback`,
+    targets led by ``kd/kp`` times the reference velocity, no other feedforward): mean object and
+    mean body position errors (m) over frames 1.., infinite after a blow-up."""
+    from zerohoi_env.sim.feedforward import FeedforwardConfig
+    from zerohoi_env.sim.grip import GripConfig
+    from zerohoi_env.sim.hands import hand_rot_to_finger_hinges
+    from zerohoi_env.sim.playback import root_held_playback
+    from zerohoi_env.tasks import TaskBundle
 
-    r = PhysicsRun(task, cfg)
-    sim, ref, m, d = r.sim, r.ref, r.model, r.data
-    m.dof_armature[sim.root_dof] = ROOT_HOLD_ARMATURE
-    r.reset()
-    nb = sim.hinge_qpos.size
-    vel = ref.qvel[:, sim.hinge_dof]
-    vel = 0.5 * (vel + np.concatenate([vel[:1], vel[:-1]]))
-    lead = np.repeat([gains(BODY_NAMES[b])[1] / gains(BODY_NAMES[b])[0] for b in range(1, NUM_BODIES)], 3)
-    rq, rd = sim.root_qpos, sim.root_dof
-    obj, body = [], []
-    for t in range(1, ref.num_frames):
-        d.ctrl[:nb] = ref.hinge[t] + lead * vel[t]
-        d.ctrl[nb:] = ref.finger_target[t]
-        for k in range(sim.substeps):
-            w = (k + 1) / sim.substeps
-            d.qpos[rq[:3]] = (1 - w) * ref.qpos[t - 1, rq[:3]] + w * ref.qpos[t, rq[:3]]
-            d.qpos[rq[3:]] = rot.slerp(ref.qpos[t - 1, rq[3:]], ref.qpos[t, rq[3:]], w)
-            d.qvel[rd] = ref.qvel[t - 1, rd]
-            mujoco.mj_step(m, d)
-        if not np.isfinite(d.qpos).all():
-            return float("inf"), float("inf")
-        obj.append(np.linalg.norm(d.qpos[sim.object_qpos[:3]] - ref.object_pos[t]))
-        body.append(np.linalg.norm(d.xpos[sim.body_ids] - ref.body_pos[t], axis=-1).mean())
-    return float(np.mean(obj)), float(np.mean(body))
+    bundle = TaskBundle.load(task)
+    body = np.zeros(bundle.reference.num_frames)
+    obj = root_held_playback(
+        bundle,
+        cfg,
+        hand_rot_to_finger_hinges(bundle.reference.hand_rot_or_relaxed),
+        hand_rot_to_finger_hinges(bundle.finger_targets),
+        ff=FeedforwardConfig(velocity_lead=True, inverse_dynamics=False, grip=GripConfig(enabled=False)),
+        body_err=body,
+    )
+    if not np.isfinite(obj).all():
+        return float("inf"), float("inf")
+    return float(obj[1:].mean()), float(body[1:].mean())
 
 
 def fidelity(candidate) -> tuple[float, float]:
