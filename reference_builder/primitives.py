@@ -424,6 +424,22 @@ PUSH_KNEE_CLEARANCE_M = 0.2
 swings forward of its standing place by about this much."""
 
 
+def _slide_along_walk(plan: BodyPlan, crouch, spot: np.ndarray, n: int, lean_rad):
+    """Push and pull: the walking ``plan`` crouched for the grasp (pelvis moved and lowered, the
+    hips taking ``HIP_SHARE`` of the pitch, the trunk at ``lean_rad``, no arm swing), and the
+    object's (n, 3) positions and rotations sliding on the floor at ``spot`` along the walk."""
+    walk_x = plan.pelvis[:, 0].copy()
+    plan.pelvis[:, 0] += crouch.pelvis[0]
+    plan.pelvis[:, 2] += crouch.pelvis[2] - STAND_PELVIS_Z
+    plan.lean_rad[:] = lean_rad
+    plan.hip_pitch_rad = np.full(n, HIP_SHARE * crouch.pitch_rad)
+    plan.arm_swing_rad[:] = 0.0
+    pos = np.zeros((n, 3))
+    pos[:, 0] = walk_x + spot[0]
+    pos[:, 2] = spot[2]
+    return pos, rot.identity((n,))
+
+
 def _push(ctx: Context, plan: BodyPlan):
     """The object slides on the floor (resting on it, unrotated) ahead of the walking person, palms
     on its back face (:func:`push_contacts`); the pelvis height and trunk pitch come from
@@ -434,16 +450,7 @@ def _push(ctx: Context, plan: BodyPlan):
     contacts = {k: v for k, v in push_contacts(size, ctx.offset).items() if (ctx.left, ctx.right)[k]}
     ctx.contacts = contacts
     spot, crouch = floor_spot(size, rot.identity(), contacts, ctx.offset, clearance_m=PUSH_KNEE_CLEARANCE_M)
-    walk_x = plan.pelvis[:, 0].copy()
-    plan.pelvis[:, 0] += crouch.pelvis[0]
-    plan.pelvis[:, 2] += crouch.pelvis[2] - STAND_PELVIS_Z
-    plan.lean_rad[:] += (1 - HIP_SHARE) * crouch.pitch_rad
-    plan.hip_pitch_rad = np.full(n, HIP_SHARE * crouch.pitch_rad)
-    plan.arm_swing_rad[:] = 0.0
-    pos = np.zeros((n, 3))
-    pos[:, 0] = walk_x + spot[0]
-    pos[:, 2] = spot[2]
-    return pos, rot.identity((n,))
+    return _slide_along_walk(plan, crouch, spot, n, plan.lean_rad + (1 - HIP_SHARE) * crouch.pitch_rad)
 
 
 ARM_LENGTH_M = float(np.linalg.norm(REST_OFFSETS[18]) + np.linalg.norm(REST_OFFSETS[20]))
@@ -607,16 +614,7 @@ def _pull(ctx: Context, plan: BodyPlan):
         contacts = {k: v for k, v in push_contacts(size, ctx.offset).items() if (ctx.left, ctx.right)[k]}
         spot, crouch = floor_spot(size, rot.identity(), contacts, ctx.offset, clearance_m=PUSH_KNEE_CLEARANCE_M)
     ctx.contacts = contacts
-    walk_x = plan.pelvis[:, 0].copy()
-    plan.pelvis[:, 0] += crouch.pelvis[0]
-    plan.pelvis[:, 2] += crouch.pelvis[2] - STAND_PELVIS_Z
-    plan.lean_rad[:] = (1 - HIP_SHARE) * crouch.pitch_rad
-    plan.hip_pitch_rad = np.full(n, HIP_SHARE * crouch.pitch_rad)
-    plan.arm_swing_rad[:] = 0.0
-    pos = np.zeros((n, 3))
-    pos[:, 0] = walk_x + spot[0]
-    pos[:, 2] = spot[2]
-    return pos, rot.identity((n,))
+    return _slide_along_walk(plan, crouch, spot, n, (1 - HIP_SHARE) * crouch.pitch_rad)
 
 
 def side_grip(spec: grasp.GraspSpec, left: bool, right: bool) -> dict[int, grasp.HandContact]:
