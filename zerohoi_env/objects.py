@@ -50,6 +50,49 @@ def mesh_hash(mesh: trimesh.Trimesh) -> str:
     return h.hexdigest()[:32]
 
 
+TEXTURE_KEY = "texture"
+"""Where a mesh keeps its :class:`FaceTexture`: ``mesh.metadata[TEXTURE_KEY]``."""
+
+
+@dataclass(frozen=True, eq=False)
+class FaceTexture:
+    """A UV texture on a solid whose vertices are shared across UV seams.
+
+    A watertight mesh cannot carry one UV per vertex (a vertex on a seam has a UV in each chart it
+    borders), so the UVs belong to the face corners, as in an OBJ's ``f v/vt`` indices.
+    ``image`` (H, W, 3) uint8 has row 0 at the top, as image files store it; ``face_uv`` (F, 3, 2)
+    follows OBJ/OpenGL: u to the right, v up (v = 0 is the bottom row), repeating outside [0, 1].
+    """
+
+    image: np.ndarray
+    face_uv: np.ndarray
+
+    def __post_init__(self) -> None:
+        image = np.asarray(self.image)
+        uv = np.asarray(self.face_uv, dtype=np.float64)
+        if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3 or min(image.shape[:2]) < 1:
+            raise ObjectMeshError(f"texture image: expected an (H, W, 3) uint8 array, got {image.dtype} {image.shape}")
+        if uv.ndim != 3 or uv.shape[1:] != (3, 2):
+            raise ObjectMeshError(f"texture face_uv: expected shape (F, 3, 2), got {uv.shape}")
+        if not np.all(np.isfinite(uv)):
+            raise ObjectMeshError("texture face_uv: contains NaN or inf")
+        object.__setattr__(self, "image", image)
+        object.__setattr__(self, "face_uv", uv)
+
+
+def mesh_texture(mesh: trimesh.Trimesh) -> FaceTexture | None:
+    """The mesh's :class:`FaceTexture`, or None (vertex colours or no appearance at all)."""
+    texture = mesh.metadata.get(TEXTURE_KEY)
+    if texture is None:
+        return None
+    if not isinstance(texture, FaceTexture):
+        raise ObjectMeshError(f"mesh.metadata[{TEXTURE_KEY!r}]: expected a FaceTexture, got {type(texture).__name__}")
+    if len(texture.face_uv) != len(mesh.faces):
+        # a face edit after texturing (remesh, repair) would silently scramble the appearance
+        raise ObjectMeshError(f"texture: {len(texture.face_uv)} faces of UVs for a mesh of {len(mesh.faces)} faces")
+    return texture
+
+
 def watertight_problems(mesh: trimesh.Trimesh) -> list[str]:
     """Why a mesh is not a closed, consistently oriented solid (empty list when it is)."""
     problems = []

@@ -7,7 +7,12 @@ Folder layout::
                      milestone frames, provenance of every stage, schema_version
     reference.npz    HOIMotion at 30 fps (human + object pose)
     milestones.npz   HOIMotion of the sparse keyframes before interpolation
-    object.obj       visual mesh (watertight, remeshed), vertex colours when textured
+    object.obj       visual mesh (watertight, remeshed), vertex colours when coloured; when the
+                     object has a UV texture, also ``vt`` lines, ``f v/vt`` corners and
+                     ``mtllib object.mtl`` (the vertices stay shared: UVs belong to face corners)
+    object.mtl       optional, with a texture: one material whose ``map_Kd`` is texture.png
+    texture.png      optional: the UV texture at its full resolution (bundles without one load
+                     with vertex colours, as before)
     collision/       hull_00.obj ... convex hulls (at most 12)
     grip.npz         optional: ``hand_rot`` (T, 30, 4), the finger PD targets of a fingered body:
                      the reference's finger pose pressed a stated depth into the object on the
@@ -23,8 +28,10 @@ deterministic, so the same bundle always has the same ``content_hash()``.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,7 +41,16 @@ import trimesh
 
 from zerohoi_env.io import atomic_write_folder, read_npz_file, write_npz_bytes
 from zerohoi_env.motion import HOIMotion, MotionFormatError
-from zerohoi_env.objects import ObjectMeshError, convex_decomposition, mesh_hash, read_mesh, watertight_problems
+from zerohoi_env.objects import (
+    TEXTURE_KEY,
+    FaceTexture,
+    ObjectMeshError,
+    convex_decomposition,
+    mesh_hash,
+    mesh_texture,
+    read_mesh,
+    watertight_problems,
+)
 from zerohoi_env.skeleton import LABEL_PARTS
 from zerohoi_env.task_index import (  # noqa: F401  (the bundle API in one import)
     REFERENCE_FPS,
@@ -51,19 +67,48 @@ from zerohoi_env.task_index import (  # noqa: F401  (the bundle API in one impor
 _IDENTITY_FILES = ("task.json", "reference.npz", "milestones.npz", "object.obj")
 
 
+TEXTURE_MTL = "object.mtl"
+TEXTURE_PNG = "texture.png"
+_MATERIAL = "object_texture"
+
+
 def _obj_bytes(mesh: trimesh.Trimesh) -> bytes:
-    """A minimal, deterministic OBJ (``v x y z [r g b]`` and ``f``), vertex colours kept."""
+    """A minimal, deterministic OBJ (``v x y z [r g b]`` and ``f``), vertex colours kept; with a
+    :class:`FaceTexture`, ``vt`` lines and ``f v/vt`` corners after ``mtllib object.mtl``."""
     lines = []
     colors = None
     if getattr(mesh.visual, "kind", None) == "vertex":
         colors = np.asarray(mesh.visual.vertex_colors)[:, :3] / 255.0
+    texture = mesh_texture(mesh)
+    if texture is not None:
+        lines += [f"mtllib {TEXTURE_MTL}", f"usemtl {_MATERIAL}"]
     # float32 values printed with 9 significant digits parse back to the same float32, so a loaded
     # bundle serialises to the same bytes (and hash) as the one that was saved.
     for i, v in enumerate(np.asarray(mesh.vertices, dtype=np.float32)):
         xyz = f"v {v[0]:.9g} {v[1]:.9g} {v[2]:.9g}"
         lines.append(xyz if colors is None else xyz + " {:.4f} {:.4f} {:.4f}".format(*colors[i]))
-    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in np.asarray(mesh.faces)]
+    faces = np.asarray(mesh.faces) + 1
+    if texture is None:
+        lines += [f"f {a} {b} {c}" for a, b, c in faces]
+    else:
+        uv, corner = np.unique(texture.face_uv.reshape(-1, 2).astype(np.float32), axis=0, return_inverse=True)
+        lines += [f"vt {u:.9g} {w:.9g}" for u, w in uv]
+        corner = corner.reshape(-1, 3) + 1
+        lines += [f"f {a}/{ta} {b}/{tb} {c}/{tc}" for (a, b, c), (ta, tb, tc) in zip(faces, corner)]
     return ("\n".join(lines) + "\n").encode()
+
+
+def _texture_files(mesh: trimesh.Trimesh) -> dict[str, bytes]:
+    """``object.mtl`` and ``texture.png`` of a textured mesh (none for an untextured one)."""
+    texture = mesh_texture(mesh)
+    if texture is None:
+        return {}
+    from PIL import Image
+
+    png = io.BytesIO()
+    Image.fromarray(texture.image).save(png, format="PNG")
+    mtl = f"newmtl {_MATERIAL}\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {TEXTURE_PNG}\n"
+    return {TEXTURE_MTL: mtl.encode(), TEXTURE_PNG: png.getvalue()}
 
 
 def _read_grip(path: Path) -> np.ndarray | None:
@@ -77,6 +122,55 @@ def _read_grip(path: Path) -> np.ndarray | None:
 
 def _load_obj(path: Path) -> trimesh.Trimesh:
     return read_mesh(path, TaskFormatError, process=False)
+
+
+def _load_object(path: Path) -> trimesh.Trimesh:
+    """``object.obj`` with its texture when it has ``vt`` corners (``texture.png`` beside it).
+
+    trimesh would split every seam vertex in two (one per UV), which opens the solid; so the
+    geometry is read from the OBJ without its UV parts and the corners' UVs are parsed here.
+    """
+    text = path.read_text() if path.is_file() else ""
+    if not re.search(r"^vt ", text, re.MULTILINE):
+        return _load_obj(path)
+    kept, uv, corner = [], [], []
+    for line in text.splitlines():
+        if line.startswith("v "):
+            kept.append(line)
+        elif line.startswith("vt "):
+            uv.append(line.split()[1:3])
+        elif line.startswith("f "):
+            pairs = [token.split("/") for token in line.split()[1:]]
+            if len(pairs) != 3 or any(len(p) != 2 for p in pairs):
+                raise TaskFormatError(f"{path}: expected triangles 'f v/vt v/vt v/vt', got {line!r}")
+            kept.append("f " + " ".join(p[0] for p in pairs))
+            corner.append([p[1] for p in pairs])
+    try:
+        uv_arr = np.asarray(uv, dtype=np.float64)
+        corner_arr = np.asarray(corner, dtype=np.int64) - 1
+    except ValueError as exc:
+        raise TaskFormatError(f"{path}: unreadable vt or f line ({exc})") from None
+    if corner_arr.size and (corner_arr.min() < 0 or corner_arr.max() >= len(uv_arr)):
+        raise TaskFormatError(f"{path}: a face corner names a vt outside the file's {len(uv_arr)}")
+    mesh = trimesh.load(io.BytesIO(("\n".join(kept) + "\n").encode()), file_type="obj", force="mesh", process=False)
+    png = path.parent / TEXTURE_PNG
+    if not png.is_file():
+        raise TaskFormatError(f"{path}: has texture coordinates but {png} is missing")
+    try:
+        mesh.metadata[TEXTURE_KEY] = FaceTexture(_read_png(png), uv_arr[corner_arr])
+    except ObjectMeshError as exc:
+        raise TaskFormatError(f"{path}: {exc}") from None
+    return mesh
+
+
+def _read_png(path: Path) -> np.ndarray:
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as img:
+            return np.asarray(img.convert("RGB"), dtype=np.uint8)
+    except (OSError, UnidentifiedImageError) as exc:
+        raise TaskFormatError(f"{path}: unreadable texture image ({exc})") from None
 
 
 @dataclass
@@ -129,6 +223,10 @@ class TaskBundle:
         problems = watertight_problems(self.object_mesh)
         if problems:
             raise TaskFormatError(f"object.obj: not watertight ({'; '.join(problems)})")
+        try:
+            mesh_texture(self.object_mesh)
+        except ObjectMeshError as exc:
+            raise TaskFormatError(f"object.obj: {exc}") from None
         if not 1 <= len(self.collision) <= 12:
             raise TaskFormatError(f"collision: expected 1 to 12 convex hulls, got {len(self.collision)}")
         if self.grip is not None:
@@ -171,6 +269,7 @@ class TaskBundle:
             "reference.npz": self.reference.to_bytes(),
             "milestones.npz": self.milestones.to_bytes(),
             "object.obj": _obj_bytes(self.object_mesh),
+            **_texture_files(self.object_mesh),
         }
         for i, hull in enumerate(self.collision):
             out[f"collision/hull_{i:02d}.obj"] = _obj_bytes(hull)
@@ -215,7 +314,7 @@ class TaskBundle:
                 reference=motions["reference"],
                 milestones=motions["milestones"],
                 milestone_frames=np.asarray(meta["milestone_frames"], dtype=np.int64),
-                object_mesh=_load_obj(path / "object.obj"),
+                object_mesh=_load_object(path / "object.obj"),
                 collision=[_load_obj(f) for f in hull_files],
                 contact=list(meta["contact"]),
                 separate=list(meta["separate"]),

@@ -109,3 +109,59 @@ def test_grip_targets_round_trip_and_leave_bundles_without_them_unchanged(tmp_pa
     (tmp_path / "BoxHold" / "grip.npz").write_bytes(b"not a zip")
     with pytest.raises(TaskFormatError, match="grip.npz"):
         TaskBundle.load(tmp_path / "BoxHold")
+
+
+def _textured(bundle):
+    """The bundle with a UV texture on its object: a 3 x 5 image, UVs from each corner's x, y."""
+    from zerohoi_env import objects
+    from zerohoi_env.tasks import make_bundle
+
+    mesh = bundle.object_mesh.copy()
+    image = np.arange(45, dtype=np.uint8).reshape(3, 5, 3) * 5
+    corners = mesh.vertices[mesh.faces]
+    mesh.metadata[objects.TEXTURE_KEY] = objects.FaceTexture(image, corners[..., :2] * 2.0 + 0.5)
+    return make_bundle(
+        bundle.name, bundle.prompt, bundle.reference, mesh, bundle.object_category, bundle.contact, bundle.separate, bundle.hand_contact
+    )
+
+
+def test_texture_round_trips_through_the_bundle_as_obj_mtl_png(bundle, tmp_path):
+    import trimesh
+
+    from zerohoi_env import objects
+
+    textured = _textured(bundle)
+    path = textured.save(tmp_path / "Textured")
+    assert {"object.mtl", "texture.png"} <= {p.name for p in path.iterdir()}
+    loaded = TaskBundle.load(path)
+    want, got = objects.mesh_texture(textured.object_mesh), objects.mesh_texture(loaded.object_mesh)
+    np.testing.assert_array_equal(got.image, want.image)
+    np.testing.assert_allclose(got.face_uv, want.face_uv, atol=1e-6)
+    # the vertices stay shared across the seams: same solid, same vertex order
+    np.testing.assert_allclose(loaded.object_mesh.vertices, textured.object_mesh.vertices, atol=1e-6)
+    np.testing.assert_array_equal(loaded.object_mesh.faces, textured.object_mesh.faces)
+    assert loaded.content_hash() == textured.content_hash() != bundle.content_hash()
+    # other tools read the same files as a textured OBJ
+    other = trimesh.load(path / "object.obj", force="mesh")
+    assert other.visual.kind == "texture" and np.asarray(other.visual.material.image).shape == (3, 5, 3)
+
+
+def test_bundle_without_texture_has_no_texture_files(bundle, tmp_path):
+    from zerohoi_env import objects
+
+    assert not {"object.mtl", "texture.png"} & set(bundle.files())
+    loaded = TaskBundle.load(bundle.save(tmp_path / "Plain"))
+    assert objects.mesh_texture(loaded.object_mesh) is None
+    assert loaded.content_hash() == bundle.content_hash()
+    assert objects.mesh_texture(TaskBundle.load("BoxHold").object_mesh) is None  # shipped bundles load as before
+
+
+@pytest.mark.parametrize("damage", ["missing", "corrupt"])
+def test_broken_texture_file_is_a_task_format_error(bundle, tmp_path, damage):
+    path = _textured(bundle).save(tmp_path / "Textured")
+    if damage == "missing":
+        (path / "texture.png").unlink()
+    else:
+        (path / "texture.png").write_bytes(b"not a png")
+    with pytest.raises(TaskFormatError, match="texture.png"):
+        TaskBundle.load(path)
