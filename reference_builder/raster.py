@@ -6,6 +6,11 @@ Conventions, stated once:
 - Pixel centres sit at integer coordinates (OpenCV's convention), so the pixel ``(row, col)`` of
   an image samples the point ``(u, v) = (col, row)``; ``cv2.projectPoints`` lands on the same pixels.
 - Depth is metric distance along ``z_cam`` (not along the ray), 0 marks background.
+- Colour: a mesh with a UV texture (``RenderMesh.texture`` and ``face_uv``, as
+  ``zerohoi_env.objects.FaceTexture`` keeps them) is sampled per pixel: its perspective-correct
+  barycentrics interpolate the face corners' UVs and the image is read bilinearly at full
+  resolution (texel centres at half-integers, repeating outside [0, 1]); any other mesh
+  interpolates its vertex colours (grey without them).
 - Faces are two-sided (no culling); the nearest face wins per pixel. Faces with a vertex closer
   than ``NEAR_M`` to the camera plane are dropped rather than clipped (scenes here keep the camera
   metres away from every mesh).
@@ -21,6 +26,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+
+from zerohoi_env import objects
 
 NEAR_M = 1e-3
 _AMBIENT = 0.35  # share of the colour lit regardless of the surface's angle to the camera
@@ -127,32 +134,67 @@ class Camera:
 
 @dataclass
 class RenderMesh:
-    """One mesh to draw: world vertices (V,3) m, faces (F,3), optional per-vertex uint8 colours."""
+    """One mesh to draw: world vertices (V,3) m, faces (F,3), optional per-vertex uint8 colours,
+    optional UV texture (``texture`` (H,W,3) uint8 and ``face_uv`` (F,3,2), which win over the
+    vertex colours)."""
 
     vertices: np.ndarray
     faces: np.ndarray
     vertex_colors: np.ndarray | None = None
     label: int = 1
     two_sided: bool = True  # False for closed outward-wound meshes: back faces are culled (faster)
+    texture: np.ndarray | None = None
+    face_uv: np.ndarray | None = None
 
     @classmethod
     def from_trimesh(cls, mesh, label: int = 1, transform: np.ndarray | None = None) -> RenderMesh:
-        """Wrap a trimesh (its per-vertex colours when it has them); ``transform`` is a 4x4 pose."""
+        """Wrap a trimesh (its UV texture or per-vertex colours when it has them); ``transform``
+        is a 4x4 pose."""
         v = np.asarray(mesh.vertices, dtype=np.float64)
         if transform is not None:
             T = np.asarray(transform, dtype=np.float64)
             v = v @ T[:3, :3].T + T[:3, 3]
-        colors = None
-        visual = getattr(mesh, "visual", None)
-        if visual is not None and getattr(visual, "kind", None) == "vertex":
-            colors = np.asarray(visual.vertex_colors)[:, :3].astype(np.uint8)
         return cls(
             vertices=v,
             faces=np.asarray(mesh.faces),
-            vertex_colors=colors,
             label=label,
             two_sided=not bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0),
+            **appearance(mesh),
         )
+
+
+def appearance(mesh) -> dict:
+    """A trimesh's colour as ``RenderMesh`` keywords: its ``FaceTexture`` (``texture``, ``face_uv``)
+    when it has one, plus its vertex colours (``vertex_colors``) when it has them."""
+    out = {}
+    visual = getattr(mesh, "visual", None)
+    if visual is not None and getattr(visual, "kind", None) == "vertex":
+        out["vertex_colors"] = np.asarray(visual.vertex_colors)[:, :3].astype(np.uint8)
+    texture = objects.mesh_texture(mesh)
+    if texture is not None:
+        out["texture"], out["face_uv"] = texture.image, texture.face_uv
+    return out
+
+
+def sample_texture(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(N,3) float colours of an (H,W,3) image at (N,2) UVs, bilinear and repeating.
+
+    UVs follow OBJ/OpenGL (v up, v = 0 at the image's bottom row); texel ``(row, col)`` is centred
+    at ``u = (col + 0.5) / W``, ``v = 1 - (row + 0.5) / H``, so a UV at a texel centre reads that
+    texel exactly.
+    """
+    img = np.asarray(image)
+    H, W = img.shape[:2]
+    uv = np.asarray(uv, dtype=np.float64)
+    x = uv[:, 0] * W - 0.5
+    y = (1.0 - uv[:, 1]) * H - 0.5
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    c0, r0 = x0.astype(np.int64) % W, y0.astype(np.int64) % H
+    c1, r1 = (c0 + 1) % W, (r0 + 1) % H
+    top = img[r0, c0] * (1.0 - fx) + img[r0, c1] * fx
+    bottom = img[r1, c0] * (1.0 - fx) + img[r1, c1] * fx
+    return top * (1.0 - fy) + bottom * fy
 
 
 @dataclass
@@ -196,6 +238,14 @@ def _check_mesh(m: RenderMesh, i: int) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"meshes[{i}].label must be in 0..255, got {m.label}")
     if m.vertex_colors is not None and np.asarray(m.vertex_colors).shape[:1] != (len(v),):
         raise ValueError(f"meshes[{i}].vertex_colors must have one row per vertex")
+    if (m.texture is None) != (m.face_uv is None):
+        raise ValueError(f"meshes[{i}]: texture and face_uv come together")
+    if m.texture is not None:
+        tex = np.asarray(m.texture)
+        if tex.ndim != 3 or tex.shape[2] != 3 or min(tex.shape[:2]) < 1:
+            raise ValueError(f"meshes[{i}].texture must be an (H,W,3) image, got shape {tex.shape}")
+        if np.asarray(m.face_uv).shape != (len(f), 3, 2):
+            raise ValueError(f"meshes[{i}].face_uv must have shape ({len(f)},3,2), got {np.asarray(m.face_uv).shape}")
     return v, f.astype(np.int64)
 
 
@@ -298,7 +348,7 @@ def face_shading(points_cam: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def render(meshes: list[RenderMesh], camera: Camera, background=(255, 255, 255)) -> RenderOutput:
-    """Draw meshes with a z-buffer: Lambertian shading (light at the camera) times vertex colour."""
+    """Draw meshes with a z-buffer: Lambertian shading (light at the camera) times the texture or vertex colour."""
     if isinstance(meshes, RenderMesh):
         meshes = [meshes]
     H, W = camera.height, camera.width
@@ -312,8 +362,8 @@ def render(meshes: list[RenderMesh], camera: Camera, background=(255, 255, 255))
     if not meshes:
         return RenderOutput(rgb.reshape(H, W, 3), depth.reshape(H, W), label.reshape(H, W))
 
-    verts, faces, colors, face_label, one_sided = [], [], [], [], []
-    offset = 0
+    verts, faces, colors, face_label, one_sided, textured = [], [], [], [], [], []
+    offset = face_offset = 0
     for i, m in enumerate(meshes):
         v, f = _check_mesh(m, i)
         verts.append(v)
@@ -321,7 +371,10 @@ def render(meshes: list[RenderMesh], camera: Camera, background=(255, 255, 255))
         colors.append(_GREY[None].repeat(len(v), 0) if m.vertex_colors is None else np.asarray(m.vertex_colors, dtype=np.float64)[:, :3])
         face_label.append(np.full(len(f), int(m.label), dtype=np.uint8))
         one_sided.append(np.full(len(f), not m.two_sided))
+        if m.texture is not None:
+            textured.append((face_offset, face_offset + len(f), m))
         offset += len(v)
+        face_offset += len(f)
     V = np.concatenate(verts)
     F = np.concatenate(faces)
     C = np.concatenate(colors)
@@ -336,7 +389,12 @@ def render(meshes: list[RenderMesh], camera: Camera, background=(255, 255, 255))
     if frag.pixel.size == 0:
         return RenderOutput(rgb.reshape(H, W, 3), depth.reshape(H, W), label.reshape(H, W))
 
-    col = np.einsum("pk,pkc->pc", frag.bary, C[F[frag.face]]) * face_shading(pc, F)[frag.face, None]
+    col = np.einsum("pk,pkc->pc", frag.bary, C[F[frag.face]])
+    for lo, hi, m in textured:
+        hit = (frag.face >= lo) & (frag.face < hi)
+        uv_frag = np.einsum("pk,pkc->pc", frag.bary[hit], np.asarray(m.face_uv, dtype=np.float64)[frag.face[hit] - lo])
+        col[hit] = sample_texture(m.texture, uv_frag)
+    col *= face_shading(pc, F)[frag.face, None]
     rgb[frag.pixel] = np.clip(col + 0.5, 0, 255).astype(np.uint8)
     depth[frag.pixel] = frag.depth.astype(np.float32)
     label[frag.pixel] = L[frag.face]

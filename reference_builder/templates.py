@@ -40,10 +40,12 @@ the construction frame).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from reference_builder.raster import sample_texture
 from zerohoi_env import objects
 from zerohoi_env import rotations as rot
 
@@ -307,19 +309,65 @@ def _refine(mesh: trimesh.Trimesh, max_edge_m: float) -> trimesh.Trimesh:
     return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3].astype(np.float64), np.asarray(out.tri_verts), process=False)
 
 
-def _finish(mesh: trimesh.Trimesh, category: str, max_edge_m: float) -> trimesh.Trimesh:
-    """Centre on the bounding box, remesh, colour and attach the metadata."""
+@dataclass(frozen=True)
+class _SourceTexture:
+    """A user mesh's texture as loaded: its surface in the file's frame and the corners' UVs."""
+
+    vertices: np.ndarray  # (V, 3)
+    faces: np.ndarray  # (F, 3)
+    face_uv: np.ndarray  # (F, 3, 2)
+    image: np.ndarray  # (H, W, 3) uint8
+
+
+def _finish(
+    mesh: trimesh.Trimesh, category: str, max_edge_m: float, source: _SourceTexture | None = None, scale: float = 1.0
+) -> trimesh.Trimesh:
+    """Centre on the bounding box, remesh, colour and attach the metadata; with a ``source``
+    texture (the user mesh ``scale`` times smaller), carry its UVs onto the remeshed faces."""
     mesh = trimesh.Trimesh(vertices=np.asarray(mesh.vertices, dtype=np.float64), faces=mesh.faces, process=False)
     offset = -mesh.bounds.mean(axis=0)
     mesh.apply_translation(offset)
     mesh = objects.remesh(_refine(mesh, max_edge_m), max_edge_m=max_edge_m)
-    colours = procedural_colours(mesh.vertices, _COLOURS.get(category, (160, 160, 160)), _category_seed(category))
+    if source is None:
+        colours = procedural_colours(mesh.vertices, _COLOURS.get(category, (160, 160, 160)), _category_seed(category))
+    else:
+        face_uv = transfer_uv(source.vertices * scale + offset, source.faces, source.face_uv, mesh)
+        mesh.metadata[objects.TEXTURE_KEY] = objects.FaceTexture(source.image, face_uv)
+        colours = vertex_colours_from_texture(mesh)
     mesh.visual = trimesh.visual.ColorVisuals(mesh=mesh, vertex_colors=colours)
     mesh.metadata["category"] = category
     mesh.metadata["symmetry"] = _SYMMETRY.get(category, Symmetry("none")).as_dict()
     mesh.metadata["size_m"] = [float(x) for x in mesh.extents]
     mesh.metadata["frame_offset_m"] = [float(x) for x in offset]
     return mesh
+
+
+def transfer_uv(source_vertices: np.ndarray, source_faces: np.ndarray, source_face_uv: np.ndarray, target: trimesh.Trimesh) -> np.ndarray:
+    """(F, 3, 2) corner UVs of ``target`` (a repaired, remeshed copy of the source surface).
+
+    Each target face takes its UVs from the one source triangle nearest its centroid, so that no
+    face straddles a UV seam; its corners get that triangle's UVs at their barycentric coordinates
+    (extrapolated a little for a corner just outside it, e.g. where repair moved a vertex).
+    """
+    src = trimesh.Trimesh(np.asarray(source_vertices, np.float64), np.asarray(source_faces, np.int64), process=False)
+    _, _, tri = trimesh.proximity.closest_point(src, target.triangles_center)
+    tri = np.repeat(tri, 3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bary = trimesh.triangles.points_to_barycentric(src.triangles[tri], target.triangles.reshape(-1, 3))
+    # a zero-area source triangle has no barycentrics: its corners' mean UV is as good as any
+    bary[~np.all(np.isfinite(bary), axis=1)] = 1.0 / 3.0
+    return np.einsum("nk,nkc->nc", bary, np.asarray(source_face_uv, np.float64)[tri]).reshape(-1, 3, 2)
+
+
+def vertex_colours_from_texture(mesh: trimesh.Trimesh) -> np.ndarray:
+    """(V, 4) uint8 RGBA: the texture at one corner's UV of every vertex (for readers of vertex
+    colours only; a vertex on a seam takes the colour of one of its charts)."""
+    texture = objects.mesh_texture(mesh)
+    uv = np.zeros((len(mesh.vertices), 2))
+    uv[np.asarray(mesh.faces).ravel()] = texture.face_uv.reshape(-1, 2)
+    rgba = np.full((len(mesh.vertices), 4), 255, dtype=np.uint8)
+    rgba[:, :3] = np.clip(sample_texture(texture.image, uv) + 0.5, 0, 255).astype(np.uint8)
+    return rgba
 
 
 def make_template(category: str, max_edge_m: float = 0.01) -> trimesh.Trimesh:
@@ -346,20 +394,85 @@ USER_SIZE_RANGE_M = (0.02, 3.0)
 """Plausible largest extent of a user mesh kept at its own scale (metres)."""
 
 
-def load_user_template(path: str, category: str | None = None, keep_scale: bool = False, max_edge_m: float = 0.01) -> trimesh.Trimesh:
-    """A user mesh as a template: repaired by ``objects.load_mesh``, scaled so that its largest
-    extent matches its category's template (unless ``keep_scale``), centred, remeshed and given the
-    procedural texture (remeshing moves vertices, so the file's own colours would not survive)."""
+def _source_texture(mesh: trimesh.Trimesh, path: str) -> _SourceTexture | None:
+    """The UV texture of a loaded user mesh (trimesh's ``TextureVisuals``), or None without one.
+
+    The image is the base colour as it is; material tints (an MTL's ``Kd``, a glTF
+    ``baseColorFactor``) are not applied.
+    """
+    visual = mesh.visual
+    if getattr(visual, "kind", None) != "texture":
+        return None
+    material = visual.material
+    image = getattr(material, "baseColorTexture", None) if hasattr(material, "baseColorTexture") else getattr(material, "image", None)
+    if image is None:
+        return None
+    uv = np.asarray(visual.uv, dtype=np.float64)
+    if uv.shape != (len(mesh.vertices), 2) or not np.all(np.isfinite(uv)):
+        raise TemplateError(f"{path}: its texture coordinates are not one finite (u, v) per vertex (shape {uv.shape})")
     try:
-        mesh = objects.load_mesh(path)
+        rgb = np.asarray(image.convert("RGB"), dtype=np.uint8)
+    except OSError as exc:
+        raise TemplateError(f"{path}: cannot decode its texture image ({exc})") from None
+    faces = np.asarray(mesh.faces, np.int64)
+    return _SourceTexture(np.asarray(mesh.vertices, np.float64).copy(), faces, uv[faces], rgb)
+
+
+def check_obj_textures(path: str | Path) -> None:
+    """Refuse an OBJ whose material library or texture image is missing or unreadable (trimesh
+    would load it untextured with only a log line, and the fit would then match the wrong
+    appearance)."""
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    if path.suffix.lower() != ".obj":
+        return
+    with open(path, errors="replace") as f:
+        libs = [line.split(None, 1)[1].strip() for line in f if line.startswith("mtllib ") and len(line.split()) > 1]
+    for lib in libs:
+        mtl = path.parent / lib
+        if not mtl.is_file():
+            raise TemplateError(
+                f"{path}: its material library {lib!r} is missing (looked for {mtl}); put it beside the OBJ or remove the mtllib line"
+            )
+        with open(mtl, errors="replace") as f:
+            maps = [line.split()[-1] for line in f if line.strip().startswith("map_Kd ")]
+        for name in maps:
+            image = mtl.parent / name
+            try:
+                with Image.open(image) as img:
+                    img.verify()
+            except (OSError, UnidentifiedImageError) as exc:
+                raise TemplateError(f"{path}: texture {name!r} named by {mtl.name} cannot be read ({type(exc).__name__}: {exc})") from None
+
+
+def load_user_template(path: str, category: str | None = None, keep_scale: bool = False, max_edge_m: float = 0.01) -> trimesh.Trimesh:
+    """A user mesh as a template: repaired by ``objects.ensure_watertight``, scaled so that its
+    largest extent matches its category's template (unless ``keep_scale``), centred and remeshed.
+
+    Appearance: a mesh with a UV texture (OBJ+MTL+image, GLB/GLTF) keeps it at full resolution as
+    an ``objects.FaceTexture``. Repair and remeshing move and split vertices, so the UVs are not
+    carried through them: the texture's image is kept as it is and each remeshed face takes its
+    corner UVs from the nearest triangle of the file's own surface (``transfer_uv``); the vertex
+    colours are that texture at the vertices. A mesh without one gets the procedural texture.
+    """
+    check_obj_textures(path)
+    try:
+        raw = objects.read_mesh(path)
+        source = _source_texture(raw, str(path))
+        mesh = objects.ensure_watertight(raw, name=str(path))
     except objects.ObjectMeshError as exc:
         raise TemplateError(f"cannot use {path} as an object template: {exc}") from None
+    except TemplateError:
+        raise
     except Exception as exc:  # trimesh and pymeshlab raise many types for unreadable files
         raise TemplateError(f"cannot read object mesh {path}: {type(exc).__name__}: {exc}".replace("\n", " ")) from None
     scale = "file"
+    factor = 1.0
     if category is not None and not keep_scale and category in _BUILDERS:
         target = category_size_m(category)
-        mesh.apply_scale(target / float(max(mesh.extents)))
+        factor = target / float(max(mesh.extents))
+        mesh.apply_scale(factor)
         scale = f"the {category} template's largest extent ({target:.3f} m)"
     elif not keep_scale:
         # No template to scale to (any category name goes with a mesh): the file's own scale,
@@ -371,7 +484,8 @@ def load_user_template(path: str, category: str | None = None, keep_scale: bool 
                 f"{path}: its largest extent is {largest:.4g} units and {what}; save the mesh in metres "
                 f"(largest extent {USER_SIZE_RANGE_M[0]}..{USER_SIZE_RANGE_M[1]} m) or name a known --category to scale it to"
             )
-    finished = _finish(mesh, category or "user", max_edge_m)
+    finished = _finish(mesh, category or "user", max_edge_m, source, factor)
     finished.metadata["source"] = str(path)
     finished.metadata["scale_source"] = scale
+    finished.metadata["appearance"] = "file texture" if source is not None else "procedural"
     return finished

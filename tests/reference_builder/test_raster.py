@@ -122,3 +122,71 @@ def test_back_face_culling_of_a_closed_mesh_changes_nothing_visible():
     assert render([inward], cam).depth[48, 48] == pytest.approx(centre_dist + 0.3, abs=0.01)
     assert two.depth[48, 48] == pytest.approx(centre_dist - 0.3, abs=0.01)
     assert RenderMesh.from_trimesh(sphere).two_sided is False
+
+
+def _textured_triangle(z_near: float, z_far: float, image: np.ndarray) -> RenderMesh:
+    """One big triangle, tilted in depth (left edge at ``z_near``, right at ``z_far``), whose UVs
+    are its world (x, y) mapped affinely: u = x + 0.5, v = 0.5 - y (image-down is world +y)."""
+    v = np.array([[-0.5, -0.5, z_near], [1.5, -0.5, z_far], [-0.5, 1.5, z_near]])
+    uv = np.stack([v[:, 0] + 0.5, 0.5 - v[:, 1]], axis=1)
+    return RenderMesh(v, np.array([[0, 1, 2]]), label=1, texture=image, face_uv=uv[None])
+
+
+def test_texture_colour_at_a_known_point_is_the_hand_computed_texel():
+    from reference_builder.raster import face_shading
+
+    # a 2 x 2 checker: top-left red, top-right green, bottom-left blue, bottom-right white
+    image = np.array([[[255, 0, 0], [0, 255, 0]], [[0, 0, 255], [255, 255, 255]]], np.uint8)
+    mesh = _textured_triangle(1.75, 1.75, image)
+    cam = Camera(width=512, height=512, fx=700.0, fy=700.0, cx=256.0, cy=256.0)
+    out = render([mesh], cam)
+    shade = face_shading(mesh.vertices, mesh.faces)[0]
+    # world (x, y) = (-0.25, -0.25) at depth 1.75 lands on pixel (156, 156): uv (0.25, 0.75), the
+    # centre of the top-left texel; (0.25, 0.25) lands on (356, 356): uv (0.75, 0.25), bottom-right
+    for (row, col), texel in (((156, 156), (255, 0, 0)), ((356, 356), (255, 255, 255)), ((156, 356), (0, 255, 0))):
+        np.testing.assert_array_equal(out.rgb[row, col], np.floor(np.array(texel) * shade + 0.5).astype(np.uint8))
+    assert out.depth[156, 156] == pytest.approx(1.75)
+
+
+def test_texture_is_interpolated_perspective_correctly():
+    from reference_builder.raster import face_shading, sample_texture
+
+    # a smooth ramp (u in red, v in green) on a triangle whose depth doubles across the image
+    u, w = np.meshgrid(np.linspace(0, 255, 64), np.linspace(255, 0, 64))
+    image = np.stack([u, w, np.full_like(u, 128)], axis=-1).astype(np.uint8)
+    mesh = _textured_triangle(1.5, 3.0, image)
+    cam = Camera(width=128, height=128, fx=100.0, fy=100.0, cx=64.0, cy=64.0)
+    out = render([mesh], cam)
+    rows, cols = np.nonzero(out.label == 1)
+    # each pixel's ray meets the triangle's plane at the point whose UV is known exactly
+    n = np.cross(mesh.vertices[1] - mesh.vertices[0], mesh.vertices[2] - mesh.vertices[0])
+    ray = np.stack([(cols - 64.0) / 100.0, (rows - 64.0) / 100.0, np.ones(len(rows))], axis=1)
+    hit = ray * ((mesh.vertices[0] @ n) / (ray @ n))[:, None]
+    uv = np.stack([hit[:, 0] + 0.5, 0.5 - hit[:, 1]], axis=1)
+    interior = np.all((uv > 0.02) & (uv < 0.98), axis=1)
+    want = sample_texture(image, uv[interior]) * face_shading(mesh.vertices, mesh.faces)[0]
+    got = out.rgb[rows[interior], cols[interior]].astype(float)
+    assert interior.sum() > 1000
+    assert np.abs(got - want).max() <= 1.0  # screen-linear (affine) UVs would be off by tens of levels
+
+
+def test_untextured_mesh_falls_back_to_vertex_colours_and_trimesh_texture_is_picked_up():
+    from zerohoi_env import objects
+
+    cam = Camera(width=64, height=64, fx=50.0, fy=50.0, cx=32.0, cy=32.0)
+    plain = render([_quad(2.0, 0.5, color=(10, 200, 30))], cam)
+    assert tuple(plain.rgb[32, 32]) != (255, 255, 255) and plain.rgb[32, 32, 1] > plain.rgb[32, 32, 0]
+    box = trimesh.creation.box(extents=(0.4, 0.4, 0.4))
+    box.visual = trimesh.visual.ColorVisuals(box, vertex_colors=np.tile([0, 0, 255, 255], (8, 1)))
+    box.metadata[objects.TEXTURE_KEY] = objects.FaceTexture(np.full((4, 4, 3), (255, 0, 0), np.uint8), np.full((12, 3, 2), 0.5))
+    pose = np.eye(4)
+    pose[2, 3] = 2.0
+    textured = render([RenderMesh.from_trimesh(box, transform=pose)], cam)
+    assert textured.rgb[32, 32, 0] > 0 and textured.rgb[32, 32, 2] == 0  # the texture wins over the vertex colours
+    del box.metadata[objects.TEXTURE_KEY]
+    assert render([RenderMesh.from_trimesh(box, transform=pose)], cam).rgb[32, 32, 0] == 0
+
+
+def test_texture_without_uvs_is_refused():
+    with pytest.raises(ValueError, match="texture and face_uv"):
+        render([RenderMesh(np.eye(3) + [0, 0, 2], np.array([[0, 1, 2]]), texture=np.zeros((2, 2, 3), np.uint8))], Camera())

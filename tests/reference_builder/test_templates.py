@@ -108,3 +108,63 @@ def test_unreadable_mesh_is_a_template_error(tmp_path):
     path.write_text("this is not a mesh\n")
     with pytest.raises(TemplateError):
         templates.load_user_template(str(path), category="box")
+
+
+def test_textured_obj_keeps_its_texture_at_full_resolution(tmp_path):
+    from tests.reference_builder import texture_helpers as th
+    from zerohoi_env import objects
+
+    path = th.write_textured_cube(tmp_path)
+    mesh = templates.load_user_template(str(path), category="box")
+    assert mesh.is_watertight and mesh.metadata["appearance"] == "file texture"
+    tex = objects.mesh_texture(mesh)
+    np.testing.assert_array_equal(tex.image, th.atlas())  # the file's image, not a resampling
+    # every remeshed face kept its own side's atlas cell; on the top the UVs are the hand-made map
+    centres = mesh.triangles_center
+    top = mesh.face_normals[:, 2] > 0.99
+    corners = mesh.triangles[top].reshape(-1, 3)
+    np.testing.assert_allclose(tex.face_uv[top].reshape(-1, 2), th.top_uv(corners[:, 0], corners[:, 1]), atol=1e-6)
+    assert np.all(centres[top][:, 2] > 0.149)
+    # the vertex colours (for readers of vertex colours only) are the texture: red inside the +x side
+    v = mesh.vertices
+    inside = (v[:, 0] > 0.1499) & (np.abs(v[:, 1:]).max(axis=1) < 0.14)
+    assert inside.sum() > 100
+    np.testing.assert_array_equal(mesh.visual.vertex_colors[inside, :3], np.tile([200, 40, 40], (inside.sum(), 1)))
+
+
+def test_textured_glb_keeps_its_texture(tmp_path):
+    from tests.reference_builder import texture_helpers as th
+    from zerohoi_env import objects
+
+    cube = trimesh.load(th.write_textured_cube(tmp_path / "src"), force="mesh")
+    cube.export(tmp_path / "cube.glb")
+    mesh = templates.load_user_template(str(tmp_path / "cube.glb"), category="box")
+    tex = objects.mesh_texture(mesh)
+    np.testing.assert_array_equal(tex.image, th.atlas())
+    top = mesh.face_normals[:, 2] > 0.99
+    corners = mesh.triangles[top].reshape(-1, 3)
+    np.testing.assert_allclose(tex.face_uv[top].reshape(-1, 2), th.top_uv(corners[:, 0], corners[:, 1]), atol=1e-5)
+
+
+def test_untextured_user_mesh_gets_the_procedural_texture(tmp_path):
+    from zerohoi_env import objects
+
+    path = tmp_path / "ball.stl"
+    trimesh.creation.icosphere(subdivisions=2, radius=0.1).export(path)
+    mesh = templates.load_user_template(str(path), category="volleyball")
+    assert objects.mesh_texture(mesh) is None and mesh.metadata["appearance"] == "procedural"
+
+
+@pytest.mark.parametrize("damage", ["missing image", "corrupt image", "missing mtl"])
+def test_bad_texture_file_is_a_template_error(tmp_path, damage):
+    from tests.reference_builder import texture_helpers as th
+
+    path = th.write_textured_cube(tmp_path)
+    if damage == "missing image":
+        (tmp_path / "cube.png").unlink()
+    elif damage == "corrupt image":
+        (tmp_path / "cube.png").write_bytes(b"\x89PNG not really")
+    else:
+        (tmp_path / "cube.mtl").unlink()
+    with pytest.raises(TemplateError, match="cube.png|cube.mtl"):
+        templates.load_user_template(str(path), category="box")
