@@ -116,15 +116,13 @@ class RenderedMilestones:
         self.image_size = int(image_size)
 
     def milestones(self, motion: HOIMotion, object_mesh, frames: np.ndarray) -> list[Milestone]:
-        from reference_builder.raster import RenderMesh, render
+        from reference_builder.raster import RenderMesh, appearance, render
 
         if not motion.has_object:
             raise MilestoneError("the render backend needs an object pose for every frame")
         joints, grot = motion.joints, motion.global_rot
         cams = standard_cameras(motion.root_pos[frames], motion.local_rot[0, 0], self.image_size)
-        colours = None
-        if getattr(object_mesh.visual, "kind", None) == "vertex":
-            colours = np.asarray(object_mesh.visual.vertex_colors)[:, :3].astype(np.uint8)
+        colour = appearance(object_mesh)
         out = []
         for cam, f in zip(cams, frames):
             person = body.body_mesh(joints[f], grot[f])
@@ -136,9 +134,7 @@ class RenderedMilestones:
                 two_sided=False,
             )
             verts = rot.rotate(motion.object_rot[f], np.asarray(object_mesh.vertices)) + motion.object_pos[f]
-            obj = RenderMesh(
-                vertices=verts, faces=np.asarray(object_mesh.faces), vertex_colors=colours, label=OBJECT_LABEL, two_sided=False
-            )
+            obj = RenderMesh(vertices=verts, faces=np.asarray(object_mesh.faces), label=OBJECT_LABEL, two_sided=False, **colour)
             img = render([human, obj], cam)
             kp, conf = project_keypoints(cam, joints[f], img.depth)
             out.append(

@@ -49,7 +49,7 @@ from reference_builder.pose6d.geometry import (
 from reference_builder.pose6d.icp import icp, lift_mask_points
 from reference_builder.pose6d.refine import RefineContext, refine_pose
 from reference_builder.pose6d.views import view_rotations
-from reference_builder.raster import Camera, RenderMesh, rasterize, render
+from reference_builder.raster import Camera, RenderMesh, appearance, rasterize, render
 from zerohoi_env import body
 from zerohoi_env import rotations as rot
 
@@ -62,10 +62,8 @@ class _Template:
     def __init__(self, mesh: trimesh.Trimesh, cfg: Pose6DConfig):
         self.vertices = np.asarray(mesh.vertices, np.float64)
         self.faces = np.asarray(mesh.faces, np.int64)
-        colors = None
-        if getattr(mesh.visual, "kind", None) == "vertex":
-            colors = np.asarray(mesh.visual.vertex_colors)[:, :3].astype(np.uint8)
-        self.colors = colors
+        # the feature path draws the UV texture at its full resolution where the mesh has one
+        self.appearance = appearance(mesh)
         self.low_v, self.low_f = decimate(mesh, cfg.refine_faces)
         self.radius_m = float(np.linalg.norm(self.vertices - self.vertices.mean(0), axis=1).max())
         self.half_thickness_m = 0.5 * float(np.ptp(self.vertices, axis=0).min())
@@ -219,7 +217,7 @@ class _FeaturePath:
     def _render(self, pose: CamPose):
         """The textured template at a camera-frame pose (so the camera's extrinsics are the identity)."""
         cam = dataclasses.replace(self.co.camera, R_cw=np.eye(3), t_cw=np.zeros(3))
-        mesh = RenderMesh(pose.transform(self.tpl.vertices), self.tpl.faces, self.tpl.colors, 2, two_sided=False)
+        mesh = RenderMesh(pose.transform(self.tpl.vertices), self.tpl.faces, label=2, two_sided=False, **self.tpl.appearance)
         return render([mesh], cam, background=(0, 0, 0))
 
     def solve_once(self, pose: CamPose) -> tuple[CamPose | None, int]:
