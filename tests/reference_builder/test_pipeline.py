@@ -113,6 +113,25 @@ def test_user_mesh_is_scaled_to_the_category(tmp_path):
     assert res.bundle.provenance["object"]["backend"] == "mesh-file"
 
 
+def test_user_mesh_texture_travels_into_the_bundle(tmp_path):
+    from tests.reference_builder import texture_helpers as th
+    from zerohoi_env import objects
+
+    cfg = BuildConfig(
+        object_mesh=str(th.write_textured_cube(tmp_path / "src")),
+        milestones=2,
+        image_size=64,
+        uplift_iterations=5,
+        max_edge_m=0.05,
+        pose6d="gt",
+        progress=False,
+    )
+    res = build("a person holds a box", cfg)
+    loaded = TaskBundle.load(res.bundle.save(tmp_path / "Cube"))
+    assert (tmp_path / "Cube" / "texture.png").is_file()
+    np.testing.assert_array_equal(objects.mesh_texture(loaded.object_mesh).image, th.atlas())
+
+
 def test_hold_weight_is_one_in_the_window_and_ramps_outside_it():
     from reference_builder.pipeline import HOLD_BLEND_FRAMES, hold_weight
 
