@@ -418,17 +418,21 @@ def _source_texture(mesh: trimesh.Trimesh, path: str) -> _SourceTexture | None:
     return _SourceTexture(np.asarray(mesh.vertices, np.float64).copy(), faces, uv[faces], rgb)
 
 
-def check_obj_textures(path: str | Path) -> None:
-    """Refuse an OBJ whose material library or texture image is missing or unreadable (trimesh
-    would load it untextured with only a log line, and the fit would then match the wrong
-    appearance)."""
+def check_texture_files(path: str | Path) -> int:
+    """How many texture images a mesh file names; raises TemplateError where an OBJ's material
+    library or texture image is missing or unreadable (trimesh would load the mesh untextured
+    with only a log line, and the fit would then match the wrong appearance)."""
     from PIL import Image, UnidentifiedImageError
 
     path = Path(path)
-    if path.suffix.lower() != ".obj":
-        return
+    suffix = path.suffix.lower()
+    if suffix in (".glb", ".gltf"):
+        return len(_gltf_json(path).get("images", []))
+    if suffix != ".obj":
+        return 0
     with open(path, errors="replace") as f:
         libs = [line.split(None, 1)[1].strip() for line in f if line.startswith("mtllib ") and len(line.split()) > 1]
+    count = 0
     for lib in libs:
         mtl = path.parent / lib
         if not mtl.is_file():
@@ -438,12 +442,29 @@ def check_obj_textures(path: str | Path) -> None:
         with open(mtl, errors="replace") as f:
             maps = [line.split()[-1] for line in f if line.strip().startswith("map_Kd ")]
         for name in maps:
-            image = mtl.parent / name
             try:
-                with Image.open(image) as img:
+                with Image.open(mtl.parent / name) as img:
                     img.verify()
             except (OSError, UnidentifiedImageError) as exc:
                 raise TemplateError(f"{path}: texture {name!r} named by {mtl.name} cannot be read ({type(exc).__name__}: {exc})") from None
+        count += len(maps)
+    return count
+
+
+def _gltf_json(path: Path) -> dict:
+    """The JSON of a .gltf, or of a .glb's first chunk ({} where it cannot be read: the mesh
+    loader then reports the file)."""
+    import json
+    import struct
+
+    try:
+        data = path.read_bytes()
+        if path.suffix.lower() == ".glb":
+            (length,) = struct.unpack("<I", data[12:16])
+            data = data[20 : 20 + length]
+        return json.loads(data)
+    except (OSError, ValueError, struct.error):
+        return {}
 
 
 def load_user_template(path: str, category: str | None = None, keep_scale: bool = False, max_edge_m: float = 0.01) -> trimesh.Trimesh:
@@ -456,10 +477,12 @@ def load_user_template(path: str, category: str | None = None, keep_scale: bool 
     corner UVs from the nearest triangle of the file's own surface (``transfer_uv``); the vertex
     colours are that texture at the vertices. A mesh without one gets the procedural texture.
     """
-    check_obj_textures(path)
+    named = check_texture_files(path)
     try:
         raw = objects.read_mesh(path)
         source = _source_texture(raw, str(path))
+        if named and source is None:
+            raise TemplateError(f"{path}: names {named} texture image(s) but none could be decoded (corrupt or unsupported image data)")
         mesh = objects.ensure_watertight(raw, name=str(path))
     except objects.ObjectMeshError as exc:
         raise TemplateError(f"cannot use {path} as an object template: {exc}") from None

@@ -168,3 +168,21 @@ def test_bad_texture_file_is_a_template_error(tmp_path, damage):
         (tmp_path / "cube.mtl").unlink()
     with pytest.raises(TemplateError, match="cube.png|cube.mtl"):
         templates.load_user_template(str(path), category="box")
+
+
+def test_glb_with_an_undecodable_texture_is_a_template_error(tmp_path):
+    import json
+    import struct
+
+    from tests.reference_builder import texture_helpers as th
+
+    trimesh.load(th.write_textured_cube(tmp_path / "src"), force="mesh").export(tmp_path / "cube.glb")
+    data = bytearray((tmp_path / "cube.glb").read_bytes())
+    (length,) = struct.unpack("<I", data[12:16])
+    gltf = json.loads(data[20 : 20 + length])
+    view = gltf["bufferViews"][gltf["images"][0]["bufferView"]]
+    start = 20 + length + 8 + view.get("byteOffset", 0)
+    data[start : start + view["byteLength"]] = bytes(view["byteLength"])  # the PNG's bytes zeroed
+    (tmp_path / "bad.glb").write_bytes(bytes(data))
+    with pytest.raises(TemplateError, match="none could be decoded"):
+        templates.load_user_template(str(tmp_path / "bad.glb"), category="box")
