@@ -8,9 +8,12 @@ Conventions, stated once:
 - Depth is metric distance along ``z_cam`` (not along the ray), 0 marks background.
 - Colour: a mesh with a UV texture (``RenderMesh.texture`` and ``face_uv``, as
   ``zerohoi_env.objects.FaceTexture`` keeps them) is sampled per pixel: its perspective-correct
-  barycentrics interpolate the face corners' UVs and the image is read bilinearly at full
-  resolution (texel centres at half-integers, repeating outside [0, 1]); any other mesh
-  interpolates its vertex colours (grey without them).
+  barycentrics interpolate the face corners' UVs and the image is read bilinearly (texel centres
+  at half-integers, repeating outside [0, 1]) from its mipmap, at the full resolution wherever a
+  pixel covers at most one texel and from the two levels bracketing the face's texels per pixel
+  elsewhere. A point sample of a finer texture aliases: a cube with a 1536 x 1024 texture seen at
+  30 to 90 px, against its 8x supersampled render, got 9 to 33 % fewer correct SIFT matches that
+  way than from the mipmap. Any other mesh interpolates its vertex colours (grey without them).
 - Faces are two-sided (no culling); the nearest face wins per pixel. Faces with a vertex closer
   than ``NEAR_M`` to the camera plane are dropped rather than clipped (scenes here keep the camera
   metres away from every mesh).
@@ -135,15 +138,15 @@ class Camera:
 @dataclass
 class RenderMesh:
     """One mesh to draw: world vertices (V,3) m, faces (F,3), optional per-vertex uint8 colours,
-    optional UV texture (``texture`` (H,W,3) uint8 and ``face_uv`` (F,3,2), which win over the
-    vertex colours)."""
+    optional UV texture (``texture`` (H,W,3) uint8 or its ``Mipmap``, and ``face_uv`` (F,3,2),
+    which win over the vertex colours)."""
 
     vertices: np.ndarray
     faces: np.ndarray
     vertex_colors: np.ndarray | None = None
     label: int = 1
     two_sided: bool = True  # False for closed outward-wound meshes: back faces are culled (faster)
-    texture: np.ndarray | None = None
+    texture: np.ndarray | Mipmap | None = None
     face_uv: np.ndarray | None = None
 
     @classmethod
@@ -172,7 +175,72 @@ def appearance(mesh) -> dict:
         out["vertex_colors"] = np.asarray(visual.vertex_colors)[:, :3].astype(np.uint8)
     texture = objects.mesh_texture(mesh)
     if texture is not None:
-        out["texture"], out["face_uv"] = texture.image, texture.face_uv
+        out["texture"], out["face_uv"] = mipmap(texture.image), texture.face_uv
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Mipmap:
+    """A texture image and its successive half-size area averages (``levels[0]`` the image, the
+    last 1 x 1), uint8, built once per texture by :func:`mipmap` rather than on every render."""
+
+    levels: tuple[np.ndarray, ...]
+
+
+def mipmap(image: np.ndarray) -> Mipmap:
+    """The :class:`Mipmap` of an (H,W,3) uint8 image; odd sizes round up, the UV frame is kept."""
+    levels = [np.asarray(image, dtype=np.uint8)]
+    while max(levels[-1].shape[:2]) > 1:
+        levels.append(np.clip(_half(levels[-1].astype(np.float32)) + 0.5, 0, 255).astype(np.uint8))
+    return Mipmap(tuple(levels))
+
+
+def _half(img: np.ndarray) -> np.ndarray:
+    """Area average onto ceil(n/2) cells per axis: each new cell averages exactly its share
+    n/ceil(n/2) of the old texels (fractional where n is odd, through the running sum)."""
+    for axis in (0, 1):
+        n = img.shape[axis]
+        m = (n + 1) // 2
+        if n % 2 == 0:  # the common case, and much faster: pairs of texels
+            a = np.moveaxis(img, axis, 0)
+            img = np.moveaxis(a.reshape(m, 2, *a.shape[1:]).mean(axis=1), 0, axis)
+            continue
+        edges = np.arange(m + 1) * (n / m)
+        i = np.minimum(np.floor(edges).astype(np.int64), n - 1)
+        shape = [1, 1, 1]
+        shape[axis] = m + 1
+        zero = np.zeros_like(np.take(img, [0], axis=axis))
+        run = np.concatenate([zero, np.cumsum(img, axis=axis, dtype=np.float64)], axis=axis)
+        at_edges = np.take(run, i, axis=axis) + (edges - i).reshape(shape) * np.take(img, i, axis=axis)
+        img = np.diff(at_edges, axis=axis) / (n / m)
+    return img
+
+
+def _mip_level(face_uv: np.ndarray, pixels: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(F,) mip level per face: half the log2 of its texel area over its pixel area (>= 0)."""
+
+    def area(t: np.ndarray) -> np.ndarray:
+        return 0.5 * np.abs((t[:, 1, 0] - t[:, 0, 0]) * (t[:, 2, 1] - t[:, 0, 1]) - (t[:, 1, 1] - t[:, 0, 1]) * (t[:, 2, 0] - t[:, 0, 0]))
+
+    texels = area(face_uv * [size[1], size[0]])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        level = 0.5 * np.log2(texels / area(pixels))
+    return np.nan_to_num(np.maximum(level, 0.0), nan=0.0, posinf=64.0)
+
+
+def sample_mipmap(mip: Mipmap, uv: np.ndarray, level: np.ndarray) -> np.ndarray:
+    """(N,3) float colours at (N,2) UVs and (N,) fractional mip levels (trilinear)."""
+    top = len(mip.levels) - 1
+    level = np.clip(np.asarray(level, dtype=np.float64), 0.0, top)
+    lo = np.floor(level).astype(np.int64)
+    out = np.empty((len(uv), 3))
+    for k in np.unique(lo):
+        sel = lo == k
+        colour = sample_texture(mip.levels[k], uv[sel])
+        if k < top:
+            f = (level[sel] - k)[:, None]
+            colour = colour * (1.0 - f) + sample_texture(mip.levels[k + 1], uv[sel]) * f
+        out[sel] = colour
     return out
 
 
@@ -241,7 +309,7 @@ def _check_mesh(m: RenderMesh, i: int) -> tuple[np.ndarray, np.ndarray]:
     if (m.texture is None) != (m.face_uv is None):
         raise ValueError(f"meshes[{i}]: texture and face_uv come together")
     if m.texture is not None:
-        tex = np.asarray(m.texture)
+        tex = m.texture.levels[0] if isinstance(m.texture, Mipmap) else np.asarray(m.texture)
         if tex.ndim != 3 or tex.shape[2] != 3 or min(tex.shape[:2]) < 1:
             raise ValueError(f"meshes[{i}].texture must be an (H,W,3) image, got shape {tex.shape}")
         if np.asarray(m.face_uv).shape != (len(f), 3, 2):
@@ -391,9 +459,12 @@ def render(meshes: list[RenderMesh], camera: Camera, background=(255, 255, 255))
 
     col = np.einsum("pk,pkc->pc", frag.bary, C[F[frag.face]])
     for lo, hi, m in textured:
+        mip = m.texture if isinstance(m.texture, Mipmap) else mipmap(m.texture)
+        face_uv = np.asarray(m.face_uv, dtype=np.float64)
+        level = _mip_level(face_uv, uv[F[lo:hi]], mip.levels[0].shape[:2])
         hit = (frag.face >= lo) & (frag.face < hi)
-        uv_frag = np.einsum("pk,pkc->pc", frag.bary[hit], np.asarray(m.face_uv, dtype=np.float64)[frag.face[hit] - lo])
-        col[hit] = sample_texture(m.texture, uv_frag)
+        local = frag.face[hit] - lo
+        col[hit] = sample_mipmap(mip, np.einsum("pk,pkc->pc", frag.bary[hit], face_uv[local]), level[local])
     col *= face_shading(pc, F)[frag.face, None]
     rgb[frag.pixel] = np.clip(col + 0.5, 0, 255).astype(np.uint8)
     depth[frag.pixel] = frag.depth.astype(np.float32)

@@ -62,7 +62,8 @@ class _Template:
     def __init__(self, mesh: trimesh.Trimesh, cfg: Pose6DConfig):
         self.vertices = np.asarray(mesh.vertices, np.float64)
         self.faces = np.asarray(mesh.faces, np.int64)
-        # the feature path draws the UV texture at its full resolution where the mesh has one
+        # the feature path draws a UV texture from its mipmap (built here, once per fit): the full
+        # resolution wherever a pixel covers at most one texel, area averages where it covers more
         self.appearance = appearance(mesh)
         self.low_v, self.low_f = decimate(mesh, cfg.refine_faces)
         self.radius_m = float(np.linalg.norm(self.vertices - self.vertices.mean(0), axis=1).max())

@@ -190,3 +190,27 @@ def test_untextured_mesh_falls_back_to_vertex_colours_and_trimesh_texture_is_pic
 def test_texture_without_uvs_is_refused():
     with pytest.raises(ValueError, match="texture and face_uv"):
         render([RenderMesh(np.eye(3) + [0, 0, 2], np.array([[0, 1, 2]]), texture=np.zeros((2, 2, 3), np.uint8))], Camera())
+
+
+def test_minified_texture_is_area_averaged_not_aliased():
+    from reference_builder.raster import face_shading
+
+    # one-texel black and white checks, seen at about 10 texels per pixel: mid-grey, not speckle
+    image = np.where((np.add.outer(np.arange(256), np.arange(256)) % 2 == 0)[..., None], 255, 0).astype(np.uint8).repeat(3, axis=2)
+    mesh = _textured_triangle(4.0, 4.0, image)
+    cam = Camera(width=128, height=128, fx=100.0, fy=100.0, cx=64.0, cy=64.0)
+    out = render([mesh], cam)
+    grey = 127.5 * face_shading(mesh.vertices, mesh.faces)[0]
+    inside = out.rgb[out.label == 1].astype(float)
+    assert len(inside) > 500
+    assert np.abs(inside - grey).max() <= 3.0
+
+
+def test_mipmap_levels_halve_and_keep_the_mean_for_odd_sizes():
+    from reference_builder.raster import mipmap
+
+    image = np.random.default_rng(0).integers(0, 256, (5, 7, 3)).astype(np.uint8)
+    levels = mipmap(image).levels
+    assert [lvl.shape[:2] for lvl in levels] == [(5, 7), (3, 4), (2, 2), (1, 1)]
+    np.testing.assert_allclose(levels[-1][0, 0], image.reshape(-1, 3).mean(0), atol=1.5)
+    np.testing.assert_array_equal(levels[0], image)
