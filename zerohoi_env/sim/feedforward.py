@@ -27,6 +27,7 @@ from zerohoi_env import hands
 from zerohoi_env.sim.grip import GripConfig, GripController, carry_load_n, grip_frames, palm_face_centres
 from zerohoi_env.sim.model import body_group
 from zerohoi_env.sim.reference import ReferenceArrays
+from zerohoi_env.sim.support import Support
 
 ARM_GROUPS = ("Thorax", "Shoulder", "Elbow", "Wrist", "Hand")
 
@@ -44,6 +45,11 @@ class FeedforwardConfig:
     with a free root WoodenBoxRaise's zero action falls at step 106 (body deviation) instead of
     keeping the box within 8.4 cm to the end: trunk torques from contact-free inverse dynamics push
     against the legs, which have none."""
+    support: bool = False
+    """Inverse dynamics of every hinge, the legs' with the ground reaction
+    (:mod:`zerohoi_env.sim.support`): the root wrench of the inverse dynamics and of the grip is
+    carried by the feet that touch the floor in the reference (``inverse_dynamics_groups`` is then
+    ignored)."""
 
 
 def central_velocity(qvel_forward: np.ndarray) -> np.ndarray:
@@ -80,7 +86,9 @@ def feedforward_offsets(
     want_grip = cfg.grip.enabled and any(hand_contact) and sim.has_object
     if not (cfg.inverse_dynamics or want_grip):
         return out
-    driven = np.array([body_group(m.joint(m.dof_jntid[i]).name.rsplit("_", 1)[0]) in cfg.inverse_dynamics_groups for i in sim.hinge_dof])
+    groups = [body_group(m.joint(m.dof_jntid[i]).name.rsplit("_", 1)[0]) for i in sim.hinge_dof]
+    driven = np.array([cfg.support or g in cfg.inverse_dynamics_groups for g in groups])
+    support = Support(sim) if cfg.support and cfg.inverse_dynamics else None
     qacc = central_acceleration(ref.qvel, ref.fps)
     wrists = list(hands.WRIST_BODIES)
     active = grip_frames(palm_face_centres(ref.body_pos[:, wrists], ref.body_quat[:, wrists]), object_vertices_m, hand_contact)
@@ -96,10 +104,13 @@ def feedforward_offsets(
             d.qvel[:] = qvel[t]
             d.qacc[:] = qacc[t]
             mujoco.mj_inverse(m, d)
+            held = grip.generalized_force(d, t) if want_grip else np.zeros(m.nv)
             if cfg.inverse_dynamics:
-                out[t, driven] += d.qfrc_inverse[sim.hinge_dof][driven] / kp[driven]
-            if want_grip:
-                out[t] += grip.offsets(d, t)
+                tau = d.qfrc_inverse.copy()
+                if support is not None:
+                    tau -= support.ground_reaction(d, tau[sim.root_dof] + held[sim.root_dof])
+                out[t, driven] += tau[sim.hinge_dof][driven] / kp[driven]
+            out[t] += held[sim.hinge_dof] / kp
     finally:
         m.opt.disableflags = flags
     return out

@@ -126,17 +126,21 @@ class GripController:
     def offsets(self, data: mujoco.MjData, t: int) -> np.ndarray:
         """Target offsets (nb,) in radians for reference frame ``t`` at the current state ``data``
         (positions and ``xpos``/``xquat`` as after ``mj_forward`` or a step)."""
-        nb = self.sim.hinge_qpos.size
+        return self.generalized_force(data, t)[self.sim.hinge_dof] * self.inv_kp
+
+    def generalized_force(self, data: mujoco.MjData, t: int) -> np.ndarray:
+        """``sum J^T F`` (nv,) over the gripping palms: the hinges' torques and, in the root's rows,
+        the wrench the grip passes on to the root (what the feet must carry)."""
         sides = np.flatnonzero(self.active[t]) if self.cfg.enabled else []
+        tau = np.zeros(self.sim.model.nv)
         if len(sides) == 0:
-            return np.zeros(nb)
+            return tau
         wpos = np.stack([data.xpos[self.wrist[s]] for s in sides])
         wquat = np.stack([data.xquat[self.wrist[s]] for s in sides])
         palm = wpos + rot.rotate(wquat, PALM_FACE_LOCAL_M[sides])
         normal = rot.rotate(wquat, np.broadcast_to(PALM_NORMAL_LOCAL, (len(sides), 3)))
         forces = hand_forces(palm, normal, self.load[t], self.cfg)
-        tau = np.zeros(self.sim.model.nv)
         for s, p, f in zip(sides, palm, forces):
             mujoco.mj_jac(self.sim.model, data, self._jac, None, p, self.wrist[s])
             tau += self._jac.T @ f
-        return tau[self.sim.hinge_dof] * self.inv_kp
+        return tau
