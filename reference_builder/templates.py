@@ -6,6 +6,17 @@ as CHOIS's CP are meaningful) and coloured per vertex with a procedural texture:
 random shades of the category's colour with dark borders, so that the 6-DoF matcher's SIFT finds
 stable features on every side.
 
+A user mesh (``load_user_template``) with a UV texture (OBJ+MTL+image, GLB/GLTF: what text-to-3D
+tools and retrieval deliver) keeps that texture instead, at full resolution. The design: repair and
+remeshing move, merge and split vertices, so the UVs are not pushed through them; the image is
+kept as it is, and each finished face takes its three corner UVs from the nearest triangle of the
+file's own surface (``transfer_uv``), stored as a ``zerohoi_env.objects.FaceTexture`` in
+``mesh.metadata["texture"]`` (UVs per face corner, so the solid keeps one vertex per point across
+seams). The rasteriser, the 6-DoF feature path and the bundle (``object.obj`` with ``vt`` corners,
+``object.mtl``, ``texture.png``) read it from there; the vertex colours are the texture sampled at
+the vertices, for readers of vertex colours only. A texture the file names but that cannot be read
+is an error, never a silent fallback to the procedural texture.
+
 Local frame of every template (stated once): metres, origin at the centre of the axis-aligned
 bounding box, +z is the object's "up" where it has one, and the axes below per category.
 
@@ -323,7 +334,8 @@ def _finish(
     mesh: trimesh.Trimesh, category: str, max_edge_m: float, source: _SourceTexture | None = None, scale: float = 1.0
 ) -> trimesh.Trimesh:
     """Centre on the bounding box, remesh, colour and attach the metadata; with a ``source``
-    texture (the user mesh ``scale`` times smaller), carry its UVs onto the remeshed faces."""
+    texture (on the file's surface, which ``scale`` brings to the mesh's size), carry its UVs onto
+    the remeshed faces."""
     mesh = trimesh.Trimesh(vertices=np.asarray(mesh.vertices, dtype=np.float64), faces=mesh.faces, process=False)
     offset = -mesh.bounds.mean(axis=0)
     mesh.apply_translation(offset)
