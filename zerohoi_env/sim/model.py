@@ -61,7 +61,7 @@ Model choices (``SimConfig``) and why:
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import mujoco
@@ -134,12 +134,27 @@ class SimConfig:
     inside its force limit; ``"joint"`` as the hinge's passive ``damping`` of the same ``kd``,
     outside the force limit (see the module docstring: what lets ``implicitfast`` stay stable)."""
 
+    hand_self_collision: bool = True
+    """Whether a fingered hand's palm and phalanges collide with the rest of the body; ``False``
+    (:meth:`v2`) leaves them touching the object and the floor only (the forearm still collides)."""
+    solver: str = "Newton"
+    """MuJoCo's constraint solver (``opt.solver``): ``"Newton"`` (v0, v1) or ``"PGS"`` (:meth:`v2`)."""
+    solver_iterations: int = 100
+    """The most constraint-solver iterations per substep (``opt.iterations``, MuJoCo's default 100)."""
+
     @classmethod
     def v1(cls) -> SimConfig:
         """The articulated-hands body's physics (issue 18): ``implicitfast``, the PD damping in the
         joints, 1/150 s x 5 substeps. Stable in both action modes and faithful to the fingered body
         under v0's settings at about 0.4x its cost (module docstring, ``benchmarks/README.md``)."""
         return cls(integrator="implicitfast", fingers=True, pd_damping="joint")
+
+    @classmethod
+    def v2(cls) -> SimConfig:
+        """The articulated-hands body at half v0's cost (issue 18): :meth:`v1` at 1/120 s x 4
+        substeps, the PGS solver capped at 20 iterations, the hands' palms and phalanges colliding
+        with the object and the floor only (module docstring, ``benchmarks/README.md``)."""
+        return replace(cls.v1(), timestep_s=1.0 / 120.0, solver="PGS", solver_iterations=20, hand_self_collision=False)
 
     @property
     def substeps(self) -> int:
@@ -224,7 +239,12 @@ def _fingered_hand_xml(name: str, indent: str, cfg: SimConfig) -> list[str]:
         fingers = sim_hands.finger_bodies_xml(side, indent)
         if cfg.pd_damping == "joint":
             fingers = _finger_kd_in_joints(fingers)
-        return sim_hands.palm_geom_xml(side, indent) + fingers
+        lines = sim_hands.palm_geom_xml(side, indent) + fingers
+        if not cfg.hand_self_collision:
+            # contype 0, conaffinity 1: touched by the object and the floor (contype 1), not by
+            # the body's geoms (contype 2) nor by each other.
+            lines = [line.replace("<geom ", '<geom contype="0" conaffinity="1" ', 1) for line in lines]
+        return lines
     return [indent + HAND_POINT_INERTIAL]
 
 
@@ -288,6 +308,13 @@ def _contact_sensors_xml(cfg: SimConfig) -> list[str]:
     return lines
 
 
+def _solver_xml(cfg: SimConfig) -> str:
+    """``<option>`` attributes of the solver settings that differ from MuJoCo's defaults (so that the
+    v0 and v1 models stay as they were)."""
+    out = f' solver="{cfg.solver}"' if cfg.solver != "Newton" else ""
+    return out + (f' iterations="{cfg.solver_iterations}"' if cfg.solver_iterations != 100 else "")
+
+
 def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml: list[str] | None = None, exclude: bool = True) -> str:
     """MJCF text of the humanoid on a floor, optionally with an object body and its mesh assets."""
     if cfg.pd_damping not in PD_DAMPING:
@@ -306,7 +333,7 @@ def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml
     lines = [
         '<mujoco model="zerohoi_humanoid">',
         '  <compiler angle="radian" autolimits="true"/>',
-        f'  <option timestep="{cfg.timestep_s:.12g}" integrator="{cfg.integrator}" cone="elliptic" impratio="{cfg.impratio:g}"/>',
+        f'  <option timestep="{cfg.timestep_s:.12g}" integrator="{cfg.integrator}" cone="elliptic" impratio="{cfg.impratio:g}"{_solver_xml(cfg)}/>',
         '  <visual><global offwidth="640" offheight="480"/><quality shadowsize="2048"/></visual>',
         "  <default>",
         f'    <geom condim="3" friction="{cfg.friction:g} 0.005 0.0001" solref="0.02 1" density="{body_geom.DENSITY_KG_M3:g}" '
