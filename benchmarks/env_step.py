@@ -11,14 +11,18 @@ is the median of ``--repeats`` repeats. Times are the CPU time of this thread
 (``time.thread_time``), so that other processes do not inflate them; the process is pinned to
 one core.
 
-The v1 physics (issue 18): the fingered body under ``SimConfig.v1()`` (or ``--substeps N`` of it)
-against the v0 body (``SimConfig()``) in the same run. Both models step through the same seeded
-uniform random residual actions (the env's mapping: reference hinge angles of the next frame + 0.5
+The fingered body's physics (issue 18): ``SimConfig.v1()`` or ``SimConfig.v2()`` (``--sim``; or
+``--substeps N`` of it) against the v0 body (``SimConfig()``) in the same run. Both models step
+through the same seeded uniform random residual actions (the env's mapping: reference hinge angles of the next frame + 0.5
 rad * a, the fingers about the bundle's finger targets) in episodes of ``--physics-steps`` policy
 steps from the reference's first frame; the two are interleaved step by step (their order
 alternating) so that both see the same machine, and each ``mj_step(nstep)`` call is timed alone.
 ``physics_vs_v0`` is the ratio of the mean CPU times per 30 Hz step (the median over repeats);
 MuJoCo's own timers (``data.timer``, wall clock) split both into stages (shares of their sum).
+Random actions keep the hands off the object, so ``physics_hold_vs_v1`` times the states where
+the object is held: each body's own pd-playback of BoxHold and WoodenBoxRaise in the env, replayed
+with bare ``mj_step`` calls, the candidate over ``SimConfig.v1()`` (the v0 body drops
+WoodenBoxRaise's box within 20 steps, so its states would not compare).
 Stability: uniform random actions in both action modes (residual and absolute, the env's
 scales), 300 policy steps with no termination, on BoxHold and WoodenBoxRaise; an episode is stable when MuJoCo flags no bad position, velocity or
 acceleration and |qacc| stays at most the env's ``max_abs_qacc``. ``--full`` runs 20 episodes per
@@ -26,14 +30,16 @@ task and mode (the issue's target) and the fidelity check: root-held PD playback
 reference (the root set on the reference path before each substep with a large root armature, as
 ``benchmarks/grip.py`` does; body targets led by ``kd/kp`` times the reference velocity; fingers
 tracking the bundle's finger targets), mean object and body position errors of the candidate over
-those of the same fingered body under v0's settings (``SimConfig(fingers=True)``).
+those of the same fingered body under v0's settings (``SimConfig(fingers=True)``), and
+``fidelity_obj_held`` the same object ratio over the tasks the reference body keeps the object in
+(mean error under 10 cm; the suite mean is mostly the roll of three dropped objects).
 
-Run: ``python benchmarks/env_step.py [--steps 1000] [--repeats 5] [--full] [--substeps 5]``. The last
-line is ``RESULT steps_per_s=... overhead_us=... overhead_vs_humanoid=... physics_ratio=...
+Run: ``python benchmarks/env_step.py [--steps 1000] [--repeats 5] [--full] [--sim v1|v2] [--substeps 5]``.
+The last line is ``RESULT steps_per_s=... overhead_us=... overhead_vs_humanoid=... physics_ratio=...
 humanoid_v5_steps_per_s=... physics_us_per_step=... physics_v0_us_per_step=... physics_vs_v0=...
-stable=N/M`` (and with ``--full`` ``fidelity_obj=... fidelity_body=...``, ratios to the reference
-body, target within 1 +- 0.1), where ``physics_ratio`` is our v0 env step time over the raw
-``mj_step`` time of its substeps.
+physics_hold_vs_v1=... stable=N/M`` (and with ``--full`` ``fidelity_obj=... fidelity_body=...
+fidelity_obj_held=...``, ratios to the reference body, target within 1 +- 0.1), where
+``physics_ratio`` is our v0 env step time over the raw ``mj_step`` time of its substeps.
 """
 
 from __future__ import annotations
@@ -98,6 +104,8 @@ def measure(env_id: str, nstep: int, steps: int, repeats: int, seed: int = 0, **
     return {"step_us": statistics.median(step_us), "raw_us": statistics.median(raw_us), "overhead_us": statistics.median(overhead_us)}
 
 
+SIM_CHOICES = ("v1", "v2")
+"""``--sim``: the ``SimConfig`` classmethod of the fingered body to measure."""
 STABILITY_TASKS = ("BoxHold", "WoodenBoxRaise")
 STABILITY_STEPS = 300
 TIMER_STAGES = ("POSITION", "VELOCITY", "ACTUATION", "CONSTRAINT", "ADVANCE")
@@ -206,6 +214,59 @@ def stability(candidate, episodes: int, max_abs_qacc: float, steps: int = STABIL
     return stable, total
 
 
+def playback_states(task: str, cfg) -> tuple[mujoco.MjModel, list[tuple[np.ndarray, np.ndarray]], int]:
+    """The env's pd-playback (``ZeroHOI/<task>-v1`` with ``sim_config=cfg``, residual mode, zero
+    action) to its end: the model, each step's physics state before it and its ctrl, and the substeps."""
+    from zerohoi_env.envs.registration import make_env
+
+    env = make_env(task, action_mode="residual", version=1, sim_config=cfg)
+    m, d = env.unwrapped.model, env.unwrapped.data
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    env.reset(seed=0)
+    zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    states, done = [], False
+    while not done:
+        state = np.empty(mujoco.mj_stateSize(m, spec))
+        mujoco.mj_getState(m, d, state, spec)
+        _, _, terminated, truncated, _ = env.step(zero)
+        states.append((state, d.ctrl.copy()))
+        done = terminated or truncated
+    env.close()
+    return m, states, env.unwrapped.sim.substeps
+
+
+def hold_cost(candidate, repeats: int) -> float:
+    """Physics CPU time per 30 Hz step in the states of pd-playback (the object in the hands, where
+    tracking and a near-converged policy spend their time), candidate over ``SimConfig.v1()``: each
+    body's own playback of every ``STABILITY_TASKS`` task is recorded, then its steps are replayed
+    with bare ``mj_step`` calls, the two bodies interleaved step by step; the median over repeats
+    of the ratio of the summed times (over the steps both episodes reach)."""
+    from zerohoi_env.sim.model import SimConfig
+
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    ratios = []
+    recorded = {
+        task: {"v1": playback_states(task, SimConfig.v1()), "candidate": playback_states(task, candidate)} for task in STABILITY_TASKS
+    }
+    for _ in range(repeats):
+        spent = {"v1": 0.0, "candidate": 0.0}
+        for runs in recorded.values():
+            data = {name: mujoco.MjData(m) for name, (m, _, _) in runs.items()}
+            for i in range(min(len(states) for _, states, _ in runs.values())):
+                for name in ("v1", "candidate") if i % 2 == 0 else ("candidate", "v1"):
+                    m, states, nstep = runs[name]
+                    state, ctrl = states[i]
+                    mujoco.mj_setState(m, data[name], state, spec)
+                    data[name].ctrl[:] = ctrl
+                    t0 = time.thread_time()
+                    mujoco.mj_step(m, data[name], nstep=nstep)
+                    spent[name] += time.thread_time() - t0
+        ratios.append(spent["candidate"] / spent["v1"])
+    lengths = {task: {name: len(r[1]) for name, r in runs.items()} for task, runs in recorded.items()}
+    print(f"physics in pd-playback states (steps per episode {lengths}): candidate / v1 per repeat {np.round(ratios, 3).tolist()}")
+    return statistics.median(ratios)
+
+
 def pinned_playback(task: str, cfg) -> tuple[float, float]:
     """Root-held PD playback of a task's reference (:func:`zerohoi_env.sim.playback.root_held_playback`,
     targets led by ``kd/kp`` times the reference velocity, no other feedforward): mean object and
@@ -231,9 +292,16 @@ def pinned_playback(task: str, cfg) -> tuple[float, float]:
     return float(obj[1:].mean()), float(body[1:].mean())
 
 
-def fidelity(candidate) -> tuple[float, float]:
+HELD_FIDELITY_ERR_M = 0.10
+"""``fidelity_obj_held`` counts the tasks whose reference playback keeps the object within this mean error."""
+
+
+def fidelity(candidate) -> tuple[float, float, float]:
     """Suite-mean object and body errors of root-held PD playback, candidate over the fingered body
-    under v0's settings."""
+    under v0's settings; and the object ratio over the tasks whose reference keeps the object
+    (mean error under ``HELD_FIDELITY_ERR_M``). Without the grip feedforward the suite mean is
+    mostly that of the objects that fall (WoodenBoxRaise, GuitarPlay and YogaBallHold give 3/4 of
+    it), where the error is how far a dropped object rolls."""
     from zerohoi_env.sim.model import SimConfig
     from zerohoi_env.tasks import list_tasks
 
@@ -245,7 +313,8 @@ def fidelity(candidate) -> tuple[float, float]:
         rows.append((ro, rb, co, cb))
         print(f"fidelity {task:16s} object err cm {100 * ro:7.2f} -> {100 * co:7.2f}   body err cm {100 * rb:5.2f} -> {100 * cb:5.2f}")
     a = np.array(rows)
-    return float(a[:, 2].mean() / a[:, 0].mean()), float(a[:, 3].mean() / a[:, 1].mean())
+    held = a[:, 0] < HELD_FIDELITY_ERR_M
+    return float(a[:, 2].mean() / a[:, 0].mean()), float(a[:, 3].mean() / a[:, 1].mean()), float(a[held, 2].mean() / a[held, 0].mean())
 
 
 def main() -> None:
@@ -253,7 +322,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--task", default="BoxHold")
-    parser.add_argument("--substeps", type=int, default=0, help="substeps of the v1 candidate per 30 Hz step (default SimConfig.v1()'s)")
+    parser.add_argument("--sim", choices=SIM_CHOICES, default="v1", help="the fingered body's physics to measure: SimConfig.v1() or .v2()")
+    parser.add_argument("--substeps", type=int, default=0, help="substeps of the candidate per 30 Hz step (default the --sim config's)")
     parser.add_argument("--physics-steps", type=int, default=100, help="policy steps per physics-cost episode")
     parser.add_argument("--physics-episodes", type=int, default=3)
     parser.add_argument("--full", action="store_true", help="20 stability episodes per task and mode, and the fidelity check")
@@ -273,15 +343,16 @@ def main() -> None:
 
     from zerohoi_env.envs.track import TrackConfig
 
-    candidate = SimConfig.v1()
+    candidate = getattr(SimConfig, args.sim)()
     if args.substeps:
         candidate = replace(candidate, timestep_s=1.0 / (candidate.policy_hz * args.substeps))
     physics = physics_cost(args.task, candidate, args.physics_steps, args.physics_episodes, args.repeats)
+    hold = hold_cost(candidate, args.repeats)
     stable, total = stability(candidate, 20 if args.full else 3, TrackConfig().max_abs_qacc)
     extra = ""
     if args.full:
-        obj, body = fidelity(candidate)
-        extra = f" fidelity_obj={obj:.3f} fidelity_body={body:.3f}"
+        obj, body, obj_held = fidelity(candidate)
+        extra = f" fidelity_obj={obj:.3f} fidelity_body={body:.3f} fidelity_obj_held={obj_held:.3f}"
 
     for name, r in (("ZeroHOI/" + args.task, ours), ("Humanoid-v5", humanoid)):
         print(
@@ -293,7 +364,7 @@ def main() -> None:
         f"overhead_vs_humanoid={ours['overhead_us'] / humanoid['overhead_us']:.2f} "
         f"physics_ratio={ours['step_us'] / ours['raw_us']:.3f} humanoid_v5_steps_per_s={1e6 / humanoid['step_us']:.1f} "
         f"physics_us_per_step={physics['candidate_us']:.1f} physics_v0_us_per_step={physics['v0_us']:.1f} "
-        f"physics_vs_v0={physics['ratio']:.3f} stable={stable}/{total}{extra}"
+        f"physics_vs_v0={physics['ratio']:.3f} physics_hold_vs_v1={hold:.3f} stable={stable}/{total}{extra}"
     )
 
 

@@ -8,8 +8,8 @@ whether the object stays. Two bodies in the same
 run, on every paper task of the built-in suite (BoxHold, the smoke task, is left out):
 
 - ``rigid``: the v0 body, rigid hand blocks (``SimConfig()``);
-- ``fingers``: the articulated hands (``SimConfig.v1()``). A bundle built with finger
-  closure (``grip.npz``, the reference's ``hand_rot``) is played with them: the fingers start in the
+- ``fingers``: the articulated hands (``SimConfig.v1()``, or ``SimConfig.v2()`` with ``--sim v2``).
+  A bundle built with finger closure (``grip.npz``, the reference's ``hand_rot``) is played with them: the fingers start in the
   reference's finger pose and track the bundle's grip targets. For an older bundle without them, for
   each hand the task says is in contact, its fingers are closed onto the object
   (:func:`reference_builder.finger_grasp.close_hand`) at the middle frame of the hand's contact
@@ -20,7 +20,7 @@ run, on every paper task of the built-in suite (BoxHold, the smoke task, is left
 A task is held when the object stays within 5 cm of its reference for the whole clip. Target of
 the hands issue: all 11 paper tasks held with fingers.
 
-    python benchmarks/grip.py [--tasks A,B or folders] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--no-grip]
+    python benchmarks/grip.py [--tasks A,B or folders] [--sim v1|v2] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--no-grip]
 
 Ends with ``RESULT tasks=.. held=.. max_err_cm=.. rigid_held=..``.
 """
@@ -103,6 +103,7 @@ def main() -> None:
     p.add_argument("--no-lead", action="store_true", help="no kd/kp velocity lead in the PD targets (zerohoi_env.sim.feedforward)")
     p.add_argument("--no-inverse-dynamics", action="store_true", help="no inverse-dynamics feedforward of the arms")
     p.add_argument("--no-grip", action="store_true", help="no grip forces (zerohoi_env.sim.grip)")
+    p.add_argument("--sim", choices=("v1", "v2"), default="v1", help="the fingered body's physics: SimConfig.v1() or .v2()")
     p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
     args = p.parse_args()
     names = args.tasks.split(",") if args.tasks else [n for n in sorted(list_tasks()) if n != SMOKE_TASK]
@@ -118,7 +119,7 @@ def main() -> None:
         t1 = time.perf_counter()
         own = None if args.recompute else bundle_grip_targets(bundle)
         start, target, report = own if own is not None else grip_targets(bundle, args.squeeze_m)
-        fingered = root_held_playback(bundle, SimConfig.v1(), start, target, slip=finger_slip, ff=ff)
+        fingered = root_held_playback(bundle, getattr(SimConfig, args.sim)(), start, target, slip=finger_slip, ff=ff)
         t2 = time.perf_counter()
         for body, err, sl, secs, note in (
             ("rigid", rigid, rigid_slip, t1 - t0, ""),
@@ -135,7 +136,7 @@ def main() -> None:
     held = sum(r[1] for r in rows)
     print(
         f"RESULT tasks={len(rows)} held={held} max_err_cm={100 * max(r[2] for r in rows):.1f} "
-        f"rigid_held={sum(r[0] for r in rows)} squeeze_m={args.squeeze_m:g}"
+        f"rigid_held={sum(r[0] for r in rows)} squeeze_m={args.squeeze_m:g} sim={args.sim}"
     )
 
 

@@ -230,13 +230,38 @@ def test_the_v1_config_moves_the_pd_damping_into_the_joints_and_v0_keeps_it_in_t
         build_humanoid(SimConfig(pd_damping="both"))
 
 
+def test_the_v2_config_is_v1_at_4_substeps_with_pgs_and_hands_that_touch_only_the_object_and_floor():
+    bundle = TaskBundle.load("BoxHold")
+    v1, v2 = (
+        build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
+        for cfg in (SimConfig.v1(), SimConfig.v2())
+    )
+    assert v2.substeps == 4 and v2.model.opt.solver == mujoco.mjtSolver.mjSOL_PGS and v2.model.opt.iterations == 20
+    assert v1.model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON and v1.model.opt.iterations == 100
+    assert (v2.model.nv, v2.model.nu, v2.model.ngeom) == (v1.model.nv, v1.model.nu, v1.model.ngeom)
+    np.testing.assert_array_equal(v2.model.dof_damping, v1.model.dof_damping)
+
+    def collide(sim, a: str, b: str) -> bool:
+        m = sim.model
+        g1, g2 = m.geom(a).id, m.geom(b).id
+        return bool(m.geom_contype[g1] & m.geom_conaffinity[g2] or m.geom_contype[g2] & m.geom_conaffinity[g1])
+
+    for hand in ("L_palm", "R_Index3_cap", "L_Thumb1_cap"):
+        assert collide(v2, hand, "object_hull0") and collide(v2, hand, "floor")
+        assert not collide(v2, hand, "Chest_cap3") and not collide(v2, hand, "L_Hip_cap6") and collide(v1, hand, "Chest_cap3")
+    assert not collide(v2, "L_Index3_cap", "R_palm") and collide(v1, "L_Index3_cap", "R_palm")
+    assert collide(v2, "L_Elbow_forearm0", "Chest_cap3")
+
+
+@pytest.mark.parametrize("config", ["v1", "v2"])
 @pytest.mark.parametrize("task", ["BoxHold", "WoodenBoxRaise"])
 @pytest.mark.parametrize("absolute", [False, True])
-def test_v1_random_actions_stay_stable(task, absolute):
-    """``implicitfast`` with the damping in the joints: no blow-up in either action mode (with the
-    damping in the force-limited actuators the free root spins up in absolute mode)."""
+def test_fingered_random_actions_stay_stable(config, task, absolute):
+    """``implicitfast`` with the damping in the joints (v1, and v2 at 4 substeps with PGS): no
+    blow-up in either action mode (with the damping in the force-limited actuators the free root
+    spins up in absolute mode)."""
     bundle = TaskBundle.load(task)
-    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], SimConfig.v1())
+    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], getattr(SimConfig, config)())
     m, d = sim.model, mujoco.MjData(sim.model)
     ref = prepare_reference(bundle.reference, sim, bundle.finger_targets)
     base = np.concatenate([ref.hinge, ref.finger_target], axis=1)
