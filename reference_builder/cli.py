@@ -128,7 +128,9 @@ def register_suite(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pose6d", default="fit", choices=("gt", "fit", "auto"))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--grasps-only", action="store_true", help="close the fingers of the existing bundles (the fingers stage alone), motion untouched"
+        "--grasps-only",
+        action="store_true",
+        help="clear the palms and close the fingers of the existing bundles (the palms and fingers stages alone), the rest untouched",
     )
 
 
@@ -150,9 +152,10 @@ def run_suite(args: argparse.Namespace) -> int:
             print(f"{name}: wrote {bundle.save(out_dir / name)}  fingers touching {touching}", flush=True)
         return 0
     if PROCEDURAL_TASK in names:
+        from reference_builder.suite import add_grasps
         from zerohoi_env.procedural import box_hold_bundle
 
-        print(f"{PROCEDURAL_TASK}: wrote {box_hold_bundle().save(out_dir / PROCEDURAL_TASK)}")
+        print(f"{PROCEDURAL_TASK}: wrote {add_grasps(box_hold_bundle()).save(out_dir / PROCEDURAL_TASK)}")
     rest = [n for n in names if n != PROCEDURAL_TASK]
     for name, res in (build_suite(out_dir, rest, args.pose6d, args.seed) if rest else {}).items():
         print(

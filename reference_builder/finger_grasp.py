@@ -33,12 +33,18 @@ SAMPLES_PER_SEGMENT = 5
 CURL_STEP = 0.025
 """Curl increment (fraction of each joint's closing range) between contact checks."""
 BISECTION_STEPS = 8
+OPEN_BISECTION_STEPS = 5
+"""Bisections of how far a finger opens to clear the surface on a frame (to 1/32 of its flexion)."""
 THUMB_OPPOSITION_ABD_RAD = np.radians(60.0)
 THUMB_OPPOSITION_TWIST_RAD = np.radians(30.0)
 """The thumb's CMC abduction and twist at full opposition (level 1)."""
 MAX_SQUEEZE_RAD = 0.8
 TIP_BAND_M = (-0.002, 0.005)
 """A fingertip counts as touching when its clearance lies in this band."""
+TOUCH_CLEARANCE_M = 0.004
+"""How far a reference's hand stays off the surface it touches (palm, :mod:`reference_builder.clearance`,
+and phalanges, :func:`grasp_reference`): about half the diagonal of IV's 5 mm voxel, whose
+surface-shell centres lie up to that far outside the surface, so a touching hand encloses none."""
 
 
 class MeshDistance:
@@ -504,8 +510,65 @@ def _interpolate_keys(keys: np.ndarray, values: np.ndarray, num: int) -> np.ndar
     return np.stack([np.interp(t, keys, values[:, d]) for d in range(values.shape[1])], axis=1)
 
 
+def finger_clearances(
+    sdf: MeshDistance, wrist_pos: np.ndarray, wrist_rot: np.ndarray, angles: np.ndarray, side: int, fingers=range(5)
+) -> np.ndarray:
+    """(T, len(fingers)) each finger's least capsule clearance (m) on T frames of one hand: wrist
+    poses (T, 3), (T, 4) in the frame of ``sdf``'s mesh and hinge angles (T, 42)."""
+    fingers = list(fingers)
+    num = len(angles)
+    pos = np.repeat(np.asarray(wrist_pos, dtype=np.float64)[:, None], 2, axis=1)
+    quat = np.repeat(np.asarray(wrist_rot, dtype=np.float64)[:, None], 2, axis=1)
+    a, b, radius = hands.finger_capsules(pos, quat, hands.angles_to_hand_rot(angles))
+    joints = (side * hands.JOINTS_PER_HAND + 3 * np.array(fingers)[:, None] + np.arange(3)).ravel()
+    t = np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT)
+    pts = a[:, joints, None] + t[None, None, :, None] * (b - a)[:, joints, None]
+    sd, _ = sdf(pts.reshape(-1, 3))
+    clear = sd.reshape(num, len(joints), -1).min(axis=2) - radius[joints]
+    return clear.reshape(num, len(fingers), 3).min(axis=2)
+
+
+def open_to_clear(
+    sdf: MeshDistance, wrist_pos: np.ndarray, wrist_rot: np.ndarray, angles: np.ndarray, side: int, gap_m: float
+) -> np.ndarray:
+    """Hinge angles (T, 42) with every finger of ``side`` that comes nearer the surface than
+    ``gap_m`` on a frame opened (its flexion scaled toward straight, the least that clears, by
+    bisection) on that frame: a closure made at one key frame and interpolated along the motion
+    goes through the object where the hand has moved relative to it. A finger that does not clear
+    even straight (the palm itself too near) is left as it is."""
+    out = np.array(angles, dtype=np.float64, copy=True)
+    clear = finger_clearances(sdf, wrist_pos, wrist_rot, out, side)
+    for finger in range(5):
+        bad = np.flatnonzero(clear[:, finger] < gap_m - 1e-4)
+        if bad.size == 0:
+            continue
+        dofs = _flex_dofs(side, finger)
+        straight = out[bad].copy()
+        straight[:, dofs] = 0.0
+        bad = bad[finger_clearances(sdf, wrist_pos[bad], wrist_rot[bad], straight, side, [finger])[:, 0] >= gap_m - 1e-4]
+        if bad.size == 0:
+            continue
+        bent = out[np.ix_(bad, dofs)]
+        lo, hi = np.zeros(bad.size), np.ones(bad.size)  # fraction of the flexion taken off: hi clears, lo does not
+        for _ in range(OPEN_BISECTION_STEPS):
+            mid = 0.5 * (lo + hi)
+            trial = out[bad].copy()
+            trial[:, dofs] = bent * (1.0 - mid)[:, None]
+            ok = finger_clearances(sdf, wrist_pos[bad], wrist_rot[bad], trial, side, [finger])[:, 0] >= gap_m - 1e-4
+            hi, lo = np.where(ok, mid, hi), np.where(ok, lo, mid)
+        out[np.ix_(bad, dofs)] = bent * (1.0 - hi)[:, None]
+    return out
+
+
 def grasp_reference(
-    motion, object_mesh: trimesh.Trimesh, sides, key_frames, *, squeeze_depth_m: float = 0.006, progress=None
+    motion,
+    object_mesh: trimesh.Trimesh,
+    sides,
+    key_frames,
+    *,
+    squeeze_depth_m: float = 0.006,
+    gap_m: float = TOUCH_CLEARANCE_M,
+    progress=None,
 ) -> ReferenceGrasp:
     """Close each holding hand's fingers onto the object along a reference motion.
 
@@ -516,6 +579,7 @@ def grasp_reference(
         key_frames: frames at which to close (the milestones); of them, those where the palm holds
             the object (``CONTACT_GAP_M``) are used, or the middle holding frame when none is.
         squeeze_depth_m: depth of the squeezed PD targets (see :func:`close_hand`).
+        gap_m: clearance at which a closing phalanx stops (see :func:`close_hand`).
         progress: optional callable(str) told about each closure.
 
     The closure is done in the object's frame (the wrist pose relative to the object) and reused
@@ -530,6 +594,7 @@ def grasp_reference(
     prov = {
         "backend": "finger-closure (reference_builder.finger_grasp)",
         "squeeze_depth_m": squeeze_depth_m,
+        "gap_m": gap_m,
         "contact_gap_m": CONTACT_GAP_M,
         "blend_frames": BLEND_FRAMES,
         "hands": {},
@@ -568,7 +633,7 @@ def grasp_reference(
                 if progress is not None:
                     progress(f"{side} hand, frame {k}")
                 local = LocalMeshDistance(object_mesh, w_pos[k], HAND_REACH_RADIUS_M)
-                match = close_hand(object_mesh, w_pos[k], w_rot[k], side, squeeze_depth_m=squeeze_depth_m, distance=local)
+                match = close_hand(object_mesh, w_pos[k], w_rot[k], side, squeeze_depth_m=squeeze_depth_m, gap_m=gap_m, distance=local)
                 closed.append((k, match))
             else:
                 reused.append(k)
@@ -578,6 +643,8 @@ def grasp_reference(
         ks = np.stack([g.squeeze_angles[own] for g in key_grasps])
         weight = _blend_weights(holding, BLEND_FRAMES)[:, None]
         angles[:, own] = (1 - weight) * relaxed[:, own] + weight * _interpolate_keys(np.array(keys), ka, num)
+        near = palm_sd.reshape(num, -1).min(axis=1) < HAND_REACH_RADIUS_M / 2
+        angles[near] = open_to_clear(sdf, w_pos[near], w_rot[near], angles[near], s, gap_m)
         squeeze[:, own] = (1 - weight) * relaxed[:, own] + weight * _interpolate_keys(np.array(keys), ks, num)
         idx = np.flatnonzero(holding)
         prov["hands"][name] = {

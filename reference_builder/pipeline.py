@@ -35,7 +35,7 @@ SELF_CONSISTENCY_NOTE = (
     "independent observation); only image or video input from a generator gives the paper's full "
     "zero-shot path"
 )
-STAGES = ("prompt", "contacts", "object", "motion", "milestones", "pose_uplift", "pose6d", "interpolation", "fingers", "export")
+STAGES = ("prompt", "contacts", "object", "motion", "milestones", "pose_uplift", "pose6d", "interpolation", "palms", "fingers", "export")
 
 
 class BuildError(ValueError):
@@ -167,6 +167,7 @@ def _template(cfg: BuildConfig, parsed: prompt.ParsedPrompt):
             "file": Path(cfg.object_mesh).name,
             "keep_scale": cfg.keep_scale,
             "remesh_max_edge_m": cfg.max_edge_m,
+            "appearance": mesh.metadata.get("appearance"),
             "mesh_hash": objects.mesh_hash(mesh),
         }
     else:
@@ -427,6 +428,14 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
 
     reference, interp_prov = st.run("interpolation", dense)
 
+    def palms():
+        from reference_builder.clearance import clear_palms
+
+        sides = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
+        return clear_palms(reference, mesh, sides)
+
+    reference, palms_prov = st.run("palms", palms)
+
     def fingers():
         if not cfg.fingers:
             return reference, None, {"backend": "none (relaxed hands)"}
@@ -473,6 +482,7 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
             "pose_uplift": uplift_prov,
             "pose6d": pose6d_prov,
             "interpolation": interp_prov,
+            "palms": palms_prov,
             "fingers": fingers_prov,
             "seed": int(cfg.seed),
             "note": "generator milestones: independent 2D observations" if generated else SELF_CONSISTENCY_NOTE,

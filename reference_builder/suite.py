@@ -63,22 +63,25 @@ def build_suite(
 
 
 def add_grasps(bundle, squeeze_depth_m: float | None = None, key_frames=()):
-    """``bundle`` with its holding hands' fingers closed onto the object (the build's ``fingers``
-    stage alone: ``hand_rot`` in the reference, ``grip``, ``provenance["fingers"]``), its body and
-    object motion untouched, so the metrics of the 24-body skeleton do not move.
+    """``bundle`` with its holding hands' palms moved clear of the object and their fingers closed
+    onto it (the build's ``palms`` and ``fingers`` stages alone: the arms' rotations and ``hand_rot``
+    in the reference, ``grip``, ``provenance["palms"]`` and ``["fingers"]``); the rest of the body
+    and the object motion are untouched.
 
     ``key_frames``: where to close (see :func:`~reference_builder.finger_grasp.grasp_reference`);
     the default, none, closes each hand once at its middle holding frame: the built-in holds keep
     the object still in the hand, and a closure costs 10-30 s on one core."""
     import dataclasses
 
+    from reference_builder.clearance import clear_palms
     from reference_builder.finger_grasp import grasp_reference
     from reference_builder.pipeline import BuildConfig
 
     depth = BuildConfig.squeeze_depth_m if squeeze_depth_m is None else squeeze_depth_m
     sides = tuple(s for s, key in enumerate(("left", "right")) if bundle.hand_contact[key])
-    g = grasp_reference(bundle.reference, bundle.object_mesh, sides, key_frames, squeeze_depth_m=depth)
-    provenance = {**bundle.provenance, "fingers": g.provenance}
+    reference, palms = clear_palms(bundle.reference, bundle.object_mesh, sides)
+    g = grasp_reference(reference, bundle.object_mesh, sides, key_frames, squeeze_depth_m=depth)
+    provenance = {**bundle.provenance, "palms": palms, "fingers": g.provenance}
     return dataclasses.replace(
-        bundle, reference=bundle.reference.replace(hand_rot=g.hand_rot), grip=g.grip if sides else None, provenance=provenance
+        bundle, reference=reference.replace(hand_rot=g.hand_rot), grip=g.grip if sides else None, provenance=provenance
     )

@@ -1,0 +1,108 @@
+"""Hands that touch without entering: palms moved clear by arm IK, fingers opened clear per frame.
+
+Every depth is checked with trimesh's signed distance (positive inside), independent of the
+builder's own MeshDistance."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from reference_builder import finger_grasp, primitives, templates
+from reference_builder.clearance import clear_palms, palm_surface_local
+from reference_builder.finger_grasp import TOUCH_CLEARANCE_M, MeshDistance, close_hand, open_to_clear
+from zerohoi_env import hands
+from zerohoi_env import rotations as rot
+from zerohoi_env.skeleton import BODY_INDEX
+
+ARM_BODIES = [BODY_INDEX[f"{s}_{p}"] for s in "LR" for p in ("Shoulder", "Elbow", "Wrist")]
+
+
+def _pose(p, q):
+    out = np.eye(4)
+    out[:3, :3] = rot.to_matrix(q)
+    out[:3, 3] = p
+    return out
+
+
+def _palm_depth_m(motion, mesh, side: int, t: int) -> float:
+    """The deepest point of one palm box (a 15 x 15 grid per face) in the object, by trimesh."""
+    wrists = list(hands.WRIST_BODIES)
+    centres, rotations, half = hands.palm_boxes(motion.joints[t, wrists], motion.global_rot[t, wrists])
+    points = centres[side] + (palm_surface_local(15) * half[side]) @ rotations[side].T
+    posed = mesh.copy().apply_transform(_pose(motion.object_pos[t], motion.object_rot[t]))
+    return float(trimesh.proximity.signed_distance(posed, points).max())
+
+
+@pytest.fixture(scope="module")
+def box_hold():
+    mesh = templates.make_template("wooden_box", max_edge_m=0.02)
+    motion = primitives.generate("stand_hold", "wooden_box", mesh.metadata["frame_offset_m"], mesh.metadata["size_m"], True, True).motion
+    return motion.replace(
+        root_pos=motion.root_pos[::15],
+        local_rot=motion.local_rot[::15],
+        object_pos=motion.object_pos[::15],
+        object_rot=motion.object_rot[::15],
+    ), mesh
+
+
+def test_pressed_palms_end_at_the_clearance_off_the_box(box_hold):
+    motion, mesh = box_hold
+    frames = range(motion.num_frames)
+    assert min(-_palm_depth_m(motion, mesh, 0, t) for t in frames) < 0.0  # the heuristic presses them in
+    cleared, record = clear_palms(motion, mesh, (0, 1))
+    for side in (0, 1):
+        gaps = np.array([-_palm_depth_m(cleared, mesh, side, t) for t in frames])
+        # At least the clearance everywhere (the 15 x 15 check is finer than the stage's 7 x 7 grid),
+        # and still touching: no more than 2 mm further out than asked.
+        assert gaps.min() >= TOUCH_CLEARANCE_M - 0.0015
+        assert gaps.max() <= TOUCH_CLEARANCE_M + 0.002
+    assert record["hands"]["left"]["frames_moved"] == motion.num_frames
+    # Only the arms moved: every other body's local rotation and the wrists' world rotations are kept.
+    others = [
+        b for b in range(motion.local_rot.shape[1]) if b not in ARM_BODIES and b not in (BODY_INDEX["L_Thorax"], BODY_INDEX["R_Thorax"])
+    ]
+    np.testing.assert_allclose(cleared.local_rot[:, others], motion.local_rot[:, others], atol=1e-12)
+    wrists = list(hands.WRIST_BODIES)
+    np.testing.assert_allclose(np.abs(np.sum(cleared.global_rot[:, wrists] * motion.global_rot[:, wrists], axis=-1)), 1.0, atol=1e-9)
+    np.testing.assert_allclose(cleared.object_pos, motion.object_pos)
+
+
+def test_palms_already_clear_are_left_alone(box_hold):
+    motion, mesh = box_hold
+    away = motion.replace(object_pos=motion.object_pos + [0.3, 0.0, 0.0])
+    cleared, record = clear_palms(away, mesh, (0, 1))
+    np.testing.assert_array_equal(cleared.local_rot, away.local_rot)
+    assert record["hands"]["right"]["frames_moved"] == 0
+
+
+def test_fingers_closed_at_one_pose_open_just_enough_where_the_hand_came_closer():
+    """A grasp closed onto a cylinder 8 mm under the palm face, then the wrist moved 3 mm toward it
+    on two of three frames:
+    there the touching fingers go in, and opening them per frame puts every phalanx back at least
+    at the clearance (trimesh), while the frame that did not move keeps its closure."""
+    wrist_pos, wrist_rot = np.array([0.0, 0.0, 1.0]), rot.identity(())
+    cyl = trimesh.creation.cylinder(radius=0.03, height=0.2, sections=32)
+    cyl.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    cyl.apply_translation(wrist_pos + [-0.02, 0.075, -hands.PALM_FACE_DEPTH_M - 0.038])
+    grasp = close_hand(cyl, wrist_pos, wrist_rot, "L", gap_m=TOUCH_CLEARANCE_M)
+    assert grasp.in_contact.sum() >= 3
+    towards = np.array([0.0, 0.0, -0.003])
+    pos = np.stack([wrist_pos, wrist_pos + towards, wrist_pos + towards])
+    quat = np.tile(wrist_rot, (3, 1))
+    angles = np.tile(grasp.angles, (3, 1))
+    sdf = MeshDistance(cyl)
+    before = finger_grasp.finger_clearances(sdf, pos, quat, angles, 0)
+    assert before[1].min() < TOUCH_CLEARANCE_M - 0.001  # the moved hand's fingers come nearer than the clearance
+    opened = open_to_clear(sdf, pos, quat, angles, 0, TOUCH_CLEARANCE_M)
+    np.testing.assert_array_equal(opened[0], angles[0])
+    for t in (1, 2):
+        a, b, radius = hands.finger_capsules(
+            np.tile(pos[t], (2, 1)), np.tile(quat[t], (2, 1)), hands.angles_to_hand_rot(opened[t][None])[0]
+        )
+        s = np.linspace(0, 1, 21)
+        pts = a[:15, None] + s[None, :, None] * (b - a)[:15, None]
+        depth = trimesh.proximity.signed_distance(cyl, pts.reshape(-1, 3)).reshape(15, -1) + radius[:15, None]
+        assert depth.max() <= -TOUCH_CLEARANCE_M + 0.001
+        # Opened, not flattened: each opened finger keeps a part of its flexion (it still wraps).
+        assert np.all(opened[t] <= np.maximum(angles[t], 0.0) + 1e-12)
+    assert np.abs(opened[1] - angles[1]).max() > 0.05
