@@ -40,6 +40,24 @@ Model choices (``SimConfig``) and why:
   instead of ~88; pyramidal cones drop it at once. Where the time goes: the Newton solve with
   elliptic cones is about 60 % of a substep, the position stage (kinematics, collision, inertia)
   25 %, ``implicitfast`` itself under 10 %.
+* ``SimConfig.v2()``, the fingered body at half v0's cost (issue 18): v1 at 1/120 s x 4 substeps,
+  the ``PGS`` solver capped at 20 iterations (``solver``, ``solver_iterations``), and the palms and
+  phalanges colliding with the object and the floor only (``hand_self_collision=False``). Newton's
+  cost is nearly fixed per substep for the 123-DoF tree (the Hessian's sparse Cholesky and its
+  rank-one updates for the elliptic cones), so it reaches 0.5x v0 only at 2 substeps, which drop
+  CameraPhoto and MicrophoneSpeak root-held at frames 18-22; 3 substeps (0.58x with the pruning)
+  let CameraPhoto out of its 5 cm band at frame 87 and lose WoodenBoxRaise's free-root pd-playback
+  (the arms lag 47 cm instead of 26 under the box); 4 keep every grip and pd-playback success but cost 0.79x. PGS
+  solves the few constraints of random-action states for a fraction of one Newton iteration, but
+  with a box squeezed between the palms it never reaches the 1e-8 tolerance (100 iterations every
+  substep: 2.4x v1's cost there), so it is capped: 20 iterations cost 0.85x v1 in pd-playback
+  states (0.70x over the 12 tasks) and keep the grips, 15 lose WoodenBoxRaise's pd-playback. The
+  pruning removes contacts no grasp uses (fingers against the trunk, the thighs, each other) and
+  changes no playback. Measured (``benchmarks/env_step.py --sim v2 --full``): 0.47x v0 under
+  random actions, 80 of 80 episodes stable, the same 5 root-held grips and 7 free-root
+  pd-playback successes as v1; root-held PD playback's object error +12 % (+5.5 % over the 7
+  tasks whose reference keeps the object: the rest is how far three dropped objects roll, which
+  any step under 1/150 s moves by 10-13 %) and body error +5 %.
 * Ankle gains are 2000/200 rather than the trackers' 800/80: a 70 kg body leaning about its
   ankles has a toppling stiffness m g h of about 650 N m/rad, so with 800 the zero-residual PD
   playback of a standing hold with the arms forward tipped over within 2 s; 1500 was the least
