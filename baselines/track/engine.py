@@ -71,7 +71,7 @@ class SensorLayout:
 def tracking_model(sim: SimModel) -> tuple[mujoco.MjModel, SensorLayout]:
     """The task model of ``sim`` plus pose sensors (appended, so the env's sensor offsets, body
     ids and qpos addresses stay valid)."""
-    spec = mujoco.MjSpec.from_string(sim.xml)
+    spec = mujoco.MjSpec.from_string(sim.xml, assets=sim.assets)
     names = list(BODY_NAMES) + ["object"]
     xbody = mujoco.mjtObj.mjOBJ_XBODY
     for kind, tag in (

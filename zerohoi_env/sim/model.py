@@ -78,6 +78,7 @@ Model choices (``SimConfig``) and why:
 
 from __future__ import annotations
 
+import io
 import re
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -87,7 +88,7 @@ import numpy as np
 import trimesh
 
 from zerohoi_env import body as body_geom
-from zerohoi_env.objects import OBJECT_DENSITY_KG_M3, mass_properties
+from zerohoi_env.objects import OBJECT_DENSITY_KG_M3, mass_properties, mesh_texture
 from zerohoi_env.skeleton import BODY_NAMES, CHILDREN, NUM_BODIES, REST_OFFSETS, rest_joints
 
 HINGE_AXES = ("x", "y", "z")
@@ -381,17 +382,54 @@ def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml
     return "\n".join(lines)
 
 
-def object_xml(collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, initial_pos: np.ndarray) -> tuple[list[str], list[str]]:
-    """(worldbody lines, asset lines) of the object as a free body with explicit inertia."""
+OBJECT_TEXTURE_FILE = "object_texture.png"
+"""Name of a textured object's image among the model's assets (``SimModel.assets``)."""
+
+
+def _png(image: np.ndarray) -> bytes:
+    from PIL import Image
+
+    out = io.BytesIO()
+    Image.fromarray(image).save(out, format="PNG")
+    return out.getvalue()
+
+
+def visual_mesh_xml(visual: trimesh.Trimesh) -> tuple[list[str], dict[str, bytes]]:
+    """(asset lines, asset files) of the object's visual mesh: with a UV texture
+    (:func:`zerohoi_env.objects.mesh_texture`), one vertex per distinct (vertex, UV) corner (MuJoCo's
+    ``texcoord`` is per vertex, a seam vertex has a UV on each side), v counted from the image's
+    top row as MuJoCo's inline ``texcoord`` reads it, and the image as a texture and material;
+    otherwise the plain mesh (coloured by the geom's rgba)."""
+    faces = np.asarray(visual.faces)
+    texture = mesh_texture(visual)
+    if texture is None:
+        face = " ".join(str(int(i)) for i in np.ravel(faces))
+        return [f'    <mesh name="object_visual" vertex="{_fmt(visual.vertices)}" face="{face}"/>'], {}
+    corners = np.column_stack([faces.reshape(-1), texture.face_uv.reshape(-1, 2)])
+    unique, inverse = np.unique(corners, axis=0, return_inverse=True)
+    vertices = np.asarray(visual.vertices)[unique[:, 0].astype(np.int64)]
+    uv = np.column_stack([unique[:, 1], 1.0 - unique[:, 2]])
+    face = " ".join(str(int(i)) for i in np.ravel(inverse))
+    lines = [
+        f'    <mesh name="object_visual" vertex="{_fmt(vertices)}" texcoord="{_fmt(uv)}" face="{face}"/>',
+        f'    <texture name="object_texture" type="2d" file="{OBJECT_TEXTURE_FILE}"/>',
+        '    <material name="object_texture" texture="object_texture"/>',
+    ]
+    return lines, {OBJECT_TEXTURE_FILE: _png(texture.image)}
+
+
+def object_xml(
+    collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, initial_pos: np.ndarray
+) -> tuple[list[str], list[str], dict[str, bytes]]:
+    """(worldbody lines, asset lines, asset files) of the object as a free body with explicit inertia."""
     if not 1 <= len(collision) <= 12:
         raise ValueError(f"collision: expected 1 to 12 convex hulls, got {len(collision)}")
     props = mass_properties(visual, OBJECT_DENSITY_KG_M3)
     inertia = props.inertia
     full = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
     assets = [f'    <mesh name="hull{i}" vertex="{_fmt(h.vertices)}"/>' for i, h in enumerate(collision)]
-    assets.append(
-        f'    <mesh name="object_visual" vertex="{_fmt(visual.vertices)}" face="{" ".join(str(int(i)) for i in np.ravel(visual.faces))}"/>'
-    )
+    visual_lines, files = visual_mesh_xml(visual)
+    assets += visual_lines
     lines = [
         f'    <body name="object" pos="{_fmt(initial_pos)}">',
         '      <freejoint name="object_root"/>',
@@ -401,9 +439,11 @@ def object_xml(collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, initia
         f'      <geom name="object_hull{i}" type="mesh" mesh="hull{i}" contype="1" conaffinity="3" group="3" rgba="0.2 0.6 0.9 0.4"/>'
         for i in range(len(collision))
     ]
-    lines.append('      <geom name="object_visual" type="mesh" mesh="object_visual" contype="0" conaffinity="0" rgba="0.72 0.52 0.3 1"/>')
+    # A material's texture is tinted by the geom's rgba, so a textured geom has none.
+    look = 'material="object_texture"' if files else 'rgba="0.72 0.52 0.3 1"'
+    lines.append(f'      <geom name="object_visual" type="mesh" mesh="object_visual" contype="0" conaffinity="0" {look}/>')
     lines.append("    </body>")
-    return lines, assets
+    return lines, assets, files
 
 
 class SimModel:
@@ -422,12 +462,15 @@ class SimModel:
         finger_qpos (42,), finger_dof (42,): the finger hinges in ``hands.DOF_NAMES`` order (empty
             without fingers); their actuators follow the body's 69, so ``ctrl[69 + i]`` drives
             finger hinge ``i``.
+        xml, assets: the MJCF text and the files it names (a textured object's image), what
+            recompiling the model (``MjSpec.from_string(xml, assets=assets)``) needs.
     """
 
-    def __init__(self, xml: str, cfg: SimConfig, has_object: bool):
+    def __init__(self, xml: str, cfg: SimConfig, has_object: bool, assets: dict[str, bytes] | None = None):
         self.xml = xml
+        self.assets = dict(assets or {})
         self.config = cfg
-        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.model = mujoco.MjModel.from_xml_string(xml, self.assets)
         m = self.model
         self.substeps = cfg.substeps
         self.body_ids = np.array([m.body(name).id for name in BODY_NAMES])
@@ -475,5 +518,5 @@ def build_task_model(
     collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, object_pos: np.ndarray, cfg: SimConfig = SimConfig()
 ) -> SimModel:
     """The humanoid, the floor and the object of a task (hulls for collision, visual mesh apart)."""
-    body_lines, assets = object_xml(collision, visual, object_pos)
-    return SimModel(humanoid_xml(cfg, body_lines, assets), cfg, has_object=True)
+    body_lines, assets, files = object_xml(collision, visual, object_pos)
+    return SimModel(humanoid_xml(cfg, body_lines, assets), cfg, has_object=True, assets=files)
