@@ -22,7 +22,7 @@ bounding box, +z is the object's "up" where it has one, and the axes below per c
 
 | category   | size (metres)                                   | local axes                           | symmetry |
 |------------|-------------------------------------------------|--------------------------------------|----------|
-| guitar     | 1.03 long, body 0.38 wide, 0.10 thick           | neck towards +x, top face +z         | none |
+| guitar     | 1.03 long, body 0.38 wide, 0.10 thick           | neck towards +x, top face +z         | none (found: C2 about x) |
 | barbell    | bar 1.80 x dia 0.03, plates dia 0.36 x 0.06     | bar along x                          | axial x + flip |
 | umbrella   | 0.90 tall, canopy dia 0.85                      | shaft along z, canopy at +z          | axial z |
 | microphone | 0.22 long, head dia 0.06                        | handle along z, head at +z           | axial z |
@@ -56,6 +56,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from reference_builder import symmetry
 from reference_builder.raster import sample_texture
 from zerohoi_env import objects
 from zerohoi_env import rotations as rot
@@ -348,7 +349,9 @@ def _finish(
         colours = vertex_colours_from_texture(mesh)
     mesh.visual = trimesh.visual.ColorVisuals(mesh=mesh, vertex_colors=colours)
     mesh.metadata["category"] = category
-    mesh.metadata["symmetry"] = _SYMMETRY.get(category, Symmetry("none")).as_dict()
+    # the table's declaration plus the near-symmetries the finished shape shows (the guitar's
+    # half-turn about its neck; any user mesh's own)
+    mesh.metadata["symmetry"] = symmetry.with_geometric(_SYMMETRY.get(category, Symmetry("none")).as_dict(), mesh.vertices, mesh.faces)
     mesh.metadata["size_m"] = [float(x) for x in mesh.extents]
     mesh.metadata["frame_offset_m"] = [float(x) for x in offset]
     return mesh
