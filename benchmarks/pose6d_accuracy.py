@@ -29,6 +29,7 @@ from random initial rotations, a PHOSA-like baseline).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -64,7 +65,14 @@ VARIANTS = {
 
 
 def run(
-    per_split: int, methods: str, preset: str, quick: bool, seed: int = 0, verbose: bool = True, variants: tuple[str, ...] = ()
+    per_split: int,
+    methods: str,
+    preset: str,
+    quick: bool,
+    seed: int = 0,
+    verbose: bool = True,
+    variants: tuple[str, ...] = (),
+    depth: str = "metric",
 ) -> dict:
     cats = QUICK_CATEGORIES if quick else CATEGORIES
     cfg = Pose6DConfig.named(preset)
@@ -80,18 +88,20 @@ def run(
     jobs = [(split, cats[i % len(cats)]) for split in ("exact", "perturbed") for i in range(per_split)]
     for split, cat in tqdm(jobs, desc="pose6d cases", disable=not verbose):
         tpl = tpl_cache[cat]
-        case = make_case(tpl, cat, split, rng)
-        fit = fit_object_poses([case.observation], tpl, case.joints[None], case.global_rot[None], hand_contact=(False, False), config=cfg)[
-            0
-        ]
+        if depth == "none":
+            # the object touches a hand (the case's labels say which); no depth map at all
+            case = make_case(tpl, cat, split, rng, contact=True)
+            case.observation = dataclasses.replace(case.observation, depth=None)
+        else:
+            case = make_case(tpl, cat, split, rng)
+        contact = case.hand_contact
+        fit = fit_object_poses([case.observation], tpl, case.joints[None], case.global_rot[None], hand_contact=contact, config=cfg)[0]
         results.setdefault(("default", split), []).append(evaluate(case, tpl, fit, False))
         results.setdefault(("default_geomsym", split), []).append(evaluate(case, tpl, fit, False, geo_sym[cat]))
         results.setdefault(("coarse", split), []).append(evaluate(case, tpl, fit, True))
         if "phosa" in method_list:
             pcfg = cfg.replace(phosa_inits=4, use_features=False, use_search=False, refine_candidates=4)
-            pfit = fit_object_poses(
-                [case.observation], tpl, case.joints[None], case.global_rot[None], hand_contact=(False, False), config=pcfg
-            )[0]
+            pfit = fit_object_poses([case.observation], tpl, case.joints[None], case.global_rot[None], hand_contact=contact, config=pcfg)[0]
             results.setdefault(("phosa", split), []).append(evaluate(case, tpl, pfit, False))
         for name in variants:
             vfit = fit_object_poses(
@@ -99,7 +109,7 @@ def run(
                 tpl,
                 case.joints[None],
                 case.global_rot[None],
-                hand_contact=(False, False),
+                hand_contact=contact,
                 config=cfg.replace(**VARIANTS[name]),
             )[0]
             results.setdefault((name, split), []).append(evaluate(case, tpl, vfit, False))
@@ -120,6 +130,12 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a small fixed subset at fast settings (CI smoke)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--variants", default="", help=f"comma-separated design alternatives: {','.join(VARIANTS)}")
+    ap.add_argument(
+        "--depth",
+        choices=("metric", "none"),
+        default="metric",
+        help="none: no depth map; the object touches a hand, whose contact label is the only depth cue",
+    )
     args = ap.parse_args(argv)
     variants = tuple(v for v in args.variants.split(",") if v)
     unknown = [v for v in variants if v not in VARIANTS]
@@ -127,9 +143,9 @@ def main(argv=None) -> int:
         ap.error(f"unknown variant(s) {unknown}; choose from {sorted(VARIANTS)}")
     per_split = min(args.per_split, 3) if args.quick else args.per_split
     t0 = time.perf_counter()
-    summary, method_list, cfg = run(per_split, args.methods, args.preset, args.quick, args.seed, variants=variants)
+    summary, method_list, cfg = run(per_split, args.methods, args.preset, args.quick, args.seed, variants=variants, depth=args.depth)
     print(
-        f"preset={cfg.preset} work_px={cfg.work_px} stage_iters={cfg.stage_iters} "
+        f"depth={args.depth} preset={cfg.preset} work_px={cfg.work_px} stage_iters={cfg.stage_iters} "
         f"search={cfg.search_view_set} features={cfg.features} quick={args.quick} "
         f"({time.perf_counter() - t0:.0f} s total)"
     )
@@ -144,6 +160,7 @@ def main(argv=None) -> int:
     print(
         f"RESULT exact_within_pct={ex['within']:.1f} perturbed_within_pct={pe['within']:.1f} "
         f"median_rot_deg={ex['rot']:.2f} median_trans_cm={ex['trans']:.2f} s_per_frame={(ex['s'] + pe['s']) / 2:.1f}"
+        + (" depth=none" if args.depth == "none" else "")
     )
     return 0
 

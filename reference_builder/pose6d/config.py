@@ -28,11 +28,11 @@ class Pose6DConfig:
     features: str = "sift"  # "sift" | "dinov2"
     dinov2_checkpoint: str | None = None  # local Hugging Face Dinov2Model folder
     view_set: str = "cube24"  # view selector rotations for the feature path
-    search_view_set: str = "ico60"  # rotations of the texture-free render-and-compare search
+    search_view_set: str = "sf240"  # rotations of the texture-free render-and-compare search
     use_features: bool = True
     use_search: bool = True
     use_icp: bool = True  # similarity ICP of the depth points (texture-free; metric depth only)
-    icp_starts: int = 40  # the best silhouette-aligned search hypotheses that ICP starts from
+    icp_starts: int = 80  # the best silhouette-aligned search hypotheses that ICP starts from
     icp_iterations: int = 15
     icp_points: int = 600
     homography_filter: bool = False  # the paper's RANSAC homography filter before PnP
@@ -64,6 +64,10 @@ class Pose6DConfig:
     depth_is_metric: bool = True
     min_object_pixels: int = 30
     iou_ok: float = 0.6  # a final silhouette IoU below this flags the frame
+    ray_prior: bool = True  # without metric depth: size and distance from the template's size and the contacting hands
+    size_sigma: float = 0.15  # of log(scale) about the template's metric size (ray prior)
+    contact_sigma_m: float = 0.01  # of a contacting hand's gap or penetration (ray prior)
+    contact_score_sigma_m: float = 0.03  # a hypothesis's score is discounted by exp(-err^2 / 2 sigma^2)
     phosa_inits: int = 0  # > 0: the PHOSA-like baseline, silhouette-only from random rotations
     torch_threads: int = 1
     seed: int = 0

@@ -47,6 +47,7 @@ from reference_builder.pose6d.geometry import (
     to_world,
 )
 from reference_builder.pose6d.icp import icp, lift_mask_points
+from reference_builder.pose6d.ray_prior import RayPrior
 from reference_builder.pose6d.refine import RefineContext, refine_pose
 from reference_builder.pose6d.views import view_rotations
 from reference_builder.raster import Camera, RenderMesh, appearance, rasterize, render
@@ -54,6 +55,22 @@ from zerohoi_env import body
 from zerohoi_env import rotations as rot
 
 _HAND_JOINTS = (20, 22, 21, 23)  # L_Wrist, L_Hand, R_Wrist, R_Hand
+
+
+ICP_SAMPLES = 60000
+
+
+def _surface_samples(mesh: trimesh.Trimesh, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(n,3) points spread evenly over the template's surface (seeded) and their outward face
+    normals: ICP's nearest-point pairs are biased by the sample spacing, which turns a long thin
+    part (a 1.3 m mop pole) by degrees at the 1 cm spacing of the template's vertices."""
+    area = np.asarray(mesh.area_faces, np.float64)
+    rng = np.random.default_rng(0)
+    face = rng.choice(len(area), size=n, p=area / area.sum())
+    r1, r2 = np.sqrt(rng.random(n)), rng.random(n)
+    tri = np.asarray(mesh.triangles, np.float64)[face]
+    pts = (1 - r1)[:, None] * tri[:, 0] + (r1 * (1 - r2))[:, None] * tri[:, 1] + (r1 * r2)[:, None] * tri[:, 2]
+    return pts, np.asarray(mesh.face_normals, np.float64)[face]
 
 
 class _Template:
@@ -68,8 +85,7 @@ class _Template:
         self.low_v, self.low_f = decimate(mesh, cfg.refine_faces)
         self.radius_m = float(np.linalg.norm(self.vertices - self.vertices.mean(0), axis=1).max())
         self.half_thickness_m = 0.5 * float(np.ptp(self.vertices, axis=0).min())
-        pick = np.random.default_rng(0).choice(len(self.vertices), size=min(8000, len(self.vertices)), replace=False)
-        self.model_pts = self.vertices[pick]
+        self.model_pts, self.model_normals = _surface_samples(mesh, ICP_SAMPLES)
         self.model_tree = cKDTree(self.model_pts)
 
 
@@ -136,9 +152,10 @@ def _align(tpl: _Template, pose: CamPose, co: CropObs, cfg: Pose6DConfig, metric
     return CamPose(pose.R, t, s)
 
 
-def _score(tpl: _Template, pose: CamPose, co: CropObs, metric: bool):
+def _score(tpl: _Template, pose: CamPose, co: CropObs, metric: bool, ray: RayPrior | None = None):
     """The hard-render score, discounted by the share of the template that falls outside the crop
-    (the crop holds the whole object mask with a margin, so a right pose projects inside it)."""
+    (the crop holds the whole object mask with a margin, so a right pose projects inside it) and,
+    without metric depth, by how far the contacting hands are from touching it."""
     sc = score_render(_render_low(tpl, pose, co.camera), co, metric)
     cam = co.camera
     pc = pose.transform(tpl.low_v)
@@ -146,7 +163,8 @@ def _score(tpl: _Template, pose: CamPose, co: CropObs, metric: bool):
     u, v = cam.fx * pc[:, 0] / z + cam.cx, cam.fy * pc[:, 1] / z + cam.cy
     inside = (pc[:, 2] > 1e-3) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
     keep = float(np.mean(inside))
-    return Score(sc.iou * keep, sc.depth_err, sc.value * keep * keep)
+    touch = 1.0 if ray is None else ray.factor(pose)
+    return Score(sc.iou * keep, sc.depth_err, sc.value * keep * keep * touch)
 
 
 def _principal_angle(mask: np.ndarray) -> tuple[float, float]:
@@ -170,7 +188,7 @@ def _roll_about_ray(pose: CamPose, angle: float) -> CamPose:
 
 
 def _search(
-    tpl: _Template, co: CropObs, t0: np.ndarray, cfg: Pose6DConfig, metric: bool, rotations: np.ndarray
+    tpl: _Template, co: CropObs, t0: np.ndarray, cfg: Pose6DConfig, metric: bool, rotations: np.ndarray, ray: RayPrior | None = None
 ) -> list[tuple[float, CamPose]]:
     """Texture-free render-and-compare over a rotation set; best first.
 
@@ -190,8 +208,8 @@ def _search(
                 turned = _roll_about_ray(pose, obs_angle - ren_angle)
                 rolls = [turned, _roll_about_ray(turned, np.pi)]
         for p in rolls:
-            p = _align(tpl, p, co, cfg, metric)
-            out.append((_score(tpl, p, co, metric).value, p))
+            p = _place(tpl, _align(tpl, p, co, cfg, metric), ray)
+            out.append((_score(tpl, p, co, metric, ray).value, p))
     out.sort(key=lambda x: -x[0])
     return out
 
@@ -209,8 +227,8 @@ def _distinct(cands: list[tuple[float, CamPose]], k: int, min_deg: float = 25.0)
 class _FeaturePath:
     """Iterative render-match-solve with a descriptor backend."""
 
-    def __init__(self, tpl: _Template, co: CropObs, backend, cfg: Pose6DConfig, metric: bool):
-        self.tpl, self.co, self.backend, self.cfg, self.metric = tpl, co, backend, cfg, metric
+    def __init__(self, tpl: _Template, co: CropObs, backend, cfg: Pose6DConfig, metric: bool, ray: RayPrior | None = None):
+        self.tpl, self.co, self.backend, self.cfg, self.metric, self.ray = tpl, co, backend, cfg, metric, ray
         mask = co.obj_hard.astype(np.uint8)
         self.obs_feat = backend.extract(co.rgb, mask)
         self.inliers_seen = 0
@@ -284,12 +302,18 @@ class _FeaturePath:
             new, _ = self.solve_once(pose)
             if new is None:
                 break
-            new = _depth_rescale(self.tpl, new, self.co, self.cfg, self.metric)
+            new = _place(self.tpl, _depth_rescale(self.tpl, new, self.co, self.cfg, self.metric), self.ray)
             found.append(new)
             if rotation_angle_deg(new.R, pose.R) < 1.0 and np.linalg.norm(new.t - pose.t) < 0.003:
                 break
             pose = new
         return found
+
+
+def _place(tpl: _Template, pose: CamPose, ray: RayPrior | None) -> CamPose:
+    """Without metric depth, the hypothesis's size and distance from the ray prior (template size,
+    contacting hands); with it, the pose as it is."""
+    return pose if ray is None else ray.along_ray(pose)
 
 
 def _depth_rescale(tpl: _Template, pose: CamPose, co: CropObs, cfg: Pose6DConfig, metric: bool) -> CamPose:
@@ -305,18 +329,43 @@ def _depth_rescale(tpl: _Template, pose: CamPose, co: CropObs, cfg: Pose6DConfig
     return CamPose(pose.R, pose.t * f, pose.s * f)
 
 
-def _icp_candidates(tpl: _Template, co: CropObs, starts: list[CamPose], cfg: Pose6DConfig) -> list[CamPose]:
+def _observed_points(obs: ObjectObservation, cfg: Pose6DConfig) -> np.ndarray:
+    """The object mask's pixels lifted by the metric depth, at the image's own resolution (a crop
+    at the matching resolution erodes thin parts such as poles away), one pixel in from the
+    mask's border."""
+    mask = cv2.erode(np.asarray(obs.object_mask, np.uint8), np.ones((3, 3), np.uint8)) > 0
+    cam = obs.camera
+    return lift_mask_points(mask, np.asarray(obs.depth, np.float64), cam.fx, cam.fy, cam.cx, cam.cy, cfg.icp_points, cfg.seed)
+
+
+def _icp_candidates(tpl: _Template, pts: np.ndarray, starts: list[CamPose], cfg: Pose6DConfig, co: CropObs | None = None) -> list[CamPose]:
     """Similarity ICP of the observed depth points from each start (the silhouette-aligned
-    hypotheses of the search, whose translation already sits on the mask)."""
-    mask = cv2.erode(co.obj_hard.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-    cam = co.camera
-    pts = lift_mask_points(mask, co.depth, cam.fx, cam.fy, cam.cx, cam.cy, cfg.icp_points, cfg.seed)
+    hypotheses of the search, whose translation already sits on the mask); two-sided where ``co``
+    (a crop at about half the image's resolution, with the fitted human's depth) is given."""
     if len(pts) < 20:
         return []
+    visible = None
+    if co is not None:
+        cam = co.camera
+        vy, vx = np.mgrid[0 : cam.height, 0 : cam.width]
+
+        def visible(pose: CamPose) -> np.ndarray:
+            d = _render_low(tpl, pose, cam)
+            m = (d > 0) & (d < co.human_depth)
+            z = d[m]
+            return np.stack([(vx[m] - cam.cx) / cam.fx * z, (vy[m] - cam.cy) / cam.fy * z, z], axis=1)
+
     out = []
     for st in starts:
         pose, _ = icp(
-            pts, tpl.model_tree, tpl.model_pts, st, cfg.icp_iterations, scale_bounds=cfg.scale_bounds, with_scale=cfg.optimize_scale
+            pts,
+            tpl.model_tree,
+            tpl.model_pts,
+            st,
+            cfg.icp_iterations,
+            scale_bounds=cfg.scale_bounds,
+            with_scale=cfg.optimize_scale,
+            visible=visible,
         )
         out.append(pose)
     return out
@@ -374,6 +423,22 @@ def fit_frame(
         if dm.size:
             d0 = float(np.median(dm)) + 0.5 * tpl.radius_m
     t0 = _initial_translation(co_s, d0)
+    palm_cam = None
+    if any(hand_contact):
+        palm_cam = cam.to_camera(body.palm_points(joints, global_rot)[0].reshape(-1, 3)).reshape(2, -1, 3)
+    ray = None
+    if not metric and cfg.ray_prior and cfg.optimize_scale:
+        ray = RayPrior(
+            tpl.model_tree,
+            tpl.model_pts,
+            tpl.model_normals,
+            palm_cam,
+            hand_contact,
+            size_sigma=cfg.size_sigma,
+            contact_sigma_m=cfg.contact_sigma_m,
+            score_sigma_m=cfg.contact_score_sigma_m,
+            scale_bounds=cfg.scale_bounds,
+        )
 
     candidates: list[tuple[float, CamPose, str]] = []
     scores: dict = {}
@@ -382,18 +447,18 @@ def fit_frame(
         candidates += [(0.0, p, "phosa") for p in starts]
     found: list[tuple[float, CamPose]] = []
     if cfg.use_search and cfg.phosa_inits == 0:
-        found = _search(tpl, co_s, t0, cfg, metric, view_rotations(cfg.search_view_set))
+        found = _search(tpl, co_s, t0, cfg, metric, view_rotations(cfg.search_view_set), ray)
         for sc, p in _distinct(found, max(cfg.refine_candidates, cfg.feature_starts)):
             candidates.append((sc, p, "search"))
     co_m = None
     if cfg.use_features and cfg.phosa_inits == 0:
         co_m = crop_observation(obs, crop.resized(cfg.match_px), body_mesh, with_rgb=True)
-        fp = _FeaturePath(tpl, co_m, backend, cfg, metric)
+        fp = _FeaturePath(tpl, co_m, backend, cfg, metric, ray)
         if len(fp.obs_feat.keypoints) < cfg.min_inliers:
             flags.append("no_features")
         else:
             starts = [p for _, p, _ in sorted(candidates, key=lambda c: -c[0])[: cfg.feature_starts]]
-            views = [_align(tpl, CamPose(R, t0.copy(), 1.0), co_s, cfg, metric) for R in view_rotations(cfg.view_set)]
+            views = [_place(tpl, _align(tpl, CamPose(R, t0.copy(), 1.0), co_s, cfg, metric), ray) for R in view_rotations(cfg.view_set)]
             starts += fp.select_views(views, cfg.feature_starts)
             any_ok = False
             for st in starts:
@@ -407,22 +472,20 @@ def fit_frame(
     if cfg.use_icp and metric and cfg.phosa_inits == 0:
         starts = [p for _, p in found[: cfg.icp_starts]]
         starts += [p for _, p, src in candidates if src == "features"]
-        candidates += [(0.0, p, "icp") for p in _icp_candidates(tpl, co_f, starts, cfg)]
+        co_i = crop_observation(obs, crop.resized(int(np.clip(crop.side / 2.0, cfg.match_px, 2 * cfg.match_px))), body_mesh, with_rgb=False)
+        candidates += [(0.0, p, "icp") for p in _icp_candidates(tpl, _observed_points(obs, cfg), starts, cfg, co_i)]
     if previous is not None:
-        prev = _align(tpl, previous, co_s, cfg, metric)
+        prev = _place(tpl, _align(tpl, previous, co_s, cfg, metric), ray)
         candidates.append((0.0, prev, "previous"))
     if not candidates:
         candidates.append((0.0, CamPose(np.eye(3), t0, 1.0), "centre"))
 
     # the final choice is made at the matching resolution, among refined and unrefined hypotheses
-    rescored = sorted(((_score(tpl, p, co_f, metric).value, p, src) for _, p, src in candidates), key=lambda c: -c[0])
+    rescored = sorted(((_score(tpl, p, co_f, metric, ray).value, p, src) for _, p, src in candidates), key=lambda c: -c[0])
     coarse_sc, coarse, coarse_src = rescored[0]
     best_sc, best, best_src = coarse_sc, coarse, coarse_src
     if cfg.refine and sum(cfg.stage_iters) > 0:
         sdf_cam = _camera_sdf(joints, global_rot, cam)
-        palm_cam = None
-        if any(hand_contact):
-            palm_cam = cam.to_camera(body.palm_points(joints, global_rot)[0].reshape(-1, 3)).reshape(2, -1, 3)
         ctx = RefineContext(
             co_w,
             tpl.low_v,
@@ -441,13 +504,16 @@ def fit_frame(
             best_sc = -np.inf
         for _, p in pool:
             res = refine_pose(ctx, p, cfg, silhouette_only=cfg.phosa_inits > 0)
+            # without metric depth the refined silhouette keeps its image; size and distance
+            # come from the ray prior again
+            refined = res.pose if cfg.phosa_inits > 0 else _place(tpl, res.pose, ray)
             # PHOSA keeps the lowest silhouette loss; the full method the best hard render
-            rsc = -res.loss if cfg.phosa_inits > 0 else _score(tpl, res.pose, co_f, metric).value
+            rsc = -res.loss if cfg.phosa_inits > 0 else _score(tpl, refined, co_f, metric, ray).value
             if rsc > best_sc:
-                best_sc, best, best_src = rsc, res.pose, src_of.get(id(p), "search") + "+refine"
+                best_sc, best, best_src = rsc, refined, src_of.get(id(p), "search") + "+refine"
                 scores["refine_loss"] = res.loss
                 scores["refine_iterations"] = res.iterations
-    final = _score(tpl, best, co_f, metric)
+    final = _score(tpl, best, co_f, metric, ray)
     scores.update(iou=final.iou, depth_err=final.depth_err, source=best_src)
     if final.iou < cfg.iou_ok:
         flags.append("low_iou")

@@ -6,9 +6,18 @@ observed-to-template nearest neighbour is the right association; the closed-form
 (Umeyama 1991) of the trimmed pairs updates rotation, translation and (bounded) scale. Started from
 many rotations it finds the template's pose whatever its texture, and a scale that absorbs a
 category-level size difference.
+
+The observed-to-template pairs alone do not penalise template surface that nothing observed
+explains: a longer pole or a larger head still holds every observed point, so the scale drifts up,
+and a pose turned about a thin part costs little. Given ``visible`` (the template's visible
+surface at a pose, from a hard render that the fitted human occludes), every iteration also pairs
+those points with their nearest observed point, as many pairs as the other direction has: a
+symmetric, render-based ICP.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -38,12 +47,17 @@ def icp(
     trim: float = 0.95,
     scale_bounds: tuple[float, float] = (0.7, 1.4),
     with_scale: bool = True,
+    visible: Callable[[CamPose], np.ndarray] | None = None,
 ) -> tuple[CamPose, float]:
     """Align camera-frame ``observed`` points to the template ``model`` (its KD-tree) from ``start``.
 
-    Returns the pose (template -> camera) and the RMS of the trimmed residuals in metres.
+    ``visible(pose)``: (M,3) camera-frame points of the template surface visible at ``pose``; with
+    it the alignment is two-sided (see the module docstring). Returns the pose (template ->
+    camera) and the RMS of the trimmed residuals in metres.
     """
     R, t, s = start.R.copy(), start.t.copy(), float(start.s)
+    obs_tree = cKDTree(observed) if visible is not None else None
+    pick = np.random.default_rng(0)
     rms = np.inf
     for _ in range(iterations):
         local = ((observed - t) @ R) / s  # observed points in the template frame
@@ -51,15 +65,23 @@ def icp(
         keep = dist <= np.quantile(dist, trim)
         if keep.sum() < 6:
             break
-        R_new, t_new, s_new = rot.kabsch(model[idx[keep]], observed[keep], scale=with_scale)
-        s_new = float(s_new)
-        s_new = float(np.clip(s_new, *scale_bounds))
-        if not with_scale:
-            s_new = s
-        t_new = observed[keep].mean(0) - s_new * R_new @ model[idx[keep]].mean(0)
+        src, dst, res = model[idx[keep]], observed[keep], dist[keep] * s
+        if obs_tree is not None:
+            vis = visible(CamPose(R, t, s))
+            if len(vis) > len(observed):
+                vis = vis[pick.choice(len(vis), size=len(observed), replace=False)]
+            if len(vis) >= 6:
+                d2, j = obs_tree.query(vis)
+                k2 = d2 <= np.quantile(d2, trim)
+                src = np.concatenate([src, ((vis[k2] - t) @ R) / s])
+                dst = np.concatenate([dst, observed[j[k2]]])
+                res = np.concatenate([res, d2[k2]])
+        R_new, t_new, s_new = rot.kabsch(src, dst, scale=with_scale)
+        s_new = float(np.clip(float(s_new), *scale_bounds)) if with_scale else s
+        t_new = dst.mean(0) - s_new * R_new @ src.mean(0)
         step = np.linalg.norm(t_new - t) + np.linalg.norm(R_new - R) * 0.1
         R, t, s = R_new, t_new, s_new
-        rms = float(np.sqrt(np.mean((dist[keep] * s) ** 2)))
+        rms = float(np.sqrt(np.mean(res**2)))
         if step < 1e-4:
             break
     return CamPose(R, t, s), rms

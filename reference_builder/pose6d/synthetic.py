@@ -17,6 +17,7 @@ import trimesh
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from reference_builder import symmetry as sym_mod
 from reference_builder import templates
 from reference_builder.pose6d.config import ObjectObservation
 from reference_builder.raster import Camera, RenderMesh, render
@@ -33,6 +34,7 @@ class Case:
     global_rot: np.ndarray  # (24,4)
     gt_pos: np.ndarray
     gt_rot: np.ndarray  # wxyz
+    hand_contact: tuple[bool, bool] = (False, False)  # hands touching the object (``contact=True`` cases)
 
 
 def reaching_pose(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -67,13 +69,52 @@ def perturb(mesh: trimesh.Trimesh, rng: np.random.Generator) -> trimesh.Trimesh:
     return out
 
 
+def _push_to_hand(
+    drawn: trimesh.Trimesh, q: np.ndarray, pos: np.ndarray, joints: np.ndarray, grot: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, tuple[bool, bool]]:
+    """Slide the object from ``pos`` straight towards one hand's palm (drawn at random) until it
+    touches the body (3 mm off, by bisection); the hands whose palm points are then within
+    ``CONTACT_M`` of its surface are in contact."""
+    palms = body.palm_points(joints, grot)[0]  # (2,P,3)
+    target = palms[int(rng.integers(2))].mean(0)
+    v = np.asarray(drawn.vertices) @ rot.to_matrix(q).T
+    sample = v[rng.choice(len(v), size=min(3000, len(v)), replace=False)]
+    step = target - pos
+    lo, hi = 0.0, 1.0
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if body.body_signed_distance(sample + pos + mid * step, joints, grot).min() > 0.003:
+            lo = mid
+        else:
+            hi = mid
+    pos = pos + lo * step
+    tree = cKDTree(v + pos)
+    contact = tuple(bool(tree.query(palms[i])[0].min() < CONTACT_M) for i in (0, 1))
+    return pos, contact
+
+
+CONTACT_M = 0.015
+
+
 def make_case(
-    template: trimesh.Trimesh, category: str, split: str, rng: np.random.Generator, size_px: int = 512, min_pixels: int = 300
+    template: trimesh.Trimesh,
+    category: str,
+    split: str,
+    rng: np.random.Generator,
+    size_px: int = 512,
+    min_pixels: int = 300,
+    contact: bool = False,
 ) -> Case:
-    """One case; the camera is re-drawn until the object is inside the image and visible enough."""
+    """One case; the camera is re-drawn until the object is inside the image and visible enough.
+
+    ``contact=True``: the object is then slid towards one hand until it touches the body, and
+    drawn again until a hand's palm is within ``CONTACT_M`` of it (the hands' labels of the case).
+    The default cases (and their random stream) are unchanged by the option.
+    """
     joints, grot = reaching_pose(rng)
     drawn = template if split == "exact" else perturb(template, rng)
     radius = float(np.linalg.norm(np.asarray(template.vertices), axis=1).max())
+    hand_contact = (False, False)
     for _ in range(50):
         q = rot.from_scipy(Rotation.random(random_state=int(rng.integers(1 << 30))))
         hands = joints[[skeleton.L_HAND, skeleton.R_HAND]].mean(0)
@@ -81,7 +122,11 @@ def make_case(
         world = np.asarray(drawn.vertices) @ rot.to_matrix(q).T + pos
         sample = world[rng.choice(len(world), size=min(2000, len(world)), replace=False)]
         if body.body_signed_distance(sample, joints, grot).min() > 0.0 and world[:, 2].min() > 0.05:
-            break
+            if not contact:
+                break
+            pos, hand_contact = _push_to_hand(drawn, q, pos, joints, grot, rng)
+            if any(hand_contact) and (np.asarray(drawn.vertices) @ rot.to_matrix(q).T + pos)[:, 2].min() > 0.05:
+                break
     bm = body.body_mesh(joints, grot)
     colours = np.asarray(drawn.visual.vertex_colors)[:, :3].astype(np.uint8)
     for _ in range(50):
@@ -100,7 +145,7 @@ def make_case(
         if not border and obj.sum() >= min_pixels:
             break
     obs = ObjectObservation(rgb=out.rgb, human_mask=out.label == 1, object_mask=out.label == 2, depth=out.depth, camera=cam)
-    return Case(category, split, obs, joints, grot, pos, q)
+    return Case(category, split, obs, joints, grot, pos, q, hand_contact)
 
 
 def rotation_error_deg(q_est: np.ndarray, q_gt: np.ndarray, symmetry: dict) -> float:
@@ -115,37 +160,10 @@ def rotation_error_deg(q_est: np.ndarray, q_gt: np.ndarray, symmetry: dict) -> f
     return min(float(np.degrees(np.arccos(np.clip((np.trace(R_e.T @ R_g @ G) - 1) / 2, -1, 1)))) for G in group)
 
 
-def geometric_half_turns(mesh: trimesh.Trimesh, rel_tol: float = 0.002) -> list[list[float]]:
-    """wxyz half-turns about the local x, y, z axes that map the mesh onto itself (mean nearest-vertex
-    gap under ``rel_tol`` of its size): shape symmetries a template's metadata may not list."""
-    v = np.asarray(mesh.vertices)
-    tree = cKDTree(v)
-    sample = v[:: max(1, len(v) // 3000)]
-    size = float(np.ptp(v, axis=0).max())
-    found = []
-    for axis in np.eye(3):
-        R = 2.0 * np.outer(axis, axis) - np.eye(3)  # half-turn about the axis
-        if tree.query(sample @ R.T)[0].mean() < rel_tol * size:
-            found.append(list(rot.from_axis_angle(np.pi * axis)))
-    return found
-
-
 def with_geometric_symmetry(symmetry: dict, mesh: trimesh.Trimesh) -> dict:
-    """The metadata's symmetry plus the detected half-turns (closed under composition)."""
-    kind = symmetry.get("type", symmetry.get("kind", "none"))
-    if kind in ("spherical", "axial"):
-        return symmetry
-    group = [np.asarray(q, float) for q in symmetry.get("rotations", [[1.0, 0.0, 0.0, 0.0]])]
-    group += [np.asarray(q, float) for q in geometric_half_turns(mesh)]
-    closed = list(group)
-    for a in group:
-        for b in group:
-            closed.append(rot.multiply(a, b))
-    unique: list[np.ndarray] = []
-    for q in closed:
-        if all(abs(abs(float(np.dot(q, u))) - 1.0) > 1e-6 for u in unique):
-            unique.append(q)
-    return {"type": "discrete" if len(unique) > 1 else "none", "rotations": [list(q) for q in unique]}
+    """The metadata's symmetry plus the near-symmetries of the shape (``symmetry.with_geometric``;
+    the templates' metadata already holds them, so this changes only older or hand-made dicts)."""
+    return sym_mod.with_geometric(symmetry, np.asarray(mesh.vertices), np.asarray(mesh.faces))
 
 
 def add_s_cm(template: trimesh.Trimesh, pos_e, q_e, s_e, pos_g, q_g, n: int = 800) -> float:

@@ -5,7 +5,9 @@ Distance from a uniformly random rotation to the nearest member (2,000 samples, 
   42 / 62 degrees;
 - ``ico60``: the icosahedral group, 60 proper rotations: 31 / 44 degrees;
 - ``cube24_tilt``: the cube group composed with tilts of +-20 degrees about the camera's x and y
-  axes (120 rotations): 31 / 50 degrees.
+  axes (120 rotations): 31 / 50 degrees;
+- ``sf<N>`` (e.g. ``sf240``): N rotations on a super-Fibonacci spiral (Alexa, CVPR 2022), a
+  near-uniform covering of SO(3) of any size; ``sf240``: 20 / 34 degrees.
 The texture-free search also turns every hypothesis about the viewing ray to match the mask's
 principal axis, so what a set must cover densely is the viewing directions.
 """
@@ -17,7 +19,7 @@ import itertools
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-VIEW_SETS = ("cube24", "ico60", "cube24_tilt")
+VIEW_SETS = ("cube24", "ico60", "cube24_tilt", "sf<N>")
 
 
 def octahedral_group() -> np.ndarray:
@@ -58,6 +60,19 @@ def icosahedral_group() -> np.ndarray:
     return _closure([five, three])
 
 
+def super_fibonacci(n: int) -> np.ndarray:
+    """(n,3,3) rotations spread near-uniformly over SO(3): the super-Fibonacci spiral of unit
+    quaternions (Alexa 2022), a deterministic set of any size."""
+    if n < 1:
+        raise ValueError(f"a rotation set needs at least one rotation, got {n}")
+    phi, psi = np.sqrt(2.0), 1.533751168755204288118041
+    s = np.arange(n) + 0.5
+    r, big_r = np.sqrt(s / n), np.sqrt(1.0 - s / n)
+    alpha, beta = 2.0 * np.pi * s / phi, 2.0 * np.pi * s / psi
+    xyzw = np.stack([r * np.sin(alpha), r * np.cos(alpha), big_r * np.sin(beta), big_r * np.cos(beta)], axis=1)
+    return Rotation.from_quat(xyzw).as_matrix()
+
+
 def view_rotations(name: str) -> np.ndarray:
     """The named rotation set (see the module docstring)."""
     if name == "cube24":
@@ -72,4 +87,6 @@ def view_rotations(name: str) -> np.ndarray:
             for s in (1, -1)
         ]
         return np.array([t @ b for b in base for t in tilts])
+    if name.startswith("sf") and name[2:].isdigit():
+        return super_fibonacci(int(name[2:]))
     raise ValueError(f"unknown view set {name!r}; choose one of {VIEW_SETS}")

@@ -140,16 +140,11 @@ def test_a_human_object_union_mask_is_read_as_the_human_alone():
     assert apart.human[12, 12] == 0 and apart.human[30, 30] == 1
 
 
-def test_geometric_half_turns_of_a_box_and_of_an_asymmetric_shape():
+def test_benchmark_symmetry_adds_the_geometric_half_turns():
     import trimesh
 
-    from reference_builder.pose6d.synthetic import geometric_half_turns, with_geometric_symmetry
+    from reference_builder.pose6d.synthetic import with_geometric_symmetry
 
     box = trimesh.creation.box(extents=(0.4, 0.3, 0.2))
-    assert len(geometric_half_turns(box)) == 3  # a cuboid's D2 group: half-turns about x, y, z
-    bumped = trimesh.util.concatenate(
-        [box, trimesh.creation.box(extents=(0.1, 0.1, 0.1), transform=trimesh.transformations.translation_matrix([0.15, 0.1, 0.12]))]
-    )
-    assert geometric_half_turns(bumped) == []
     sym = with_geometric_symmetry({"type": "none"}, box)
-    assert sym["type"] == "discrete" and len(sym["rotations"]) == 4
+    assert sym["type"] == "discrete" and len(sym["rotations"]) == 4  # a cuboid's D2 group

@@ -1,0 +1,91 @@
+"""Size and distance without metric depth: the template's metric size and the contacting hands.
+
+A pinhole image cannot tell an object from one ``f`` times larger ``f`` times farther away: the
+poses ``(R, f t, f s)`` all project onto the same pixels. Metric depth picks ``f`` (the estimator's
+``_depth_rescale``); without it, two cues pin it here, per hypothesis:
+
+- the hands the labels say are in contact touch the surface: for each such hand the gap between
+  its palm points (the fitted human, camera frame) and the surface is the smallest palm point's
+  distance outside it, and its penetration the deepest palm point's distance inside it (signed by
+  the nearest surface sample's outward normal);
+- the template's metric size (or the category's size prior it was scaled to): ``log(f s)`` is
+  penalised with a standard deviation ``size_sigma``.
+
+``cost(f) = sum_hands (gap^2 + penetration^2) / contact_sigma^2 + (log(f s) / size_sigma)^2`` is
+minimised over ``f`` on a log grid with ``f s`` inside the scale bounds, then on a finer grid
+about the best. With no hand in contact it gives ``f s = 1``: the template's own size decides the
+distance. The residual contact error of a hypothesis also enters its score
+(:meth:`RayPrior.factor`), which ranks rotations by how well they let the hands touch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from reference_builder.pose6d.geometry import CamPose
+
+
+class RayPrior:
+    def __init__(
+        self,
+        tree: cKDTree,
+        points: np.ndarray,
+        normals: np.ndarray,
+        palm_cam: np.ndarray | None,
+        hand_contact: tuple[bool, bool],
+        size_sigma: float = 0.15,
+        contact_sigma_m: float = 0.01,
+        score_sigma_m: float = 0.03,
+        scale_bounds: tuple[float, float] = (0.7, 1.4),
+        steps: int = 25,
+    ):
+        """``tree`` over ``points`` (template frame, with unit outward ``normals``); ``palm_cam``
+        (2,P,3) palm points of the left and right hand in the camera frame."""
+        self.tree, self.points, self.normals = tree, np.asarray(points, np.float64), np.asarray(normals, np.float64)
+        hands = [] if palm_cam is None else [np.asarray(palm_cam[i], np.float64) for i in (0, 1) if hand_contact[i]]
+        self.hands = hands
+        self.size_sigma, self.contact_sigma, self.score_sigma = float(size_sigma), float(contact_sigma_m), float(score_sigma_m)
+        self.scale_bounds = (float(scale_bounds[0]), float(scale_bounds[1]))
+        self.steps = int(steps)
+
+    def contact_errors(self, pose: CamPose, factors: np.ndarray) -> np.ndarray:
+        """(F, H, 2) gap and penetration (metres) of every contacting hand at ``(R, f t, f s)``."""
+        factors = np.asarray(factors, np.float64)
+        if not self.hands:
+            return np.zeros((len(factors), 0, 2))
+        pts = np.concatenate(self.hands)  # (HP,3)
+        sizes = [len(h) for h in self.hands]
+        f = factors[:, None, None]
+        local = ((pts[None] - f * pose.t[None, None]) @ pose.R) / (f * pose.s)  # (F,HP,3) template frame
+        dist, idx = self.tree.query(local.reshape(-1, 3))
+        side = np.einsum("ni,ni->n", local.reshape(-1, 3) - self.points[idx], self.normals[idx])
+        sd = (np.where(side >= 0.0, dist, -dist).reshape(len(factors), -1)) * (factors[:, None] * pose.s)
+        out = np.zeros((len(factors), len(sizes), 2))
+        start = 0
+        for h, n in enumerate(sizes):
+            block = sd[:, start : start + n]
+            out[:, h, 0] = np.maximum(block.min(axis=1), 0.0)
+            out[:, h, 1] = np.maximum(-block, 0.0).max(axis=1)
+            start += n
+        return out
+
+    def cost(self, pose: CamPose, factors: np.ndarray) -> np.ndarray:
+        err = self.contact_errors(pose, factors)
+        contact = (err**2).sum(axis=(1, 2)) / self.contact_sigma**2
+        return contact + (np.log(np.asarray(factors) * pose.s) / self.size_sigma) ** 2
+
+    def along_ray(self, pose: CamPose) -> CamPose:
+        """The pose slid along its viewing ray to the factor of least cost."""
+        lo, hi = np.log(self.scale_bounds[0] / pose.s), np.log(self.scale_bounds[1] / pose.s)
+        grid = np.linspace(lo, hi, self.steps)
+        best = float(grid[int(np.argmin(self.cost(pose, np.exp(grid))))])
+        step = (hi - lo) / max(self.steps - 1, 1)
+        fine = np.linspace(max(lo, best - step), min(hi, best + step), 11)
+        f = float(np.exp(fine[int(np.argmin(self.cost(pose, np.exp(fine))))]))
+        return CamPose(pose.R, pose.t * f, pose.s * f)
+
+    def factor(self, pose: CamPose) -> float:
+        """exp(-|contact error|^2 / (2 score_sigma^2)) at the pose as it is (1 with no contact)."""
+        err = self.contact_errors(pose, np.ones(1))
+        return float(np.exp(-0.5 * float((err**2).sum()) / self.score_sigma**2))

@@ -1,0 +1,55 @@
+"""The no-depth ray prior: size and distance from the template's size and the touching hand,
+on a sphere whose answer follows by hand."""
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import cKDTree
+
+from reference_builder.pose6d.estimator import _surface_samples
+from reference_builder.pose6d.geometry import CamPose
+from reference_builder.pose6d.ray_prior import RayPrior
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    """A 0.1 m sphere's surface samples and normals (the template frame)."""
+    pts, normals = _surface_samples(trimesh.creation.icosphere(subdivisions=4, radius=0.1), 60000)
+    return cKDTree(pts), pts, normals
+
+
+def _prior(sphere, palm, contact=(True, False)):
+    tree, pts, normals = sphere
+    palms = np.stack([palm, palm + 0.5])  # the right hand is far away (and not in contact)
+    return RayPrior(tree, pts, normals, palms, contact)
+
+
+def test_a_touching_hand_pins_size_and_distance(sphere):
+    # The object is the sphere at 1.1 x its size (radius 0.11 m) 3.3 m down the optical axis; the
+    # hand touches its rim at (0.11, 0, 3.3). The hypothesis has the same image: (R, t/f, s/f)
+    # with f = 1.65, i.e. t = (0, 0, 2), s = 1.1 / 1.65. Only f = 1.65 puts the rim on the hand.
+    prior = _prior(sphere, np.array([[0.11, 0.0, 3.3]]))
+    start = CamPose(np.eye(3), np.array([0.0, 0.0, 2.0]), 1.1 / 1.65)
+    pose = prior.along_ray(start)
+    assert np.allclose(pose.t, [0.0, 0.0, 3.3], atol=0.01)
+    assert pose.s == pytest.approx(1.1, rel=0.01)
+    assert pose.t[2] / pose.s == pytest.approx(start.t[2] / start.s)  # still the same image
+    assert prior.factor(pose) > 0.99
+    # 3 cm short of touching: exp(-0.5 (3/3)^2)
+    assert prior.factor(CamPose(np.eye(3), np.array([0.0, 0.0, 3.3]), 0.8)) == pytest.approx(np.exp(-0.5), abs=0.05)
+
+
+def test_a_hand_inside_the_object_counts_as_penetration(sphere):
+    prior = _prior(sphere, np.array([[0.0, 0.0, 3.3], [0.2, 0.0, 3.3]]))
+    err = prior.contact_errors(CamPose(np.eye(3), np.array([0.0, 0.0, 3.3]), 1.0), np.ones(1))
+    gap, pen = err[0, 0]
+    assert gap == pytest.approx(0.0, abs=1e-9)  # one palm point is inside: no gap
+    assert pen == pytest.approx(0.1, abs=0.003)  # the centre is 0.1 m deep
+
+
+def test_without_contact_the_template_size_decides_the_distance(sphere):
+    prior = _prior(sphere, np.array([[0.11, 0.0, 3.3]]), contact=(False, False))
+    pose = prior.along_ray(CamPose(np.eye(3), np.array([0.1, 0.0, 2.0]), 0.8))
+    assert pose.s == pytest.approx(1.0, rel=0.01)
+    assert np.allclose(pose.t, [0.125, 0.0, 2.5], rtol=0.01)
+    assert prior.factor(pose) == 1.0
