@@ -6,7 +6,7 @@ milestones. IV (``metrics.iv``, ObMan's rule) counts the object's surface voxels
 their centres lie up to half a voxel diagonal (4.3 mm at the 5 mm pitch) on either side of the
 surface, so a palm lying exactly on a face already encloses about half of the shell under it
 (about 18 cm^3 for a full palm) and one 3 mm inside all of it. A reference that touches without
-entering keeps its palms :data:`TOUCH_CLEARANCE_M` off the surface, which is contact for CP (hand
+entering keeps its palms :data:`~zerohoi_env.hands.TOUCH_CLEARANCE_M` off the surface, which is contact for CP (hand
 joints within 5 cm) and for the fingers' closure, and leaves the squeeze that holds the object to
 the simulation's grip (:mod:`zerohoi_env.sim.grip`, a force, not a depth).
 
@@ -23,10 +23,11 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from reference_builder.finger_grasp import TOUCH_CLEARANCE_M, MeshDistance
+from reference_builder.finger_grasp import MeshDistance
 from reference_builder.ik import LEFT_ARM, RIGHT_ARM, twist_to_parent, two_bone_ik
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
+from zerohoi_env.hands import TOUCH_CLEARANCE_M
 
 GRID = 7
 """Samples per edge of each face of the palm box (a 1.2-1.4 cm spacing over the palm face: at 2 cm a 3 cm bar slips between the samples)."""

@@ -43,6 +43,11 @@ def register_build(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pose6d-preset", default="default", help="Pose6DConfig preset (default, paper)")
     p.add_argument("--uplift-iterations", type=int, default=300)
     p.add_argument("--no-foot-lock", dest="foot_lock", action="store_false")
+    p.add_argument(
+        "--clear-hands",
+        action="store_true",
+        help="keep the holding hands 4.5 mm off the object: no IV, weaker grips (BuildConfig.clear_hands)",
+    )
     p.add_argument("--preview", metavar="PNG", help="write a contact sheet of the milestones with the fitted object outline")
     p.add_argument(
         "--allow-no-contact",
@@ -130,7 +135,10 @@ def register_suite(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--grasps-only",
         action="store_true",
-        help="clear the palms and close the fingers of the existing bundles (the palms and fingers stages alone), the rest untouched",
+        help="close the fingers of the existing bundles (the palms and fingers stages alone), the rest untouched",
+    )
+    parser.add_argument(
+        "--clear-hands", action="store_true", help="with --grasps-only: keep the hands 4.5 mm off the object (BuildConfig.clear_hands)"
     )
 
 
@@ -147,15 +155,14 @@ def run_suite(args: argparse.Namespace) -> int:
         from zerohoi_env.tasks import TaskBundle
 
         for name in names:
-            bundle = add_grasps(TaskBundle.load(name))
+            bundle = add_grasps(TaskBundle.load(name), clear_hands=args.clear_hands)
             touching = {k: v.get("fingers_touching") for k, v in bundle.provenance["fingers"].get("hands", {}).items()}
             print(f"{name}: wrote {bundle.save(out_dir / name)}  fingers touching {touching}", flush=True)
         return 0
     if PROCEDURAL_TASK in names:
-        from reference_builder.suite import add_grasps
         from zerohoi_env.procedural import box_hold_bundle
 
-        print(f"{PROCEDURAL_TASK}: wrote {add_grasps(box_hold_bundle()).save(out_dir / PROCEDURAL_TASK)}")
+        print(f"{PROCEDURAL_TASK}: wrote {box_hold_bundle().save(out_dir / PROCEDURAL_TASK)}")
     rest = [n for n in names if n != PROCEDURAL_TASK]
     for name, res in (build_suite(out_dir, rest, args.pose6d, args.seed) if rest else {}).items():
         print(

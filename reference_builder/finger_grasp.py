@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
+from zerohoi_env.hands import PALM_NORMAL_LOCAL
 
 SAMPLES_PER_SEGMENT = 5
 CURL_STEP = 0.025
@@ -41,10 +42,6 @@ THUMB_OPPOSITION_TWIST_RAD = np.radians(30.0)
 MAX_SQUEEZE_RAD = 0.8
 TIP_BAND_M = (-0.002, 0.005)
 """A fingertip counts as touching when its clearance lies in this band."""
-TOUCH_CLEARANCE_M = 0.004
-"""How far a reference's hand stays off the surface it touches (palm, :mod:`reference_builder.clearance`,
-and phalanges, :func:`grasp_reference`): about half the diagonal of IV's 5 mm voxel, whose
-surface-shell centres lie up to that far outside the surface, so a touching hand encloses none."""
 
 
 class MeshDistance:
@@ -532,17 +529,18 @@ def open_to_clear(
     sdf: MeshDistance, wrist_pos: np.ndarray, wrist_rot: np.ndarray, angles: np.ndarray, side: int, gap_m: float
 ) -> np.ndarray:
     """Hinge angles (T, 42) with every finger of ``side`` that comes nearer the surface than
-    ``gap_m`` on a frame opened (its flexion scaled toward straight, the least that clears, by
-    bisection) on that frame: a closure made at one key frame and interpolated along the motion
-    goes through the object where the hand has moved relative to it. A finger that does not clear
-    even straight (the palm itself too near) is left as it is."""
+    ``gap_m`` on a frame opened (all its hinge angles scaled toward zero, straight and in the palm
+    plane, the least that clears, by bisection) on that frame: a closure made at one key frame and
+    interpolated along the motion goes through the object where the hand has moved relative to it,
+    and a thumb set in opposition can start inside a large object (YogaBallHold's ball). A finger
+    that does not clear even straight (the palm itself too near) is left as it is."""
     out = np.array(angles, dtype=np.float64, copy=True)
     clear = finger_clearances(sdf, wrist_pos, wrist_rot, out, side)
     for finger in range(5):
         bad = np.flatnonzero(clear[:, finger] < gap_m - 1e-4)
         if bad.size == 0:
             continue
-        dofs = _flex_dofs(side, finger)
+        dofs = np.flatnonzero(hands.DOF_JOINT // 3 == side * 5 + finger)
         straight = out[bad].copy()
         straight[:, dofs] = 0.0
         bad = bad[finger_clearances(sdf, wrist_pos[bad], wrist_rot[bad], straight, side, [finger])[:, 0] >= gap_m - 1e-4]
@@ -567,7 +565,7 @@ def grasp_reference(
     key_frames,
     *,
     squeeze_depth_m: float = 0.006,
-    gap_m: float = TOUCH_CLEARANCE_M,
+    clearance_m: float = 0.0,
     progress=None,
 ) -> ReferenceGrasp:
     """Close each holding hand's fingers onto the object along a reference motion.
@@ -579,7 +577,12 @@ def grasp_reference(
         key_frames: frames at which to close (the milestones); of them, those where the palm holds
             the object (``CONTACT_GAP_M``) are used, or the middle holding frame when none is.
         squeeze_depth_m: depth of the squeezed PD targets (see :func:`close_hand`).
-        gap_m: clearance at which a closing phalanx stops (see :func:`close_hand`).
+        clearance_m: how far the shown pose (``hand_rot``) stays off the surface: the fingers close
+            with the palm moved this far in along its normal (0 for a palm on the surface; with
+            :mod:`reference_builder.clearance`'s palms ``TOUCH_CLEARANCE_M`` off it), touching
+            (:func:`close_hand`'s gap), and the shown pose is opened per frame to the clearance
+            (:func:`open_to_clear`: with 0, no finger goes through the object on any frame); the
+            squeezed PD targets are the touching closure's.
         progress: optional callable(str) told about each closure.
 
     The closure is done in the object's frame (the wrist pose relative to the object) and reused
@@ -594,7 +597,7 @@ def grasp_reference(
     prov = {
         "backend": "finger-closure (reference_builder.finger_grasp)",
         "squeeze_depth_m": squeeze_depth_m,
-        "gap_m": gap_m,
+        "clearance_m": clearance_m,
         "contact_gap_m": CONTACT_GAP_M,
         "blend_frames": BLEND_FRAMES,
         "hands": {},
@@ -632,8 +635,12 @@ def grasp_reference(
             if match is None:
                 if progress is not None:
                     progress(f"{side} hand, frame {k}")
-                local = LocalMeshDistance(object_mesh, w_pos[k], HAND_REACH_RADIUS_M)
-                match = close_hand(object_mesh, w_pos[k], w_rot[k], side, squeeze_depth_m=squeeze_depth_m, gap_m=gap_m, distance=local)
+                # Closed with the palm on the surface, where the grip's PD targets put it
+                # (zerohoi_env.sim.feedforward's press): from the cleared palm the thumb no longer
+                # reaches around BarbellLift's bar, and the four-finger hook drops it.
+                at = w_pos[k] + clearance_m * rot.rotate(w_rot[k], PALM_NORMAL_LOCAL)
+                local = LocalMeshDistance(object_mesh, at, HAND_REACH_RADIUS_M)
+                match = close_hand(object_mesh, at, w_rot[k], side, squeeze_depth_m=squeeze_depth_m, distance=local)
                 closed.append((k, match))
             else:
                 reused.append(k)
@@ -644,7 +651,7 @@ def grasp_reference(
         weight = _blend_weights(holding, BLEND_FRAMES)[:, None]
         angles[:, own] = (1 - weight) * relaxed[:, own] + weight * _interpolate_keys(np.array(keys), ka, num)
         near = palm_sd.reshape(num, -1).min(axis=1) < HAND_REACH_RADIUS_M / 2
-        angles[near] = open_to_clear(sdf, w_pos[near], w_rot[near], angles[near], s, gap_m)
+        angles[near] = open_to_clear(sdf, w_pos[near], w_rot[near], angles[near], s, clearance_m)
         squeeze[:, own] = (1 - weight) * relaxed[:, own] + weight * _interpolate_keys(np.array(keys), ks, num)
         idx = np.flatnonzero(holding)
         prov["hands"][name] = {

@@ -38,7 +38,7 @@ from zerohoi_env.skeleton import L_WRIST, R_WRIST
 _PALM_FACE_LEFT = hands.PALM_BOX_CENTER_LEFT_M * np.array([1.0, 1.0, 0.0]) - np.array([0.0, 0.0, hands.PALM_FACE_DEPTH_M])
 PALM_POINT_LOCAL = np.stack([_PALM_FACE_LEFT, hands.MIRROR @ _PALM_FACE_LEFT])
 """Centre of the palm face of each hand, in the Wrist body's frame (left, right), metres."""
-PALM_NORMAL_LOCAL = np.array([0.0, 0.0, -1.0])
+PALM_NORMAL_LOCAL = hands.PALM_NORMAL_LOCAL
 FINGER_LOCAL = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
 _KNUCKLES = [row for row in hands.HAND_TABLE if row.name[-1] == "1" and not row.name.startswith("Thumb")]
 HANDLE_SET_BACK_M = 0.007

@@ -24,7 +24,7 @@ import numpy as np
 
 from reference_builder import checks as build_checks
 from reference_builder import contacts, interpolate, mesh_grasp, milestones2d, motion_prior, pose_uplift, prompt, symmetry, templates
-from zerohoi_env import objects
+from zerohoi_env import hands, objects
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.tasks import TaskBundle
@@ -76,6 +76,12 @@ class BuildConfig:
     """Close the holding hands' fingers onto the object (``hand_rot`` in the reference, ``grip.npz``)."""
     squeeze_depth_m: float = 0.006
     """How far inside the surface the grip targets put each touching finger (finger_grasp.close_hand)."""
+    clear_hands: bool = False
+    """Keep the holding hands ``zerohoi_env.hands.TOUCH_CLEARANCE_M`` off the object (the palms
+    stage, :mod:`reference_builder.clearance`, and the fingers' shown pose): a reference with no IV,
+    but palms that far off make worse grips in simulation (pd-playback on the built-in suite: 6 of
+    12 against 8; BarbellLift's thumb no longer reaches around the bar), so it is opt-in until the
+    grip's PD targets are decoupled from the shown arms."""
     finger_keys: str = "middle"
     """Where the fingers are closed: ``"middle"`` once per hand, at its middle holding frame (the
     interpolation keeps each holding wrist fixed relative to the object in the hold window, so one
@@ -429,6 +435,8 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
     reference, interp_prov = st.run("interpolation", dense)
 
     def palms():
+        if not cfg.clear_hands:
+            return reference, {"backend": "none (palms as placed)"}
         from reference_builder.clearance import clear_palms
 
         sides = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
@@ -445,7 +453,8 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
         if cfg.finger_keys not in ("middle", "milestones"):
             raise ValueError(f"finger_keys: expected 'middle' or 'milestones', got {cfg.finger_keys!r}")
         keys = frames if cfg.finger_keys == "milestones" else ()
-        g = grasp_reference(reference, mesh, sides, keys, squeeze_depth_m=cfg.squeeze_depth_m)
+        clearance = hands.TOUCH_CLEARANCE_M if cfg.clear_hands else 0.0
+        g = grasp_reference(reference, mesh, sides, keys, squeeze_depth_m=cfg.squeeze_depth_m, clearance_m=clearance)
         return reference.replace(hand_rot=g.hand_rot), (g.grip if sides else None), g.provenance
 
     reference, grip, fingers_prov = st.run("fingers", fingers)

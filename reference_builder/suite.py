@@ -62,11 +62,12 @@ def build_suite(
     return results
 
 
-def add_grasps(bundle, squeeze_depth_m: float | None = None, key_frames=()):
-    """``bundle`` with its holding hands' palms moved clear of the object and their fingers closed
-    onto it (the build's ``palms`` and ``fingers`` stages alone: the arms' rotations and ``hand_rot``
-    in the reference, ``grip``, ``provenance["palms"]`` and ``["fingers"]``); the rest of the body
-    and the object motion are untouched.
+def add_grasps(bundle, squeeze_depth_m: float | None = None, key_frames=(), clear_hands: bool = False):
+    """``bundle`` with its holding hands' fingers closed onto the object and, with ``clear_hands``,
+    its palms moved clear of it first (the build's ``palms`` and ``fingers`` stages alone: the arms'
+    rotations and ``hand_rot`` in the reference, ``grip``, ``provenance["palms"]`` and
+    ``["fingers"]``; see ``BuildConfig.clear_hands``); the rest of the body and the object motion
+    are untouched.
 
     ``key_frames``: where to close (see :func:`~reference_builder.finger_grasp.grasp_reference`);
     the default, none, closes each hand once at its middle holding frame: the built-in holds keep
@@ -76,11 +77,15 @@ def add_grasps(bundle, squeeze_depth_m: float | None = None, key_frames=()):
     from reference_builder.clearance import clear_palms
     from reference_builder.finger_grasp import grasp_reference
     from reference_builder.pipeline import BuildConfig
+    from zerohoi_env.hands import TOUCH_CLEARANCE_M
 
     depth = BuildConfig.squeeze_depth_m if squeeze_depth_m is None else squeeze_depth_m
     sides = tuple(s for s, key in enumerate(("left", "right")) if bundle.hand_contact[key])
-    reference, palms = clear_palms(bundle.reference, bundle.object_mesh, sides)
-    g = grasp_reference(reference, bundle.object_mesh, sides, key_frames, squeeze_depth_m=depth)
+    reference, palms = bundle.reference, {"backend": "none (palms as placed)"}
+    if clear_hands:
+        reference, palms = clear_palms(bundle.reference, bundle.object_mesh, sides)
+    clearance = TOUCH_CLEARANCE_M if clear_hands else 0.0
+    g = grasp_reference(reference, bundle.object_mesh, sides, key_frames, squeeze_depth_m=depth, clearance_m=clearance)
     provenance = {**bundle.provenance, "palms": palms, "fingers": g.provenance}
     return dataclasses.replace(
         bundle, reference=reference.replace(hand_rot=g.hand_rot), grip=g.grip if sides else None, provenance=provenance

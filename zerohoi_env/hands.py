@@ -144,6 +144,16 @@ PALM_BOX_HALF_M = np.array([0.0415, 0.042, 0.016])
 knuckle row, 8.3 cm broad, 3.2 cm thick. Its palm face is 2.4 cm below the wrist axis, so the
 flat fingers' undersides (knuckles 1.2 cm down, radius 1 cm) sit 2 mm above the palm plane."""
 PALM_FACE_DEPTH_M = float(PALM_BOX_HALF_M[2] - PALM_BOX_CENTER_LEFT_M[2])
+PALM_NORMAL_LOCAL = np.array([0.0, 0.0, -1.0])
+"""The palm face's outward normal in the wrist frame (the palm box's -z face, both sides)."""
+TOUCH_CLEARANCE_M = 0.0045
+"""How far a reference's hand stays off a surface it touches (its palms,
+:mod:`reference_builder.clearance`, and the phalanges of its shown pose,
+:func:`reference_builder.finger_grasp.grasp_reference`): just over half the diagonal of IV's 5 mm
+voxel (4.33 mm), the farthest outside the surface a surface-shell voxel centre can lie, so that a
+touching hand encloses none (at 4 mm the fingers flat on YogaBallHold's ball still enclosed 6.4 cm^3
+a frame). The grip works with the palm on the surface: the fingers close from there and the v2
+env's residual base presses the palms back by this much (:mod:`zerohoi_env.sim.feedforward`)."""
 
 FOREARM_TAPER = ((0.10, 0.45, 0.036), (0.45, 0.93, 0.022))
 """Proposed forearm (Elbow body) capsules: (start, end) as fractions of the elbow-to-wrist bone and

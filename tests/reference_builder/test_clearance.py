@@ -9,9 +9,10 @@ import trimesh
 
 from reference_builder import finger_grasp, primitives, templates
 from reference_builder.clearance import clear_palms, palm_surface_local
-from reference_builder.finger_grasp import TOUCH_CLEARANCE_M, MeshDistance, close_hand, open_to_clear
+from reference_builder.finger_grasp import MeshDistance, close_hand, open_to_clear
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
+from zerohoi_env.hands import TOUCH_CLEARANCE_M
 from zerohoi_env.skeleton import BODY_INDEX
 
 ARM_BODIES = [BODY_INDEX[f"{s}_{p}"] for s in "LR" for p in ("Shoulder", "Elbow", "Wrist")]

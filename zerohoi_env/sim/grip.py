@@ -29,8 +29,7 @@ from zerohoi_env import hands
 from zerohoi_env import rotations as rot
 
 GRAVITY_M_S2 = np.array([0.0, 0.0, -9.81])
-PALM_NORMAL_LOCAL = np.array([0.0, 0.0, -1.0])
-"""The palm face's outward normal in the wrist frame (the palm box's -z face, both sides)."""
+PALM_NORMAL_LOCAL = hands.PALM_NORMAL_LOCAL
 CONTACT_DISTANCE_M = 0.04
 """A reference frame is a grip frame for a hand labelled in contact when its palm face centre is
 within this distance of the object's surface (vertices)."""
