@@ -9,13 +9,15 @@ reference ends) and ``baselines.track.track`` (the ``--preset``, seed 0), both s
 * ``CP_ref``: CP (CHOIS's rule) over the frames where the *reference* has hand contact; frames a
   run did not reach count as no contact;
 * ``IV`` against ``IV_kin``, the kinematic reference's own IV (``iv_not_worse`` counts IV <= IV_kin);
-* ``FS`` mm/frame, ``MPJPE`` mm against the reference (over the frames a run reached, so a PD run
-  that terminated early looks better than it is), ``s/sim_s`` wall seconds per simulated second.
+* ``FS`` mm/frame, ``MPJPE`` mm against the reference (over the frames a run reached: both the
+  env and the tracker stop where the env's episode terminates, so a run that terminated early
+  looks better than it is; ``ok`` says it failed), ``s/sim_s`` wall seconds per simulated second.
 
 The rows ``track`` and ``pd-playback`` are the v0 env's rigid body and residual base
 (``TrackerConfig(fingers=False, feedforward=False)``, ``HOITrackEnv(version=0)``). With
-``--fingers`` each task is also run on the v1 env's (the articulated hands on ``SimConfig.v1()``,
-the feedforward base: ``TrackerConfig()``'s default, ``HOITrackEnv(version=1)``; methods
+``--fingers`` each task is also run on the latest env's (v2: the articulated hands on
+``SimConfig.v2()``, the feedforward base with the ground reaction: ``TrackerConfig()``'s default,
+``HOITrackEnv(version=2)``; methods
 ``track+fingers`` and ``pd+fingers``), in the same run;
 ``--grip-contact``/``--grip-noise`` set the fingered tracker's grip (``TrackerConfig``), and
 ``--skip-rigid`` leaves the rigid rows out. ``--lookahead N`` sets the tracker's PD safeguard on
@@ -40,6 +42,7 @@ import numpy as np
 from baselines.track import TrackerConfig, track
 from metrics import score
 from metrics.scoring import score_with_frames
+from zerohoi_env.envs.registration import VERSION
 from zerohoi_env.envs.track import HOITrackEnv
 from zerohoi_env.tasks import TaskBundle, list_tasks
 
@@ -48,7 +51,7 @@ SUCCESS_OBJECT_ERR_M = 0.10
 
 def pd_playback(bundle: TaskBundle, num_frames: int, fingers: bool = False):
     """(motion, success, seconds) of the env's zero-residual rollout: v1 with fingers, v0 without."""
-    env = HOITrackEnv(bundle, version=1 if fingers else 0)
+    env = HOITrackEnv(bundle, version=VERSION if fingers else 0)
     env.reset(seed=0)
     started, steps, terminated = time.perf_counter(), 0, False
     while steps < num_frames - 1:
@@ -112,6 +115,7 @@ def main() -> None:
     )
     parser.add_argument("--lookahead-top", type=int, default=None, help="TrackerConfig.lookahead_top (default: the preset's)")
     parser.add_argument("--feedforward", type=int, default=None, choices=(0, 1), help="TrackerConfig.feedforward (default: the preset's)")
+    parser.add_argument("--support", type=int, default=None, choices=(0, 1), help="TrackerConfig.support (default: the preset's)")
     parser.add_argument("--squeeze-m", type=float, default=None, help="TrackerConfig.squeeze_m (default: the preset's)")
     args = parser.parse_args()
     overrides = (
@@ -119,6 +123,7 @@ def main() -> None:
         ("lookahead_top", args.lookahead_top),
         ("feedforward", None if args.feedforward is None else bool(args.feedforward)),
         ("squeeze_m", args.squeeze_m),
+        ("support", None if args.support is None else bool(args.support)),
     )
     guard = {k: v for k, v in overrides if v is not None}
     config = getattr(TrackerConfig, args.preset)(**{"fingers": False, "feedforward": False, **guard})

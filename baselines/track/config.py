@@ -5,7 +5,7 @@ Cost on this machine (one core of a 2-core box shared with other jobs, mujoco 4.
 physics steps, so the ``cpu`` preset (64 x 8) costs about 18 s of wall time per simulated second
 unloaded (20-50 s measured under load); ``test`` (12 x 4) 1.5-3.7 s per simulated second
 (``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average, rigid hands). The
-default body is the v1 env's (``fingers=True``: ``SimConfig.v1()``, about the rigid body's cost
+default body is the v2 env's (``fingers=True``: ``SimConfig.v2()``, about half the rigid body's cost
 per physics step; ``test`` 6.6 s per simulated second on the 12 tasks under load, with the
 feedforward and the episode-level PD check).
 """
@@ -62,13 +62,15 @@ class TrackerConfig:
             Jacobian): the reference puts palms *on* the surface, which makes no squeeze.
         feedforward: the zero action's body targets are the reference hinges plus the feedforward
             of :mod:`zerohoi_env.sim.feedforward` (velocity lead, arm inverse dynamics,
-            the grip's carry and squeeze forces: the v1 env's residual base); the sampled offsets
+            the grip's carry and squeeze forces: the v2 env's residual base); the sampled offsets
             and the PD safeguard's plan are relative to it. (It replaces the earlier static
             ``grip_force_n``/``support``/``gravity_comp`` offsets, which held 4 of 12 instead of 5.)
+        support: the feedforward's inverse dynamics covers every hinge, the legs' with the ground
+            reaction carried by the reference's supporting feet (``FeedforwardConfig.support``).
         hand_noise_m: std (m) of extra candidate noise in hand space (x, y, z per hand), mapped to
             the arm hinges by damped least squares on the arm Jacobian at the current state (0:
             off; 0.02 with no hinge noise: 2 of 5 two-handed/holding tasks, as with hinge noise).
-        fingers: simulate the articulated-hand body (``SimConfig.v1()``, the v1 env's; the
+        fingers: simulate the articulated-hand body (``SimConfig.v2()``, the v2 env's; the
             default): the 42 finger PD targets are the bundle's finger targets
             (``TaskBundle.finger_targets``) plus ``grip`` times each hand's closing direction.
             ``fingers=False, feedforward=False`` is the v0 env's rigid body and residual base.
@@ -101,6 +103,9 @@ class TrackerConfig:
             simulated second). The per-step safeguard alone still lost WoodenBoxRaise, which
             v1's PD playback holds: sampled offsets that look better over 16 steps tip the body
             over later.
+        terminate: stop where the env's episode would terminate (a fall, a body or the object
+            more than 0.5 m off its reference: ``HOITrackEnv``'s rules), so that the output is
+            scored like every env rollout (pd-playback's, PPO's) and no time goes on a lost episode.
         checkpoint_every: control steps between checkpoint writes (when a checkpoint is given).
         nthread: rollout threads (0: the calling thread).
     """
@@ -113,6 +118,7 @@ class TrackerConfig:
     body_noise_std_rad: float = 0.01
     squeeze_m: float = 0.03
     feedforward: bool = True
+    support: bool = True
     hand_noise_m: float = 0.0
     fingers: bool = True
     grip_contact: float = 0.0
@@ -121,6 +127,7 @@ class TrackerConfig:
     lookahead_top: int = 2
     squeeze_noise: float = 0.0
     keep_best: bool = True
+    terminate: bool = True
     checkpoint_every: int = 10
     nthread: int = 1
     weights: CostWeights = field(default_factory=CostWeights)

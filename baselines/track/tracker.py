@@ -23,8 +23,8 @@ Two things the plain reference cannot give, added deterministically to the PD ta
   the hand Jacobian at the reference pose;
 * *balance* is left to the cost (centre of mass over the feet, pelvis height, the env's fall rule).
 
-With ``TrackerConfig(fingers=True)`` the simulated body is the articulated-hand one (the env's
-``SimConfig.v1()``): the 42 finger PD targets are the bundle's finger targets plus, per
+With ``TrackerConfig(fingers=True)`` the simulated body is the articulated-hand one (the v2 env's
+``SimConfig.v2()``): the 42 finger PD targets are the bundle's finger targets plus, per
 hand, a *grip* scalar times its closing direction (every flex hinge toward its upper limit), held
 at ``grip_contact`` in the hand's reference contact frames and, with ``grip_noise``, sampled as one
 extra plan column per hand (cheap: 2 columns next to the body's 69).
@@ -56,8 +56,9 @@ from baselines.track.cost import OBJECT, Targets, entity_velocities, fallen, ste
 from baselines.track.engine import STATE_SPEC, MujocoRolloutEngine, RolloutEngine, SensorLayout, tracking_model
 from zerohoi_env import hands
 from zerohoi_env import rewards as rw
+from zerohoi_env.envs.track import TrackConfig
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.sim.feedforward import feedforward_offsets
+from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
 from zerohoi_env.sim.model import HINGE_AXES, NUM_HINGES, SimConfig, build_task_model
 from zerohoi_env.sim.reference import ReferenceArrays, hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import BODY_INDEX, L_HAND, NUM_BODIES, R_HAND
@@ -71,7 +72,9 @@ SQUEEZE_DAMPING_M = 0.05
 ARM_CHAINS = {side: [f"{side}_{part}" for part in ("Thorax", "Shoulder", "Elbow", "Wrist", "Hand")] for side in "LR"}
 SPINE = ["Torso", "Spine", "Chest"]
 UPPER_BODY = SPINE + ["Neck", "Head"] + ARM_CHAINS["L"] + ARM_CHAINS["R"]
-CHECKPOINT_VERSION = 2  # 2: the squeeze scale column of the plan
+TERMINATION = TrackConfig()
+"""The env's termination distances (m), which ``TrackerConfig.terminate`` applies."""
+CHECKPOINT_VERSION = 3  # 2: the squeeze scale column of the plan; 3: the env's termination
 
 EngineFactory = Callable[[mujoco.MjModel, int], RolloutEngine]
 
@@ -199,21 +202,21 @@ def squeeze_offsets(
 
 def base_targets(sim, ref: ReferenceArrays, bundle: TaskBundle, config: TrackerConfig) -> np.ndarray:
     """(T, 69) the body's PD targets of the zero action: the reference hinges, plus (with
-    ``config.feedforward``) the offsets of :mod:`zerohoi_env.sim.feedforward`, as the v1 env's
-    residual base has them."""
+    ``config.feedforward``) the offsets of :mod:`zerohoi_env.sim.feedforward` (with
+    ``config.support`` the legs' too), as the v2 env's residual base has them."""
     if not config.feedforward:
         return ref.hinge
     verts = bundle.reference.object_vertices(bundle.object_mesh.vertices)
     sides = (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right")))
-    return ref.hinge + feedforward_offsets(sim, ref, verts, sides)
+    return ref.hinge + feedforward_offsets(sim, ref, verts, sides, FeedforwardConfig(support=config.support))
 
 
 def build_problem(
     bundle: TaskBundle, config: TrackerConfig, reward_weights: rw.RewardWeights | None = None, sim_config: SimConfig | None = None
 ) -> Problem:
-    """The task's models and targets; ``sim_config`` defaults to the env's body: ``SimConfig.v1()``
-    (the v1 env's) with fingers, ``SimConfig()`` (v0's) without."""
-    sim_config = sim_config or (SimConfig.v1() if config.fingers else SimConfig())
+    """The task's models and targets; ``sim_config`` defaults to the env's body: ``SimConfig.v2()``
+    (the v2 env's) with fingers, ``SimConfig()`` (v0's) without."""
+    sim_config = sim_config or (SimConfig.v2() if config.fingers else SimConfig())
     if sim_config.fingers != config.fingers:
         raise ValueError(f"sim_config: fingers={sim_config.fingers} but the tracker's config has fingers={config.fingers}")
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], sim_config)
@@ -261,6 +264,11 @@ class TrackState:
     mpjpe_log: list
     fell: bool = False
     unstable: bool = False
+    termination: str = ""  # where the env's episode would have ended: "fall", "body_deviation", "object_deviation"
+
+    @property
+    def stopped(self) -> bool:
+        return self.unstable or bool(self.termination)
 
 
 def _get_state(model, data) -> np.ndarray:
@@ -310,6 +318,7 @@ def save_checkpoint(path: Path, state: TrackState, stamp: dict) -> None:
         "force_log": np.asarray(state.force_log),
         "mpjpe_log": np.asarray(state.mpjpe_log, dtype=np.float64),
         "flags": np.array([state.fell, state.unstable]),
+        "termination": np.array(state.termination),
         "rng": np.array(json.dumps(state.rng.bit_generator.state)),
         "stamp": np.array(json.dumps(stamp, sort_keys=True)),
     }
@@ -343,6 +352,7 @@ def load_checkpoint(path: Path, stamp: dict) -> TrackState:
             mpjpe_log=list(z["mpjpe_log"]),
             fell=fell,
             unstable=unstable,
+            termination=str(z["termination"]),
         )
 
 
@@ -496,6 +506,15 @@ class Planner:
         state.prev_vel = (pos - state.prev_pos) * self.fps
         state.prev_pos = pos
         state.fell |= bool(fallen(pos[None, None], sensors["floor"][None, None])[0, 0])
+        if self.c.terminate and not state.termination:
+            # The env's rules (HOITrackEnv), in its order: a fall, then a body, then the object off its reference.
+            target = self.p.targets.pos[state.t]
+            if state.fell:
+                state.termination = "fall"
+            elif np.linalg.norm(pos[:NUM_BODIES] - target[:NUM_BODIES], axis=-1).max() > TERMINATION.termination_distance_m:
+                state.termination = "body_deviation"
+            elif np.linalg.norm(pos[OBJECT] - target[OBJECT]) > TERMINATION.object_termination_distance_m:
+                state.termination = "object_deviation"
         state.knots = self.shift @ best
         state.sim_state = _get_state(m, data)
         state.qpos_log.append(data.qpos.copy())
@@ -530,9 +549,10 @@ def outcome(problem: Problem, state: TrackState) -> dict:
     q = np.asarray(state.qpos_log)
     err = float(np.linalg.norm(q[-1, problem.sim.object_qpos[:3]] - problem.ref.object_pos[len(q) - 1]))
     return {
-        "success": bool(not state.fell and not state.unstable and err < SUCCESS_OBJECT_ERR_M),
+        "success": bool(not state.fell and not state.stopped and err < SUCCESS_OBJECT_ERR_M),
         "fell": state.fell,
         "unstable": state.unstable,
+        "termination": state.termination,
         "frames": len(q),
         "object_err_final_m": err,
         "mpjpe_sim_mm": 1000.0 * float(np.mean(state.mpjpe_log)) if state.mpjpe_log else 0.0,
@@ -542,7 +562,7 @@ def outcome(problem: Problem, state: TrackState) -> dict:
 def episode_error_m(problem: Problem, state: TrackState) -> float:
     """The whole episode's tracking error: mean object position error plus mean MPJPE (m) over
     the simulated frames; infinite after a fall or a blow-up."""
-    if state.fell or state.unstable:
+    if state.fell or state.stopped:
         return float("inf")
     q = np.asarray(state.qpos_log)
     obj = np.linalg.norm(q[:, problem.sim.object_qpos[:3]] - problem.ref.object_pos[: len(q)], axis=-1).mean()
@@ -555,7 +575,7 @@ def pd_episode(problem: Problem, config: TrackerConfig, planner: Planner, seed: 
     data = mujoco.MjData(problem.model)
     mujoco.mj_setState(problem.model, data, state.sim_state, mujoco.mjtState.mjSTATE_INTEGRATION)
     plan = planner.pd_plan()
-    while state.t < end and not state.unstable:
+    while state.t < end and not state.stopped:
         planner.execute(state, data, plan)
     return state
 
@@ -622,7 +642,7 @@ def track(
         bar = tqdm(total=end, initial=state.t, desc=f"track {bundle.name}", unit="step")
     started, steps = time.perf_counter(), 0
     try:
-        while state.t < end and not state.unstable and (stop_after is None or steps < stop_after):
+        while state.t < end and not state.stopped and (stop_after is None or steps < stop_after):
             planner.step(state, data)
             steps += 1
             if path is not None and (state.t % config.checkpoint_every == 0 or state.t == end):
@@ -647,14 +667,16 @@ def track(
         "config": dataclasses.asdict(config),
         "simulator": f"mujoco {mujoco.__version__}",
     }
-    complete = state.t >= end or state.unstable
+    complete = state.t >= end or state.stopped
     selected = {}
     if complete and config.keep_best:
         pd = pd_episode(problem, config, planner, seed, init_noise, end)
         errors = {"track": episode_error_m(problem, state), "pd": episode_error_m(problem, pd)}
-        chosen = "pd" if errors["pd"] < errors["track"] else "track"
+        # Both stopped early: the one that went further.
+        chosen = "pd" if (errors["pd"], -len(pd.qpos_log)) < (errors["track"], -len(state.qpos_log)) else "track"
+        frames = {"track": len(state.qpos_log), "pd": len(pd.qpos_log)}
         state = pd if chosen == "pd" else state
-        selected = {"selected": chosen, "episode_error_m": errors}
+        selected = {"selected": chosen, "episode_error_m": errors, "episode_frames": frames}
         seconds = time.perf_counter() - started
     out = outcome(problem, state)
     out.update(selected, seconds=seconds, s_per_sim_s=seconds / (steps / problem.ref.fps) if steps else 0.0)

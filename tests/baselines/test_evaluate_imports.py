@@ -14,14 +14,13 @@ from zerohoi_env.tasks import load_task
 
 def _chois_in_peer_frame(tmp_path, frames: int = 40, push_m: float = 0.0):
     """BoxHold's reference written as a CHOIS result, turned and moved as CHOIS's window frame
-    would be; ``push_m`` moves the object towards the pelvis (into the hands)."""
+    would be; ``push_m`` moves the object down into the hands (BoxHold carries it on its upturned
+    palms, which the reference keeps 4.5 mm below the box)."""
     bundle = load_task("BoxHold")
     ref = bundle.reference.slice(0, frames)
     r = rot.to_matrix(rot.from_axis_angle(np.array([0.0, 0.0, 1.2])))
     t = np.array([1.5, -0.7, 0.0])
-    towards = ref.joints[:, 0] - ref.object_pos
-    towards[:, 2] = 0.0
-    obj_pos = ref.object_pos + push_m * towards / np.linalg.norm(towards, axis=-1, keepdims=True)
+    obj_pos = ref.object_pos - [0.0, 0.0, push_m]
     np.savez(tmp_path / "seq.npz", seq_name="seq", global_jpos=(ref.joints @ r.T + t).astype(np.float32))
     meshes = tmp_path / "meshes"
     meshes.mkdir()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ from baselines.track.tracker import RESIDUAL_SCALE_RAD, Planner, build_problem, 
 from metrics import score
 from zerohoi_env import hands
 from zerohoi_env import rewards as rw
+from zerohoi_env.envs.registration import VERSION
 from zerohoi_env.envs.track import HOITrackEnv
 from zerohoi_env.tasks import TaskBundle
 
@@ -24,13 +27,19 @@ def bundle():
     return TaskBundle.load(TASK)
 
 
+RIGID = TrackerConfig.test(fingers=False, feedforward=False)
+"""The v0 env's body and residual base: the reference alone, which PD playback tracks poorly, so
+that what the planner adds shows (on the latest env the residual base carries BoxHold by itself:
+MPJPE 3 mm, and the tracker returns the PD episode, see the last test)."""
+
+
 @pytest.fixture(scope="module")
 def tracked(bundle):
-    return track(bundle, TrackerConfig.test(), seed=0, num_frames=CLIP, progress=False)
+    return track(bundle, RIGID, seed=0, num_frames=CLIP, progress=False)
 
 
-def _pd_playback(bundle, frames):
-    env = HOITrackEnv(bundle)
+def _pd_playback(bundle, frames, version=0):
+    env = HOITrackEnv(bundle, version=version)
     env.reset(seed=0)
     for _ in range(frames - 1):
         _, _, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape))
@@ -61,7 +70,7 @@ def test_beats_pd_playback_and_keeps_the_box(bundle, tracked):
 
 
 def test_same_seed_is_bit_identical(bundle, tracked):
-    again = track(bundle, TrackerConfig.test(), seed=0, num_frames=CLIP, progress=False)
+    again = track(bundle, RIGID, seed=0, num_frames=CLIP, progress=False)
     _same(tracked.motion, again.motion)
 
 
@@ -71,15 +80,19 @@ def perturbed(bundle):
 
 
 def test_perturbed_start_pose_is_recovered(bundle, perturbed):
-    err = np.linalg.norm(perturbed.motion.joints - bundle.reference.joints[:CLIP], axis=-1).mean(axis=1)
+    n = perturbed.motion.num_frames
+    err = np.linalg.norm(perturbed.motion.joints - bundle.reference.joints[:n], axis=-1).mean(axis=1)
     assert err[0] > 0.05  # the noise moved the body
     assert not perturbed.outcome["fell"]
-    # From the same perturbed start, PD playback tracks worse (the second method of the comparison).
-    errors = perturbed.outcome["episode_error_m"]
-    assert perturbed.outcome["selected"] == "track" and errors["track"] < 0.9 * errors["pd"]
+    # From the same perturbed start PD playback (the second method of the comparison) does worse:
+    # its episode is lost (a fall or the env's termination by frame 40: an infinite episode error),
+    # the tracker's ends with the box 13 cm off (see the xfail below).
+    errors, frames = perturbed.outcome["episode_error_m"], perturbed.outcome["episode_frames"]
+    assert perturbed.outcome["selected"] == "track"
+    assert (errors["track"], -frames["track"]) < (errors["pd"], -frames["pd"])
 
 
-@pytest.mark.xfail(strict=True, reason="known: from a 0.1 rad perturbed start the test preset drops the box (0.5 m off at frame 40)")
+@pytest.mark.xfail(strict=True, reason="known: from a 0.1 rad perturbed start the test preset ends 13 cm off at frame 40")
 def test_perturbed_start_keeps_the_box(perturbed):
     assert perturbed.outcome["object_err_final_m"] < 0.10
 
@@ -115,7 +128,9 @@ def test_grip_needs_fingers():
 
 def test_finger_targets_are_the_bundles_plus_the_grip(bundle):
     """Zero plan without grip: the bundle's finger targets (the env's residual base, so zero finger
-    action); a grip of 1 on the left hand closes its flex hinges to their upper limits only."""
+    action); on relaxed hands (the bundle without its closure) a grip of 1 on the left hand closes
+    its flex hinges to their upper limits only."""
+    bundle = dataclasses.replace(bundle, grip=None, reference=bundle.reference.replace(hand_rot=None))
     problem = build_problem(bundle, TrackerConfig.test(fingers=True))
     planner = Planner(problem, TrackerConfig.test(fingers=True), engine=None)
     frames = np.arange(3)
@@ -136,11 +151,11 @@ def test_finger_targets_are_the_bundles_plus_the_grip(bundle):
 def test_cost_is_the_envs_reward_on_the_same_states(bundle, fingers):
     """The env's info terms after random residual actions equal the cost's reward terms computed
     from a rollout of the same PD targets through the tracker's engine (on either body)."""
-    # Each body on its env version: rigid on v0 (no feedforward), fingered on v1 (SimConfig.v1()
+    # Each body on its env version: rigid on v0 (no feedforward), fingered on the latest (SimConfig.v2()
     # and the feedforward residual base, which the tracker's base then matches).
     config = TrackerConfig.test(fingers=fingers, feedforward=fingers)
     problem = build_problem(bundle, config)
-    env = HOITrackEnv(bundle, version=1 if fingers else 0)
+    env = HOITrackEnv(bundle, version=VERSION if fingers else 0)
     env.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-1, 1, (6, env.action_space.shape[0]))
     infos = [env.step(a)[4] for a in actions]
@@ -215,3 +230,15 @@ def test_safeguard_run_is_bit_identical_and_resumes(bundle, tmp_path):
     path = tmp_path / "ckpt.npz"
     track(bundle, config, seed=3, num_frames=12, checkpoint=path, stop_after=5, progress=False)
     _same(whole.motion, track(bundle, config, seed=3, num_frames=12, checkpoint=path, progress=False).motion)
+
+
+def test_on_the_latest_env_it_is_never_worse_than_pd_playback(bundle):
+    """The default (fingered, v2 base) tracker against the v2 env's zero action: the episode-level
+    safeguard returns whichever episode tracks better, so it is never worse, and it keeps the box."""
+    result = track(bundle, TrackerConfig.test(), seed=0, num_frames=CLIP, progress=False)
+    pd = _pd_playback(bundle, CLIP, version=VERSION)
+    mpjpe = lambda m: score(m, bundle.object_mesh, reference=bundle.reference)["MPJPE"]["value"]  # noqa: E731
+    assert mpjpe(result.motion) <= mpjpe(pd) + 1e-9
+    errors = result.outcome["episode_error_m"]
+    assert errors[result.outcome["selected"]] == min(errors.values())
+    assert result.outcome["success"]

@@ -42,6 +42,8 @@ def version_defaults(version: int) -> tuple[SimConfig, FeedforwardConfig | None]
         return SimConfig(), None
     if version == 1:
         return SimConfig.v1(), FeedforwardConfig()
+    if version == 2:
+        return SimConfig.v2(), FeedforwardConfig(support=True)
     raise ValueError(f"version: expected one of {ENV_VERSIONS}, got {version!r}")
 
 
@@ -150,6 +152,13 @@ class HOITrackEnv(gym.Env):
       (``FeedforwardConfig()``: velocity lead, arm inverse dynamics, the grip's carry and
       squeeze forces), so that the zero action holds the object. Reward and termination unchanged. v0 stays registered for the PPO policies
       trained on it; :data:`zerohoi_env.envs.registration.ENV_VERSIONS` holds each version's settings.
+    * v2: the same body, observation, action and reward on physics at half v0's cost
+      (:meth:`SimConfig.v2`: 1/120 s x 4 substeps, PGS capped at 20 iterations, the hands colliding
+      with the object and the floor only), and a residual base whose inverse dynamics covers the
+      legs and the trunk with the ground reaction carried by the reference's supporting feet
+      (``FeedforwardConfig(support=True)``, :mod:`zerohoi_env.sim.support`): the zero action
+      stands under a heavy held object (YogaBallHold) instead of toppling. v1 stays registered for
+      comparisons with results measured on it.
 
     Args:
         task: a registered task name, a bundle folder, or a loaded ``TaskBundle``.

@@ -19,8 +19,6 @@ inverse-dynamics control", IJRR 2013), solved in closed form.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import mujoco
 import numpy as np
 
@@ -36,10 +34,8 @@ much as a force ``f`` (about a third of a foot's half-length)."""
 class Support:
     """Foot contacts and the ground reaction of a :class:`~zerohoi_env.sim.model.SimModel`'s body."""
 
-    def __init__(self, sim, model: mujoco.MjModel | None = None):
-        """``model``: a model compiled from ``sim``'s with the same bodies and geoms (e.g. with
-        sensors added) whose ``MjData`` will be passed; default ``sim.model``."""
-        m = self.model = model if model is not None else sim.model
+    def __init__(self, sim):
+        m = self.model = sim.model
         self.sim = sim
         self.floor = m.geom("floor").id
         self.bodies = [m.body(name).id for name in FOOT_BODIES]
@@ -79,38 +75,3 @@ class Support:
         w_inv = np.tile(self._weight, len(points))
         wrench = w_inv * (a.T @ np.linalg.solve((a * w_inv) @ a.T, root_wrench))
         return jac.T @ wrench
-
-    def stance_torques(self, data: mujoco.MjData, pelvis_wrench_world: np.ndarray) -> np.ndarray:
-        """(nb,) hinge torques (N m) with which the legs standing on the floor at ``data``'s state
-        push the pelvis with ``pelvis_wrench_world`` (6,: force, torque; world frame), quasi-statically
-        (Pratt's virtual model control through the stance feet); zero in flight.
-
-        The free joint's rotational rows are in the pelvis frame, so the torque is turned into it."""
-        root = data.xquat[self.sim.body_ids[0]]
-        r = np.empty(9)
-        mujoco.mju_quat2Mat(r, root)
-        wrench = np.concatenate([pelvis_wrench_world[:3], r.reshape(3, 3).T @ pelvis_wrench_world[3:]])
-        return -self.ground_reaction(data, wrench)[self.sim.hinge_dof]
-
-
-@dataclass(frozen=True)
-class BalanceGains:
-    """Gains of the virtual spring-damper that pulls the pelvis back to its reference pose.
-
-    A 75 kg body on its feet: 1500 N/m is a 0.7 Hz horizontal sway, critically damped; 300 N m/rad
-    against the trunk's roughly 10 kg m^2 about the feet, about 0.9 Hz."""
-
-    position_n_per_m: float = 1500.0
-    velocity_n_s_per_m: float = 670.0
-    rotation_nm_per_rad: float = 300.0
-    angular_velocity_nm_s_per_rad: float = 110.0
-
-
-def pelvis_wrench(
-    pos_err_m: np.ndarray, vel_err_m_s: np.ndarray, rot_err_rad: np.ndarray, angvel_err_rad_s: np.ndarray, gains: BalanceGains
-) -> np.ndarray:
-    """(6,) world force (N) and torque (N m) of the pelvis's virtual spring-damper, from its errors
-    (reference minus simulated: position, velocity, rotation vector, angular velocity; world frame)."""
-    force = gains.position_n_per_m * pos_err_m + gains.velocity_n_s_per_m * vel_err_m_s
-    torque = gains.rotation_nm_per_rad * rot_err_rad + gains.angular_velocity_nm_s_per_rad * angvel_err_rad_s
-    return np.concatenate([force, torque])

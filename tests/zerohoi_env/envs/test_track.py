@@ -23,7 +23,7 @@ from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, forward_kinematics, res
 from zerohoi_env.tasks import TaskBundle, TaskFormatError, list_tasks, make_bundle
 
 GOLDEN = Path(__file__).parent / "golden" / "boxhold_30_steps.npz"
-SIZES = {0: (69, 344), 1: (111, 470)}
+SIZES = {0: (69, 344), 1: (111, 470), 2: (111, 470)}
 """(action, observation) sizes of each env version."""
 INFO_FLOATS = ("r_body", "r_obj", "r_reg", "r_contact", "mpjpe_m", "object_pos_err_m", "object_rot_err_rad", "label_match")
 
@@ -85,14 +85,14 @@ def box_env(request):
 
 def test_ids_are_registered_for_every_task_and_version():
     registry = gym.envs.registration.registry
-    assert ENV_VERSIONS == (0, 1) and VERSION == 1 and TRACK_ID == track_id(VERSION) == "ZeroHOI/Track-v1"
+    assert ENV_VERSIONS == (0, 1, 2) and VERSION == 2 and TRACK_ID == track_id(VERSION) == "ZeroHOI/Track-v2"
     for version in ENV_VERSIONS:
         assert registry[track_id(version)].kwargs["version"] == version
         for name, path in list_tasks().items():
             spec = registry[task_env_id(name, version)]
             assert spec.kwargs["task"] == str(path) and spec.kwargs["version"] == version
             assert spec.max_episode_steps == TaskBundle.load(path).reference.num_frames - 1
-    assert task_env_id("BoxHold") == "ZeroHOI/BoxHold-v1" and task_env_id("BoxHold", 0) == "ZeroHOI/BoxHold-v0"
+    assert task_env_id("BoxHold") == "ZeroHOI/BoxHold-v2" and task_env_id("BoxHold", 0) == "ZeroHOI/BoxHold-v0"
 
 
 @pytest.mark.parametrize("version", ENV_VERSIONS)
@@ -112,10 +112,10 @@ def test_each_versions_ids_make_its_action_and_observation_sizes(version):
 def test_an_unknown_version_is_a_value_error_naming_the_known_ones():
     from zerohoi_env.envs import make_env
 
-    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1\), got 2"):
-        HOITrackEnv("BoxHold", version=2)
-    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1\), got 2"):
-        make_env("BoxHold", version=2)
+    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1, 2\), got 3"):
+        HOITrackEnv("BoxHold", version=3)
+    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1, 2\), got 3"):
+        make_env("BoxHold", version=3)
 
 
 def _final_object_error(version: int) -> float:
@@ -128,10 +128,26 @@ def _final_object_error(version: int) -> float:
             return info["object_pos_err_m"]
 
 
-def test_v1s_zero_action_holds_the_box_closer_to_its_reference_than_v0s():
-    # Measured when v1 was made: 3.3 cm (v1) against 10.8 cm (v0) at the last step.
-    v0, v1 = _final_object_error(0), _final_object_error(1)
-    assert v1 < v0 and v1 < 0.06, (v0, v1)
+def test_each_versions_zero_action_holds_the_box_closer_to_its_reference():
+    # Measured when v2 was made: 10.8 cm (v0), 4.8 cm (v1) and 3.0 cm (v2) at the last step.
+    v0, v1, v2 = (_final_object_error(v) for v in (0, 1, 2))
+    assert v2 < v1 < v0 and v2 < 0.05, (v0, v1, v2)
+
+
+def test_v2s_zero_action_stands_under_the_heavy_ball_that_v1s_drops():
+    """YogaBallHold (an 8.7 kg ball held in front): v1's residual base leaves the legs without the
+    ground reaction and the body topples forward (body deviation at step 38); v2's stands."""
+    ends = {}
+    for version in (1, 2):
+        env = HOITrackEnv("YogaBallHold", version=version)
+        env.reset(seed=0)
+        while True:
+            *_, terminated, truncated, info = env.step(zeros(env))
+            if terminated or truncated:
+                ends[version] = (info["termination"], info["object_pos_err_m"])
+                break
+    assert ends[1][0] == "body_deviation"
+    assert ends[2][0] == "" and ends[2][1] < 0.10, ends
 
 
 def test_importing_the_package_registers_the_ids_without_loading_the_simulator():
@@ -141,7 +157,7 @@ def test_importing_the_package_registers_the_ids_without_loading_the_simulator()
     code = (
         "import sys, gymnasium as gym, zerohoi_env, zerohoi_env.skeleton, zerohoi_env.motion, zerohoi_env.body, zerohoi_env.tasks\n"
         "gym.register_envs(zerohoi_env)\n"
-        "assert all(i in gym.registry for i in ('ZeroHOI/BoxHold-v0', 'ZeroHOI/Track-v0', 'ZeroHOI/BoxHold-v1', 'ZeroHOI/Track-v1'))\n"
+        "assert all(f'ZeroHOI/{n}-v{v}' in gym.registry for n in ('BoxHold', 'Track') for v in (0, 1, 2))\n"
         "assert 'mujoco' not in sys.modules and 'zerohoi_env.envs.track' not in sys.modules, 'registration loaded the env'\n"
         "assert 'trimesh' not in sys.modules or 'zerohoi_env.tasks' in sys.modules\n"
     )
@@ -161,7 +177,7 @@ def test_make_env_takes_a_loaded_bundle_as_it_is():
 
 
 # v1 on every built-in task, v0 (whose physics the v1 runs cover apart from the hands) on two.
-CHECK_ENV_CASES = [(name, VERSION) for name in sorted(list_tasks())] + [("BoxHold", 0), ("MicrophoneSpeak", 0)]
+CHECK_ENV_CASES = [(name, VERSION) for name in sorted(list_tasks())] + [("BoxHold", 0), ("MicrophoneSpeak", 0), ("BoxHold", 1)]
 
 
 @pytest.mark.parametrize(("name", "version"), CHECK_ENV_CASES)
@@ -397,11 +413,15 @@ def _make_boxhold_v1():
     return gym.make(task_env_id("BoxHold", 1))
 
 
+def _make_boxhold_v2():
+    return gym.make(task_env_id("BoxHold", 2))
+
+
 @pytest.mark.parametrize("version", ENV_VERSIONS)
 def test_sb3_subproc_vec_env_runs_100_steps(version):
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    make = {0: _make_boxhold_v0, 1: _make_boxhold_v1}[version]
+    make = {0: _make_boxhold_v0, 1: _make_boxhold_v1, 2: _make_boxhold_v2}[version]
     venv = SubprocVecEnv([make, make], start_method="fork")
     assert venv.action_space.shape == (SIZES[version][0],)
     venv.seed(0)
@@ -429,9 +449,9 @@ def test_v1s_fingered_body_adds_the_finger_hinges_to_v0s_action_and_observation(
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=0)
     joints = obs_slices(env.obs_layout)["joint_angles"]
-    # The reset state is the reference's first frame: the relaxed hand's finger angles (BoxHold has no grip).
-    relaxed = hands.hand_rot_to_angles(hands.relaxed_hand_rot(1))[0]
-    np.testing.assert_allclose(obs[joints][env.sim.hinge_qpos.size :], relaxed, atol=1e-6)
+    # The reset state is the reference's first frame: its finger pose (the fingers stage's closure).
+    first = hands.hand_rot_to_angles(env.bundle.reference.hand_rot_or_relaxed[:1])[0]
+    np.testing.assert_allclose(obs[joints][env.sim.hinge_qpos.size :], first, atol=1e-6)
     for _ in range(3):
         env.step(np.zeros(n, np.float32))
     motion = env.rollout_motion()

@@ -117,4 +117,5 @@ def test_the_ghost_is_drawn_at_the_reference_pose(version):
     assert (ghost & reference).sum() / reference.sum() > 0.3  # and covers much of it (not where it blends into the body)
     centroid = np.argwhere(ghost).mean(axis=0)
     assert np.linalg.norm(centroid - np.argwhere(reference).mean(axis=0)) < 5.0  # pixels (of 160 x 120)
-    assert np.linalg.norm(centroid - np.argwhere(simulated).mean(axis=0)) > 15.0
+    # The 0.6 m shift moves the simulated silhouette's centroid 14-20 pixels at this view (v2: 14.1).
+    assert np.linalg.norm(centroid - np.argwhere(simulated).mean(axis=0)) > 10.0

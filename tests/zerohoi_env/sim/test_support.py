@@ -8,7 +8,7 @@ from zerohoi_env.envs.registration import make_env
 from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
 from zerohoi_env.sim.model import SimConfig, build_task_model
 from zerohoi_env.sim.reference import prepare_reference
-from zerohoi_env.sim.support import BalanceGains, Support, pelvis_wrench
+from zerohoi_env.sim.support import Support
 from zerohoi_env.tasks import TaskBundle
 
 G = 9.81
@@ -53,14 +53,16 @@ def test_both_feet_carry_a_standing_body_and_its_weight_goes_to_the_floor(standi
     np.testing.assert_allclose(reaction[sim.root_dof], root, atol=1e-6 * root[2])
 
 
-def test_stance_torques_do_the_virtual_work_of_the_pelvis_wrench(standing):
+def test_the_feet_transmit_the_root_wrench_by_virtual_work(standing):
     """Statics, checked by virtual work: for any motion that keeps the feet planted (J_c dq = 0),
-    the hinge torques' work equals the work of the wrench on the pelvis."""
+    the generalized force of the contact wrenches does no work, so what the root receives
+    (``root_wrench`` . dq_root) equals minus what the leg hinges receive."""
     sim, _, data = standing
     support = Support(sim)
     m = sim.model
-    wrench_world = np.array([30.0, -20.0, 50.0, 4.0, 6.0, -3.0])
-    tau = support.stance_torques(data, wrench_world)
+    root_wrench = np.array([30.0, -20.0, 700.0, 4.0, 6.0, -3.0])
+    reaction = support.ground_reaction(data, root_wrench)
+    np.testing.assert_allclose(reaction[sim.root_dof], root_wrench, atol=1e-8)
     points = support.contact_points(data)
     jac = np.zeros((6 * len(points), m.nv))
     for k, (body, point) in enumerate(points):
@@ -68,14 +70,9 @@ def test_stance_torques_do_the_virtual_work_of_the_pelvis_wrench(standing):
     dofs = np.concatenate([sim.root_dof, sim.hinge_dof])
     _, s, vt = np.linalg.svd(jac[:, dofs])
     null = vt[np.sum(s > 1e-9) :]
-    rng = np.random.default_rng(0)
-    for _ in range(3):
-        dq = null.T @ rng.standard_normal(len(null))
-        r = np.empty(9)
-        mujoco.mju_quat2Mat(r, data.xquat[sim.body_ids[0]])
-        # The free joint's velocity: world linear, then angular in the pelvis frame.
-        pelvis_work = wrench_world[:3] @ dq[:3] + wrench_world[3:] @ (r.reshape(3, 3) @ dq[3:6])
-        assert tau @ dq[6:] == pytest.approx(pelvis_work, rel=1e-6, abs=1e-9)
+    assert len(null) > 6  # the planted feet leave the body many ways to move
+    for dq in (null.T @ np.random.default_rng(0).standard_normal((len(null), 3))).T:
+        assert reaction[sim.hinge_dof] @ dq[6:] == pytest.approx(-root_wrench @ dq[:6], rel=1e-6, abs=1e-9)
 
 
 def test_no_foot_on_the_floor_means_no_ground_reaction(standing):
@@ -87,12 +84,6 @@ def test_no_foot_on_the_floor_means_no_ground_reaction(standing):
     support = Support(sim)
     assert support.contact_points(data) == []
     np.testing.assert_array_equal(support.ground_reaction(data, np.ones(6)), np.zeros(sim.model.nv))
-
-
-def test_pelvis_wrench_is_a_spring_damper():
-    g = BalanceGains(position_n_per_m=100.0, velocity_n_s_per_m=10.0, rotation_nm_per_rad=5.0, angular_velocity_nm_s_per_rad=2.0)
-    w = pelvis_wrench(np.array([0.1, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 0.2]), np.array([0.5, 0, 0]), g)
-    np.testing.assert_allclose(w, [10.0, 10.0, 0.0, 1.0, 0.0, 1.0])
 
 
 def test_the_supported_feedforward_keeps_the_heavy_ball_that_the_arms_only_one_drops():
