@@ -68,6 +68,8 @@ class Pose6DConfig:
     size_sigma: float = 0.15  # of log(scale) about the template's metric size (ray prior)
     contact_sigma_m: float = 0.01  # of a contacting hand's gap or penetration (ray prior)
     contact_score_sigma_m: float = 0.03  # a hypothesis's score is discounted by exp(-err^2 / 2 sigma^2)
+    contact_gap_tolerance_m: float = 0.02  # a hand "in contact" may be this far off the surface
+    contact_penetration_tolerance_m: float = 0.005  # or this deep inside (palm grid, surface samples)
     phosa_inits: int = 0  # > 0: the PHOSA-like baseline, silhouette-only from random rotations
     torch_threads: int = 1
     seed: int = 0

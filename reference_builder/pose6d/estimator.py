@@ -438,6 +438,8 @@ def fit_frame(
             contact_sigma_m=cfg.contact_sigma_m,
             score_sigma_m=cfg.contact_score_sigma_m,
             scale_bounds=cfg.scale_bounds,
+            gap_tolerance_m=cfg.contact_gap_tolerance_m,
+            penetration_tolerance_m=cfg.contact_penetration_tolerance_m,
         )
 
     candidates: list[tuple[float, CamPose, str]] = []

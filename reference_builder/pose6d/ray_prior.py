@@ -11,10 +11,12 @@ poses ``(R, f t, f s)`` all project onto the same pixels. Metric depth picks ``f
 - the template's metric size (or the category's size prior it was scaled to): ``log(f s)`` is
   penalised with a standard deviation ``size_sigma``.
 
-``cost(f) = sum_hands (gap^2 + penetration^2) / contact_sigma^2 + (log(f s) / size_sigma)^2`` is
+``cost(f) = sum_hands (gap'^2 + penetration'^2) / contact_sigma^2 + (log(f s) / size_sigma)^2`` is
 minimised over ``f`` on a log grid with ``f s`` inside the scale bounds, then on a finer grid
-about the best. With no hand in contact it gives ``f s = 1``: the template's own size decides the
-distance. The residual contact error of a hypothesis also enters its score
+about the best, where ``gap'`` and ``penetration'`` are what exceeds a tolerance (a hand "in
+contact" may sit a centimetre or two off the surface, the palm points are a coarse grid and the
+surface samples a few millimetres apart). With no hand in contact it gives ``f s = 1``: the
+template's own size decides the distance. The residual contact error of a hypothesis also enters its score
 (:meth:`RayPrior.factor`), which ranks rotations by how well they let the hands touch.
 """
 
@@ -39,6 +41,8 @@ class RayPrior:
         score_sigma_m: float = 0.03,
         scale_bounds: tuple[float, float] = (0.7, 1.4),
         steps: int = 25,
+        gap_tolerance_m: float = 0.0,
+        penetration_tolerance_m: float = 0.0,
     ):
         """``tree`` over ``points`` (template frame, with unit outward ``normals``); ``palm_cam``
         (2,P,3) palm points of the left and right hand in the camera frame."""
@@ -48,9 +52,11 @@ class RayPrior:
         self.size_sigma, self.contact_sigma, self.score_sigma = float(size_sigma), float(contact_sigma_m), float(score_sigma_m)
         self.scale_bounds = (float(scale_bounds[0]), float(scale_bounds[1]))
         self.steps = int(steps)
+        self.tolerance = np.array([gap_tolerance_m, penetration_tolerance_m], np.float64)
 
     def contact_errors(self, pose: CamPose, factors: np.ndarray) -> np.ndarray:
-        """(F, H, 2) gap and penetration (metres) of every contacting hand at ``(R, f t, f s)``."""
+        """(F, H, 2) gap and penetration (metres) of every contacting hand at ``(R, f t, f s)``,
+        beyond the tolerances."""
         factors = np.asarray(factors, np.float64)
         if not self.hands:
             return np.zeros((len(factors), 0, 2))
@@ -65,8 +71,8 @@ class RayPrior:
         start = 0
         for h, n in enumerate(sizes):
             block = sd[:, start : start + n]
-            out[:, h, 0] = np.maximum(block.min(axis=1), 0.0)
-            out[:, h, 1] = np.maximum(-block, 0.0).max(axis=1)
+            out[:, h, 0] = np.maximum(block.min(axis=1) - self.tolerance[0], 0.0)
+            out[:, h, 1] = np.maximum(-block.min(axis=1) - self.tolerance[1], 0.0)
             start += n
         return out
 

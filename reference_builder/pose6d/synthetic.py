@@ -73,17 +73,37 @@ def _push_to_hand(
     drawn: trimesh.Trimesh, q: np.ndarray, pos: np.ndarray, joints: np.ndarray, grot: np.ndarray, rng: np.random.Generator
 ) -> tuple[np.ndarray, tuple[bool, bool]]:
     """Slide the object from ``pos`` straight towards one hand's palm (drawn at random) until it
-    touches the body (3 mm off, by bisection); the hands whose palm points are then within
-    ``CONTACT_M`` of its surface are in contact."""
+    touches the body (3 mm off either surface, by bisection); the hands whose palm points are then
+    within ``CONTACT_M`` of its surface are in contact."""
     palms = body.palm_points(joints, grot)[0]  # (2,P,3)
     target = palms[int(rng.integers(2))].mean(0)
-    v = np.asarray(drawn.vertices) @ rot.to_matrix(q).T
-    sample = v[rng.choice(len(v), size=min(3000, len(v)), replace=False)]
+    R = rot.to_matrix(q)
+    v = np.asarray(drawn.vertices) @ R.T
+    body_pts = np.asarray(body.body_mesh(joints, grot).vertices)
+    reach = float(np.linalg.norm(v, axis=1).max()) + 0.05
+    # the object's surface, densely, with outward normals: the sign of a point's offset from its
+    # nearest sample tells inside from outside
+    surf, face = trimesh.sample.sample_surface(drawn, 40000, seed=int(rng.integers(1 << 30)))
+    normals = np.asarray(drawn.face_normals)[face]
+    tree = cKDTree(surf)
     step = target - pos
+
+    def clear(p: np.ndarray) -> bool:
+        # the object's vertices off the body, and the body's surface (its mesh vertices near the
+        # object) outside the object: a hand's corner cannot poke into a face between vertices
+        if body.body_signed_distance(v + p, joints, grot).min() <= 0.003:
+            return False
+        near = (body_pts[np.linalg.norm(body_pts - p, axis=1) < reach] - p) @ R
+        if len(near) == 0:
+            return True
+        dist, idx = tree.query(near)
+        inside = (np.einsum("ni,ni->n", near - surf[idx], normals[idx]) < 0.0) & (dist < 0.1)  # far points: the sign means little
+        return not bool(np.any(inside) or np.any(dist < 0.003))
+
     lo, hi = 0.0, 1.0
-    for _ in range(30):
+    for _ in range(20):
         mid = 0.5 * (lo + hi)
-        if body.body_signed_distance(sample + pos + mid * step, joints, grot).min() > 0.003:
+        if clear(pos + mid * step):
             lo = mid
         else:
             hi = mid
@@ -127,6 +147,7 @@ def make_case(
             pos, hand_contact = _push_to_hand(drawn, q, pos, joints, grot, rng)
             if any(hand_contact) and (np.asarray(drawn.vertices) @ rot.to_matrix(q).T + pos)[:, 2].min() > 0.05:
                 break
+    world = np.asarray(drawn.vertices) @ rot.to_matrix(q).T + pos  # where the contact slide left it
     bm = body.body_mesh(joints, grot)
     colours = np.asarray(drawn.visual.vertex_colors)[:, :3].astype(np.uint8)
     for _ in range(50):

@@ -53,3 +53,35 @@ def test_without_contact_the_template_size_decides_the_distance(sphere):
     assert pose.s == pytest.approx(1.0, rel=0.01)
     assert np.allclose(pose.t, [0.125, 0.0, 2.5], rtol=0.01)
     assert prior.factor(pose) == 1.0
+
+
+def test_a_gap_within_the_tolerance_costs_nothing(sphere):
+    tree, pts, normals = sphere
+    palm = np.array([[0.115, 0.0, 3.0]])  # 1.5 cm off the rim of the 0.1 m sphere at 3 m
+    prior = RayPrior(tree, pts, normals, np.stack([palm, palm + 0.5]), (True, False), gap_tolerance_m=0.02)
+    pose = CamPose(np.eye(3), np.array([0.0, 0.0, 3.0]), 1.0)
+    assert prior.factor(pose) == 1.0
+    assert prior.along_ray(pose).s == pytest.approx(1.0, rel=0.01)  # the size prior decides
+
+
+def test_contact_cases_touch_a_hand_without_entering_it():
+    from reference_builder import templates
+    from reference_builder.pose6d.synthetic import CONTACT_M, make_case
+    from zerohoi_env import body
+    from zerohoi_env import rotations as rot
+
+    tpl = templates.make_template("camera")
+    case = make_case(tpl, "camera", "exact", np.random.default_rng(0), contact=True)
+    assert any(case.hand_contact)
+    world = np.asarray(tpl.vertices) @ rot.to_matrix(case.gt_rot).T + case.gt_pos
+    palms = body.palm_points(case.joints, case.global_rot)[0]
+    near = cKDTree(world)
+    for side in (0, 1):
+        assert (near.query(palms[side])[0].min() < CONTACT_M) == case.hand_contact[side]
+    assert body.body_signed_distance(world, case.joints, case.global_rot).min() > 0.0
+    # the image shows the object where the ground truth puts it: its pixels inside the box of
+    # the projected ground-truth vertices
+    uv, _ = case.observation.camera.project(world)
+    ys, xs = np.nonzero(case.observation.object_mask)
+    inside = (xs >= uv[:, 0].min() - 1) & (xs <= uv[:, 0].max() + 1) & (ys >= uv[:, 1].min() - 1) & (ys <= uv[:, 1].max() + 1)
+    assert len(xs) > 300 and inside.mean() > 0.99
