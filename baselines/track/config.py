@@ -1,13 +1,13 @@
 """Settings of the ``track`` baseline: one typed, frozen dataclass with presets.
 
-Cost on this machine (one core of a 2-core box shared with other jobs, mujoco 4.0.1, about
-235 us per physics step unloaded): one control step rolls out ``num_samples x horizon_steps x 5``
-physics steps, so the ``cpu`` preset (64 x 8) costs about 18 s of wall time per simulated second
-unloaded (20-50 s measured under load); ``test`` (12 x 4) 1.5-3.7 s per simulated second
-(``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average, rigid hands). The
+Cost on this machine (one core of a 2-core box shared with other jobs, mujoco 4.0.1): one control
+step rolls out ``num_samples x horizon_steps x substeps`` physics steps (the rigid v0 body: the
+``cpu`` preset, 64 x 8, 20-50 s of wall time per simulated second under load; ``test``, 12 x 4,
+1.5-3.7 s, ``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average). The
 default body is the v2 env's (``fingers=True``: ``SimConfig.v2()``, about half the rigid body's cost
-per physics step; ``test`` 6.6 s per simulated second on the 12 tasks under load, with the
-feedforward and the episode-level PD check).
+per physics step): on the 12 tasks ``cpu`` takes 19.9 s per simulated second (9.9-41; WoodenBoxRaise's
+4 s clip 2.8 minutes) and ``test`` about 2-5, with the feedforward and the episode-level PD check
+(``benchmarks/README.md``).
 """
 
 from __future__ import annotations
