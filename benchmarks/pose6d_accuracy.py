@@ -11,10 +11,15 @@ than the +-20 % per-axis scale, so some variants are longer across than high, an
 the drawn shape is then 90 degrees from the template's pose (ADD-S stays small); the rotation
 error counts it as a miss.
 
-The row ``default_geomsym`` scores the same fits with the half-turn symmetries the template's
-shape has but its metadata may not list (found by ``synthetic.geometric_half_turns``; the guitar
-template, for one, maps onto itself under a half-turn about its neck to 0.3 mm). The RESULT line
-uses the metadata, as the issue asks.
+The row ``default_geomsym`` scores the same fits with the near-symmetries found from the shape
+(``symmetry.with_geometric``). The templates' metadata now holds them (the guitar's half-turn
+about its neck), so the row equals ``default`` for the built-in templates; it stays as a check.
+The RESULT line uses the metadata, as the issue asks.
+
+``--depth none``: no depth map. The cases are then drawn with ``make_case(contact=True)``: the
+object slid towards one hand until it touches the body without entering it, and the hands whose
+palm is within 1.5 cm of it labelled in contact; the fit gets those labels, and the touching hand
+and the template's metric size are its only depth cues (``pose6d.ray_prior``).
 
 Reported per split and method: median rotation error (deg), median translation error (cm), median
 ADD-S (cm), the share within 10 deg and 5 cm, seconds per frame. Methods: ``coarse`` (the best
@@ -23,6 +28,7 @@ from random initial rotations, a PHOSA-like baseline).
 
     python benchmarks/pose6d_accuracy.py --quick
     python benchmarks/pose6d_accuracy.py --per-split 20 --methods all [--preset paper]
+    python benchmarks/pose6d_accuracy.py --per-split 20 --methods default --depth none
     python benchmarks/pose6d_accuracy.py --per-split 6 --variants homography,cube24,no_icp
 """
 

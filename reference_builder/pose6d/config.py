@@ -17,10 +17,13 @@ class Pose6DConfig:
 
     Loss weights are the paper's (appendix "Object 6-DoF Pose Estimation"); ``w_metric_depth`` is
     ours, used only when the depth is metric (the offline renderer gives metric depth; the paper's
-    monocular depth is relative), and then the human depth prior is left out. The ``default``
+    monocular depth is relative), and then the human depth prior is left out. Without metric
+    depth, ``ray_prior`` lets the template's size (``size_sigma``) and the hands in contact pick
+    each hypothesis's size and distance along its viewing ray (``pose6d.ray_prior``). The ``default``
     preset is sized for one CPU core (80 px refinement, 3 x (30, 30, 20) iterations with early
-    stopping, the ico60 search, PnP without the homography filter: the choices
-    ``benchmarks/pose6d_accuracy.py --variants`` compares); ``paper()`` returns the paper's
+    stopping, the sf240 search with two-sided ICP from its best 80 hypotheses, PnP without the
+    homography filter: the choices ``benchmarks/pose6d_accuracy.py --variants`` compares, and
+    benchmarks/README.md records); ``paper()`` returns the paper's
     optimiser schedule (Adam, lr 1e-3, 3 x 200 iterations) at 128 px.
     """
 

@@ -8,8 +8,13 @@ Per frame (all poses camera-frame inside, world at the API):
    ``search_view_set``, each re-centred on the mask, turned about the viewing ray so that its
    silhouette's principal axis matches the mask's (both senses), re-scaled to the mask's area and
    slid to the observed depth; scored by silhouette IoU times depth agreement. With metric depth,
-   similarity ICP of the mask's depth points from the best of these hypotheses adds shape-aware
-   candidates. These paths serve templates whose texture differs from the image.
+   similarity ICP of the mask's depth points (lifted at the image's own resolution, so that thin
+   poles survive) from the best of these hypotheses adds shape-aware candidates; it is two-sided
+   (the template's rendered visible surface is pulled onto the observed points too), which keeps
+   the scale from drifting up on poles and heads. These paths serve templates whose texture
+   differs from the image. Without metric depth, every hypothesis takes its size and distance
+   along its viewing ray from the ray prior (template size, hands in contact) and its score is
+   discounted by the hands' contact error.
 3. Feature path: from the best search hypotheses and the view-selector's best views, render at the
    current estimate, match descriptors (mutual nearest neighbours, optional homography filter),
    EPnP-RANSAC on the 2D-3D pairs lifted from the render's depth, refine on the inliers, resolve
