@@ -1,4 +1,4 @@
-"""Env step speed of ``ZeroHOI/BoxHold-v1`` (the latest id) against Gymnasium's Humanoid-v5, on one core.
+"""Env step speed of ``ZeroHOI/BoxHold-v2`` (the latest id) against Gymnasium's Humanoid-v5, on one core.
 
 For each env (made with ``gymnasium.make``, default wrappers) it runs random actions (seeded),
 resetting when an episode ends, and times the ``step`` calls alone. Right after each step it
@@ -333,9 +333,10 @@ def main() -> None:
 
     import zerohoi_env.envs  # noqa: F401  (registers the ZeroHOI ids)
     from zerohoi_env.envs.registration import VERSION
+    from zerohoi_env.envs.track import version_defaults
     from zerohoi_env.sim.model import SimConfig
 
-    ours = measure(f"ZeroHOI/{args.task}-v{VERSION}", SimConfig.v1().substeps, args.steps, args.repeats)
+    ours = measure(f"ZeroHOI/{args.task}-v{VERSION}", version_defaults(VERSION)[0].substeps, args.steps, args.repeats)
     probe = gym.make("Humanoid-v5")
     frame_skip = probe.unwrapped.frame_skip
     probe.close()

@@ -1,7 +1,7 @@
 """``HOITrackEnv``: a PD-controlled MuJoCo humanoid tracks a TaskBundle's human and object reference.
 
-The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v1", task=...)``
-or ``gymnasium.make("ZeroHOI/<Name>-v1")`` after ``import zerohoi_env`` (which registers the ids;
+The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v2", task=...)``
+or ``gymnasium.make("ZeroHOI/<Name>-v2")`` after ``import zerohoi_env`` (which registers the ids;
 ``-v0`` is the rigid-hand first release, kept for the policies trained on it).
 """
 
