@@ -511,6 +511,8 @@ def fit_frame(
             best_sc = -np.inf
         for _, p in pool:
             res = refine_pose(ctx, p, cfg, silhouette_only=cfg.phosa_inits > 0)
+            if not (np.all(np.isfinite(res.pose.R)) and np.all(np.isfinite(res.pose.t)) and np.isfinite(res.pose.s)):
+                continue  # a diverged refinement (seen without depth): keep its start
             # without metric depth the refined silhouette keeps its image; size and distance
             # come from the ray prior again
             refined = res.pose if cfg.phosa_inits > 0 else _place(tpl, res.pose, ray)
