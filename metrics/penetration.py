@@ -29,22 +29,7 @@ CHUNK_FRAMES = 256
 arrays of T x 384 x 3 on a long motion; a batch this size keeps memory bounded and in cache."""
 
 
-def _unit_box_surface() -> np.ndarray:
-    """(96, 3) points on the surface of the cube [-1, 1]^3, 16 per face."""
-    u, v = np.meshgrid(_GRID, _GRID, indexing="ij")
-    u, v = u.ravel(), v.ravel()
-    faces = []
-    for axis in range(3):
-        for sign in (-1.0, 1.0):
-            p = np.empty((u.size, 3))
-            p[:, axis] = sign
-            p[:, (axis + 1) % 3] = u
-            p[:, (axis + 2) % 3] = v
-            faces.append(p)
-    return np.concatenate(faces)
-
-
-_UNIT_SURFACE = _unit_box_surface()
+_UNIT_SURFACE = body.unit_cube_surface(_GRID)  # (96, 3), 16 points per face
 
 
 def hand_surface_points(joints: np.ndarray, global_rot: np.ndarray | None = None) -> np.ndarray:

@@ -25,7 +25,7 @@ import trimesh
 
 from reference_builder.finger_grasp import MeshDistance
 from reference_builder.ik import LEFT_ARM, RIGHT_ARM, twist_to_parent, two_bone_ik
-from zerohoi_env import hands
+from zerohoi_env import body, hands
 from zerohoi_env import rotations as rot
 from zerohoi_env.hands import TOUCH_CLEARANCE_M
 
@@ -38,17 +38,8 @@ TOLERANCE_M = 0.0005
 
 def palm_surface_local(grid: int = GRID) -> np.ndarray:
     """(6 * grid^2, 3) points on the surface of the unit cube [-1, 1]^3 (scaled by a box's half
-    extents and posed by its rotation, points on the box)."""
-    u, v = np.meshgrid(np.linspace(-1.0, 1.0, grid), np.linspace(-1.0, 1.0, grid))
-    u, v = u.ravel(), v.ravel()
-    faces = []
-    for axis in range(3):
-        for sign in (-1.0, 1.0):
-            p = np.empty((u.size, 3))
-            p[:, axis] = sign
-            p[:, (axis + 1) % 3], p[:, (axis + 2) % 3] = u, v
-            faces.append(p)
-    return np.concatenate(faces)
+    extents and posed by its rotation, points on the box), ``grid`` per edge of each face."""
+    return body.unit_cube_surface(np.linspace(-1.0, 1.0, grid))
 
 
 def palm_depths(motion, distance: MeshDistance, side: int, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -107,6 +107,23 @@ _BOX_H = np.array([b.half_m for b in BOXES])
 _BOX_BODY = np.array([b.body for b in BOXES])
 
 
+def unit_cube_surface(ticks: np.ndarray) -> np.ndarray:
+    """(6 * len(ticks)^2, 3) points on the surface of the cube [-1, 1]^3: on each face the grid
+    ``ticks`` x ``ticks`` (values in [-1, 1]). Scaled by a box's half extents and posed by its
+    rotation, points on that box."""
+    u, v = np.meshgrid(ticks, ticks, indexing="ij")
+    u, v = u.ravel(), v.ravel()
+    faces = []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            p = np.empty((u.size, 3))
+            p[:, axis] = sign
+            p[:, (axis + 1) % 3] = u
+            p[:, (axis + 2) % 3] = v
+            faces.append(p)
+    return np.concatenate(faces)
+
+
 def capsule_volume_m3(radius_m: np.ndarray, length_m: np.ndarray) -> np.ndarray:
     return np.pi * radius_m**2 * length_m + 4.0 / 3.0 * np.pi * radius_m**3
 

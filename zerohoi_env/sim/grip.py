@@ -110,7 +110,8 @@ def hand_forces(palm_m: np.ndarray, normal: np.ndarray, load_n: np.ndarray, cfg:
 
 
 class GripController:
-    """Per-step PD-target offsets (nb,) for a :class:`~zerohoi_env.sim.model.SimModel`'s body hinges."""
+    """The grip's generalized force on a :class:`~zerohoi_env.sim.model.SimModel`'s body, frame by
+    frame (divided by ``kp``, the hinges' part is a PD-target offset)."""
 
     def __init__(self, sim, active: np.ndarray, load_n: np.ndarray, cfg: GripConfig = GripConfig()):
         """``active`` (T, 2) grip frames and ``load_n`` (T, 3) carry loads of the reference."""
@@ -118,18 +119,13 @@ class GripController:
         self.sim, self.cfg = sim, cfg
         self.active, self.load = np.asarray(active, bool), np.asarray(load_n, float)
         self.wrist = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{side}_Wrist") for side in hands.SIDES]
-        nb = sim.hinge_qpos.size
-        self.inv_kp = 1.0 / m.actuator_gainprm[:nb, 0]
         self._jac = np.zeros((3, m.nv))
 
-    def offsets(self, data: mujoco.MjData, t: int) -> np.ndarray:
-        """Target offsets (nb,) in radians for reference frame ``t`` at the current state ``data``
-        (positions and ``xpos``/``xquat`` as after ``mj_forward`` or a step)."""
-        return self.generalized_force(data, t)[self.sim.hinge_dof] * self.inv_kp
-
     def generalized_force(self, data: mujoco.MjData, t: int) -> np.ndarray:
-        """``sum J^T F`` (nv,) over the gripping palms: the hinges' torques and, in the root's rows,
-        the wrench the grip passes on to the root (what the feet must carry)."""
+        """``sum J^T F`` (nv,) over the gripping palms at reference frame ``t`` and the state
+        ``data`` (positions and ``xpos``/``xquat`` as after ``mj_forward`` or a step): the hinges'
+        torques and, in the root's rows, the wrench the grip passes on to the root (what the feet
+        must carry)."""
         sides = np.flatnonzero(self.active[t]) if self.cfg.enabled else []
         tau = np.zeros(self.sim.model.nv)
         if len(sides) == 0:

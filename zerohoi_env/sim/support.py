@@ -35,7 +35,7 @@ class Support:
     """Foot contacts and the ground reaction of a :class:`~zerohoi_env.sim.model.SimModel`'s body."""
 
     def __init__(self, sim):
-        m = self.model = sim.model
+        m = sim.model
         self.sim = sim
         self.floor = m.geom("floor").id
         self.bodies = [m.body(name).id for name in FOOT_BODIES]
@@ -47,7 +47,7 @@ class Support:
     def contact_points(self, data: mujoco.MjData) -> list[tuple[int, np.ndarray]]:
         """(body id, point on the floor in metres) of each foot body within
         :data:`SUPPORT_DISTANCE_M` of the floor, at ``data``'s positions (after ``mj_kinematics``)."""
-        m = self.model
+        m = self.sim.model
         out = []
         for body, geoms in zip(self.bodies, self.geoms):
             best, point = np.inf, None
@@ -63,7 +63,7 @@ class Support:
         """``J_c^T w`` (nv,): the generalized force of the feet's contact wrenches that give the root
         ``root_wrench`` (6,) (its rows of the generalized force to be supplied), zero when no foot
         touches the floor. ``data`` needs positions and ``xpos`` (as after ``mj_inverse``)."""
-        m = self.model
+        m = self.sim.model
         points = self.contact_points(data)
         if not points:
             return np.zeros(m.nv)
