@@ -322,8 +322,8 @@ def _refine(mesh: trimesh.Trimesh, max_edge_m: float) -> trimesh.Trimesh:
 
 
 @dataclass(frozen=True)
-class _SourceTexture:
-    """A user mesh's texture as loaded: its surface in the file's frame and the corners' UVs."""
+class SourceTexture:
+    """A mesh's texture on its own surface (a file's, in the file's frame) and the corners' UVs."""
 
     vertices: np.ndarray  # (V, 3)
     faces: np.ndarray  # (F, 3)
@@ -332,7 +332,7 @@ class _SourceTexture:
 
 
 def _finish(
-    mesh: trimesh.Trimesh, category: str, max_edge_m: float, source: _SourceTexture | None = None, scale: float = 1.0
+    mesh: trimesh.Trimesh, category: str, max_edge_m: float, source: SourceTexture | None = None, scale: float = 1.0
 ) -> trimesh.Trimesh:
     """Centre on the bounding box, remesh, colour and attach the metadata; with a ``source``
     texture (on the file's surface, which ``scale`` brings to the mesh's size), carry its UVs onto
@@ -343,11 +343,9 @@ def _finish(
     mesh = objects.remesh(_refine(mesh, max_edge_m), max_edge_m=max_edge_m)
     if source is None:
         colours = procedural_colours(mesh.vertices, _COLOURS.get(category, (160, 160, 160)), _category_seed(category))
+        mesh.visual = trimesh.visual.ColorVisuals(mesh=mesh, vertex_colors=colours)
     else:
-        face_uv = transfer_uv(source.vertices * scale + offset, source.faces, source.face_uv, mesh)
-        mesh.metadata[objects.TEXTURE_KEY] = objects.FaceTexture(source.image, face_uv)
-        colours = vertex_colours_from_texture(mesh)
-    mesh.visual = trimesh.visual.ColorVisuals(mesh=mesh, vertex_colors=colours)
+        attach_texture(mesh, source, scale, offset)
     mesh.metadata["category"] = category
     # the table's declaration plus the near-symmetries the finished shape shows (the guitar's
     # half-turn about its neck; any user mesh's own)
@@ -355,6 +353,15 @@ def _finish(
     mesh.metadata["size_m"] = [float(x) for x in mesh.extents]
     mesh.metadata["frame_offset_m"] = [float(x) for x in offset]
     return mesh
+
+
+def attach_texture(mesh: trimesh.Trimesh, source: SourceTexture, scale: float = 1.0, offset=(0.0, 0.0, 0.0)) -> None:
+    """Give ``mesh`` (a repaired, remeshed copy of the ``source`` surface, which ``scale`` and then
+    ``offset`` bring into the mesh's frame) the source's texture: the image as it is, each face's
+    corner UVs from :func:`transfer_uv`, and the vertex colours that texture at the vertices."""
+    face_uv = transfer_uv(source.vertices * scale + np.asarray(offset, np.float64), source.faces, source.face_uv, mesh)
+    mesh.metadata[objects.TEXTURE_KEY] = objects.FaceTexture(source.image, face_uv)
+    mesh.visual = trimesh.visual.ColorVisuals(mesh=mesh, vertex_colors=vertex_colours_from_texture(mesh))
 
 
 def transfer_uv(source_vertices: np.ndarray, source_faces: np.ndarray, source_face_uv: np.ndarray, target: trimesh.Trimesh) -> np.ndarray:
@@ -409,12 +416,17 @@ USER_SIZE_RANGE_M = (0.02, 3.0)
 """Plausible largest extent of a user mesh kept at its own scale (metres)."""
 
 
-def _source_texture(mesh: trimesh.Trimesh, path: str) -> _SourceTexture | None:
-    """The UV texture of a loaded user mesh (trimesh's ``TextureVisuals``), or None without one.
+def source_texture(mesh: trimesh.Trimesh, path: str) -> SourceTexture | None:
+    """The UV texture of a mesh on its own surface: an ``objects.FaceTexture`` (a finished template,
+    a bundle's mesh) or, for a mesh as loaded from a file, trimesh's ``TextureVisuals``; None
+    without one.
 
     The image is the base colour as it is; material tints (an MTL's ``Kd``, a glTF
     ``baseColorFactor``) are not applied.
     """
+    texture = objects.mesh_texture(mesh)
+    if texture is not None:
+        return SourceTexture(np.asarray(mesh.vertices, np.float64).copy(), np.asarray(mesh.faces, np.int64), texture.face_uv, texture.image)
     visual = mesh.visual
     if getattr(visual, "kind", None) != "texture":
         return None
@@ -430,7 +442,7 @@ def _source_texture(mesh: trimesh.Trimesh, path: str) -> _SourceTexture | None:
     except OSError as exc:
         raise TemplateError(f"{path}: cannot decode its texture image ({exc})") from None
     faces = np.asarray(mesh.faces, np.int64)
-    return _SourceTexture(np.asarray(mesh.vertices, np.float64).copy(), faces, uv[faces], rgb)
+    return SourceTexture(np.asarray(mesh.vertices, np.float64).copy(), faces, uv[faces], rgb)
 
 
 def check_texture_files(path: str | Path) -> int:
@@ -482,6 +494,30 @@ def _gltf_json(path: Path) -> dict:
         return {}
 
 
+def read_user_mesh(path: str | Path) -> tuple[trimesh.Trimesh, SourceTexture | None]:
+    """A user mesh file made watertight by ``objects.ensure_watertight``, in the file's frame and
+    units, and its UV texture on the file's own surface (None without one; repair drops the UVs,
+    so carry it onto the final surface with :func:`attach_texture`).
+
+    Raises:
+        TemplateError: unreadable or unrepairable mesh, or a texture the file names that is
+            missing or cannot be decoded (never a silent untextured load).
+    """
+    named = check_texture_files(path)
+    try:
+        raw = objects.read_mesh(path)
+        source = source_texture(raw, str(path))
+        if named and source is None:
+            raise TemplateError(f"{path}: names {named} texture image(s) but none could be decoded (corrupt or unsupported image data)")
+        return objects.ensure_watertight(raw, name=str(path)), source
+    except objects.ObjectMeshError as exc:
+        raise TemplateError(f"cannot use {path} as an object mesh: {exc}") from None
+    except TemplateError:
+        raise
+    except Exception as exc:  # trimesh and pymeshlab raise many types for unreadable files
+        raise TemplateError(f"cannot read object mesh {path}: {type(exc).__name__}: {exc}".replace("\n", " ")) from None
+
+
 def load_user_template(path: str, category: str | None = None, keep_scale: bool = False, max_edge_m: float = 0.01) -> trimesh.Trimesh:
     """A user mesh as a template: repaired by ``objects.ensure_watertight``, scaled so that its
     largest extent matches its category's template (unless ``keep_scale``), centred and remeshed.
@@ -492,19 +528,7 @@ def load_user_template(path: str, category: str | None = None, keep_scale: bool 
     corner UVs from the nearest triangle of the file's own surface (``transfer_uv``); the vertex
     colours are that texture at the vertices. A mesh without one gets the procedural texture.
     """
-    named = check_texture_files(path)
-    try:
-        raw = objects.read_mesh(path)
-        source = _source_texture(raw, str(path))
-        if named and source is None:
-            raise TemplateError(f"{path}: names {named} texture image(s) but none could be decoded (corrupt or unsupported image data)")
-        mesh = objects.ensure_watertight(raw, name=str(path))
-    except objects.ObjectMeshError as exc:
-        raise TemplateError(f"cannot use {path} as an object template: {exc}") from None
-    except TemplateError:
-        raise
-    except Exception as exc:  # trimesh and pymeshlab raise many types for unreadable files
-        raise TemplateError(f"cannot read object mesh {path}: {type(exc).__name__}: {exc}".replace("\n", " ")) from None
+    mesh, source = read_user_mesh(path)
     scale = "file"
     factor = 1.0
     if category is not None and not keep_scale and category in _BUILDERS:
