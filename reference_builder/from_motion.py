@@ -15,10 +15,34 @@ from pathlib import Path
 
 import trimesh
 
+from reference_builder import templates
 from zerohoi_env.formats.retarget import RetargetConfig, retarget_motion
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.objects import load_mesh, remesh
+from zerohoi_env.objects import remesh
 from zerohoi_env.tasks import REFERENCE_FPS, TaskBundle, make_bundle
+
+IMPORT_MAX_EDGE_M = 0.02
+"""Remesh edge bound of an imported object (metres)."""
+
+
+def bundle_mesh(source: str | os.PathLike | trimesh.Trimesh) -> trimesh.Trimesh:
+    """The bundle's object mesh from ``source`` (a mesh file, repaired to watertight, or a mesh),
+    in its own frame and units (the motion's object poses refer to them), remeshed to
+    ``IMPORT_MAX_EDGE_M``; a UV texture (OBJ+MTL+image, GLB, or a mesh's ``objects.FaceTexture``) is
+    carried onto the remeshed faces, since remeshing (and repair) drop it.
+
+    Raises:
+        TemplateError: unreadable or unrepairable mesh file, or one whose named texture is missing
+            or undecodable.
+    """
+    if isinstance(source, trimesh.Trimesh):
+        mesh, texture = source, templates.source_texture(source, "object_mesh")
+    else:
+        mesh, texture = templates.read_user_mesh(source)
+    out = remesh(mesh, IMPORT_MAX_EDGE_M)
+    if texture is not None:
+        templates.attach_texture(out, texture)
+    return out
 
 
 def task_from_motion(
@@ -34,7 +58,8 @@ def task_from_motion(
     """A tracking task whose reference is ``motion`` (which must carry an object pose).
 
     Args:
-        object_mesh: the object (mesh or path); defaults to the motion's ``object_mesh`` path.
+        object_mesh: the object (mesh or path); defaults to the motion's ``object_mesh`` path. Its
+            UV texture, if any, travels into the bundle (:func:`bundle_mesh`).
         contact, separate: the contact labels (LABEL_PARTS names); by default both wrists touch.
     """
     if not motion.has_object:
@@ -42,7 +67,7 @@ def task_from_motion(
     mesh_source = object_mesh if object_mesh is not None else motion.object_mesh
     if mesh_source is None:
         raise ValueError("object_mesh: the motion names no object mesh; pass one")
-    mesh = mesh_source if isinstance(mesh_source, trimesh.Trimesh) else load_mesh(mesh_source)
+    mesh = bundle_mesh(mesh_source)
     if abs(motion.fps - REFERENCE_FPS) > 1e-9:
         motion = motion.resample(REFERENCE_FPS)
     if not motion.has_rotations:
@@ -60,7 +85,7 @@ def task_from_motion(
         name=name,
         prompt=prompt or f"imported {motion.meta.get('method', 'motion')}",
         reference=reference,
-        object_mesh=remesh(mesh, 0.02),
+        object_mesh=mesh,
         object_category=category,
         contact=list(contact),
         separate=list(separate),
