@@ -28,17 +28,25 @@ scales), 300 policy steps with no termination, on BoxHold and WoodenBoxRaise; an
 acceleration and |qacc| stays at most the env's ``max_abs_qacc``. ``--full`` runs 20 episodes per
 task and mode (the issue's target) and the fidelity check: root-held PD playback of every built-in
 reference (the root set on the reference path before each substep with a large root armature, as
-``benchmarks/grip.py`` does; body targets led by ``kd/kp`` times the reference velocity; fingers
-tracking the bundle's finger targets), mean object and body position errors of the candidate over
-those of the same fingered body under v0's settings (``SimConfig(fingers=True)``), and
-``fidelity_obj_held`` the same object ratio over the tasks the reference body keeps the object in
-(mean error under 10 cm; the suite mean is mostly the roll of three dropped objects).
+``benchmarks/grip.py`` does; fingers tracking the bundle's finger targets), mean object and body
+position errors of the candidate over those of the same fingered body under v0's settings
+(``SimConfig(fingers=True)``), with two controllers:
+
+- ``fidelity_obj``, ``fidelity_body``: bare PD, the body targets led by ``kd/kp`` times the
+  reference velocity and nothing else. Three objects fall out of the hands (WoodenBoxRaise,
+  GuitarPlay, YogaBallHold give 3/4 of the suite's mean error), and how far a dropped object rolls
+  is chaotic, so ``fidelity_obj_held`` gives the object ratio over the tasks the reference body keeps
+  the object in (mean error under 10 cm);
+- ``fidelity_obj_env``, ``fidelity_body_env`` (and ``fidelity_obj_held_env``): the v1 env's
+  residual base (``version_defaults(1)``: velocity lead, the arms' inverse dynamics, the grip), the
+  controller that the env's zero action plays the reference with; here 9 of 12 objects stay in the
+  hands in both simulations, so the ratio measures the simulation rather than the roll.
 
 Run: ``python benchmarks/env_step.py [--steps 1000] [--repeats 5] [--full] [--sim v1|v2] [--substeps 5]``.
 The last line is ``RESULT steps_per_s=... overhead_us=... overhead_vs_humanoid=... physics_ratio=...
 humanoid_v5_steps_per_s=... physics_us_per_step=... physics_v0_us_per_step=... physics_vs_v0=...
 physics_hold_vs_v1=... stable=N/M`` (and with ``--full`` ``fidelity_obj=... fidelity_body=...
-fidelity_obj_held=...``, ratios to the reference body, target within 1 +- 0.1), where
+fidelity_obj_held=... fidelity_obj_env=... fidelity_body_env=... fidelity_obj_held_env=...``, ratios to the reference body, target within 1 +- 0.1), where
 ``physics_ratio`` is our v0 env step time over the raw ``mj_step`` time of its substeps.
 """
 
@@ -267,12 +275,10 @@ def hold_cost(candidate, repeats: int) -> float:
     return statistics.median(ratios)
 
 
-def pinned_playback(task: str, cfg) -> tuple[float, float]:
-    """Root-held PD playback of a task's reference (:func:`zerohoi_env.sim.playback.root_held_playback`,
-    targets led by ``kd/kp`` times the reference velocity, no other feedforward): mean object and
-    mean body position errors (m) over frames 1.., infinite after a blow-up."""
-    from zerohoi_env.sim.feedforward import FeedforwardConfig
-    from zerohoi_env.sim.grip import GripConfig
+def pinned_playback(task: str, cfg, ff) -> tuple[float, float]:
+    """Root-held PD playback of a task's reference (:func:`zerohoi_env.sim.playback.root_held_playback`
+    with the feedforward ``ff``): mean object and mean body position errors (m) over frames 1..,
+    infinite after a blow-up."""
     from zerohoi_env.sim.hands import hand_rot_to_finger_hinges
     from zerohoi_env.sim.playback import root_held_playback
     from zerohoi_env.tasks import TaskBundle
@@ -284,7 +290,7 @@ def pinned_playback(task: str, cfg) -> tuple[float, float]:
         cfg,
         hand_rot_to_finger_hinges(bundle.reference.hand_rot_or_relaxed),
         hand_rot_to_finger_hinges(bundle.finger_targets),
-        ff=FeedforwardConfig(velocity_lead=True, inverse_dynamics=False, grip=GripConfig(enabled=False)),
+        ff=ff,
         body_err=body,
     )
     if not np.isfinite(obj).all():
@@ -296,22 +302,22 @@ HELD_FIDELITY_ERR_M = 0.10
 """``fidelity_obj_held`` counts the tasks whose reference playback keeps the object within this mean error."""
 
 
-def fidelity(candidate) -> tuple[float, float, float]:
-    """Suite-mean object and body errors of root-held PD playback, candidate over the fingered body
-    under v0's settings; and the object ratio over the tasks whose reference keeps the object
-    (mean error under ``HELD_FIDELITY_ERR_M``). Without the grip feedforward the suite mean is
-    mostly that of the objects that fall (WoodenBoxRaise, GuitarPlay and YogaBallHold give 3/4 of
-    it), where the error is how far a dropped object rolls."""
+def fidelity(candidate, ff, label: str) -> tuple[float, float, float]:
+    """Suite-mean object and body errors of root-held playback with the feedforward ``ff``,
+    candidate over the fingered body under v0's settings; and the object ratio over the tasks whose
+    reference keeps the object (mean error under ``HELD_FIDELITY_ERR_M``)."""
     from zerohoi_env.sim.model import SimConfig
     from zerohoi_env.tasks import list_tasks
 
     reference = SimConfig(fingers=True)
     rows = []
     for task in sorted(list_tasks()):
-        ro, rb = pinned_playback(task, reference)
-        co, cb = pinned_playback(task, candidate)
+        ro, rb = pinned_playback(task, reference, ff)
+        co, cb = pinned_playback(task, candidate, ff)
         rows.append((ro, rb, co, cb))
-        print(f"fidelity {task:16s} object err cm {100 * ro:7.2f} -> {100 * co:7.2f}   body err cm {100 * rb:5.2f} -> {100 * cb:5.2f}")
+        print(
+            f"fidelity ({label}) {task:16s} object err cm {100 * ro:7.2f} -> {100 * co:7.2f}   body err cm {100 * rb:5.2f} -> {100 * cb:5.2f}"
+        )
     a = np.array(rows)
     held = a[:, 0] < HELD_FIDELITY_ERR_M
     return float(a[:, 2].mean() / a[:, 0].mean()), float(a[:, 3].mean() / a[:, 1].mean()), float(a[held, 2].mean() / a[held, 0].mean())
@@ -352,8 +358,16 @@ def main() -> None:
     stable, total = stability(candidate, 20 if args.full else 3, TrackConfig().max_abs_qacc)
     extra = ""
     if args.full:
-        obj, body, obj_held = fidelity(candidate)
-        extra = f" fidelity_obj={obj:.3f} fidelity_body={body:.3f} fidelity_obj_held={obj_held:.3f}"
+        from zerohoi_env.sim.feedforward import FeedforwardConfig
+        from zerohoi_env.sim.grip import GripConfig
+
+        bare = FeedforwardConfig(velocity_lead=True, inverse_dynamics=False, grip=GripConfig(enabled=False))
+        obj, body, obj_held = fidelity(candidate, bare, "bare PD")
+        env_obj, env_body, env_held = fidelity(candidate, version_defaults(1)[1], "v1 residual base")
+        extra = (
+            f" fidelity_obj={obj:.3f} fidelity_body={body:.3f} fidelity_obj_held={obj_held:.3f}"
+            f" fidelity_obj_env={env_obj:.3f} fidelity_body_env={env_body:.3f} fidelity_obj_held_env={env_held:.3f}"
+        )
 
     for name, r in (("ZeroHOI/" + args.task, ours), ("Humanoid-v5", humanoid)):
         print(
