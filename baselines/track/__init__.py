@@ -3,7 +3,7 @@
 Entry point: :func:`baselines.track.tracker.track`; settings: :class:`TrackerConfig`.
 """
 
-from baselines.track.config import CostWeights, TrackerConfig
+from baselines.track.config import CostWeights, SteppingOverrides, TrackerConfig
 from baselines.track.tracker import TrackResult, track
 
-__all__ = ["CostWeights", "TrackerConfig", "TrackResult", "track"]
+__all__ = ["CostWeights", "SteppingOverrides", "TrackerConfig", "TrackResult", "track"]

@@ -17,6 +17,11 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 
+STEP_TRAVEL_M = 0.10
+"""A reference takes steps when a foot (ankle or toe joint) travels more than this horizontally
+from its first frame's position: on the built-in suite UmbrellaWalk's feet travel 2.47 m, every
+other task's 0."""
+
 
 @dataclass(frozen=True)
 class CostWeights:
@@ -42,6 +47,24 @@ class CostWeights:
     balance_per_m2: float = 100.0  # on the CoM-over-support offset error (horizontal, m^2)
     root_height_per_m2: float = 50.0  # on the pelvis height error
     fall: float = 100.0  # a non-foot body below 0.3 m touching the floor (the env's fall rule)
+
+
+@dataclass(frozen=True)
+class SteppingOverrides:
+    """The planner settings that replace ``TrackerConfig``'s on a reference that takes steps.
+
+    A foot placement shows its consequence about a step later (0.4-0.5 s), past an 8-step (0.27 s)
+    horizon, and hinge noise of 0.01 rad on the legs cannot move a foot far enough to catch the
+    body. UmbrellaWalk (``cpu``, seed 0): the walk falls at frame 36-45 with 8 steps, 3 knots and
+    0.01 rad (and with 128 samples at 0.05 rad), at 45 with 16 steps and 0.01, 84 with 16 steps
+    and 0.03, 51 with 24 steps and 0.01; with 24 steps, 4 knots and 0.03 rad it walks to the end
+    and keeps the umbrella (7.5 cm). Standing tasks keep the shorter horizon: 24 steps held
+    WoodenBoxRaise at 2.0 cm instead of 4.0 but at 3x the cost (past 10 minutes for its 4 s clip).
+    """
+
+    horizon_steps: int = 24
+    num_knots: int = 4
+    body_noise_std_rad: float = 0.03
 
 
 @dataclass(frozen=True)
@@ -106,6 +129,8 @@ class TrackerConfig:
         terminate: stop where the env's episode would terminate (a fall, a body or the object
             more than 0.5 m off its reference: ``HOITrackEnv``'s rules), so that the output is
             scored like every env rollout (pd-playback's, PPO's) and no time goes on a lost episode.
+        stepping: the settings used instead on a reference that takes steps (a foot travels more
+            than ``STEP_TRAVEL_M`` over the clip; :meth:`for_reference`); None: the same everywhere.
         checkpoint_every: control steps between checkpoint writes (when a checkpoint is given).
         nthread: rollout threads (0: the calling thread).
     """
@@ -128,6 +153,7 @@ class TrackerConfig:
     squeeze_noise: float = 0.0
     keep_best: bool = True
     terminate: bool = True
+    stepping: SteppingOverrides | None = field(default_factory=SteppingOverrides)
     checkpoint_every: int = 10
     nthread: int = 1
     weights: CostWeights = field(default_factory=CostWeights)
@@ -149,6 +175,15 @@ class TrackerConfig:
                 raise ValueError(f"{name}: needs fingers=True (it moves the finger targets), got {getattr(self, name)}")
         if self.num_knots > self.horizon_steps:
             raise ValueError(f"num_knots: at most horizon_steps ({self.horizon_steps}), got {self.num_knots}")
+        if self.stepping is not None:
+            dataclasses.replace(self, stepping=None, **dataclasses.asdict(self.stepping))  # the same checks
+
+    def for_reference(self, foot_travel_m: float) -> TrackerConfig:
+        """The settings for a reference whose feet travel at most ``foot_travel_m`` (m) horizontally
+        from where they start: ``stepping``'s on one that takes steps."""
+        if self.stepping is None or foot_travel_m <= STEP_TRAVEL_M:
+            return self
+        return dataclasses.replace(self, stepping=None, **dataclasses.asdict(self.stepping))
 
     @classmethod
     def cpu(cls, **overrides) -> TrackerConfig:
@@ -157,8 +192,9 @@ class TrackerConfig:
 
     @classmethod
     def test(cls, **overrides) -> TrackerConfig:
-        """Small and fast (12 samples x 4 steps), for tests and smoke runs."""
-        return dataclasses.replace(cls(num_samples=12, horizon_steps=4, num_knots=2), **overrides)
+        """Small and fast (12 samples x 4 steps; 12 steps on a walk), for tests and smoke runs."""
+        base = cls(num_samples=12, horizon_steps=4, num_knots=2, stepping=SteppingOverrides(horizon_steps=12, num_knots=3))
+        return dataclasses.replace(base, **overrides)
 
     def digest(self) -> str:
         """A content hash of the settings (what a checkpoint must have been made with)."""

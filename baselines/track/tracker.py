@@ -87,6 +87,15 @@ class TrackResult:
 
 
 # ---------------------------------------------------------------------- pure helpers
+FOOT_JOINTS = tuple(BODY_INDEX[n] for n in ("L_Ankle", "R_Ankle", "L_Toe", "R_Toe"))
+
+
+def foot_travel_m(joints: np.ndarray) -> float:
+    """How far (m) any foot joint of a (T, 24, 3) joint path gets horizontally from its first frame."""
+    feet = np.asarray(joints)[:, FOOT_JOINTS, :2]
+    return float(np.linalg.norm(feet - feet[:1], axis=-1).max())
+
+
 def knot_times(horizon_steps: int, num_knots: int) -> np.ndarray:
     """Knot positions (in steps) spread over the horizon; one knot is a constant plan."""
     return np.linspace(0.0, horizon_steps - 1, num_knots) if num_knots > 1 else np.zeros(1)
@@ -598,7 +607,8 @@ def track(
 
     Args:
         task: a registered task name, a bundle folder, or a loaded ``TaskBundle``.
-        config: planner settings (default ``TrackerConfig.cpu()``).
+        config: planner settings (default ``TrackerConfig.cpu()``; on a reference that takes steps,
+            ``config.for_reference``'s: its ``stepping`` settings).
         seed: seeds the initial-state noise and the sampling; same seed, same output (bit for bit).
         init_noise: std (rad, rad/s) of Gaussian noise on the initial hinge angles and velocities.
         num_frames: simulate only the first ``num_frames`` frames (default: the whole reference).
@@ -614,8 +624,8 @@ def track(
         ``TrackResult(motion, outcome, complete)``; ``motion.contact_forces`` is the object's
         force on each body (N), ``motion.meta["method"]`` is ``"track"``.
     """
-    config = config or TrackerConfig.cpu()
     bundle = task if isinstance(task, TaskBundle) else TaskBundle.load(task)
+    config = (config or TrackerConfig.cpu()).for_reference(foot_travel_m(bundle.reference.joints))
     problem = build_problem(bundle, config, reward_weights)
     end = problem.last if num_frames is None else min(int(num_frames), problem.ref.num_frames) - 1
     if end < 1:

@@ -7,15 +7,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from baselines.track import TrackerConfig, track
+from baselines.track import SteppingOverrides, TrackerConfig, track
 from baselines.track.cost import entity_velocities, reward_log_terms
 from baselines.track.engine import MujocoRolloutEngine
-from baselines.track.tracker import RESIDUAL_SCALE_RAD, Planner, build_problem, grip_directions, initial_state
+from baselines.track.tracker import RESIDUAL_SCALE_RAD, Planner, build_problem, foot_travel_m, grip_directions, initial_state
 from metrics import score
 from zerohoi_env import hands
 from zerohoi_env import rewards as rw
 from zerohoi_env.envs.registration import VERSION
 from zerohoi_env.envs.track import HOITrackEnv
+from zerohoi_env.skeleton import BODY_INDEX
 from zerohoi_env.tasks import TaskBundle
 
 TASK = "BoxHold"
@@ -242,3 +243,29 @@ def test_on_the_latest_env_it_is_never_worse_than_pd_playback(bundle):
     errors = result.outcome["episode_error_m"]
     assert errors[result.outcome["selected"]] == min(errors.values())
     assert result.outcome["success"]
+
+
+def test_foot_travel_is_the_farthest_horizontal_move_of_a_foot_joint():
+    joints = np.zeros((3, 24, 3))
+    joints[1, BODY_INDEX["R_Toe"]] = [0.3, 0.0, 0.5]  # 0.3 m forward, lifted 0.5 m (not counted)
+    joints[2, BODY_INDEX["L_Ankle"], 1] = -0.2
+    joints[2, BODY_INDEX["Pelvis"], 0] = 1.0  # not a foot
+    assert foot_travel_m(joints) == pytest.approx(0.3)
+
+
+def test_a_reference_that_takes_steps_gets_the_stepping_settings():
+    cpu = TrackerConfig.cpu()
+    assert cpu.for_reference(0.05) is cpu
+    walk = cpu.for_reference(1.0)
+    assert (walk.horizon_steps, walk.num_knots, walk.body_noise_std_rad) == (24, 4, 0.03)
+    assert walk.stepping is None and walk.num_samples == cpu.num_samples
+    assert TrackerConfig.test().for_reference(1.0).horizon_steps == 12
+    assert TrackerConfig.cpu(stepping=None).for_reference(1.0).horizon_steps == cpu.horizon_steps
+    with pytest.raises(ValueError, match="^num_knots"):
+        TrackerConfig(stepping=SteppingOverrides(horizon_steps=2, num_knots=3))
+
+
+def test_a_walking_task_is_tracked_with_the_stepping_horizon():
+    run = track("UmbrellaWalk", TrackerConfig.test(), seed=0, num_frames=3, progress=False)
+    assert run.motion.meta["config"]["horizon_steps"] == 12
+    assert run.motion.meta["config"]["stepping"] is None
