@@ -192,9 +192,9 @@ class TrackerConfig:
 
     @classmethod
     def test(cls, **overrides) -> TrackerConfig:
-        """Small and fast (12 samples x 4 steps; 12 steps on a walk), for tests and smoke runs."""
-        base = cls(num_samples=12, horizon_steps=4, num_knots=2, stepping=SteppingOverrides(horizon_steps=12, num_knots=3))
-        return dataclasses.replace(base, **overrides)
+        """Small and fast (12 samples x 4 steps), for tests and smoke runs. No ``stepping``: with 12
+        samples UmbrellaWalk's walk falls at frame 37 with a 12- or a 24-step horizon alike."""
+        return dataclasses.replace(cls(num_samples=12, horizon_steps=4, num_knots=2, stepping=None), **overrides)
 
     def digest(self) -> str:
         """A content hash of the settings (what a checkpoint must have been made with)."""

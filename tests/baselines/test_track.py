@@ -259,13 +259,14 @@ def test_a_reference_that_takes_steps_gets_the_stepping_settings():
     walk = cpu.for_reference(1.0)
     assert (walk.horizon_steps, walk.num_knots, walk.body_noise_std_rad) == (24, 4, 0.03)
     assert walk.stepping is None and walk.num_samples == cpu.num_samples
-    assert TrackerConfig.test().for_reference(1.0).horizon_steps == 12
+    assert TrackerConfig.test().for_reference(1.0).horizon_steps == 4
     assert TrackerConfig.cpu(stepping=None).for_reference(1.0).horizon_steps == cpu.horizon_steps
     with pytest.raises(ValueError, match="^num_knots"):
         TrackerConfig(stepping=SteppingOverrides(horizon_steps=2, num_knots=3))
 
 
 def test_a_walking_task_is_tracked_with_the_stepping_horizon():
-    run = track("UmbrellaWalk", TrackerConfig.test(), seed=0, num_frames=3, progress=False)
-    assert run.motion.meta["config"]["horizon_steps"] == 12
+    config = TrackerConfig.test(stepping=SteppingOverrides(horizon_steps=6, num_knots=3))
+    run = track("UmbrellaWalk", config, seed=0, num_frames=3, progress=False)
+    assert run.motion.meta["config"]["horizon_steps"] == 6
     assert run.motion.meta["config"]["stepping"] is None
