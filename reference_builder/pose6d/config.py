@@ -73,8 +73,6 @@ class Pose6DConfig:
     contact_score_sigma_m: float = 0.03  # a hypothesis's score is discounted by exp(-err^2 / 2 sigma^2)
     contact_gap_tolerance_m: float = 0.02  # a hand "in contact" may be this far off the surface
     contact_penetration_tolerance_m: float = 0.005  # or this deep inside (palm grid, surface samples)
-    body_grid_m: float = 0.02  # ray prior: the body's signed distance tabulated at this spacing (0: palms only)
-    body_penetration_tolerance_m: float = 0.01  # the object may enter the body this deep (grid, body model)
     phosa_inits: int = 0  # > 0: the PHOSA-like baseline, silhouette-only from random rotations
     torch_threads: int = 1
     seed: int = 0

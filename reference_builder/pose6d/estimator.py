@@ -52,7 +52,7 @@ from reference_builder.pose6d.geometry import (
     to_world,
 )
 from reference_builder.pose6d.icp import icp, lift_mask_points
-from reference_builder.pose6d.ray_prior import GridSDF, RayPrior
+from reference_builder.pose6d.ray_prior import RayPrior
 from reference_builder.pose6d.refine import RefineContext, refine_pose
 from reference_builder.pose6d.views import view_rotations
 from reference_builder.raster import Camera, RenderMesh, appearance, rasterize, render
@@ -445,8 +445,6 @@ def fit_frame(
             scale_bounds=cfg.scale_bounds,
             gap_tolerance_m=cfg.contact_gap_tolerance_m,
             penetration_tolerance_m=cfg.contact_penetration_tolerance_m,
-            body_sdf_cam=_body_sdf_cam(joints, global_rot, cam, tpl.radius_m, cfg.body_grid_m) if cfg.body_grid_m > 0 else None,
-            body_tolerance_m=cfg.body_penetration_tolerance_m,
         )
 
     candidates: list[tuple[float, CamPose, str]] = []
@@ -545,18 +543,6 @@ def fit_frame(
         cs,
     )
     return fit, best
-
-
-def _body_sdf_cam(joints: np.ndarray, global_rot: np.ndarray, cam: Camera, radius_m: float, spacing_m: float):
-    """The fitted body's signed distance, tabulated (:class:`GridSDF`) over the part of the body
-    an object of ``radius_m`` held by the hands can reach, read with camera-frame points."""
-    hands = joints[list(_HAND_JOINTS)].mean(0)
-    reach = 2.0 * radius_m + 0.1
-    verts = np.asarray(body.body_mesh(joints, global_rot).vertices)
-    lo = np.maximum(verts.min(0), hands - reach) - 0.03
-    hi = np.minimum(verts.max(0), hands + reach) + 0.03
-    grid = GridSDF(lambda p: body.body_signed_distance(p, joints, global_rot), lo, hi, spacing_m)
-    return lambda pc: grid((pc - cam.t_cw) @ cam.R_cw)  # camera -> world: R_cw^T (x - t_cw)
 
 
 def _camera_sdf(joints: np.ndarray, global_rot: np.ndarray, cam: Camera) -> losses.BodySDF:

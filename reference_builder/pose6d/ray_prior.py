@@ -2,25 +2,21 @@
 
 A pinhole image cannot tell an object from one ``f`` times larger ``f`` times farther away: the
 poses ``(R, f t, f s)`` all project onto the same pixels. Metric depth picks ``f`` (the estimator's
-``_depth_rescale``); without it, three cues pin it here, per hypothesis:
+``_depth_rescale``); without it, two cues pin it here, per hypothesis:
 
 - the hands the labels say are in contact touch the surface: for each such hand the gap between
   its palm points (the fitted human, camera frame) and the surface is the smallest palm point's
   distance outside it, and its penetration the deepest palm point's distance inside it (signed by
   the nearest surface sample's outward normal);
 - the template's metric size (or the category's size prior it was scaled to): ``log(f s)`` is
-  penalised with a standard deviation ``size_sigma``;
-- the object does not enter the fitted body: the deepest of a thousand surface samples inside it
-  (the body's signed distance tabulated on a grid, :class:`GridSDF`) beyond a tolerance counts
-  as one more penetration. Sliding a hypothesis back along its ray into the arm or the torso is
-  what the size prior alone allows when a hand touches a side that runs along the ray.
+  penalised with a standard deviation ``size_sigma``.
 
-``cost(f) = (sum_hands (gap'^2 + penetration'^2) + body'^2) / contact_sigma^2 + (log(f s) / size_sigma)^2`` is
+``cost(f) = sum_hands (gap'^2 + penetration'^2) / contact_sigma^2 + (log(f s) / size_sigma)^2`` is
 minimised over ``f`` on a log grid with ``f s`` inside the scale bounds, then on a finer grid
 about the best, where ``gap'`` and ``penetration'`` are what exceeds a tolerance (a hand "in
 contact" may sit a centimetre or two off the surface, the palm points are a coarse grid and the
-surface samples a few millimetres apart). With no hand in contact and the body clear it gives ``f s = 1``:
-the template's own size decides the distance. The residual contact error of a hypothesis also enters its score
+surface samples a few millimetres apart). With no hand in contact it gives ``f s = 1``: the
+template's own size decides the distance. The residual contact error of a hypothesis also enters its score
 (:meth:`RayPrior.factor`), which ranks rotations by how well they let the hands touch.
 """
 
@@ -30,30 +26,6 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from reference_builder.pose6d.geometry import CamPose
-
-
-class GridSDF:
-    """A signed distance (metres, < 0 inside) tabulated on a regular grid and read back by
-    trilinear interpolation; points outside the grid count as far outside (``outside_m``).
-
-    The body's analytic distance costs 10 us a point, and every hypothesis of the search asks it
-    for a thousand points at some forty factors along its ray; the table answers in a fraction.
-    """
-
-    def __init__(self, sdf, lo: np.ndarray, hi: np.ndarray, spacing_m: float, outside_m: float = 1.0):
-        self.lo = np.asarray(lo, np.float64)
-        self.spacing = float(spacing_m)
-        shape = np.ceil((np.asarray(hi, np.float64) - self.lo) / self.spacing).astype(int) + 1
-        axes = [self.lo[i] + self.spacing * np.arange(shape[i]) for i in range(3)]
-        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        self.values = np.asarray(sdf(grid), np.float64).reshape(shape)
-        self.outside = float(outside_m)
-
-    def __call__(self, points: np.ndarray) -> np.ndarray:
-        from scipy.ndimage import map_coordinates
-
-        coords = ((np.asarray(points, np.float64) - self.lo) / self.spacing).T
-        return map_coordinates(self.values, coords, order=1, mode="constant", cval=self.outside)
 
 
 class RayPrior:
@@ -71,15 +43,9 @@ class RayPrior:
         steps: int = 25,
         gap_tolerance_m: float = 0.0,
         penetration_tolerance_m: float = 0.0,
-        body_sdf_cam=None,
-        body_tolerance_m: float = 0.01,
-        body_samples: int = 1000,
     ):
         """``tree`` over ``points`` (template frame, with unit outward ``normals``); ``palm_cam``
-        (2,P,3) palm points of the left and right hand in the camera frame; ``body_sdf_cam``
-        (camera-frame points -> signed distance to the fitted body, metres), when given, adds the
-        deepest of ``body_samples`` object surface points inside the body beyond
-        ``body_tolerance_m`` as one more penetration."""
+        (2,P,3) palm points of the left and right hand in the camera frame."""
         self.tree, self.points, self.normals = tree, np.asarray(points, np.float64), np.asarray(normals, np.float64)
         hands = [] if palm_cam is None else [np.asarray(palm_cam[i], np.float64) for i in (0, 1) if hand_contact[i]]
         self.hands = hands
@@ -87,20 +53,6 @@ class RayPrior:
         self.scale_bounds = (float(scale_bounds[0]), float(scale_bounds[1]))
         self.steps = int(steps)
         self.tolerance = np.array([gap_tolerance_m, penetration_tolerance_m], np.float64)
-        self.body_sdf, self.body_tolerance = body_sdf_cam, float(body_tolerance_m)
-        pick = np.random.default_rng(0).choice(len(self.points), size=min(body_samples, len(self.points)), replace=False)
-        self.body_points = self.points[pick]
-
-    def body_penetration(self, pose: CamPose, factors: np.ndarray) -> np.ndarray:
-        """(F,) depth (metres) of the object's deepest surface point inside the body at
-        ``(R, f t, f s)``, beyond the tolerance (0 without a body)."""
-        factors = np.asarray(factors, np.float64)
-        if self.body_sdf is None:
-            return np.zeros(len(factors))
-        base = (pose.s * self.body_points) @ pose.R.T  # (N,3) about the object's centre
-        pts = factors[:, None, None] * (base[None] + pose.t[None, None])  # (F,N,3)
-        sd = self.body_sdf(pts.reshape(-1, 3)).reshape(len(factors), -1)
-        return np.maximum(-sd.min(axis=1) - self.body_tolerance, 0.0)
 
     def contact_errors(self, pose: CamPose, factors: np.ndarray) -> np.ndarray:
         """(F, H, 2) gap and penetration (metres) of every contacting hand at ``(R, f t, f s)``,
@@ -126,7 +78,7 @@ class RayPrior:
 
     def cost(self, pose: CamPose, factors: np.ndarray) -> np.ndarray:
         err = self.contact_errors(pose, factors)
-        contact = ((err**2).sum(axis=(1, 2)) + self.body_penetration(pose, factors) ** 2) / self.contact_sigma**2
+        contact = (err**2).sum(axis=(1, 2)) / self.contact_sigma**2
         return contact + (np.log(np.asarray(factors) * pose.s) / self.size_sigma) ** 2
 
     def along_ray(self, pose: CamPose) -> CamPose:
@@ -141,6 +93,5 @@ class RayPrior:
 
     def factor(self, pose: CamPose) -> float:
         """exp(-|contact error|^2 / (2 score_sigma^2)) at the pose as it is (1 with no contact)."""
-        one = np.ones(1)
-        err2 = float((self.contact_errors(pose, one) ** 2).sum() + self.body_penetration(pose, one)[0] ** 2)
-        return float(np.exp(-0.5 * err2 / self.score_sigma**2))
+        err = self.contact_errors(pose, np.ones(1))
+        return float(np.exp(-0.5 * float((err**2).sum()) / self.score_sigma**2))

@@ -85,32 +85,3 @@ def test_contact_cases_touch_a_hand_without_entering_it():
     ys, xs = np.nonzero(case.observation.object_mask)
     inside = (xs >= uv[:, 0].min() - 1) & (xs <= uv[:, 0].max() + 1) & (ys >= uv[:, 1].min() - 1) & (ys <= uv[:, 1].max() + 1)
     assert len(xs) > 300 and inside.mean() > 0.99
-
-
-def test_the_grid_sdf_reads_back_a_plane_and_is_far_outside_its_box():
-    from reference_builder.pose6d.ray_prior import GridSDF
-
-    grid = GridSDF(lambda p: p[:, 2] - 0.3, np.zeros(3), np.ones(3), 0.05)  # the plane z = 0.3
-    pts = np.array([[0.52, 0.13, 0.31], [0.9, 0.9, 0.07], [2.0, 0.5, 0.5]])
-    # trilinear interpolation is exact for a linear function; outside the box: 1 m (far outside)
-    assert np.allclose(grid(pts), [0.01, -0.23, 1.0], atol=1e-9)
-
-
-def test_an_object_inside_the_body_is_pushed_out_along_the_ray(sphere):
-    # The body is the half-space z > 3.5 (the camera looks along +z). The sphere of radius 0.1 at
-    # 3.3 m is 10 cm clear of it; at f its far point sits at f (3.3 + 0.1) = 3.4 f, which enters
-    # the body 1.4 cm beyond the 1 cm tolerance at f = 3.524 / 3.4.
-    tree, pts, normals = sphere
-    prior = RayPrior(tree, pts, normals, None, (False, False), body_sdf_cam=lambda p: 3.5 - p[:, 2], body_tolerance_m=0.01)
-    pose = CamPose(np.eye(3), np.array([0.0, 0.0, 3.3]), 1.0)
-    pen = prior.body_penetration(pose, np.array([1.0, 3.524 / 3.4]))
-    assert pen[0] == 0.0
-    assert pen[1] == pytest.approx(0.014, abs=0.001)
-    assert prior.factor(pose) == 1.0
-    # A hypothesis at s = 0.8: the size prior alone would slide it back to f = 1.25 (s = 1, far
-    # point 4.2 m); the body stops it where its far point f (3.3 + 0.08) reaches 3.51 m, f = 1.039
-    # (the size prior's pull moves that by a quarter millimetre; the fine grid steps 0.6 %).
-    placed = prior.along_ray(CamPose(np.eye(3), np.array([0.0, 0.0, 3.3]), 0.8))
-    far_m = placed.t[2] + 0.1 * placed.s
-    assert 3.51 - 0.025 < far_m < 3.51 + 0.002
-    assert placed.s == pytest.approx(0.8 * 1.039, rel=0.01)
