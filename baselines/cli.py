@@ -27,6 +27,11 @@ def register_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n-steps", type=int, help="override steps per worker per rollout")
     p.add_argument("--batch-size", type=int, help="override the minibatch size")
     p.add_argument("--init-noise", type=float, help="override the training episodes' initial-state noise")
+    p.add_argument(
+        "--log-std-init",
+        type=float,
+        help="override the policy's initial log std of the actions (cpu -1.5: std 0.22 of the action range; -3: 0.05)",
+    )
     p.add_argument("--checkpoint-every", type=int, default=20_000, help="env steps between checkpoints")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -41,6 +46,7 @@ def run_train(args: argparse.Namespace) -> int:
         n_steps=args.n_steps,
         batch_size=args.batch_size,
         init_noise=args.init_noise,
+        log_std_init=args.log_std_init,
         net_arch=None if args.net_arch is None else [int(x) for x in args.net_arch.split(",")],
     )
     out = Path(args.out)
@@ -65,8 +71,24 @@ def run_train(args: argparse.Namespace) -> int:
     else:
         check_output(out, args.overwrite)
         # A fresh run over an old one trains beside it: the old run stays until the new one ends.
-        with staged_folder(out) as staging:
-            res = train(staging)
+        # Stopped (Ctrl-C, SIGTERM) or failed after a checkpoint, the new run still ends: what it
+        # saved replaces --out (every file written atomically), to be resumed from there.
+        stopped = None
+        with ppo.sigterm_as_interrupt(), staged_folder(out) as staging:
+            try:
+                res = train(staging)
+            except BaseException as exc:
+                if not ppo.has_checkpoint(staging):
+                    raise
+                stopped = exc
+        if stopped is not None:
+            steps = ppo.policy_steps(out / "last.pt")
+            again = " without --overwrite" if args.overwrite else ""
+            print(
+                f"zerohoi train: stopped at {steps} steps; the run is saved in {out}; run the command again{again} to resume",
+                file=sys.stderr,
+            )
+            raise stopped
         res = replace(res, out=out, best_path=out / res.best_path.name, last_path=out / res.last_path.name)
     last = res.curve[-1] if res.curve else {}
     print(
@@ -282,13 +304,14 @@ def register_ship(p: argparse.ArgumentParser) -> None:
     p.add_argument("--which", default="best", choices=["best", "last"])
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--init-noise", type=float, default=0.02)
-    p.add_argument("--command", help="the training command to record")
+    # Not dest "command": that is the dispatcher's subcommand name (zerohoi_env.cli), which this would blank.
+    p.add_argument("--command", dest="train_command", help="the training command to record (default: the run's own)")
 
 
 def run_ship(args: argparse.Namespace) -> int:
     from baselines.ship import ship
 
-    target = ship(args.run_dir, args.task, args.which, args.seeds, args.init_noise, args.command)
+    target = ship(args.run_dir, args.task, args.which, args.seeds, args.init_noise, args.train_command)
     means = json.loads(target.with_suffix(".json").read_text())["comparison"]["mean"]
     for name, m in means.items():
         print(

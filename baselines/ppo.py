@@ -31,9 +31,13 @@ shape, action mode, training record). No optimiser state, no value net: a [256, 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
+import threading
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -431,6 +435,39 @@ def is_run_folder(path: str | os.PathLike) -> bool:
     return (Path(path) / "config.json").is_file() and (Path(path) / "curve.json").is_file()
 
 
+def policy_steps(path: str | os.PathLike) -> int | None:
+    """The env steps a policy-only file (``.pt``) was saved at, from its JSON record."""
+    try:
+        return int(json.loads(Path(path).with_suffix(".json").read_text())["num_timesteps"])
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def has_checkpoint(path: str | os.PathLike) -> bool:
+    """Whether the run folder ``path`` holds a saved checkpoint to resume from (and its policy files)."""
+    path = Path(path)
+    return is_run_folder(path) and (path / "checkpoints" / "last.zip").is_file() and (path / "last.pt").is_file()
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block SIGTERM raises KeyboardInterrupt, as Ctrl-C does, so that a run stopped by
+    ``kill`` (a job scheduler, a timeout) saves its checkpoint and cleans up instead of dying where it
+    stands. Outside the main thread (where no handler can be set) the block changes nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, _raise)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def resolve_checkpoint(path: str | os.PathLike) -> Path:
     """The policy file of ``ppo:PATH``: the file itself, or a run folder's ``best.pt``."""
     path = Path(path)
@@ -500,8 +537,12 @@ def train(
     checkpoint_every: int = 20_000,
     progress: bool = True,
     command: str | None = None,
+    callback=None,
 ) -> TrainResult:
     """Train (or resume) PPO on ``task`` until ``timesteps`` env steps in total.
+
+    Stopped by Ctrl-C or SIGTERM (KeyboardInterrupt), the run saves its checkpoint and re-raises;
+    running again resumes from there. ``callback``: extra SB3 callback(s) run after the curve's.
 
     ``out`` receives ``config.json``, ``checkpoints/last.zip`` (+ ``last.obsnorm.npz``),
     ``best.pt``/``best.json`` (policy-only, best mean episode return so far), ``last.pt``,
@@ -591,16 +632,23 @@ def train(
 
     start_timesteps = int(model.num_timesteps)
     remaining = timesteps - start_timesteps
+    callbacks = [_Curve()] + ([] if callback is None else list(callback) if isinstance(callback, (list, tuple)) else [callback])
     try:
-        if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=_Curve(), reset_num_timesteps=False, progress_bar=progress, tb_log_name="ppo")
-        state["wall_s"] = wall_before + time.perf_counter() - start_wall
-        save_all(tag_best=not (out / "best.pt").is_file())
-    except KeyboardInterrupt:
-        # Keep what was learnt since the last checkpoint; resuming continues from here.
-        state["wall_s"] = wall_before + time.perf_counter() - start_wall
-        save_all(tag_best=not (out / "best.pt").is_file())
-        raise
+        with sigterm_as_interrupt():
+            try:
+                if remaining > 0:
+                    model.learn(
+                        total_timesteps=remaining, callback=callbacks, reset_num_timesteps=False, progress_bar=progress, tb_log_name="ppo"
+                    )
+                state["wall_s"] = wall_before + time.perf_counter() - start_wall
+                save_all(tag_best=not (out / "best.pt").is_file())
+            except KeyboardInterrupt:
+                # Keep what was learnt since the last checkpoint; resuming continues from here.
+                # (Every file is written atomically, so a stop during an earlier save leaves no
+                # half-written file; this save brings them all to the same step.)
+                state["wall_s"] = wall_before + time.perf_counter() - start_wall
+                save_all(tag_best=not (out / "best.pt").is_file())
+                raise
     finally:
         venv.close()
     return TrainResult(

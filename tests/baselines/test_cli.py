@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
+import pytest
 
 from zerohoi_env import rotations as rot
 from zerohoi_env.cli import main
@@ -117,3 +120,98 @@ def test_module_function_is_found_in_the_current_folder(tmp_path, capsys, monkey
     assert main(["eval", "--task", "BoxHold", "--method", "pd-playback", "--json", "--out", "ev"]) == 0
     # A None action is the zero residual: the callable is pd-playback by another name.
     assert via_callable["scores"] == json.loads(capsys.readouterr().out)["scores"]
+
+
+def test_ship_without_command_ships_and_records_the_runs_own_command(tmp_path, monkeypatch, capsys):
+    import baselines.ship
+
+    run = _run_folder(tmp_path)
+    curve = {"task": "BoxHold", "rows": [], "wall_s": 1.5, "commands": ["zerohoi train --task BoxHold --out run"]}
+    (run / "curve.json").write_text(json.dumps(curve))
+    dest = tmp_path / "policies"
+    real_ship = baselines.ship.ship
+    monkeypatch.setattr(baselines.ship, "ship", lambda *a, **k: real_ship(*a, **k, dest=dest))
+    # --command once shared the dispatcher's attribute: without it ship printed the help and shipped nothing.
+    assert main(["ship", str(run), "--task", "BoxHold", "--seeds", "1"]) == 0
+    assert f"shipped {dest / 'BoxHold.pt'}" in capsys.readouterr().out
+    record = json.loads((dest / "BoxHold.json").read_text())
+    assert record["training"]["command"] == "zerohoi train --task BoxHold --out run"
+    assert set(record["comparison"]["mean"]) == {"ppo", "pd-playback"}
+
+    calls = []
+    monkeypatch.setattr(baselines.ship, "ship", lambda *a, **k: calls.append(a) or real_ship(*a, **k, dest=dest))
+    monkeypatch.setattr(baselines.ship, "compare", lambda *a: {"mean": {}})
+    assert main(["ship", str(run), "--task", "BoxHold", "--command", "zerohoi train --task X"]) == 0
+    assert calls[-1][-1] == "zerohoi train --task X"
+    assert json.loads((dest / "BoxHold.json").read_text())["training"]["command"] == "zerohoi train --task X"
+
+
+def test_train_log_std_init_reaches_the_config(tmp_path, monkeypatch):
+    from baselines import ppo
+
+    seen = {}
+
+    def fake_train(task, timesteps, out, config=None, **kw):
+        seen["config"] = config
+        return ppo.TrainResult(
+            out=Path(out), num_timesteps=0, wall_s=0.0, curve=[], best_path=Path(out) / "best.pt", last_path=Path(out) / "last.pt"
+        )
+
+    monkeypatch.setattr(ppo, "train", fake_train)
+    args = ["train", "--task", "BoxHold", "--timesteps", "10", "--out", str(tmp_path / "run"), "--no-progress"]
+    assert main(args + ["--log-std-init", "-3"]) == 0
+    assert seen["config"] == replace(ppo.PRESETS["cpu"], log_std_init=-3.0)
+    assert main(args[:-3] + ["--out", str(tmp_path / "run2"), "--no-progress"]) == 0
+    assert seen["config"].log_std_init == ppo.PRESETS["cpu"].log_std_init == -1.5
+
+
+class _StopAt:
+    """An SB3 callback that stops training at ``steps`` env steps, as Ctrl-C or ``kill`` would."""
+
+    def __new__(cls, steps: int, how: str):
+        import os
+        import signal
+
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class Stop(BaseCallback):
+            def _on_step(self) -> bool:
+                if self.model.num_timesteps >= steps:
+                    if how == "sigterm":
+                        os.kill(os.getpid(), signal.SIGTERM)
+                    else:
+                        raise KeyboardInterrupt
+                return True
+
+        return Stop()
+
+
+@pytest.mark.parametrize("how", ["keyboard", "sigterm"])
+def test_a_stopped_fresh_run_keeps_its_checkpoint_and_resumes(tmp_path, monkeypatch, capsys, how):
+    from stable_baselines3 import PPO
+
+    from baselines import ppo
+
+    out = tmp_path / "run"
+    args = ["train", "--task", "BoxHold", "--timesteps", "512", "--out", str(out), "--n-envs", "1", "--no-progress"]
+    args += ["--n-steps", "256", "--batch-size", "128", "--net-arch", "32,32"]
+    real_train = ppo.train
+    monkeypatch.setattr(ppo, "train", lambda *a, **k: real_train(*a, **k, callback=_StopAt(300, how)))
+    assert main(args) == 130  # interrupted
+    assert "stopped at 300 steps; the run is saved in" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no hidden staging folder left
+    assert ppo.is_run_folder(out) and ppo.has_checkpoint(out)
+    assert not list(out.rglob("*.tmp*"))  # nothing half-written
+    assert PPO.load(out / "checkpoints" / "last.zip", device="cpu").num_timesteps == 300
+    assert ppo.load_policy(out / "last.pt").env_version == ppo.PRESETS["cpu"].env_version
+    assert ppo.policy_steps(out / "last.pt") == 300 and ppo.policy_steps(out / "best.pt") in (256, 300)
+    monkeypatch.setattr(ppo, "train", real_train)
+    assert main(args) == 0  # the same command resumes
+    curve = json.loads((out / "curve.json").read_text())
+    assert [r["timesteps"] for r in curve["rows"]][-1] >= 512 and len(curve["commands"]) == 2
+
+
+def test_a_fresh_run_that_fails_before_a_checkpoint_leaves_nothing(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", "--task", "NoSuchTask", "--timesteps", "10", "--out", str(out), "--no-progress"]) == 2
+    assert list(tmp_path.iterdir()) == []

@@ -129,3 +129,15 @@ def test_a_resume_at_the_total_already_reached_trains_nothing(run):
     done = ppo.train("BoxHold", 1024, out, n_envs=1, seed=0, config=config, progress=False)
     # The fixture's run (or the resume test's) already reached at least 1,024 steps.
     assert done.trained_timesteps == 0 and done.num_timesteps >= 1024
+
+
+def test_sigterm_is_an_interrupt_within_the_block_only():
+    import os
+    import signal
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt), ppo.sigterm_as_interrupt():
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(100):  # the handler runs between bytecodes
+            pass
+    assert signal.getsignal(signal.SIGTERM) is before
