@@ -6,7 +6,8 @@ step rolls out ``num_samples x horizon_steps x substeps`` physics steps (the rig
 1.5-3.7 s, ``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average). The
 default body is the v2 env's (``fingers=True``: ``SimConfig.v2()``, about half the rigid body's cost
 per physics step): on the 12 tasks ``cpu`` takes 19.9 s per simulated second (9.9-41; WoodenBoxRaise's
-4 s clip 2.8 minutes) and ``test`` about 2-5, with the feedforward and the episode-level PD check
+4 s clip 2.8 minutes) and ``test`` about 2-5, with the feedforward and the episode-level PD check;
+UmbrellaWalk, the walk, with the ``stepping`` settings about 34 on a shared core
 (``benchmarks/README.md``).
 """
 
