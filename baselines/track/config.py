@@ -177,14 +177,17 @@ class TrackerConfig:
         if self.num_knots > self.horizon_steps:
             raise ValueError(f"num_knots: at most horizon_steps ({self.horizon_steps}), got {self.num_knots}")
         if self.stepping is not None:
-            dataclasses.replace(self, stepping=None, **dataclasses.asdict(self.stepping))  # the same checks
+            self._stepped()  # the stepping settings pass the same checks
+
+    def _stepped(self) -> TrackerConfig:
+        return dataclasses.replace(self, stepping=None, **dataclasses.asdict(self.stepping))
 
     def for_reference(self, foot_travel_m: float) -> TrackerConfig:
         """The settings for a reference whose feet travel at most ``foot_travel_m`` (m) horizontally
         from where they start: ``stepping``'s on one that takes steps."""
         if self.stepping is None or foot_travel_m <= STEP_TRAVEL_M:
             return self
-        return dataclasses.replace(self, stepping=None, **dataclasses.asdict(self.stepping))
+        return self._stepped()
 
     @classmethod
     def cpu(cls, **overrides) -> TrackerConfig:

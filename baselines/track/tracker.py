@@ -61,7 +61,7 @@ from zerohoi_env.motion import HOIMotion
 from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
 from zerohoi_env.sim.model import HINGE_AXES, NUM_HINGES, SimConfig, build_task_model
 from zerohoi_env.sim.reference import ReferenceArrays, hinges_to_local_rot, prepare_reference
-from zerohoi_env.skeleton import BODY_INDEX, L_HAND, NUM_BODIES, R_HAND
+from zerohoi_env.skeleton import BODY_INDEX, FOOT_JOINTS, L_HAND, NUM_BODIES, R_HAND
 from zerohoi_env.tasks import TaskBundle
 
 METHOD = "track"
@@ -87,9 +87,6 @@ class TrackResult:
 
 
 # ---------------------------------------------------------------------- pure helpers
-FOOT_JOINTS = tuple(BODY_INDEX[n] for n in ("L_Ankle", "R_Ankle", "L_Toe", "R_Toe"))
-
-
 def foot_travel_m(joints: np.ndarray) -> float:
     """How far (m) any foot joint of a (T, 24, 3) joint path gets horizontally from its first frame."""
     feet = np.asarray(joints)[:, FOOT_JOINTS, :2]
