@@ -34,7 +34,10 @@ class CostWeights:
     clip with the ``test`` preset MPJPE went 71 -> 24 mm and the final object error 22 -> 6 cm
     with 20 and the small noise below, PD playback: 46 mm, 15 cm). The rest are the
     tracker's additions: the object's reward alone is too flat to keep a 0.2 kg box between two
-    rigid palms, and the body reward alone does not see a fall coming.
+    rigid palms, and the body reward alone does not see a fall coming. ``free_hand`` is the grip
+    term's mirror image: the reference's contact labels say a hand that does not hold the object
+    keeps off it, and IV counts a touch (ChairSit, ``cpu``: the right wrist brushed the chair on
+    frames 54-60, IV 0.027 cm^3 against the reference's 0; 0.005 with weight 2, 0 with 10).
     """
 
     body: float = 20.0  # the body reward alone is ~0.05 per step, too flat next to the object's
@@ -45,6 +48,7 @@ class CostWeights:
     object_vel_per_m2s2: float = 2.0  # on ||v_obj - v̂_obj||^2
     grip: float = 2.0  # reward per hand for the object force on it, saturating at grip_cap_n
     grip_cap_n: float = 20.0
+    free_hand: float = 10.0  # cost per hand for the object force on it (same cap) where the reference's hand is free
     balance_per_m2: float = 100.0  # on the CoM-over-support offset error (horizontal, m^2)
     root_height_per_m2: float = 50.0  # on the pelvis height error
     fall: float = 100.0  # a non-foot body below 0.3 m touching the floor (the env's fall rule)

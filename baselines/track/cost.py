@@ -8,7 +8,7 @@ read at the env's instants (the last physics substep of a step), from the sensor
 The core is the task's own reward: ``-log R_body - log R_obj - log R_reg - log R_contact`` with
 :mod:`zerohoi_env.rewards`' definitions (its ``squared_errors``, lambdas and part forces), so a
 candidate that the cost prefers is one the env would reward more; the tracker's additions
-(object position/velocity, grip, balance, pelvis height, fall) are weighted on top.
+(object position/velocity, grip and free hands, balance, pelvis height, fall) are weighted on top.
 """
 
 from __future__ import annotations
@@ -130,6 +130,7 @@ def step_costs(
     extras = {
         "object": cw.object_pos_per_m2 * err[0, ..., OBJECT] + cw.object_vel_per_m2s2 * err[2, ..., OBJECT],
         "grip": -cw.grip * (grip * ref.hand_contact).sum(axis=-1),
+        "free_hand": cw.free_hand * (grip * ~ref.hand_contact).sum(axis=-1),
         "balance": cw.balance_per_m2 * (balance**2).sum(axis=-1),
         "root_height": cw.root_height_per_m2 * (pos[..., 0, 2] - ref.pos[..., 0, 2]) ** 2,
         "fall": cw.fall * fallen(pos, sensors["floor"]),

@@ -270,3 +270,46 @@ def test_a_walking_task_is_tracked_with_the_stepping_horizon():
     run = track("UmbrellaWalk", config, seed=0, num_frames=3, progress=False)
     assert run.motion.meta["config"]["horizon_steps"] == 6
     assert run.motion.meta["config"]["stepping"] is None
+
+
+def test_a_free_hand_pays_for_touching_what_a_holding_hand_is_paid_for():
+    from baselines.track.config import CostWeights
+    from baselines.track.cost import HAND_BODIES, Targets, step_costs
+
+    s, h = 1, 2
+    force = np.zeros((s, h, 24, 3))
+    force[0, 0, HAND_BODIES[0, 1]] = [0.0, 0.0, 5.0]  # 5 N on the left hand at step 0
+    force[0, 1, HAND_BODIES[1, 0]] = [30.0, 0.0, 0.0]  # 30 N (over the 20 N cap) on the right wrist at step 1
+    pos = np.zeros((s, h, 25, 3))
+    pos[..., 2] = 1.0
+    sensors = {
+        "pos": pos,
+        "quat": np.tile([1.0, 0, 0, 0], (s, h, 25, 1)),
+        "angvel": np.zeros((s, h, 25, 3)),
+        "force": force,
+        "floor": np.zeros((s, h, 24)),
+        "com": np.zeros((s, h, 3)),
+    }
+    ref = Targets(
+        pos=pos[0],
+        quat=sensors["quat"][0],
+        vel=np.zeros((h, 25, 3)),
+        angvel=np.zeros((h, 25, 3)),
+        com=np.zeros((h, 3)),
+        hand_contact=np.array([[False, True], [False, False]]),
+    )
+    cw = CostWeights(free_hand=10.0, grip=2.0, grip_cap_n=20.0)
+    _, terms = step_costs(
+        sensors,
+        np.zeros((s, h, 25, 3)),
+        np.zeros((s, h, 25, 3)),
+        np.zeros((s, h, 69)),
+        ref,
+        rw.ContactLabels.from_lists([], []),
+        rw.RewardWeights(),
+        cw,
+    )
+    # Step 0: the left hand is free and touched by 5 N (a quarter of the cap); the right holds, untouched.
+    # Step 1: both are free; the right wrist's 30 N saturates at the cap.
+    np.testing.assert_allclose(terms["free_hand"], [[10.0 * 5 / 20, 10.0 * 1.0]])
+    np.testing.assert_allclose(terms["grip"], [[0.0, 0.0]])
