@@ -18,6 +18,12 @@ contact" may sit a centimetre or two off the surface, the palm points are a coar
 surface samples a few millimetres apart). With no hand in contact it gives ``f s = 1``: the
 template's own size decides the distance. The residual contact error of a hypothesis also enters its score
 (:meth:`RayPrior.factor`), which ranks rotations by how well they let the hands touch.
+
+A palm point's signed distance comes from a few thousand of the surface samples first and from all
+of them only where that puts it within ``EXACT_M`` of the surface: a nearest-sample query from far
+away visits much of the tree (on the 1.35 m mop the exact queries of every factor took 0.1 s per
+hypothesis, most of the frame's time), and far off the surface the cost is large whatever its exact
+value.
 """
 
 from __future__ import annotations
@@ -26,6 +32,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from reference_builder.pose6d.geometry import CamPose
+
+EXACT_M = 0.1  # a palm point farther than this from the surface costs (10 contact sigmas)^2 or more
+COARSE_SAMPLES = 3000
 
 
 class RayPrior:
@@ -53,6 +62,24 @@ class RayPrior:
         self.scale_bounds = (float(scale_bounds[0]), float(scale_bounds[1]))
         self.steps = int(steps)
         self.tolerance = np.array([gap_tolerance_m, penetration_tolerance_m], np.float64)
+        stride = max(1, len(self.points) // COARSE_SAMPLES)
+        self.coarse = np.arange(0, len(self.points), stride)
+        self.coarse_tree = cKDTree(self.points[self.coarse])
+        # how far a surface sample can be from the nearest coarse one (template units): the coarse
+        # distance overestimates the exact one by at most this much
+        probe = self.points[np.random.default_rng(0).choice(len(self.points), size=min(4000, len(self.points)), replace=False)]
+        self.coarse_spacing = float(self.coarse_tree.query(probe)[0].max())
+
+    def signed_distance(self, local: np.ndarray, exact_within: np.ndarray) -> np.ndarray:
+        """(N,) signed distance (template units, > 0 outside) of template-frame points, exact where the
+        point is within ``exact_within`` (N,) of the surface and from the coarse samples elsewhere."""
+        dist, idx = self.coarse_tree.query(local)
+        idx = self.coarse[idx]
+        near = dist < exact_within + self.coarse_spacing
+        if np.any(near):
+            dist[near], idx[near] = self.tree.query(local[near])
+        side = np.einsum("ni,ni->n", local - self.points[idx], self.normals[idx])
+        return np.where(side >= 0.0, dist, -dist)
 
     def contact_errors(self, pose: CamPose, factors: np.ndarray) -> np.ndarray:
         """(F, H, 2) gap and penetration (metres) of every contacting hand at ``(R, f t, f s)``,
@@ -64,9 +91,8 @@ class RayPrior:
         sizes = [len(h) for h in self.hands]
         f = factors[:, None, None]
         local = ((pts[None] - f * pose.t[None, None]) @ pose.R) / (f * pose.s)  # (F,HP,3) template frame
-        dist, idx = self.tree.query(local.reshape(-1, 3))
-        side = np.einsum("ni,ni->n", local.reshape(-1, 3) - self.points[idx], self.normals[idx])
-        sd = (np.where(side >= 0.0, dist, -dist).reshape(len(factors), -1)) * (factors[:, None] * pose.s)
+        unit = np.broadcast_to(factors[:, None] * pose.s, local.shape[:2])  # metres per template unit
+        sd = self.signed_distance(local.reshape(-1, 3), (EXACT_M / unit).ravel()).reshape(len(factors), -1) * unit
         out = np.zeros((len(factors), len(sizes), 2))
         start = 0
         for h, n in enumerate(sizes):
