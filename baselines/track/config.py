@@ -63,8 +63,10 @@ class SteppingOverrides:
     body. UmbrellaWalk (``cpu``, seed 0): the walk falls at frame 36-45 with 8 steps, 3 knots and
     0.01 rad (and with 128 samples at 0.05 rad), at 45 with 16 steps and 0.01, 84 with 16 steps
     and 0.03, 51 with 24 steps and 0.01; with 24 steps, 4 knots and 0.03 rad it walks to the end
-    and keeps the umbrella (7.5 cm). Standing tasks keep the shorter horizon: 24 steps held
-    WoodenBoxRaise at 2.0 cm instead of 4.0 but at 3x the cost (past 10 minutes for its 4 s clip).
+    and keeps the umbrella (7.5 cm; on another machine it reaches the end 12-17 cm off or stops at
+    frame 83, by seed: the walk is chaotic, ``benchmarks/README.md``). Standing tasks keep the
+    shorter horizon: 24 steps held WoodenBoxRaise at 2.0 cm instead of 4.0 but at 3x the cost
+    (past 10 minutes for its 4 s clip).
     """
 
     horizon_steps: int = 24
