@@ -19,7 +19,9 @@ class Pose6DConfig:
     ours, used only when the depth is metric (the offline renderer gives metric depth; the paper's
     monocular depth is relative), and then the human depth prior is left out. Without metric
     depth, ``ray_prior`` lets the template's size (``size_sigma``) and the hands in contact pick
-    each hypothesis's size and distance along its viewing ray (``pose6d.ray_prior``). The ``default``
+    each hypothesis's size and distance along its viewing ray (``pose6d.ray_prior``), a local
+    rotation search refines the best ``local_starts`` search hypotheses, and the final choice
+    weighs the log-grey correlation of image and render (``w_photometric``). The ``default``
     preset is sized for one CPU core (80 px refinement, 3 x (30, 30, 20) iterations with early
     stopping, the sf240 search with two-sided ICP from its best 80 hypotheses, PnP without the
     homography filter: the choices ``benchmarks/pose6d_accuracy.py --variants`` compares, and
@@ -73,6 +75,10 @@ class Pose6DConfig:
     contact_score_sigma_m: float = 0.03  # a hypothesis's score is discounted by exp(-err^2 / 2 sigma^2)
     contact_gap_tolerance_m: float = 0.02  # a hand "in contact" may be this far off the surface
     contact_penetration_tolerance_m: float = 0.005  # or this deep inside (palm grid, surface samples)
+    local_starts: int = 4  # without metric depth: search hypotheses that a local rotation search starts from
+    local_steps_deg: tuple[float, ...] = (8.0, 4.0, 2.0)  # its turns, coarse to fine
+    local_moves: int = 4  # moves per turn size before it halves
+    w_photometric: float = 1.0  # without metric depth: the final score x exp(w x log-grey correlation with the render)
     phosa_inits: int = 0  # > 0: the PHOSA-like baseline, silhouette-only from random rotations
     torch_threads: int = 1
     seed: int = 0

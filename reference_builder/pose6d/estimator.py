@@ -14,15 +14,17 @@ Per frame (all poses camera-frame inside, world at the API):
    the scale from drifting up on poles and heads. These paths serve templates whose texture
    differs from the image. Without metric depth, every hypothesis takes its size and distance
    along its viewing ray from the ray prior (template size, hands in contact) and its score is
-   discounted by the hands' contact error.
+   discounted by the hands' contact error; a local pattern search on the rotation from the best
+   few hypotheses then plays ICP's part.
 3. Feature path: from the best search hypotheses and the view-selector's best views, render at the
    current estimate, match descriptors (mutual nearest neighbours, optional homography filter),
    EPnP-RANSAC on the 2D-3D pairs lifted from the render's depth, refine on the inliers, resolve
    the size-distance ambiguity with depth, and repeat at the new estimate until it stops moving.
    A solution needs ``min_inliers`` inliers (the baseline's gross poses had 5 to 7).
 4. Every hypothesis (and, in a sequence, the previous frame's fit) is scored by how well its hard
-   render explains the object mask and depth; the best few are refined with the soft rasteriser
-   and the best explanation, refined or not, is kept.
+   render explains the object mask and depth (without metric depth: and the image's grey levels,
+   :func:`log_grey_correlation`); the best few are refined with the soft rasteriser and the best
+   explanation, refined or not, is kept.
 """
 
 from __future__ import annotations
@@ -172,6 +174,34 @@ def _score(tpl: _Template, pose: CamPose, co: CropObs, metric: bool, ray: RayPri
     return Score(sc.iou * keep, sc.depth_err, sc.value * keep * keep * touch)
 
 
+def log_grey_correlation(observed: np.ndarray, rendered: np.ndarray) -> float:
+    """Pearson correlation of log grey levels (two (N,3) uint8 colour lists of the same pixels).
+
+    Image colour = albedo x shading, so logs add: at the right pose a template whose texture
+    matches correlates strongly, and one whose texture differs still shares the shading (the
+    renderer's light at the camera); a wrong pose puts both on the wrong pixels. A correlation is
+    blind to the unknown exposure and colour balance."""
+    if len(observed) < 8:
+        return 0.0
+    a = np.log1p(np.asarray(observed, np.float64).mean(axis=1))
+    b = np.log1p(np.asarray(rendered, np.float64).mean(axis=1))
+    sa, sb = a.std(), b.std()
+    if sa < 1e-9 or sb < 1e-9:
+        return 0.0
+    return float(np.mean((a - a.mean()) * (b - b.mean())) / (sa * sb))
+
+
+def _photometric(tpl: _Template, pose: CamPose, co: CropObs) -> float:
+    """:func:`log_grey_correlation` of the crop's object pixels and the textured, shaded render of
+    the template at ``pose`` where it is visible in front of the fitted human."""
+    cam = dataclasses.replace(co.camera, R_cw=np.eye(3), t_cw=np.zeros(3))
+    out = render(
+        [RenderMesh(pose.transform(tpl.vertices), tpl.faces, label=2, two_sided=False, **tpl.appearance)], cam, background=(0, 0, 0)
+    )
+    both = (out.label > 0) & (out.depth < co.human_depth) & co.obj_hard
+    return log_grey_correlation(co.rgb[both], out.rgb[both])
+
+
 def _principal_angle(mask: np.ndarray) -> tuple[float, float]:
     """The mask's principal axis angle (radians, from image x towards image y) and its elongation
     (1 - minor/major second moment; 0 for a disc, whose angle means nothing)."""
@@ -217,6 +247,31 @@ def _search(
             out.append((_score(tpl, p, co, metric, ray).value, p))
     out.sort(key=lambda x: -x[0])
     return out
+
+
+def _local_search(
+    tpl: _Template, co: CropObs, start: CamPose, cfg: Pose6DConfig, metric: bool, ray: RayPrior | None
+) -> tuple[float, CamPose]:
+    """Pattern search on the rotation about a hypothesis: turns of ``local_steps_deg`` about the
+    camera's three axes, each re-aligned to the mask and re-placed on its ray, moving to the best
+    while it scores higher and halving the turn when none does. The search's rotation set is
+    20 degrees from a random rotation (median); this closes the gap where the silhouette, the
+    hands' contact and the crop decide."""
+    axes = np.concatenate([np.eye(3), -np.eye(3)])
+    best = _place(tpl, _align(tpl, start, co, cfg, metric), ray)
+    best_sc = _score(tpl, best, co, metric, ray).value
+    for step in cfg.local_steps_deg:
+        for _ in range(cfg.local_moves):
+            trial = []
+            for a in axes:
+                R = Rotation.from_rotvec(np.deg2rad(step) * a).as_matrix() @ best.R
+                p = _place(tpl, _align(tpl, CamPose(R, best.t.copy(), best.s), co, cfg, metric), ray)
+                trial.append((_score(tpl, p, co, metric, ray).value, p))
+            sc, p = max(trial, key=lambda c: c[0])
+            if sc <= best_sc:
+                break
+            best_sc, best = sc, p
+    return best_sc, best
 
 
 def _distinct(cands: list[tuple[float, CamPose]], k: int, min_deg: float = 25.0) -> list[tuple[float, CamPose]]:
@@ -457,6 +512,10 @@ def fit_frame(
         found = _search(tpl, co_s, t0, cfg, metric, view_rotations(cfg.search_view_set), ray)
         for sc, p in _distinct(found, max(cfg.refine_candidates, cfg.feature_starts)):
             candidates.append((sc, p, "search"))
+        if ray is not None and cfg.local_starts > 0:
+            # with metric depth ICP refines the search's hypotheses; without, this local search
+            for _, p in _distinct(found, cfg.local_starts):
+                candidates.append((*_local_search(tpl, co_s, p, cfg, metric, ray), "local"))
     co_m = None
     if cfg.use_features and cfg.phosa_inits == 0:
         co_m = crop_observation(obs, crop.resized(cfg.match_px), body_mesh, with_rgb=True)
@@ -487,8 +546,15 @@ def fit_frame(
     if not candidates:
         candidates.append((0.0, CamPose(np.eye(3), t0, 1.0), "centre"))
 
-    # the final choice is made at the matching resolution, among refined and unrefined hypotheses
-    rescored = sorted(((_score(tpl, p, co_f, metric, ray).value, p, src) for _, p, src in candidates), key=lambda c: -c[0])
+    # the final choice is made at the matching resolution, among refined and unrefined hypotheses;
+    # without metric depth the image's grey levels weigh in (``w_photometric``)
+    def final_value(p: CamPose) -> float:
+        v = _score(tpl, p, co_f, metric, ray).value
+        if ray is not None and cfg.w_photometric > 0 and co_f.rgb is not None:
+            v *= float(np.exp(cfg.w_photometric * _photometric(tpl, p, co_f)))
+        return v
+
+    rescored = sorted(((final_value(p), p, src) for _, p, src in candidates), key=lambda c: -c[0])
     coarse_sc, coarse, coarse_src = rescored[0]
     best_sc, best, best_src = coarse_sc, coarse, coarse_src
     if cfg.refine and sum(cfg.stage_iters) > 0:
@@ -517,12 +583,14 @@ def fit_frame(
             # come from the ray prior again
             refined = res.pose if cfg.phosa_inits > 0 else _place(tpl, res.pose, ray)
             # PHOSA keeps the lowest silhouette loss; the full method the best hard render
-            rsc = -res.loss if cfg.phosa_inits > 0 else _score(tpl, refined, co_f, metric, ray).value
+            rsc = -res.loss if cfg.phosa_inits > 0 else final_value(refined)
             if rsc > best_sc:
                 best_sc, best, best_src = rsc, refined, src_of.get(id(p), "search") + "+refine"
                 scores["refine_loss"] = res.loss
                 scores["refine_iterations"] = res.iterations
     final = _score(tpl, best, co_f, metric, ray)
+    if ray is not None and cfg.w_photometric > 0 and co_f.rgb is not None:
+        scores["photometric"] = _photometric(tpl, best, co_f)
     scores.update(iou=final.iou, depth_err=final.depth_err, source=best_src)
     if final.iou < cfg.iou_ok:
         flags.append("low_iou")

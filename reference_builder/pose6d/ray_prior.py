@@ -19,6 +19,12 @@ surface samples a few millimetres apart). With no hand in contact it gives ``f s
 template's own size decides the distance. The residual contact error of a hypothesis also enters its score
 (:meth:`RayPrior.factor`), which ranks rotations by how well they let the hands touch.
 
+On the coarse grid the tolerances are widened by half a grid step's slide of the surface (a point
+``x`` of the camera frame moves by ``|x| d log f``): a contact band narrower than the grid's
+spacing (a hand on a face whose normal points at the camera: 2.5 cm of band, 7 cm per step at
+2.5 m) would fall between its points, and a wider band in the wrong place (the object far
+behind the hand, larger) won on an exact box whose right pose the grid stepped over.
+
 A palm point's signed distance comes from a few thousand of the surface samples first and from all
 of them only where that puts it within ``EXACT_M`` of the surface: a nearest-sample query from far
 away visits much of the tree (on the 1.35 m mop the exact queries of every factor took 0.1 s per
@@ -69,6 +75,7 @@ class RayPrior:
         # distance overestimates the exact one by at most this much
         probe = self.points[np.random.default_rng(0).choice(len(self.points), size=min(4000, len(self.points)), replace=False)]
         self.coarse_spacing = float(self.coarse_tree.query(probe)[0].max())
+        self.radius = float(np.linalg.norm(self.points, axis=1).max())  # template units, about its origin
 
     def signed_distance(self, local: np.ndarray, exact_within: np.ndarray) -> np.ndarray:
         """(N,) signed distance (template units, > 0 outside) of template-frame points, exact where the
@@ -81,9 +88,9 @@ class RayPrior:
         side = np.einsum("ni,ni->n", local - self.points[idx], self.normals[idx])
         return np.where(side >= 0.0, dist, -dist)
 
-    def contact_errors(self, pose: CamPose, factors: np.ndarray) -> np.ndarray:
+    def contact_errors(self, pose: CamPose, factors: np.ndarray, slack_m: float = 0.0) -> np.ndarray:
         """(F, H, 2) gap and penetration (metres) of every contacting hand at ``(R, f t, f s)``,
-        beyond the tolerances."""
+        beyond the tolerances (each widened by ``slack_m``)."""
         factors = np.asarray(factors, np.float64)
         if not self.hands:
             return np.zeros((len(factors), 0, 2))
@@ -97,13 +104,13 @@ class RayPrior:
         start = 0
         for h, n in enumerate(sizes):
             block = sd[:, start : start + n]
-            out[:, h, 0] = np.maximum(block.min(axis=1) - self.tolerance[0], 0.0)
-            out[:, h, 1] = np.maximum(-block.min(axis=1) - self.tolerance[1], 0.0)
+            out[:, h, 0] = np.maximum(block.min(axis=1) - self.tolerance[0] - slack_m, 0.0)
+            out[:, h, 1] = np.maximum(-block.min(axis=1) - self.tolerance[1] - slack_m, 0.0)
             start += n
         return out
 
-    def cost(self, pose: CamPose, factors: np.ndarray) -> np.ndarray:
-        err = self.contact_errors(pose, factors)
+    def cost(self, pose: CamPose, factors: np.ndarray, slack_m: float = 0.0) -> np.ndarray:
+        err = self.contact_errors(pose, factors, slack_m)
         contact = (err**2).sum(axis=(1, 2)) / self.contact_sigma**2
         return contact + (np.log(np.asarray(factors) * pose.s) / self.size_sigma) ** 2
 
@@ -111,8 +118,9 @@ class RayPrior:
         """The pose slid along its viewing ray to the factor of least cost."""
         lo, hi = np.log(self.scale_bounds[0] / pose.s), np.log(self.scale_bounds[1] / pose.s)
         grid = np.linspace(lo, hi, self.steps)
-        best = float(grid[int(np.argmin(self.cost(pose, np.exp(grid))))])
         step = (hi - lo) / max(self.steps - 1, 1)
+        reach_m = float(np.exp(hi)) * (float(np.linalg.norm(pose.t)) + pose.s * self.radius)
+        best = float(grid[int(np.argmin(self.cost(pose, np.exp(grid), 0.5 * step * reach_m)))])
         fine = np.linspace(max(lo, best - step), min(hi, best + step), 11)
         f = float(np.exp(fine[int(np.argmin(self.cost(pose, np.exp(fine))))]))
         return CamPose(pose.R, pose.t * f, pose.s * f)
