@@ -113,9 +113,14 @@ def to_axis_angle(q: np.ndarray) -> np.ndarray:
 
 
 def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Geodesic angle in radians, in [0, pi], between rotations ``a`` and ``b`` (..., 4)."""
-    d = np.abs(np.sum(normalize(a) * normalize(b), axis=-1))
-    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
+    """Geodesic angle in radians, in [0, pi], between rotations ``a`` and ``b`` (..., 4).
+
+    ``4 atan2(|a - b|, |a + b|)`` with ``b`` on ``a``'s hemisphere: exact to rounding at every
+    angle, where ``2 arccos(|a . b|)`` loses half the digits near 0 (two equal rotations whose dot
+    product rounds to 1 - 1e-16 came out 3e-8 rad apart)."""
+    a, b = np.broadcast_arrays(normalize(a), normalize(b))
+    b = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0.0, -b, b)
+    return 4.0 * np.arctan2(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndarray:

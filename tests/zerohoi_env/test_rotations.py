@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from zerohoi_env import rotations as rot
@@ -83,3 +84,12 @@ def test_kabsch_never_returns_a_reflection():
     mirrored = src * np.array([1.0, 1.0, -1.0])
     r, _, _ = rot.kabsch(src, mirrored)
     assert abs(np.linalg.det(r) - 1.0) < 1e-9
+
+
+@pytest.mark.parametrize("angle", [1e-9, 1e-5, 0.5, np.pi - 1e-6, np.pi])
+def test_angle_between_is_exact_at_small_and_large_angles(angle):
+    # a turn of ``angle`` about an oblique axis, against the identity and with either quaternion sign
+    axis = np.array([1.0, 2.0, -2.0]) / 3.0
+    q = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+    for other in (q, -q):
+        assert rot.angle_between(other, np.array([1.0, 0.0, 0.0, 0.0])) == pytest.approx(angle, rel=1e-9, abs=1e-15)
