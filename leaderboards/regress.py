@@ -13,7 +13,7 @@ import json
 import math
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from leaderboards.aggregate import Cell, metric_order
@@ -42,8 +42,12 @@ class Tolerance:
 class Tolerances:
     default: Tolerance
     per_metric: Mapping[str, Tolerance]
+    per_method: Mapping[str, Tolerances] = field(default_factory=dict)
+    """A method's own tolerances (its default and metrics), in place of these for its rows."""
 
-    def of(self, metric: str) -> Tolerance:
+    def of(self, metric: str, method: str | None = None) -> Tolerance:
+        if method in self.per_method:
+            return self.per_method[method].of(metric)
         return self.per_metric.get(metric, self.default)
 
 
@@ -62,9 +66,18 @@ def load_tolerances(path: str | os.PathLike | None = None) -> Tolerances:
     data = _read_json(path, "--tolerance")
     if data.get("format") != TOLERANCE_FORMAT:
         raise GateError(f"--tolerance {path}: expected format {TOLERANCE_FORMAT!r}")
-    default = _tolerance(data.get("default", {}), f"{path}: default")
-    per_metric = {name: _tolerance(v, f"{path}: metrics.{name}") for name, v in dict(data.get("metrics", {})).items()}
-    return Tolerances(default, per_metric)
+    return _tolerances(data, str(path), methods=True)
+
+
+def _tolerances(data: dict, where: str, methods: bool) -> Tolerances:
+    if not isinstance(data, dict):
+        raise GateError(f'{where}: expected {{"default": ..., "metrics": ...}}, got {data!r}')
+    default = _tolerance(data.get("default", {}), f"{where}: default")
+    per_metric = {name: _tolerance(v, f"{where}: metrics.{name}") for name, v in dict(data.get("metrics", {})).items()}
+    per_method = {}
+    if methods:
+        per_method = {name: _tolerances(v, f"{where}: methods.{name}", methods=False) for name, v in dict(data.get("methods", {})).items()}
+    return Tolerances(default, per_metric, per_method)
 
 
 def _read_json(path: Path, option: str) -> dict:
@@ -223,7 +236,7 @@ def compare(baseline: Sequence[BaselineEntry], rows: Sequence[ResultRow], tolera
         if b.value is None:
             out.append(make("new", False, cur.cell.mean, note="baseline had no value"))
             continue
-        allowed = tolerances.of(b.metric).allowed(b.value)
+        allowed = tolerances.of(b.metric, b.method).allowed(b.value)
         worsening = (b.value - cur.cell.mean) if b.higher_is_better else (cur.cell.mean - b.value)
         if worsening > allowed:
             out.append(make("worse", True, cur.cell.mean, allowed))

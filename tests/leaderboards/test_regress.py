@@ -153,3 +153,36 @@ def test_outcome_metrics_in_percent():
         "success": {"value": 0.0, "unit": "%", "definition": "success@zerohoi-rollout-v1", "higher_is_better": True}
     }
     assert with_outcome_metrics({"FS": {}}, {}) == {"FS": {}}
+
+
+def test_a_simulated_method_gets_its_own_tolerances(baseline_file, tmp_path):
+    # kinematic FS 1.00, pd-playback FS 0.50 in the baseline; pd-playback allows max(0.05, 25 %)
+    doc = {
+        "format": "zerohoi-tolerance-v1",
+        "default": {"abs": 1e-6, "rel": 0.02},
+        "methods": {"pd-playback": {"default": {"abs": 0.0, "rel": 0.25}, "metrics": {"FS": {"abs": 0.05, "rel": 0.25}}}},
+    }
+    path = tmp_path / "tol.json"
+    path.write_text(json.dumps(doc))
+    tol = load_tolerances(path)
+    assert tol.of("FS", "pd-playback").allowed(0.5) == 0.125 and tol.of("FS", "kinematic").allowed(1.0) == 0.02
+    assert tol.of("CP", "pd-playback") == Tolerance(0.0, 0.25) and tol.of("CP") == tol.default
+    base = load_baseline(baseline_file)
+    # the same 20 % worsening of FS passes pd-playback's 25 % and fails kinematic's 2 %
+    report = compare(base, rows(fs=1.2) + rows(method="pd-playback", fs=0.6), tol)
+    assert [(c.method, c.metric) for c in report.failed] == [("kinematic", "FS")]
+    assert not compare(base, rows() + rows(method="pd-playback", fs=0.63), tol).ok  # 0.13 > 0.125
+    doc["methods"]["pd-playback"]["metrics"]["FS"] = {"abs": -1}
+    path.write_text(json.dumps(doc))
+    with pytest.raises(GateError, match="methods.pd-playback: metrics.FS: tolerances must be finite"):
+        load_tolerances(path)
+
+
+def test_the_shipped_tolerances_fail_a_lost_grip_but_not_another_cpus_rounding():
+    shipped = load_tolerances()
+    pd = lambda metric: shipped.of(metric, "pd-playback")  # noqa: E731
+    assert pd("success").allowed(100.0) == 2.0  # a task that no longer succeeds fails the gate
+    assert pd("object_pos_error").allowed(1.0) == 0.25  # 1 cm -> 5 cm (a dropped object) fails
+    assert pd("object_pos_error").allowed(0.88) >= 0.127  # MicrophoneSpeak across two CPUs: +0.126
+    assert pd("CP").allowed(47.1) == 10.0  # one frame of GuitarPlay's 17-frame episode is 5.9
+    assert shipped.of("object_pos_error", "kinematic") == shipped.default
