@@ -8,10 +8,9 @@ the wrist axis, its outward normal (the wrist body's local -z) and the finger di
 
 Two refinements for the fingered hand (issue 13, "Hands that can hold"):
 
-- a *handle* contact (a pole, a bar, a neck, a grip) touches the palm face under the knuckles,
-  ``HANDLE_SET_BACK_M`` short of the mean finger knuckle (``HANDLE_Y_M`` from the wrist along the
-  fingers) instead of at the palm centre, so the fingers wrap around it and the thumb base stays
-  clear of it;
+- a *handle* contact (a pole, a bar, a neck, a grip) touches the palm face between its centre and
+  the knuckles, ``HANDLE_SET_BACK_M`` short of the mean finger knuckle (``HANDLE_Y_M`` from the
+  wrist along the fingers), so the fingers wrap around it and the thumb base stays clear of it;
 - a *pressed* contact (the palms of a two-handed hold of a box or a ball) puts the palm face
   ``press_m`` inside the surface (``PALM_PRESS_M``), so that PD tracking of the reference squeezes
   the object between the palms.
@@ -41,10 +40,17 @@ PALM_POINT_LOCAL = np.stack([_PALM_FACE_LEFT, hands.MIRROR @ _PALM_FACE_LEFT])
 PALM_NORMAL_LOCAL = hands.PALM_NORMAL_LOCAL
 FINGER_LOCAL = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
 _KNUCKLES = [row for row in hands.HAND_TABLE if row.name[-1] == "1" and not row.name.startswith("Thumb")]
-HANDLE_SET_BACK_M = 0.007
-"""How far short of the mean finger knuckle (MCP joint centre) a handle touches the palm face."""
+HANDLE_SET_BACK_M = 0.031
+"""How far short of the mean finger knuckle (MCP joint centre) a handle touches the palm face: 1 cm
+beyond the palm face's centre. Measured on fresh builds (``zerohoi suite NAME --pose6d gt``, root-held
+PD playback on ``SimConfig.v2()``, object error at the end / largest), 7 mm (the handle under the
+knuckles) against 31 mm: BarbellLift 87.7 / 103.8 cm against **0.8 / 2.5**, FlagWave 200 / 201 against
+46 / 50, UmbrellaWalk 512 against 35, GuitarPlay 123 against 118, CameraPhoto 1.9 / 5.3 against
+1.9 / 4.6, MopFloor 7.2 / 12.7 against 9.7 / 13.0, MicrophoneSpeak 1.0 / 1.7 against 1.9 / 2.1.
+Under the knuckles each proximal phalanx touches the handle at its root and stops, and the rest of
+the finger curls beyond it (``benchmarks/README.md``)."""
 HANDLE_Y_M = float(np.mean([row.offset_m[1] for row in _KNUCKLES])) - HANDLE_SET_BACK_M
-"""Distance from the wrist along the fingers at which a handle touches the palm face (0.072 m)."""
+"""Distance from the wrist along the fingers at which a handle touches the palm face (0.048 m)."""
 PALM_PRESS_M = 0.003
 """How far inside the surface a pressed contact (two-handed palm hold) puts the palm face."""
 _LEVER_M = 0.1

@@ -19,7 +19,8 @@ def test_palm_point_is_the_palm_face_centre_of_the_hand_module():
     assert np.allclose(left[:2], hands.PALM_BOX_CENTER_LEFT_M[:2])
     assert np.isclose(left[2], hands.PALM_BOX_CENTER_LEFT_M[2] - hands.PALM_BOX_HALF_M[2])
     assert np.allclose(right, left * [1, -1, 1])
-    assert 0.07 <= grasp.HANDLE_Y_M <= 0.075  # under the knuckles, as the hand's author advised
+    # 1 cm past the palm face's centre (0.038 m from the wrist), short of the knuckles (0.079 m)
+    assert grasp.HANDLE_Y_M == pytest.approx(left[1] + 0.010, abs=0.001)
 
 
 @pytest.mark.parametrize("category", ["microphone", "umbrella", "flag", "mop", "barbell", "guitar", "camera", "wooden_box", "volleyball"])
@@ -47,13 +48,13 @@ def _in_wrist_frame(motion, points_world, t=0):
     return rot.rotate(rot.conjugate(q), points_world - p) * [1, -1, 1]  # mirrored into the left hand's frame
 
 
-def test_a_handle_is_placed_on_the_palm_face_under_the_knuckles():
+def test_a_handle_is_placed_on_the_palm_face_past_its_centre():
     mesh = templates.make_template("microphone", max_edge_m=0.02)
     m = _t_pose()
     pos, q = grasp.place_object(m.joints, m.global_rot, "microphone", False, True, mesh.metadata.get("frame_offset_m", (0, 0, 0)))
     local = _in_wrist_frame(m, rot.rotate(q[0], np.asarray(mesh.vertices)) + pos[0])
     # Vertices across the palm's width (near the palm-centre line) lie below the palm face, touching it
-    # at the knuckle distance, not at the palm centre.
+    # at the handle distance, not at the palm centre.
     band = local[np.abs(local[:, 0] - grasp.PALM_POINT_LOCAL[0, 0]) < 0.01]
     top = band[np.argmax(band[:, 2])]
     assert top[2] == pytest.approx(-hands.PALM_FACE_DEPTH_M, abs=0.0015)
