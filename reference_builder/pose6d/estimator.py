@@ -548,10 +548,14 @@ def fit_frame(
 
     # the final choice is made at the matching resolution, among refined and unrefined hypotheses;
     # without metric depth the image's grey levels weigh in (``w_photometric``)
+    use_photometric = ray is not None and cfg.w_photometric > 0 and co_f.rgb is not None
+    photometric: dict[int, float] = {}  # by id of the pose, like src_of
+
     def final_value(p: CamPose) -> float:
         v = _score(tpl, p, co_f, metric, ray).value
-        if ray is not None and cfg.w_photometric > 0 and co_f.rgb is not None:
-            v *= float(np.exp(cfg.w_photometric * _photometric(tpl, p, co_f)))
+        if use_photometric:
+            photometric[id(p)] = _photometric(tpl, p, co_f)
+            v *= float(np.exp(cfg.w_photometric * photometric[id(p)]))
         return v
 
     rescored = sorted(((final_value(p), p, src) for _, p, src in candidates), key=lambda c: -c[0])
@@ -589,8 +593,8 @@ def fit_frame(
                 scores["refine_loss"] = res.loss
                 scores["refine_iterations"] = res.iterations
     final = _score(tpl, best, co_f, metric, ray)
-    if ray is not None and cfg.w_photometric > 0 and co_f.rgb is not None:
-        scores["photometric"] = _photometric(tpl, best, co_f)
+    if use_photometric:
+        scores["photometric"] = photometric[id(best)]
     scores.update(iou=final.iou, depth_err=final.depth_err, source=best_src)
     if final.iou < cfg.iou_ok:
         flags.append("low_iou")

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from baselines.track import SteppingOverrides, TrackerConfig, track
-from baselines.track.cost import entity_velocities, reward_log_terms
+from baselines.track.config import CostWeights
+from baselines.track.cost import HAND_BODIES, Targets, entity_velocities, reward_log_terms, step_costs
 from baselines.track.engine import MujocoRolloutEngine
 from baselines.track.tracker import RESIDUAL_SCALE_RAD, Planner, build_problem, foot_travel_m, grip_directions, initial_state
 from metrics import score
@@ -273,9 +274,6 @@ def test_a_walking_task_is_tracked_with_the_stepping_horizon():
 
 
 def test_a_free_hand_pays_for_touching_what_a_holding_hand_is_paid_for():
-    from baselines.track.config import CostWeights
-    from baselines.track.cost import HAND_BODIES, Targets, step_costs
-
     s, h = 1, 2
     force = np.zeros((s, h, 24, 3))
     force[0, 0, HAND_BODIES[0, 1]] = [0.0, 0.0, 5.0]  # 5 N on the left hand at step 0
