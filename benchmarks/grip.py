@@ -2,9 +2,11 @@
 
 The humanoid's root is held on the reference path (:func:`zerohoi_env.sim.playback.root_held_playback`)
 and the 69 body hinges play the reference back through their PD controllers, with the feedforward
-of :mod:`zerohoi_env.sim.feedforward` (velocity lead, arm inverse dynamics, grip forces;
+of :mod:`zerohoi_env.sim.feedforward` (velocity lead, inverse dynamics, grip forces;
 ``--no-lead``, ``--no-inverse-dynamics``, ``--no-grip`` turn each off), so only the grip decides
-whether the object stays. Two bodies in the same
+whether the object stays. The inverse dynamics covers the trunk as well as the arms
+(``feedforward.UPPER_BODY_GROUPS``; ``--arms-only`` for the env's default): with the root held the
+trunk's torques no longer depend on a ground reaction. Two bodies in the same
 run, on every paper task of the built-in suite (BoxHold, the smoke task, is left out):
 
 - ``rigid``: the v0 body, rigid hand blocks (``SimConfig()``);
@@ -20,7 +22,7 @@ run, on every paper task of the built-in suite (BoxHold, the smoke task, is left
 A task is held when the object stays within 5 cm of its reference for the whole clip. Target of
 the hands issue: all 11 paper tasks held with fingers.
 
-    python benchmarks/grip.py [--tasks A,B or folders] [--sim v1|v2] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--no-grip]
+    python benchmarks/grip.py [--tasks A,B or folders] [--sim v1|v2] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--arms-only] [--no-grip]
 
 Ends with ``RESULT tasks=.. held=.. max_err_cm=.. rigid_held=..``.
 """
@@ -38,7 +40,7 @@ import numpy as np  # noqa: E402
 from reference_builder.finger_grasp import close_hand  # noqa: E402
 from zerohoi_env import hands  # noqa: E402
 from zerohoi_env import rotations as rot  # noqa: E402
-from zerohoi_env.sim.feedforward import FeedforwardConfig  # noqa: E402
+from zerohoi_env.sim.feedforward import ARM_GROUPS, UPPER_BODY_GROUPS, FeedforwardConfig  # noqa: E402
 from zerohoi_env.sim.grip import GripConfig, grip_frames, palm_face_centres  # noqa: E402
 from zerohoi_env.sim.hands import hand_rot_to_finger_hinges  # noqa: E402
 from zerohoi_env.sim.model import SimConfig  # noqa: E402
@@ -101,14 +103,16 @@ def main() -> None:
     p.add_argument("--tasks", default="", help="comma-separated task names (default: the paper tasks of the suite)")
     p.add_argument("--squeeze-m", type=float, default=SQUEEZE_DEPTH_M)
     p.add_argument("--no-lead", action="store_true", help="no kd/kp velocity lead in the PD targets (zerohoi_env.sim.feedforward)")
-    p.add_argument("--no-inverse-dynamics", action="store_true", help="no inverse-dynamics feedforward of the arms")
+    p.add_argument("--no-inverse-dynamics", action="store_true", help="no inverse-dynamics feedforward")
+    p.add_argument("--arms-only", action="store_true", help="inverse dynamics of the arms alone (the env's default), not of the trunk too")
     p.add_argument("--no-grip", action="store_true", help="no grip forces (zerohoi_env.sim.grip)")
     p.add_argument("--sim", choices=("v1", "v2"), default="v1", help="the fingered body's physics: SimConfig.v1() or .v2()")
     p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
     args = p.parse_args()
     names = args.tasks.split(",") if args.tasks else [n for n in sorted(list_tasks()) if n != SMOKE_TASK]
     print(f"{'task':<16} {'body':<8} {'held':>9} {'max_err_cm':>10} {'slip_held':>9} {'max_slip_cm':>11} {'s':>6}  grasp")
-    ff = FeedforwardConfig(not args.no_lead, not args.no_inverse_dynamics, GripConfig(enabled=not args.no_grip))
+    groups = ARM_GROUPS if args.arms_only else UPPER_BODY_GROUPS
+    ff = FeedforwardConfig(not args.no_lead, not args.no_inverse_dynamics, GripConfig(enabled=not args.no_grip), groups)
     rows = []
     for name in names:
         bundle = TaskBundle.load(name)

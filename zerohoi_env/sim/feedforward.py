@@ -30,6 +30,10 @@ from zerohoi_env.sim.reference import ReferenceArrays
 from zerohoi_env.sim.support import Support
 
 ARM_GROUPS = ("Thorax", "Shoulder", "Elbow", "Wrist", "Hand")
+UPPER_BODY_GROUPS = ("Torso", "Spine", "Chest", "Neck", "Head", *ARM_GROUPS)
+"""The trunk and the arms: every hinge above the root. With the root held (root-held playback)
+their contact-free inverse dynamics is exact, the held root taking the reaction that the legs
+would otherwise have to give."""
 
 
 @dataclass(frozen=True)
