@@ -295,6 +295,18 @@ def snap_to_floor(
     return out, [int(i) for i in moved]
 
 
+def keep_above_floor(pos: np.ndarray, quat: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, int]:
+    """Dense object positions (T, 3) with every frame's lowest vertex at or above the floor, and the
+    number of frames raised. Between milestones the path follows the prior, whose object can dip
+    into the floor (MopFloor's tilted head went 5 cm into it, and in simulation the floor pushed
+    the pole 4-6 cm up through the hands from the first frame)."""
+    low = lowest_point_m(pos, quat, vertices)
+    out = pos.copy()
+    below = low < 0.0
+    out[below, 2] -= low[below]
+    return out, int(below.sum())
+
+
 HOLD_BLEND_FRAMES = 5
 """Frames over which the hands' IK correction blends in before a hold starts and out after it ends."""
 
@@ -413,6 +425,7 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
         if cfg.foot_lock:
             local, lock = interpolate.lock_feet(root, local, prior.fps)
         pos, q = _object_path(frames, obj_pos_k, obj_rot_k, prior)
+        pos, lifted = keep_above_floor(pos, q, np.asarray(mesh.vertices))
         hold = hold_weight(prior_res.provenance.get("hold_s"), prior.num_frames, prior.fps)
         sides = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
         local = _hands_on_object(root, local, prior, pos, q, sides, hold)
@@ -430,6 +443,7 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
             "object": "the prior's path with the milestones' residuals",
             "hands": f"arm IK keeps the prior's grasp of hands {list(sides)} in {int((hold > 0).sum())} frames" if sides else "none",
             "foot_lock": lock,
+            "floor_lifted_frames": lifted,
         }
 
     reference, interp_prov = st.run("interpolation", dense)

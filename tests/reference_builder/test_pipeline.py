@@ -178,3 +178,16 @@ def test_snap_to_floor_rests_floor_objects_on_it_and_lifts_those_below_it():
     # By hand: the resting one comes down to z = 0.1 (x, y kept), the sunken one up to 0.1, the third stays.
     np.testing.assert_allclose(out, [[0.3, 0.2, 0.1], [0.0, 0.0, 0.1], [0.1, 0.0, 0.9]], atol=1e-12)
     assert snapped == [0, 1]
+
+
+def test_keep_above_floor_lifts_only_the_frames_that_dip_into_it():
+    from reference_builder.pipeline import keep_above_floor
+
+    # A 0.2 m cube tilted 45 deg about x: its lowest edge is 0.1 * sqrt(2) below its centre.
+    verts = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
+    tilt = [np.cos(np.pi / 8), np.sin(np.pi / 8), 0.0, 0.0]
+    quat = np.array([tilt, tilt, [1.0, 0.0, 0.0, 0.0]])
+    pos = np.array([[0.5, 0.1, 0.1], [0.0, 0.0, 0.3], [0.2, 0.0, 0.05]])  # 4.1 cm under, above, 5 cm under
+    out, lifted = keep_above_floor(pos, quat, verts)
+    np.testing.assert_allclose(out, [[0.5, 0.1, 0.1 * np.sqrt(2)], [0.0, 0.0, 0.3], [0.2, 0.0, 0.1]], atol=1e-12)
+    assert lifted == 2
