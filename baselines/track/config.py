@@ -127,12 +127,21 @@ class TrackerConfig:
             zero plan squeezes fully, the PD plan not at all).
         keep_best: the PD safeguard at the episode level (SAMCON keeps the best of its sampled
             trajectories): once the whole clip is tracked, PD playback from the same initial state
-            is simulated too, and of the two episodes the one with the smaller tracking error
-            (mean object error plus MPJPE, a fall or blow-up infinite) is returned
-            (``outcome["selected"]``: "track" or "pd"). Costs one PD episode (about 0.1 s per
+            is simulated too, and of the episodes a success is returned first, then the one with
+            the smaller tracking error (mean object error plus MPJPE, a fall or blow-up infinite;
+            ``outcome["selected"]``: "track" or "pd"). Costs one PD episode (about 0.1 s per
             simulated second). The per-step safeguard alone still lost WoodenBoxRaise, which
             v1's PD playback holds: sampled offsets that look better over 16 steps tip the body
             over later.
+        attempts: how many episodes at most: while neither the tracked episode nor PD playback
+            succeeds (the object within 10 cm of its reference at the end, no fall, no early
+            stop), the clip is tracked again from the same start with another sampling stream
+            (``default_rng([seed, k])``), and of all the episodes a success is returned first,
+            then the smallest tracking error (``keep_best``'s; ``outcome["selected"]``:
+            "track", "track#1", ..., "pd"). SAMCON keeps the best of many sampled trajectories;
+            the walk and the flag are chaotic enough that the sampling stream decides them
+            (FlagWave, ``cpu``, seeds 0-2: 12.1, 16.6, 6.6 cm at the end). A task that succeeds
+            at once costs no more; one that fails costs up to ``attempts`` times as much.
         terminate: stop where the env's episode would terminate (a fall, a body or the object
             more than 0.5 m off its reference: ``HOITrackEnv``'s rules), so that the output is
             scored like every env rollout (pd-playback's, PPO's) and no time goes on a lost episode.
@@ -159,6 +168,7 @@ class TrackerConfig:
     lookahead_top: int = 2
     squeeze_noise: float = 0.0
     keep_best: bool = True
+    attempts: int = 3
     terminate: bool = True
     stepping: SteppingOverrides | None = field(default_factory=SteppingOverrides)
     checkpoint_every: int = 10
@@ -174,7 +184,7 @@ class TrackerConfig:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
         if self.lookahead_top < 1:
             raise ValueError(f"lookahead_top: expected >= 1, got {self.lookahead_top}")
-        for name in ("num_samples", "horizon_steps", "num_knots", "iterations", "checkpoint_every"):
+        for name in ("num_samples", "horizon_steps", "num_knots", "iterations", "attempts", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         for name in ("grip_contact", "grip_noise"):
@@ -202,9 +212,9 @@ class TrackerConfig:
 
     @classmethod
     def test(cls, **overrides) -> TrackerConfig:
-        """Small and fast (12 samples x 4 steps), for tests and smoke runs. No ``stepping``: with 12
+        """Small and fast (12 samples x 4 steps, one attempt), for tests and smoke runs. No ``stepping``: with 12
         samples UmbrellaWalk's walk falls at frame 37 with a 12- or a 24-step horizon alike."""
-        return dataclasses.replace(cls(num_samples=12, horizon_steps=4, num_knots=2, stepping=None), **overrides)
+        return dataclasses.replace(cls(num_samples=12, horizon_steps=4, num_knots=2, attempts=1, stepping=None), **overrides)
 
     def digest(self) -> str:
         """A content hash of the settings (what a checkpoint must have been made with)."""

@@ -586,6 +586,50 @@ def pd_episode(problem: Problem, config: TrackerConfig, planner: Planner, seed: 
     return state
 
 
+def attempt_path(path: Path, attempt: int) -> Path:
+    """The checkpoint of retry ``attempt`` (0: ``path`` itself)."""
+    return path if attempt == 0 else path.with_name(f"{path.stem}.attempt{attempt}{path.suffix}")
+
+
+def _run_episode(
+    problem: Problem,
+    config: TrackerConfig,
+    planner: Planner,
+    state: TrackState,
+    end: int,
+    path: Path | None,
+    stamp: dict,
+    budget: int | None,
+    desc: str | None,
+) -> int:
+    """Plan and simulate ``state`` on to frame ``end`` (or an early stop, or ``budget`` control
+    steps), writing the checkpoint at ``path``; returns the control steps taken."""
+    data = mujoco.MjData(problem.model)
+    mujoco.mj_setState(problem.model, data, state.sim_state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    bar = None
+    if desc is not None:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=end, initial=state.t, desc=desc, unit="step")
+    steps = 0
+    try:
+        while state.t < end and not state.stopped and (budget is None or steps < budget):
+            planner.step(state, data)
+            steps += 1
+            if path is not None and (state.t % config.checkpoint_every == 0 or state.t == end):
+                save_checkpoint(path, state, stamp)
+            if bar is not None:
+                obj_err = np.linalg.norm(state.prev_pos[OBJECT] - problem.targets.pos[state.t, OBJECT])
+                bar.set_postfix(mpjpe_mm=f"{1000 * state.mpjpe_log[-1]:.0f}", obj_cm=f"{100 * obj_err:.1f}", refresh=False)
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    if path is not None and steps:
+        save_checkpoint(path, state, stamp)
+    return steps
+
+
 # ---------------------------------------------------------------------- the public entry point
 def track(
     task: str | Path | TaskBundle,
@@ -636,36 +680,36 @@ def track(
         "end": int(end),
     }
     path = Path(checkpoint) if checkpoint is not None else None
-    state = load_checkpoint(path, stamp) if path is not None and path.exists() else initial_state(problem, config, seed, init_noise)
-
-    data = mujoco.MjData(problem.model)
-    mujoco.mj_setState(problem.model, data, state.sim_state, mujoco.mjtState.mjSTATE_INTEGRATION)
     engine = engine_factory(problem.model, config.nthread)
     planner = Planner(problem, config, engine)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=end, initial=state.t, desc=f"track {bundle.name}", unit="step")
     started, steps = time.perf_counter(), 0
+    episodes: dict[str, TrackState] = {}
+    complete = True
     try:
-        while state.t < end and not state.stopped and (stop_after is None or steps < stop_after):
-            planner.step(state, data)
-            steps += 1
-            if path is not None and (state.t % config.checkpoint_every == 0 or state.t == end):
-                save_checkpoint(path, state, stamp)
-            if bar is not None:
-                obj_err = np.linalg.norm(state.prev_pos[OBJECT] - problem.targets.pos[state.t, OBJECT])
-                bar.set_postfix(mpjpe_mm=f"{1000 * state.mpjpe_log[-1]:.0f}", obj_cm=f"{100 * obj_err:.1f}", refresh=False)
-                bar.update(1)
+        for k in range(config.attempts):
+            sub = None if path is None else attempt_path(path, k)
+            sub_stamp = {**stamp, "attempt": k} if k else stamp
+            if sub is not None and sub.exists():
+                state = load_checkpoint(sub, sub_stamp)
+            else:
+                state = initial_state(problem, config, seed, init_noise)
+                if k:  # the same start, another sampling stream
+                    state.rng = np.random.default_rng([int(seed), k])
+            budget = None if stop_after is None else stop_after - steps
+            desc = f"track {bundle.name}" + (f" (attempt {k + 1} of {config.attempts})" if k else "")
+            steps += _run_episode(problem, config, planner, state, end, sub, sub_stamp, budget, desc if progress else None)
+            name = "track" if k == 0 else f"track#{k}"
+            episodes[name] = state
+            if state.t < end and not state.stopped:
+                complete = False
+                break
+            if config.keep_best and "pd" not in episodes:
+                episodes["pd"] = pd_episode(problem, config, planner, seed, init_noise, end)
+            if any(outcome(problem, e)["success"] for e in episodes.values()):
+                break
     finally:
-        if bar is not None:
-            bar.close()
         if hasattr(engine, "close"):
             engine.close()
-    seconds = time.perf_counter() - started
-    if path is not None and steps:
-        save_checkpoint(path, state, stamp)
     meta = {
         "method": METHOD,
         "task": bundle.name,
@@ -674,17 +718,20 @@ def track(
         "config": dataclasses.asdict(config),
         "simulator": f"mujoco {mujoco.__version__}",
     }
-    complete = state.t >= end or state.stopped
     selected = {}
-    if complete and config.keep_best:
-        pd = pd_episode(problem, config, planner, seed, init_noise, end)
-        errors = {"track": episode_error_m(problem, state), "pd": episode_error_m(problem, pd)}
-        # Both stopped early: the one that went further.
-        chosen = "pd" if (errors["pd"], -len(pd.qpos_log)) < (errors["track"], -len(state.qpos_log)) else "track"
-        frames = {"track": len(state.qpos_log), "pd": len(pd.qpos_log)}
-        state = pd if chosen == "pd" else state
-        selected = {"selected": chosen, "episode_error_m": errors, "episode_frames": frames}
-        seconds = time.perf_counter() - started
+    if complete and len(episodes) > 1:
+        errors = {name: episode_error_m(problem, e) for name, e in episodes.items()}
+        # A success first, then the smaller tracking error; both stopped early: the one that went further.
+        rank = {name: (not outcome(problem, e)["success"], errors[name], -len(e.qpos_log)) for name, e in episodes.items()}
+        chosen = min(rank, key=rank.get)
+        state = episodes[chosen]
+        selected = {
+            "selected": chosen,
+            "episode_error_m": errors,
+            "episode_frames": {name: len(e.qpos_log) for name, e in episodes.items()},
+        }
+    seconds = time.perf_counter() - started
     out = outcome(problem, state)
-    out.update(selected, seconds=seconds, s_per_sim_s=seconds / (steps / problem.ref.fps) if steps else 0.0)
+    out.update(selected, attempts=sum(name != "pd" for name in episodes), seconds=seconds)
+    out["s_per_sim_s"] = seconds / (steps / problem.ref.fps) if steps else 0.0
     return TrackResult(motion=to_motion(problem, state, meta), outcome=out, complete=complete)

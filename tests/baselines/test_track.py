@@ -311,3 +311,42 @@ def test_a_free_hand_pays_for_touching_what_a_holding_hand_is_paid_for():
     # Step 1: both are free; the right wrist's 30 N saturates at the cap.
     np.testing.assert_allclose(terms["free_hand"], [[10.0 * 5 / 20, 10.0 * 1.0]])
     np.testing.assert_allclose(terms["grip"], [[0.0, 0.0]])
+
+
+@pytest.fixture(scope="module")
+def retried(bundle):
+    """The perturbed start of ``perturbed`` with a second attempt allowed: both its tracked episode
+    and PD playback fail there, so the clip is tracked again."""
+    return track(bundle, TrackerConfig.test(attempts=2), seed=1, init_noise=0.1, num_frames=CLIP, progress=False)
+
+
+def test_a_failed_episode_is_tracked_again_from_the_same_start(perturbed, retried):
+    assert not perturbed.outcome["success"] and retried.outcome["attempts"] == 2
+    errors = retried.outcome["episode_error_m"]
+    assert set(errors) == {"track", "pd", "track#1"}
+    # The first attempt is the one-attempt run, bit for bit; the retry starts where it started.
+    assert errors["track"] == perturbed.outcome["episode_error_m"]["track"]
+    assert errors["pd"] == perturbed.outcome["episode_error_m"]["pd"]
+    assert errors["track#1"] != errors["track"]
+    np.testing.assert_array_equal(retried.motion.root_pos[0], perturbed.motion.root_pos[0])
+    np.testing.assert_array_equal(retried.motion.local_rot[0], perturbed.motion.local_rot[0])
+    # No success among them: the smallest tracking error is returned.
+    if not retried.outcome["success"]:
+        assert errors[retried.outcome["selected"]] == min(errors.values())
+
+
+def test_a_retried_run_resumes_into_the_same_output(bundle, retried, tmp_path):
+    path = tmp_path / "ckpt.npz"
+    config = TrackerConfig.test(attempts=2)
+    # 39 steps finish the first attempt; 10 more stop inside the retry.
+    part = track(bundle, config, seed=1, init_noise=0.1, num_frames=CLIP, checkpoint=path, stop_after=49, progress=False)
+    assert not part.complete and path.with_name("ckpt.attempt1.npz").exists()
+    resumed = track(bundle, config, seed=1, init_noise=0.1, num_frames=CLIP, checkpoint=path, progress=False)
+    assert resumed.complete and resumed.outcome["selected"] == retried.outcome["selected"]
+    _same(retried.motion, resumed.motion)
+
+
+def test_a_success_is_not_tracked_again(bundle):
+    result = track(bundle, TrackerConfig.test(attempts=3), seed=0, num_frames=CLIP, progress=False)
+    assert result.outcome["success"] and result.outcome["attempts"] == 1
+    assert set(result.outcome["episode_error_m"]) == {"track", "pd"}
