@@ -82,7 +82,7 @@ EngineFactory = Callable[[mujoco.MjModel, int], RolloutEngine]
 @dataclass
 class TrackResult:
     motion: HOIMotion  # the simulated frames so far (all of them when ``complete``)
-    outcome: dict  # success, fell, unstable, frames, final object error, seconds, s_per_sim_s
+    outcome: dict  # success, fell, unstable, frames, final object error, attempts, seconds, s_per_sim_s (this call's wall seconds per simulated second of the clip)
     complete: bool
 
 
@@ -733,5 +733,6 @@ def track(
     seconds = time.perf_counter() - started
     out = outcome(problem, state)
     out.update(selected, attempts=sum(name != "pd" for name in episodes), seconds=seconds)
-    out["s_per_sim_s"] = seconds / (steps / problem.ref.fps) if steps else 0.0
+    # Per simulated second of the clip, every attempt counted (a task tried 3 times costs 3x).
+    out["s_per_sim_s"] = seconds / (min(steps, end) / problem.ref.fps) if steps else 0.0
     return TrackResult(motion=to_motion(problem, state, meta), outcome=out, complete=complete)
