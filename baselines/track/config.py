@@ -5,10 +5,10 @@ step rolls out ``num_samples x horizon_steps x substeps`` physics steps (the rig
 ``cpu`` preset, 64 x 8, 20-50 s of wall time per simulated second under load; ``test``, 12 x 4,
 1.5-3.7 s, ``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average). The
 default body is the v2 env's (``fingers=True``: ``SimConfig.v2()``, about half the rigid body's cost
-per physics step): on the 12 tasks ``cpu`` takes 19.9 s per simulated second (9.9-41; WoodenBoxRaise's
-4 s clip 2.8 minutes) and ``test`` about 2-5, with the feedforward and the episode-level PD check;
-UmbrellaWalk, the walk, with the ``stepping`` settings about 34 on a shared core
-(``benchmarks/README.md``).
+per physics step): on the 12 tasks ``cpu`` takes 37 s per simulated second on average (15-55 on
+the tasks that succeed at once; WoodenBoxRaise's 4 s clip 3.7 minutes) and ``test`` about 2-5,
+with the feedforward and the episode-level PD check; UmbrellaWalk, the walk, with the
+``stepping`` settings and three attempts, 116 (7.7 minutes; ``benchmarks/README.md``).
 """
 
 from __future__ import annotations
@@ -207,7 +207,7 @@ class TrackerConfig:
 
     @classmethod
     def cpu(cls, **overrides) -> TrackerConfig:
-        """The default: 64 samples x 8 steps, about 18 s per simulated second on one core."""
+        """The default: 64 samples x 8 steps, up to 3 attempts, 15-55 s per simulated second on one core for a task that succeeds at once."""
         return cls(**overrides)
 
     @classmethod
