@@ -16,6 +16,11 @@ The row ``default_geomsym`` scores the same fits with the near-symmetries found 
 about its neck), so the row equals ``default`` for the built-in templates; it stays as a check.
 The RESULT line uses the metadata, as the issue asks.
 
+``--depth relative``: the same cases as ``--depth none`` with the depth map replaced by
+``a depth + b`` (``a``, ``b`` unknown to the fit, drawn per case), as a monocular depth model gives
+it; the fit scores its shape (``Pose6DConfig.depth_is_metric=False``) and the hands and the size
+prior still set the distance.
+
 ``--depth none``: no depth map. The cases are then drawn with ``make_case(contact=True)``: the
 object slid towards one hand until it touches the body without entering it, and the hands whose
 palm is within 1.5 cm of it labelled in contact; the fit gets those labels, and the touching hand
@@ -70,6 +75,15 @@ VARIANTS = {
 }
 
 
+def relative_depth(depth_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``a depth + b`` on the rendered pixels (0 stays unknown), ``a`` in [0.2, 2] and ``b`` in
+    [0, 1] drawn per case: depth known up to an affine map, as a monocular depth model gives it
+    (the paper's input). Its own generator, so the cases match ``--depth none``'s."""
+    a, b = rng.uniform(0.2, 2.0), rng.uniform(0.0, 1.0)
+    d = np.asarray(depth_m, np.float32)
+    return np.where(d > 0, a * d + b, 0.0).astype(np.float32)
+
+
 def run(
     per_split: int,
     methods: str,
@@ -81,7 +95,7 @@ def run(
     depth: str = "metric",
 ) -> dict:
     cats = QUICK_CATEGORIES if quick else CATEGORIES
-    cfg = Pose6DConfig.named(preset)
+    cfg = Pose6DConfig.named(preset, depth_is_metric=depth == "metric")
     if quick:
         cfg = cfg.replace(stage_iters=(20, 20, 10))
     method_list = ["coarse", "default", "default_geomsym"] + (["phosa"] if methods == "all" else []) + list(variants)
@@ -92,12 +106,14 @@ def run(
     from tqdm import tqdm
 
     jobs = [(split, cats[i % len(cats)]) for split in ("exact", "perturbed") for i in range(per_split)]
-    for split, cat in tqdm(jobs, desc="pose6d cases", disable=not verbose):
+    for k, (split, cat) in enumerate(tqdm(jobs, desc="pose6d cases", disable=not verbose)):
         tpl = tpl_cache[cat]
-        if depth == "none":
-            # the object touches a hand (the case's labels say which); no depth map at all
+        if depth in ("none", "relative"):
+            # the object touches a hand (the case's labels say which); no depth map at all, or
+            # one known up to an unknown scale and shift (what a monocular depth model gives)
             case = make_case(tpl, cat, split, rng, contact=True)
-            case.observation = dataclasses.replace(case.observation, depth=None)
+            rel = None if depth == "none" else relative_depth(case.observation.depth, np.random.default_rng([seed, k]))
+            case.observation = dataclasses.replace(case.observation, depth=rel)
         else:
             case = make_case(tpl, cat, split, rng)
         contact = case.hand_contact
@@ -138,9 +154,10 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", default="", help=f"comma-separated design alternatives: {','.join(VARIANTS)}")
     ap.add_argument(
         "--depth",
-        choices=("metric", "none"),
+        choices=("metric", "relative", "none"),
         default="metric",
-        help="none: no depth map; the object touches a hand, whose contact label is the only depth cue",
+        help="none: no depth map; the object touches a hand, whose contact label is the only metric depth cue; "
+        "relative: the same cases with depth known up to an unknown scale and shift",
     )
     args = ap.parse_args(argv)
     variants = tuple(v for v in args.variants.split(",") if v)
@@ -166,7 +183,7 @@ def main(argv=None) -> int:
     print(
         f"RESULT exact_within_pct={ex['within']:.1f} perturbed_within_pct={pe['within']:.1f} "
         f"median_rot_deg={ex['rot']:.2f} median_trans_cm={ex['trans']:.2f} s_per_frame={(ex['s'] + pe['s']) / 2:.1f}"
-        + (" depth=none" if args.depth == "none" else "")
+        + ("" if args.depth == "metric" else f" depth={args.depth}")
     )
     return 0
 

@@ -20,8 +20,10 @@ class Pose6DConfig:
     monocular depth is relative), and then the human depth prior is left out. Without metric
     depth, ``ray_prior`` lets the template's size (``size_sigma``) and the hands in contact pick
     each hypothesis's size and distance along its viewing ray (``pose6d.ray_prior``), a local
-    rotation search refines the best ``local_starts`` search hypotheses, and the final choice
-    weighs the log-grey correlation of image and render (``w_photometric``). The ``default``
+    search on the rotation and the stretch of the template's axes (``local_stretch``) refines
+    the best ``local_starts`` search hypotheses, and the final choice weighs the log-grey
+    correlation of image and render (``w_photometric``) where the template's texture is the
+    object's (``photometric_min_r``). The ``default``
     preset is sized for one CPU core (80 px refinement, 3 x (30, 30, 20) iterations with early
     stopping, the sf240 search with two-sided ICP from its best 80 hypotheses, PnP without the
     homography filter: the choices ``benchmarks/pose6d_accuracy.py --variants`` compares, and
@@ -77,8 +79,11 @@ class Pose6DConfig:
     contact_penetration_tolerance_m: float = 0.005  # or this deep inside (palm grid, surface samples)
     local_starts: int = 4  # without metric depth: search hypotheses that a local rotation search starts from
     local_steps_deg: tuple[float, ...] = (8.0, 4.0, 2.0)  # its turns, coarse to fine
-    local_moves: int = 4  # moves per turn size before it halves
+    local_moves: int = 8  # moves per turn size before it halves
+    local_stretch: bool = True  # it also stretches the template's axes, by d % with each turn of d degrees (a category's proportions vary)
+    stretch_bounds: tuple[float, float] = (0.8, 1.25)  # of each axis's stretch (product 1)
     w_photometric: float = 1.0  # without metric depth: the final score x exp(w x log-grey correlation with the render)
+    photometric_min_r: float = 0.5  # ... where some hypothesis's correlation exceeds this (the template's texture is the object's)
     phosa_inits: int = 0  # > 0: the PHOSA-like baseline, silhouette-only from random rotations
     torch_threads: int = 1
     seed: int = 0

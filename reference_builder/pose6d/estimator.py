@@ -14,8 +14,9 @@ Per frame (all poses camera-frame inside, world at the API):
    the scale from drifting up on poles and heads. These paths serve templates whose texture
    differs from the image. Without metric depth, every hypothesis takes its size and distance
    along its viewing ray from the ray prior (template size, hands in contact) and its score is
-   discounted by the hands' contact error; a local pattern search on the rotation from the best
-   few hypotheses then plays ICP's part.
+   discounted by the hands' contact error; a local pattern search on the rotation and on the
+   stretch of the template's axes (an object's proportions differ from its template's) from the
+   best few hypotheses then plays ICP's part.
 3. Feature path: from the best search hypotheses and the view-selector's best views, render at the
    current estimate, match descriptors (mutual nearest neighbours, optional homography filter),
    EPnP-RANSAC on the 2D-3D pairs lifted from the render's depth, refine on the inliers, resolve
@@ -23,8 +24,8 @@ Per frame (all poses camera-frame inside, world at the API):
    A solution needs ``min_inliers`` inliers (the baseline's gross poses had 5 to 7).
 4. Every hypothesis (and, in a sequence, the previous frame's fit) is scored by how well its hard
    render explains the object mask and depth (without metric depth: and the image's grey levels,
-   :func:`log_grey_correlation`); the best few are refined with the soft rasteriser and the best
-   explanation, refined or not, is kept.
+   :func:`log_grey_correlation`, where the template's texture is the object's); the best few are
+   refined with the soft rasteriser and the best explanation, refined or not, is kept.
 """
 
 from __future__ import annotations
@@ -156,7 +157,7 @@ def _align(tpl: _Template, pose: CamPose, co: CropObs, cfg: Pose6DConfig, metric
         if np.count_nonzero(both) >= 8:
             dz = float(np.median(co.depth[both]) - np.median(d[both]))
             t = t * (t[2] + dz) / t[2]  # slide along the viewing ray: the image position stays
-    return CamPose(pose.R, t, s)
+    return dataclasses.replace(pose, t=t, s=s)
 
 
 def _score(tpl: _Template, pose: CamPose, co: CropObs, metric: bool, ray: RayPrior | None = None):
@@ -219,7 +220,7 @@ def _principal_angle(mask: np.ndarray) -> tuple[float, float]:
 def _roll_about_ray(pose: CamPose, angle: float) -> CamPose:
     """Turn the object about the viewing ray through its centre (its image turns by ``angle``)."""
     axis = pose.t / np.linalg.norm(pose.t)
-    return CamPose(Rotation.from_rotvec(angle * axis).as_matrix() @ pose.R, pose.t.copy(), pose.s)
+    return dataclasses.replace(pose, R=Rotation.from_rotvec(angle * axis).as_matrix() @ pose.R, t=pose.t.copy())
 
 
 def _search(
@@ -256,22 +257,38 @@ def _local_search(
     camera's three axes, each re-aligned to the mask and re-placed on its ray, moving to the best
     while it scores higher and halving the turn when none does. The search's rotation set is
     20 degrees from a random rotation (median); this closes the gap where the silhouette, the
-    hands' contact and the crop decide."""
+    hands' contact and the crop decide. With ``local_stretch`` each round also tries stretching
+    each of the template's axes by ``exp(+-step / 100)`` (8, 4, 2 %) within ``stretch_bounds``."""
     axes = np.concatenate([np.eye(3), -np.eye(3)])
     best = _place(tpl, _align(tpl, start, co, cfg, metric), ray)
     best_sc = _score(tpl, best, co, metric, ray).value
     for step in cfg.local_steps_deg:
         for _ in range(cfg.local_moves):
             trial = []
-            for a in axes:
-                R = Rotation.from_rotvec(np.deg2rad(step) * a).as_matrix() @ best.R
-                p = _place(tpl, _align(tpl, CamPose(R, best.t.copy(), best.s), co, cfg, metric), ray)
+            moves = [
+                dataclasses.replace(best, R=Rotation.from_rotvec(np.deg2rad(step) * a).as_matrix() @ best.R, t=best.t.copy()) for a in axes
+            ]
+            if cfg.local_stretch:
+                moves += [m for m in (_stretched(best, a * step / 100.0, cfg.stretch_bounds) for a in axes) if m is not None]
+            for m in moves:
+                p = _place(tpl, _align(tpl, m, co, cfg, metric), ray)
                 trial.append((_score(tpl, p, co, metric, ray).value, p))
             sc, p = max(trial, key=lambda c: c[0])
             if sc <= best_sc:
                 break
             best_sc, best = sc, p
     return best_sc, best
+
+
+def _stretched(pose: CamPose, log_change: np.ndarray, bounds: tuple[float, float]) -> CamPose | None:
+    """The pose with its template's axes stretched by ``exp(log_change)`` and renormalised to a
+    product of 1 (the uniform size ``s`` absorbs the rest); None where an axis leaves ``bounds``."""
+    axes = (np.ones(3) if pose.axes is None else pose.axes) * np.exp(log_change)
+    norm = float(np.cbrt(np.prod(axes)))
+    axes = axes / norm
+    if axes.min() < bounds[0] or axes.max() > bounds[1]:
+        return None
+    return dataclasses.replace(pose, t=pose.t.copy(), s=pose.s * norm, axes=axes)
 
 
 def _distinct(cands: list[tuple[float, CamPose]], k: int, min_deg: float = 25.0) -> list[tuple[float, CamPose]]:
@@ -547,15 +564,26 @@ def fit_frame(
         candidates.append((0.0, CamPose(np.eye(3), t0, 1.0), "centre"))
 
     # the final choice is made at the matching resolution, among refined and unrefined hypotheses;
-    # without metric depth the image's grey levels weigh in (``w_photometric``)
+    # without metric depth the image's grey levels weigh in (``w_photometric``) where the
+    # template's texture is the object's: some hypothesis then correlates above
+    # ``photometric_min_r``. With another texture the correlation is noise that outvotes the
+    # silhouette (on the perturbed split the wrong hypotheses reached 0.1 to 0.25 against the
+    # right ones' -0.1 to 0.1), so it is left out.
     use_photometric = ray is not None and cfg.w_photometric > 0 and co_f.rgb is not None
     photometric: dict[int, float] = {}  # by id of the pose, like src_of
+
+    def grey_r(p: CamPose) -> float:
+        if id(p) not in photometric:
+            photometric[id(p)] = _photometric(tpl, p, co_f)
+        return photometric[id(p)]
+
+    if use_photometric:
+        use_photometric = max(grey_r(p) for _, p, _ in candidates) > cfg.photometric_min_r
 
     def final_value(p: CamPose) -> float:
         v = _score(tpl, p, co_f, metric, ray).value
         if use_photometric:
-            photometric[id(p)] = _photometric(tpl, p, co_f)
-            v *= float(np.exp(cfg.w_photometric * photometric[id(p)]))
+            v *= float(np.exp(cfg.w_photometric * grey_r(p)))
         return v
 
     rescored = sorted(((final_value(p), p, src) for _, p, src in candidates), key=lambda c: -c[0])
@@ -580,12 +608,15 @@ def fit_frame(
         if cfg.phosa_inits > 0:
             best_sc = -np.inf
         for _, p in pool:
-            res = refine_pose(ctx, p, cfg, silhouette_only=cfg.phosa_inits > 0)
+            # a stretched hypothesis is refined as the stretched template, and keeps its stretch
+            pctx = ctx if p.axes is None else dataclasses.replace(ctx, verts=tpl.low_v * p.axes)
+            res = refine_pose(pctx, p, cfg, silhouette_only=cfg.phosa_inits > 0)
             if not (np.all(np.isfinite(res.pose.R)) and np.all(np.isfinite(res.pose.t)) and np.isfinite(res.pose.s)):
                 continue  # a diverged refinement (seen without depth): keep its start
             # without metric depth the refined silhouette keeps its image; size and distance
             # come from the ray prior again
-            refined = res.pose if cfg.phosa_inits > 0 else _place(tpl, res.pose, ray)
+            refined = dataclasses.replace(res.pose, axes=p.axes)
+            refined = refined if cfg.phosa_inits > 0 else _place(tpl, refined, ray)
             # PHOSA keeps the lowest silhouette loss; the full method the best hard render
             rsc = -res.loss if cfg.phosa_inits > 0 else final_value(refined)
             if rsc > best_sc:

@@ -21,8 +21,13 @@ class CamPose:
     R: np.ndarray  # (3,3) template -> camera
     t: np.ndarray  # (3,) metres, camera frame
     s: float = 1.0
+    # (3,) stretch of the template's own axes, product 1 (None: none): objects of one category
+    # differ in their proportions, and only a template stretched like the object explains its
+    # silhouette at the object's own rotation (the fit reports the pose and the uniform size)
+    axes: np.ndarray | None = None
 
     def transform(self, v: np.ndarray) -> np.ndarray:
+        v = v if self.axes is None else v * self.axes
         return (self.s * v) @ self.R.T + self.t
 
 

@@ -34,6 +34,8 @@ value.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -77,15 +79,23 @@ class RayPrior:
         self.coarse_spacing = float(self.coarse_tree.query(probe)[0].max())
         self.radius = float(np.linalg.norm(self.points, axis=1).max())  # template units, about its origin
 
-    def signed_distance(self, local: np.ndarray, exact_within: np.ndarray) -> np.ndarray:
+    def signed_distance(self, local: np.ndarray, exact_within: np.ndarray, axes: np.ndarray | None = None) -> np.ndarray:
         """(N,) signed distance (template units, > 0 outside) of template-frame points, exact where the
-        point is within ``exact_within`` (N,) of the surface and from the coarse samples elsewhere."""
+        point is within ``exact_within`` (N,) of the surface and from the coarse samples elsewhere.
+
+        ``axes``: the template stretched by these factors (``local`` given in the unstretched frame):
+        the offset to the nearest sample is stretched too (its side does not change: a stretched
+        normal is ``n / axes``), and the nearest sample of the unstretched surface stands in for
+        the stretched one's (the stretch is within 25 %)."""
         dist, idx = self.coarse_tree.query(local)
         idx = self.coarse[idx]
         near = dist < exact_within + self.coarse_spacing
         if np.any(near):
             dist[near], idx[near] = self.tree.query(local[near])
-        side = np.einsum("ni,ni->n", local - self.points[idx], self.normals[idx])
+        offset = local - self.points[idx]
+        side = np.einsum("ni,ni->n", offset, self.normals[idx])
+        if axes is not None:
+            dist = np.linalg.norm(offset * axes, axis=1)
         return np.where(side >= 0.0, dist, -dist)
 
     def contact_errors(self, pose: CamPose, factors: np.ndarray, slack_m: float = 0.0) -> np.ndarray:
@@ -98,8 +108,10 @@ class RayPrior:
         sizes = [len(h) for h in self.hands]
         f = factors[:, None, None]
         local = ((pts[None] - f * pose.t[None, None]) @ pose.R) / (f * pose.s)  # (F,HP,3) template frame
+        if pose.axes is not None:
+            local = local / pose.axes
         unit = np.broadcast_to(factors[:, None] * pose.s, local.shape[:2])  # metres per template unit
-        sd = self.signed_distance(local.reshape(-1, 3), (EXACT_M / unit).ravel()).reshape(len(factors), -1) * unit
+        sd = self.signed_distance(local.reshape(-1, 3), (EXACT_M / unit).ravel(), pose.axes).reshape(len(factors), -1) * unit
         out = np.zeros((len(factors), len(sizes), 2))
         start = 0
         for h, n in enumerate(sizes):
@@ -123,7 +135,7 @@ class RayPrior:
         best = float(grid[int(np.argmin(self.cost(pose, np.exp(grid), 0.5 * step * reach_m)))])
         fine = np.linspace(max(lo, best - step), min(hi, best + step), 11)
         f = float(np.exp(fine[int(np.argmin(self.cost(pose, np.exp(fine))))]))
-        return CamPose(pose.R, pose.t * f, pose.s * f)
+        return dataclasses.replace(pose, t=pose.t * f, s=pose.s * f)
 
     def factor(self, pose: CamPose) -> float:
         """exp(-|contact error|^2 / (2 score_sigma^2)) at the pose as it is (1 with no contact)."""

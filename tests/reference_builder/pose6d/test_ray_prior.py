@@ -85,3 +85,25 @@ def test_contact_cases_touch_a_hand_without_entering_it():
     ys, xs = np.nonzero(case.observation.object_mask)
     inside = (xs >= uv[:, 0].min() - 1) & (xs <= uv[:, 0].max() + 1) & (ys >= uv[:, 1].min() - 1) & (ys <= uv[:, 1].max() + 1)
     assert len(xs) > 300 and inside.mean() > 0.99
+
+
+def test_a_stretched_template_measures_gaps_on_the_stretched_surface(sphere):
+    # the 0.1 m sphere stretched by (2, 0.5, 1) is the ellipsoid of semi-axes (0.2, 0.05, 0.1) m;
+    # a hand on an axis outside it is nearest to that axis's vertex: 3 cm (x) and 1 cm (y) off
+    tree, pts, normals = sphere
+    axes = np.array([2.0, 0.5, 1.0])
+    pose = CamPose(np.eye(3), np.array([0.0, 0.0, 1.15]), 1.0, axes=axes)
+    for palm, gap_m in (([0.23, 0.0, 1.15], 0.03), ([0.0, 0.06, 1.15], 0.01)):
+        palm = np.array([palm])
+        prior = RayPrior(tree, pts, normals, np.stack([palm, palm + 0.5]), (True, False), size_sigma=10.0)
+        gap, pen = prior.contact_errors(pose, np.ones(1))[0, 0]
+        assert gap == pytest.approx(gap_m, abs=0.002)
+        assert pen == 0.0
+    # the same image 1.15 x nearer and smaller: with a weak size prior the slide along the ray
+    # makes it touch the hand on the x vertex's ray again, keeping the stretch
+    palm = np.array([[0.23, 0.0, 1.15]])
+    prior = RayPrior(tree, pts, normals, np.stack([palm, palm + 0.5]), (True, False), size_sigma=10.0)
+    placed = prior.along_ray(CamPose(np.eye(3), np.array([0.0, 0.0, 1.0]), 1.0, axes=axes))
+    assert np.array_equal(placed.axes, axes)
+    assert placed.s == pytest.approx(1.15, rel=0.01)
+    assert np.allclose(placed.t, [0.0, 0.0, 1.15], atol=0.01)
