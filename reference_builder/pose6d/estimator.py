@@ -567,8 +567,8 @@ def fit_frame(
     # without metric depth the image's grey levels weigh in (``w_photometric``) where the
     # template's texture is the object's: some hypothesis then correlates above
     # ``photometric_min_r``. With another texture the correlation is noise that outvotes the
-    # silhouette (on the perturbed split the wrong hypotheses reached 0.1 to 0.25 against the
-    # right ones' -0.1 to 0.1), so it is left out.
+    # silhouette (on the perturbed split right and wrong hypotheses alike correlate -0.1 to 0.25;
+    # where the feature path solves an exact case, 0.84 to 0.96), so it is left out.
     use_photometric = ray is not None and cfg.w_photometric > 0 and co_f.rgb is not None
     photometric: dict[int, float] = {}  # by id of the pose, like src_of
 
