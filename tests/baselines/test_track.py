@@ -330,9 +330,10 @@ def test_a_failed_episode_is_tracked_again_from_the_same_start(perturbed, retrie
     assert errors["track#1"] != errors["track"]
     np.testing.assert_array_equal(retried.motion.root_pos[0], perturbed.motion.root_pos[0])
     np.testing.assert_array_equal(retried.motion.local_rot[0], perturbed.motion.local_rot[0])
-    # No success among them: the smallest tracking error is returned.
-    if not retried.outcome["success"]:
-        assert errors[retried.outcome["selected"]] == min(errors.values())
+    # No success among them (the first attempt, with the smallest episode error, ends 19 cm off):
+    # the smallest tracking error is returned.
+    assert not retried.outcome["success"]
+    assert errors[retried.outcome["selected"]] == min(errors.values())
 
 
 def test_a_retried_run_resumes_into_the_same_output(bundle, retried, tmp_path):
