@@ -570,12 +570,14 @@ def fit_frame(
     # silhouette (on the perturbed split right and wrong hypotheses alike correlate -0.1 to 0.25;
     # where the feature path solves an exact case, 0.84 to 0.96), so it is left out.
     use_photometric = ray is not None and cfg.w_photometric > 0 and co_f.rgb is not None
-    photometric: dict[int, float] = {}  # by id of the pose, like src_of
+    # by id of the pose, the pose kept with its value: a refined pose that is not kept would
+    # otherwise be freed and its id reused by the next one, which would read its correlation
+    photometric: dict[int, tuple[CamPose, float]] = {}
 
     def grey_r(p: CamPose) -> float:
         if id(p) not in photometric:
-            photometric[id(p)] = _photometric(tpl, p, co_f)
-        return photometric[id(p)]
+            photometric[id(p)] = (p, _photometric(tpl, p, co_f))
+        return photometric[id(p)][1]
 
     if use_photometric:
         use_photometric = max(grey_r(p) for _, p, _ in candidates) > cfg.photometric_min_r
@@ -625,7 +627,7 @@ def fit_frame(
                 scores["refine_iterations"] = res.iterations
     final = _score(tpl, best, co_f, metric, ray)
     if use_photometric:
-        scores["photometric"] = photometric[id(best)]
+        scores["photometric"] = grey_r(best)
     scores.update(iou=final.iou, depth_err=final.depth_err, source=best_src)
     if final.iou < cfg.iou_ok:
         flags.append("low_iou")
