@@ -129,9 +129,9 @@ class PhysicsRun:
 
         bundle = TaskBundle.load(task)
         self.sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
-        self.ref = prepare_reference(bundle.reference, self.sim, bundle.finger_targets if cfg.fingers else None)
+        self.ref = prepare_reference(bundle.reference, self.sim, bundle.finger_targets if cfg.fingers else None, bundle.drive_or_reference)
         self.model, self.data = self.sim.model, mujoco.MjData(self.sim.model)
-        self.base = np.concatenate([self.ref.hinge, self.ref.finger_target], axis=1)
+        self.base = np.concatenate([self.ref.hinge_target, self.ref.finger_target], axis=1)
         self.actuated = np.concatenate([self.sim.hinge_qpos, self.sim.finger_qpos]).astype(np.int64)
         warn = mujoco.mjtWarning
         self.warnings = (warn.mjWARN_BADQPOS, warn.mjWARN_BADQVEL, warn.mjWARN_BADQACC)
@@ -139,7 +139,7 @@ class PhysicsRun:
     def reset(self) -> None:
         d = self.data
         mujoco.mj_resetData(self.model, d)
-        d.qpos[:], d.qvel[:] = self.ref.qpos[0], self.ref.qvel[0]
+        d.qpos[:], d.qvel[:] = self.ref.qpos_drive[0], self.ref.qvel_drive[0]
         d.ctrl[:] = d.qpos[self.actuated]
         mujoco.mj_forward(self.model, d)
 

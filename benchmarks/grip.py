@@ -55,7 +55,8 @@ def bundle_grip_targets(bundle: TaskBundle) -> tuple[np.ndarray, np.ndarray, dic
     """The bundle's own finger start angles and PD targets (T, 42), or None when it has no grip."""
     if bundle.grip is None:
         return None
-    start = hand_rot_to_finger_hinges(bundle.reference.hand_rot_or_relaxed)
+    # The fingers start as the drive has them: touching the object from the palms the PD targets hold.
+    start = hand_rot_to_finger_hinges(bundle.drive_or_reference.hand_rot_or_relaxed)
     target = hand_rot_to_finger_hinges(bundle.grip)
     hands_prov = bundle.provenance.get("fingers", {}).get("hands", {})
     report = {k: f"bundle grip, {v.get('closures', 0)} closures, touching {v.get('fingers_touching', [])}" for k, v in hands_prov.items()}

@@ -8,7 +8,11 @@ reference ends) and ``baselines.track.track`` (the ``--preset``, seed 0), both s
   reference at the reference's last frame (a run that ends early fails);
 * ``CP_ref``: CP (CHOIS's rule) over the frames where the *reference* has hand contact; frames a
   run did not reach count as no contact;
-* ``IV`` against ``IV_kin``, the kinematic reference's own IV (``iv_not_worse`` counts IV <= IV_kin);
+* ``IV`` against ``IV_kin``, the kinematic reference's own IV (``iv_not_worse`` counts IV <= IV_kin),
+  and against ``IV_drive``, the IV of the task's drive (``TaskBundle.drive_or_reference``: a
+  reference built with clear hands shows them 4.5 mm off the object, where IV is 0, and drives
+  them on it, where a touching palm encloses IV's surface voxels as any simulated contact does;
+  ``iv_not_worse_drive``);
 * ``FS`` mm/frame, ``MPJPE`` mm against the reference (over the frames a run reached: both the
   env and the tracker stop where the env's episode terminates, so a run that terminated early
   looks better than it is; ``ok`` says it failed), ``s/sim_s`` wall seconds per simulated second.
@@ -27,7 +31,7 @@ as held only when every seed holds it: the row is the worst seed's, ``seeds_cm``
 object error.
 
 Usage: ``MUJOCO_GL=egl OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/track_suite.py [--tasks A,B] [--preset cpu|test] [--frames N] [--fingers]``
-Ends with ``RESULT tasks=.. success=.. cp_contact_min=.. iv_not_worse=.. fs_mean=.. mpjpe_mm=.. s_per_sim_s=..``
+Ends with ``RESULT tasks=.. success=.. cp_contact_min=.. iv_not_worse=.. iv_not_worse_drive=.. fs_mean=.. mpjpe_mm=.. s_per_sim_s=..``
 (the track figures) followed by the same figures for PD playback, prefixed ``pd_``, and with
 ``--fingers`` those of the fingered body, prefixed ``fingers_`` and ``pd_fingers_``.
 """
@@ -65,7 +69,9 @@ def pd_playback(bundle: TaskBundle, num_frames: int, fingers: bool = False):
     return motion, bool(ok), seconds / (steps / motion.fps)
 
 
-def row(bundle: TaskBundle, motion, success: bool, s_per_sim_s: float, ref_contact: np.ndarray, iv_kin: float, num_frames: int) -> dict:
+def row(
+    bundle: TaskBundle, motion, success: bool, s_per_sim_s: float, ref_contact: np.ndarray, iv_kin: float, iv_drive: float, num_frames: int
+) -> dict:
     scores = score(motion, bundle.object_mesh, reference=bundle.reference)
     _, frames = score_with_frames(motion, bundle.object_mesh)
     contact = np.zeros(num_frames, bool)
@@ -79,6 +85,7 @@ def row(bundle: TaskBundle, motion, success: bool, s_per_sim_s: float, ref_conta
         "CP_ref": cp_ref,
         "IV": scores["IV"]["value"],
         "IV_kin": iv_kin,
+        "IV_drive": iv_drive,
         "FS": scores["FS"]["value"],
         "MPJPE": scores["MPJPE"]["value"],
         "s_per_sim_s": s_per_sim_s,
@@ -92,6 +99,7 @@ def summary(rows: list[dict], prefix: str = "") -> str:
         "success": sum(r["success"] for r in rows),
         "cp_contact_min": f"{min(cps):.1f}" if cps else "nan",
         "iv_not_worse": sum(r["IV"] <= r["IV_kin"] + 1e-9 for r in rows),
+        "iv_not_worse_drive": sum(r["IV"] <= r["IV_drive"] + 1e-9 for r in rows),
         "fs_mean": f"{np.mean([r['FS'] for r in rows]):.3f}",
         "mpjpe_mm": f"{np.mean([r['MPJPE'] for r in rows]):.1f}",
         "s_per_sim_s": f"{np.mean([r['s_per_sim_s'] for r in rows]):.2f}",
@@ -130,7 +138,7 @@ def main() -> None:
     bodies = ([] if args.skip_rigid and args.fingers else [False]) + ([True] if args.fingers else [])
     finger_config = getattr(TrackerConfig, args.preset)(fingers=True, grip_contact=args.grip_contact, grip_noise=args.grip_noise, **guard)
     names = {False: ("track", "pd-playback"), True: ("track+fingers", "pd+fingers")}
-    header = f"{'task':16s} {'method':13s} {'ok':>3s} {'frames':>6s} {'obj_cm':>6s} {'CP_ref%':>7s} {'IV':>7s} {'IV_kin':>7s} {'FS':>6s} {'MPJPE':>6s} {'s/sim_s':>7s} seeds_cm"
+    header = f"{'task':16s} {'method':13s} {'ok':>3s} {'frames':>6s} {'obj_cm':>6s} {'CP_ref%':>7s} {'IV':>7s} {'IV_kin':>7s} {'IV_drv':>7s} {'FS':>6s} {'MPJPE':>6s} {'s/sim_s':>7s} seeds_cm"
     print(header)
     rows: dict[str, list[dict]] = {method: [] for fingers in bodies for method in names[fingers]}
     for name in args.tasks.split(","):
@@ -139,6 +147,7 @@ def main() -> None:
         _, ref_frames = score_with_frames(bundle.reference, bundle.object_mesh)
         ref_contact = ref_frames["contact"][:n] > 0.5
         iv_kin = score(bundle.reference, bundle.object_mesh)["IV"]["value"]
+        iv_drive = iv_kin if bundle.drive is None else score(bundle.drive, bundle.object_mesh)["IV"]["value"]
         for fingers in bodies:
             pd_motion, pd_ok, pd_speed = pd_playback(bundle, n, fingers)
             runs = [
@@ -152,11 +161,11 @@ def main() -> None:
                 (track_name, result.motion, all(r.outcome["success"] for r in runs), result.outcome["s_per_sim_s"], seeds_cm),
                 (pd_name, pd_motion, pd_ok, pd_speed, "-"),
             ):
-                r = row(bundle, motion, ok, speed, ref_contact, iv_kin, n)
+                r = row(bundle, motion, ok, speed, ref_contact, iv_kin, iv_drive, n)
                 rows[method].append(r)
                 print(
                     f"{name:16s} {method:13s} {'yes' if r['success'] else 'no':>3s} {r['frames']:6d} {r['obj_err_cm']:6.1f} {r['CP_ref']:7.1f} "
-                    f"{r['IV']:7.2f} {r['IV_kin']:7.2f} {r['FS']:6.3f} {r['MPJPE']:6.1f} {r['s_per_sim_s']:7.2f} {note}",
+                    f"{r['IV']:7.2f} {r['IV_kin']:7.2f} {r['IV_drive']:7.2f} {r['FS']:6.3f} {r['MPJPE']:6.1f} {r['s_per_sim_s']:7.2f} {note}",
                     flush=True,
                 )
     prefixes = {"track": "", "pd-playback": "pd_", "track+fingers": "fingers_", "pd+fingers": "pd_fingers_"}

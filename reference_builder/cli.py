@@ -44,9 +44,10 @@ def register_build(p: argparse.ArgumentParser) -> None:
     p.add_argument("--uplift-iterations", type=int, default=300)
     p.add_argument("--no-foot-lock", dest="foot_lock", action="store_false")
     p.add_argument(
-        "--clear-hands",
-        action="store_true",
-        help="keep the holding hands 4.5 mm off the object: no IV, weaker grips (BuildConfig.clear_hands)",
+        "--no-clear-hands",
+        dest="clear_hands",
+        action="store_false",
+        help="show the holding palms as placed, on the object, instead of 4.5 mm off it (BuildConfig.clear_hands)",
     )
     p.add_argument("--preview", metavar="PNG", help="write a contact sheet of the milestones with the fitted object outline")
     p.add_argument(
@@ -138,7 +139,10 @@ def register_suite(parser: argparse.ArgumentParser) -> None:
         help="close the fingers of the existing bundles (the palms and fingers stages alone), the rest untouched",
     )
     parser.add_argument(
-        "--clear-hands", action="store_true", help="with --grasps-only: keep the hands 4.5 mm off the object (BuildConfig.clear_hands)"
+        "--no-clear-hands",
+        dest="clear_hands",
+        action="store_false",
+        help="with --grasps-only: show the palms as placed instead of 4.5 mm off the object (BuildConfig.clear_hands)",
     )
 
 

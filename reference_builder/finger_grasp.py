@@ -28,7 +28,6 @@ from scipy.spatial import cKDTree
 
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
-from zerohoi_env.hands import PALM_NORMAL_LOCAL
 
 SAMPLES_PER_SEGMENT = 5
 CURL_STEP = 0.025
@@ -477,11 +476,26 @@ class ReferenceGrasp:
     grip: np.ndarray
     """(T, 30, 4) the squeezed finger PD targets (the same blend)."""
     provenance: dict
+    drive_hand_rot: np.ndarray | None = None
+    """(T, 30, 4) with a separate ``drive``: the contact poses opened only where they enter the
+    object from the drive's wrists (the fingers touching it, where an episode starts); None: the
+    drive is the shown motion, and ``hand_rot`` is this."""
 
 
 def _relative_pose(wrist_pos, wrist_rot, object_pos, object_rot):
     inv = rot.conjugate(wrist_rot)
     return rot.rotate(inv, object_pos - wrist_pos), rot.multiply(inv, object_rot)
+
+
+def _wrist_in_object(motion, body: int, palm_grid: np.ndarray, sdf: MeshDistance):
+    """Per frame of ``motion``: the object's pose in the wrist ``body``'s frame (T, 3), (T, 4), the
+    wrist's pose in the object's (T, 3), (T, 4), and the palm face's least signed distance (T,)."""
+    rel_pos, rel_rot = _relative_pose(motion.joints[:, body], motion.global_rot[:, body], motion.object_pos, motion.object_rot)
+    w_rot = rot.conjugate(rel_rot)
+    w_pos = -rot.rotate(w_rot, rel_pos)
+    palm = w_pos[:, None] + rot.rotate(w_rot[:, None], np.broadcast_to(palm_grid, (len(w_pos), *palm_grid.shape)))
+    palm_sd, _ = sdf(palm.reshape(-1, 3))
+    return rel_pos, rel_rot, w_pos, w_rot, palm_sd.reshape(len(w_pos), -1).min(axis=1)
 
 
 def _palm_face_grid(side: int) -> np.ndarray:
@@ -526,14 +540,24 @@ def finger_clearances(
 
 
 def open_to_clear(
-    sdf: MeshDistance, wrist_pos: np.ndarray, wrist_rot: np.ndarray, angles: np.ndarray, side: int, gap_m: float
+    sdf: MeshDistance,
+    wrist_pos: np.ndarray,
+    wrist_rot: np.ndarray,
+    angles: np.ndarray,
+    side: int,
+    gap_m: float,
+    open_unclearable: bool = True,
 ) -> np.ndarray:
     """Hinge angles (T, 42) with every finger of ``side`` that comes nearer the surface than
     ``gap_m`` on a frame opened (all its hinge angles scaled toward zero, straight and in the palm
     plane, the least that clears, by bisection) on that frame: a closure made at one key frame and
     interpolated along the motion goes through the object where the hand has moved relative to it,
     and a thumb set in opposition can start inside a large object (YogaBallHold's ball). A finger
-    that does not clear even straight (the palm itself too near) is left as it is."""
+    that does not clear even straight (the palm itself too near) is opened to the straight
+    finger's clearance instead (BarbellLift's thumb, wrapped 3.9 mm into the bar, clears 4.35 mm
+    straight beside a palm 4.5 mm off it), or, with ``open_unclearable=False``, left as it is (the
+    pose a simulation starts in: straightened, UmbrellaWalk's handle finger lets go at once); one
+    that is no nearer than straight is left as it is."""
     out = np.array(angles, dtype=np.float64, copy=True)
     clear = finger_clearances(sdf, wrist_pos, wrist_rot, out, side)
     for finger in range(5):
@@ -543,7 +567,12 @@ def open_to_clear(
         dofs = np.flatnonzero(hands.DOF_JOINT // 3 == side * 5 + finger)
         straight = out[bad].copy()
         straight[:, dofs] = 0.0
-        bad = bad[finger_clearances(sdf, wrist_pos[bad], wrist_rot[bad], straight, side, [finger])[:, 0] >= gap_m - 1e-4]
+        at_straight = finger_clearances(sdf, wrist_pos[bad], wrist_rot[bad], straight, side, [finger])[:, 0]
+        target = np.minimum(gap_m, at_straight) - 1e-4
+        keep = clear[bad, finger] < target
+        if not open_unclearable:
+            keep &= at_straight >= gap_m - 1e-4
+        bad, target = bad[keep], target[keep]
         if bad.size == 0:
             continue
         bent = out[np.ix_(bad, dofs)]
@@ -552,7 +581,7 @@ def open_to_clear(
             mid = 0.5 * (lo + hi)
             trial = out[bad].copy()
             trial[:, dofs] = bent * (1.0 - mid)[:, None]
-            ok = finger_clearances(sdf, wrist_pos[bad], wrist_rot[bad], trial, side, [finger])[:, 0] >= gap_m - 1e-4
+            ok = finger_clearances(sdf, wrist_pos[bad], wrist_rot[bad], trial, side, [finger])[:, 0] >= target
             hi, lo = np.where(ok, mid, hi), np.where(ok, lo, mid)
         out[np.ix_(bad, dofs)] = bent * (1.0 - hi)[:, None]
     return out
@@ -566,6 +595,7 @@ def grasp_reference(
     *,
     squeeze_depth_m: float = 0.006,
     clearance_m: float = 0.0,
+    drive=None,
     progress=None,
 ) -> ReferenceGrasp:
     """Close each holding hand's fingers onto the object along a reference motion.
@@ -577,12 +607,15 @@ def grasp_reference(
         key_frames: frames at which to close (the milestones); of them, those where the palm holds
             the object (``CONTACT_GAP_M``) are used, or the middle holding frame when none is.
         squeeze_depth_m: depth of the squeezed PD targets (see :func:`close_hand`).
-        clearance_m: how far the shown pose (``hand_rot``) stays off the surface: the fingers close
-            with the palm moved this far in along its normal (0 for a palm on the surface; with
-            :mod:`reference_builder.clearance`'s palms ``TOUCH_CLEARANCE_M`` off it), touching
-            (:func:`close_hand`'s gap), and the shown pose is opened per frame to the clearance
-            (:func:`open_to_clear`: with 0, no finger goes through the object on any frame); the
-            squeezed PD targets are the touching closure's.
+        clearance_m: how far the shown pose (``hand_rot``) stays off the surface: the closure is
+            opened per frame to it (:func:`open_to_clear`: with 0, no finger goes through the
+            object on any frame); the squeezed PD targets are the touching closure's.
+        drive: the motion whose wrists the body's PD targets follow (the arms as placed, palms on
+            the surface, where :mod:`reference_builder.clearance` shows them clear; default
+            ``motion``). The fingers are closed, and the holding frames found, at its wrists, so
+            that the squeezed targets fit the palm where the PD targets put it: closed at the
+            cleared palm moved back along its normal instead, VolleyballHold's root-held grip
+            dropped the ball at frame 12 of 90 (``benchmarks/grip.py``).
         progress: optional callable(str) told about each closure.
 
     The closure is done in the object's frame (the wrist pose relative to the object) and reused
@@ -592,8 +625,8 @@ def grasp_reference(
     num = motion.num_frames
     relaxed = np.tile(hands.RELAXED_ANGLES_RAD, (num, 1))
     angles, squeeze = relaxed.copy(), relaxed.copy()
+    drive_angles = None if drive is None else relaxed.copy()
     sdf = MeshDistance(object_mesh)
-    joints, grot = motion.joints, motion.global_rot
     prov = {
         "backend": "finger-closure (reference_builder.finger_grasp)",
         "squeeze_depth_m": squeeze_depth_m,
@@ -606,14 +639,11 @@ def grasp_reference(
     for s in sides:
         side = hands.SIDES[s]
         body = hands.WRIST_BODIES[s]
-        rel_pos, rel_rot = _relative_pose(joints[:, body], grot[:, body], motion.object_pos, motion.object_rot)
-        # Wrist pose in the object's frame.
-        w_rot = rot.conjugate(rel_rot)
-        w_pos = -rot.rotate(w_rot, rel_pos)
         grid = _palm_face_grid(s)
-        palm = w_pos[:, None] + rot.rotate(w_rot[:, None], np.broadcast_to(grid, (num, *grid.shape)))
-        palm_sd, _ = sdf(palm.reshape(-1, 3))
-        holding = palm_sd.reshape(num, -1).min(axis=1) < CONTACT_GAP_M
+        shown = _wrist_in_object(motion, body, grid, sdf)
+        driven = shown if drive is None else _wrist_in_object(drive, body, grid, sdf)
+        rel_pos, rel_rot, w_pos, w_rot, palm_sd = driven
+        holding = palm_sd < CONTACT_GAP_M
         name = "left" if s == 0 else "right"
         if not holding.any():
             prov["hands"][name] = {"holding_frames": 0}
@@ -635,12 +665,8 @@ def grasp_reference(
             if match is None:
                 if progress is not None:
                     progress(f"{side} hand, frame {k}")
-                # Closed with the palm on the surface, where the grip's PD targets put it
-                # (zerohoi_env.sim.feedforward's press): from the cleared palm the thumb no longer
-                # reaches around BarbellLift's bar, and the four-finger hook drops it.
-                at = w_pos[k] + clearance_m * rot.rotate(w_rot[k], PALM_NORMAL_LOCAL)
-                local = LocalMeshDistance(object_mesh, at, HAND_REACH_RADIUS_M)
-                match = close_hand(object_mesh, at, w_rot[k], side, squeeze_depth_m=squeeze_depth_m, distance=local)
+                local = LocalMeshDistance(object_mesh, w_pos[k], HAND_REACH_RADIUS_M)
+                match = close_hand(object_mesh, w_pos[k], w_rot[k], side, squeeze_depth_m=squeeze_depth_m, distance=local)
                 closed.append((k, match))
             else:
                 reused.append(k)
@@ -650,8 +676,13 @@ def grasp_reference(
         ks = np.stack([g.squeeze_angles[own] for g in key_grasps])
         weight = _blend_weights(holding, BLEND_FRAMES)[:, None]
         angles[:, own] = (1 - weight) * relaxed[:, own] + weight * _interpolate_keys(np.array(keys), ka, num)
-        near = palm_sd.reshape(num, -1).min(axis=1) < HAND_REACH_RADIUS_M / 2
-        angles[near] = open_to_clear(sdf, w_pos[near], w_rot[near], angles[near], s, clearance_m)
+        if drive_angles is not None:
+            near = driven[4] < HAND_REACH_RADIUS_M / 2
+            drive_angles[:, own] = angles[:, own]
+            drive_angles[near] = open_to_clear(sdf, driven[2][near], driven[3][near], drive_angles[near], s, 0.0, open_unclearable=False)
+        near = shown[4] < HAND_REACH_RADIUS_M / 2
+        # Shown apart from a drive, the pose is only looked at: an unclearable finger opens too.
+        angles[near] = open_to_clear(sdf, shown[2][near], shown[3][near], angles[near], s, clearance_m, open_unclearable=drive is not None)
         squeeze[:, own] = (1 - weight) * relaxed[:, own] + weight * _interpolate_keys(np.array(keys), ks, num)
         idx = np.flatnonzero(holding)
         prov["hands"][name] = {
@@ -664,4 +695,5 @@ def grasp_reference(
             "thumb_opposition": [round(g.thumb_opposition, 2) for g in key_grasps],
             "min_clearance_mm": [round(1000 * float(g.min_clearance_m.min()), 2) for g in key_grasps],
         }
-    return ReferenceGrasp(hands.angles_to_hand_rot(angles), hands.angles_to_hand_rot(squeeze), prov)
+    drive_hand_rot = None if drive_angles is None else hands.angles_to_hand_rot(drive_angles)
+    return ReferenceGrasp(hands.angles_to_hand_rot(angles), hands.angles_to_hand_rot(squeeze), prov, drive_hand_rot)

@@ -76,12 +76,14 @@ class BuildConfig:
     """Close the holding hands' fingers onto the object (``hand_rot`` in the reference, ``grip.npz``)."""
     squeeze_depth_m: float = 0.006
     """How far inside the surface the grip targets put each touching finger (finger_grasp.close_hand)."""
-    clear_hands: bool = False
-    """Keep the holding hands ``zerohoi_env.hands.TOUCH_CLEARANCE_M`` off the object (the palms
-    stage, :mod:`reference_builder.clearance`, and the fingers' shown pose): a reference with no IV,
-    but palms that far off make worse grips in simulation (pd-playback on the built-in suite: 6 of
-    12 against 8; BarbellLift's thumb no longer reaches around the bar), so it is opt-in until the
-    grip's PD targets are decoupled from the shown arms."""
+    clear_hands: bool = True
+    """Show the holding hands ``zerohoi_env.hands.TOUCH_CLEARANCE_M`` off the object (the palms
+    stage, :mod:`reference_builder.clearance`, and the fingers' shown pose): a reference that
+    touches without entering (IV counts the object's surface voxels, whose centres lie up to 4.3 mm
+    outside it, so a palm lying on a face scores about 18 cm^3). The arms as placed, with the palms
+    on the surface, and the fingers touching from them, are the bundle's ``drive`` (the body's PD
+    targets and the episode's start, ``drive.npz``): cleared palms as targets made worse grips in simulation
+    (pd-playback on the built-in suite: 6 of 12 against 8). False shows the palms as placed."""
     finger_keys: str = "middle"
     """Where the fingers are closed: ``"middle"`` once per hand, at its middle holding frame (the
     interpolation keeps each holding wrist fixed relative to the object in the hold window, so one
@@ -456,11 +458,14 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
         sides = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
         return clear_palms(reference, mesh, sides)
 
+    # The arms as placed put the palms on the object, which the grip needs: with clear palms they
+    # stay the body's PD targets (the bundle's drive) while the shown reference keeps clear.
+    pressed = reference
     reference, palms_prov = st.run("palms", palms)
 
     def fingers():
         if not cfg.fingers:
-            return reference, None, {"backend": "none (relaxed hands)"}
+            return reference, None, None, {"backend": "none (relaxed hands)"}
         from reference_builder.finger_grasp import grasp_reference
 
         sides = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
@@ -468,10 +473,18 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
             raise ValueError(f"finger_keys: expected 'middle' or 'milestones', got {cfg.finger_keys!r}")
         keys = frames if cfg.finger_keys == "milestones" else ()
         clearance = hands.TOUCH_CLEARANCE_M if cfg.clear_hands else 0.0
-        g = grasp_reference(reference, mesh, sides, keys, squeeze_depth_m=cfg.squeeze_depth_m, clearance_m=clearance)
-        return reference.replace(hand_rot=g.hand_rot), (g.grip if sides else None), g.provenance
+        g = grasp_reference(
+            reference,
+            mesh,
+            sides,
+            keys,
+            squeeze_depth_m=cfg.squeeze_depth_m,
+            clearance_m=clearance,
+            drive=pressed if cfg.clear_hands else None,
+        )
+        return reference.replace(hand_rot=g.hand_rot), (g.grip if sides else None), g.drive_hand_rot, g.provenance
 
-    reference, grip, fingers_prov = st.run("fingers", fingers)
+    reference, grip, drive_hand_rot, fingers_prov = st.run("fingers", fingers)
 
     def export():
         hulls = objects.convex_decomposition(mesh, max_hulls=cfg.max_hulls)
@@ -529,6 +542,7 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
             symmetry=mesh.metadata.get("symmetry", {"type": "none"}),
             provenance=provenance,
             grip=grip,
+            drive=pressed.replace(hand_rot=drive_hand_rot) if cfg.clear_hands and (labels.left_hand or labels.right_hand) else None,
         )
         return bundle, checks
 

@@ -62,10 +62,11 @@ def build_suite(
     return results
 
 
-def add_grasps(bundle, squeeze_depth_m: float | None = None, key_frames=(), clear_hands: bool = False):
+def add_grasps(bundle, squeeze_depth_m: float | None = None, key_frames=(), clear_hands: bool = True):
     """``bundle`` with its holding hands' fingers closed onto the object and, with ``clear_hands``,
     its palms moved clear of it first (the build's ``palms`` and ``fingers`` stages alone: the arms'
-    rotations and ``hand_rot`` in the reference, ``grip``, ``provenance["palms"]`` and
+    rotations and ``hand_rot`` in the reference, ``grip`` (with ``clear_hands``, the arms as they
+    were and the fingers touching from them in ``drive``: the body's PD targets), ``provenance["palms"]`` and
     ``["fingers"]``; see ``BuildConfig.clear_hands``); the rest of the body and the object motion
     are untouched.
 
@@ -81,12 +82,26 @@ def add_grasps(bundle, squeeze_depth_m: float | None = None, key_frames=(), clea
 
     depth = BuildConfig.squeeze_depth_m if squeeze_depth_m is None else squeeze_depth_m
     sides = tuple(s for s, key in enumerate(("left", "right")) if bundle.hand_contact[key])
-    reference, palms = bundle.reference, {"backend": "none (palms as placed)"}
+    # The arms as placed: a bundle cleared before keeps them as its body targets.
+    placed = bundle.reference.replace(local_rot=bundle.drive_or_reference.local_rot)
+    reference, palms = placed, {"backend": "none (palms as placed)"}
     if clear_hands:
-        reference, palms = clear_palms(bundle.reference, bundle.object_mesh, sides)
+        reference, palms = clear_palms(placed, bundle.object_mesh, sides)
     clearance = TOUCH_CLEARANCE_M if clear_hands else 0.0
-    g = grasp_reference(reference, bundle.object_mesh, sides, key_frames, squeeze_depth_m=depth, clearance_m=clearance)
+    g = grasp_reference(
+        reference,
+        bundle.object_mesh,
+        sides,
+        key_frames,
+        squeeze_depth_m=depth,
+        clearance_m=clearance,
+        drive=placed if clear_hands else None,
+    )
     provenance = {**bundle.provenance, "palms": palms, "fingers": g.provenance}
     return dataclasses.replace(
-        bundle, reference=reference.replace(hand_rot=g.hand_rot), grip=g.grip if sides else None, provenance=provenance
+        bundle,
+        reference=reference.replace(hand_rot=g.hand_rot),
+        grip=g.grip if sides else None,
+        drive=placed.replace(hand_rot=g.drive_hand_rot) if clear_hands and sides else None,
+        provenance=provenance,
     )

@@ -18,6 +18,11 @@ Folder layout::
                      the reference's finger pose pressed a stated depth into the object on the
                      frames a hand holds it (the squeeze that makes friction hold), the reference's
                      own finger pose elsewhere
+    drive.npz        optional: HOIMotion, the reference as the body's PD targets drive it: the
+                     holding arms as placed, palms on the object's surface, and the fingers'
+                     touching closure on them, where the shown reference keeps the hands
+                     ``zerohoi_env.hands.TOUCH_CLEARANCE_M`` off it (its root and object are the
+                     reference's); episodes start in it
     build_log.json   optional: timings, host, versions (not part of the bundle's identity)
 
 Bundles are found in the package's ``zerohoi_env/data/tasks/`` and in every folder listed in
@@ -193,6 +198,11 @@ class TaskBundle:
     provenance: dict[str, Any] = field(default_factory=dict)
     grip: np.ndarray | None = None
     """(T, 30, 4) finger PD targets (``grip.npz``); None: the reference's finger pose."""
+    drive: HOIMotion | None = None
+    """The body's PD targets and episode start (``drive.npz``): the reference with its holding
+    palms on the object and the fingers touching it, where the shown reference keeps them clear
+    (IV counts the surface voxels a touching palm encloses; a grip needs the touch); None: the
+    reference itself."""
 
     def __post_init__(self) -> None:
         self.milestone_frames = np.asarray(self.milestone_frames, dtype=np.int64)
@@ -234,6 +244,23 @@ class TaskBundle:
                 self.reference.replace(hand_rot=self.grip)
             except MotionFormatError as exc:
                 raise TaskFormatError(f"grip.npz: {str(exc).replace('hand_rot: ', '', 1)}") from None
+        if self.drive is not None:
+            self._validate_drive()
+
+    def _validate_drive(self) -> None:
+        d, r = self.drive, self.reference
+        if d.num_frames != r.num_frames or abs(d.fps - r.fps) > 1e-9 or not d.has_rotations:
+            raise TaskFormatError(
+                f"drive.npz: expected {r.num_frames} frames at {r.fps:g} fps with rotations, got {d.num_frames} at {d.fps:g}"
+            )
+        for key in ("root_pos", "object_pos", "object_rot"):
+            if getattr(d, key) is None or not np.allclose(getattr(d, key), getattr(r, key), atol=1e-5):
+                raise TaskFormatError(f"drive.npz: {key} differs from the reference's (the drive moves the body's hinges only)")
+
+    @property
+    def drive_or_reference(self) -> HOIMotion:
+        """The motion the body's PD targets follow and episodes start in: ``drive`` where given, else the reference."""
+        return self.drive if self.drive is not None else self.reference
 
     @property
     def finger_targets(self) -> np.ndarray:
@@ -268,6 +295,7 @@ class TaskBundle:
             "task.json": (json.dumps(self.task_json(), indent=2, sort_keys=True) + "\n").encode(),
             "reference.npz": self.reference.to_bytes(),
             "milestones.npz": self.milestones.to_bytes(),
+            **({"drive.npz": self.drive.to_bytes()} if self.drive is not None else {}),
             "object.obj": _obj_bytes(self.object_mesh),
             **_texture_files(self.object_mesh),
         }
@@ -297,7 +325,9 @@ class TaskBundle:
         path = find_task(path_or_name)
         meta = TaskHeader.read(path).raw
         motions = {}
-        for key in ("reference", "milestones"):
+        for key in ("reference", "milestones", "drive"):
+            if key == "drive" and not (path / "drive.npz").is_file():
+                continue
             try:
                 motions[key] = HOIMotion.load(path / f"{key}.npz")
             except MotionFormatError as exc:
@@ -323,6 +353,7 @@ class TaskBundle:
                 symmetry=obj.get("symmetry", {"type": "none"}),
                 provenance=meta.get("provenance", {}),
                 grip=_read_grip(path / "grip.npz"),
+                drive=motions.get("drive"),
             )
         except TaskFormatError as exc:
             raise TaskFormatError(f"{path}: {exc}") from None

@@ -207,14 +207,15 @@ def squeeze_offsets(
 
 
 def base_targets(sim, ref: ReferenceArrays, bundle: TaskBundle, config: TrackerConfig) -> np.ndarray:
-    """(T, 69) the body's PD targets of the zero action: the reference hinges, plus (with
+    """(T, 69) the body's PD targets of the zero action: the reference hinges (the bundle's grip arms,
+    ``ReferenceArrays.hinge_target``), plus (with
     ``config.feedforward``) the offsets of :mod:`zerohoi_env.sim.feedforward` (with
     ``config.support`` the legs' too), as the v2 env's residual base has them."""
     if not config.feedforward:
-        return ref.hinge
+        return ref.hinge_target
     verts = bundle.reference.object_vertices(bundle.object_mesh.vertices)
     sides = (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right")))
-    return ref.hinge + feedforward_offsets(sim, ref, verts, sides, FeedforwardConfig(support=config.support))
+    return ref.hinge_target + feedforward_offsets(sim, ref, verts, sides, FeedforwardConfig(support=config.support))
 
 
 def build_problem(
@@ -227,7 +228,7 @@ def build_problem(
         raise ValueError(f"sim_config: fingers={sim_config.fingers} but the tracker's config has fingers={config.fingers}")
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], sim_config)
     model, layout = tracking_model(sim)
-    ref = prepare_reference(bundle.reference, sim, bundle.finger_targets if sim_config.fingers else None)
+    ref = prepare_reference(bundle.reference, sim, bundle.finger_targets if sim_config.fingers else None, bundle.drive_or_reference)
     contact = hand_contact_frames(ref, bundle.object_mesh, (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right"))))
     cat = lambda body, obj: np.concatenate([body, obj[:, None]], axis=1)  # noqa: E731
     targets = Targets(
@@ -284,13 +285,14 @@ def _get_state(model, data) -> np.ndarray:
 
 
 def initial_state(problem: Problem, config: TrackerConfig, seed: int, init_noise: float) -> TrackState:
-    """The reference's first frame (root, hinges, finite-difference velocities, object), with
+    """The reference's first frame (root, hinges at their PD targets, ``ReferenceArrays.qpos_drive``;
+    finite-difference velocities, object), with
     seeded Gaussian noise of std ``init_noise`` (rad, rad/s) on the hinges, as the env does."""
     m, ref = problem.model, problem.ref
     rng = np.random.default_rng(seed)
     data = mujoco.MjData(m)
-    data.qpos[:] = ref.qpos[0]
-    data.qvel[:] = ref.qvel[0]
+    data.qpos[:] = ref.qpos_drive[0]
+    data.qvel[:] = ref.qvel_drive[0]
     qadr, dadr = problem.actuated_qpos, problem.actuated_dof
     if init_noise > 0:  # as the env: every PD hinge (the fingers' too)
         data.qpos[qadr] += rng.normal(0.0, init_noise, len(qadr))

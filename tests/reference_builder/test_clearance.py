@@ -107,3 +107,31 @@ def test_fingers_closed_at_one_pose_open_just_enough_where_the_hand_came_closer(
         # Opened, not flattened: each opened finger keeps a part of its flexion (it still wraps).
         assert np.all(opened[t] <= np.maximum(angles[t], 0.0) + 1e-12)
     assert np.abs(opened[1] - angles[1]).max() > 0.05
+
+
+def test_a_finger_that_cannot_clear_straight_opens_to_its_straight_clearance():
+    """The palm face 0.5 mm over a wide box, nearer than the clearance: curled fingers go into the box,
+    and a straight one cannot reach the clearance either; each finger is opened to the straight
+    finger's clearance (measured with trimesh), not left inside."""
+    wrist_pos, wrist_rot = np.array([0.0, 0.0, 1.0]), rot.identity(())
+    box = trimesh.creation.box(extents=(0.4, 0.4, 0.1))
+    box.apply_translation(wrist_pos + [0.0, 0.0, -hands.PALM_FACE_DEPTH_M - 0.0005 - 0.05])
+    curled = np.full((1, hands.NUM_FINGER_DOFS), 0.0)
+    flex = hands.DOF_KIND == "flex"
+    curled[0, flex] = 0.6
+    sdf = MeshDistance(box)
+    pos, quat = wrist_pos[None], wrist_rot[None]
+
+    def depths(angles):
+        a, b, radius = hands.finger_capsules(np.tile(pos[0], (2, 1)), np.tile(quat[0], (2, 1)), hands.angles_to_hand_rot(angles)[0])
+        s = np.linspace(0, 1, 21)
+        pts = a[:15, None] + s[None, :, None] * (b - a)[:15, None]
+        # trimesh: positive inside; per finger (3 capsules), the deepest phalanx surface.
+        d = trimesh.proximity.signed_distance(box, pts.reshape(-1, 3)).reshape(15, -1) + radius[:15, None]
+        return -d.max(axis=1).reshape(5, 3).max(axis=1)  # (5,) clearance of each finger, m
+
+    straight = depths(np.zeros_like(curled))
+    assert straight.max() < TOUCH_CLEARANCE_M - 0.001  # no finger can reach the clearance
+    assert depths(curled).min() < 0.0  # curled, they go in
+    opened = open_to_clear(sdf, pos, quat, curled, 0, TOUCH_CLEARANCE_M)
+    np.testing.assert_allclose(depths(opened), straight, atol=0.0005)

@@ -111,6 +111,54 @@ def test_grip_targets_round_trip_and_leave_bundles_without_them_unchanged(tmp_pa
         TaskBundle.load(tmp_path / "BoxHold")
 
 
+def test_drive_or_reference_round_trip_alone_and_reach_the_env_residual_base(tmp_path):
+    import dataclasses
+
+    import gymnasium as gym
+
+    from zerohoi_env import rotations as rot
+    from zerohoi_env.envs.registration import track_id
+    from zerohoi_env.sim.reference import local_rot_to_hinges
+    from zerohoi_env.skeleton import R_ELBOW
+    from zerohoi_env.tasks import load_task
+
+    bundle = load_task("BoxHold")
+    assert bundle.drive is None and bundle.drive_or_reference is bundle.reference
+    # The drive bends the right elbow 0.2 rad further about its local x axis on every frame.
+    drive = np.array(bundle.reference.local_rot, dtype=np.float64)
+    drive[:, R_ELBOW] = rot.multiply(drive[:, R_ELBOW], rot.from_axis_angle(np.array([0.2, 0.0, 0.0])))
+    pressed = dataclasses.replace(bundle, drive=bundle.reference.replace(local_rot=drive))
+    loaded = TaskBundle.load(pressed.save(tmp_path / "BoxHold"))
+    assert (tmp_path / "BoxHold" / "drive.npz").is_file() and loaded.grip is None
+    np.testing.assert_allclose(loaded.drive_or_reference.local_rot, drive, atol=1e-6)
+    assert loaded.content_hash() == pressed.content_hash() != bundle.content_hash()
+
+    def base(b):
+        env = gym.make(track_id(0), task=b).unwrapped  # v0: the residual base without feedforward
+        env.reset(seed=0)
+        return env._base[:, :69].copy(), env.ref.hinge.copy(), env.data.qpos[env.sim.hinge_qpos].copy()
+
+    base0, shown0, start0 = base(bundle)
+    base1, shown1, start1 = base(loaded)
+    np.testing.assert_allclose(shown1, shown0, atol=1e-6)  # the observed reference is the shown one
+    # Hinge columns of the right elbow (body R_ELBOW: columns 3 (R_ELBOW - 1) .. + 3), moved by the
+    # drive's Euler angles, and nothing else.
+    cols = slice(3 * (R_ELBOW - 1), 3 * R_ELBOW)
+    want = local_rot_to_hinges(drive)[:, cols] - local_rot_to_hinges(bundle.reference.local_rot)[:, cols]
+    np.testing.assert_allclose((base1 - base0)[:, cols], want, atol=1e-5)
+    others = np.ones(69, bool)
+    others[cols] = False
+    np.testing.assert_allclose((base1 - base0)[:, others], 0.0, atol=1e-5)
+    # The episode starts in the driven pose (the elbow bent as the targets have it), not the shown one.
+    np.testing.assert_allclose(start0, shown0[0], atol=1e-9)
+    np.testing.assert_allclose(start1[cols] - shown1[0, cols], want[0], atol=1e-5)
+    np.testing.assert_allclose(start1[others], shown1[0, others], atol=1e-9)
+    with pytest.raises(TaskFormatError, match="drive.npz: expected 90 frames"):
+        dataclasses.replace(bundle, drive=bundle.reference.slice(0, 20))
+    with pytest.raises(TaskFormatError, match="drive.npz: object_pos differs"):
+        dataclasses.replace(bundle, drive=bundle.reference.replace(object_pos=bundle.reference.object_pos + 0.01))
+
+
 def _textured(bundle):
     """The bundle with a UV texture on its object: a 3 x 5 image, UVs from each corner's x, y."""
     from zerohoi_env import objects

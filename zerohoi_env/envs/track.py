@@ -67,7 +67,8 @@ class HOITrackEnv(gym.Env):
     **Action** ``Box(-1, 1, (69,))``: one value per hinge, bodies 1..23 (SMPL order) x (x, y, z)
     intrinsic Euler axes, mapped to the position actuators' targets each 30 Hz step:
 
-    * ``action_mode="residual"`` (default): target = reference hinge angles of the next frame
+    * ``action_mode="residual"`` (default): target = the body's PD-target hinge angles of the next
+      frame (the reference's, or a bundle's ``drive``: :attr:`~zerohoi_env.tasks.TaskBundle.drive_or_reference`)
       (v1: plus the feedforward offsets of :mod:`zerohoi_env.sim.feedforward`, ``feedforward``)
       + ``residual_scale_rad`` (0.5) * a. The zero action plays the reference back through the
       PD controllers (the ``pd-playback`` baseline), which gives PPO a sensible starting policy;
@@ -126,8 +127,9 @@ class HOITrackEnv(gym.Env):
     ``frame``, ``sim_unstable`` and ``termination``.
 
     **Episode**: starts at the reference's first frame (root, hinge angles, finite-difference
-    velocities, object pose), as the paper does; ``random_start=True`` starts at a uniformly drawn
-    frame instead. ``init_noise`` > 0 adds seeded Gaussian noise (std ``init_noise`` in rad and
+    velocities, object pose), as the paper does, with the hinges and fingers as a bundle's
+    ``drive`` has them (``ReferenceArrays.qpos_drive``: on the object, where the shown reference
+    keeps the hands clear); ``random_start=True`` starts at a uniformly drawn frame instead. ``init_noise`` > 0 adds seeded Gaussian noise (std ``init_noise`` in rad and
     rad/s) to the initial hinge angles and velocities. It terminates when
 
     * ``unstable``: MuJoCo flags a bad position, velocity or acceleration, or |qacc| > 1e6 (``info["sim_unstable"]``);
@@ -218,7 +220,9 @@ class HOITrackEnv(gym.Env):
         self.sim = build_task_model(self.bundle.collision, self.bundle.object_mesh, self.reference.object_pos[0], self.sim_config)
         self.model = self.sim.model
         self.data = mujoco.MjData(self.model)
-        self.ref = prepare_reference(self.reference, self.sim, self.bundle.finger_targets if self.sim_config.fingers else None)
+        self.ref = prepare_reference(
+            self.reference, self.sim, self.bundle.finger_targets if self.sim_config.fingers else None, self.bundle.drive_or_reference
+        )
         self.labels = rw.ContactLabels.from_lists(self.bundle.contact, self.bundle.separate)
         self.metadata = dict(self.metadata, render_fps=self.ref.fps)
 
@@ -285,7 +289,7 @@ class HOITrackEnv(gym.Env):
         self.feedforward = feedforward
         # The observation's targets are the reference pose; the residual base holds the PD
         # targets: the fingers' squeezed grip (the bundle's finger targets), the body's feedforward.
-        base = np.concatenate([ref.hinge, ref.finger_target], axis=1)
+        base = np.concatenate([ref.hinge_target, ref.finger_target], axis=1)
         if feedforward is not None:
             hand_contact = (self.bundle.hand_contact["left"], self.bundle.hand_contact["right"])
             verts = self.reference.object_vertices(self.bundle.object_mesh.vertices)
@@ -313,8 +317,8 @@ class HOITrackEnv(gym.Env):
         m, d, ref = self.model, self.data, self.ref
         start = int(self.np_random.integers(0, self._last)) if self.random_start else 0
         mujoco.mj_resetData(m, d)
-        d.qpos[:] = ref.qpos[start]
-        d.qvel[:] = ref.qvel[start]
+        d.qpos[:] = ref.qpos_drive[start]
+        d.qvel[:] = ref.qvel_drive[start]
         if self.init_noise > 0:
             d.qpos[self._hinge_qpos] += self.np_random.normal(0.0, self.init_noise, self.num_actuated)
             d.qvel[self._hinge_dof] += self.np_random.normal(0.0, self.init_noise, self.num_actuated)

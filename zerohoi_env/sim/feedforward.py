@@ -5,7 +5,8 @@ lags and sags: it damps the absolute velocity (a lag of ``kd / kp`` = 0.1 s time
 at a wrist moving 0.5 m/s), it gives no torque until the arm has sagged under its own weight and
 the object's, and its palms touch a held object without pressing it. Three offsets, each the
 exact torque a term needs divided by ``kp``, all evaluated on the reference's own states, so they
-form one (T, nb) table computed once per task:
+form one (T, nb) table computed once per task (on the drive's states, ``ReferenceArrays.qpos_drive`` and ``qvel_drive``:
+the palms where the PD targets put them):
 
 * velocity lead ``(kd / kp) qdot_ref`` (central differences), which cancels the damping lag
   (``kd`` the actuator's ``kv`` or the hinge's damping, :attr:`SimConfig.pd_damping`);
@@ -80,7 +81,7 @@ def feedforward_offsets(
     m = sim.model
     nb = sim.hinge_qpos.size
     kp = m.actuator_gainprm[:nb, 0]
-    qvel = central_velocity(ref.qvel)
+    qvel = central_velocity(ref.qvel_drive)
     out = np.zeros((ref.num_frames, nb))
     if cfg.velocity_lead:
         # The PD damping sits in the actuator (kv) or, with SimConfig.pd_damping="joint", in the
@@ -93,7 +94,7 @@ def feedforward_offsets(
     groups = [body_group(m.joint(m.dof_jntid[i]).name.rsplit("_", 1)[0]) for i in sim.hinge_dof]
     driven = np.array([cfg.support or g in cfg.inverse_dynamics_groups for g in groups])
     support = Support(sim) if cfg.support and cfg.inverse_dynamics else None
-    qacc = central_acceleration(ref.qvel, ref.fps)
+    qacc = central_acceleration(ref.qvel_drive, ref.fps)
     wrists = list(hands.WRIST_BODIES)
     active = grip_frames(palm_face_centres(ref.body_pos[:, wrists], ref.body_quat[:, wrists]), object_vertices_m, hand_contact)
     grip = GripController(sim, active, carry_load_n(sim.object_mass_kg, ref.object_pos, ref.fps), cfg.grip)
@@ -104,7 +105,7 @@ def feedforward_offsets(
     m.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_DAMPER
     try:
         for t in range(ref.num_frames):
-            d.qpos[:] = ref.qpos[t]
+            d.qpos[:] = ref.qpos_drive[t]
             d.qvel[:] = qvel[t]
             d.qacc[:] = qacc[t]
             mujoco.mj_inverse(m, d)

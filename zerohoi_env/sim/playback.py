@@ -47,17 +47,17 @@ def root_held_playback(
     the arm's own tracking error. ``body_err``, a (T,) array, receives the mean distance in metres
     of the 24 body frames from the reference's (MPJPE).
 
-    The body's PD targets are the reference hinges plus :func:`feedforward_offsets` (velocity lead,
+    The body's PD targets are the reference hinges (the bundle's grip arms where it has them) plus :func:`feedforward_offsets` (velocity lead,
     arm inverse dynamics, grip forces; ``ff`` turns each off)."""
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
-    ref = prepare_reference(bundle.reference, sim)
+    ref = prepare_reference(bundle.reference, sim, drive=bundle.drive_or_reference)
     r = bundle.reference
     hand_contact = (bundle.hand_contact["left"], bundle.hand_contact["right"])
-    targets = ref.hinge + feedforward_offsets(sim, ref, r.object_vertices(bundle.object_mesh.vertices), hand_contact, ff)
+    targets = ref.hinge_target + feedforward_offsets(sim, ref, r.object_vertices(bundle.object_mesh.vertices), hand_contact, ff)
     m, d = sim.model, mujoco.MjData(sim.model)
     m.dof_armature[sim.root_dof] = ROOT_HOLD_ARMATURE
-    d.qpos[:] = ref.qpos[0]
-    d.qvel[:] = ref.qvel[0]
+    d.qpos[:] = ref.qpos_drive[0]
+    d.qvel[:] = ref.qvel_drive[0]
     nb = sim.hinge_qpos.size
     if cfg.fingers:
         d.qpos[sim.finger_qpos] = finger_start[0]

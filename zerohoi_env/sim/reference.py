@@ -35,6 +35,20 @@ def local_rot_to_hinges(local_rot: np.ndarray) -> np.ndarray:
     return np.unwrap(euler, axis=0)
 
 
+def _differences(m: mujoco.MjModel, qpos: np.ndarray, fps: float) -> np.ndarray:
+    """(T, nv) forward differences of (T, nq) positions times ``fps`` (the last repeats the one before)."""
+    qvel = np.zeros((len(qpos), m.nv))
+    for t in range(len(qpos) - 1):
+        mujoco.mj_differentiatePos(m, qvel[t], 1.0 / fps, qpos[t], qpos[t + 1])
+    qvel[-1] = qvel[-2]
+    return qvel
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    """Angles (rad) wrapped into [-pi, pi): each target stays on its reference angle's branch."""
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+
+
 def hinges_to_local_rot(root_quat: np.ndarray, hinge: np.ndarray) -> np.ndarray:
     """(T, 4) root orientations and (T, 69) hinge angles -> (T, 24, 4) local rotations."""
     from scipy.spatial.transform import Rotation
@@ -79,17 +93,31 @@ class ReferenceArrays:
     """(T, 42) the reference's finger hinge angles ((T, 0) for a model without fingers)."""
     finger_target: np.ndarray
     """(T, 42) the finger PD targets (a bundle's grip where given, else ``finger``)."""
+    hinge_target: np.ndarray
+    """(T, 69) the body's PD targets before feedforward (a bundle's grip arms where given, else ``hinge``)."""
+    qpos_drive: np.ndarray
+    """(T, nq) the drive's states: ``qpos`` with the hinges (and fingers) of the drive. Episodes
+    start in them, so that hands shown clear of the object start on it, where the PD targets hold
+    them, and the feedforward is evaluated on them."""
+    qvel_drive: np.ndarray
+    """(T, nv) their forward differences (as ``qvel``): the palm clearance moves an arm on the
+    frames that need it, whose own differences are not the motion the PD targets drive."""
 
     @property
     def num_frames(self) -> int:
         return self.hinge.shape[0]
 
 
-def prepare_reference(motion: HOIMotion, sim: SimModel, finger_targets: np.ndarray | None = None) -> ReferenceArrays:
+def prepare_reference(
+    motion: HOIMotion, sim: SimModel, finger_targets: np.ndarray | None = None, drive: HOIMotion | None = None
+) -> ReferenceArrays:
     """Precompute every per-frame reference quantity of ``motion`` for the model ``sim``.
 
     ``finger_targets`` (T, 30, 4), for a fingered model: the finger PD targets (a bundle's
     :attr:`~zerohoi_env.tasks.TaskBundle.finger_targets`); default the motion's own finger pose.
+    ``drive``: the motion whose hinges are the body's PD targets and whose pose (body hinges and
+    fingers) episodes start in (a bundle's :attr:`~zerohoi_env.tasks.TaskBundle.drive_or_reference`);
+    default ``motion`` itself.
     """
     if not motion.has_rotations or not motion.has_object:
         raise ValueError("motion: the tracking reference needs body rotations and an object pose")
@@ -118,10 +146,13 @@ def prepare_reference(motion: HOIMotion, sim: SimModel, finger_targets: np.ndarr
         finger = hand_rot_to_finger_hinges(motion.hand_rot_or_relaxed)
         finger_target = finger if finger_targets is None else hand_rot_to_finger_hinges(finger_targets)
         qpos[:, sim.finger_qpos] = finger
-    qvel = np.zeros((num, m.nv))
-    for t in range(num - 1):
-        mujoco.mj_differentiatePos(m, qvel[t], 1.0 / fps, qpos[t], qpos[t + 1])
-    qvel[-1] = qvel[-2]
+    hinge_target = hinge if drive is None else hinge + _wrap(local_rot_to_hinges(drive.local_rot) - hinge)
+    qpos_drive = qpos.copy()
+    qpos_drive[:, sim.hinge_qpos] = hinge_target
+    if drive is not None and sim.finger_qpos.size:
+        qpos_drive[:, sim.finger_qpos] = hand_rot_to_finger_hinges(drive.hand_rot_or_relaxed)
+    qvel = _differences(m, qpos, fps)
+    qvel_drive = qvel if drive is None else _differences(m, qpos_drive, fps)
 
     return ReferenceArrays(
         fps=fps,
@@ -140,4 +171,7 @@ def prepare_reference(motion: HOIMotion, sim: SimModel, finger_targets: np.ndarr
         object_angvel=angular_velocity(object_quat, fps),
         finger=finger,
         finger_target=finger_target,
+        hinge_target=hinge_target,
+        qpos_drive=qpos_drive,
+        qvel_drive=qvel_drive,
     )
