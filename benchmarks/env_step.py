@@ -129,7 +129,7 @@ class PhysicsRun:
 
         bundle = TaskBundle.load(task)
         self.sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
-        self.ref = prepare_reference(bundle.reference, self.sim, bundle.finger_targets if cfg.fingers else None, bundle.drive_or_reference)
+        self.ref = prepare_reference(bundle.reference, self.sim, bundle.finger_targets if cfg.fingers else None, bundle.drive)
         self.model, self.data = self.sim.model, mujoco.MjData(self.sim.model)
         self.base = np.concatenate([self.ref.hinge_target, self.ref.finger_target], axis=1)
         self.actuated = np.concatenate([self.sim.hinge_qpos, self.sim.finger_qpos]).astype(np.int64)

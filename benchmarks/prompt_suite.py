@@ -3,7 +3,8 @@ with simple kinematic predicates of its primitive; print the share that build an
 refusals with their reasons, and a ``RESULT`` line.
 
 Builds use small settings (3 milestones, 96 px renders, 40 uplift iterations, 3 cm remesh, the
-renderer's object pose, relaxed fingers): this checks what the prompt turns into, not image quality;
+renderer's object pose; the fingers closed onto the object and the hands shown clear of it, as by
+default, since IV is scored on them): this checks what the prompt turns into, not image quality;
 ``--full`` builds with the defaults instead (to time a real build: the RESULT line's median).
 
     python benchmarks/prompt_suite.py [--quick] [--match REGEX] [--full] [--file PROMPTS] [--vocab auto|lexicon|embedding]
@@ -24,7 +25,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 
 
-SMALL = dict(milestones=3, image_size=96, uplift_iterations=40, max_edge_m=0.03, pose6d="gt", progress=False, fingers=False)
+SMALL = dict(milestones=3, image_size=96, uplift_iterations=40, max_edge_m=0.03, pose6d="gt", progress=False)
 
 
 def read_prompts(path: Path) -> list[tuple[str, dict]]:

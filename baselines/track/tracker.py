@@ -228,7 +228,7 @@ def build_problem(
         raise ValueError(f"sim_config: fingers={sim_config.fingers} but the tracker's config has fingers={config.fingers}")
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], sim_config)
     model, layout = tracking_model(sim)
-    ref = prepare_reference(bundle.reference, sim, bundle.finger_targets if sim_config.fingers else None, bundle.drive_or_reference)
+    ref = prepare_reference(bundle.reference, sim, bundle.finger_targets if sim_config.fingers else None, bundle.drive)
     contact = hand_contact_frames(ref, bundle.object_mesh, (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right"))))
     cat = lambda body, obj: np.concatenate([body, obj[:, None]], axis=1)  # noqa: E731
     targets = Targets(

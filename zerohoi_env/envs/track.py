@@ -221,7 +221,7 @@ class HOITrackEnv(gym.Env):
         self.model = self.sim.model
         self.data = mujoco.MjData(self.model)
         self.ref = prepare_reference(
-            self.reference, self.sim, self.bundle.finger_targets if self.sim_config.fingers else None, self.bundle.drive_or_reference
+            self.reference, self.sim, self.bundle.finger_targets if self.sim_config.fingers else None, self.bundle.drive
         )
         self.labels = rw.ContactLabels.from_lists(self.bundle.contact, self.bundle.separate)
         self.metadata = dict(self.metadata, render_fps=self.ref.fps)

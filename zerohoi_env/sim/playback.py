@@ -50,7 +50,7 @@ def root_held_playback(
     The body's PD targets are the reference hinges (the bundle's grip arms where it has them) plus :func:`feedforward_offsets` (velocity lead,
     arm inverse dynamics, grip forces; ``ff`` turns each off)."""
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
-    ref = prepare_reference(bundle.reference, sim, drive=bundle.drive_or_reference)
+    ref = prepare_reference(bundle.reference, sim, drive=bundle.drive)
     r = bundle.reference
     hand_contact = (bundle.hand_contact["left"], bundle.hand_contact["right"])
     targets = ref.hinge_target + feedforward_offsets(sim, ref, r.object_vertices(bundle.object_mesh.vertices), hand_contact, ff)

@@ -116,8 +116,7 @@ def prepare_reference(
     ``finger_targets`` (T, 30, 4), for a fingered model: the finger PD targets (a bundle's
     :attr:`~zerohoi_env.tasks.TaskBundle.finger_targets`); default the motion's own finger pose.
     ``drive``: the motion whose hinges are the body's PD targets and whose pose (body hinges and
-    fingers) episodes start in (a bundle's :attr:`~zerohoi_env.tasks.TaskBundle.drive_or_reference`);
-    default ``motion`` itself.
+    fingers) episodes start in (a bundle's ``drive``); None: ``motion`` itself, exactly.
     """
     if not motion.has_rotations or not motion.has_object:
         raise ValueError("motion: the tracking reference needs body rotations and an object pose")

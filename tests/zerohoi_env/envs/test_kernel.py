@@ -32,9 +32,14 @@ def actuated_qpos_dof(env: HOITrackEnv) -> tuple[np.ndarray, np.ndarray]:
 
 
 def reference_targets(env: HOITrackEnv) -> np.ndarray:
-    """(T, n) PD targets of the actuated hinges: the body's reference angles, then the fingers'
-    targets (the bundle's squeezed grip)."""
-    return np.concatenate([env.ref.hinge, env.ref.finger_target], axis=1)
+    """(T, n) PD targets of the actuated hinges: the body's angles in the bundle's drive (the arms
+    that put the palms on the object; the reference's own without one), on the branch of the
+    reference's, then the fingers' targets (the bundle's squeezed grip)."""
+    from zerohoi_env.sim.reference import local_rot_to_hinges
+
+    shown = env.ref.hinge
+    drive = local_rot_to_hinges(env.bundle.drive_or_reference.local_rot)
+    return np.concatenate([shown + (drive - shown + np.pi) % (2 * np.pi) - np.pi, env.ref.finger_target], axis=1)
 
 
 def reference_angles(env: HOITrackEnv) -> np.ndarray:
