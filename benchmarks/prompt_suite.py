@@ -1,6 +1,6 @@
 """Build every prompt of ``benchmarks/prompts.txt`` (or a ``--quick`` subset) and check each bundle
-with simple kinematic predicates of its primitive; print the share that build and pass, the
-refusals with their reasons, and a ``RESULT`` line.
+with simple kinematic predicates of its primitive and its reference IV (<= 5 cm^3 a frame); print
+the share that build and pass, the refusals with their reasons, and a ``RESULT`` line.
 
 Builds use small settings (3 milestones, 96 px renders, 40 uplift iterations, 3 cm remesh, the
 renderer's object pose; the fingers closed onto the object and the hands shown clear of it, as by
@@ -71,11 +71,13 @@ def _surface_below_m(mesh, pos, q, point) -> float:
     return float((rot.rotate(q, locs[0]) + pos)[2])
 
 
+IV_LIMIT_CM3 = 5.0
+"""Issue 16's bound on the reference's IV (cm^3 a frame), part of every prompt's pass."""
+
+
 def reference_iv_cm3(bundle) -> float:
-    """The reference's hand-object IV (metrics.iv, relaxed hands), cm^3. Reported, not a pass
-    criterion: the two-handed palm holds of ``grasp.py`` press the palm face 3 mm into the surface on
-    purpose (issue 13: PD tracking then squeezes the object), which puts tens of cm^3 of surface
-    voxels of a flat face inside the palm box, against issue 16's 5 cm^3."""
+    """The reference's hand-object IV (``metrics.iv``, the v2 hands with the reference's fingers),
+    cm^3 a frame: the shown hands, 4.5 mm off the surface by default (``BuildConfig.clear_hands``)."""
     from metrics.iv import interpenetration_volume
 
     if not (bundle.hand_contact["left"] or bundle.hand_contact["right"]):
@@ -89,7 +91,8 @@ def predicates(bundle) -> dict[str, bool]:
     frames, and per primitive (from the floor: the object starts within 3 cm of the floor and ends
     >= 0.5 m higher while the pelvis dips >= 0.25 m; push: the object moves >= 0.5 m along the
     facing direction on the floor; carry: both feet step and the object stays within 10 cm of the
-    hands; ...). Reference IV is measured apart (:func:`reference_iv_cm3`)."""
+    hands; ...). With them, every prompt's pass needs reference IV <= ``IV_LIMIT_CM3``
+    (:func:`reference_iv_cm3`)."""
     from metrics.cp import hand_vertex_distance
     from zerohoi_env import rotations as rot
 
@@ -195,9 +198,9 @@ def main(argv=None) -> int:
                 continue
             built += 1
             seconds.append(time.perf_counter() - t0)
-            preds = predicates(res.bundle)
             iv = reference_iv_cm3(res.bundle)
-            iv_ok += iv <= 5.0
+            iv_ok += iv <= IV_LIMIT_CM3
+            preds = {**predicates(res.bundle), "reference_iv_le_5cm3": bool(iv <= IV_LIMIT_CM3)}
             ok = all(preds.values())
             passed += ok
             if not ok:
