@@ -158,6 +158,10 @@ def predicates(bundle) -> dict[str, bool]:
         seat_z = _surface_below_m(bundle.object_mesh, ref.object_pos[-1], ref.object_rot[-1], ref.root_pos[-1])
         out["pelvis_lowers_20cm"] = ref.root_pos[-1, 2] < ref.root_pos[0, 2] - 0.2
         out["pelvis_on_the_seat"] = 0.0 < ref.root_pos[-1, 2] - seat_z < 0.3
+    if prim == "stand_up":
+        seat_z = _surface_below_m(bundle.object_mesh, ref.object_pos[0], ref.object_rot[0], ref.root_pos[0])
+        out["starts_on_the_seat"] = 0.0 < ref.root_pos[0, 2] - seat_z < 0.3
+        out["pelvis_rises_20cm"] = ref.root_pos[-1, 2] > ref.root_pos[0, 2] + 0.2
     return out
 
 

@@ -70,7 +70,10 @@ _DEFAULT_HANDS: dict[str, str] = {
     "wave": "right",
     "walk": "right",
     "sit": "none",
+    "stand_up": "none",
 }
+SEATED_ACTIONS = ("sit", "stand_up")
+"""Actions whose pelvis rests on the object (sitting down on it, standing up from it)."""
 _CATEGORY_HANDS: dict[str, str] = {"umbrella": "right", "microphone": "right", "flag": "right"}
 _PRONE = ("Head", "Chest", "Torso", "Pelvis", "L_Knee", "R_Knee")
 
@@ -85,7 +88,7 @@ class RuleLabeller:
 
     def labels(self, parsed: ParsedPrompt) -> ContactLabels:
         hands = parsed.hands or _CATEGORY_HANDS.get(parsed.category) or _DEFAULT_HANDS.get(parsed.action, "both")
-        if parsed.action == "sit" and parsed.hands is None:
+        if parsed.action in SEATED_ACTIONS and parsed.hands is None:
             hands = "none"
         left = hands in ("left", "both")
         right = hands in ("right", "both")
@@ -95,7 +98,7 @@ class RuleLabeller:
         if right:
             contact.append("R_Wrist")
         separate: list[str] = []
-        if parsed.action == "sit":
+        if parsed.action in SEATED_ACTIONS:
             contact.append("Pelvis")
             separate += ["Head", "Chest", "L_Toe", "R_Toe", "L_Ankle", "R_Ankle"]
             if not left:

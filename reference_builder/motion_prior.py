@@ -38,9 +38,9 @@ def primitive_for(action: str, category: str, modifiers=()) -> str:
     if "from_floor" in modifiers and action in primitives.FROM_FLOOR:
         return primitives.FROM_FLOOR[action]
     name = primitives.ACTION_PRIMITIVE[action]
-    if name == "sit_down" and grasp.grasp_spec(category).seat is None:
+    if name in ("sit_down", "stand_up") and grasp.grasp_spec(category).seat is None:
         raise primitives.PrimitiveError(
-            f"cannot sit on a {category.replace('_', ' ')}: it has no seat; seats: "
+            f"cannot {'sit on' if name == 'sit_down' else 'stand up from'} a {category.replace('_', ' ')}: it has no seat; seats: "
             + ", ".join(c for c, g in grasp.GRASPS.items() if g.seat is not None)
         )
     return name

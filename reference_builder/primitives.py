@@ -14,7 +14,7 @@ details (sway phase and amplitude), so the same seed gives the same motion.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -810,6 +810,7 @@ PRIMITIVES: dict[str, tuple[str, PrimitiveFn, float]] = {
     "walk_hold": ("walk", _walk_hold, 4.0),
     "carry": ("walk", _front_hold, 4.0),
     "sit_down": ("sit", _sit_support, 3.5),
+    "stand_up": ("rise", _sit_support, 3.5),
     "lift": ("stand", _lift, 3.5),
     "raise_overhead": ("stand", _raise, 4.0),
     "strum_guitar": ("stand", _strum, 3.0),
@@ -829,6 +830,7 @@ PRIMITIVES: dict[str, tuple[str, PrimitiveFn, float]] = {
 
 ACTION_PRIMITIVE: dict[str, str] = {
     "sit": "sit_down",
+    "stand_up": "stand_up",
     "raise": "raise_overhead",
     "lift": "lift",
     "play": "strum_guitar",
@@ -868,6 +870,16 @@ def sitting_plan(times: np.ndarray, rng: np.random.Generator, seat_top_m: float,
     return plan
 
 
+def rising_plan(times: np.ndarray, rng: np.random.Generator, seat_top_m: float, seat_x_m: float) -> BodyPlan:
+    """Sit, lean forward over the feet, rise to standing: :func:`sitting_plan` run backwards in
+    time (every per-frame target reversed), as standing up retraces sitting down."""
+    plan = sitting_plan(times, rng, seat_top_m, seat_x_m)
+    reverse = {f: getattr(plan, f)[::-1].copy() for f in ("pelvis", "lean_rad", "feet", "arm_swing_rad", "head_pitch_rad")}
+    if plan.hip_pitch_rad is not None:
+        reverse["hip_pitch_rad"] = plan.hip_pitch_rad[::-1].copy()
+    return replace(plan, **reverse)
+
+
 def generate(
     name: str,
     category: str,
@@ -902,14 +914,14 @@ def generate(
         sign = 1.0 if body == "push" else -1.0
         plan = walking_plan(times, rng, speed_m_s=0.5 * sign * speed_m_s)
         params["speed_m_s"] = 0.5 * sign * speed_m_s
-    elif body == "sit":
+    elif body in ("sit", "rise"):
         spec = grasp.grasp_spec(category)
         if spec.seat is None:
             raise PrimitiveError(
-                f"a {category} is not a seat; sit_down needs one of: {', '.join(c for c, g in grasp.GRASPS.items() if g.seat is not None)}"
+                f"a {category} is not a seat; {name} needs one of: {', '.join(c for c, g in grasp.GRASPS.items() if g.seat is not None)}"
             )
         seat_top = float(ctx.local(spec.seat)[2] + 0.5 * size[2])
-        plan = sitting_plan(times, rng, seat_top_m=seat_top, seat_x_m=-0.30)
+        plan = (sitting_plan if body == "sit" else rising_plan)(times, rng, seat_top_m=seat_top, seat_x_m=-0.30)
         params["seat_height_m"] = seat_top
     else:
         plan = standing_plan(times, rng)
@@ -920,7 +932,8 @@ def generate(
         spec = grasp.grasp_spec(category)
         seat_local = ctx.local(spec.seat)
         q = rot.identity((num,))
-        seat_world = np.array([plan.pelvis[-1, 0] - 0.03, 0.0, seat_local[2] + 0.5 * size[2]])
+        seated = 0 if body == "rise" else -1
+        seat_world = np.array([plan.pelvis[seated, 0] - 0.03, 0.0, seat_local[2] + 0.5 * size[2]])
         object_pos = pose_from_anchor(np.broadcast_to(seat_world, (num, 3)), seat_local, q)
         object_rot = q
         for side in (0, 1):

@@ -68,6 +68,13 @@ OBJECT_PHRASES: dict[str, str] = {
 }
 
 ACTION_WORDS: dict[str, str] = {
+    "stands up": "stand_up",
+    "standing up": "stand_up",
+    "stand up": "stand_up",
+    "gets up": "stand_up",
+    "getting up": "stand_up",
+    "get up": "stand_up",
+    "rises from": "stand_up",
     "sits down": "sit",
     "sitting down": "sit",
     "sit down": "sit",
@@ -165,6 +172,7 @@ ACTION_WORDS: dict[str, str] = {
 
 ACTIONS: tuple[str, ...] = (
     "sit",
+    "stand_up",
     "kick",
     "throw",
     "drink",

@@ -92,6 +92,19 @@ def test_sitting_primitive_puts_the_pelvis_on_the_seat():
     assert metrics.foot_sliding(m.joints, 30.0) < 1e-6
 
 
+def test_standing_up_retraces_sitting_down_from_the_seat():
+    """The pelvis starts on the chair's seat (0.45 m) and rises to standing; the whole body path is
+    sitting down's, frame for frame backwards, with the chair in the same place on the floor."""
+    chair = make_template("chair", max_edge_m=0.05)
+    down, up = (_run(name, "chair", False, False, chair) for name in ("sit_down", "stand_up"))
+    assert up.joints[0, 0, 2] == pytest.approx(0.45 + primitives.SEAT_DEPTH_BELOW_PELVIS_M, abs=1e-6)
+    assert up.joints[-1, 0, 2] > up.joints[0, 0, 2] + 0.3
+    np.testing.assert_allclose(up.joints, down.joints[::-1], atol=1e-9)
+    np.testing.assert_allclose(up.object_pos, down.object_pos, atol=1e-12)
+    with pytest.raises(primitives.PrimitiveError, match="stand_up needs one of"):
+        _run("stand_up", "flag", False, False, make_template("flag", max_edge_m=0.1))
+
+
 def test_seed_varies_details_and_same_seed_repeats(box):
     a = _run("stand_hold", "wooden_box", True, True, box, seed=1)
     b = _run("stand_hold", "wooden_box", True, True, box, seed=1)

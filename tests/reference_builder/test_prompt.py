@@ -16,6 +16,8 @@ from reference_builder.prompt import PromptError, parse_prompt
         ("a man is raising a wooden box above his head", "wooden_box", "raise", None),
         ("a man is holding a yoga ball", "yoga_ball", "hold", None),
         ("a woman carries a box in her left hand", "box", "carry", "left"),
+        ("a man stands up from a chair", "chair", "stand_up", None),
+        ("a woman is getting up from a yoga ball", "yoga_ball", "stand_up", None),
     ],
 )
 def test_paper_prompts(text, category, action, hands):

@@ -12,7 +12,9 @@ LEX = vocabulary.LexiconMatcher()
 
 @pytest.mark.parametrize("text", ["a man catches a football", "a man rides a box", "a man opens a box"])
 def test_lexicon_refuses_unsupported_verbs(text):
-    with pytest.raises(PromptError, match="no motion primitive; supported actions: sit, kick, throw, drink, put_down, pull, raise"):
+    with pytest.raises(
+        PromptError, match="no motion primitive; supported actions: sit, stand_up, kick, throw, drink, put_down, pull, raise"
+    ):
         parse_prompt(text, matcher=LEX)
 
 
