@@ -162,6 +162,8 @@ class TransformerEncoder:
     of the last hidden state over the attention mask, then L2 normalisation (the model's own
     sentence-transformers recipe), with ``transformers`` directly."""
 
+    NAME = "all-MiniLM-L6-v2"
+
     def __init__(self):
         os.environ.setdefault("HF_HUB_OFFLINE", "1")
         os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
@@ -174,7 +176,7 @@ class TransformerEncoder:
         hf_logging.disable_progress_bar()
         pkg = importlib.import_module(MODEL_PACKAGE)
         path = str(pkg.get_model_path())
-        self.name = "all-MiniLM-L6-v2"
+        self.name = self.NAME
         self._torch = torch
         self._tok = AutoTokenizer.from_pretrained(path, local_files_only=True)
         self._model = AutoModel.from_pretrained(path, local_files_only=True).eval()
@@ -192,12 +194,14 @@ class TransformerEncoder:
 class EmbeddingMatcher(LexiconMatcher):
     """The lexicon first, then the nearest exemplar by sentence embedding.
 
-    ``encoder`` is any object with ``name`` and ``encode(list[str]) -> (N, D)`` unit vectors."""
+    ``encoder`` is any object with ``name`` and ``encode(list[str]) -> (N, D)`` unit vectors; the
+    default, :class:`TransformerEncoder`, and the exemplars' embeddings are made on the first
+    prompt the lexicon does not match (loading the model took 5.8 s of a 179 s default build)."""
 
     def __init__(self, encoder=None, threshold: float = THRESHOLD):
-        self.encoder = encoder if encoder is not None else TransformerEncoder()
+        self._encoder = encoder
         self.threshold = float(threshold)
-        self.name = f"embedding:{self.encoder.name}"
+        self.name = f"embedding:{encoder.name if encoder is not None else TransformerEncoder.NAME}"
         labels, texts = [], []
         for table, supported in ((EXEMPLARS, True), (UNSUPPORTED, False)):
             for action, phrases in table.items():
@@ -206,13 +210,21 @@ class EmbeddingMatcher(LexiconMatcher):
                     texts.append("a person " + p)
         self._labels = labels
         self._texts = texts
-        self._emb = np.asarray(self.encoder.encode(texts), dtype=np.float64)
+        self._emb: np.ndarray | None = None
+
+    @property
+    def encoder(self):
+        if self._encoder is None:
+            self._encoder = TransformerEncoder()
+        return self._encoder
 
     def match(self, norm: str, query: str | None = None) -> ActionMatch:
         hit = self.lexicon_match(norm)
         if hit is not None:
             return hit
         query = query or norm
+        if self._emb is None:
+            self._emb = np.asarray(self.encoder.encode(self._texts), dtype=np.float64)
         sims = self._emb @ np.asarray(self.encoder.encode([query])[0], dtype=np.float64)
         best: dict[tuple[str, bool], tuple[float, int]] = {}
         for i, (key, s) in enumerate(zip(self._labels, sims)):

@@ -59,6 +59,25 @@ class FakeEncoder:
         return np.array(out)
 
 
+class CountingEncoder(FakeEncoder):
+    def __init__(self):
+        self.calls = []
+
+    def encode(self, texts):
+        self.calls.append(len(texts))
+        return super().encode(texts)
+
+
+def test_embeddings_are_made_only_when_the_lexicon_misses():
+    enc = CountingEncoder()
+    m = vocabulary.EmbeddingMatcher(enc)
+    assert m.match("a man lifts a box").method == "lexicon" and enc.calls == []
+    m.match("a man hoists a box", "a man hoists it")
+    m.match("a man hoists a crate", "a man hoists it")
+    exemplars = sum(map(len, vocabulary.EXEMPLARS.values())) + sum(map(len, vocabulary.UNSUPPORTED.values()))
+    assert enc.calls == [exemplars, 1, 1]  # the exemplars once, then one query each
+
+
 def test_embedding_rules_with_a_fake_encoder():
     m = vocabulary.EmbeddingMatcher(FakeEncoder())
     got = m.match("a man hoists a box", "a man hoists it")
