@@ -94,7 +94,7 @@ class ReferenceArrays:
     finger_target: np.ndarray
     """(T, 42) the finger PD targets (a bundle's grip where given, else ``finger``)."""
     hinge_target: np.ndarray
-    """(T, 69) the body's PD targets before feedforward (a bundle's grip arms where given, else ``hinge``)."""
+    """(T, 69) the body's PD targets before feedforward: the drive's hinges where given, else ``hinge``."""
     qpos_drive: np.ndarray
     """(T, nq) the drive's states: ``qpos`` with the hinges (and fingers) of the drive. Episodes
     start in them, so that hands shown clear of the object start on it, where the PD targets hold
