@@ -21,6 +21,7 @@ the tests can check the result with trimesh's independent signed distance.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import trimesh
@@ -487,15 +488,25 @@ def _relative_pose(wrist_pos, wrist_rot, object_pos, object_rot):
     return rot.rotate(inv, object_pos - wrist_pos), rot.multiply(inv, object_rot)
 
 
-def _wrist_in_object(motion, body: int, palm_grid: np.ndarray, sdf: MeshDistance):
-    """Per frame of ``motion``: the object's pose in the wrist ``body``'s frame (T, 3), (T, 4), the
-    wrist's pose in the object's (T, 3), (T, 4), and the palm face's least signed distance (T,)."""
+class _WristInObject(NamedTuple):
+    """Per frame: the object's pose in the wrist's frame, the wrist's in the object's, and the palm
+    face's least signed distance to the object (m)."""
+
+    rel_pos: np.ndarray  # (T, 3)
+    rel_rot: np.ndarray  # (T, 4)
+    pos: np.ndarray  # (T, 3)
+    rot: np.ndarray  # (T, 4)
+    palm_sd: np.ndarray  # (T,)
+
+
+def _wrist_in_object(motion, body: int, palm_grid: np.ndarray, sdf: MeshDistance) -> _WristInObject:
+    """The wrist ``body`` of ``motion`` against its object, frame by frame (:class:`_WristInObject`)."""
     rel_pos, rel_rot = _relative_pose(motion.joints[:, body], motion.global_rot[:, body], motion.object_pos, motion.object_rot)
     w_rot = rot.conjugate(rel_rot)
     w_pos = -rot.rotate(w_rot, rel_pos)
     palm = w_pos[:, None] + rot.rotate(w_rot[:, None], np.broadcast_to(palm_grid, (len(w_pos), *palm_grid.shape)))
     palm_sd, _ = sdf(palm.reshape(-1, 3))
-    return rel_pos, rel_rot, w_pos, w_rot, palm_sd.reshape(len(w_pos), -1).min(axis=1)
+    return _WristInObject(rel_pos, rel_rot, w_pos, w_rot, palm_sd.reshape(len(w_pos), -1).min(axis=1))
 
 
 def _palm_face_grid(side: int) -> np.ndarray:
@@ -642,7 +653,7 @@ def grasp_reference(
         grid = _palm_face_grid(s)
         shown = _wrist_in_object(motion, body, grid, sdf)
         driven = shown if drive is None else _wrist_in_object(drive, body, grid, sdf)
-        rel_pos, rel_rot, w_pos, w_rot, palm_sd = driven
+        rel_pos, rel_rot, w_pos, w_rot, palm_sd = driven  # the closures are made at the drive's wrists
         holding = palm_sd < CONTACT_GAP_M
         name = "left" if s == 0 else "right"
         if not holding.any():
@@ -677,12 +688,14 @@ def grasp_reference(
         weight = _blend_weights(holding, BLEND_FRAMES)[:, None]
         angles[:, own] = (1 - weight) * relaxed[:, own] + weight * _interpolate_keys(np.array(keys), ka, num)
         if drive_angles is not None:
-            near = driven[4] < HAND_REACH_RADIUS_M / 2
+            near = driven.palm_sd < HAND_REACH_RADIUS_M / 2
             drive_angles[:, own] = angles[:, own]
-            drive_angles[near] = open_to_clear(sdf, driven[2][near], driven[3][near], drive_angles[near], s, 0.0, open_unclearable=False)
-        near = shown[4] < HAND_REACH_RADIUS_M / 2
+            drive_angles[near] = open_to_clear(sdf, driven.pos[near], driven.rot[near], drive_angles[near], s, 0.0, open_unclearable=False)
+        near = shown.palm_sd < HAND_REACH_RADIUS_M / 2
         # Shown apart from a drive, the pose is only looked at: an unclearable finger opens too.
-        angles[near] = open_to_clear(sdf, shown[2][near], shown[3][near], angles[near], s, clearance_m, open_unclearable=drive is not None)
+        angles[near] = open_to_clear(
+            sdf, shown.pos[near], shown.rot[near], angles[near], s, clearance_m, open_unclearable=drive is not None
+        )
         squeeze[:, own] = (1 - weight) * relaxed[:, own] + weight * _interpolate_keys(np.array(keys), ks, num)
         idx = np.flatnonzero(holding)
         prov["hands"][name] = {

@@ -14,7 +14,7 @@ details (sway phase and amplitude), so the same seed gives the same motion.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -874,10 +874,8 @@ def rising_plan(times: np.ndarray, rng: np.random.Generator, seat_top_m: float, 
     """Sit, lean forward over the feet, rise to standing: :func:`sitting_plan` run backwards in
     time (every per-frame target reversed), as standing up retraces sitting down."""
     plan = sitting_plan(times, rng, seat_top_m, seat_x_m)
-    reverse = {f: getattr(plan, f)[::-1].copy() for f in ("pelvis", "lean_rad", "feet", "arm_swing_rad", "head_pitch_rad")}
-    if plan.hip_pitch_rad is not None:
-        reverse["hip_pitch_rad"] = plan.hip_pitch_rad[::-1].copy()
-    return replace(plan, **reverse)
+    targets = [f.name for f in fields(plan) if f.name != "times" and getattr(plan, f.name) is not None]
+    return replace(plan, **{name: getattr(plan, name)[::-1].copy() for name in targets})
 
 
 def generate(

@@ -207,7 +207,7 @@ def squeeze_offsets(
 
 
 def base_targets(sim, ref: ReferenceArrays, bundle: TaskBundle, config: TrackerConfig) -> np.ndarray:
-    """(T, 69) the body's PD targets of the zero action: the reference hinges (the bundle's grip arms,
+    """(T, 69) the body's PD targets of the zero action: the reference hinges (the bundle's drive's,
     ``ReferenceArrays.hinge_target``), plus (with
     ``config.feedforward``) the offsets of :mod:`zerohoi_env.sim.feedforward` (with
     ``config.support`` the legs' too), as the v2 env's residual base has them."""

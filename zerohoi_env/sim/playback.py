@@ -47,7 +47,7 @@ def root_held_playback(
     the arm's own tracking error. ``body_err``, a (T,) array, receives the mean distance in metres
     of the 24 body frames from the reference's (MPJPE).
 
-    The body's PD targets are the reference hinges (the bundle's grip arms where it has them) plus :func:`feedforward_offsets` (velocity lead,
+    The body's PD targets are the reference hinges (the bundle's drive's where it has one) plus :func:`feedforward_offsets` (velocity lead,
     arm inverse dynamics, grip forces; ``ff`` turns each off)."""
     sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
     ref = prepare_reference(bundle.reference, sim, drive=bundle.drive)
