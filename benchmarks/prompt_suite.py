@@ -7,17 +7,19 @@ renderer's object pose; the fingers closed onto the object and the hands shown c
 default, since IV is scored on them): this checks what the prompt turns into, not image quality;
 ``--full`` builds with the defaults instead (to time a real build: the RESULT line's median).
 
-    python benchmarks/prompt_suite.py [--quick] [--match REGEX] [--full] [--file PROMPTS] [--vocab auto|lexicon|embedding]
+    python benchmarks/prompt_suite.py [--quick] [--match REGEX] [--full] [--jobs N] [--file PROMPTS] [--vocab auto|lexicon|embedding]
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import re
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -165,6 +167,41 @@ def predicates(bundle) -> dict[str, bool]:
     return out
 
 
+def check_prompt(i: int, text: str, opts: dict, full: bool, tmp: str) -> dict:
+    """Build one prompt and check it: ``{"status": "refused"|"pass"|"fail", ...}``."""
+    from reference_builder.pipeline import BuildConfig, build
+
+    kw = {}
+    if "mesh" in opts:
+        kw["object_mesh"] = make_mesh(opts["mesh"], Path(tmp), re.sub(r"\W+", "_", opts.get("category", f"obj{i}")))
+    if "category" in opts:
+        kw["category"] = opts["category"]
+    t0 = time.perf_counter()
+    try:
+        res = build(text, BuildConfig(**({"progress": False} if full else SMALL), **kw))
+    except ValueError as exc:
+        return {"status": "refused", "why": f"{type(exc).__name__}: {exc}"}
+    seconds = time.perf_counter() - t0
+    iv = reference_iv_cm3(res.bundle)
+    preds = {**predicates(res.bundle), "reference_iv_le_5cm3": bool(iv <= IV_LIMIT_CM3)}
+    am = res.bundle.provenance["prompt"].get("action_match") or {}
+    return {
+        "status": "pass" if all(preds.values()) else "fail",
+        "seconds": seconds,
+        "iv": iv,
+        "preds": preds,
+        "primitive": res.bundle.provenance["motion"].get("primitive"),
+        "match": f"[{am.get('method')} {am.get('similarity')}]",
+    }
+
+
+def _one_core(vocab: str) -> None:
+    os.environ["ZEROHOI_VOCAB"] = vocab
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--file", default=str(HERE / "prompts.txt"))
@@ -172,59 +209,55 @@ def main(argv=None) -> int:
     ap.add_argument("--match", default=None, help="only the prompts matching this regular expression")
     ap.add_argument("--full", action="store_true", help="the default build settings instead of the small ones (to time a real build)")
     ap.add_argument("--vocab", choices=("auto", "lexicon", "embedding"), default="auto")
+    ap.add_argument("--jobs", type=int, default=1, help="builds side by side, one core each")
     args = ap.parse_args(argv)
     os.environ["ZEROHOI_VOCAB"] = args.vocab
-    from reference_builder.pipeline import BuildConfig, build
-
     prompts = read_prompts(Path(args.file))
     if args.quick:
         prompts = prompts[::3]
     if args.match:
         prompts = [(t, o) for t, o in prompts if re.search(args.match, t)]
-    small = {"progress": False} if args.full else SMALL
-    built = passed = iv_ok = 0
-    seconds = []
-    refusals, failures = [], []
+    if args.jobs < 1:
+        ap.error("--jobs must be at least 1")
     t_all = time.perf_counter()
+    records = []
     with tempfile.TemporaryDirectory() as tmp:
-        for i, (text, opts) in enumerate(prompts):
-            kw = {}
-            if "mesh" in opts:
-                kw["object_mesh"] = make_mesh(opts["mesh"], Path(tmp), re.sub(r"\W+", "_", opts.get("category", f"obj{i}")))
-            if "category" in opts:
-                kw["category"] = opts["category"]
-            t0 = time.perf_counter()
-            try:
-                res = build(text, BuildConfig(**small, **kw))
-            except ValueError as exc:
-                refusals.append((text, f"{type(exc).__name__}: {exc}"))
-                print(f"REFUSED {text!r}: {exc}", flush=True)
-                continue
-            built += 1
-            seconds.append(time.perf_counter() - t0)
-            iv = reference_iv_cm3(res.bundle)
-            iv_ok += iv <= IV_LIMIT_CM3
-            preds = {**predicates(res.bundle), "reference_iv_le_5cm3": bool(iv <= IV_LIMIT_CM3)}
-            ok = all(preds.values())
-            passed += ok
-            if not ok:
-                failures.append((text, [k for k, v in preds.items() if not v]))
-            am = res.bundle.provenance["prompt"].get("action_match") or {}
-            print(
-                f"{'PASS' if ok else 'FAIL'} {text!r}: {res.bundle.provenance['motion'].get('primitive')} "
-                f"[{am.get('method')} {am.get('similarity')}] {preds} IV {iv:.1f} cm3 ({seconds[-1]:.1f} s)",
-                flush=True,
+        jobs = [(i, text, opts, args.full, tmp) for i, (text, opts) in enumerate(prompts)]
+        if args.jobs == 1:
+            results = (check_prompt(*job) for job in jobs)
+        else:
+            os.environ["OMP_NUM_THREADS"] = "1"
+            pool = ProcessPoolExecutor(
+                args.jobs, mp_context=multiprocessing.get_context("spawn"), initializer=_one_core, initargs=(args.vocab,)
             )
+            results = pool.map(check_prompt, *zip(*jobs))
+        for (text, _), r in zip(prompts, results):
+            records.append((text, r))
+            if r["status"] == "refused":
+                print(f"REFUSED {text!r}: {r['why']}", flush=True)
+            else:
+                print(
+                    f"{r['status'].upper()} {text!r}: {r['primitive']} {r['match']} {r['preds']} IV {r['iv']:.1f} cm3 ({r['seconds']:.1f} s)",
+                    flush=True,
+                )
+        if args.jobs > 1:
+            pool.shutdown()
     n = len(prompts)
-    print(f"\nbuilt {built}/{n}, built and passed {passed}/{n}; refusals {len(refusals)}:")
+    done = [r for _, r in records if r["status"] != "refused"]
+    passed = sum(r["status"] == "pass" for r in done)
+    iv_ok = sum(r["iv"] <= IV_LIMIT_CM3 for r in done)
+    seconds = [r["seconds"] for r in done]
+    refusals = [(t, r["why"]) for t, r in records if r["status"] == "refused"]
+    print(f"\nbuilt {len(done)}/{n}, built and passed {passed}/{n}; refusals {len(refusals)}:")
     for text, why in refusals:
         print(f"  {text!r}: {why}")
-    for text, bad in failures:
-        print(f"  failed predicates {text!r}: {bad}")
+    for text, r in records:
+        if r["status"] == "fail":
+            print(f"  failed predicates {text!r}: {[k for k, v in r['preds'].items() if not v]}")
     print(
-        f"RESULT prompts={n} built={built} passed={passed} refused={len(refusals)} "
-        f"pass_share={passed / max(n, 1):.3f} iv_le_5cm3={iv_ok}/{built} median_build_s={np.median(seconds) if seconds else 0:.1f} "
-        f"settings={'full' if args.full else 'small'} vocab={args.vocab} seconds={time.perf_counter() - t_all:.0f}"
+        f"RESULT prompts={n} built={len(done)} passed={passed} refused={len(refusals)} "
+        f"pass_share={passed / max(n, 1):.3f} iv_le_5cm3={iv_ok}/{len(done)} median_build_s={np.median(seconds) if seconds else 0:.1f} "
+        f"settings={'full' if args.full else 'small'} vocab={args.vocab} jobs={args.jobs} seconds={time.perf_counter() - t_all:.0f}"
     )
     return 0
 

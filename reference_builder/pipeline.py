@@ -262,7 +262,7 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_pos_k, prior_ro
     if bad:
         pos[bad], q[bad] = prior_pos_k[bad], prior_rot_k[bad]
         prov["replaced_by_prior"] = bad
-    pos, snapped = snap_to_floor(pos, q, prior_pos_k, prior_rot_k, np.asarray(mesh.vertices))
+    pos, q, snapped = rest_on_floor(pos, q, prior_pos_k, prior_rot_k, np.asarray(mesh.vertices))
     if snapped:
         prov["floor_snapped"] = snapped
     return pos, q, prov
@@ -277,24 +277,40 @@ def lowest_point_m(pos: np.ndarray, quat: np.ndarray, vertices: np.ndarray) -> n
     return pos[:, 2] + np.min(rot.rotate(quat[:, None], vertices[None])[..., 2], axis=1)
 
 
-def snap_to_floor(
+REST_TILT_MAX_DEG = 45.0
+"""A fitted object resting on the floor that tilts up to this far off the prior's resting
+orientation is turned back onto the prior's face; a larger tilt is read as another face."""
+
+
+def rest_on_floor(
     pos: np.ndarray, quat: np.ndarray, prior_pos: np.ndarray, prior_quat: np.ndarray, vertices: np.ndarray
-) -> tuple[np.ndarray, list[int]]:
-    """Fitted object positions (K, 3) with the floor as a constraint the image cannot see: where
-    the prior rests the object on the floor (lowest point within :data:`FLOOR_REST_M`), its lowest
-    point goes to the prior's height (clipped at 0); elsewhere an object fitted below the floor is
-    raised onto it. A monocular fit trades size against distance along the viewing ray, which
-    left "a man picks up a box from the floor" starting 3-10 cm above it. Returns the positions
-    and the snapped milestone indices."""
-    fitted = lowest_point_m(pos, quat, vertices)
+) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """Fitted object poses (K, 3), (K, 4) with the floor as a constraint the image cannot see.
+
+    Where the prior rests the object on the floor (lowest point within :data:`FLOOR_REST_M`), the
+    object lies on a face: of the fit's rotation away from the prior's, only the turn about the
+    vertical is kept when the rest tilts less than :data:`REST_TILT_MAX_DEG` (more would balance it
+    on an edge; "a man pushes a box" was fitted 42 deg off with 0.69 silhouette IoU, and the
+    interpolated tilt lifted the box 6 cm off the floor between milestones), and its lowest point
+    goes to the prior's height (clipped at 0). Elsewhere an object fitted below the floor is
+    raised onto it. A monocular fit trades size against distance along the viewing ray, which left
+    "a man picks up a box from the floor" starting 3-10 cm above it. Returns the positions, the
+    rotations and the milestone indices changed."""
     prior = lowest_point_m(prior_pos, prior_quat, vertices)
     resting = prior < FLOOR_REST_M
+    away = rot.multiply(quat, rot.conjugate(prior_quat))
+    turn = rot.twist_about_z(away)
+    flat = resting & (np.degrees(rot.angle_between(away, turn)) < REST_TILT_MAX_DEG)
+    out_q = quat.copy()
+    out_q[flat] = rot.normalize(rot.multiply(turn[flat], prior_quat[flat]))
+    fitted = lowest_point_m(pos, out_q, vertices)
     target = np.where(resting, np.maximum(prior, 0.0), np.maximum(fitted, 0.0))
     lift = target - fitted
-    moved = np.flatnonzero(np.abs(lift) > 1e-9)
+    moved = np.abs(lift) > 1e-9
     out = pos.copy()
     out[moved, 2] += lift[moved]
-    return out, [int(i) for i in moved]
+    changed = moved | (flat & (rot.angle_between(out_q, quat) > 1e-9))
+    return out, out_q, [int(i) for i in np.flatnonzero(changed)]
 
 
 def keep_above_floor(pos: np.ndarray, quat: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, int]:

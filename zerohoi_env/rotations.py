@@ -193,6 +193,17 @@ def yaw(q: np.ndarray) -> np.ndarray:
     return np.arctan2(fwd[..., 1], fwd[..., 0])
 
 
+def twist_about_z(q: np.ndarray) -> np.ndarray:
+    """The part of each rotation (..., 4) that turns about world z (swing-twist decomposition:
+    ``q = swing * twist`` with the swing's axis horizontal); identity where ``q`` is a half-turn
+    about a horizontal axis, which has no twist."""
+    q = np.asarray(q, dtype=np.float64)
+    t = np.zeros_like(q)
+    t[..., 0], t[..., 3] = q[..., 0], q[..., 3]
+    n = np.linalg.norm(t, axis=-1, keepdims=True)
+    return np.where(n > 1e-12, t / np.maximum(n, 1e-12), identity(q.shape[:-1]))
+
+
 def from_yaw(angle: np.ndarray | float) -> np.ndarray:
     """Rotations about world z by ``angle`` radians, (..., 4)."""
     angle = np.asarray(angle, dtype=np.float64)

@@ -28,7 +28,10 @@ class Pose6DConfig:
     stopping, the sf240 search with two-sided ICP from its best 80 hypotheses, PnP without the
     homography filter: the choices ``benchmarks/pose6d_accuracy.py --variants`` compares, and
     benchmarks/README.md records); ``paper()`` returns the paper's
-    optimiser schedule (Adam, lr 1e-3, 3 x 200 iterations) at 128 px.
+    optimiser schedule (Adam, lr 1e-3, 3 x 200 iterations) at 128 px. In a sequence
+    (:func:`fit_object_poses`), a frame that the previous frame's fit already explains (silhouette
+    IoU ``track_iou`` once re-centred) is tracked: only that pose is refined (with ICP or the local
+    search), the global search and the feature path are skipped.
     """
 
     preset: str = "default"
@@ -84,6 +87,7 @@ class Pose6DConfig:
     stretch_bounds: tuple[float, float] = (0.8, 1.25)  # of each axis's stretch (product 1)
     w_photometric: float = 1.0  # without metric depth: the final score x exp(w x log-grey correlation with the render)
     photometric_min_r: float = 0.5  # ... where some hypothesis's correlation exceeds this (the template's texture is the object's)
+    track_iou: float = 0.7  # in a sequence: a frame whose previous fit, re-centred, scores this silhouette IoU is tracked from it (0: every frame searched)
     phosa_inits: int = 0  # > 0: the PHOSA-like baseline, silhouette-only from random rotations
     torch_threads: int = 1
     seed: int = 0

@@ -521,11 +521,22 @@ def fit_frame(
 
     candidates: list[tuple[float, CamPose, str]] = []
     scores: dict = {}
+    prev = None
+    if previous is not None:
+        prev = _place(tpl, _align(tpl, previous, co_s, cfg, metric), ray)
+    # A milestone whose image the previous milestone's pose already explains is tracked: the
+    # global hypotheses (search, feature path) are skipped and only the previous pose is refined.
+    tracked = prev is not None and cfg.track_iou > 0 and _score(tpl, prev, co_s, metric, ray).iou >= cfg.track_iou
+    scores["tracked"] = bool(tracked)
     if cfg.phosa_inits > 0:
         starts = [_align(tpl, p, co_s, cfg, metric) for p in _phosa_starts(t0, cfg.phosa_inits, cfg.seed)]
         candidates += [(0.0, p, "phosa") for p in starts]
     found: list[tuple[float, CamPose]] = []
-    if cfg.use_search and cfg.phosa_inits == 0:
+    if tracked:
+        candidates.append((0.0, prev, "previous"))
+        if ray is not None and cfg.local_starts > 0:
+            candidates.append((*_local_search(tpl, co_s, prev, cfg, metric, ray), "previous+local"))
+    elif cfg.use_search and cfg.phosa_inits == 0:
         found = _search(tpl, co_s, t0, cfg, metric, view_rotations(cfg.search_view_set), ray)
         for sc, p in _distinct(found, max(cfg.refine_candidates, cfg.feature_starts)):
             candidates.append((sc, p, "search"))
@@ -534,7 +545,7 @@ def fit_frame(
             for _, p in _distinct(found, cfg.local_starts):
                 candidates.append((*_local_search(tpl, co_s, p, cfg, metric, ray), "local"))
     co_m = None
-    if cfg.use_features and cfg.phosa_inits == 0:
+    if cfg.use_features and cfg.phosa_inits == 0 and not tracked:
         co_m = crop_observation(obs, crop.resized(cfg.match_px), body_mesh, with_rgb=True)
         fp = _FeaturePath(tpl, co_m, backend, cfg, metric, ray)
         if len(fp.obs_feat.keypoints) < cfg.min_inliers:
@@ -554,11 +565,10 @@ def fit_frame(
     co_f = co_m if co_m is not None else crop_observation(obs, crop.resized(cfg.match_px), body_mesh, with_rgb=False)
     if cfg.use_icp and metric and cfg.phosa_inits == 0:
         starts = [p for _, p in found[: cfg.icp_starts]]
-        starts += [p for _, p, src in candidates if src == "features"]
+        starts += [p for _, p, src in candidates if src in ("features", "previous")]
         co_i = crop_observation(obs, crop.resized(int(np.clip(crop.side / 2.0, cfg.match_px, 2 * cfg.match_px))), body_mesh, with_rgb=False)
         candidates += [(0.0, p, "icp") for p in _icp_candidates(tpl, _observed_points(obs, cfg), starts, cfg, co_i)]
-    if previous is not None:
-        prev = _place(tpl, _align(tpl, previous, co_s, cfg, metric), ray)
+    if prev is not None and not tracked:
         candidates.append((0.0, prev, "previous"))
     if not candidates:
         candidates.append((0.0, CamPose(np.eye(3), t0, 1.0), "centre"))

@@ -9,6 +9,7 @@ import trimesh
 
 from reference_builder.pipeline import STAGES, BuildConfig, build
 from zerohoi_env import cli
+from zerohoi_env import rotations as rot
 from zerohoi_env.skeleton import forward_kinematics
 from zerohoi_env.tasks import TaskBundle
 
@@ -166,18 +167,42 @@ def test_thrown_ball_leaves_the_hands_of_the_reference():
     assert ref.object_pos[-1, 0] - ref.object_pos[0, 0] > 2.0
 
 
-def test_snap_to_floor_rests_floor_objects_on_it_and_lifts_those_below_it():
-    from reference_builder.pipeline import snap_to_floor
+def test_rest_on_floor_rests_floor_objects_on_it_and_lifts_those_below_it():
+    from reference_builder.pipeline import rest_on_floor
 
     # A 0.2 m cube (half-height 0.1 m), identity rotation: its lowest point is z - 0.1.
     verts = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
     prior = np.array([[0.0, 0.0, 0.1], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])  # on the floor, held, held
     fitted = np.array([[0.3, 0.2, 0.18], [0.0, 0.0, 0.05], [0.1, 0.0, 0.9]])  # 8 cm up, 5 cm under, fine
-    out, snapped = snap_to_floor(fitted, quat, prior, quat, verts)
+    out, q, snapped = rest_on_floor(fitted, quat, prior, quat, verts)
     # By hand: the resting one comes down to z = 0.1 (x, y kept), the sunken one up to 0.1, the third stays.
     np.testing.assert_allclose(out, [[0.3, 0.2, 0.1], [0.0, 0.0, 0.1], [0.1, 0.0, 0.9]], atol=1e-12)
+    np.testing.assert_allclose(q, quat, atol=1e-12)
     assert snapped == [0, 1]
+
+
+def test_rest_on_floor_keeps_a_resting_fits_turn_but_not_its_tilt():
+    from reference_builder.pipeline import rest_on_floor
+
+    verts = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
+    yaw30 = rot.from_axis_angle(np.array([0.0, 0.0, np.radians(30.0)]))
+    tilt20 = rot.from_axis_angle(np.array([np.radians(20.0), 0.0, 0.0]))
+    tilt60 = rot.from_axis_angle(np.array([np.radians(60.0), 0.0, 0.0]))
+    prior_q = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
+    prior_p = np.array([[0.0, 0.0, 0.1]] * 3)  # resting on its bottom face
+    # turned 30 deg then tilted 20 deg; tilted 60 deg (another face, nearly); held high above the floor
+    fit_q = np.stack([rot.multiply(tilt20, yaw30), tilt60, yaw30])
+    fit_p = np.array([[0.0, 0.0, 0.25], [0.0, 0.0, 0.25], [0.0, 0.0, 0.25]])
+    out, q, changed = rest_on_floor(fit_p, fit_q, prior_p, prior_q, verts)
+    # The tilt about x goes, the 30 deg turn about z stays: the cube lies flat, its bottom at z = 0.
+    assert np.degrees(rot.angle_between(q[0], yaw30)) < 1e-6
+    np.testing.assert_allclose(out[0], [0.0, 0.0, 0.1], atol=1e-12)
+    # Past 45 deg the fit's own rotation stays; its lowest corner (0.1 cos 60 + 0.1 sin 60 below the centre) goes to 0.
+    np.testing.assert_allclose(q[1], tilt60, atol=1e-12)
+    np.testing.assert_allclose(out[1, 2], 0.1 * (np.cos(np.radians(60)) + np.sin(np.radians(60))), atol=1e-12)
+    np.testing.assert_allclose(q[2], yaw30, atol=1e-12)
+    assert changed == [0, 1, 2]
 
 
 def test_keep_above_floor_lifts_only_the_frames_that_dip_into_it():

@@ -53,6 +53,19 @@ def test_yaw():
     np.testing.assert_allclose(rot.yaw(rot.from_yaw(np.array([0.3, -2.0]))), [0.3, -2.0], atol=1e-12)
 
 
+def test_twist_about_z_splits_a_turn_about_z_from_a_horizontal_swing():
+    # q = swing (about a horizontal axis) * twist (about z); scipy builds both independently.
+    rng = np.random.default_rng(4)
+    yaw = rng.uniform(-np.pi, np.pi, 20)
+    axis = np.stack([np.cos(rng.uniform(0, 2 * np.pi, 20)), np.sin(rng.uniform(0, 2 * np.pi, 20)), np.zeros(20)], axis=1)
+    swing = rot.from_scipy(Rotation.from_rotvec(axis * rng.uniform(0.0, 2.5, 20)[:, None]))
+    twist = rot.from_scipy(Rotation.from_rotvec(np.outer(yaw, [0.0, 0.0, 1.0])))
+    got = rot.twist_about_z(rot.multiply(swing, twist))
+    assert rot.angle_between(got, twist).max() < 1e-9
+    half_turn = rot.from_axis_angle(np.array([np.pi, 0.0, 0.0]))
+    np.testing.assert_array_equal(rot.twist_about_z(half_turn), [1.0, 0.0, 0.0, 0.0])
+
+
 def test_kabsch_recovers_a_known_batched_rigid_transform():
     rng = np.random.default_rng(0)
     src = rng.normal(size=(6, 3))

@@ -72,3 +72,26 @@ def test_a_sequence_starts_each_frame_from_the_previous_fit(camera_template):
     assert second["rot_deg"] < 3.0 and second["trans_cm"] < 1.5, (second, seq[1].method)
     assert "previous" in seq[1].method
     assert evaluate(case, camera_template, alone, use_coarse=False)["rot_deg"] > 10.0
+
+
+def test_a_frame_the_previous_fit_explains_is_tracked_and_any_other_is_searched(camera_template):
+    a = make_case(camera_template, "camera", "exact", np.random.default_rng(3))
+    b = make_case(camera_template, "camera", "exact", np.random.default_rng(6))
+    cases = [a, a, b]
+    fits = fit_object_poses(
+        [c.observation for c in cases],
+        camera_template,
+        np.stack([c.joints for c in cases]),
+        np.stack([c.global_rot for c in cases]),
+        hand_contact=(False, False),
+        config=FAST,
+    )
+    assert [f.scores["tracked"] for f in fits] == [False, True, False]
+    assert "features" not in fits[1].method and "search" not in fits[1].method
+    for c, f in zip(cases, fits):
+        err = evaluate(c, camera_template, f, use_coarse=False)
+        assert err["rot_deg"] < 2.0 and err["trans_cm"] < 1.0, (err, f.method)
+    untracked = fit_object_poses(
+        [a.observation] * 2, camera_template, np.stack([a.joints] * 2), np.stack([a.global_rot] * 2), (False, False), FAST.replace(track_iou=0.0)
+    )
+    assert not untracked[1].scores["tracked"]
