@@ -92,6 +92,11 @@ def test_a_frame_the_previous_fit_explains_is_tracked_and_any_other_is_searched(
         err = evaluate(c, camera_template, f, use_coarse=False)
         assert err["rot_deg"] < 2.0 and err["trans_cm"] < 1.0, (err, f.method)
     untracked = fit_object_poses(
-        [a.observation] * 2, camera_template, np.stack([a.joints] * 2), np.stack([a.global_rot] * 2), (False, False), FAST.replace(track_iou=0.0)
+        [a.observation] * 2,
+        camera_template,
+        np.stack([a.joints] * 2),
+        np.stack([a.global_rot] * 2),
+        (False, False),
+        FAST.replace(track_iou=0.0),
     )
     assert not untracked[1].scores["tracked"]
