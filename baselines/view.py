@@ -125,14 +125,13 @@ def render_frames(scene: Scene, width: int = 640, height: int = 480, camera: str
     """RGB (H, W, 3) uint8 images of ``frames`` (default: every frame) of the scene."""
     import mujoco
 
-    from zerohoi_env.sim.model import build_humanoid, build_task_model
+    from zerohoi_env.sim.model import build_humanoid, bundle_model
 
     motion, bundle = scene.motion, scene.bundle
     if ghost and bundle is None:
         raise ValueError("--reference: the motion names no task, whose reference to draw; pass --task TASK")
     if bundle is not None:
-        ref = bundle.reference
-        sim = build_task_model(bundle.collision, bundle.object_mesh, ref.object_pos[0])
+        sim = bundle_model(bundle)
     else:
         sim = build_humanoid()
     model = sim.model

@@ -123,12 +123,12 @@ class PhysicsRun:
     """One task model under one ``SimConfig``, stepped with the env's action mapping."""
 
     def __init__(self, task: str, cfg):
-        from zerohoi_env.sim.model import build_task_model
+        from zerohoi_env.sim.model import bundle_model
         from zerohoi_env.sim.reference import prepare_reference
         from zerohoi_env.tasks import TaskBundle
 
         bundle = TaskBundle.load(task)
-        self.sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
+        self.sim = bundle_model(bundle, cfg)
         self.ref = prepare_reference(bundle.reference, self.sim, bundle.finger_targets if cfg.fingers else None, bundle.drive)
         self.model, self.data = self.sim.model, mujoco.MjData(self.sim.model)
         self.base = np.concatenate([self.ref.hinge_target, self.ref.finger_target], axis=1)

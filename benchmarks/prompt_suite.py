@@ -97,6 +97,7 @@ def predicates(bundle) -> dict[str, bool]:
     (:func:`reference_iv_cm3`)."""
     from metrics.cp import hand_vertex_distance
     from zerohoi_env import rotations as rot
+    from zerohoi_env.body import body_mesh
 
     ref = bundle.reference
     prim = bundle.provenance["motion"].get("primitive", "")
@@ -133,6 +134,18 @@ def predicates(bundle) -> dict[str, bool]:
         out["starts_50cm_higher"] = low_z[0] - low_z[-1] >= 0.5
         out["ends_within_3cm_of_floor"] = abs(low_z[-1]) <= 0.03
         out["pelvis_dips_25cm"] = ref.root_pos[:, 2].min() <= ref.root_pos[0, 2] - 0.25
+        out["hands_let_go_10cm"] = bool(hand_vertex_distance(j[-2:], verts[-2:])[-1, hands].min() >= 0.1)
+    if prim == "put_down_on_table":
+        (table,) = bundle.supports
+        lo, hi = np.subtract(table.center_m, table.half_size_m), np.add(table.center_m, table.half_size_m)
+        out["starts_5cm_above_the_table"] = low_z[0] - table.top_m >= 0.05
+        out["ends_on_the_table_3cm"] = abs(low_z[-1] - table.top_m) <= 0.03
+        out["over_the_table"] = bool(np.all((verts[-1, :, :2] >= lo[:2]) & (verts[-1, :, :2] <= hi[:2])))
+        grot = ref.global_rot
+        inside = [
+            np.all((m.vertices >= lo) & (m.vertices <= hi), axis=1).sum() for m in (body_mesh(j[t], grot[t]) for t in range(len(j)))
+        ]
+        out["body_clears_the_table"] = max(inside) == 0
         out["hands_let_go_10cm"] = bool(hand_vertex_distance(j[-2:], verts[-2:])[-1, hands].min() >= 0.1)
     if prim == "pull":
         out["object_stays_on_floor"] = np.ptp(low_z) < 0.03 and abs(low_z[0]) <= 0.03

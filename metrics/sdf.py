@@ -111,7 +111,7 @@ def load_or_build_npz(path: Path, names: tuple[str, ...], build, use_disk_cache:
 
 
 # --------------------------------------------------------------------------- exact queries
-def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
+def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
     """Closest points on triangles (Ericson, Real-Time Collision Detection 5.1.5), batched.
 
     Returns the closest points (..., 3) and the feature each lies on: 0 face interior, 1/2/3 the
@@ -151,6 +151,32 @@ def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.nda
     return a + v[..., None] * ab + w[..., None] * ac, feature
 
 
+def pseudo_normals(mesh: trimesh.Trimesh) -> np.ndarray:
+    """(F, 7, 3) angle-weighted pseudo-normals (Baerentzen & Aanaes, 2005) of each face's features,
+    in the order of :func:`closest_on_triangles`' codes (face, vertices a/b/c, edges ab/bc/ca): for
+    a closed, consistently oriented mesh, ``(p - q) . n`` at the feature holding p's closest
+    surface point q is negative exactly when p is inside."""
+    faces = np.asarray(mesh.faces)
+    normals = np.asarray(mesh.face_normals, dtype=np.float64)
+    vertex_normals = np.zeros((len(mesh.vertices), 3))
+    np.add.at(vertex_normals, faces.ravel(), (normals[:, None, :] * np.asarray(mesh.face_angles)[:, :, None]).reshape(-1, 3))
+    edges = np.asarray(mesh.faces_unique_edges)  # (F, 3): edges (0,1), (1,2), (2,0) of each face
+    edge_normals = np.zeros((len(mesh.edges_unique), 3))
+    np.add.at(edge_normals, edges.ravel(), np.repeat(normals, 3, axis=0))
+    return np.stack(
+        [
+            normals,
+            vertex_normals[faces[:, 0]],
+            vertex_normals[faces[:, 1]],
+            vertex_normals[faces[:, 2]],
+            edge_normals[edges[:, 0]],
+            edge_normals[edges[:, 1]],
+            edge_normals[edges[:, 2]],
+        ],
+        axis=1,
+    )
+
+
 class MeshDistance:
     """Signed distance queries against one closed mesh (its own frame, metres).
 
@@ -171,29 +197,10 @@ class MeshDistance:
             vertices, faces = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=max_edge_m, max_iter=20)
             mesh = trimesh.Trimesh(vertices, faces, process=True)
         self.triangles = np.asarray(mesh.triangles, dtype=np.float64)  # (F, 3, 3)
-        faces = np.asarray(mesh.faces)
-        normals = np.asarray(mesh.face_normals, dtype=np.float64)
         centroids = self.triangles.mean(axis=1)
         self.radius_max = float(np.linalg.norm(self.triangles - centroids[:, None], axis=-1).max())
         self.tree = cKDTree(centroids)
-        vertex_normals = np.zeros((len(mesh.vertices), 3))
-        np.add.at(vertex_normals, faces.ravel(), (normals[:, None, :] * np.asarray(mesh.face_angles)[:, :, None]).reshape(-1, 3))
-        edges = np.asarray(mesh.faces_unique_edges)  # (F, 3): edges (0,1), (1,2), (2,0) of each face
-        edge_normals = np.zeros((len(mesh.edges_unique), 3))
-        np.add.at(edge_normals, edges.ravel(), np.repeat(normals, 3, axis=0))
-        # Pseudo-normal per (face, feature code) in the order of _closest_on_triangles' codes.
-        self.pseudo = np.stack(
-            [
-                normals,
-                vertex_normals[faces[:, 0]],
-                vertex_normals[faces[:, 1]],
-                vertex_normals[faces[:, 2]],
-                edge_normals[edges[:, 0]],
-                edge_normals[edges[:, 1]],
-                edge_normals[edges[:, 2]],
-            ],
-            axis=1,
-        )
+        self.pseudo = pseudo_normals(mesh)
         self._solid: dict[float, object] = {}
 
     def signed_distance(self, points: np.ndarray, exact_within_m: float | None = None, chunk: int = 8192) -> np.ndarray:
@@ -214,7 +221,7 @@ class MeshDistance:
         """
         p = points[owner]
         tri = self.triangles[tri_idx]
-        q, feature = _closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2])
+        q, feature = closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2])
         d = np.linalg.norm(p - q, axis=-1)
         if per_point:  # a regular layout: ``per_point`` candidates for every point in turn
             first = np.arange(0, len(d), per_point) + d.reshape(-1, per_point).argmin(axis=1)

@@ -13,9 +13,9 @@ that the finger's deepest point would sit ``squeeze_depth_m`` inside the surface
 those targets presses the finger on with a force of about kp times the angle shortfall over the
 lever, which is what holds an object by friction.
 
-Distances use an exact point-to-triangle search with the generalised winding number for the sign,
-both over a bounding-volume hierarchy of the triangles (:class:`MeshDistance`), written here so that
-the tests can check the result with trimesh's independent signed distance.
+Distances use an exact point-to-triangle search over a bounding-volume hierarchy of the triangles,
+with the sign from angle-weighted pseudo-normals (:class:`MeshDistance`), checked by the tests
+against a brute-force winding number and trimesh's independent signed distance.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from metrics.sdf import closest_on_triangles, pseudo_normals
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
 
@@ -44,36 +45,38 @@ TIP_BAND_M = (-0.002, 0.005)
 """A fingertip counts as touching when its clearance lies in this band."""
 
 
+def _check_closed(mesh: trimesh.Trimesh) -> None:
+    if not mesh.is_watertight:
+        raise ValueError("mesh: finger closure needs a watertight mesh (the sign comes from its pseudo-normals)")
+    if mesh.volume <= 0:
+        raise ValueError(f"mesh: its faces point inwards (volume {mesh.volume:.3g} m^3); mesh.invert() turns them outwards")
+
+
 class MeshDistance:
     """Exact signed distance (positive outside) and closest points to a watertight triangle mesh.
 
     A bounding-volume hierarchy over the triangles (median splits, leaves of ``LEAF_TRIANGLES``)
-    answers both queries without visiting every triangle, with the answers of the full sums:
+    finds the closest point without visiting every triangle: an upper bound from the triangles of
+    the 4 nearest centroids, then the exact closest point on every triangle of the leaves whose box
+    lies within that bound (so every triangle at least as near as the bound is among them); ties go
+    to the lowest triangle index. The sign is that of ``(p - q) . n`` with ``n`` the angle-weighted
+    pseudo-normal of the face, edge or vertex holding the closest point ``q`` (Baerentzen & Aanaes
+    2005, :func:`metrics.sdf.pseudo_normals`), exact for a closed, consistently oriented mesh.
 
-    - closest point: an upper bound from the triangles of the 4 nearest centroids, then the exact
-      closest point on every triangle of the leaves whose box lies within that bound (so every
-      triangle at least as near as the bound is among them); ties go to the lowest triangle index.
-    - sign: the generalised winding number, summed exactly (Jacobson et al. 2013, section 3.3): a
-      node whose box, grown by ``FAR_MARGIN`` of its diagonal, excludes the point adds the winding
-      number of its boundary's fan cap instead of its triangles' (patch and reversed cap differ by
-      a closed surface inside the box, whose winding number outside it is 0).
-
-    Measured (2 shared cores): ``MUJOCO_GL=egl taskset -c 0 zerohoi build "a person lifts a box" --out /tmp/x``
-    (default settings; a box of ~29,000 triangles after remeshing) took 4 min 33 s, its fingers stage
-    237 s and 12.7 GB of memory with the former brute-force (points x triangles) sums, and 39 s, 3.8 s
-    and 0.8 GB with this hierarchy, writing byte-identical reference.npz and grip.npz.
+    Measured (2 shared cores): the generalised winding number that this replaced (Jacobson et al.
+    2013, summed over the same hierarchy with fan caps for far nodes) spent 166 s of BarbellLift's
+    default build in the palms stage and 193 s in the fingers stage; the tests check the two signs
+    agree on points on both sides of six shapes.
     """
 
     LEAF_TRIANGLES = 16
-    FAR_MARGIN = 0.01
     CHUNK_POINTS = 256
 
     def __init__(self, mesh: trimesh.Trimesh):
-        if not mesh.is_watertight:
-            raise ValueError("mesh: finger closure needs a watertight mesh (the sign comes from its winding number)")
-        self._build(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
+        _check_closed(mesh)
+        self._build(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64), pseudo_normals(mesh))
 
-    def _build(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+    def _build(self, vertices: np.ndarray, faces: np.ndarray, pseudo: np.ndarray) -> None:
         tri = vertices[faces]
         centroids = tri.mean(axis=1)
         order = np.arange(len(faces))
@@ -93,27 +96,13 @@ class MeshDistance:
                 left += [-1, -1]
             i += 1
         self.order = order  # the mesh's index of each stored triangle (stored in leaf order)
-        tri, faces = tri[order], faces[order]
+        tri = tri[order]
         self.a, self.b, self.c = tri[:, 0], tri[:, 1], tri[:, 2]
+        self.pseudo = pseudo[order]
         self._centroids = cKDTree(centroids[order])
         self.start, self.end, self.left = np.array(start), np.array(end), np.array(left)
         self.lo = np.array([tri[s:e].reshape(-1, 3).min(axis=0) for s, e in zip(start, end)])
         self.hi = np.array([tri[s:e].reshape(-1, 3).max(axis=0) for s, e in zip(start, end)])
-        grow = self.FAR_MARGIN * np.linalg.norm(self.hi - self.lo, axis=1, keepdims=True)
-        self.far_lo, self.far_hi = self.lo - grow, self.hi + grow
-        # Each node's far-field triangles: its boundary's reversed fan cap where that has fewer
-        # triangles than the node, else the node's own; caps are stored after the mesh's triangles.
-        caps = []
-        self.far_start, self.far_count = self.start.copy(), self.end - self.start
-        offset = len(faces)
-        for n, (s, e) in enumerate(zip(start, end)):
-            cap = _reversed_fan_cap(faces[s:e])
-            if len(cap) < e - s:
-                caps.append(cap)
-                self.far_start[n], self.far_count[n] = offset, len(cap)
-                offset += len(cap)
-        wind = np.concatenate([tri, vertices[np.concatenate(caps)]]) if caps else tri
-        self.wa, self.wb, self.wc = wind[:, 0], wind[:, 1], wind[:, 2]
 
     def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distances (N,) and closest surface points (N, 3) of points (N, 3)."""
@@ -121,11 +110,15 @@ class MeshDistance:
         dist, closest = np.empty(len(p)), np.empty((len(p), 3))
         for s in range(0, len(p), self.CHUNK_POINTS):
             chunk = p[s : s + self.CHUNK_POINTS]
-            d, closest[s : s + len(chunk)] = self._closest(chunk)
-            dist[s : s + len(chunk)] = np.where(self._inside(chunk), -d, d)
+            d, q, tri = self._closest(chunk)
+            _, feature = closest_on_triangles(chunk, self.a[tri], self.b[tri], self.c[tri])
+            side = np.einsum("ni,ni->n", chunk - q, self.pseudo[tri, feature])
+            dist[s : s + len(chunk)] = np.where(side < 0, -d, d)
+            closest[s : s + len(chunk)] = q
         return dist, closest
 
-    def _closest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _closest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Distances (N,), closest points (N, 3) and their stored triangles (N,)."""
         k = min(4, len(self.a))
         near = self._centroids.query(p, k=k)[1].reshape(len(p), k)
         q = _closest_on_triangles(p[:, None], self.a[near], self.b[near], self.c[near])
@@ -147,26 +140,7 @@ class MeshDistance:
         dist2 = np.sum((p[owner] - q) ** 2, axis=-1)
         ranked = np.lexsort((self.order[tri], dist2, owner))
         first = ranked[np.flatnonzero(np.r_[True, np.diff(owner[ranked]) != 0])]
-        return np.sqrt(dist2[first]), q[first]
-
-    def _winding(self, p: np.ndarray) -> np.ndarray:
-        """(N,) generalised winding number of the stored triangles at points (N, 3)."""
-        pt, node = np.arange(len(p)), np.zeros(len(p), dtype=np.int64)
-        sum_pt, sum_start, sum_count = [], [], []
-        while pt.size:
-            far = np.any((p[pt] < self.far_lo[node]) | (p[pt] > self.far_hi[node]), axis=1)
-            leaf = ~far & (self.left[node] < 0)
-            sum_pt += [pt[far], pt[leaf]]
-            sum_start += [self.far_start[node[far]], self.start[node[leaf]]]
-            sum_count += [self.far_count[node[far]], self.end[node[leaf]] - self.start[node[leaf]]]
-            down = ~far & ~leaf
-            pt, node = np.repeat(pt[down], 2), (self.left[node[down]][:, None] + np.arange(2)).ravel()
-        owner, tri = _expand(np.concatenate(sum_pt), np.concatenate(sum_start), np.concatenate(sum_count))
-        each = _winding_number(p[owner, None], self.wa[tri, None], self.wb[tri, None], self.wc[tri, None])
-        return np.bincount(owner, weights=each, minlength=len(p))
-
-    def _inside(self, p: np.ndarray) -> np.ndarray:
-        return self._winding(p) > 0.5
+        return np.sqrt(dist2[first]), q[first], tri[first]
 
     def outward_normal(self, points: np.ndarray) -> np.ndarray:
         sd, closest = self(points)
@@ -177,27 +151,19 @@ class MeshDistance:
 class LocalMeshDistance(MeshDistance):
     """:class:`MeshDistance` of the triangles within ``radius_m`` of ``center`` (a hand's reach).
 
-    Distances are exact for points within ``reach_m`` of the centre whose nearest surface point is
-    closer than ``radius_m - reach_m`` (every nearer triangle is kept). The winding number sums the
-    kept triangles' and, for the rest, their winding number at the centre (exact there; elsewhere off
-    by how much the far triangles' solid angle changes within the reach, small next to the 0.5
-    threshold for a reach well inside the radius)."""
+    Distances and signs are exact for points within ``reach_m`` of the centre whose nearest surface
+    point is closer than ``radius_m - reach_m`` (every nearer triangle is kept, with the whole
+    mesh's pseudo-normals)."""
 
     def __init__(self, mesh: trimesh.Trimesh, center: np.ndarray, radius_m: float = 0.4):
-        if not mesh.is_watertight:
-            raise ValueError("mesh: finger closure needs a watertight mesh (the sign comes from its winding number)")
+        _check_closed(mesh)
         vertices, faces = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
         a, b, c = (vertices[faces[:, i]] for i in range(3))
         center = np.asarray(center, dtype=np.float64)
         near = np.linalg.norm(_closest_on_triangles(center[None, None], a[None], b[None], c[None])[0] - center, axis=-1)
         keep = near <= radius_m
-        far = ~keep
-        self.rest = float(_winding_number(center[None, None], a[None, far], b[None, far], c[None, far])[0]) if far.any() else 0.0
-        self._build(vertices, faces[keep])
+        self._build(vertices, faces[keep], pseudo_normals(mesh)[keep])
         self.kept = int(keep.sum())
-
-    def _inside(self, p: np.ndarray) -> np.ndarray:
-        return self._winding(p) + self.rest > 0.5
 
 
 def _expand(owner: np.ndarray, start: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -205,26 +171,6 @@ def _expand(owner: np.ndarray, start: np.ndarray, count: np.ndarray) -> tuple[np
     total = int(count.sum())
     first = np.cumsum(count) - count
     return np.repeat(owner, count), np.arange(total) + np.repeat(start - first, count)
-
-
-def _reversed_fan_cap(faces: np.ndarray) -> np.ndarray:
-    """(K, 3) vertex triples: the fan from one boundary vertex over the boundary of a triangle set,
-    oriented so that its winding number equals the set's at any point outside their convex hull."""
-    edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    lo, hi = edges.min(axis=1), edges.max(axis=1)
-    key, inverse = np.unique(lo * (int(faces.max()) + 1) + hi, return_inverse=True)
-    # Net multiplicity of each undirected edge in the set's boundary (+: from lower to higher index).
-    net = np.bincount(inverse.ravel(), weights=np.where(edges[:, 0] < edges[:, 1], 1.0, -1.0), minlength=len(key)).round().astype(np.int64)
-    first = np.zeros(len(key), dtype=np.int64)
-    first[inverse.ravel()] = np.arange(len(edges))  # one directed edge of each undirected one
-    i, j = lo[first], hi[first]
-    i, j = np.where(net > 0, i, j), np.where(net > 0, j, i)
-    i, j = np.repeat(i, np.abs(net)), np.repeat(j, np.abs(net))
-    if i.size == 0:
-        return np.empty((0, 3), dtype=np.int64)
-    o = i[0]
-    fan = (i != o) & (j != o)
-    return np.stack([np.full(int(fan.sum()), o), i[fan], j[fan]], axis=1)
 
 
 def _closest_on_triangles(p, a, b, c):
@@ -253,15 +199,6 @@ def _closest_on_triangles(p, a, b, c):
     out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
     out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
     return out
-
-
-def _winding_number(p, a, b, c):
-    """Generalised winding number (Jacobson et al. 2013): 1 inside a closed mesh, 0 outside."""
-    ra, rb, rc = a - p, b - p, c - p
-    la, lb, lc = (np.linalg.norm(r, axis=-1) for r in (ra, rb, rc))
-    det = np.sum(ra * np.cross(rb, rc), axis=-1)
-    den = la * lb * lc + np.sum(ra * rb, -1) * lc + np.sum(rb * rc, -1) * la + np.sum(rc * ra, -1) * lb
-    return np.sum(2.0 * np.arctan2(det, den), axis=-1) / (4.0 * np.pi)
 
 
 @dataclass(frozen=True)

@@ -37,12 +37,11 @@ def primitive_for(action: str, category: str, modifiers=()) -> str:
         )
     if "from_floor" in modifiers and action in primitives.FROM_FLOOR:
         return primitives.FROM_FLOOR[action]
+    if "onto_table" in modifiers and action in primitives.ONTO_TABLE:
+        return primitives.ONTO_TABLE[action]
     name = primitives.ACTION_PRIMITIVE[action]
-    if name in ("sit_down", "stand_up") and grasp.grasp_spec(category).seat is None:
-        raise primitives.PrimitiveError(
-            f"cannot {'sit on' if name == 'sit_down' else 'stand up from'} a {category.replace('_', ' ')}: it has no seat; seats: "
-            + ", ".join(c for c, g in grasp.GRASPS.items() if g.seat is not None)
-        )
+    if name in ("sit_down", "stand_up"):
+        primitives.require_seat(name, category)
     return name
 
 
@@ -51,7 +50,13 @@ def _notes(parsed, name: str) -> dict:
     if parsed.action in primitives.SUBSTITUTES:
         out["substitute"] = primitives.SUBSTITUTES[parsed.action]
     mods = tuple(getattr(parsed, "modifiers", ()) or ())
-    used = [m for m in mods if (m == "from_floor" and name.endswith("_from_floor")) or (m == "overhead" and "raise" in name)]
+    used = [
+        m
+        for m in mods
+        if (m == "from_floor" and name.endswith("_from_floor"))
+        or (m == "overhead" and "raise" in name)
+        or (m == "onto_table" and name.endswith("_on_table"))
+    ]
     if mods:
         out["modifiers"] = list(mods)
     ignored = [m for m in mods if m not in used]

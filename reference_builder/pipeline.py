@@ -24,10 +24,11 @@ import numpy as np
 
 from reference_builder import checks as build_checks
 from reference_builder import contacts, interpolate, mesh_grasp, milestones2d, motion_prior, pose_uplift, prompt, symmetry, templates
-from zerohoi_env import hands, objects
+from reference_builder.hold import hold_hands
+from zerohoi_env import objects
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.tasks import TaskBundle
+from zerohoi_env.tasks import Support, TaskBundle
 
 SELF_CONSISTENCY_NOTE = (
     "offline build: the milestones are rendered from the motion prior, so pose uplift and the object "
@@ -123,6 +124,16 @@ class BuildResult:
             f"(similarity {(b.provenance['prompt'].get('action_match') or {}).get('similarity', float('nan')):.2f}) "
             f"-> primitive {(b.provenance['prompt'].get('action_match') or {}).get('primitive', '-')}",
             "checks    " + "  ".join(f"{k}={v}" for k, v in self.checks.items()),
+        ]
+        m = b.provenance["motion"]
+        if m.get("modifiers"):
+            ignored = m.get("modifiers_ignored", [])
+            lines.append(
+                f"modifiers {', '.join(m['modifiers'])}" + (f"  (IGNORED by {m.get('primitive')}: {', '.join(ignored)})" if ignored else "")
+            )
+        if b.supports:
+            lines.append("scene     " + ", ".join(f"{s.name} (top {s.top_m:.2f} m)" for s in b.supports))
+        lines += [
             "time      " + "  ".join(f"{k}={v:.1f}s" for k, v in self.timings_s.items()),
         ]
         if self.path is not None:
@@ -466,41 +477,19 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
 
     reference, interp_prov = st.run("interpolation", dense)
 
-    def palms():
-        if not cfg.clear_hands:
-            return reference, {"backend": "none (palms as placed)"}
-        from reference_builder.clearance import clear_palms
-
-        sides = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
-        return clear_palms(reference, mesh, sides)
-
-    # The arms as placed put the palms on the object, which the grip needs: with clear palms they
-    # stay the body's PD targets (the bundle's drive) while the shown reference keeps clear.
-    pressed = reference
-    reference, palms_prov = st.run("palms", palms)
-
-    def fingers():
-        if not cfg.fingers:
-            return reference, None, None, {"backend": "none (relaxed hands)"}
-        from reference_builder.finger_grasp import grasp_reference
-
-        sides = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
-        if cfg.finger_keys not in ("middle", "milestones"):
-            raise ValueError(f"finger_keys: expected 'middle' or 'milestones', got {cfg.finger_keys!r}")
-        keys = frames if cfg.finger_keys == "milestones" else ()
-        clearance = hands.TOUCH_CLEARANCE_M if cfg.clear_hands else 0.0
-        g = grasp_reference(
-            reference,
-            mesh,
-            sides,
-            keys,
-            squeeze_depth_m=cfg.squeeze_depth_m,
-            clearance_m=clearance,
-            drive=pressed if cfg.clear_hands else None,
-        )
-        return reference.replace(hand_rot=g.hand_rot), (g.grip if sides else None), g.drive_hand_rot, g.provenance
-
-    reference, grip, drive_hand_rot, fingers_prov = st.run("fingers", fingers)
+    if cfg.finger_keys not in ("middle", "milestones"):
+        raise ValueError(f"finger_keys: expected 'middle' or 'milestones', got {cfg.finger_keys!r}")
+    held = hold_hands(
+        reference,
+        mesh,
+        tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on),
+        clear=cfg.clear_hands,
+        fingers=cfg.fingers,
+        key_frames=frames if cfg.finger_keys == "milestones" else (),
+        squeeze_depth_m=cfg.squeeze_depth_m,
+        stage=st.run,
+    )
+    reference = held.reference
 
     def export():
         hulls = objects.convex_decomposition(mesh, max_hulls=cfg.max_hulls)
@@ -534,8 +523,8 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
             "pose_uplift": uplift_prov,
             "pose6d": pose6d_prov,
             "interpolation": interp_prov,
-            "palms": palms_prov,
-            "fingers": fingers_prov,
+            "palms": held.palms,
+            "fingers": held.fingers,
             "seed": int(cfg.seed),
             "note": "generator milestones: independent 2D observations" if generated else SELF_CONSISTENCY_NOTE,
         }
@@ -557,8 +546,9 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
             object_scale=1.0,
             symmetry=mesh.metadata.get("symmetry", {"type": "none"}),
             provenance=provenance,
-            grip=grip,
-            drive=pressed.replace(hand_rot=drive_hand_rot) if cfg.clear_hands and (labels.left_hand or labels.right_hand) else None,
+            grip=held.grip,
+            drive=held.drive,
+            supports=tuple(Support.from_dict(d) for d in prior_res.provenance.get("supports", ())),
         )
         return bundle, checks
 

@@ -22,6 +22,7 @@ from reference_builder import grasp, ik
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.skeleton import ANKLE_HEIGHT_M, NUM_BODIES, REST_OFFSETS, rest_joints
+from zerohoi_env.tasks import Support
 
 FPS = 30.0
 _REST = rest_joints()
@@ -229,6 +230,8 @@ class Context:
     contacts: dict[int, grasp.HandContact] | None = None
     """The palms' contacts, set by a primitive that holds the object otherwise than by the
     category's grasp (push: the back face); None: ``grasp.contacts_for`` of the category."""
+    supports: tuple[Support, ...] = ()
+    """Static boxes of the scene that a primitive puts the object on (a table)."""
     carrier: tuple[np.ndarray, np.ndarray] | None = None
     """Where the palms go instead of onto the object path (pos (T, 3), rot (T, 4)): the hand path of
     a throw, which goes on after the object has left it; None: the object path."""
@@ -558,7 +561,7 @@ FLOOR_REACH_SHARE = 0.25
 """Share of a floor lift's duration after which the hands are on the object (the crouch is done)."""
 
 
-def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndarray, reach_s: float = 0.35, down: bool = False):
+def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndarray, reach_s: float = 0.35, down: bool = False, spot=None):
     """ "From the floor": the object rests on the floor in front (:func:`floor_spot`), the person
     crouches (pelvis down and back, hips and spine bent, by :func:`crouch_for_reach`) until the
     palms are on its grasp points, and it rises to the held pose ``top_rel`` (pelvis frame) while the
@@ -567,14 +570,17 @@ def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndar
     The crouch eases in over the first quarter of the duration (the arms reach for the grasp), holds
     until ``reach_s`` of it, and eases out by 70 %; the object rests until ``reach_s``, then rises
     with a minimum-jerk profile. ``down``: the same timeline run backwards (put down: from the held
-    pose to the floor, then the hands let go and the person stands up). Returns the object path;
-    ``plan`` is changed in place."""
+    pose to the floor, then the hands let go and the person stands up). ``spot``: (object centre,
+    crouch) where it rests instead of :func:`floor_spot`'s (a table: :func:`table_spot`). Returns the
+    object path; ``plan`` is changed in place."""
     d = ctx.times[-1]
     t = d - ctx.times if down else ctx.times
     n = len(t)
     q = np.broadcast_to(q_top, (n, 4)).copy()
     contacts = grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right)
-    floor_pos, crouch = floor_spot(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), q_top, contacts, ctx.offset)
+    if spot is None:
+        spot = floor_spot(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), q_top, contacts, ctx.offset)
+    floor_pos, crouch = spot
     reached_s = FLOOR_REACH_SHARE * d
     bend = keyframe_path(
         t, [(0.0, np.array([0.0])), (reached_s, np.array([1.0])), (reach_s * d, np.array([1.0])), (0.7 * d, np.array([0.0]))]
@@ -588,6 +594,43 @@ def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndar
     rise = keyframe_path(t, [(reach_s * d, np.array([0.0])), (0.75 * d, np.array([1.0]))])[:, 0]
     pos = floor_pos[None] + rise[:, None] * (top_world - floor_pos[None])
     return pos, q
+
+
+TABLE_HALF_SIZE_M = (0.3, 0.5, 0.365)
+"""A table 0.6 m deep, 1 m wide and 0.73 m high (a dining table's height)."""
+TABLE_GAP_M = 0.25
+"""From the standing pelvis to the table's near edge: the belly (about 15 cm ahead) clears it."""
+TABLE_INSET_M = 0.05
+"""How far past the near edge the object's back face is set down."""
+
+
+def table_spot(ctx: Context, q: np.ndarray, contacts: dict[int, grasp.HandContact]) -> tuple[Support, np.ndarray, Crouch]:
+    """The table in front (:data:`TABLE_HALF_SIZE_M`, its near edge :data:`TABLE_GAP_M` ahead of
+    the pelvis), where the object rests on it (its back face :data:`TABLE_INSET_M` past the edge,
+    its lowest point on the top) and the lean that reaches it (:func:`crouch_for_reach`)."""
+    size = np.asarray(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), dtype=float)
+    corners = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1).T * size
+    turned = rot.rotate(np.broadcast_to(q, (8, 4)), corners)
+    hx, hy, hz = TABLE_HALF_SIZE_M
+    table = Support("table", (TABLE_GAP_M + hx, 0.0, hz), TABLE_HALF_SIZE_M)
+    pos = np.array([TABLE_GAP_M + TABLE_INSET_M - float(turned[:, 0].min()), 0.0, table.top_m - float(turned[:, 2].min())])
+    return table, pos, crouch_for_reach(_wrists_for(pos, q, contacts, ctx.offset), tuple(contacts))
+
+
+def _put_down_on_table(ctx: Context, plan: BodyPlan):
+    """Put down onto a table: :func:`floor_lift`'s put down, ending on :func:`table_spot`'s table,
+    which the task's scene holds (``ctx.supports``)."""
+    rel, q = _front_spec(ctx)
+    contacts = grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right)
+    table, spot, crouch = table_spot(ctx, q, contacts)
+    ctx.supports = (table,)
+    pos, rot_path = floor_lift(ctx, plan, np.asarray(rel, dtype=float), q, down=True, spot=(spot, crouch))
+    # Hanging free, an arm swings down through the table top: the letting-go hands first draw back
+    # over it to 10 cm behind its near edge and 5 cm up, while the arms blend to hanging (REACH_BLEND_S).
+    back = float(spot[0] - table.center_m[0] + table.half_size_m[0]) + 0.10
+    out = min_jerk((ctx.times - ctx.hold_s[1]) / (0.5 * REACH_BLEND_S))[:, None]
+    ctx.carrier = (pos + out * np.array([-back, 0.0, 0.05]), rot_path)
+    return pos, rot_path
 
 
 def _lift_from_floor(ctx: Context, plan: BodyPlan):
@@ -822,6 +865,7 @@ PRIMITIVES: dict[str, tuple[str, PrimitiveFn, float]] = {
     "lift_from_floor": ("stand", _lift_from_floor, 4.0),
     "raise_from_floor": ("stand", _raise_from_floor, 5.0),
     "put_down": ("stand", _put_down, 4.0),
+    "put_down_on_table": ("stand", _put_down_on_table, 4.0),
     "pull": ("pull", _pull, 4.0),
     "drink": ("stand", _drink, 3.5),
     "throw": ("stand", _throw, 3.0),
@@ -855,6 +899,19 @@ case of the paper's tracker, so the suite holds the ball; recorded as a substitu
 SUBSTITUTES: dict[str, str] = {"bounce": "the ball is held, not bounced (intermittent contact is not supported)"}
 FROM_FLOOR: dict[str, str] = {"lift": "lift_from_floor", "hold": "lift_from_floor", "carry": "lift_from_floor", "raise": "raise_from_floor"}
 """The primitive of an action with the ``from_floor`` modifier (the object starts on the floor)."""
+ONTO_TABLE: dict[str, str] = {"put_down": "put_down_on_table"}
+"""The primitive of an action with the ``onto_table`` modifier (the object ends on a table)."""
+
+
+def require_seat(name: str, category: str) -> grasp.GraspSpec:
+    """The grasp spec of ``category``, which primitive ``name`` (sit_down, stand_up) needs a seat in."""
+    spec = grasp.grasp_spec(category)
+    if spec.seat is None:
+        raise PrimitiveError(
+            f"cannot {'sit on' if name.startswith('sit') else 'stand up from'} a {category.replace('_', ' ')}: it has no seat; seats: "
+            + ", ".join(c for c, g in grasp.GRASPS.items() if g.seat is not None)
+        )
+    return spec
 
 
 def sitting_plan(times: np.ndarray, rng: np.random.Generator, seat_top_m: float, seat_x_m: float) -> BodyPlan:
@@ -913,11 +970,7 @@ def generate(
         plan = walking_plan(times, rng, speed_m_s=0.5 * sign * speed_m_s)
         params["speed_m_s"] = 0.5 * sign * speed_m_s
     elif body in ("sit", "rise"):
-        spec = grasp.grasp_spec(category)
-        if spec.seat is None:
-            raise PrimitiveError(
-                f"a {category} is not a seat; {name} needs one of: {', '.join(c for c, g in grasp.GRASPS.items() if g.seat is not None)}"
-            )
+        spec = require_seat(name, category)
         seat_top = float(ctx.local(spec.seat)[2] + 0.5 * size[2])
         plan = (sitting_plan if body == "sit" else rising_plan)(times, rng, seat_top_m=seat_top, seat_x_m=-0.30)
         params["seat_height_m"] = seat_top
@@ -950,6 +1003,8 @@ def generate(
     root, local = compose(plan, palms, reach_weight(times, ctx.hold_s))
     if ctx.hold_s is not None:
         params["hold_s"] = [round(float(x), 4) for x in ctx.hold_s]
+    if ctx.supports:
+        params["supports"] = [b.as_dict() for b in ctx.supports]
     motion = HOIMotion(
         fps=FPS,
         root_pos=root,

@@ -211,9 +211,16 @@ MODIFIERS: dict[str, str] = {
     "over his head": "overhead",
     "over her head": "overhead",
     "overhead": "overhead",
+    "onto the table": "onto_table",
+    "onto a table": "onto_table",
+    "on the table": "onto_table",
+    "on a table": "onto_table",
+    "onto the desk": "onto_table",
+    "on the desk": "onto_table",
 }
-"""Spatial phrases: ``from_floor`` (the object starts on the floor; the person bends to reach it)
-and ``overhead`` (the object goes above the head: the raise primitive)."""
+"""Spatial phrases: ``from_floor`` (the object starts on the floor; the person bends to reach it),
+``overhead`` (the object goes above the head: the raise primitive) and ``onto_table`` (a put down
+ends on a table in front, which the task's scene then holds)."""
 ACTION_HANDS: dict[str, str] = {"kick": "none", "drink": "right"}
 """The hands of an action when the prompt names none (the rule labeller's defaults hold for the
 others): a kick is done with the feet, a drink with one hand."""

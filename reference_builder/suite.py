@@ -75,33 +75,18 @@ def add_grasps(bundle, squeeze_depth_m: float | None = None, key_frames=(), clea
     the object still in the hand, and a closure costs 10-30 s on one core."""
     import dataclasses
 
-    from reference_builder.clearance import clear_palms
-    from reference_builder.finger_grasp import grasp_reference
+    from reference_builder.hold import hold_hands
     from reference_builder.pipeline import BuildConfig
-    from zerohoi_env.hands import TOUCH_CLEARANCE_M
 
     depth = BuildConfig.squeeze_depth_m if squeeze_depth_m is None else squeeze_depth_m
     sides = tuple(s for s, key in enumerate(("left", "right")) if bundle.hand_contact[key])
     # The arms as placed: a bundle cleared before keeps them as its body targets.
     placed = bundle.reference.replace(local_rot=bundle.drive_or_reference.local_rot)
-    reference, palms = placed, {"backend": "none (palms as placed)"}
-    if clear_hands:
-        reference, palms = clear_palms(placed, bundle.object_mesh, sides)
-    clearance = TOUCH_CLEARANCE_M if clear_hands else 0.0
-    g = grasp_reference(
-        reference,
-        bundle.object_mesh,
-        sides,
-        key_frames,
-        squeeze_depth_m=depth,
-        clearance_m=clearance,
-        drive=placed if clear_hands else None,
-    )
-    provenance = {**bundle.provenance, "palms": palms, "fingers": g.provenance}
+    held = hold_hands(placed, bundle.object_mesh, sides, clear=clear_hands, key_frames=key_frames, squeeze_depth_m=depth)
     return dataclasses.replace(
         bundle,
-        reference=reference.replace(hand_rot=g.hand_rot),
-        grip=g.grip if sides else None,
-        drive=placed.replace(hand_rot=g.drive_hand_rot) if clear_hands and sides else None,
-        provenance=provenance,
+        reference=held.reference,
+        grip=held.grip,
+        drive=held.drive,
+        provenance={**bundle.provenance, "palms": held.palms, "fingers": held.fingers},
     )

@@ -4,7 +4,8 @@ labels), as a folder on disk, and the registry of bundles.
 Folder layout::
 
     task.json        name, prompt, object category/scale/symmetry, contact labels, hand flags,
-                     milestone frames, provenance of every stage, schema_version
+                     milestone frames, provenance of every stage, schema_version; optional
+                     ``supports``: static boxes the object can rest on (a table), see :class:`Support`
     reference.npz    HOIMotion at 30 fps (human + object pose)
     milestones.npz   HOIMotion of the sparse keyframes before interpolation
     object.obj       visual mesh (watertight, remeshed), vertex colours when coloured; when the
@@ -75,6 +76,46 @@ _IDENTITY_FILES = ("task.json", "reference.npz", "milestones.npz", "object.obj")
 TEXTURE_MTL = "object.mtl"
 TEXTURE_PNG = "texture.png"
 _MATERIAL = "object_texture"
+
+
+@dataclass(frozen=True)
+class Support:
+    """A static, axis-aligned box in the scene that the object can rest on (a table): its centre
+    and half extents in metres, world frame. It collides like the floor and stands on it."""
+
+    name: str
+    center_m: tuple[float, float, float]
+    half_size_m: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        c, h = np.asarray(self.center_m, dtype=float), np.asarray(self.half_size_m, dtype=float)
+        if not self.name or not self.name.replace("_", "").isalnum():
+            raise TaskFormatError(f"supports: name: expected letters, digits or '_', got {self.name!r}")
+        if c.shape != (3,) or h.shape != (3,) or not (np.all(np.isfinite(c)) and np.all(np.isfinite(h))):
+            raise TaskFormatError(f"supports[{self.name}]: center_m and half_size_m need 3 finite numbers each")
+        if np.any(h <= 0):
+            raise TaskFormatError(f"supports[{self.name}]: half_size_m must be positive, got {h.tolist()}")
+        if abs(c[2] - h[2]) > 1e-6:
+            raise TaskFormatError(
+                f"supports[{self.name}]: must stand on the floor (centre z = half height), got z {c[2]:g} m, half height {h[2]:g} m"
+            )
+        object.__setattr__(self, "center_m", tuple(float(x) for x in c))
+        object.__setattr__(self, "half_size_m", tuple(float(x) for x in h))
+
+    @property
+    def top_m(self) -> float:
+        """Height of its top face."""
+        return self.center_m[2] + self.half_size_m[2]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "center_m": list(self.center_m), "half_size_m": list(self.half_size_m)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Support:
+        try:
+            return cls(str(d["name"]), tuple(d["center_m"]), tuple(d["half_size_m"]))
+        except (KeyError, TypeError) as exc:
+            raise TaskFormatError(f"supports: expected name, center_m and half_size_m, got {d!r}") from exc
 
 
 def _obj_bytes(mesh: trimesh.Trimesh) -> bytes:
@@ -203,8 +244,11 @@ class TaskBundle:
     palms on the object and the fingers touching it, where the shown reference keeps them clear
     (IV counts the surface voxels a touching palm encloses; a grip needs the touch); None: the
     reference itself."""
+    supports: tuple[Support, ...] = ()
+    """Static boxes the object rests on (``task.json`` ``supports``; a put down onto a table)."""
 
     def __post_init__(self) -> None:
+        self.supports = tuple(self.supports)
         self.milestone_frames = np.asarray(self.milestone_frames, dtype=np.int64)
         self.validate()
 
@@ -287,6 +331,8 @@ class TaskBundle:
             "num_frames": self.reference.num_frames,
             "milestone_frames": self.milestone_frames.tolist(),
             "provenance": self.provenance,
+            # written only when there are any, so a bundle without keeps its content hash
+            **({"supports": [b.as_dict() for b in self.supports]} if self.supports else {}),
         }
 
     def files(self) -> dict[str, bytes]:
@@ -354,6 +400,7 @@ class TaskBundle:
                 provenance=meta.get("provenance", {}),
                 grip=_read_grip(path / "grip.npz"),
                 drive=motions.get("drive"),
+                supports=tuple(Support.from_dict(d) for d in meta.get("supports", [])),
             )
         except TaskFormatError as exc:
             raise TaskFormatError(f"{path}: {exc}") from None

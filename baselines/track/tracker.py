@@ -59,7 +59,7 @@ from zerohoi_env import rewards as rw
 from zerohoi_env.envs.track import TrackConfig
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
-from zerohoi_env.sim.model import HINGE_AXES, NUM_HINGES, SimConfig, build_task_model
+from zerohoi_env.sim.model import HINGE_AXES, NUM_HINGES, SimConfig, bundle_model
 from zerohoi_env.sim.reference import ReferenceArrays, hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import BODY_INDEX, FOOT_JOINTS, L_HAND, NUM_BODIES, R_HAND
 from zerohoi_env.tasks import TaskBundle
@@ -226,7 +226,7 @@ def build_problem(
     sim_config = sim_config or (SimConfig.v2() if config.fingers else SimConfig())
     if sim_config.fingers != config.fingers:
         raise ValueError(f"sim_config: fingers={sim_config.fingers} but the tracker's config has fingers={config.fingers}")
-    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], sim_config)
+    sim = bundle_model(bundle, sim_config)
     model, layout = tracking_model(sim)
     ref = prepare_reference(bundle.reference, sim, bundle.finger_targets if sim_config.fingers else None, bundle.drive)
     contact = hand_contact_frames(ref, bundle.object_mesh, (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right"))))

@@ -54,8 +54,18 @@ def _tip_clearance_m(mesh, angles, wrist_rot, side: int = 0) -> np.ndarray:
     return -trimesh.proximity.signed_distance(mesh, tips[own]) - hands.SEGMENT_RADIUS_M[hands.TIP_JOINTS[own]]
 
 
+def _winding_number(p, a, b, c):
+    """Generalised winding number (Jacobson et al. 2013): 1 inside a closed mesh, 0 outside."""
+    ra, rb, rc = a - p, b - p, c - p
+    la, lb, lc = (np.linalg.norm(r, axis=-1) for r in (ra, rb, rc))
+    det = np.sum(ra * np.cross(rb, rc), axis=-1)
+    den = la * lb * lc + np.sum(ra * rb, -1) * lc + np.sum(rb * rc, -1) * la + np.sum(rc * ra, -1) * lb
+    return np.sum(2.0 * np.arctan2(det, den), axis=-1) / (4.0 * np.pi)
+
+
 class _BruteDistance:
-    """The oracle: every point against every triangle (what MeshDistance computed before its hierarchy)."""
+    """The oracle: every point against every triangle, the sign from the winding number (what
+    MeshDistance computed before its hierarchy and its pseudo-normals)."""
 
     def __init__(self, mesh):
         tri = np.asarray(mesh.triangles, dtype=np.float64)
@@ -64,7 +74,7 @@ class _BruteDistance:
 
     def winding(self, points):
         p = np.asarray(points, dtype=np.float64)[:, None]
-        return finger_grasp._winding_number(p, self.a[None], self.b[None], self.c[None]) + self.rest
+        return _winding_number(p, self.a[None], self.b[None], self.c[None]) + self.rest
 
     def __call__(self, points):
         p = np.asarray(points, dtype=np.float64)[:, None]
@@ -85,7 +95,7 @@ class _BruteLocalDistance(_BruteDistance):
             finger_grasp._closest_on_triangles(center[None, None], self.a[None], self.b[None], self.c[None])[0] - center, axis=-1
         )
         far = near > radius_m
-        self.rest = float(finger_grasp._winding_number(center[None, None], self.a[None, far], self.b[None, far], self.c[None, far])[0])
+        self.rest = float(_winding_number(center[None, None], self.a[None, far], self.b[None, far], self.c[None, far])[0])
         self.a, self.b, self.c = self.a[~far], self.b[~far], self.c[~far]
 
 
@@ -129,19 +139,20 @@ def test_hierarchy_gives_the_brute_force_distances_closest_points_and_signs(name
     assert np.abs(sd - sd_ref).max() <= 1e-12
     assert np.all(np.sign(sd) == np.sign(sd_ref))
     assert np.abs(closest - closest_ref).max() <= 1e-12  # ties go to the lowest triangle index in both
-    assert np.abs(fast._winding(points) - brute.winding(points)).max() <= 1e-9
 
 
 def test_local_hierarchy_gives_the_brute_force_answers():
     mesh = _remeshed_box()
     center = np.array([0.1, 0.02, 0.0])
     fast, brute = finger_grasp.LocalMeshDistance(mesh, center, 0.12), _BruteLocalDistance(mesh, center, 0.12)
-    assert fast.kept == len(brute.a) < len(mesh.faces) and fast.rest == brute.rest != 0.0
+    assert fast.kept == len(brute.a) < len(mesh.faces) and brute.rest != 0.0
     points = center + np.random.default_rng(3).uniform(-0.06, 0.06, (400, 3))
     sd, closest = fast(points)
     sd_ref, closest_ref = brute(points)
     assert np.abs(sd - sd_ref).max() <= 1e-12 and np.abs(closest - closest_ref).max() <= 1e-12
-    assert np.abs(fast._winding(points) + fast.rest - brute.winding(points)).max() <= 1e-9
+    # and the whole mesh's answers: every nearest triangle is kept, its sign from the whole mesh
+    sd_all, _ = _BruteDistance(mesh)(points)
+    assert np.abs(sd - sd_all).max() <= 1e-12
 
 
 @pytest.mark.parametrize("name", ["box", "sphere"])
@@ -152,12 +163,23 @@ def test_close_hand_gives_the_brute_force_grasp(name):
     brute = finger_grasp.close_hand(mesh, WRIST_POS, wrist_rot, "L", opposition_levels=3, distance=_BruteDistance(mesh))
     assert np.abs(fast.angles - brute.angles).max() <= 1e-9
     assert np.abs(fast.squeeze_angles - brute.squeeze_angles).max() <= 1e-9
-    # The hand's local view (grasp_reference's): a radius that drops part of the sphere.
-    local = finger_grasp.LocalMeshDistance(mesh, WRIST_POS, 0.1)
-    local_brute = _BruteLocalDistance(mesh, WRIST_POS, 0.1)
-    fast = finger_grasp.close_hand(mesh, WRIST_POS, wrist_rot, "L", opposition_levels=3, distance=local)
-    brute = finger_grasp.close_hand(mesh, WRIST_POS, wrist_rot, "L", opposition_levels=3, distance=local_brute)
+    # The hand's local view (grasp_reference's) of a long pole: a radius that drops its far ends
+    # but keeps every triangle a finger can be nearest to gives the whole mesh's grasp.
+    pole = _under_the_knuckles(
+        trimesh.creation.cylinder(radius=0.03, height=1.5, sections=24), np.array([-0.02, 0.07, PALM_FACE_M - 0.031]), wrist_rot
+    )
+    local = finger_grasp.LocalMeshDistance(pole, WRIST_POS, 0.3)
+    assert local.kept < len(pole.faces)
+    fast = finger_grasp.close_hand(pole, WRIST_POS, wrist_rot, "L", opposition_levels=3, distance=local)
+    brute = finger_grasp.close_hand(pole, WRIST_POS, wrist_rot, "L", opposition_levels=3, distance=_BruteDistance(pole))
     assert np.abs(fast.angles - brute.angles).max() <= 1e-9
+
+
+def test_an_inside_out_mesh_is_refused():
+    inverted = trimesh.creation.box([0.1, 0.1, 0.1])
+    inverted.invert()
+    with pytest.raises(ValueError, match="faces point inwards"):
+        finger_grasp.MeshDistance(inverted)
 
 
 def test_own_signed_distance_agrees_with_trimesh():
@@ -188,7 +210,7 @@ def test_right_hand_mirrors_the_left():
     mirror = np.diag([1.0, -1.0, 1.0, 1.0])
     left = OBJECTS["cylinder"](rot.identity())
     right = left.copy().apply_transform(mirror)
-    right.invert()  # the reflection turned the faces inside out
+    assert right.volume > 0  # trimesh re-winds the faces of a reflected mesh: still outward
     g_left = finger_grasp.close_hand(left, WRIST_POS, rot.identity(), "L", opposition_levels=3)
     g_right = finger_grasp.close_hand(right, WRIST_POS * [1, -1, 1], rot.identity(), "R", opposition_levels=3)
     assert np.allclose(g_left.angles[:21], g_right.angles[21:], atol=1e-6)

@@ -8,6 +8,7 @@ from reference_builder import grasp, ik, primitives
 from reference_builder.templates import make_template
 from zerohoi_env import rotations as rot
 from zerohoi_env.skeleton import REST_OFFSETS, forward_kinematics, rest_pose
+from zerohoi_env.tasks import Support
 
 
 def test_two_bone_ik_reaches_a_target_with_the_requested_end_orientation():
@@ -236,6 +237,28 @@ def test_put_down_ends_on_the_floor_and_the_hands_let_go_of_it():
     assert d[-1].min() > 0.3  # standing again, arms hanging free
     free = primitives.compose(primitives.standing_plan(t[-1:], np.random.default_rng(0)), {})[1]
     assert rot.angle_between(m.local_rot[-1, [16, 18]], free[0, [16, 18]]).max() < 1e-6
+
+
+def test_put_down_on_a_table_ends_on_its_top_and_the_body_and_hands_keep_out_of_it():
+    from zerohoi_env.body import body_mesh
+
+    box = make_template("box", max_edge_m=0.05)
+    res = primitives.generate("put_down_on_table", "box", box.metadata["frame_offset_m"], box.metadata["size_m"], True, True)
+    m = res.motion
+    (table,) = [Support.from_dict(d) for d in res.params["supports"]]
+    hx, hy, hz = primitives.TABLE_HALF_SIZE_M
+    assert np.isclose(table.top_m, 2 * hz) and np.isclose(table.center_m[0] - hx, primitives.TABLE_GAP_M)
+    low = _lowest_z(m, box)
+    assert low[0] >= table.top_m + 0.05 and abs(low[-1] - table.top_m) < 1e-6
+    # the box's back face TABLE_INSET_M past the near edge (a box held square: its half depth by hand)
+    back = m.object_pos[-1, 0] - 0.5 * box.metadata["size_m"][0]
+    assert abs(back - (primitives.TABLE_GAP_M + primitives.TABLE_INSET_M)) < 0.01
+    d = _hand_distance(m, box)
+    assert d[-1].min() > 0.3
+    lo, hi = np.subtract(table.center_m, table.half_size_m), np.add(table.center_m, table.half_size_m)
+    for t in range(m.num_frames):
+        v = body_mesh(m.joints[t], m.global_rot[t]).vertices
+        assert not np.all((v >= lo) & (v <= hi), axis=1).any(), f"the body enters the table at frame {t}"
 
 
 def test_pull_walks_backwards_and_the_box_follows_on_the_floor():

@@ -41,6 +41,11 @@ def test_push_is_a_primitive_and_the_match_is_recorded():
 def test_modifiers_are_read():
     assert parse_prompt("a person picks up a box from the floor", matcher=LEX).modifiers == ("from_floor",)
     assert parse_prompt("a man lifts a box above his head", matcher=LEX).action == "raise"
+    table = parse_prompt("a woman places a crate onto the table", matcher=LEX)
+    assert table.action == "put_down" and table.modifiers == ("onto_table",)
+    from reference_builder.motion_prior import primitive_for
+
+    assert primitive_for("put_down", "wooden_box", table.modifiers) == "put_down_on_table"
 
 
 class FakeEncoder:

@@ -213,3 +213,25 @@ def test_broken_texture_file_is_a_task_format_error(bundle, tmp_path, damage):
         (path / "texture.png").write_bytes(b"not a png")
     with pytest.raises(TaskFormatError, match="texture.png"):
         TaskBundle.load(path)
+
+
+def test_supports_round_trip_and_a_bundle_without_keeps_its_hash(bundle, tmp_path):
+    import dataclasses
+
+    from zerohoi_env.tasks import Support
+
+    table = Support("table", (0.55, 0.0, 0.365), (0.3, 0.5, 0.365))
+    assert table.top_m == pytest.approx(0.73)
+    with_table = dataclasses.replace(bundle, supports=(table,))
+    back = TaskBundle.load(with_table.save(tmp_path / "t"))
+    assert back.supports == (table,) and back.content_hash() == with_table.content_hash() != bundle.content_hash()
+    assert "supports" not in bundle.task_json()  # the shipped bundles' hashes stay as they were
+    with pytest.raises(TaskFormatError, match=r"supports\[table\]: must stand on the floor"):
+        Support("table", (0.5, 0.0, 0.5), (0.3, 0.5, 0.365))
+    with pytest.raises(TaskFormatError, match=r"supports\[shelf\]: half_size_m must be positive"):
+        Support("shelf", (0.5, 0.0, 0.0), (0.3, -0.5, 0.0))
+    meta = json.loads((tmp_path / "t" / "task.json").read_text())
+    meta["supports"] = [{"name": "table", "center_m": [0, 0]}]
+    (tmp_path / "t" / "task.json").write_text(json.dumps(meta))
+    with pytest.raises(TaskFormatError, match="supports: expected name, center_m and half_size_m"):
+        TaskBundle.load(tmp_path / "t")

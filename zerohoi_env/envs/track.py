@@ -30,7 +30,7 @@ from zerohoi_env.envs.registration import ENV_VERSIONS, VERSION
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.sim.contacts import object_forces
 from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
-from zerohoi_env.sim.model import SimConfig, build_task_model
+from zerohoi_env.sim.model import SimConfig, bundle_model
 from zerohoi_env.sim.reference import hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import NUM_BODIES
 from zerohoi_env.tasks import TaskBundle
@@ -217,7 +217,7 @@ class HOITrackEnv(gym.Env):
         self.track_config = track_config or TrackConfig()
         self.width, self.height = int(width), int(height)
 
-        self.sim = build_task_model(self.bundle.collision, self.bundle.object_mesh, self.reference.object_pos[0], self.sim_config)
+        self.sim = bundle_model(self.bundle, self.sim_config)
         self.model = self.sim.model
         self.data = mujoco.MjData(self.model)
         self.ref = prepare_reference(

@@ -334,8 +334,21 @@ def _solver_xml(cfg: SimConfig) -> str:
     return out + (f' iterations="{cfg.solver_iterations}"' if cfg.solver_iterations != 100 else "")
 
 
-def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml: list[str] | None = None, exclude: bool = True) -> str:
-    """MJCF text of the humanoid on a floor, optionally with an object body and its mesh assets."""
+def support_xml(supports) -> list[str]:
+    """Static box geoms of a task's :class:`~zerohoi_env.tasks.Support` s (a table), which collide
+    with everything as the floor does."""
+    return [
+        f'    <geom name="support_{b.name}" type="box" pos="{" ".join(f"{x:.9g}" for x in b.center_m)}" '
+        f'size="{" ".join(f"{x:.9g}" for x in b.half_size_m)}" rgba="0.55 0.45 0.35 1" contype="1" conaffinity="3"/>'
+        for b in supports
+    ]
+
+
+def humanoid_xml(
+    cfg: SimConfig, object_xml: list[str] | None = None, assets_xml: list[str] | None = None, exclude: bool = True, supports=()
+) -> str:
+    """MJCF text of the humanoid on a floor, optionally with an object body and its mesh assets,
+    and static supports (:func:`support_xml`)."""
     if cfg.pd_damping not in PD_DAMPING:
         raise ValueError(f"pd_damping: expected one of {PD_DAMPING}, got {cfg.pd_damping!r}")
     # Humanoid geoms: contype 2, conaffinity 1|2 (self-collision when enabled); floor and object
@@ -366,6 +379,7 @@ def humanoid_xml(cfg: SimConfig, object_xml: list[str] | None = None, assets_xml
         "  <worldbody>",
         '    <light name="key" pos="2 -2 4" dir="-0.5 0.5 -1" directional="true"/>',
         '    <geom name="floor" type="plane" size="0 0 0.05" material="grid" contype="1" conaffinity="3"/>',
+        *support_xml(supports),
         '    <camera name="side" mode="targetbody" target="Pelvis" pos="0.5 -3.2 1.4"/>',
         *_body_xml(0, cfg, "    "),
         *(object_xml or []),
@@ -456,7 +470,7 @@ class SimModel:
             the actuators are in the same order, so ``ctrl[i]`` drives hinge ``i``.
         root_qpos (7,), root_dof (6,), object_qpos (7,), object_dof (6,): free-joint addresses.
         geom_slot (ngeom,): 0..23 the geom's SMPL body, ``OBJECT_SLOT`` the object, ``FLOOR_SLOT``
-            the floor.
+            the floor, -1 a support.
         object_force_adr, floor_found_adr: ``sensordata`` offsets of the 24 x 3 object forces and
             the 24 floor-contact counts (models with an object).
         finger_qpos (42,), finger_dof (42,): the finger hinges in ``hands.DOF_NAMES`` order (empty
@@ -515,8 +529,15 @@ def build_humanoid(cfg: SimConfig = SimConfig()) -> SimModel:
 
 
 def build_task_model(
-    collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, object_pos: np.ndarray, cfg: SimConfig = SimConfig()
+    collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, object_pos: np.ndarray, cfg: SimConfig = SimConfig(), supports=()
 ) -> SimModel:
-    """The humanoid, the floor and the object of a task (hulls for collision, visual mesh apart)."""
+    """The humanoid, the floor and the object of a task (hulls for collision, visual mesh apart),
+    and the task's static ``supports`` (``TaskBundle.supports``: a table)."""
     body_lines, assets, files = object_xml(collision, visual, object_pos)
-    return SimModel(humanoid_xml(cfg, body_lines, assets), cfg, has_object=True, assets=files)
+    return SimModel(humanoid_xml(cfg, body_lines, assets, supports=supports), cfg, has_object=True, assets=files)
+
+
+def bundle_model(bundle, cfg: SimConfig = SimConfig()) -> SimModel:
+    """The task model of a :class:`~zerohoi_env.tasks.TaskBundle`: its hulls and visual mesh, the
+    object at its reference's first position, and its supports."""
+    return build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg, bundle.supports)

@@ -15,7 +15,7 @@ import numpy as np
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
 from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
-from zerohoi_env.sim.model import SimConfig, build_task_model
+from zerohoi_env.sim.model import SimConfig, bundle_model
 from zerohoi_env.sim.reference import prepare_reference
 from zerohoi_env.skeleton import BODY_NAMES
 from zerohoi_env.tasks import TaskBundle
@@ -49,7 +49,7 @@ def root_held_playback(
 
     The body's PD targets are the reference hinges (the bundle's drive's where it has one) plus :func:`feedforward_offsets` (velocity lead,
     arm inverse dynamics, grip forces; ``ff`` turns each off)."""
-    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg)
+    sim = bundle_model(bundle, cfg)
     ref = prepare_reference(bundle.reference, sim, drive=bundle.drive)
     r = bundle.reference
     hand_contact = (bundle.hand_contact["left"], bundle.hand_contact["right"])

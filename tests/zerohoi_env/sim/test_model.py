@@ -274,3 +274,24 @@ def test_fingered_random_actions_stay_stable(config, task, absolute):
         mujoco.mj_step(m, d, nstep=sim.substeps)
         assert np.isfinite(d.qvel).all() and np.abs(d.qacc).max() < 1e6, f"step {k}"
         assert not any(d.warning[w].number for w in bad), f"step {k}"
+
+
+def test_a_support_holds_the_object_on_its_top(box_hold):
+    import dataclasses
+
+    from zerohoi_env.sim.model import bundle_model
+    from zerohoi_env.tasks import Support
+
+    # A table 2 m ahead, clear of the humanoid; the box (0.3 m high, by its mesh) is let go 10 cm above its top.
+    table = Support("table", (2.0, 0.0, 0.365), (0.3, 0.5, 0.365))
+    sim = bundle_model(dataclasses.replace(box_hold, supports=(table,)))
+    assert bundle_model(box_hold).model.ngeom == sim.model.ngeom - 1
+    data = mujoco.MjData(sim.model)
+    half_h = 0.5 * float(box_hold.object_mesh.extents[2])
+    data.qpos[sim.object_qpos] = [2.0, 0.0, table.top_m + half_h + 0.1, 1.0, 0.0, 0.0, 0.0]
+    mujoco.mj_forward(sim.model, data)
+    for _ in range(int(1.5 / sim.model.opt.timestep)):
+        mujoco.mj_step(sim.model, data)
+    low = data.qpos[sim.object_qpos[2]] - half_h
+    assert abs(low - table.top_m) < 0.005, low
+    assert np.linalg.norm(data.qvel[sim.object_dof]) < 0.01
