@@ -142,9 +142,7 @@ def predicates(bundle) -> dict[str, bool]:
         out["ends_on_the_table_3cm"] = abs(low_z[-1] - table.top_m) <= 0.03
         out["over_the_table"] = bool(np.all((verts[-1, :, :2] >= lo[:2]) & (verts[-1, :, :2] <= hi[:2])))
         grot = ref.global_rot
-        inside = [
-            np.all((m.vertices >= lo) & (m.vertices <= hi), axis=1).sum() for m in (body_mesh(j[t], grot[t]) for t in range(len(j)))
-        ]
+        inside = [np.all((m.vertices >= lo) & (m.vertices <= hi), axis=1).sum() for m in (body_mesh(j[t], grot[t]) for t in range(len(j)))]
         out["body_clears_the_table"] = max(inside) == 0
         out["hands_let_go_10cm"] = bool(hand_vertex_distance(j[-2:], verts[-2:])[-1, hands].min() >= 0.1)
     if prim == "pull":
