@@ -352,18 +352,51 @@ def hold_weight(hold_s, num_frames: int, fps: float) -> np.ndarray:
     return np.clip(1.0 - np.maximum(before, after), 0.0, 1.0)
 
 
+STILL_TOLERANCE = 1e-6
+"""An object whose pose moves less than this (metres, radians) from one frame to the next is still."""
+
+
+def still_runs(pos: np.ndarray, quat: np.ndarray) -> list[tuple[int, int]]:
+    """Maximal runs ``(first, last)`` of two or more frames over which the object pose (T, 3),
+    (T, 4) stays still (:data:`STILL_TOLERANCE`)."""
+    moves = (np.linalg.norm(np.diff(pos, axis=0), axis=-1) > STILL_TOLERANCE) | (rot.angle_between(quat[1:], quat[:-1]) > STILL_TOLERANCE)
+    edges = np.flatnonzero(np.diff(np.r_[1, moves.astype(int), 1]))
+    return [(int(s), int(e)) for s, e in zip(edges[::2], edges[1::2])]
+
+
 def _object_path(frames: np.ndarray, pos_keys: np.ndarray, rot_keys: np.ndarray, prior: HOIMotion) -> tuple[np.ndarray, np.ndarray]:
     """Dense object poses: the motion prior's path corrected by the milestones' residuals (offsets by
     cubic spline, rotation residuals by slerp), as ``interpolate_human`` does for the body, so a
-    thrown, kicked or pushed object follows its planned path between sparse milestones; every
-    milestone pose is reproduced exactly."""
+    thrown, kicked or pushed object follows its planned path between sparse milestones.
+
+    Where the prior keeps the object still (:func:`still_runs`: a ball before the kick, a box on
+    the floor before it is picked up, a chair sat on), it stays still: the residual of the run's
+    first milestone holds from the run's first frame to its last (the other milestones in the run
+    give way; the fits' few millimetres of jitter otherwise rolled a football 1-2 cm before the
+    foot reached it). Every other milestone pose is reproduced exactly."""
     num = prior.num_frames
     d_pos = pos_keys - prior.object_pos[frames]
     d_rot = rot.multiply(rot.normalize(rot_keys), rot.conjugate(prior.object_rot[frames]))
-    pos = prior.object_pos + interpolate.spline_keys(frames, d_pos, num)
-    q = rot.normalize(rot.multiply(interpolate.slerp_keys(frames, d_rot, num), prior.object_rot))
-    pos[frames] = pos_keys
-    q[frames] = rot.normalize(rot_keys)
+    keys = dict(zip(frames.tolist(), zip(d_pos, d_rot)))
+    exact = dict(keys)
+    held = []
+    for first, last in still_runs(prior.object_pos, prior.object_rot):
+        inside = [f for f in keys if first <= f <= last]
+        if inside:
+            held.append((first, last, keys[min(inside)]))
+            for f in inside:
+                del keys[f], exact[f]
+            keys[first] = keys[last] = held[-1][2]
+    at = np.array(sorted(keys))
+    off = interpolate.spline_keys(at, np.stack([keys[f][0] for f in at]), num)
+    turn = interpolate.slerp_keys(at, np.stack([keys[f][1] for f in at]), num)
+    for first, last, (d_p, d_q) in held:
+        off[first : last + 1], turn[first : last + 1] = d_p, d_q
+    pos = prior.object_pos + off
+    q = rot.normalize(rot.multiply(turn, prior.object_rot))
+    for i, f in enumerate(frames.tolist()):
+        if f in exact:
+            pos[f], q[f] = pos_keys[i], rot.normalize(rot_keys[i])
     return pos, q
 
 

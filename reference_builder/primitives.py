@@ -626,10 +626,10 @@ def _put_down_on_table(ctx: Context, plan: BodyPlan):
     ctx.supports = (table,)
     pos, rot_path = floor_lift(ctx, plan, np.asarray(rel, dtype=float), q, down=True, spot=(spot, crouch))
     # Hanging free, an arm swings down through the table top: the letting-go hands first draw back
-    # over it to 10 cm behind its near edge and 5 cm up, while the arms blend to hanging (REACH_BLEND_S).
+    # over it to 10 cm behind its near edge and 10 cm up, while the arms blend to hanging (REACH_BLEND_S).
     back = float(spot[0] - table.center_m[0] + table.half_size_m[0]) + 0.10
     out = min_jerk((ctx.times - ctx.hold_s[1]) / (0.5 * REACH_BLEND_S))[:, None]
-    ctx.carrier = (pos + out * np.array([-back, 0.0, 0.05]), rot_path)
+    ctx.carrier = (pos + out * np.array([-back, 0.0, 0.10]), rot_path)
     return pos, rot_path
 
 

@@ -216,3 +216,39 @@ def test_keep_above_floor_lifts_only_the_frames_that_dip_into_it():
     out, lifted = keep_above_floor(pos, quat, verts)
     np.testing.assert_allclose(out, [[0.5, 0.1, 0.1 * np.sqrt(2)], [0.0, 0.0, 0.3], [0.2, 0.0, 0.1]], atol=1e-12)
     assert lifted == 2
+
+
+def test_still_runs_by_hand():
+    from reference_builder.pipeline import still_runs
+
+    x = np.array([0.0, 0.0, 0.0, 0.1, 0.2, 0.2, 0.3, 0.3, 0.3])
+    pos = np.stack([x, np.zeros(9), np.zeros(9)], axis=1)
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (9, 1))
+    quat[8] = rot.from_axis_angle(np.array([0.0, 0.0, 0.01]))  # the last frame turns
+    # still 0-2, moves to 3 and 4, still 4-5, moves to 6, still 6-7, turns at 8
+    assert still_runs(pos, quat) == [(0, 2), (4, 5), (6, 7)]
+
+
+def test_an_object_the_prior_keeps_still_stays_still_and_other_milestones_are_kept():
+    from reference_builder.pipeline import _object_path
+    from zerohoi_env.motion import HOIMotion
+
+    num = 91
+    x = np.where(np.arange(num) < 60, 0.0, 0.02 * (np.arange(num) - 59))  # still until frame 59, then rolls
+    prior_pos = np.stack([x, np.zeros(num), np.full(num, 0.1)], axis=1)
+    prior = HOIMotion(
+        fps=30.0,
+        root_pos=np.zeros((num, 3)),
+        local_rot=rot.identity((num, 24)),
+        object_pos=prior_pos,
+        object_rot=rot.identity((num,)),
+    )
+    frames = np.array([0, 30, 90])
+    fitted = prior_pos[frames] + np.array([[0.01, 0.0, 0.0], [0.03, 0.0, 0.0], [0.0, 0.02, 0.0]])
+    pos, q = _object_path(frames, fitted, rot.identity((3,)), prior)
+    # By hand: frames 0-59 keep frame 0's 1 cm residual (frame 30's 3 cm gives way); frame 90 is exact;
+    # from 59 on the residual leaves (0.01, 0, 0) without a jump (the prior rolls 2 cm a frame).
+    np.testing.assert_allclose(pos[:60], prior_pos[:60] + [0.01, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(pos[90], fitted[2])
+    assert np.linalg.norm(pos[60] - prior_pos[60] - [0.01, 0.0, 0.0]) < 0.002
+    assert rot.angle_between(q, rot.identity((num,))).max() < 1e-12
