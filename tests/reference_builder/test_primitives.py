@@ -102,7 +102,7 @@ def test_standing_up_retraces_sitting_down_from_the_seat():
     assert up.joints[-1, 0, 2] > up.joints[0, 0, 2] + 0.3
     np.testing.assert_allclose(up.joints, down.joints[::-1], atol=1e-9)
     np.testing.assert_allclose(up.object_pos, down.object_pos, atol=1e-12)
-    with pytest.raises(primitives.PrimitiveError, match="stand_up needs one of"):
+    with pytest.raises(primitives.PrimitiveError, match="cannot stand up from a flag: it has no seat; seats: .*chair"):
         _run("stand_up", "flag", False, False, make_template("flag", max_edge_m=0.1))
 
 
