@@ -907,8 +907,9 @@ def require_seat(name: str, category: str) -> grasp.GraspSpec:
     """The grasp spec of ``category``, which primitive ``name`` (sit_down, stand_up) needs a seat in."""
     spec = grasp.grasp_spec(category)
     if spec.seat is None:
+        noun = category.replace("_", " ")
         raise PrimitiveError(
-            f"cannot {'sit on' if name.startswith('sit') else 'stand up from'} a {category.replace('_', ' ')}: it has no seat; seats: "
+            f"cannot {'sit on' if name.startswith('sit') else 'stand up from'} {'an' if noun[0] in 'aeiou' else 'a'} {noun}: it has no seat; seats: "
             + ", ".join(c for c, g in grasp.GRASPS.items() if g.seat is not None)
         )
     return spec

@@ -118,7 +118,7 @@ def test_bad_primitive_inputs(box):
         _run("backflip", "wooden_box", True, True, box)
     with pytest.raises(primitives.PrimitiveError, match="duration_s"):
         _run("stand_hold", "wooden_box", True, True, box, duration_s=0.1)
-    with pytest.raises(primitives.PrimitiveError, match="not a seat"):
+    with pytest.raises(primitives.PrimitiveError, match="it has no seat; seats: "):
         _run("sit_down", "flag", False, False, make_template("flag", max_edge_m=0.1))
 
 
