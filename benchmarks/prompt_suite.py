@@ -137,7 +137,7 @@ def predicates(bundle) -> dict[str, bool]:
         out["hands_let_go_10cm"] = bool(hand_vertex_distance(j[-2:], verts[-2:])[-1, hands].min() >= 0.1)
     if prim == "put_down_on_table":
         (table,) = bundle.supports
-        lo, hi = np.subtract(table.center_m, table.half_size_m), np.add(table.center_m, table.half_size_m)
+        lo, hi = table.bounds_m
         out["starts_5cm_above_the_table"] = low_z[0] - table.top_m >= 0.05
         out["ends_on_the_table_3cm"] = abs(low_z[-1] - table.top_m) <= 0.03
         out["over_the_table"] = bool(np.all((verts[-1, :, :2] >= lo[:2]) & (verts[-1, :, :2] <= hi[:2])))

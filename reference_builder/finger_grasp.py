@@ -63,7 +63,11 @@ class MeshDistance:
     pseudo-normal of the face, edge or vertex holding the closest point ``q`` (Baerentzen & Aanaes
     2005, :func:`metrics.sdf.pseudo_normals`), exact for a closed, consistently oriented mesh.
 
-    Measured (2 shared cores): the generalised winding number that this replaced (Jacobson et al.
+    Measured (2 shared cores): ``MUJOCO_GL=egl taskset -c 0 zerohoi build "a person lifts a box" --out /tmp/x``
+    (default settings; a box of ~29,000 triangles after remeshing) took 4 min 33 s, its fingers stage
+    237 s and 12.7 GB of memory with the former brute-force (points x triangles) sums, and 39 s, 3.8 s
+    and 0.8 GB with this hierarchy, writing byte-identical reference.npz and grip.npz. The
+    generalised winding number that later gave the sign (Jacobson et al.
     2013, summed over the same hierarchy with fan caps for far nodes) spent 166 s of BarbellLift's
     default build in the palms stage and 193 s in the fingers stage; the tests check the two signs
     agree on points on both sides of six shapes.

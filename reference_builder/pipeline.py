@@ -378,15 +378,15 @@ def _object_path(frames: np.ndarray, pos_keys: np.ndarray, rot_keys: np.ndarray,
     d_pos = pos_keys - prior.object_pos[frames]
     d_rot = rot.multiply(rot.normalize(rot_keys), rot.conjugate(prior.object_rot[frames]))
     keys = dict(zip(frames.tolist(), zip(d_pos, d_rot)))
-    exact = dict(keys)
-    held = []
+    held = []  # (first, last, residual) of the still runs that hold a milestone
     for first, last in still_runs(prior.object_pos, prior.object_rot):
-        inside = [f for f in keys if first <= f <= last]
+        inside = [f for f in frames.tolist() if first <= f <= last]
         if inside:
-            held.append((first, last, keys[min(inside)]))
+            residual = keys[inside[0]]
             for f in inside:
-                del keys[f], exact[f]
-            keys[first] = keys[last] = held[-1][2]
+                del keys[f]
+            keys[first] = keys[last] = residual
+            held.append((first, last, residual))
     at = np.array(sorted(keys))
     off = interpolate.spline_keys(at, np.stack([keys[f][0] for f in at]), num)
     turn = interpolate.slerp_keys(at, np.stack([keys[f][1] for f in at]), num)
@@ -394,9 +394,8 @@ def _object_path(frames: np.ndarray, pos_keys: np.ndarray, rot_keys: np.ndarray,
         off[first : last + 1], turn[first : last + 1] = d_p, d_q
     pos = prior.object_pos + off
     q = rot.normalize(rot.multiply(turn, prior.object_rot))
-    for i, f in enumerate(frames.tolist()):
-        if f in exact:
-            pos[f], q[f] = pos_keys[i], rot.normalize(rot_keys[i])
+    moving = [i for i, f in enumerate(frames.tolist()) if not any(first <= f <= last for first, last, _ in held)]
+    pos[frames[moving]], q[frames[moving]] = pos_keys[moving], rot.normalize(rot_keys[moving])
     return pos, q
 
 

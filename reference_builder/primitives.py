@@ -533,6 +533,12 @@ def _wrists_for(object_pos: np.ndarray, q: np.ndarray, contacts: dict[int, grasp
     return out
 
 
+def _turned_corners(size_m, q: np.ndarray) -> np.ndarray:
+    """(8, 3) corners of a box of extents ``size_m`` about its centre, turned by ``q``."""
+    corners = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1).T * np.asarray(size_m, dtype=float)
+    return rot.rotate(np.broadcast_to(q, (8, 4)), corners)
+
+
 def floor_spot(
     size_m, q: np.ndarray, contacts: dict[int, grasp.HandContact], offset, clearance_m: float = KNEE_CLEARANCE_M
 ) -> tuple[np.ndarray, Crouch]:
@@ -540,9 +546,7 @@ def floor_spot(
     the crouch that reaches it: of the spots from 0.2 to 0.9 m ahead whose back face clears the
     knees by ``clearance_m`` and whose grasp the shoulders reach, the one with the most upright
     crouch (a nearer one on a tie: :data:`NEAR_WEIGHT_PER_M`); else the nearest miss."""
-    size = np.asarray(size_m, dtype=float)
-    corners = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1).T * size
-    turned = rot.rotate(np.broadcast_to(q, (8, 4)), corners)
+    turned = _turned_corners(size_m, q)
     back = float(-turned[:, 0].min())
     best, miss = None, None
     for x in np.arange(0.2, 0.9, 0.02):
@@ -577,8 +581,8 @@ def floor_lift(ctx: Context, plan: BodyPlan, top_rel: np.ndarray, q_top: np.ndar
     t = d - ctx.times if down else ctx.times
     n = len(t)
     q = np.broadcast_to(q_top, (n, 4)).copy()
-    contacts = grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right)
     if spot is None:
+        contacts = grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right)
         spot = floor_spot(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), q_top, contacts, ctx.offset)
     floor_pos, crouch = spot
     reached_s = FLOOR_REACH_SHARE * d
@@ -608,9 +612,7 @@ def table_spot(ctx: Context, q: np.ndarray, contacts: dict[int, grasp.HandContac
     """The table in front (:data:`TABLE_HALF_SIZE_M`, its near edge :data:`TABLE_GAP_M` ahead of
     the pelvis), where the object rests on it (its back face :data:`TABLE_INSET_M` past the edge,
     its lowest point on the top) and the lean that reaches it (:func:`crouch_for_reach`)."""
-    size = np.asarray(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), dtype=float)
-    corners = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1).T * size
-    turned = rot.rotate(np.broadcast_to(q, (8, 4)), corners)
+    turned = _turned_corners(ctx.size if ctx.size is not None else (0.3, 0.3, 0.3), q)
     hx, hy, hz = TABLE_HALF_SIZE_M
     table = Support("table", (TABLE_GAP_M + hx, 0.0, hz), TABLE_HALF_SIZE_M)
     pos = np.array([TABLE_GAP_M + TABLE_INSET_M - float(turned[:, 0].min()), 0.0, table.top_m - float(turned[:, 2].min())])
@@ -627,7 +629,7 @@ def _put_down_on_table(ctx: Context, plan: BodyPlan):
     pos, rot_path = floor_lift(ctx, plan, np.asarray(rel, dtype=float), q, down=True, spot=(spot, crouch))
     # Hanging free, an arm swings down through the table top: the letting-go hands first draw back
     # over it to 10 cm behind its near edge and 10 cm up, while the arms blend to hanging (REACH_BLEND_S).
-    back = float(spot[0] - table.center_m[0] + table.half_size_m[0]) + 0.10
+    back = float(spot[0] - table.bounds_m[0][0]) + 0.10
     out = min_jerk((ctx.times - ctx.hold_s[1]) / (0.5 * REACH_BLEND_S))[:, None]
     ctx.carrier = (pos + out * np.array([-back, 0.0, 0.10]), rot_path)
     return pos, rot_path

@@ -107,6 +107,12 @@ class Support:
         """Height of its top face."""
         return self.center_m[2] + self.half_size_m[2]
 
+    @property
+    def bounds_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """Its lowest and highest corners, (3,) each."""
+        c, h = np.asarray(self.center_m), np.asarray(self.half_size_m)
+        return c - h, c + h
+
     def as_dict(self) -> dict[str, Any]:
         return {"name": self.name, "center_m": list(self.center_m), "half_size_m": list(self.half_size_m)}
 

@@ -255,7 +255,7 @@ def test_put_down_on_a_table_ends_on_its_top_and_the_body_and_hands_keep_out_of_
     assert abs(back - (primitives.TABLE_GAP_M + primitives.TABLE_INSET_M)) < 0.01
     d = _hand_distance(m, box)
     assert d[-1].min() > 0.3
-    lo, hi = np.subtract(table.center_m, table.half_size_m), np.add(table.center_m, table.half_size_m)
+    lo, hi = table.bounds_m
     for t in range(m.num_frames):
         v = body_mesh(m.joints[t], m.global_rot[t]).vertices
         assert not np.all((v >= lo) & (v <= hi), axis=1).any(), f"the body enters the table at frame {t}"
