@@ -1,4 +1,5 @@
-"""Palms that touch without entering: move each wrist out of the object by arm IK.
+"""Palms that touch without entering, and arms that stay out: move each wrist, or turn each elbow,
+out of the object by arm IK.
 
 The grasp heuristic puts a palm face *on* the surface (two-handed holds a little inside it), and a
 reconstructed or interpolated arm carries a palm a few millimetres into the object between the
@@ -16,6 +17,18 @@ and, where it is nearer than the clearance, moves the wrist out along that point
 by the shortfall with the analytic two-bone arm IK (wrist orientation and elbow side kept), a few
 times over, since the deepest point moves with the palm. Only the arms move: the body, the object
 and every other joint keep their reference.
+
+:func:`clear_arms` keeps the arms themselves out: where an upper arm or forearm capsule (the
+simulated body's: ``body.CAPSULES`` for the upper arm, ``hands.forearm_capsules`` for the
+forearm) enters the object, the elbow turns about the shoulder-to-wrist axis (the arm's swivel,
+the one freedom a two-bone arm has with its wrist pose fixed), by the smallest angle on a
+:data:`SWIVEL_STEP_DEG` grid that clears it, or, where none does, by the one that comes closest.
+A frame that no turn clears takes the closest only if it gains at least the
+clearance itself. A run of such frames turns one way, and the turn ramps in and out over :data:`SWIVEL_RAMP_FRAMES`
+frames on either side, so the elbow moves smoothly. The wrists, hands and every other joint keep
+their pose. (A strumming arm whose elbow hung behind the guitar put its forearm 8 cm into the
+body of the guitar on every frame, and the simulation threw the guitar out of the hands with
+4 kN at the first step.)
 """
 
 from __future__ import annotations
@@ -28,6 +41,7 @@ from reference_builder.ik import LEFT_ARM, RIGHT_ARM, twist_to_parent, two_bone_
 from zerohoi_env import body, hands
 from zerohoi_env import rotations as rot
 from zerohoi_env.hands import TOUCH_CLEARANCE_M
+from zerohoi_env.skeleton import forward_kinematics
 
 GRID = 7
 """Samples per edge of each face of the palm box (a 1.2-1.4 cm spacing over the palm face: at 2 cm a 3 cm bar slips between the samples)."""
@@ -98,5 +112,119 @@ def clear_palms(motion, object_mesh: trimesh.Trimesh, sides, clearance_m: float 
             "min_depth_after_mm": round(1000 * float(depth_now.min()), 2),
             "frames_moved": int((moved > 0).sum()),
             "max_move_mm": round(1000 * float(moved.max()), 2),
+        }
+    return motion, record
+
+
+ARM_CLEARANCE_M = 0.002
+"""How far an arm capsule stays off the object after :func:`clear_arms` (where a swivel allows)."""
+SWIVEL_STEP_DEG = 5.0
+SWIVEL_RAMP_FRAMES = 8
+"""Frames over which an elbow's turn ramps in before, and out after, the frames that need it."""
+_ARM_SAMPLES = 12
+
+
+def arm_capsules_local(side: int) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
+    """The simulated body's arm capsules of one side (0 left, 1 right): (skeleton body, end a, end b
+    in that body's frame, radius m), the upper arm's then the forearm's."""
+    shoulder, elbow = (LEFT_ARM, RIGHT_ARM)[side][:2]
+    upper = [(c.body, np.asarray(c.a, float), np.asarray(c.b, float), c.radius_m) for c in body.CAPSULES if c.body == shoulder]
+    fore = [(elbow, a, b, r) for a, b, r in hands.forearm_capsules("LR"[side])]
+    return upper + fore
+
+
+def arm_clearance(joints: np.ndarray, global_rot: np.ndarray, object_pos, object_rot, distance: MeshDistance, side: int) -> np.ndarray:
+    """(T,) the least clearance (m, negative inside) of one side's arm capsules to the object, from
+    posed joints (T, 24, 3), global rotations (T, 24, 4) and object poses (T, 3), (T, 4)."""
+    t = np.linspace(0.0, 1.0, _ARM_SAMPLES)
+    inv = rot.conjugate(object_rot)
+    out = np.full(len(joints), np.inf)
+    for b, a, e, radius in arm_capsules_local(side):
+        pts = a + t[:, None] * (e - a)
+        world = joints[:, b, None] + rot.rotate(global_rot[:, b, None], np.broadcast_to(pts, (len(joints),) + pts.shape))
+        sd, _ = distance(rot.rotate(inv[:, None], world - object_pos[:, None]).reshape(-1, 3))
+        out = np.minimum(out, sd.reshape(len(joints), -1).min(axis=1) - radius)
+    return out
+
+
+def swivel(root_pos: np.ndarray, local_rot: np.ndarray, side: int, angle_rad: np.ndarray) -> np.ndarray:
+    """Local rotations with one arm's elbow turned by ``angle_rad`` (T,) about the shoulder-to-wrist
+    axis (right-handed about the direction to the wrist); the wrist keeps its position and global
+    rotation (its roll goes to the forearm, as :func:`~reference_builder.ik.twist_to_parent` does)."""
+    chain = (LEFT_ARM, RIGHT_ARM)[side]
+    joints, grot = forward_kinematics(root_pos, local_rot)
+    shoulder, elbow, wrist = (joints[:, j] for j in chain)
+    axis = wrist - shoulder
+    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+    pole = rot.rotate(rot.from_axis_angle(axis * np.asarray(angle_rad, float)[:, None]), elbow - shoulder)
+    return twist_to_parent(two_bone_ik(root_pos, local_rot, chain, wrist, pole, end_rot=grot[:, chain[2]]), chain[2])
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
+    return [(int(s), int(e)) for s, e in zip(edges[::2], edges[1::2])]
+
+
+def swivel_profile(need_rad: np.ndarray, ramp_frames: int = SWIVEL_RAMP_FRAMES) -> np.ndarray:
+    """(T,) a smooth turn from the per-frame turns a run needs (T,; 0 where none is needed): the
+    least profile at least as large in magnitude as each frame's need whose slope is at most
+    ``1 / ramp_frames`` of that need per frame (a tent of ``ramp_frames`` frames around each)."""
+    need = np.asarray(need_rad, float)
+    frames = np.arange(len(need))
+    out = np.zeros(len(need))
+    for k in np.flatnonzero(need):
+        tent = need[k] * np.clip(1.0 - np.abs(frames - k) / (ramp_frames + 1), 0.0, 1.0)
+        out = np.where(np.abs(tent) > np.abs(out), tent, out)
+    return out
+
+
+def clear_arms(
+    motion, object_mesh: trimesh.Trimesh, sides=(0, 1), clearance_m: float = ARM_CLEARANCE_M, distance: MeshDistance | None = None
+):
+    """``motion`` with the elbows of ``sides`` turned so their arms stay ``clearance_m`` off the
+    object where a swivel allows (see the module docstring), and a provenance record."""
+    distance = distance if distance is not None else MeshDistance(object_mesh)
+    local = np.array(motion.local_rot, dtype=np.float64, copy=True)
+    record = {"backend": "elbow swivel (reference_builder.clearance)", "clearance_m": clearance_m}
+    steps = np.radians(np.arange(SWIVEL_STEP_DEG, 180.0 + 1e-9, SWIVEL_STEP_DEG))
+    for side in sides:
+        before = arm_clearance(motion.joints, motion.global_rot, motion.object_pos, motion.object_rot, distance, side)
+        need = np.zeros(motion.num_frames)
+        for start, stop in _runs(before < clearance_m):
+            frames = np.arange(start, stop)
+            sub = motion.root_pos[frames], local[frames]
+            best = None  # (largest turn the run needs, per-frame turns) of each direction
+            for sign in (1.0, -1.0):
+                turn = np.full(len(frames), np.nan)
+                reach = np.full(len(frames), -np.inf)
+                closest = np.zeros(len(frames))
+                for angle in steps:
+                    open_ = np.flatnonzero(np.isnan(turn))
+                    if len(open_) == 0:
+                        break
+                    j, g = forward_kinematics(sub[0][open_], swivel(sub[0][open_], sub[1][open_], side, np.full(len(open_), sign * angle)))
+                    c = arm_clearance(j, g, motion.object_pos[frames[open_]], motion.object_rot[frames[open_]], distance, side)
+                    turn[open_[c >= clearance_m]] = sign * angle
+                    better = c > reach[open_]
+                    reach[open_[better]], closest[open_[better]] = c[better], sign * angle
+                # Where no turn clears, the closest one is taken only if it gains a clearance's worth.
+                gains = reach - before[frames] >= clearance_m
+                turn = np.where(np.isnan(turn), np.where(gains, closest, 0.0), turn)
+                cleared = reach >= clearance_m
+                key = (-int(cleared.sum()), float(np.abs(turn).max()))
+                if best is None or key < best[0]:
+                    best = (key, turn)
+            need[frames] = best[1]
+        profile = swivel_profile(need)
+        turned = np.flatnonzero(profile)
+        if len(turned):
+            local[turned] = swivel(motion.root_pos[turned], local[turned], side, profile[turned])
+            motion = motion.replace(local_rot=local.copy())
+        after = arm_clearance(motion.joints, motion.global_rot, motion.object_pos, motion.object_rot, distance, side)
+        record[("left", "right")[side]] = {
+            "min_clearance_before_mm": round(1000 * float(before.min()), 2),
+            "min_clearance_after_mm": round(1000 * float(after.min()), 2),
+            "frames_turned": int(len(turned)),
+            "max_turn_deg": round(float(np.degrees(np.abs(profile).max())), 1),
         }
     return motion, record

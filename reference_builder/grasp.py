@@ -67,7 +67,8 @@ class HandContact:
     handle: bool = False
     """A handle: it touches the palm face under the knuckles (``HANDLE_Y_M``), not at its centre."""
     press_m: float = 0.0
-    """How far inside the surface the palm face goes (a squeezing two-handed hold)."""
+    """How far inside the surface the palm face goes (a squeezing two-handed hold); negative, how
+    far off it the palm hovers (a strumming hand over the strings)."""
 
     def palm_point(self) -> np.ndarray:
         """Where the palm centre (``PALM_POINT_LOCAL``) goes, construction frame: the contact
@@ -129,9 +130,11 @@ GRASPS: dict[str, GraspSpec] = {
         HandContact((0.0, 0.0, 0.015), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0), handle=True),
     ),
     "guitar": GraspSpec(
-        # Fretting hand behind the neck, strumming hand on the top over the sound hole.
+        # Fretting hand behind the neck, strumming hand over the sound hole, its palm 1.5 cm above
+        # the top (over the strings): on the top itself, no turn of the elbow kept the forearm out
+        # of the lower bout.
         HandContact((0.20, 0.0, -0.0175), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), handle=True),
-        HandContact((-0.17, 0.0, 0.05), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0)),
+        HandContact((-0.17, 0.0, 0.05), (0.0, 0.0, -1.0), (0.0, -1.0, 0.0), press_m=-0.015),
         HandContact((0.20, 0.0, -0.0175), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), handle=True),
         anchor="left",
     ),

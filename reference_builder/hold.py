@@ -5,7 +5,8 @@ One home for what a build's ``palms`` and ``fingers`` stages do (:func:`referenc
 and what :func:`reference_builder.suite.add_grasps` redoes on a finished bundle. The arms *as
 placed* put the palms on the surface, which the grip needs; with ``clear`` the shown reference moves
 them :data:`~zerohoi_env.hands.TOUCH_CLEARANCE_M` off it (:mod:`reference_builder.clearance`) while
-the placed arms, with the fingers touching from them, become the bundle's ``drive``.
+the placed arms, with the fingers touching from them, become the bundle's ``drive``. Either way the
+elbows first turn so that no arm passes through the object (:func:`~reference_builder.clearance.clear_arms`).
 """
 
 from __future__ import annotations
@@ -55,13 +56,15 @@ def hold_hands(
     ``"palms"`` and ``"fingers"`` steps (the build's timed stage runner; default: a plain call)."""
 
     def palms():
+        from reference_builder.clearance import clear_arms, clear_palms
+
+        arms, arms_prov = clear_arms(placed, mesh)
         if not clear:
-            return placed, {"backend": "none (palms as placed)"}
-        from reference_builder.clearance import clear_palms
+            return arms, arms, {"backend": "none (palms as placed)", "arms": arms_prov}
+        shown, prov = clear_palms(arms, mesh, sides)
+        return arms, shown, {**prov, "arms": arms_prov}
 
-        return clear_palms(placed, mesh, sides)
-
-    shown, palms_prov = stage("palms", palms)
+    placed, shown, palms_prov = stage("palms", palms)
 
     def close():
         if not fingers:

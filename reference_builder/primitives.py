@@ -255,7 +255,10 @@ _FRONT_HOLD: dict[str, tuple[tuple[float, float, float], np.ndarray]] = {
     "barbell": ((0.33, 0.0, 0.27), _R_ACROSS),
     "camera": ((0.30, 0.0, 0.2), rot.identity()),
     "chair": ((0.45, 0.0, 0.0), rot.identity()),
-    "guitar": ((0.20, 0.12, 0.2), _R_GUITAR),
+    # Back against the belly and 5 cm higher than 20 cm out: with the guitar there the strumming
+    # arm reaches over the lower bout (its elbow turned up by ``clearance.clear_arms``) instead of
+    # through it, and the back, the forearm and the fretting hand all touch it (each within 3 mm).
+    "guitar": ((0.13, 0.12, 0.25), _R_GUITAR),
 }
 
 

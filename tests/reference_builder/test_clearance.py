@@ -1,4 +1,5 @@
-"""Hands that touch without entering: palms moved clear by arm IK, fingers opened clear per frame.
+"""Hands that touch without entering: palms moved clear by arm IK, fingers opened clear per frame,
+elbows turned so the arms stay out.
 
 Every depth is checked with trimesh's signed distance (positive inside), independent of the
 builder's own MeshDistance."""
@@ -8,12 +9,13 @@ import pytest
 import trimesh
 
 from reference_builder import finger_grasp, primitives, templates
-from reference_builder.clearance import clear_palms, palm_surface_local
+from reference_builder.clearance import ARM_CLEARANCE_M, arm_clearance, clear_arms, clear_palms, palm_surface_local, swivel, swivel_profile
 from reference_builder.finger_grasp import MeshDistance, close_hand, open_to_clear
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
 from zerohoi_env.hands import TOUCH_CLEARANCE_M
 from zerohoi_env.skeleton import BODY_INDEX
+from zerohoi_env.tasks import TaskBundle, list_tasks
 
 ARM_BODIES = [BODY_INDEX[f"{s}_{p}"] for s in "LR" for p in ("Shoulder", "Elbow", "Wrist")]
 
@@ -135,3 +137,94 @@ def test_a_finger_that_cannot_clear_straight_opens_to_its_straight_clearance():
     assert depths(curled).min() < 0.0  # curled, they go in
     opened = open_to_clear(sdf, pos, quat, curled, 0, TOUCH_CLEARANCE_M)
     np.testing.assert_allclose(depths(opened), straight, atol=0.0005)
+
+
+class _TrimeshDistance:
+    """Signed distance (positive outside) by trimesh, independent of the builder's MeshDistance."""
+
+    def __init__(self, mesh):
+        self.mesh = mesh
+
+    def __call__(self, points):
+        return -trimesh.proximity.signed_distance(self.mesh, points), None
+
+
+def _arm_clearance_m(motion, mesh, side: int) -> np.ndarray:
+    """(T,) one arm's least capsule clearance to ``mesh`` (in the object's frame), by trimesh."""
+    return arm_clearance(motion.joints, motion.global_rot, motion.object_pos, motion.object_rot, _TrimeshDistance(mesh), side)
+
+
+@pytest.fixture(scope="module")
+def forearm_through_a_block(box_hold):
+    """The box hold's pose with a 4 cm block (the object) around a point 1 cm off the right
+    forearm's axis, halfway along it, on every frame."""
+    motion, _ = box_hold
+    elbow, wrist = motion.joints[:, BODY_INDEX["R_Elbow"]], motion.joints[:, BODY_INDEX["R_Wrist"]]
+    shoulder = motion.joints[:, BODY_INDEX["R_Shoulder"]]
+    # 1 cm off the axis, on the side of the elbow's bend (toward the shoulder-wrist line)
+    bend = (shoulder + wrist) / 2 - elbow
+    bend /= np.linalg.norm(bend, axis=-1, keepdims=True)
+    centre = (elbow + wrist) / 2 + 0.01 * bend
+    block = trimesh.creation.box([0.04, 0.04, 0.04])
+    return motion.replace(object_pos=centre, object_rot=rot.identity((motion.num_frames,))), block
+
+
+def test_an_elbow_turns_its_forearm_out_of_the_object_and_the_wrist_stays(forearm_through_a_block):
+    motion, block = forearm_through_a_block
+    assert _arm_clearance_m(motion, block, 1).max() < -0.02  # the forearm runs through the block
+    cleared, record = clear_arms(motion, block, distance=_TrimeshDistance(block))
+    assert _arm_clearance_m(cleared, block, 1).min() >= ARM_CLEARANCE_M - 1e-9
+    assert record["right"]["frames_turned"] == motion.num_frames
+    assert 0 < record["right"]["max_turn_deg"] <= 180
+    # The left arm, clear of the block, is untouched; so is every body but the right arm's.
+    assert record["left"]["frames_turned"] == 0
+    right_arm = [BODY_INDEX[f"R_{p}"] for p in ("Shoulder", "Elbow", "Wrist")]
+    others = [b for b in range(motion.local_rot.shape[1]) if b not in right_arm]
+    np.testing.assert_array_equal(cleared.local_rot[:, others], motion.local_rot[:, others])
+    wrist = BODY_INDEX["R_Wrist"]
+    np.testing.assert_allclose(cleared.joints[:, wrist], motion.joints[:, wrist], atol=1e-9)
+    np.testing.assert_allclose(np.abs(np.sum(cleared.global_rot[:, wrist] * motion.global_rot[:, wrist], axis=-1)), 1.0, atol=1e-12)
+    # The hand below the wrist keeps its world pose too (the hand point is the wrist's child).
+    hand = BODY_INDEX["R_Hand"]
+    np.testing.assert_allclose(cleared.joints[:, hand], motion.joints[:, hand], atol=1e-9)
+
+
+def test_a_swivel_turns_the_elbow_about_the_shoulder_wrist_axis_by_the_angle(box_hold):
+    motion, _ = box_hold
+    s, e, w = (BODY_INDEX[f"R_{p}"] for p in ("Shoulder", "Elbow", "Wrist"))
+    angle = np.linspace(-2.0, 2.5, motion.num_frames)
+    turned = motion.replace(local_rot=swivel(motion.root_pos, motion.local_rot, 1, angle))
+    j0, j1 = motion.joints, turned.joints
+    axis = (j0[:, w] - j0[:, s]) / np.linalg.norm(j0[:, w] - j0[:, s], axis=-1, keepdims=True)
+
+    def perpendicular(j):
+        v = j[:, e] - j[:, s]
+        return v - np.sum(v * axis, axis=-1, keepdims=True) * axis
+
+    before, after = perpendicular(j0), perpendicular(j1)
+    measured = np.arctan2(np.sum(np.cross(before, after) * axis, axis=-1), np.sum(before * after, axis=-1))
+    np.testing.assert_allclose(measured, angle, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(j1[:, e] - j1[:, s], axis=-1), np.linalg.norm(j0[:, e] - j0[:, s], axis=-1), atol=1e-9)
+    np.testing.assert_allclose(j1[:, w], j0[:, w], atol=1e-9)
+
+
+def test_a_turn_ramps_in_and_out_around_the_frames_that_need_it():
+    need = np.zeros(10)
+    need[4], need[5], need[9] = 0.3, 0.6, -0.3
+    # Tents of half-width ramp + 1 = 3 frames (factors 1, 2/3, 1/3), the larger magnitude winning:
+    # frame 4's 0.1, 0.2, 0.3, 0.2, 0.1 at frames 2-6 lose to frame 5's 0.2, 0.4, 0.6, 0.4, 0.2 at 3-7,
+    # and frame 9's -0.1, -0.2, -0.3 at 7-9 lose at 7 (0.2 is larger).
+    expected = [0.0, 0.0, 0.1, 0.2, 0.4, 0.6, 0.4, 0.2, -0.2, -0.3]
+    np.testing.assert_allclose(swivel_profile(need, ramp_frames=2), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", sorted(list_tasks()))
+def test_no_builtin_arm_goes_into_its_object(name):
+    # Touching is allowed (a forearm on the guitar's rim, a few millimetres deep as a pressed palm
+    # is), passing through is not: the shipped GuitarPlay's strumming forearm was 8 cm inside.
+    bundle = TaskBundle.load(name)
+    distance = MeshDistance(bundle.object_mesh)
+    for motion in (bundle.reference, bundle.drive_or_reference):
+        for side in (0, 1):
+            clearance = arm_clearance(motion.joints, motion.global_rot, motion.object_pos, motion.object_rot, distance, side)
+            assert clearance.min() > -0.005, (name, side, clearance.min())
