@@ -21,10 +21,10 @@ and every other joint keep their reference.
 :func:`clear_arms` keeps the arms themselves out: where an upper arm or forearm capsule (the
 simulated body's: ``body.CAPSULES`` for the upper arm, ``hands.forearm_capsules`` for the
 forearm) enters the object, the elbow turns about the shoulder-to-wrist axis (the arm's swivel,
-the one freedom a two-bone arm has with its wrist pose fixed), by the smallest angle on a
-:data:`SWIVEL_STEP_DEG` grid that clears it, or, where none does, by the one that comes closest.
-A frame that no turn clears takes the closest only if it gains at least the
-clearance itself. A run of such frames turns one way, and the turn ramps in and out over :data:`SWIVEL_RAMP_FRAMES`
+the one freedom a two-bone arm has with its wrist pose fixed). Each run of such frames (runs
+closer than two ramps count as one) turns by one angle, the smallest on a :data:`SWIVEL_STEP_DEG`
+grid, either way, that clears the arm on all of them, or else the one that comes closest if that
+gains at least the clearance itself; the turn ramps in and out over :data:`SWIVEL_RAMP_FRAMES`
 frames on either side, so the elbow moves smoothly. The wrists, hands and every other joint keep
 their pose. (A strumming arm whose elbow hung behind the guitar put its forearm 8 cm into the
 body of the guitar on every frame, and the simulation threw the guitar out of the hands with
@@ -178,6 +178,24 @@ def swivel_profile(need_rad: np.ndarray, ramp_frames: int = SWIVEL_RAMP_FRAMES) 
     return out
 
 
+def _run_turn(motion, local, frames, side: int, distance, clearance_m: float, least_before_m: float) -> float:
+    """One turn (rad) for a run of frames: the smallest on the grid, either way, whose least
+    clearance over the run reaches ``clearance_m``; else the one whose least clearance is largest,
+    if that gains at least ``clearance_m`` over the unturned arm's; else 0. One turn for the whole
+    run, since per-frame turns on a 5-degree grid make the elbow jitter between grid angles."""
+    best_angle, best_least = 0.0, least_before_m + clearance_m
+    for angle in np.radians(np.arange(SWIVEL_STEP_DEG, 180.0 + 1e-9, SWIVEL_STEP_DEG)):
+        for turn in (angle, -angle):
+            turned = swivel(motion.root_pos[frames], local[frames], side, np.full(len(frames), turn))
+            j, g = forward_kinematics(motion.root_pos[frames], turned)
+            least = float(arm_clearance(j, g, motion.object_pos[frames], motion.object_rot[frames], distance, side).min())
+            if least >= clearance_m:
+                return turn
+            if least > best_least:
+                best_angle, best_least = turn, least
+    return best_angle
+
+
 def clear_arms(
     motion, object_mesh: trimesh.Trimesh, sides=(0, 1), clearance_m: float = ARM_CLEARANCE_M, distance: MeshDistance | None = None
 ):
@@ -186,35 +204,17 @@ def clear_arms(
     distance = distance if distance is not None else MeshDistance(object_mesh)
     local = np.array(motion.local_rot, dtype=np.float64, copy=True)
     record = {"backend": "elbow swivel (reference_builder.clearance)", "clearance_m": clearance_m}
-    steps = np.radians(np.arange(SWIVEL_STEP_DEG, 180.0 + 1e-9, SWIVEL_STEP_DEG))
     for side in sides:
         before = arm_clearance(motion.joints, motion.global_rot, motion.object_pos, motion.object_rot, distance, side)
         need = np.zeros(motion.num_frames)
-        for start, stop in _runs(before < clearance_m):
-            frames = np.arange(start, stop)
-            sub = motion.root_pos[frames], local[frames]
-            best = None  # (largest turn the run needs, per-frame turns) of each direction
-            for sign in (1.0, -1.0):
-                turn = np.full(len(frames), np.nan)
-                reach = np.full(len(frames), -np.inf)
-                closest = np.zeros(len(frames))
-                for angle in steps:
-                    open_ = np.flatnonzero(np.isnan(turn))
-                    if len(open_) == 0:
-                        break
-                    j, g = forward_kinematics(sub[0][open_], swivel(sub[0][open_], sub[1][open_], side, np.full(len(open_), sign * angle)))
-                    c = arm_clearance(j, g, motion.object_pos[frames[open_]], motion.object_rot[frames[open_]], distance, side)
-                    turn[open_[c >= clearance_m]] = sign * angle
-                    better = c > reach[open_]
-                    reach[open_[better]], closest[open_[better]] = c[better], sign * angle
-                # Where no turn clears, the closest one is taken only if it gains a clearance's worth.
-                gains = reach - before[frames] >= clearance_m
-                turn = np.where(np.isnan(turn), np.where(gains, closest, 0.0), turn)
-                cleared = reach >= clearance_m
-                key = (-int(cleared.sum()), float(np.abs(turn).max()))
-                if best is None or key < best[0]:
-                    best = (key, turn)
-            need[frames] = best[1]
+        # Runs closer than two ramps are one run: each run turns its own way, and two neighbouring
+        # runs turning opposite ways would swing the elbow across between them.
+        short = before < clearance_m
+        near = np.convolve(short.astype(float), np.ones(2 * SWIVEL_RAMP_FRAMES + 1), mode="same") > 0
+        for start, stop in _runs(near):
+            inside = start + np.flatnonzero(short[start:stop])
+            frames = np.arange(inside[0], inside[-1] + 1)
+            need[frames] = _run_turn(motion, local, frames, side, distance, clearance_m, float(before[frames].min()))
         profile = swivel_profile(need)
         turned = np.flatnonzero(profile)
         if len(turned):
