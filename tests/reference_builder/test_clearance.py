@@ -189,21 +189,47 @@ def test_an_elbow_turns_its_forearm_out_of_the_object_and_the_wrist_stays(forear
     np.testing.assert_allclose(cleared.joints[:, hand], motion.joints[:, hand], atol=1e-9)
 
 
-def test_a_swivel_turns_the_elbow_about_the_shoulder_wrist_axis_by_the_angle(box_hold):
-    motion, _ = box_hold
+def _swivel_angle(before, after) -> np.ndarray:
+    """(T,) the right elbow's turn about the shoulder-wrist axis from one pose to the other, rad."""
     s, e, w = (BODY_INDEX[f"R_{p}"] for p in ("Shoulder", "Elbow", "Wrist"))
-    angle = np.linspace(-2.0, 2.5, motion.num_frames)
-    turned = motion.replace(local_rot=swivel(motion.root_pos, motion.local_rot, 1, angle))
-    j0, j1 = motion.joints, turned.joints
+    j0, j1 = before.joints, after.joints
     axis = (j0[:, w] - j0[:, s]) / np.linalg.norm(j0[:, w] - j0[:, s], axis=-1, keepdims=True)
 
     def perpendicular(j):
         v = j[:, e] - j[:, s]
         return v - np.sum(v * axis, axis=-1, keepdims=True) * axis
 
-    before, after = perpendicular(j0), perpendicular(j1)
-    measured = np.arctan2(np.sum(np.cross(before, after) * axis, axis=-1), np.sum(before * after, axis=-1))
-    np.testing.assert_allclose(measured, angle, atol=1e-6)
+    a, b = perpendicular(j0), perpendicular(j1)
+    return np.arctan2(np.sum(np.cross(a, b) * axis, axis=-1), np.sum(a * b, axis=-1))
+
+
+def test_a_run_of_frames_turns_by_one_angle(forearm_through_a_block):
+    # Per-frame turns on the grid made a strumming elbow jitter between neighbouring grid angles:
+    # here the block moves along the forearm from frame to frame, so frames alone would need
+    # different turns.
+    motion, block = forearm_through_a_block
+    elbow, wrist = motion.joints[:, BODY_INDEX["R_Elbow"]], motion.joints[:, BODY_INDEX["R_Wrist"]]
+    along = np.linspace(-0.25, 0.25, motion.num_frames)[:, None] * (wrist - elbow)
+    motion = motion.replace(object_pos=motion.object_pos + along)
+
+    def frame(t):  # the motion held at one of its frames (two frames: a motion's least)
+        return motion.replace(**{k: getattr(motion, k)[[t, t]] for k in ("root_pos", "local_rot", "object_pos", "object_rot")})
+
+    alone = [clear_arms(frame(t), block, distance=_TrimeshDistance(block))[1] for t in (0, motion.num_frames - 1)]
+    assert alone[0]["right"]["max_turn_deg"] != alone[1]["right"]["max_turn_deg"]
+    cleared, record = clear_arms(motion, block, distance=_TrimeshDistance(block))
+    angle = _swivel_angle(motion, cleared)
+    np.testing.assert_allclose(angle, angle[0], atol=1e-9)
+    assert np.degrees(abs(angle[0])) == pytest.approx(record["right"]["max_turn_deg"], abs=0.05)
+
+
+def test_a_swivel_turns_the_elbow_about_the_shoulder_wrist_axis_by_the_angle(box_hold):
+    motion, _ = box_hold
+    s, e, w = (BODY_INDEX[f"R_{p}"] for p in ("Shoulder", "Elbow", "Wrist"))
+    angle = np.linspace(-2.0, 2.5, motion.num_frames)
+    turned = motion.replace(local_rot=swivel(motion.root_pos, motion.local_rot, 1, angle))
+    np.testing.assert_allclose(_swivel_angle(motion, turned), angle, atol=1e-6)
+    j0, j1 = motion.joints, turned.joints
     np.testing.assert_allclose(np.linalg.norm(j1[:, e] - j1[:, s], axis=-1), np.linalg.norm(j0[:, e] - j0[:, s], axis=-1), atol=1e-9)
     np.testing.assert_allclose(j1[:, w], j0[:, w], atol=1e-9)
 
