@@ -23,6 +23,12 @@ A task is held when the object stays within 5 cm of its reference for the whole 
 the hands issue: all 11 paper tasks held with fingers.
 
     python benchmarks/grip.py [--tasks A,B or folders] [--sim v1|v2] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--arms-only] [--no-grip]
+        [--freeze] [--impratio X] [--solver-iterations N]
+
+Diagnoses: ``--freeze`` holds every task at its first frame for the clip's length (the reference,
+the drive and the finger targets), so what moves the object is creep, not the motion's loads;
+``--impratio`` and ``--solver-iterations`` override the fingered body's ``SimConfig`` fields of
+those names (``benchmarks/README.md``: the v2 solver's 20-iteration cap lets a held flag creep).
 
 Ends with ``RESULT tasks=.. held=.. max_err_cm=.. rigid_held=..``.
 """
@@ -30,6 +36,7 @@ Ends with ``RESULT tasks=.. held=.. max_err_cm=.. rigid_held=..``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 
@@ -92,6 +99,21 @@ def grip_targets(bundle: TaskBundle, squeeze_m: float) -> tuple[np.ndarray, np.n
     return start, target, report
 
 
+def frozen(bundle: TaskBundle) -> TaskBundle:
+    """``bundle`` with every frame of its reference, drive and finger targets equal to the first."""
+
+    def still(motion):
+        if motion is None:
+            return None
+        fields = ("root_pos", "local_rot", "object_pos", "object_rot", "hand_rot")
+        return motion.replace(
+            **{k: np.repeat(getattr(motion, k)[:1], motion.num_frames, axis=0) for k in fields if getattr(motion, k) is not None}
+        )
+
+    grip = None if bundle.grip is None else np.repeat(bundle.grip[:1], len(bundle.grip), axis=0)
+    return dataclasses.replace(bundle, reference=still(bundle.reference), drive=still(bundle.drive), grip=grip)
+
+
 def _pose(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     m = np.eye(4)
     m[:3, :3] = rot.to_matrix(quat)
@@ -109,14 +131,21 @@ def main() -> None:
     p.add_argument("--no-grip", action="store_true", help="no grip forces (zerohoi_env.sim.grip)")
     p.add_argument("--sim", choices=("v1", "v2"), default="v1", help="the fingered body's physics: SimConfig.v1() or .v2()")
     p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
+    p.add_argument("--freeze", action="store_true", help="hold every task at its first frame (creep, not the motion's loads)")
+    p.add_argument("--impratio", type=float, default=None, help="the fingered body's SimConfig.impratio (default: the --sim preset's)")
+    p.add_argument("--solver-iterations", type=int, default=None, help="the fingered body's SimConfig.solver_iterations")
     args = p.parse_args()
     names = args.tasks.split(",") if args.tasks else [n for n in sorted(list_tasks()) if n != SMOKE_TASK]
     print(f"{'task':<16} {'body':<8} {'held':>9} {'max_err_cm':>10} {'slip_held':>9} {'max_slip_cm':>11} {'s':>6}  grasp")
     groups = ARM_GROUPS if args.arms_only else UPPER_BODY_GROUPS
     ff = FeedforwardConfig(not args.no_lead, not args.no_inverse_dynamics, GripConfig(enabled=not args.no_grip), groups)
+    overrides = {k: v for k, v in (("impratio", args.impratio), ("solver_iterations", args.solver_iterations)) if v is not None}
+    fingered_cfg = dataclasses.replace(getattr(SimConfig, args.sim)(), **overrides)
     rows = []
     for name in names:
         bundle = TaskBundle.load(name)
+        if args.freeze:
+            bundle = frozen(bundle)
         num = bundle.reference.num_frames
         t0 = time.perf_counter()
         rigid_slip, finger_slip = np.zeros(num), np.zeros(num)
@@ -124,7 +153,7 @@ def main() -> None:
         t1 = time.perf_counter()
         own = None if args.recompute else bundle_grip_targets(bundle)
         start, target, report = own if own is not None else grip_targets(bundle, args.squeeze_m)
-        fingered = root_held_playback(bundle, getattr(SimConfig, args.sim)(), start, target, slip=finger_slip, ff=ff)
+        fingered = root_held_playback(bundle, fingered_cfg, start, target, slip=finger_slip, ff=ff)
         t2 = time.perf_counter()
         for body, err, sl, secs, note in (
             ("rigid", rigid, rigid_slip, t1 - t0, ""),
@@ -142,6 +171,8 @@ def main() -> None:
     print(
         f"RESULT tasks={len(rows)} held={held} max_err_cm={100 * max(r[2] for r in rows):.1f} "
         f"rigid_held={sum(r[0] for r in rows)} squeeze_m={args.squeeze_m:g} sim={args.sim}"
+        + "".join(f" {k}={v:g}" for k, v in overrides.items())
+        + (" frozen=1" if args.freeze else "")
     )
 
 
