@@ -114,18 +114,18 @@ class MeshDistance:
         dist, closest = np.empty(len(p)), np.empty((len(p), 3))
         for s in range(0, len(p), self.CHUNK_POINTS):
             chunk = p[s : s + self.CHUNK_POINTS]
-            d, q, tri = self._closest(chunk)
-            _, feature = closest_on_triangles(chunk, self.a[tri], self.b[tri], self.c[tri])
+            d, q, tri, feature = self._closest(chunk)
             side = np.einsum("ni,ni->n", chunk - q, self.pseudo[tri, feature])
             dist[s : s + len(chunk)] = np.where(side < 0, -d, d)
             closest[s : s + len(chunk)] = q
         return dist, closest
 
-    def _closest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Distances (N,), closest points (N, 3) and their stored triangles (N,)."""
+    def _closest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Distances (N,), closest points (N, 3), their stored triangles (N,) and the feature of
+        each triangle they lie on (N,; :func:`metrics.sdf.closest_on_triangles`' codes)."""
         k = min(4, len(self.a))
         near = self._centroids.query(p, k=k)[1].reshape(len(p), k)
-        q = _closest_on_triangles(p[:, None], self.a[near], self.b[near], self.c[near])
+        q, _ = closest_on_triangles(p[:, None], self.a[near], self.b[near], self.c[near])
         bound2 = (np.sqrt(np.sum((p[:, None] - q) ** 2, axis=-1).min(axis=1)) * (1 + 1e-9) + 1e-12) ** 2
         # Descend to the leaves whose box lies within each point's bound.
         pt, node = np.arange(len(p)), np.zeros(len(p), dtype=np.int64)
@@ -140,11 +140,11 @@ class MeshDistance:
             pt, node = np.repeat(pt[~leaf], 2), (self.left[node[~leaf]][:, None] + np.arange(2)).ravel()
         leaf_node = np.concatenate(leaf_node)
         owner, tri = _expand(np.concatenate(leaf_pt), self.start[leaf_node], self.end[leaf_node] - self.start[leaf_node])
-        q = _closest_on_triangles(p[owner], self.a[tri], self.b[tri], self.c[tri])
+        q, feature = closest_on_triangles(p[owner], self.a[tri], self.b[tri], self.c[tri])
         dist2 = np.sum((p[owner] - q) ** 2, axis=-1)
         ranked = np.lexsort((self.order[tri], dist2, owner))
         first = ranked[np.flatnonzero(np.r_[True, np.diff(owner[ranked]) != 0])]
-        return np.sqrt(dist2[first]), q[first], tri[first]
+        return np.sqrt(dist2[first]), q[first], tri[first], feature[first]
 
     def outward_normal(self, points: np.ndarray) -> np.ndarray:
         sd, closest = self(points)
@@ -164,7 +164,7 @@ class LocalMeshDistance(MeshDistance):
         vertices, faces = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
         a, b, c = (vertices[faces[:, i]] for i in range(3))
         center = np.asarray(center, dtype=np.float64)
-        near = np.linalg.norm(_closest_on_triangles(center[None, None], a[None], b[None], c[None])[0] - center, axis=-1)
+        near = np.linalg.norm(closest_on_triangles(center[None, None], a[None], b[None], c[None])[0][0] - center, axis=-1)
         keep = near <= radius_m
         self._build(vertices, faces[keep], pseudo_normals(mesh)[keep])
         self.kept = int(keep.sum())
@@ -175,34 +175,6 @@ def _expand(owner: np.ndarray, start: np.ndarray, count: np.ndarray) -> tuple[np
     total = int(count.sum())
     first = np.cumsum(count) - count
     return np.repeat(owner, count), np.arange(total) + np.repeat(start - first, count)
-
-
-def _closest_on_triangles(p, a, b, c):
-    """Closest points on triangles (Ericson, Real-Time Collision Detection 5.1.5), broadcast."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = np.sum(ab * ap, -1), np.sum(ac * ap, -1)
-    bp = p - b
-    d3, d4 = np.sum(ab * bp, -1), np.sum(ac * bp, -1)
-    cp = p - c
-    d5, d6 = np.sum(ab * cp, -1), np.sum(ac * cp, -1)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    denom = np.maximum(va + vb + vc, 1e-30)
-    v, w = vb / denom, vc / denom
-    out = a + v[..., None] * ab + w[..., None] * ac  # interior
-    # Edges, then vertices, overwrite the interior answer where their Voronoi region holds.
-    t_bc = (d4 - d3) / np.maximum((d4 - d3) + (d5 - d6), 1e-30)
-    edge_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
-    out = np.where(edge_bc[..., None], b + t_bc[..., None] * (c - b), out)
-    t_ac = d2 / np.maximum(d2 - d6, 1e-30)
-    edge_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-    out = np.where(edge_ac[..., None], a + t_ac[..., None] * ac, out)
-    t_ab = d1 / np.maximum(d1 - d3, 1e-30)
-    edge_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-    out = np.where(edge_ab[..., None], a + t_ab[..., None] * ab, out)
-    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
-    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
-    return out
 
 
 @dataclass(frozen=True)

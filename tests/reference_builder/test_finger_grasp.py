@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from metrics.sdf import closest_on_triangles
 from reference_builder import finger_grasp
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
@@ -78,7 +79,7 @@ class _BruteDistance:
 
     def __call__(self, points):
         p = np.asarray(points, dtype=np.float64)[:, None]
-        closest = finger_grasp._closest_on_triangles(p, self.a[None], self.b[None], self.c[None])
+        closest, _ = closest_on_triangles(p, self.a[None], self.b[None], self.c[None])
         dist2 = np.sum((p - closest) ** 2, axis=-1)
         best = np.argmin(dist2, axis=1)
         rows = np.arange(len(best))
@@ -91,9 +92,7 @@ class _BruteLocalDistance(_BruteDistance):
     def __init__(self, mesh, center, radius_m):
         super().__init__(mesh)
         center = np.asarray(center, dtype=np.float64)
-        near = np.linalg.norm(
-            finger_grasp._closest_on_triangles(center[None, None], self.a[None], self.b[None], self.c[None])[0] - center, axis=-1
-        )
+        near = np.linalg.norm(closest_on_triangles(center[None, None], self.a[None], self.b[None], self.c[None])[0][0] - center, axis=-1)
         far = near > radius_m
         self.rest = float(_winding_number(center[None, None], self.a[None, far], self.b[None, far], self.c[None, far])[0])
         self.a, self.b, self.c = self.a[~far], self.b[~far], self.c[~far]
