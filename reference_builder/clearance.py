@@ -217,10 +217,11 @@ def clear_arms(
             need[frames] = _run_turn(motion, local, frames, side, distance, clearance_m, float(before[frames].min()))
         profile = swivel_profile(need)
         turned = np.flatnonzero(profile)
+        after = before
         if len(turned):
             local[turned] = swivel(motion.root_pos[turned], local[turned], side, profile[turned])
             motion = motion.replace(local_rot=local.copy())
-        after = arm_clearance(motion.joints, motion.global_rot, motion.object_pos, motion.object_rot, distance, side)
+            after = arm_clearance(motion.joints, motion.global_rot, motion.object_pos, motion.object_rot, distance, side)
         record[("left", "right")[side]] = {
             "min_clearance_before_mm": round(1000 * float(before.min()), 2),
             "min_clearance_after_mm": round(1000 * float(after.min()), 2),
