@@ -78,10 +78,11 @@ def palm_depths(motion, distance: MeshDistance, side: int, frames: np.ndarray) -
     return depth, rot.rotate(motion.object_rot[frames], normal)
 
 
-def clear_palms(motion, object_mesh: trimesh.Trimesh, sides, clearance_m: float = TOUCH_CLEARANCE_M):
+def clear_palms(motion, object_mesh: trimesh.Trimesh, sides, clearance_m: float = TOUCH_CLEARANCE_M, distance: MeshDistance | None = None):
     """``motion`` with the palms of ``sides`` (0 left, 1 right) at least ``clearance_m`` off the
-    object on every frame (see the module docstring), and a provenance record."""
-    distance = MeshDistance(object_mesh)
+    object on every frame (see the module docstring), and a provenance record; ``distance``: the
+    object's signed distance when already built."""
+    distance = distance if distance is not None else MeshDistance(object_mesh)
     local = np.array(motion.local_rot, dtype=np.float64, copy=True)
     record = {"backend": "palm clearance (reference_builder.clearance)", "clearance_m": clearance_m, "hands": {}}
     for side in sides:
@@ -200,7 +201,8 @@ def clear_arms(
     motion, object_mesh: trimesh.Trimesh, sides=(0, 1), clearance_m: float = ARM_CLEARANCE_M, distance: MeshDistance | None = None
 ):
     """``motion`` with the elbows of ``sides`` turned so their arms stay ``clearance_m`` off the
-    object where a swivel allows (see the module docstring), and a provenance record."""
+    object where a swivel allows (see the module docstring), and a provenance record; ``distance``:
+    the object's signed distance when already built."""
     distance = distance if distance is not None else MeshDistance(object_mesh)
     local = np.array(motion.local_rot, dtype=np.float64, copy=True)
     record = {"backend": "elbow swivel (reference_builder.clearance)", "clearance_m": clearance_m}

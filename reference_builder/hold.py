@@ -57,11 +57,13 @@ def hold_hands(
 
     def palms():
         from reference_builder.clearance import clear_arms, clear_palms
+        from reference_builder.finger_grasp import MeshDistance
 
-        arms, arms_prov = clear_arms(placed, mesh)
+        distance = MeshDistance(mesh)  # one hierarchy for the arms and the palms
+        arms, arms_prov = clear_arms(placed, mesh, distance=distance)
         if not clear:
             return arms, arms, {"backend": "none (palms as placed)", "arms": arms_prov}
-        shown, prov = clear_palms(arms, mesh, sides)
+        shown, prov = clear_palms(arms, mesh, sides, distance=distance)
         return arms, shown, {**prov, "arms": arms_prov}
 
     placed, shown, palms_prov = stage("palms", palms)
