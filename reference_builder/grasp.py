@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from reference_builder import templates
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
 from zerohoi_env.skeleton import L_WRIST, R_WRIST
@@ -152,7 +153,11 @@ GRASPS: dict[str, GraspSpec] = {
         HandContact((0.045, -0.0675, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), handle=True),
         HandContact((0.045, -0.0675, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), handle=True),
     ),
-    "chair": GraspSpec(*_side(0.23), HandContact((-0.2125, 0.0, 0.9), (0.0, 0.0, -1.0), (1.0, 0.0, 0.0)), seat=(0.0, 0.0, 0.45)),
+    "chair": GraspSpec(
+        *_side(0.23),
+        HandContact((-0.2125, 0.0, templates.CHAIR_SEAT_M + 0.45), (0.0, 0.0, -1.0), (1.0, 0.0, 0.0)),
+        seat=(0.0, 0.0, templates.CHAIR_SEAT_M),
+    ),
     "yoga_ball": _ball(0.275),
     "volleyball": _ball(0.105),
     "sphere": _ball(0.15),

@@ -31,9 +31,10 @@ STAND_PELVIS_Z = 0.935
 """Standing pelvis height: 1.3 cm below the straight-leg height, so knees are never locked."""
 FOOT_REST = _REST[[7, 8]].copy()
 """Standing ankle positions (left, right) with the pelvis over the origin."""
-SEAT_DEPTH_BELOW_PELVIS_M = 0.15
-"""Pelvis joint height above a seat surface when sitting: the pelvis capsule 1.5 cm above the
-seat and the thigh capsules 1.5 cm into it (the body's thighs reach lower than its pelvis)."""
+SEAT_DEPTH_BELOW_PELVIS_M = 0.165
+"""Pelvis joint height above a seat surface when sitting: the thigh capsules rest on the seat at
+the hips and the pelvis capsule is 3 cm above it (the body's thighs reach lower than its pelvis).
+At 0.15 the thighs were 1.5 cm into every seat."""
 
 
 class PrimitiveError(ValueError):

@@ -26,7 +26,7 @@ bounding box, +z is the object's "up" where it has one, and the axes below per c
 | barbell    | bar 1.80 x dia 0.03, plates dia 0.36 x 0.06     | bar along x                          | axial x + flip |
 | umbrella   | 0.90 tall, canopy dia 0.85                      | shaft along z, canopy at +z          | axial z |
 | microphone | 0.22 long, head dia 0.06                        | handle along z, head at +z           | axial z |
-| chair      | 0.46 x 0.46 seat at 0.45 m, back to 0.90 m      | sitter faces +x, backrest at -x      | none |
+| chair      | 0.46 x 0.46 seat at 0.38 m, back to 0.83 m      | sitter faces +x, backrest at -x      | none |
 | yoga_ball  | dia 0.55                                        |                                      | spherical |
 | wooden_box | 0.45 x 0.35 x 0.30                              | longest side along x                 | D2 (4) |
 | flag       | pole 1.50 x dia 0.03, cloth 0.60 x 0.40 at top  | pole along z, cloth towards +x       | none |
@@ -229,12 +229,19 @@ def _microphone() -> trimesh.Trimesh:
     return _union([handle, head])
 
 
+CHAIR_SEAT_M = 0.38
+"""Seat height of the chair template. The body's seated knee is at 0.458 m (its shin and foot) and
+its thigh capsules are 7.5 cm thick, so a seat at the usual 0.45 m held the thighs 4.3 cm inside
+its front edge; at 0.38 m they rest on it (``tests/reference_builder/test_primitives.py``)."""
+
+
 def _chair() -> trimesh.Trimesh:
-    parts = [_box((0.46, 0.46, 0.04), (0.0, 0.0, 0.43))]
+    seat = CHAIR_SEAT_M
+    parts = [_box((0.46, 0.46, 0.04), (0.0, 0.0, seat - 0.02))]
     for x in (-0.2, 0.2):
         for y in (-0.2, 0.2):
-            parts.append(_box((0.035, 0.035, 0.43), (x, y, 0.215)))
-    parts.append(_box((0.035, 0.46, 0.45), (-0.2125, 0.0, 0.675)))
+            parts.append(_box((0.035, 0.035, seat - 0.02), (x, y, (seat - 0.02) / 2)))
+    parts.append(_box((0.035, 0.46, 0.45), (-0.2125, 0.0, seat + 0.225)))
     return _union(parts)
 
 

@@ -53,25 +53,45 @@ def box_hold_reference(num_frames: int = 90, fps: float = 30.0, lift_m: float = 
     """A standing hold of a box carried on both upturned palms (optionally raised by ``lift_m``
     over the clip), and the box.
 
-    The box spans both hands and rests ``CLEARANCE_M`` above the highest corner of either hand
-    volume: the reference touches without interpenetrating, and under gravity the simulated box
-    settles onto the palms, so PD tracking alone can carry it. Its back face stays clear of the
-    forearm capsules, which are thicker than the palms.
+    The fingers are straight (``hand_rot`` the identity: the flat hand of the T-pose). The box
+    spans both hands and rests ``CLEARANCE_M`` above the highest point of either hand in both
+    bodies, the rigid hand blocks (v0) and the articulated hands' palm boxes and straight fingers
+    (v1, v2): the reference touches without interpenetrating, and under gravity the simulated box
+    settles onto the palms, so PD tracking alone can carry it. (Placed on the rigid blocks alone,
+    with the default relaxed fingers, the articulated hands were 4 mm and their curled fingers
+    3.9 cm inside it: IV 78.75 cm^3.) Its back face stays clear of both bodies' forearms, which are
+    thicker than the palms.
     """
+    from zerohoi_env import hands
     from zerohoi_env.body import hand_boxes, posed_capsules
 
     root, _ = rest_pose(num_frames)
     local = np.broadcast_to(hold_pose(), (num_frames, NUM_BODIES, 4)).copy()
+    hand_rot = rot.identity((num_frames, hands.NUM_FINGER_JOINTS))
     joints, global_rot = forward_kinematics(root, local)
-    centers, rotations, half, _ = hand_boxes(joints[:1], global_rot[:1])
+    wrists = list(hands.WRIST_BODIES)
     signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-    corners = (centers[0, :, None] + np.einsum("kij,kcj->kci", rotations[0], signs * half[:, None])).reshape(-1, 3)
+
+    def corners(centers, rotations, half):
+        return (centers[:, None] + np.einsum("kij,kcj->kci", rotations, signs * half[:, None])).reshape(-1, 3)
+
+    blocks, block_rot, block_half, _ = hand_boxes(joints[:1], global_rot[:1])
+    palms, palm_rot, palm_half = hands.palm_boxes(joints[:1, wrists], global_rot[:1, wrists])
+    fa, fb, fr = hands.finger_capsules(joints[0, wrists], global_rot[0, wrists], hand_rot[0])
+    top = max(
+        corners(blocks[0], block_rot[0], block_half)[:, 2].max(),
+        corners(palms[0], palm_rot[0], palm_half)[:, 2].max(),
+        (np.maximum(fa[:, 2], fb[:, 2]) + fr).max(),
+    )
     a, b, radius, body_of = posed_capsules(joints[:1], global_rot[:1])
     forearms = np.isin(body_of, [BODY_INDEX["L_Elbow"], BODY_INDEX["R_Elbow"]])
-    back = (np.maximum(a[0, forearms, 0], b[0, forearms, 0]) + radius[forearms]).max() + CLEARANCE_M
-    bottom = corners[:, 2].max() + CLEARANCE_M
-    width = corners[:, 1].max() - corners[:, 1].min() + 0.1
-    center = np.array([back + 0.5 * BOX_DEPTH_M, 0.0, bottom + 0.5 * BOX_HEIGHT_M])
+    back = (np.maximum(a[0, forearms, 0], b[0, forearms, 0]) + radius[forearms]).max()
+    for side, elbow in zip(hands.SIDES, (BODY_INDEX["L_Elbow"], BODY_INDEX["R_Elbow"])):
+        for p0, p1, r in hands.forearm_capsules(side):
+            ends = joints[0, elbow] + rot.rotate(global_rot[0, elbow], np.stack([p0, p1]))
+            back = max(back, ends[:, 0].max() + r)
+    width = np.ptp(corners(blocks[0], block_rot[0], block_half)[:, 1]) + 0.1
+    center = np.array([back + CLEARANCE_M + 0.5 * BOX_DEPTH_M, 0.0, top + CLEARANCE_M + 0.5 * BOX_HEIGHT_M])
     box = trimesh.creation.box(extents=(BOX_DEPTH_M, width, BOX_HEIGHT_M))
     t = np.linspace(0.0, 1.0, num_frames)
     object_pos = np.tile(center, (num_frames, 1))
@@ -82,6 +102,7 @@ def box_hold_reference(num_frames: int = 90, fps: float = 30.0, lift_m: float = 
         local_rot=local,
         object_pos=object_pos,
         object_rot=rot.identity((num_frames,)),
+        hand_rot=hand_rot,
         meta={"method": "procedural", "primitive": "stand_and_hold"},
     )
     return motion, box

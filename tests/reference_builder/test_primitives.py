@@ -87,18 +87,43 @@ def test_walking_primitive_moves_forward_with_low_foot_sliding(box):
 def test_sitting_primitive_puts_the_pelvis_on_the_seat():
     chair = make_template("chair", max_edge_m=0.05)
     m = _run("sit_down", "chair", False, False, chair)
-    seat_top = 0.45
+    seat_top = 0.38
     assert m.joints[-1, 0, 2] == pytest.approx(seat_top + primitives.SEAT_DEPTH_BELOW_PELVIS_M, abs=1e-6)
-    assert m.object_pos[:, 2] == pytest.approx(np.full(m.num_frames, 0.45), abs=1e-6)  # chair on the floor
+    assert m.object_pos[:, 2] == pytest.approx(np.full(m.num_frames, 0.83 / 2), abs=1e-6)  # chair on the floor
     assert metrics.foot_sliding(m.joints, 30.0) < 1e-6
 
 
+def test_seated_thighs_rest_on_the_seat_without_entering_it():
+    """The body's thigh capsules (7.5 cm) touch the chair on the seated frames, neither more than 2 mm
+    inside nor more than 5 mm above: checked with trimesh's signed distance (positive inside) on
+    points along each thigh's axis, minus its radius. The 0.45 m seat of an earlier template held
+    them 4.3 cm inside its front edge."""
+    import trimesh
+
+    from zerohoi_env import body
+    from zerohoi_env.skeleton import BODY_INDEX
+
+    chair = make_template("chair", max_edge_m=0.02)
+    m = _run("sit_down", "chair", False, False, chair)
+    a, b, radius, owner = body.posed_capsules(m.joints, m.global_rot)
+    seated = slice(int(0.8 * m.num_frames), m.num_frames)
+    world = chair.copy()
+    world.apply_translation(m.object_pos[0])  # the chair stands still, unrotated
+    assert np.allclose(m.object_rot, [1.0, 0.0, 0.0, 0.0])
+    t = np.linspace(0.0, 1.0, 25)
+    for name in ("L_Hip", "R_Hip"):
+        (cap,) = np.flatnonzero(owner == BODY_INDEX[name])
+        points = a[seated, cap, None] + t[None, :, None] * (b - a)[seated, cap, None]
+        clearance = -trimesh.proximity.signed_distance(world, points.reshape(-1, 3)) - radius[cap]
+        assert -0.002 <= clearance.min() <= 0.005, (name, clearance.min())
+
+
 def test_standing_up_retraces_sitting_down_from_the_seat():
-    """The pelvis starts on the chair's seat (0.45 m) and rises to standing; the whole body path is
+    """The pelvis starts on the chair's seat (0.38 m) and rises to standing; the whole body path is
     sitting down's, frame for frame backwards, with the chair in the same place on the floor."""
     chair = make_template("chair", max_edge_m=0.05)
     down, up = (_run(name, "chair", False, False, chair) for name in ("sit_down", "stand_up"))
-    assert up.joints[0, 0, 2] == pytest.approx(0.45 + primitives.SEAT_DEPTH_BELOW_PELVIS_M, abs=1e-6)
+    assert up.joints[0, 0, 2] == pytest.approx(0.38 + primitives.SEAT_DEPTH_BELOW_PELVIS_M, abs=1e-6)
     assert up.joints[-1, 0, 2] > up.joints[0, 0, 2] + 0.3
     np.testing.assert_allclose(up.joints, down.joints[::-1], atol=1e-9)
     np.testing.assert_allclose(up.object_pos, down.object_pos, atol=1e-12)

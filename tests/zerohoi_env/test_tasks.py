@@ -100,7 +100,8 @@ def test_grip_targets_round_trip_and_leave_bundles_without_them_unchanged(tmp_pa
 
     bundle = load_task("BoxHold")
     assert bundle.grip is None
-    np.testing.assert_array_equal(bundle.finger_targets, hands.relaxed_hand_rot(bundle.reference.num_frames))
+    # Without grip targets the fingers track the reference's own: BoxHold carries on straight fingers.
+    np.testing.assert_array_equal(bundle.finger_targets, np.tile([1.0, 0.0, 0.0, 0.0], (bundle.reference.num_frames, 30, 1)))
     squeeze = hands.angles_to_hand_rot(np.full((bundle.reference.num_frames, hands.NUM_FINGER_DOFS), 0.4))
     bundle.grip = squeeze
     loaded = TaskBundle.load(bundle.save(tmp_path / "BoxHold"))
