@@ -18,10 +18,11 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from reference_builder import grasp, ik
+from reference_builder import gait, grasp, ik
 from zerohoi_env import rotations as rot
+from zerohoi_env.body import center_of_mass
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.skeleton import ANKLE_HEIGHT_M, NUM_BODIES, REST_OFFSETS, rest_joints
+from zerohoi_env.skeleton import ANKLE_HEIGHT_M, NUM_BODIES, REST_OFFSETS, forward_kinematics, rest_joints, rest_pose
 from zerohoi_env.tasks import Support
 
 FPS = 30.0
@@ -31,6 +32,16 @@ STAND_PELVIS_Z = 0.935
 """Standing pelvis height: 1.3 cm below the straight-leg height, so knees are never locked."""
 FOOT_REST = _REST[[7, 8]].copy()
 """Standing ankle positions (left, right) with the pelvis over the origin."""
+FOOT_CENTRE_AHEAD_M = 0.5 * REST_OFFSETS[10, 0]
+"""How far the middle of a foot (where a walk's zero-moment point rests) lies ahead of its ankle:
+half the way to the toe joint."""
+COM_PASSES = 3
+SWING_VERTICAL = 0.15
+"""Fraction of a swing at each end in which the foot only lifts or lowers: it clears the floor
+before it travels and comes down onto its footprint (moving forward from lift-off, the toe
+travelled 5 cm within 3 cm of the floor, foot sliding by CHOIS's measure)."""
+STAND_COM_Z = float(center_of_mass(*forward_kinematics(*rest_pose(1)))[0, 2])
+"""Height of the standing body's centre of mass (1.00 m): the cart-table height of a walk."""
 SEAT_DEPTH_BELOW_PELVIS_M = 0.165
 """Pelvis joint height above a seat surface when sitting: the thigh capsules rest on the seat at
 the hips and the pelvis capsule is 3 cm above it (the body's thighs reach lower than its pelvis).
@@ -98,8 +109,9 @@ def walking_plan(
     times: np.ndarray, rng: np.random.Generator, speed_m_s: float = 0.9, step_s: float = 0.55, start_s: float = 0.3
 ) -> BodyPlan:
     """Footsteps along +x: a half step to start, full steps, a closing half step; feet are
-    exactly still in stance; the pelvis follows the mean of the feet with a lateral sway towards
-    the stance foot and a small vertical bob."""
+    exactly still in stance; the pelvis carries the body's centre of mass along the path whose
+    zero-moment point stays on the stance foot (:mod:`reference_builder.gait`), with a small
+    vertical bob."""
     num = len(times)
     duration = times[-1]
     swing_s = 0.8 * step_s
@@ -119,7 +131,7 @@ def walking_plan(
         t0 = start_s + k * step_s
         u = (times - t0) / swing_s
         active = (u >= 0) & (u <= 1)
-        s = min_jerk(u)
+        s = min_jerk((u - SWING_VERTICAL) / (1.0 - 2.0 * SWING_VERTICAL))
         feet[:, foot, 0] = np.where(times >= t0, pos[foot] + s * (target - pos[foot]), feet[:, foot, 0])
         feet[active, foot, 2] = ANKLE_HEIGHT_M + lift * np.sin(np.pi * u[active]) ** 2
         support[active] = 1.0 if other == 0 else -1.0
@@ -127,20 +139,56 @@ def walking_plan(
         feet[later, foot, 0] = target
         pos[foot] = target
     pelvis = np.zeros((num, 3))
-    mid = feet[:, :, 0].mean(axis=1) - FOOT_REST[:, 0].mean()
+    pressure = feet[:, :, :2] + np.array([FOOT_CENTRE_AHEAD_M, 0.0])
+    zmp = gait.zmp_reference(times, pressure, support)
+    com = gait.com_from_zmp(times, zmp, STAND_COM_Z)
+    pelvis[:, :2] = com - zmp[:1]  # the standing pelvis is over the feet's centre
     kernel = np.exp(-0.5 * (np.arange(-12, 13) / 5.0) ** 2)
     kernel /= kernel.sum()
-    padded = np.pad(mid, 12, mode="edge")
-    pelvis[:, 0] = np.convolve(padded, kernel, mode="valid") + 0.04 * np.clip(np.gradient(mid, times), 0, None)
     sway = np.convolve(np.pad(support, 12, mode="edge"), kernel, mode="valid")
-    pelvis[:, 1] = 0.025 * sway
     moving = np.convolve(np.pad((support != 0).astype(float), 12, mode="edge"), kernel, mode="valid")
     pelvis[:, 2] = STAND_PELVIS_Z - 0.02 * moving + 0.008 * np.abs(sway)
     swing = np.zeros((num, 2))
     rel = feet[:, 1, 0] - feet[:, 0, 0]
     swing[:, 0] = 0.6 * rel
     swing[:, 1] = -0.6 * rel
-    return BodyPlan(times, pelvis, 0.05 * moving, feet, swing, np.zeros(num))
+    plan = BodyPlan(times, pelvis, 0.05 * moving, feet, swing, np.zeros(num))
+    # The swinging legs and arms move the body's centre of mass too: shift the pelvis until the
+    # whole body's follows the planned path (each pass moves it by the last pass's miss; three
+    # leave under a millimetre).
+    planned_z = pelvis[:, 2].copy()
+    for _ in range(COM_PASSES):
+        whole = center_of_mass(*forward_kinematics(*compose(plan, {})))[:, :2]
+        plan.pelvis[:, :2] += (com - com[:1]) - (whole - whole[:1])
+        plan.pelvis[:, 2] = planned_z - _stretch_dip(plan.pelvis, feet)
+    return plan
+
+
+LEG_REACH = 0.983
+"""The most a stance leg stretches, as a fraction of its straight length (hip to ankle): the
+standing pose's (its pelvis 1.3 cm below the straight-leg height)."""
+
+
+def _stretch_dip(pelvis: np.ndarray, feet: np.ndarray) -> np.ndarray:
+    """(T,) how far to lower the pelvis so that every planted foot (ankle at its standing height)
+    stays within :data:`LEG_REACH` of its hip, widened by 4 frames each way and smoothed (a
+    smooth dip, not a kinked one: the pelvis's vertical acceleration moves the ZMP too).
+
+    A walk's pelvis between two planted feet half a stride apart is further from each ankle than
+    a leg at standing height reaches (UmbrellaWalk: 0.25 m horizontally against 0.24): the IK
+    lifted the trailing foot off the floor before its swing. People dip there too, at the end of
+    each step."""
+    dip = np.zeros(len(pelvis))
+    length = np.linalg.norm(REST_OFFSETS[4]) + np.linalg.norm(REST_OFFSETS[7])
+    for side, hip in ((0, 1), (1, 2)):
+        planted = np.abs(feet[:, side, 2] - ANKLE_HEIGHT_M) < 1e-9
+        d = np.linalg.norm(pelvis[:, :2] + REST_OFFSETS[hip, :2] - feet[:, side, :2], axis=1)
+        highest = feet[:, side, 2] + np.sqrt(np.maximum((LEG_REACH * length) ** 2 - d**2, 0.0)) - REST_OFFSETS[hip, 2]
+        dip = np.maximum(dip, np.where(planted, pelvis[:, 2] - highest, 0.0))
+    dip = np.maximum(dip, 0.0)
+    wide = np.max(np.stack([np.roll(np.pad(dip, 4, mode="edge"), k)[4:-4] for k in range(-4, 5)]), axis=0)
+    kernel = np.exp(-0.5 * (np.arange(-6, 7) / 2.0) ** 2)
+    return np.convolve(np.pad(wide, 6, mode="edge"), kernel / kernel.sum(), mode="valid")
 
 
 def _free_arm(local: np.ndarray, side: int, swing: np.ndarray) -> None:

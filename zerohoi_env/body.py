@@ -140,6 +140,19 @@ def total_mass_kg() -> float:
     return float(body_masses_kg().sum())
 
 
+def center_of_mass(joints: np.ndarray, global_rot: np.ndarray) -> np.ndarray:
+    """(T, 3) the whole body's centre of mass (the v0 body's primitives at ``DENSITY_KG_M3``, each
+    capsule's and box's mass at its centre; unbatched in, unbatched out)."""
+    joints = np.asarray(joints, dtype=np.float64)
+    single = joints.ndim == 2
+    a, b, _, _ = posed_capsules(joints, global_rot)
+    centers = posed_boxes(joints, global_rot)[0]
+    cap_mass = DENSITY_KG_M3 * capsule_volume_m3(_CAP_R, np.linalg.norm(_CAP_B - _CAP_A, axis=1))
+    box_mass = DENSITY_KG_M3 * 8.0 * np.prod(_BOX_H, axis=1)
+    com = (np.einsum("tcx,c->tx", 0.5 * (a + b), cap_mass) + np.einsum("tbx,b->tx", centers, box_mass)) / (cap_mass.sum() + box_mass.sum())
+    return com[0] if single else com
+
+
 def _batched(joints: np.ndarray, global_rot: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, bool]:
     joints = np.asarray(joints, dtype=np.float64)
     single = joints.ndim == 2

@@ -62,6 +62,21 @@ def test_hinge_kinematics_equal_skeleton_fk_on_random_poses():
         np.testing.assert_allclose(np.abs(np.sum(d.xquat[sim.body_ids] * global_rot[t], axis=-1)), 1.0, atol=1e-12)
 
 
+def test_body_center_of_mass_is_mujocos_on_random_poses():
+    """``body.center_of_mass`` (each primitive's mass at its centre) against MuJoCo's own
+    ``subtree_com`` of the root, from the geoms' inertia, on random poses of the v0 body."""
+    sim = build_humanoid()
+    m, d = sim.model, mujoco.MjData(sim.model)
+    local = rot.from_scipy(Rotation.random(4 * NUM_BODIES, random_state=2)).reshape(4, NUM_BODIES, 4)
+    root = np.random.default_rng(2).normal(size=(4, 3))
+    joints, global_rot = forward_kinematics(root, local)
+    hinge = local_rot_to_hinges(local)
+    for t in range(4):
+        d.qpos[:3], d.qpos[3:7], d.qpos[sim.hinge_qpos] = root[t], local[t, 0], hinge[t]
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(body.center_of_mass(joints[t], global_rot[t]), d.subtree_com[sim.body_ids[0]], atol=1e-9)
+
+
 def test_rest_pose_stands_on_the_floor():
     sim = build_humanoid()
     d = mujoco.MjData(sim.model)
