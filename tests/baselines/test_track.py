@@ -78,7 +78,8 @@ def test_same_seed_is_bit_identical(bundle, tracked):
 
 @pytest.fixture(scope="module")
 def perturbed(bundle):
-    return track(bundle, TrackerConfig.test(), seed=1, init_noise=0.1, num_frames=CLIP, progress=False)
+    # The cpu preset (about 30 s here): from this start the test preset ends with the box 11 cm off.
+    return track(bundle, TrackerConfig.cpu(), seed=1, init_noise=0.1, num_frames=CLIP, progress=False)
 
 
 def test_perturbed_start_pose_is_recovered(bundle, perturbed):
@@ -87,15 +88,14 @@ def test_perturbed_start_pose_is_recovered(bundle, perturbed):
     assert err[0] > 0.05  # the noise moved the body
     assert not perturbed.outcome["fell"]
     # From the same perturbed start PD playback (the second method of the comparison) does worse:
-    # its episode is lost (a fall or the env's termination by frame 40: an infinite episode error),
-    # the tracker's ends with the box 13 cm off (see the xfail below).
+    # its episode is lost (a fall or the env's termination by frame 40: an infinite episode error).
     errors, frames = perturbed.outcome["episode_error_m"], perturbed.outcome["episode_frames"]
     assert perturbed.outcome["selected"] == "track"
     assert (errors["track"], -frames["track"]) < (errors["pd"], -frames["pd"])
 
 
-@pytest.mark.xfail(strict=True, reason="known: from a 0.1 rad perturbed start the test preset ends 13 cm off at frame 40")
 def test_perturbed_start_keeps_the_box(perturbed):
+    # 4.3 cm at frame 40 (BoxHold on straight fingers); the task's success line is 10 cm.
     assert perturbed.outcome["object_err_final_m"] < 0.10
 
 
