@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
 from reference_builder import gait, grasp, ik
 from zerohoi_env import rotations as rot
@@ -185,10 +186,8 @@ def _stretch_dip(pelvis: np.ndarray, feet: np.ndarray) -> np.ndarray:
         d = np.linalg.norm(pelvis[:, :2] + REST_OFFSETS[hip, :2] - feet[:, side, :2], axis=1)
         highest = feet[:, side, 2] + np.sqrt(np.maximum((LEG_REACH * length) ** 2 - d**2, 0.0)) - REST_OFFSETS[hip, 2]
         dip = np.maximum(dip, np.where(planted, pelvis[:, 2] - highest, 0.0))
-    dip = np.maximum(dip, 0.0)
-    wide = np.max(np.stack([np.roll(np.pad(dip, 4, mode="edge"), k)[4:-4] for k in range(-4, 5)]), axis=0)
-    kernel = np.exp(-0.5 * (np.arange(-6, 7) / 2.0) ** 2)
-    return np.convolve(np.pad(wide, 6, mode="edge"), kernel / kernel.sum(), mode="valid")
+    wide = maximum_filter1d(np.maximum(dip, 0.0), size=9, mode="nearest")
+    return gaussian_filter1d(wide, sigma=2.0, mode="nearest", truncate=3.0)
 
 
 def _free_arm(local: np.ndarray, side: int, swing: np.ndarray) -> None:
