@@ -15,8 +15,9 @@ support and moves linearly to the next one in double support; the centre of mass
     sum_t |p_t - p_ref_t|^2 + JERK_WEIGHT_S6 * sum_t |c'''_t|^2,
 
 starting and ending at rest over its first and last reference ZMP. That is the cost of Kajita's
-preview controller; here it is solved over the whole clip at once (one banded least-squares
-problem), which is what a preview controller with an unlimited preview converges to.
+preview controller; here it is solved over the whole clip at once (one dense least-squares
+problem: a 30 s clip has 900 unknowns per axis), which is what a preview controller with an
+unlimited preview converges to.
 """
 
 from __future__ import annotations
