@@ -78,8 +78,7 @@ def test_same_seed_is_bit_identical(bundle, tracked):
 
 @pytest.fixture(scope="module")
 def perturbed(bundle):
-    # The cpu preset (about 30 s here): from this start the test preset ends with the box 11 cm off.
-    return track(bundle, TrackerConfig.cpu(), seed=1, init_noise=0.1, num_frames=CLIP, progress=False)
+    return track(bundle, TrackerConfig.test(), seed=1, init_noise=0.1, num_frames=CLIP, progress=False)
 
 
 def test_perturbed_start_pose_is_recovered(bundle, perturbed):
@@ -88,15 +87,17 @@ def test_perturbed_start_pose_is_recovered(bundle, perturbed):
     assert err[0] > 0.05  # the noise moved the body
     assert not perturbed.outcome["fell"]
     # From the same perturbed start PD playback (the second method of the comparison) does worse:
-    # its episode is lost (a fall or the env's termination by frame 40: an infinite episode error).
+    # its episode is lost (a fall or the env's termination by frame 40: an infinite episode error),
+    # the test preset's ends with the box 11 cm off (the cpu preset keeps it, below).
     errors, frames = perturbed.outcome["episode_error_m"], perturbed.outcome["episode_frames"]
     assert perturbed.outcome["selected"] == "track"
     assert (errors["track"], -frames["track"]) < (errors["pd"], -frames["pd"])
 
 
-def test_perturbed_start_keeps_the_box(perturbed):
-    # 4.3 cm at frame 40 (BoxHold on straight fingers); the task's success line is 10 cm.
-    assert perturbed.outcome["object_err_final_m"] < 0.10
+def test_perturbed_start_keeps_the_box_with_the_cpu_preset(bundle):
+    # About 30 s. 4.3 cm at frame 40 (BoxHold on straight fingers); the task's success line is 10 cm.
+    result = track(bundle, TrackerConfig.cpu(), seed=1, init_noise=0.1, num_frames=CLIP, progress=False)
+    assert not result.outcome["fell"] and result.outcome["object_err_final_m"] < 0.10
 
 
 def test_stop_and_resume_equals_an_uninterrupted_run(bundle, tmp_path):
@@ -330,7 +331,7 @@ def test_a_failed_episode_is_tracked_again_from_the_same_start(perturbed, retrie
     assert errors["track#1"] != errors["track"]
     np.testing.assert_array_equal(retried.motion.root_pos[0], perturbed.motion.root_pos[0])
     np.testing.assert_array_equal(retried.motion.local_rot[0], perturbed.motion.local_rot[0])
-    # No success among them (the first attempt, with the smallest episode error, ends 19 cm off):
+    # No success among them (the first attempt, with the smallest episode error, ends 11 cm off):
     # the smallest tracking error is returned.
     assert not retried.outcome["success"]
     assert errors[retried.outcome["selected"]] == min(errors.values())
