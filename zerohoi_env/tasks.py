@@ -388,6 +388,14 @@ class TaskBundle:
         if not hull_files:
             raise TaskFormatError(f"{path / 'collision'}: no convex hulls (hull_00.obj ...)")
         obj = meta["object"]
+        named = obj.get("num_hulls")
+        if named is not None and named != len(hull_files):
+            # A folder copied over an older build keeps that build's extra hulls, which would
+            # collide as parts of the old object.
+            raise TaskFormatError(
+                f"{path / 'collision'}: task.json names {named} convex hulls, the folder holds {len(hull_files)} "
+                f"({', '.join(f.name for f in hull_files)}); rebuild the bundle or remove the stale files"
+            )
         try:
             return cls(
                 name=meta["name"],

@@ -78,6 +78,13 @@ def test_clear_errors_for_broken_bundles(bundle, tmp_path):
     with pytest.raises(TaskFormatError, match="no convex hulls"):
         TaskBundle.load(broken)
 
+    # A folder copied over an older build keeps that build's extra hull, a part of the old object.
+    fresh()
+    hulls = sorted((broken / "collision").glob("hull_*.obj"))
+    (broken / "collision" / f"hull_{len(hulls):02d}.obj").write_bytes(hulls[0].read_bytes())
+    with pytest.raises(TaskFormatError, match=f"task.json names {len(hulls)} convex hulls, the folder holds {len(hulls) + 1}"):
+        TaskBundle.load(broken)
+
 
 def test_save_replaces_atomically(bundle, tmp_path, monkeypatch):
     target = tmp_path / "t"
