@@ -128,11 +128,15 @@ def capsule_volume_m3(radius_m: np.ndarray, length_m: np.ndarray) -> np.ndarray:
     return np.pi * radius_m**2 * length_m + 4.0 / 3.0 * np.pi * radius_m**3
 
 
+_CAP_MASS_KG = DENSITY_KG_M3 * capsule_volume_m3(_CAP_R, np.linalg.norm(_CAP_B - _CAP_A, axis=1))
+_BOX_MASS_KG = DENSITY_KG_M3 * 8.0 * np.prod(_BOX_H, axis=1)
+
+
 def body_masses_kg() -> np.ndarray:
     """(24,) mass of each body from its primitives at ``DENSITY_KG_M3``."""
     masses = np.zeros(NUM_BODIES)
-    np.add.at(masses, _CAP_BODY, DENSITY_KG_M3 * capsule_volume_m3(_CAP_R, np.linalg.norm(_CAP_B - _CAP_A, axis=1)))
-    np.add.at(masses, _BOX_BODY, DENSITY_KG_M3 * 8.0 * np.prod(_BOX_H, axis=1))
+    np.add.at(masses, _CAP_BODY, _CAP_MASS_KG)
+    np.add.at(masses, _BOX_BODY, _BOX_MASS_KG)
     return masses
 
 
@@ -147,9 +151,8 @@ def center_of_mass(joints: np.ndarray, global_rot: np.ndarray) -> np.ndarray:
     single = joints.ndim == 2
     a, b, _, _ = posed_capsules(joints, global_rot)
     centers = posed_boxes(joints, global_rot)[0]
-    cap_mass = DENSITY_KG_M3 * capsule_volume_m3(_CAP_R, np.linalg.norm(_CAP_B - _CAP_A, axis=1))
-    box_mass = DENSITY_KG_M3 * 8.0 * np.prod(_BOX_H, axis=1)
-    com = (np.einsum("tcx,c->tx", 0.5 * (a + b), cap_mass) + np.einsum("tbx,b->tx", centers, box_mass)) / (cap_mass.sum() + box_mass.sum())
+    weighted = np.einsum("tcx,c->tx", 0.5 * (a + b), _CAP_MASS_KG) + np.einsum("tbx,b->tx", centers, _BOX_MASS_KG)
+    com = weighted / (_CAP_MASS_KG.sum() + _BOX_MASS_KG.sum())
     return com[0] if single else com
 
 
