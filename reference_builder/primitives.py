@@ -41,6 +41,12 @@ SWING_VERTICAL = 0.15
 """Fraction of a swing at each end in which the foot only lifts or lowers: it clears the floor
 before it travels and comes down onto its footprint (moving forward from lift-off, the toe
 travelled 5 cm within 3 cm of the floor, foot sliding by CHOIS's measure)."""
+CARRY_SMOOTH_S = 0.2
+"""Standard deviation (s) of the Gaussian that smooths the pelvis path a walking hand carries an
+object along. The pelvis surges once a step (UmbrellaWalk: 0.3 -> 1.15 m/s within 0.1 s, 7-9
+m/s^2, while the legs swing): a hand fixed to it jerks the object out of a one-handed grip (root-held
+PD playback dropped the umbrella at frame 17, at the first surge); a real arm absorbs the surge.
+At the 1.8 Hz step rate this keeps 7 % of it; the arm takes up the rest (a few centimetres)."""
 STAND_COM_Z = float(center_of_mass(*forward_kinematics(*rest_pose(1)))[0, 2])
 """Height of the standing body's centre of mass (1.00 m): the cart-table height of a walk."""
 SEAT_DEPTH_BELOW_PELVIS_M = 0.165
@@ -420,7 +426,8 @@ def _walk_hold(ctx: Context, plan: BodyPlan):
     if ctx.category == "umbrella" or (ctx.left != ctx.right and ctx.category in ("flag", "microphone", "mop")):
         s = 1.0 if ctx.left and not ctx.right else -1.0
         q = rot.identity((len(ctx.times),))
-        hand = plan.pelvis + np.array([0.27, 0.17 * s, 0.2])
+        carried = gaussian_filter1d(plan.pelvis, sigma=CARRY_SMOOTH_S * FPS, axis=0, mode="nearest")
+        hand = carried + np.array([0.27, 0.17 * s, 0.2])
         contact = next(iter(grasp.contacts_for(grasp.grasp_spec(ctx.category), ctx.left, ctx.right).values()))
         return pose_from_anchor(hand, ctx.local(contact.point), q), q
     return _front_hold(ctx, plan)

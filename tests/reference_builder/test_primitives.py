@@ -84,6 +84,21 @@ def test_walking_primitive_moves_forward_with_low_foot_sliding(box):
     assert joints[:, [7, 8], 2].min() >= 0.08 - 1e-6  # soles never below the floor
 
 
+def test_a_walking_hand_carries_its_object_without_the_pelvis_surge():
+    """The pelvis of a walk surges once a step while the legs swing; the hand that carries an
+    umbrella follows its smoothed path, so the umbrella's peak acceleration (finite differences)
+    is a fraction of the pelvis's, and the arm takes up the difference within reach."""
+    umbrella = make_template("umbrella", max_edge_m=0.05)
+    m = _run("walk_hold", "umbrella", False, True, umbrella, duration_s=4.0)
+    accel = lambda p: np.linalg.norm(np.diff(p, 2, axis=0), axis=-1).max() * 30.0**2  # noqa: E731
+    pelvis, carried = accel(m.root_pos), accel(m.object_pos)
+    assert pelvis > 5.0  # m/s^2: the surge that a hand fixed to the pelvis passed on (9.3 there)
+    assert carried < 0.25 * pelvis
+    # The hand stays within a few centimetres of where a hand fixed to the pelvis would be.
+    spread = (m.object_pos - m.root_pos) - (m.object_pos - m.root_pos).mean(axis=0)
+    assert np.abs(spread[:, :2]).max() < 0.08
+
+
 def test_sitting_primitive_puts_the_pelvis_on_the_seat():
     chair = make_template("chair", max_edge_m=0.05)
     m = _run("sit_down", "chair", False, False, chair)
