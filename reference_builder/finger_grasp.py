@@ -4,7 +4,10 @@ Given one hand's wrist pose and a watertight object mesh at its world pose, each
 a monotone flexion of all its joints together (the thumb first set to one of several opposition
 levels, then flexed the same way). When a phalanx touches the surface, the joints proximal to it
 stop and the distal ones go on closing, until the fingertip's phalanx touches or every joint is at
-its limit. "Touches" means the capsule's clearance (signed distance of its axis to the surface,
+its limit. A power grasp (``wrap``: a handle held in one hand) closes one joint at a time, proximal
+first, so the whole finger lies on the handle instead of its tip alone: on an umbrella's 36 mm grip,
+root held and the object's weight cancelled, the fingertip grasp turned 12-34 degrees under 0.5-1 N m
+about the palm normal and the wrapped one under 7 degrees at 4 N m (``benchmarks/README.md``). "Touches" means the capsule's clearance (signed distance of its axis to the surface,
 positive outside, minus its radius) has reached ``gap_m``; the search brackets the first touch on
 a grid of curl steps and bisects it.
 
@@ -223,8 +226,12 @@ def _flex_dofs(side: int, finger: int) -> np.ndarray:
     return np.array([np.flatnonzero((hands.DOF_JOINT == j) & (hands.DOF_KIND == "flex"))[0] for j in joints])
 
 
-def _curl(hand: _Hand, start: np.ndarray, finger: int, gap_m: float) -> np.ndarray:
-    """Close one finger from ``start``; return its angles at first contact of each phalanx."""
+def _curl(hand: _Hand, start: np.ndarray, finger: int, gap_m: float, wrap: bool = False) -> np.ndarray:
+    """Close one finger from ``start``; return its angles at first contact of each phalanx.
+
+    With ``wrap``, one joint closes at a time, proximal first (the next starts when the one before
+    touches or reaches its limit), so the proximal phalanx can reach a handle before the fingertip,
+    sweeping round on a straight finger, lands on top of it."""
     dofs = _flex_dofs(hand.side, finger)
     span = hands.DOF_UPPER_RAD[dofs] - start[dofs]
     s = np.zeros(3)
@@ -241,7 +248,8 @@ def _curl(hand: _Hand, start: np.ndarray, finger: int, gap_m: float) -> np.ndarr
     while active.any():
         # Segment i moves while any of joints 0..i does; the others' clearances are settled.
         moving = np.cumsum(active) > 0
-        step = np.where(active, np.minimum(CURL_STEP, 1.0 - s), 0.0)
+        turning = (np.cumsum(active) == 1) & active if wrap else active
+        step = np.where(turning, np.minimum(CURL_STEP, 1.0 - s), 0.0)
         hit = touching(s + step, moving)
         if not hit.any():
             s = s + step
@@ -292,6 +300,7 @@ def close_hand(
     gap_m: float = 0.0005,
     opposition_levels: int = 5,
     distance: MeshDistance | None = None,
+    wrap: bool = False,
 ) -> FingerGrasp:
     """Close one hand's fingers onto an object.
 
@@ -307,6 +316,9 @@ def close_hand(
         opposition_levels: thumb opposition levels tried, evenly from 0 (in the palm plane) to 1.
         distance: the object's signed distance when already built (e.g. a :class:`LocalMeshDistance`
             around the wrist); default ``MeshDistance(object_mesh)``.
+        wrap: a power grasp of a handle: each finger (and the thumb) closes one joint at a time,
+            proximal first (:func:`_curl`), so the proximal and middle phalanges wrap the handle
+            as well as the fingertip.
     """
     s = {"L": 0, "R": 1}[side]
     hand = _Hand(distance if distance is not None else MeshDistance(object_mesh), wrist_pos, wrist_rot, s)
@@ -314,7 +326,7 @@ def close_hand(
     angles = start.copy()
     normals = []
     for f in range(4):
-        closed = _curl(hand, start, f, gap_m)
+        closed = _curl(hand, start, f, gap_m, wrap)
         dofs = _flex_dofs(s, f)
         angles[dofs] = closed[dofs]
         seg, tip_clear, tip = hand.clearance(angles, f)
@@ -332,7 +344,7 @@ def close_hand(
         trial[twist] = start[twist] + level * THUMB_OPPOSITION_TWIST_RAD
         if hand.clearance(trial, thumb)[0].min() < TIP_BAND_M[0]:
             continue  # this opposition already drives the thumb into the object
-        closed = _curl(hand, trial, thumb, gap_m)
+        closed = _curl(hand, trial, thumb, gap_m, wrap)
         _, tip_clear, tip = hand.clearance(closed, thumb)
         touching = TIP_BAND_M[0] <= tip_clear <= TIP_BAND_M[1]
         # Prefer a touching thumb tip whose surface normal opposes the fingers' the most.
@@ -521,6 +533,7 @@ def grasp_reference(
     clearance_m: float = 0.0,
     drive=None,
     progress=None,
+    wrap_sides=(),
 ) -> ReferenceGrasp:
     """Close each holding hand's fingers onto the object along a reference motion.
 
@@ -541,6 +554,7 @@ def grasp_reference(
             cleared palm moved back along its normal instead, VolleyballHold's root-held grip
             dropped the ball at frame 12 of 90 (``benchmarks/grip.py``).
         progress: optional callable(str) told about each closure.
+        wrap_sides: the hands that hold a handle in a power grasp (``close_hand``'s ``wrap``).
 
     The closure is done in the object's frame (the wrist pose relative to the object) and reused
     for a key frame whose relative pose is within ``REUSE_POSITION_M``/``REUSE_ANGLE_DEG`` of a
@@ -590,7 +604,9 @@ def grasp_reference(
                 if progress is not None:
                     progress(f"{side} hand, frame {k}")
                 local = LocalMeshDistance(object_mesh, w_pos[k], HAND_REACH_RADIUS_M)
-                match = close_hand(object_mesh, w_pos[k], w_rot[k], side, squeeze_depth_m=squeeze_depth_m, distance=local)
+                match = close_hand(
+                    object_mesh, w_pos[k], w_rot[k], side, squeeze_depth_m=squeeze_depth_m, distance=local, wrap=s in wrap_sides
+                )
                 closed.append((k, match))
             else:
                 reused.append(k)
@@ -619,6 +635,7 @@ def grasp_reference(
             "reused_frames": reused,
             "fingers_touching": [int(g.in_contact.sum()) for g in key_grasps],
             "thumb_opposition": [round(g.thumb_opposition, 2) for g in key_grasps],
+            "closure": "wrap (proximal first)" if s in wrap_sides else "coupled",
             "min_clearance_mm": [round(1000 * float(g.min_clearance_m.min()), 2) for g in key_grasps],
         }
     drive_hand_rot = None if drive_angles is None else hands.angles_to_hand_rot(drive_angles)

@@ -42,8 +42,8 @@ PALM_NORMAL_LOCAL = hands.PALM_NORMAL_LOCAL
 FINGER_LOCAL = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
 _KNUCKLES = [row for row in hands.HAND_TABLE if row.name[-1] == "1" and not row.name.startswith("Thumb")]
 HANDLE_SET_BACK_M = 0.031
-"""How far short of the mean finger knuckle (MCP joint centre) a handle touches the palm face: 1 cm
-beyond the palm face's centre. Measured on fresh builds (``zerohoi suite NAME --pose6d gt``, root-held
+"""How far short of the mean finger knuckle (MCP joint centre) a handle held by both hands touches
+the palm face: 1 cm beyond the palm face's centre. Measured on fresh builds (``zerohoi suite NAME --pose6d gt``, root-held
 PD playback on ``SimConfig.v2()``, object error at the end / largest), 7 mm (the handle under the
 knuckles) against 31 mm: BarbellLift 87.7 / 103.8 cm against **0.8 / 2.5**, FlagWave 200 / 201 against
 46 / 50, UmbrellaWalk 512 against 35, GuitarPlay 123 against 118, CameraPhoto 1.9 / 5.3 against
@@ -51,7 +51,17 @@ knuckles) against 31 mm: BarbellLift 87.7 / 103.8 cm against **0.8 / 2.5**, Flag
 Under the knuckles each proximal phalanx touches the handle at its root and stops, and the rest of
 the finger curls beyond it (``benchmarks/README.md``)."""
 HANDLE_Y_M = float(np.mean([row.offset_m[1] for row in _KNUCKLES])) - HANDLE_SET_BACK_M
-"""Distance from the wrist along the fingers at which a handle touches the palm face (0.048 m)."""
+"""Distance from the wrist along the fingers at which a two-handed handle touches the palm face (0.048 m)."""
+POWER_SET_BACK_M = 0.022
+"""The set-back of a handle held in one hand (a power grasp, :attr:`HandContact.power`): near
+enough to the knuckles that the proximal phalanges reach it before their 90-degree limit, so the
+fingers, closed joint by joint (``finger_grasp.close_hand(wrap=True)``), lay all three phalanges on
+it. Fresh builds (``--pose6d gt``, root-held PD playback on ``SimConfig.v2()``, frames held):
+UmbrellaWalk 18 -> 120 of 120, FlagWave 13 -> 30 of 90 (largest error 48 -> 9 cm), MicrophoneSpeak
+held either way; at 19, 25 or 28 mm the umbrella is lost again (28-70 frames); two-handed holds
+are better off with the fingertip grasp at :data:`HANDLE_SET_BACK_M` (MopFloor, wrapped at 22 mm:
+34 of 105 frames instead of 105; ``benchmarks/README.md``)."""
+POWER_HANDLE_Y_M = float(np.mean([row.offset_m[1] for row in _KNUCKLES])) - POWER_SET_BACK_M
 PALM_PRESS_M = 0.003
 """How far inside the surface a pressed contact (two-handed palm hold) puts the palm face."""
 _LEVER_M = 0.1
@@ -67,6 +77,9 @@ class HandContact:
     """Direction the fingers point along, in the object frame."""
     handle: bool = False
     """A handle: it touches the palm face under the knuckles (``HANDLE_Y_M``), not at its centre."""
+    power: bool = False
+    """A handle held by this hand alone: a power grasp, nearer the knuckles (``POWER_HANDLE_Y_M``)
+    and wrapped by the fingers (:func:`contacts_for` sets it)."""
     press_m: float = 0.0
     """How far inside the surface the palm face goes (a squeezing two-handed hold); negative, how
     far off it the palm hovers (a strumming hand over the strings)."""
@@ -74,7 +87,8 @@ class HandContact:
     def palm_point(self) -> np.ndarray:
         """Where the palm centre (``PALM_POINT_LOCAL``) goes, construction frame: the contact
         point, moved back along the fingers for a handle and pressed along the normal."""
-        shift = HANDLE_Y_M - PALM_POINT_LOCAL[0, 1] if self.handle else 0.0
+        y = POWER_HANDLE_Y_M if self.power else HANDLE_Y_M
+        shift = y - PALM_POINT_LOCAL[0, 1] if self.handle else 0.0
         return np.asarray(self.point, float) - shift * np.asarray(self.finger, float) + self.press_m * np.asarray(self.normal, float)
 
 
@@ -178,12 +192,14 @@ def _mirror(c: HandContact) -> HandContact:
 
 
 def contacts_for(spec: GraspSpec, left: bool, right: bool) -> dict[int, HandContact]:
-    """Hand index (0 left, 1 right) -> its contact, for the hands that hold the object."""
+    """Hand index (0 left, 1 right) -> its contact, for the hands that hold the object; a handle
+    held by one hand alone is a power grasp (:attr:`HandContact.power`)."""
     if left and right and spec.left is not None and spec.right is not None:
         return {0: spec.left, 1: spec.right}
     single = spec.single or spec.right or spec.left
     if single is None:
         return {}
+    single = replace(single, power=single.handle)
     if right:
         return {1: single}
     if left:

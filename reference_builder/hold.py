@@ -38,6 +38,15 @@ def _direct(name, fn, *args):
     return fn(*args)
 
 
+def power_sides(category: str, sides: tuple[int, ...]) -> tuple[int, ...]:
+    """Of the holding hands ``sides``, those whose grasp of a ``category`` object is a power grasp
+    (a handle held in one hand, :attr:`~reference_builder.grasp.HandContact.power`)."""
+    from reference_builder.grasp import contacts_for, grasp_spec
+
+    held = contacts_for(grasp_spec(category), 0 in sides, 1 in sides)
+    return tuple(s for s in sides if s in held and held[s].power)
+
+
 def hold_hands(
     placed: HOIMotion,
     mesh: trimesh.Trimesh,
@@ -47,12 +56,14 @@ def hold_hands(
     fingers: bool = True,
     key_frames=(),
     squeeze_depth_m: float = 0.006,
+    wrap_sides: tuple[int, ...] = (),
     stage=_direct,
 ) -> Hold:
     """The holding hands ``sides`` (0 left, 1 right) of ``placed`` on ``mesh``.
 
     ``key_frames``: where to close the fingers (:func:`~reference_builder.finger_grasp.grasp_reference`;
-    none: each hand once, at its middle holding frame). ``stage(name, fn, *args)`` runs the
+    none: each hand once, at its middle holding frame). ``wrap_sides``: the hands that hold a handle
+    (:func:`power_sides`), closed in a power grasp. ``stage(name, fn, *args)`` runs the
     ``"palms"`` and ``"fingers"`` steps (the build's timed stage runner; default: a plain call)."""
 
     def palms():
@@ -81,6 +92,7 @@ def hold_hands(
             squeeze_depth_m=squeeze_depth_m,
             clearance_m=hands.TOUCH_CLEARANCE_M if clear else 0.0,
             drive=placed if clear else None,
+            wrap_sides=wrap_sides,
         )
         return shown.replace(hand_rot=g.hand_rot), (g.grip if sides else None), g.drive_hand_rot, g.provenance
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from reference_builder import checks as build_checks
 from reference_builder import contacts, interpolate, mesh_grasp, milestones2d, motion_prior, pose_uplift, prompt, symmetry, templates
-from reference_builder.hold import hold_hands
+from reference_builder.hold import hold_hands, power_sides
 from zerohoi_env import objects
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion
@@ -511,14 +511,16 @@ def _build(text: str, cfg: BuildConfig, st: _Stages) -> BuildResult:
 
     if cfg.finger_keys not in ("middle", "milestones"):
         raise ValueError(f"finger_keys: expected 'middle' or 'milestones', got {cfg.finger_keys!r}")
+    holding = tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on)
     held = hold_hands(
         reference,
         mesh,
-        tuple(s for s, on in ((0, labels.left_hand), (1, labels.right_hand)) if on),
+        holding,
         clear=cfg.clear_hands,
         fingers=cfg.fingers,
         key_frames=frames if cfg.finger_keys == "milestones" else (),
         squeeze_depth_m=cfg.squeeze_depth_m,
+        wrap_sides=power_sides(parsed.category, holding),
         stage=st.run,
     )
     reference = held.reference

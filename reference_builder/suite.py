@@ -75,14 +75,22 @@ def add_grasps(bundle, squeeze_depth_m: float | None = None, key_frames=(), clea
     the object still in the hand, and a closure costs 10-30 s on one core."""
     import dataclasses
 
-    from reference_builder.hold import hold_hands
+    from reference_builder.hold import hold_hands, power_sides
     from reference_builder.pipeline import BuildConfig
 
     depth = BuildConfig.squeeze_depth_m if squeeze_depth_m is None else squeeze_depth_m
     sides = tuple(s for s, key in enumerate(("left", "right")) if bundle.hand_contact[key])
     # The arms as placed: a bundle cleared before keeps them as its body targets.
     placed = bundle.reference.replace(local_rot=bundle.drive_or_reference.local_rot)
-    held = hold_hands(placed, bundle.object_mesh, sides, clear=clear_hands, key_frames=key_frames, squeeze_depth_m=depth)
+    held = hold_hands(
+        placed,
+        bundle.object_mesh,
+        sides,
+        clear=clear_hands,
+        key_frames=key_frames,
+        squeeze_depth_m=depth,
+        wrap_sides=power_sides(bundle.object_category, sides),
+    )
     return dataclasses.replace(
         bundle,
         reference=held.reference,

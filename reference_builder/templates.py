@@ -209,10 +209,11 @@ def _barbell() -> trimesh.Trimesh:
 
 
 def _umbrella() -> trimesh.Trimesh:
-    # The canopy is a thin spherical dome (a 1.5 cm shell), so the umbrella has the mass of fabric
-    # and ribs rather than of a solid.
+    # The canopy is a thin spherical dome (a 5 mm shell), so the umbrella weighs what one does
+    # (0.38 kg at the objects' 100 kg/m^3; a 1.5 cm shell made it 1.02 kg, with its centre of mass
+    # 0.8 m above the grip: an inverted pendulum a one-handed grip could not hold upright).
     outer = _sphere(0.55, (0.0, 0.0, -0.2), subdivisions=4)
-    inner = _sphere(0.535, (0.0, 0.0, -0.2), subdivisions=4)
+    inner = _sphere(0.545, (0.0, 0.0, -0.2), subdivisions=4)
     shell = trimesh.boolean.difference([outer, inner], engine="manifold")
     canopy = trimesh.boolean.intersection([shell, _box((1.2, 1.2, 0.4), (0.0, 0.0, 0.35))], engine="manifold")
     shaft = _cylinder(0.01, 0.90, (0.0, 0.0, -0.1), sections=16)

@@ -227,3 +227,33 @@ def test_squeezed_grip_holds_a_vertical_cylinder_for_three_seconds():
     assert np.linalg.norm(path - path[0], axis=1).max() < 0.02
     loose = sim_hands.simulate_hold("L", WRIST_POS, wrist_rot, mesh, 0.3, grasp.angles, grasp.angles, 1.0)
     assert loose[0, 2] - loose[-1, 2] > 0.5
+
+
+def _handle(radius_m: float) -> trimesh.Trimesh:
+    """A handle across the left palm where the grasp heuristic puts one (``grasp.POWER_HANDLE_Y_M`` from
+    the wrist along the fingers), resting on the palm face."""
+    from reference_builder import grasp
+
+    bar = trimesh.creation.cylinder(radius=radius_m, height=0.2, sections=48)
+    bar.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    centre = np.array([hands.PALM_BOX_CENTER_LEFT_M[0], grasp.POWER_HANDLE_Y_M, PALM_FACE_M - radius_m - 0.0005])
+    return _under_the_knuckles(bar, centre, rot.identity())
+
+
+def _segment_clearance_m(mesh, angles) -> np.ndarray:
+    """(5, 3) each phalanx's least clearance to the mesh (trimesh; positive outside)."""
+    return -_segment_depth_m(mesh, angles, rot.identity()).reshape(5, 3)
+
+
+def test_a_wrapping_closure_lays_every_phalanx_on_a_handle():
+    """Closed joint by joint, proximal first, the four fingers wrap a 36 mm handle with all three
+    phalanges (each within 5 mm of it, none more than 2 mm in); closed together, the fingertips
+    land on it first and the middle phalanges stay more than 5 mm off (a fingertip grasp)."""
+    mesh = _handle(0.018)
+    wrapped = finger_grasp.close_hand(mesh, WRIST_POS, rot.identity(), "L", opposition_levels=3, wrap=True)
+    coupled = finger_grasp.close_hand(mesh, WRIST_POS, rot.identity(), "L", opposition_levels=3)
+    wrap_clear, coupled_clear = _segment_clearance_m(mesh, wrapped.angles), _segment_clearance_m(mesh, coupled.angles)
+    assert np.all(wrap_clear[:4] <= 0.005) and np.all(wrap_clear >= -0.002), wrap_clear
+    assert np.all(coupled_clear[:4, 1] > 0.005), coupled_clear
+    assert np.all(np.abs(coupled_clear[:4, 2]) <= 0.005)
+    assert np.all((wrapped.angles >= hands.DOF_LOWER_RAD - 1e-12) & (wrapped.angles <= hands.DOF_UPPER_RAD + 1e-12))

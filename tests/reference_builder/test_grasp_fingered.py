@@ -19,8 +19,10 @@ def test_palm_point_is_the_palm_face_centre_of_the_hand_module():
     assert np.allclose(left[:2], hands.PALM_BOX_CENTER_LEFT_M[:2])
     assert np.isclose(left[2], hands.PALM_BOX_CENTER_LEFT_M[2] - hands.PALM_BOX_HALF_M[2])
     assert np.allclose(right, left * [1, -1, 1])
-    # 1 cm past the palm face's centre (0.038 m from the wrist), short of the knuckles (0.079 m)
+    # 1 cm past the palm face's centre (0.038 m from the wrist), short of the knuckles (0.079 m);
+    # a one-handed power grasp 9 mm nearer them
     assert grasp.HANDLE_Y_M == pytest.approx(left[1] + 0.010, abs=0.001)
+    assert grasp.POWER_HANDLE_Y_M - grasp.HANDLE_Y_M == pytest.approx(0.009, abs=1e-12)
 
 
 @pytest.mark.parametrize("category", ["microphone", "umbrella", "flag", "mop", "barbell", "guitar", "camera", "wooden_box", "volleyball"])
@@ -48,17 +50,26 @@ def _in_wrist_frame(motion, points_world, t=0):
     return rot.rotate(rot.conjugate(q), points_world - p) * [1, -1, 1]  # mirrored into the left hand's frame
 
 
+def test_a_handle_in_one_hand_is_a_power_grasp_and_in_two_a_fingertip_grasp():
+    one = grasp.contacts_for(grasp.grasp_spec("microphone"), False, True)
+    two = grasp.contacts_for(grasp.grasp_spec("barbell"), True, True)
+    assert one[1].handle and one[1].power
+    assert all(c.handle and not c.power for c in two.values())
+    left_only = grasp.contacts_for(grasp.grasp_spec("microphone"), True, False)
+    assert left_only[0].power and left_only[0].finger == one[1].finger
+
+
 def test_a_handle_is_placed_on_the_palm_face_past_its_centre():
     mesh = templates.make_template("microphone", max_edge_m=0.02)
     m = _t_pose()
     pos, q = grasp.place_object(m.joints, m.global_rot, "microphone", False, True, mesh.metadata.get("frame_offset_m", (0, 0, 0)))
     local = _in_wrist_frame(m, rot.rotate(q[0], np.asarray(mesh.vertices)) + pos[0])
     # Vertices across the palm's width (near the palm-centre line) lie below the palm face, touching it
-    # at the handle distance, not at the palm centre.
+    # at the one-handed (power) handle distance, not at the palm centre.
     band = local[np.abs(local[:, 0] - grasp.PALM_POINT_LOCAL[0, 0]) < 0.01]
     top = band[np.argmax(band[:, 2])]
     assert top[2] == pytest.approx(-hands.PALM_FACE_DEPTH_M, abs=0.0015)
-    assert top[1] == pytest.approx(grasp.HANDLE_Y_M, abs=0.004)
+    assert top[1] == pytest.approx(grasp.POWER_HANDLE_Y_M, abs=0.004)
     # The handle clears the thumb base (CMC) by more than its radius.
     cmc = np.array(hands.HAND_TABLE[12].offset_m)
     assert np.linalg.norm(local - cmc, axis=1).min() > hands.HAND_TABLE[12].radius_m
