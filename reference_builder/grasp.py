@@ -41,6 +41,7 @@ PALM_POINT_LOCAL = np.stack([_PALM_FACE_LEFT, hands.MIRROR @ _PALM_FACE_LEFT])
 PALM_NORMAL_LOCAL = hands.PALM_NORMAL_LOCAL
 FINGER_LOCAL = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
 _KNUCKLES = [row for row in hands.HAND_TABLE if row.name[-1] == "1" and not row.name.startswith("Thumb")]
+_KNUCKLE_Y_M = float(np.mean([row.offset_m[1] for row in _KNUCKLES]))
 HANDLE_SET_BACK_M = 0.031
 """How far short of the mean finger knuckle (MCP joint centre) a handle held by both hands touches
 the palm face: 1 cm beyond the palm face's centre. Measured on fresh builds (``zerohoi suite NAME --pose6d gt``, root-held
@@ -50,7 +51,7 @@ knuckles) against 31 mm: BarbellLift 87.7 / 103.8 cm against **0.8 / 2.5**, Flag
 1.9 / 4.6, MopFloor 7.2 / 12.7 against 9.7 / 13.0, MicrophoneSpeak 1.0 / 1.7 against 1.9 / 2.1.
 Under the knuckles each proximal phalanx touches the handle at its root and stops, and the rest of
 the finger curls beyond it (``benchmarks/README.md``)."""
-HANDLE_Y_M = float(np.mean([row.offset_m[1] for row in _KNUCKLES])) - HANDLE_SET_BACK_M
+HANDLE_Y_M = _KNUCKLE_Y_M - HANDLE_SET_BACK_M
 """Distance from the wrist along the fingers at which a two-handed handle touches the palm face (0.048 m)."""
 POWER_SET_BACK_M = 0.022
 """The set-back of a handle held in one hand (a power grasp, :attr:`HandContact.power`): near
@@ -61,7 +62,7 @@ UmbrellaWalk 18 -> 120 of 120, FlagWave 13 -> 30 of 90 (largest error 48 -> 9 cm
 held either way; at 19, 25 or 28 mm the umbrella is lost again (28-70 frames); two-handed holds
 are better off with the fingertip grasp at :data:`HANDLE_SET_BACK_M` (MopFloor, wrapped at 22 mm:
 34 of 105 frames instead of 105; ``benchmarks/README.md``)."""
-POWER_HANDLE_Y_M = float(np.mean([row.offset_m[1] for row in _KNUCKLES])) - POWER_SET_BACK_M
+POWER_HANDLE_Y_M = _KNUCKLE_Y_M - POWER_SET_BACK_M
 PALM_PRESS_M = 0.003
 """How far inside the surface a pressed contact (two-handed palm hold) puts the palm face."""
 _LEVER_M = 0.1
