@@ -14,7 +14,7 @@ against the pose the object settles in without the torque:
   wrist's frame (a pole turning in the fist: the flag's cloth swinging round).
 
 A torque counts as held when the angle stays under ``HELD_DEG``. Tasks whose one holding hand
-grips a handle (a power grasp, :func:`reference_builder.hold.power_sides`; by default every such
+grips a handle (a power grasp, :func:`reference_builder.grasp.power_sides`; by default every such
 built-in task; folders too). Measured on stop 21's builds in
 ``benchmarks/README.md`` (the grip section's torque table).
 
@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+from dataclasses import dataclass
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -36,13 +37,13 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from grip import bundle_grip_targets  # noqa: E402
 
-from reference_builder.hold import power_sides  # noqa: E402
+from reference_builder.grasp import power_sides  # noqa: E402
 from reference_builder.ik import swing_twist  # noqa: E402
 from zerohoi_env import hands  # noqa: E402
 from zerohoi_env import rotations as rot  # noqa: E402
 from zerohoi_env.sim.feedforward import UPPER_BODY_GROUPS, FeedforwardConfig, feedforward_offsets  # noqa: E402
 from zerohoi_env.sim.grip import GripConfig  # noqa: E402
-from zerohoi_env.sim.model import SimConfig, bundle_model  # noqa: E402
+from zerohoi_env.sim.model import SimConfig, SimModel, bundle_model  # noqa: E402
 from zerohoi_env.sim.playback import ROOT_HOLD_ARMATURE  # noqa: E402
 from zerohoi_env.sim.reference import prepare_reference  # noqa: E402
 from zerohoi_env.tasks import TaskBundle, list_tasks  # noqa: E402
@@ -63,32 +64,60 @@ def one_hand_side(bundle: TaskBundle) -> int | None:
     return power[0] if len(power) == 1 else None
 
 
-def final_rotation(bundle: TaskBundle, cfg: SimConfig, axis: str, torque_nm: float) -> np.ndarray:
-    """(4,) the object's rotation in the wrist's frame ``HOLD_S`` after a ``torque_nm`` ramp about ``axis``."""
-    side = one_hand_side(bundle)
+@dataclass(frozen=True)
+class Probe:
+    """One task's model and frame-0 targets, made once and shared by every torque's rollout."""
+
+    sim: SimModel
+    qpos: np.ndarray
+    qvel: np.ndarray
+    root_qpos: np.ndarray
+    body_target: np.ndarray
+    finger_target: np.ndarray
+    wrist: int
+    moment_nm: float
+    """``m g L``: the object's weight times its largest extent."""
+
+
+def make_probe(bundle: TaskBundle, cfg: SimConfig) -> Probe:
     sim = bundle_model(bundle, cfg)
+    sim.model.dof_armature[sim.root_dof] = ROOT_HOLD_ARMATURE
     ref = prepare_reference(bundle.reference, sim, drive=bundle.drive)
     ff = FeedforwardConfig(True, True, GripConfig(enabled=True), UPPER_BODY_GROUPS)
-    r = bundle.reference
     contact = (bundle.hand_contact["left"], bundle.hand_contact["right"])
-    body_target = (ref.hinge_target + feedforward_offsets(sim, ref, r.object_vertices(bundle.object_mesh.vertices), contact, ff))[0]
+    vertices = bundle.reference.object_vertices(bundle.object_mesh.vertices)
+    body_target = (ref.hinge_target + feedforward_offsets(sim, ref, vertices, contact, ff))[0]
     finger_start, finger_target, _ = bundle_grip_targets(bundle)
-    m = sim.model
-    m.dof_armature[sim.root_dof] = ROOT_HOLD_ARMATURE
+    qpos = ref.qpos_drive[0].copy()
+    qpos[sim.finger_qpos] = finger_start[0]
+    gravity = float(np.linalg.norm(sim.model.opt.gravity))
+    return Probe(
+        sim=sim,
+        qpos=qpos,
+        qvel=ref.qvel_drive[0].copy(),
+        root_qpos=ref.qpos[0, sim.root_qpos],
+        body_target=body_target,
+        finger_target=finger_target[0],
+        wrist=int(sim.body_ids[hands.WRIST_BODIES[one_hand_side(bundle)]]),
+        moment_nm=sim.object_mass_kg * gravity * float(bundle.object_mesh.extents.max()),
+    )
+
+
+def final_rotation(probe: Probe, axis: str, torque_nm: float) -> np.ndarray:
+    """(4,) the object's rotation in the wrist's frame ``HOLD_S`` after a ``torque_nm`` ramp about ``axis``."""
+    sim, m = probe.sim, probe.sim.model
+    obj, wrist = sim.object_body, probe.wrist
     d = mujoco.MjData(m)
-    d.qpos[:] = ref.qpos_drive[0]
-    d.qvel[:] = ref.qvel_drive[0]
-    d.qpos[sim.finger_qpos] = finger_start[0]
+    d.qpos[:] = probe.qpos
+    d.qvel[:] = probe.qvel
     mujoco.mj_forward(m, d)
-    obj = int(m.jnt_bodyid[np.flatnonzero(m.jnt_qposadr == sim.object_qpos[0])[0]])
-    wrist = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{hands.SIDES[side]}_Wrist")
     direction = rot.rotate(d.xquat[wrist], _LOCAL_AXIS[axis]) if axis in _LOCAL_AXIS else rot.rotate(d.xquat[obj], _Z)
     nb = sim.hinge_qpos.size
     steps = int(round((RAMP_S + HOLD_S) / m.opt.timestep))
     for k in range(steps):
-        d.ctrl[:nb] = body_target
-        d.ctrl[nb:] = finger_target[0]
-        d.qpos[sim.root_qpos] = ref.qpos[0, sim.root_qpos]
+        d.ctrl[:nb] = probe.body_target
+        d.ctrl[nb:] = probe.finger_target
+        d.qpos[sim.root_qpos] = probe.root_qpos
         d.qvel[sim.root_dof] = 0.0
         d.xfrc_applied[obj, :3] = 0.0 if axis == "pole" else -m.body_mass[obj] * m.opt.gravity
         d.xfrc_applied[obj, 3:] = min(1.0, k * m.opt.timestep / RAMP_S) * torque_nm * direction
@@ -103,13 +132,6 @@ def turned_deg(loaded: np.ndarray, unloaded: np.ndarray, axis: str) -> float:
         _, twist = swing_twist(rot.multiply(rot.conjugate(unloaded), loaded), _Z)
         return float(np.degrees(rot.angle_between(twist, rot.identity())))
     return float(np.degrees(np.arccos(np.clip(rot.rotate(loaded, _Z) @ rot.rotate(unloaded, _Z), -1.0, 1.0))))
-
-
-def weight_moment_nm(bundle: TaskBundle, cfg: SimConfig) -> float:
-    """``m g L``: the object's weight times its largest extent (N m)."""
-    sim = bundle_model(bundle, cfg)
-    obj = int(sim.model.jnt_bodyid[np.flatnonzero(sim.model.jnt_qposadr == sim.object_qpos[0])[0]])
-    return float(sim.model.body_mass[obj] * np.linalg.norm(sim.model.opt.gravity) * bundle.object_mesh.extents.max())
 
 
 def main() -> None:
@@ -128,10 +150,11 @@ def main() -> None:
     print(f"{'task':<16} {'m g L':>8} {'axis':<7} " + " ".join(f"{f'x{f:g}':>9}" for f in FRACTIONS) + "   held (angles in degrees)")
     strongest = {a: [] for a in AXES}
     for b in bundles:
-        moment = weight_moment_nm(b, cfg)
+        probe = make_probe(b, cfg)
+        moment = probe.moment_nm
         for axis in AXES:
-            settled = final_rotation(b, cfg, axis, 0.0)
-            angles = [turned_deg(final_rotation(b, cfg, axis, f * moment), settled, axis) for f in FRACTIONS]
+            settled = final_rotation(probe, axis, 0.0)
+            angles = [turned_deg(final_rotation(probe, axis, f * moment), settled, axis) for f in FRACTIONS]
             held = 0.0  # the largest fraction under which it and every smaller one stay below HELD_DEG
             for f, a in zip(FRACTIONS, angles):
                 if a >= HELD_DEG:

@@ -7,9 +7,10 @@ stop and the distal ones go on closing, until the fingertip's phalanx touches or
 its limit. A power grasp (``wrap``: a handle held in one hand) closes one joint at a time, proximal
 first, so the whole finger lies on the handle instead of its tip alone: on an umbrella's 36 mm grip,
 root held and the object's weight cancelled, the fingertip grasp turned 12-34 degrees under 0.5-1 N m
-about the palm normal and the wrapped one under 7 degrees at 4 N m (``benchmarks/README.md``). "Touches" means the capsule's clearance (signed distance of its axis to the surface,
-positive outside, minus its radius) has reached ``gap_m``; the search brackets the first touch on
-a grid of curl steps and bisects it.
+about the palm normal and the wrapped one under 7 degrees at 4 N m (``benchmarks/README.md``).
+"Touches" means the capsule's clearance (signed distance of its axis to the surface, positive
+outside, minus its radius) has reached ``gap_m``; the search brackets the first touch on a grid of
+curl steps and bisects it.
 
 The squeeze targets flex every joint of each touching finger by one further common angle, chosen so
 that the finger's deepest point would sit ``squeeze_depth_m`` inside the surface: PD tracking of

@@ -208,6 +208,13 @@ def contacts_for(spec: GraspSpec, left: bool, right: bool) -> dict[int, HandCont
     return {}
 
 
+def power_sides(category: str, sides: tuple[int, ...]) -> tuple[int, ...]:
+    """Of the holding hands ``sides``, those whose grasp of a ``category`` object is a power grasp
+    (a handle held in one hand, :attr:`HandContact.power`)."""
+    held = contacts_for(grasp_spec(category), 0 in sides, 1 in sides)
+    return tuple(s for s in sides if s in held and held[s].power)
+
+
 def palm_frames(joints: np.ndarray, global_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Palm centres, outward palm normals and finger directions, each (T, 2, 3) (left, right)."""
     q = global_rot[:, [L_WRIST, R_WRIST]]

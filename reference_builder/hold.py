@@ -38,15 +38,6 @@ def _direct(name, fn, *args):
     return fn(*args)
 
 
-def power_sides(category: str, sides: tuple[int, ...]) -> tuple[int, ...]:
-    """Of the holding hands ``sides``, those whose grasp of a ``category`` object is a power grasp
-    (a handle held in one hand, :attr:`~reference_builder.grasp.HandContact.power`)."""
-    from reference_builder.grasp import contacts_for, grasp_spec
-
-    held = contacts_for(grasp_spec(category), 0 in sides, 1 in sides)
-    return tuple(s for s in sides if s in held and held[s].power)
-
-
 def hold_hands(
     placed: HOIMotion,
     mesh: trimesh.Trimesh,
@@ -63,7 +54,7 @@ def hold_hands(
 
     ``key_frames``: where to close the fingers (:func:`~reference_builder.finger_grasp.grasp_reference`;
     none: each hand once, at its middle holding frame). ``wrap_sides``: the hands that hold a handle
-    (:func:`power_sides`), closed in a power grasp. ``stage(name, fn, *args)`` runs the
+    (:func:`~reference_builder.grasp.power_sides`), closed in a power grasp. ``stage(name, fn, *args)`` runs the
     ``"palms"`` and ``"fingers"`` steps (the build's timed stage runner; default: a plain call)."""
 
     def palms():

@@ -24,7 +24,8 @@ import numpy as np
 
 from reference_builder import checks as build_checks
 from reference_builder import contacts, interpolate, mesh_grasp, milestones2d, motion_prior, pose_uplift, prompt, symmetry, templates
-from reference_builder.hold import hold_hands, power_sides
+from reference_builder.grasp import power_sides
+from reference_builder.hold import hold_hands
 from zerohoi_env import objects
 from zerohoi_env import rotations as rot
 from zerohoi_env.motion import HOIMotion

@@ -43,10 +43,11 @@ before it travels and comes down onto its footprint (moving forward from lift-of
 travelled 5 cm within 3 cm of the floor, foot sliding by CHOIS's measure)."""
 CARRY_SMOOTH_S = 0.2
 """Standard deviation (s) of the Gaussian that smooths the pelvis path a walking hand carries an
-object along. The pelvis surges once a step (UmbrellaWalk: 0.3 -> 1.15 m/s within 0.1 s, 7-9
-m/s^2, while the legs swing): a hand fixed to it jerks the object out of a one-handed grip (root-held
-PD playback dropped the umbrella at frame 17, at the first surge); a real arm absorbs the surge.
-At the 1.8 Hz step rate this keeps 7 % of it; the arm takes up the rest (a few centimetres)."""
+object along. The pelvis surges once a step while the legs swing (0.3 -> 1.15 m/s within 0.1 s,
+up to 17 m/s^2 in a 4 s walk: the whole-body centre-of-mass correction of :func:`walking_plan`): a
+hand fixed to it jerks the object out of a one-handed grip (root-held PD playback dropped the
+umbrella at frame 17, at the first surge); a real arm absorbs the surge. At the 1.8 Hz step rate
+this keeps 7 % of it (1.4 m/s^2 at the umbrella); the arm takes up the rest (4.6 cm)."""
 STAND_COM_Z = float(center_of_mass(*forward_kinematics(*rest_pose(1)))[0, 2])
 """Height of the standing body's centre of mass (1.00 m): the cart-table height of a walk."""
 SEAT_DEPTH_BELOW_PELVIS_M = 0.165

@@ -75,7 +75,8 @@ def add_grasps(bundle, squeeze_depth_m: float | None = None, key_frames=(), clea
     the object still in the hand, and a closure costs 10-30 s on one core."""
     import dataclasses
 
-    from reference_builder.hold import hold_hands, power_sides
+    from reference_builder.grasp import power_sides
+    from reference_builder.hold import hold_hands
     from reference_builder.pipeline import BuildConfig
 
     depth = BuildConfig.squeeze_depth_m if squeeze_depth_m is None else squeeze_depth_m

@@ -60,13 +60,11 @@ def test_a_handle_in_one_hand_is_a_power_grasp_and_in_two_a_fingertip_grasp():
 
 
 def test_only_a_hand_holding_a_handle_alone_closes_in_a_power_grasp():
-    from reference_builder.hold import power_sides
-
-    assert power_sides("microphone", (1,)) == (1,)
-    assert power_sides("flag", (0,)) == (0,)
-    assert power_sides("barbell", (0, 1)) == ()  # two hands on a bar: fingertip grasps
-    assert power_sides("volleyball", (1,)) == ()  # a ball on the palm is no handle
-    assert power_sides("microphone", ()) == ()
+    assert grasp.power_sides("microphone", (1,)) == (1,)
+    assert grasp.power_sides("flag", (0,)) == (0,)
+    assert grasp.power_sides("barbell", (0, 1)) == ()  # two hands on a bar: fingertip grasps
+    assert grasp.power_sides("volleyball", (1,)) == ()  # a ball on the palm is no handle
+    assert grasp.power_sides("microphone", ()) == ()
 
 
 def test_a_handle_is_placed_on_the_palm_face_past_its_centre():
