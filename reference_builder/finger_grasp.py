@@ -270,6 +270,28 @@ def _curl(hand: _Hand, start: np.ndarray, finger: int, gap_m: float, wrap: bool 
     return at(s)
 
 
+THUMB_CLEAR_GRID = 9
+"""Steps of the thumb's CMC abduction and flexion, each over its whole range, searched for a clear start."""
+
+
+def _clear_thumb_start(hand: _Hand, start: np.ndarray, abd: int, flex: int) -> np.ndarray | None:
+    """``start`` with the thumb's CMC abduction and flexion moved to the nearest pose (in radians)
+    of a grid over their ranges that keeps the thumb ``TIP_BAND_M[0]`` or more off the object;
+    None when none does."""
+    grid = [
+        (a, f)
+        for a in np.linspace(hands.DOF_LOWER_RAD[abd], hands.DOF_UPPER_RAD[abd], THUMB_CLEAR_GRID)
+        for f in np.linspace(hands.DOF_LOWER_RAD[flex], hands.DOF_UPPER_RAD[flex], THUMB_CLEAR_GRID)
+    ]
+    grid.sort(key=lambda af: (af[0] - start[abd]) ** 2 + (af[1] - start[flex]) ** 2)
+    for a, f in grid:
+        trial = start.copy()
+        trial[abd], trial[flex] = a, f
+        if hand.clearance(trial, 4)[0].min() >= TIP_BAND_M[0]:
+            return trial
+    return None
+
+
 def _squeeze(hand: _Hand, contact: np.ndarray, finger: int, depth_m: float) -> np.ndarray:
     dofs = _flex_dofs(hand.side, finger)
 
@@ -354,6 +376,12 @@ def close_hand(
             best = (score, closed, level)
     thumb_dofs = np.flatnonzero(hands.DOF_JOINT // 3 == cmc // 3)
     opposition = 0.0
+    if best is None:
+        # Every opposition buries the thumb (GuitarPlay's fretting hand, its palm behind the neck:
+        # 21.6 mm deep): start it instead from the clear CMC pose nearest the open hand.
+        clear = _clear_thumb_start(hand, start, abd, _flex_dofs(s, thumb)[0])
+        if clear is not None:
+            best = (None, _curl(hand, clear, thumb, gap_m, wrap), 0.0)
     if best is not None:
         angles[thumb_dofs] = best[1][thumb_dofs]
         opposition = float(best[2])

@@ -257,3 +257,29 @@ def test_a_wrapping_closure_lays_every_phalanx_on_a_handle():
     assert np.all(coupled_clear[:4, 1] > 0.005), coupled_clear
     assert np.all(np.abs(coupled_clear[:4, 2]) <= 0.005)
     assert np.all((wrapped.angles >= hands.DOF_LOWER_RAD - 1e-12) & (wrapped.angles <= hands.DOF_UPPER_RAD + 1e-12))
+
+
+def test_a_thumb_that_every_opposition_buries_starts_from_a_clear_pose():
+    """GuitarPlay's fretting hand, palm behind the neck (key frame 45 of the shipped drive): the
+    open hand's thumb is 15-20 mm inside the guitar at every opposition level, so it closes from
+    the nearest clear CMC pose instead and ends on the surface, not in it (trimesh's distance)."""
+    from zerohoi_env.tasks import TaskBundle
+
+    b = TaskBundle.load("GuitarPlay")
+    t, wrist = 45, hands.WRIST_BODIES[0]
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = rot.to_matrix(b.reference.object_rot[t]), b.reference.object_pos[t]
+    guitar = b.object_mesh.copy().apply_transform(pose)
+    wrist_pos, wrist_rot = b.drive.joints[t, wrist], b.drive.global_rot[t, wrist]
+
+    def thumb_depth_m(angles):
+        a, e, radius = hands.finger_capsules(
+            np.tile(wrist_pos, (2, 1)), np.tile(wrist_rot, (2, 1)), hands.angles_to_hand_rot(angles[None])[0]
+        )
+        pts = a[12:15, None] + np.linspace(0.0, 1.0, 21)[None, :, None] * (e - a)[12:15, None]
+        return float((trimesh.proximity.signed_distance(guitar, pts.reshape(-1, 3)).reshape(3, -1) + radius[12:15, None]).max())
+
+    assert thumb_depth_m(np.zeros(hands.NUM_FINGER_DOFS)) > 0.01  # the open hand's thumb is in the neck
+    g = finger_grasp.close_hand(guitar, wrist_pos, wrist_rot, "L")
+    assert thumb_depth_m(g.angles) <= 0.002
+    assert np.all((g.angles >= hands.DOF_LOWER_RAD - 1e-12) & (g.angles <= hands.DOF_UPPER_RAD + 1e-12))
