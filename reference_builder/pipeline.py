@@ -72,6 +72,13 @@ class BuildConfig:
     pose6d_max_deviation_deg: float = 45.0
     """A fitted milestone rotated further than this from the prior's intended pose is replaced by it."""
     pose6d_max_deviation_m: float = 0.15
+    pose6d_min_silhouette_iou: float = 0.85
+    """A fitted milestone whose rendered silhouette overlaps the image's object mask less than this
+    (intersection over union) is replaced by the prior's pose: the fit's own agreement with the
+    image. On the suite's 88 fitted milestones the ones below it are the flag's (0.41-0.77: up to
+    15 cm off, two of them within the deviation limits), the mop's (0.40-0.52) and four of the
+    umbrella's (0.79-0.83: 6.3-7.3 degrees off); every other one is 0.886 or more and within 4.6
+    degrees and 1.1 cm (``benchmarks/README.md``)."""
     uplift_iterations: int = 300
     foot_lock: bool = True
     fingers: bool = True
@@ -270,7 +277,7 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_pos_k, prior_ro
     # takes the prior's pose instead, recorded as such.
     dev_deg = np.degrees(symmetry.symmetric_angle(q, prior_rot_k, sym))
     dev_m = np.linalg.norm(pos - prior_pos_k, axis=-1)
-    bad = [i for i, f in enumerate(fits) if not f.ok or dev_deg[i] > cfg.pose6d_max_deviation_deg or dev_m[i] > cfg.pose6d_max_deviation_m]
+    bad = untrusted_fits([f.ok for f in fits], [f.silhouette_iou for f in fits], dev_deg, dev_m, cfg)
     if bad:
         pos[bad], q[bad] = prior_pos_k[bad], prior_rot_k[bad]
         prov["replaced_by_prior"] = bad
@@ -278,6 +285,17 @@ def _pose6d(ms, mesh, uplifted_root, uplifted_rot, labels, prior_pos_k, prior_ro
     if snapped:
         prov["floor_snapped"] = snapped
     return pos, q, prov
+
+
+def untrusted_fits(ok, silhouette_iou, deviation_deg, deviation_m, cfg: BuildConfig) -> list[int]:
+    """Indices of the fitted milestones that take the prior's pose instead: the fit failed, its
+    silhouette agrees with the image's object mask less than ``cfg.pose6d_min_silhouette_iou``, or
+    it lies further than ``cfg.pose6d_max_deviation_deg`` / ``_m`` from the prior's intended pose."""
+    return [
+        i
+        for i, (good, iou, deg, m) in enumerate(zip(ok, silhouette_iou, deviation_deg, deviation_m))
+        if not good or iou < cfg.pose6d_min_silhouette_iou or deg > cfg.pose6d_max_deviation_deg or m > cfg.pose6d_max_deviation_m
+    ]
 
 
 FLOOR_REST_M = 0.03

@@ -252,3 +252,35 @@ def test_an_object_the_prior_keeps_still_stays_still_and_other_milestones_are_ke
     np.testing.assert_array_equal(pos[90], fitted[2])
     assert np.linalg.norm(pos[60] - prior_pos[60] - [0.01, 0.0, 0.0]) < 0.002
     assert rot.angle_between(q, rot.identity((num,))).max() < 1e-12
+
+
+def test_a_fit_is_untrusted_when_it_failed_disagrees_with_the_image_or_strays_from_the_prior():
+    from reference_builder.pipeline import untrusted_fits
+
+    cfg = BuildConfig()
+    ok = [True, False, True, True, True, True]
+    iou = [0.95, 0.95, 0.849, 0.85, 0.95, 0.95]  # milestone 2 just under the threshold, 3 on it
+    deg = [1.0, 1.0, 1.0, 1.0, 45.1, 1.0]
+    dev_m = [0.01, 0.01, 0.01, 0.01, 0.01, 0.151]
+    assert untrusted_fits(ok, iou, deg, dev_m, cfg) == [1, 2, 4, 5]
+    assert untrusted_fits(ok, iou, deg, dev_m, BuildConfig(pose6d_min_silhouette_iou=0.0)) == [1, 4, 5]
+
+
+def test_the_suites_untrusted_fits_are_the_flag_mop_and_umbrella_milestones_with_poor_silhouettes():
+    # The shipped bundles record each fitted milestone's silhouette IoU and its error against the
+    # rendered truth: every milestone under the IoU threshold is one of the thin objects', and every
+    # milestone kept is within 5 degrees of the truth (the flag's kept ones were 14-15 cm off).
+    from reference_builder.pipeline import untrusted_fits
+    from reference_builder.suite import SUITE
+
+    cfg = BuildConfig()
+    for name in SUITE:
+        p = TaskBundle.load(name).provenance["pose6d"]
+        if p["backend"] != "fit":
+            continue
+        n = len(p["ok"])
+        kept = set(range(n)) - set(p.get("replaced_by_prior", []))
+        assert all(p["silhouette_iou"][i] >= cfg.pose6d_min_silhouette_iou for i in kept), name
+        assert all(p["error_vs_render_deg"][i] <= 5.0 for i in kept), (name, p["error_vs_render_deg"])
+        low = untrusted_fits([True] * n, p["silhouette_iou"], [0.0] * n, [0.0] * n, cfg)
+        assert not low or name in ("FlagWave", "MopFloor", "UmbrellaWalk"), name
