@@ -8,8 +8,9 @@ procedural smoke task ``BoxHold`` (:mod:`zerohoi_env.procedural`) with them.
 Suite settings differ from a default ``zerohoi build`` in one documented way: objects are
 remeshed to 2 cm edges instead of 1 cm, which keeps the whole suite under 20 MB (CP's 5 cm
 vertex rule stays meaningful at 2 cm). Object poses come from the 6-DoF fit; milestones where it
-fails or strays from the prior's intended pose (thin flag and mop poles, the chair hidden behind the
-seated person) take the prior's pose, as each bundle's ``provenance.pose6d.replaced_by_prior`` says.
+fails, where its silhouette disagrees with the image (IoU under 0.85) or where it strays from the
+prior's intended pose take the prior's pose, as each bundle's ``provenance.pose6d.replaced_by_prior``
+says: every milestone of the thin flag and mop poles, four of the umbrella's, no other.
 """
 
 from __future__ import annotations
