@@ -37,9 +37,11 @@ OBJECTS = {
 }
 
 
-def _segment_depth_m(mesh: trimesh.Trimesh, angles: np.ndarray, wrist_rot: np.ndarray, side: int = 0) -> np.ndarray:
+def _segment_depth_m(
+    mesh: trimesh.Trimesh, angles: np.ndarray, wrist_rot: np.ndarray, side: int = 0, wrist_pos: np.ndarray = WRIST_POS
+) -> np.ndarray:
     """(15,) deepest point of each capsule of one hand, by trimesh (positive: inside)."""
-    a, b, radius = hands.finger_capsules(np.tile(WRIST_POS, (2, 1)), np.tile(wrist_rot, (2, 1)), hands.angles_to_hand_rot(angles[None])[0])
+    a, b, radius = hands.finger_capsules(np.tile(wrist_pos, (2, 1)), np.tile(wrist_rot, (2, 1)), hands.angles_to_hand_rot(angles[None])[0])
     own = slice(15 * side, 15 * (side + 1))
     t = np.linspace(0.0, 1.0, 21)
     pts = a[own, None] + t[None, :, None] * (b - a)[own, None]
@@ -273,11 +275,7 @@ def test_a_thumb_that_every_opposition_buries_starts_from_a_clear_pose():
     wrist_pos, wrist_rot = b.drive.joints[t, wrist], b.drive.global_rot[t, wrist]
 
     def thumb_depth_m(angles):
-        a, e, radius = hands.finger_capsules(
-            np.tile(wrist_pos, (2, 1)), np.tile(wrist_rot, (2, 1)), hands.angles_to_hand_rot(angles[None])[0]
-        )
-        pts = a[12:15, None] + np.linspace(0.0, 1.0, 21)[None, :, None] * (e - a)[12:15, None]
-        return float((trimesh.proximity.signed_distance(guitar, pts.reshape(-1, 3)).reshape(3, -1) + radius[12:15, None]).max())
+        return float(_segment_depth_m(guitar, angles, wrist_rot, wrist_pos=wrist_pos)[12:15].max())
 
     assert thumb_depth_m(np.zeros(hands.NUM_FINGER_DOFS)) > 0.01  # the open hand's thumb is in the neck
     g = finger_grasp.close_hand(guitar, wrist_pos, wrist_rot, "L")

@@ -46,7 +46,7 @@ def test_every_suite_reference_keeps_its_fingers_out_of_the_object(name):
     b = TaskBundle.load(name)
     r = b.reference
     wrists = list(hands.WRIST_BODIES)
-    deepest = np.inf
+    deepest = -np.inf  # the deepest any capsule goes over the checked frames (m, positive inside)
     for t in range(0, r.num_frames, 15):
         pose = np.eye(4)
         pose[:3, :3], pose[:3, 3] = rot.to_matrix(r.object_rot[t]), r.object_pos[t]
@@ -58,7 +58,7 @@ def test_every_suite_reference_keeps_its_fingers_out_of_the_object(name):
             continue
         inside = np.full(points.shape[:2], -np.inf)
         inside[near] = trimesh.proximity.signed_distance(mesh, points[near])
-        deepest = min(deepest, float((inside.max(axis=1) + radius).max()))
+        deepest = max(deepest, float((inside.max(axis=1) + radius).max()))
     assert deepest <= 0.002  # no finger capsule more than 2 mm inside
 
 
