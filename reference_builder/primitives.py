@@ -37,10 +37,29 @@ FOOT_CENTRE_AHEAD_M = 0.5 * REST_OFFSETS[10, 0]
 """How far the middle of a foot (where a walk's zero-moment point rests) lies ahead of its ankle:
 half the way to the toe joint."""
 COM_PASSES = 3
-SWING_VERTICAL = 0.15
+SWING_SHARE = 0.9
+"""Share of a step that the moving foot swings; the rest is double support (0.055 s at 0.55 s
+steps)."""
+SWING_VERTICAL = 0.05
 """Fraction of a swing at each end in which the foot only lifts or lowers: it clears the floor
 before it travels and comes down onto its footprint (moving forward from lift-off, the toe
 travelled 5 cm within 3 cm of the floor, foot sliding by CHOIS's measure)."""
+SWING_RISE_POWER = 0.5
+SWING_FALL_POWER = 1.0
+"""The swinging ankle is ``lift * sin(pi u) ** p`` above its standing height at swing phase ``u``,
+with ``p`` the rise power in the first half and the fall power in the second: a quick lift-off
+(the toe clears CHOIS's 4 cm toe threshold within the vertical-only share) and a touch-down at
+about 0.6 m/s, as a heel strikes, not the 1.4 m/s of a square-root fall.
+
+The swing as a whole is what the simulated legs can follow. It was ``sin^2`` up and down, with
+the travel a minimum-jerk ease over the middle 70 % of a swing 0.8 of a step long. On the built-in
+UmbrellaWalk (0.9 m/s, 0.55 s steps) the foot then peaked at 5.9 m/s (a person's swing foot at
+that pace: about 3.5), the inverse dynamics asked the swing hip for up to 1077 N m (its actuator
+stops at 400), and root-held PD playback landed the swinging feet 28 cm short of their
+footprints on average (45 at most): the tracked walk shuffled after them, and its feet slid.
+With a cosine travel over 90 % of a swing 0.9 of a step long and these powers: 3.5 m/s, 470
+N m, 2.2 cm short, and the kinematic foot sliding 0.033 mm/frame instead of 0.090
+(``benchmarks/README.md``)."""
 CARRY_SMOOTH_S = 0.2
 """Standard deviation (s) of the Gaussian that smooths the pelvis path a walking hand carries an
 object along. The pelvis surges once a step while the legs swing (0.3 -> 1.15 m/s within 0.1 s,
@@ -78,6 +97,18 @@ def min_jerk(u: np.ndarray) -> np.ndarray:
     """Minimum-jerk ease 0 -> 1 over u in [0, 1] (clipped outside)."""
     u = np.clip(u, 0.0, 1.0)
     return u**3 * (10 - 15 * u + 6 * u**2)
+
+
+def cosine_ease(u: np.ndarray) -> np.ndarray:
+    """Cosine ease 0 -> 1 over u in [0, 1] (clipped outside): the smooth ease with the lowest peak
+    acceleration (pi^2 / 2 against minimum jerk's 5.77), at a peak speed of pi / 2."""
+    return 0.5 - 0.5 * np.cos(np.pi * np.clip(u, 0.0, 1.0))
+
+
+def swing_lift(u: np.ndarray) -> np.ndarray:
+    """Share (0..1) of a swing's lift at swing phase ``u`` in [0, 1] (:data:`SWING_RISE_POWER`)."""
+    power = np.where(u <= 0.5, SWING_RISE_POWER, SWING_FALL_POWER)
+    return np.sin(np.pi * np.clip(u, 0.0, 1.0)) ** power
 
 
 def keyframe_path(times: np.ndarray, keys: list[tuple[float, np.ndarray]]) -> np.ndarray:
@@ -122,7 +153,7 @@ def walking_plan(
     vertical bob."""
     num = len(times)
     duration = times[-1]
-    swing_s = 0.8 * step_s
+    swing_s = SWING_SHARE * step_s
     feet = np.broadcast_to(FOOT_REST, (num, 2, 3)).copy()
     n_steps = max(2, int((duration - start_s - swing_s - 0.2) // step_s) + 1)
     pos = FOOT_REST[:, 0].copy()
@@ -139,9 +170,9 @@ def walking_plan(
         t0 = start_s + k * step_s
         u = (times - t0) / swing_s
         active = (u >= 0) & (u <= 1)
-        s = min_jerk((u - SWING_VERTICAL) / (1.0 - 2.0 * SWING_VERTICAL))
+        s = cosine_ease((u - SWING_VERTICAL) / (1.0 - 2.0 * SWING_VERTICAL))
         feet[:, foot, 0] = np.where(times >= t0, pos[foot] + s * (target - pos[foot]), feet[:, foot, 0])
-        feet[active, foot, 2] = ANKLE_HEIGHT_M + lift * np.sin(np.pi * u[active]) ** 2
+        feet[active, foot, 2] = ANKLE_HEIGHT_M + lift * swing_lift(u[active])
         support[active] = 1.0 if other == 0 else -1.0
         later = times > t0 + swing_s
         feet[later, foot, 0] = target

@@ -84,6 +84,55 @@ def test_walking_primitive_moves_forward_with_low_foot_sliding(box):
     assert joints[:, [7, 8], 2].min() >= 0.08 - 1e-6  # soles never below the floor
 
 
+def test_a_walks_swing_foot_eases_along_a_cosine_and_strikes_at_heel_speed():
+    """At 0.9 m/s and 0.55 s steps a full step's foot travels two strides, 0.99 m, in the 90 % of
+    its 0.495 s swing between the lift-only ends: a cosine ease peaks at pi / 2 times that mean,
+    3.49 m/s (a person's swing foot at that pace: about 3.5; it was 5.9), and the ankle comes down
+    at about ``lift * pi / swing_s`` = 0.57 m/s for the 9 cm lift (sin's slope at the end)."""
+    fps = 240.0
+    times = np.arange(0.0, 4.0, 1.0 / fps)
+    plan = primitives.walking_plan(times, np.random.default_rng(0), speed_m_s=0.9, step_s=0.55)
+    swing_s = primitives.SWING_SHARE * 0.55
+    travel_s = (1.0 - 2.0 * primitives.SWING_VERTICAL) * swing_s
+    speed = np.linalg.norm(np.diff(plan.feet[..., :2], axis=0), axis=-1) * fps
+    assert speed.max() == pytest.approx(np.pi / 2 * 2 * 0.9 * 0.55 / travel_s, rel=0.01)
+    assert speed.max() < 3.6
+    fall = -np.diff(plan.feet[..., 2], axis=0) * fps
+    lift = plan.feet[..., 2].max() - primitives.ANKLE_HEIGHT_M
+    assert fall.max() == pytest.approx(lift * np.pi / swing_s, rel=0.05)
+    # The toe is 4 cm up (CHOIS's toe threshold: a swing below it counts as sliding) before its foot
+    # has travelled 1 cm.
+    right = plan.feet[:, 1]
+    moved = np.flatnonzero(np.abs(right[:, 0] - right[0, 0]) > 0.01)[0]
+    assert right[moved, 2] - primitives.ANKLE_HEIGHT_M > 0.04
+
+
+def test_the_built_in_walk_lands_its_swinging_feet_where_the_reference_does():
+    """Root-held PD playback of UmbrellaWalk (the v2 env's body and residual base, balance out of
+    play): every swing foot is within 5 cm of its footprint 3 frames after the reference lands it.
+    With the old swing (5.9 m/s peaks, 1077 N m asked of a hip that stops at 400) the feet landed
+    28 cm short on average, 45 at most."""
+    from zerohoi_env.sim.hands import hand_rot_to_finger_hinges
+    from zerohoi_env.sim.model import SimConfig
+    from zerohoi_env.sim.playback import root_held_playback
+    from zerohoi_env.skeleton import L_ANKLE, R_ANKLE
+    from zerohoi_env.tasks import TaskBundle
+
+    walk = TaskBundle.load("UmbrellaWalk")
+    start = hand_rot_to_finger_hinges(walk.drive_or_reference.hand_rot_or_relaxed)
+    body = np.zeros((walk.reference.num_frames, 24, 3))
+    root_held_playback(walk, SimConfig.v2(), start, hand_rot_to_finger_hinges(walk.grip), body_pos=body)
+    ref = walk.reference.joints
+    misses = []
+    for ankle in (L_ANKLE, R_ANKLE):
+        up = ref[:, ankle, 2] > ref[:, ankle, 2].min() + 0.005
+        for landing in np.flatnonzero(up[:-1] & ~up[1:]) + 1:
+            frame = min(landing + 3, len(ref) - 1)
+            misses.append(np.linalg.norm(body[frame, ankle, :2] - ref[frame, ankle, :2]))
+    assert len(misses) >= 6  # the walk's seven steps, the last one maybe past the clip
+    assert max(misses) < 0.05
+
+
 def test_a_walking_hand_carries_its_object_without_the_pelvis_surge():
     """The pelvis of a walk surges once a step while the legs swing; the hand that carries an
     umbrella follows its smoothed path, so the umbrella's peak acceleration (finite differences)

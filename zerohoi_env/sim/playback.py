@@ -39,6 +39,7 @@ def root_held_playback(
     slip=None,
     ff: FeedforwardConfig = FeedforwardConfig(),
     body_err=None,
+    body_pos=None,
 ) -> np.ndarray:
     """Object position error (T,) in metres of root-held PD playback; NaN after a blow-up.
 
@@ -71,10 +72,14 @@ def root_held_playback(
         rot.rotate(rot.conjugate(r.global_rot[:, hands.WRIST_BODIES[s]]), r.object_pos - r.joints[:, hands.WRIST_BODIES[s]]) for s in sides
     ]
     bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name) for name in BODY_NAMES]
-    for out in (slip, body_err):
+    for out in (slip, body_err, body_pos):
         if out is not None:
             out[:] = np.nan
+    for out in (slip, body_err):
+        if out is not None:
             out[0] = 0.0
+    if body_pos is not None:
+        body_pos[0] = d.xpos[bodies]
     for t in range(1, ref.num_frames):
         d.ctrl[:nb] = targets[t]
         if cfg.fingers:
@@ -90,6 +95,8 @@ def root_held_playback(
         err[t] = np.linalg.norm(d.qpos[sim.object_qpos[:3]] - ref.object_pos[t])
         if body_err is not None:
             body_err[t] = np.linalg.norm(d.xpos[bodies] - ref.body_pos[t], axis=-1).mean()
+        if body_pos is not None:
+            body_pos[t] = d.xpos[bodies]
         if slip is not None and sides:
             obj = d.qpos[sim.object_qpos[:3]]
             slip[t] = min(
