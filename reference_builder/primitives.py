@@ -62,11 +62,12 @@ N m, 2.2 cm short, and the kinematic foot sliding 0.033 mm/frame instead of 0.09
 (``benchmarks/README.md``)."""
 CARRY_SMOOTH_S = 0.2
 """Standard deviation (s) of the Gaussian that smooths the pelvis path a walking hand carries an
-object along. The pelvis surges once a step while the legs swing (0.3 -> 1.15 m/s within 0.1 s,
-up to 17 m/s^2 in a 4 s walk: the whole-body centre-of-mass correction of :func:`walking_plan`): a
-hand fixed to it jerks the object out of a one-handed grip (root-held PD playback dropped the
-umbrella at frame 17, at the first surge); a real arm absorbs the surge. At the 1.8 Hz step rate
-this keeps 7 % of it (1.4 m/s^2 at the umbrella); the arm takes up the rest (4.6 cm)."""
+object along. The pelvis surges once a step while the legs swing (0.5 -> 1.3 m/s, up to 8.8
+m/s^2 in a 4 s walk at 30 fps; 0.15 -> 1.23 and 17 with the faster swing before
+:data:`SWING_SHARE`: the whole-body centre-of-mass correction of :func:`walking_plan`): a hand fixed
+to it jerks the object out of a one-handed grip (root-held PD playback dropped the umbrella at
+frame 17, at the first surge); a real arm absorbs the surge. At the 1.8 Hz step rate this keeps
+1.4 m/s^2 of it at the umbrella; the arm takes up the rest (3.8 cm)."""
 STAND_COM_Z = float(center_of_mass(*forward_kinematics(*rest_pose(1)))[0, 2])
 """Height of the standing body's centre of mass (1.00 m): the cart-table height of a walk."""
 SEAT_DEPTH_BELOW_PELVIS_M = 0.165

@@ -141,7 +141,7 @@ def test_a_walking_hand_carries_its_object_without_the_pelvis_surge():
     m = _run("walk_hold", "umbrella", False, True, umbrella, duration_s=4.0)
     accel = lambda p: np.linalg.norm(np.diff(p, 2, axis=0), axis=-1).max() * 30.0**2  # noqa: E731
     pelvis, carried = accel(m.root_pos), accel(m.object_pos)
-    assert pelvis > 5.0  # m/s^2: the surge that a hand fixed to the pelvis passed on (9.3 there)
+    assert pelvis > 5.0  # m/s^2: the surge that a hand fixed to the pelvis would pass on (8.8)
     assert carried < 0.25 * pelvis
     # The hand stays within a few centimetres of where a hand fixed to the pelvis would be.
     spread = (m.object_pos - m.root_pos) - (m.object_pos - m.root_pos).mean(axis=0)
