@@ -8,7 +8,8 @@ default body is the v2 env's (``fingers=True``: ``SimConfig.v2()``, about half t
 per physics step): on the 12 tasks ``cpu`` takes 37 s per simulated second on average (15-55 on
 the tasks that succeed at once; WoodenBoxRaise's 4 s clip 3.7 minutes) and ``test`` about 2-5,
 with the feedforward and the episode-level PD check; UmbrellaWalk, the walk, with the
-``stepping`` settings and three attempts, 116 (7.7 minutes; ``benchmarks/README.md``).
+``stepping`` settings, about 65 (4.4 minutes for its 4 s clip, held on the first attempt since
+its swing became one the legs can follow; 116 and three attempts before; ``benchmarks/README.md``).
 """
 
 from __future__ import annotations
@@ -64,7 +65,8 @@ class SteppingOverrides:
     0.01 rad (and with 128 samples at 0.05 rad), at 45 with 16 steps and 0.01, 84 with 16 steps
     and 0.03, 51 with 24 steps and 0.01; with 24 steps, 4 knots and 0.03 rad it walks to the end
     and keeps the umbrella (7.5 cm; on another machine it reaches the end 12-17 cm off or stops at
-    frame 83, by seed: the walk is chaotic, ``benchmarks/README.md``). Standing tasks keep the
+    frame 83, by seed: the walk is chaotic, ``benchmarks/README.md``; those figures predate the
+    walk's trackable swing, which all three seeds hold at once with these settings). Standing tasks keep the
     shorter horizon: 24 steps held WoodenBoxRaise at 2.0 cm instead of 4.0 but at 3x the cost
     (past 10 minutes for its 4 s clip).
     """
