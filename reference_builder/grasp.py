@@ -103,6 +103,12 @@ class GraspSpec:
     """Which hand(s) fix the pose when both touch: "both", "left" or "right"."""
     seat: tuple[float, float, float] | None = None
     """Top point of a seat (sitting on it), construction frame."""
+    power: bool = True
+    """Whether a handle held in one hand is a power grasp (:attr:`HandContact.power`): the
+    templates' handles are poles the fingers can wrap. A grasp found on a user's mesh
+    (:mod:`reference_builder.mesh_grasp`) keeps the fingertip grasp: its handle may sit close over
+    a body, as a suitcase's does (4.75 cm gap), where the wrapped fingers went 15 mm into the case
+    and the contact check refused the build ('a man holds a suitcase' of the prompt suite)."""
 
 
 def _pressed(c: HandContact) -> HandContact:
@@ -200,7 +206,7 @@ def contacts_for(spec: GraspSpec, left: bool, right: bool) -> dict[int, HandCont
     single = spec.single or spec.right or spec.left
     if single is None:
         return {}
-    single = replace(single, power=single.handle)
+    single = replace(single, power=single.handle and spec.power)
     if right:
         return {1: single}
     if left:

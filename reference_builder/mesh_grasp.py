@@ -154,7 +154,7 @@ def grasp_from_mesh(mesh, seed: int = 0) -> tuple[grasp.GraspSpec, dict]:
         left, right = contacts
         info["pair"] = f"end faces across the body (object axis {'xy'[a]})"
     top_z = float(verts[:, 2].max()) - offset[2]
-    spec = grasp.GraspSpec(left, right, single, seat=(float(centre[0] - offset[0]), float(centre[1] - offset[1]), top_z))
+    spec = grasp.GraspSpec(left, right, single, seat=(float(centre[0] - offset[0]), float(centre[1] - offset[1]), top_z), power=False)
     if not two_hands:
         spec = replace(spec, left=None, right=None) if len(thin_idx) else spec
     return spec, info

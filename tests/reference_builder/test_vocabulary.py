@@ -151,6 +151,16 @@ def test_mesh_grasp_is_on_the_surface_and_prefers_the_handle(tmp_path):
     assert not mesh_grasp.template_fits(mesh, mesh_grasp.grasp.GRASPS["box"])[0]
 
 
+def test_a_handle_found_on_a_users_mesh_keeps_the_fingertip_grasp(tmp_path):
+    """The templates' one-handed handles are poles the fingers wrap (a power grasp); a handle found
+    on a user's mesh may sit over a body, as the suitcase's does 4.75 cm above its lid, where the
+    wrapped fingers went 15 mm into the case and the build was refused."""
+    spec, _ = mesh_grasp.grasp_from_mesh(_suitcase(tmp_path))
+    one = mesh_grasp.grasp.contacts_for(spec, False, True)[1]
+    assert one.handle and not one.power
+    assert mesh_grasp.grasp.contacts_for(mesh_grasp.grasp.grasp_spec("microphone"), False, True)[1].power
+
+
 def test_small_object_takes_one_hand(tmp_path):
     path = tmp_path / "hammer.obj"
     handle = trimesh.creation.box((0.03, 0.03, 0.25))
