@@ -51,7 +51,7 @@ from zerohoi_env.sim.feedforward import ARM_GROUPS, UPPER_BODY_GROUPS, Feedforwa
 from zerohoi_env.sim.grip import GripConfig, grip_frames, palm_face_centres  # noqa: E402
 from zerohoi_env.sim.hands import hand_rot_to_finger_hinges  # noqa: E402
 from zerohoi_env.sim.model import SimConfig  # noqa: E402
-from zerohoi_env.sim.playback import held_frames, root_held_playback  # noqa: E402
+from zerohoi_env.sim.playback import bundle_fingers, held_frames, root_held_playback  # noqa: E402
 from zerohoi_env.tasks import TaskBundle, list_tasks  # noqa: E402
 
 SQUEEZE_DEPTH_M = 0.006
@@ -60,11 +60,10 @@ SMOKE_TASK = "BoxHold"
 
 def bundle_grip_targets(bundle: TaskBundle) -> tuple[np.ndarray, np.ndarray, dict] | None:
     """The bundle's own finger start angles and PD targets (T, 42), or None when it has no grip."""
-    if bundle.grip is None:
+    own = bundle_fingers(bundle)
+    if own is None:
         return None
-    # The fingers start as the drive has them: touching the object from the palms the PD targets hold.
-    start = hand_rot_to_finger_hinges(bundle.drive_or_reference.hand_rot_or_relaxed)
-    target = hand_rot_to_finger_hinges(bundle.grip)
+    start, target = own
     hands_prov = bundle.provenance.get("fingers", {}).get("hands", {})
     report = {k: f"bundle grip, {v.get('closures', 0)} closures, touching {v.get('fingers_touching', [])}" for k, v in hands_prov.items()}
     return start, target, report

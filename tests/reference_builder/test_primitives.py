@@ -112,16 +112,14 @@ def test_the_built_in_walk_lands_its_swinging_feet_where_the_reference_does():
     play): every swing foot is within 5 cm of its footprint 3 frames after the reference lands it.
     With the old swing (5.9 m/s peaks, 1077 N m asked of a hip that stops at 400) the feet landed
     28 cm short on average, 45 at most."""
-    from zerohoi_env.sim.hands import hand_rot_to_finger_hinges
     from zerohoi_env.sim.model import SimConfig
-    from zerohoi_env.sim.playback import root_held_playback
+    from zerohoi_env.sim.playback import bundle_fingers, root_held_playback
     from zerohoi_env.skeleton import L_ANKLE, R_ANKLE
     from zerohoi_env.tasks import TaskBundle
 
     walk = TaskBundle.load("UmbrellaWalk")
-    start = hand_rot_to_finger_hinges(walk.drive_or_reference.hand_rot_or_relaxed)
     body = np.zeros((walk.reference.num_frames, 24, 3))
-    root_held_playback(walk, SimConfig.v2(), start, hand_rot_to_finger_hinges(walk.grip), body_pos=body)
+    root_held_playback(walk, SimConfig.v2(), *bundle_fingers(walk), body_pos=body)
     ref = walk.reference.joints
     misses = []
     for ankle in (L_ANKLE, R_ANKLE):

@@ -15,6 +15,7 @@ import numpy as np
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
 from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
+from zerohoi_env.sim.hands import hand_rot_to_finger_hinges
 from zerohoi_env.sim.model import SimConfig, bundle_model
 from zerohoi_env.sim.reference import prepare_reference
 from zerohoi_env.skeleton import BODY_NAMES
@@ -29,6 +30,15 @@ body's weight within the substep and snaps it back at the next, which shakes the
 0.2 mm at 150 Hz and walked the microphone out of a closed hand at about 0.2 cm per frame (held
 13 of 90 frames; 90 of 90 in the wrist's frame with this armature, and with gravity compensation
 of the body apart from the right arm). 1e3 and 1e5 hold too."""
+
+
+def bundle_fingers(bundle: TaskBundle) -> tuple[np.ndarray, np.ndarray] | None:
+    """The bundle's own finger start angles and PD targets (T, 42), or None when it has no grip:
+    the fingers start as the drive has them (touching the object from the palms the PD targets
+    hold) and close to its squeezed grasp (``grip.npz``)."""
+    if bundle.grip is None:
+        return None
+    return hand_rot_to_finger_hinges(bundle.drive_or_reference.hand_rot_or_relaxed), hand_rot_to_finger_hinges(bundle.grip)
 
 
 def root_held_playback(
