@@ -210,12 +210,13 @@ def base_targets(sim, ref: ReferenceArrays, bundle: TaskBundle, config: TrackerC
     """(T, 69) the body's PD targets of the zero action: the reference hinges (the bundle's drive's,
     ``ReferenceArrays.hinge_target``), plus (with
     ``config.feedforward``) the offsets of :mod:`zerohoi_env.sim.feedforward` (with
-    ``config.support`` the legs' too), as the v2 env's residual base has them."""
+    ``config.support`` the legs' too), as the v2 env's residual base has them (and with
+    ``config.seat_support`` a seat's share of the ground reaction, which the env's has not)."""
     if not config.feedforward:
         return ref.hinge_target
     verts = bundle.reference.object_vertices(bundle.object_mesh.vertices)
     sides = (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right")))
-    return ref.hinge_target + feedforward_offsets(sim, ref, verts, sides, FeedforwardConfig(support=config.support))
+    return ref.hinge_target + feedforward_offsets(sim, ref, verts, sides, FeedforwardConfig(support=config.support, seat=config.seat_support))
 
 
 def build_problem(

@@ -55,6 +55,9 @@ class FeedforwardConfig:
     (:mod:`zerohoi_env.sim.support`): the root wrench of the inverse dynamics and of the grip is
     carried by the feet that touch the floor in the reference (``inverse_dynamics_groups`` is then
     ignored)."""
+    seat: bool = False
+    """With ``support``: a seat shares the ground reaction too, where the reference's pelvis or thighs
+    touch the object and the object stands on the floor (``Support(sim, seat=True)``)."""
 
 
 def central_velocity(qvel_forward: np.ndarray) -> np.ndarray:
@@ -93,7 +96,7 @@ def feedforward_offsets(
         return out
     groups = [body_group(m.joint(m.dof_jntid[i]).name.rsplit("_", 1)[0]) for i in sim.hinge_dof]
     driven = np.array([cfg.support or g in cfg.inverse_dynamics_groups for g in groups])
-    support = Support(sim) if cfg.support and cfg.inverse_dynamics else None
+    support = Support(sim, seat=cfg.seat) if cfg.support and cfg.inverse_dynamics else None
     qacc = central_acceleration(ref.qvel_drive, ref.fps)
     wrists = list(hands.WRIST_BODIES)
     active = grip_frames(palm_face_centres(ref.body_pos[:, wrists], ref.body_quat[:, wrists]), object_vertices_m, hand_contact)

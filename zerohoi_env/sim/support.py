@@ -26,43 +26,64 @@ FOOT_BODIES = ("L_Ankle", "L_Toe", "R_Ankle", "R_Toe")
 SUPPORT_DISTANCE_M = 0.02
 """A foot body supports the body in a reference frame when one of its geoms is within this
 distance of the floor (references float or sink their feet by a centimetre or so)."""
+SEAT_BODIES = ("Pelvis", "L_Hip", "R_Hip")
+"""The bodies a seat carries (the pelvis and the thighs). With ``Support(sim, seat=True)``, in a
+reference frame where one of them is within :data:`SUPPORT_DISTANCE_M` of the task's object and
+the object stands on the floor (one of its geoms within that distance of it), the object takes a
+share of the ground reaction there: a seated body's legs do not carry it."""
 MOMENT_ARM_M = 0.05
 """Weight of a contact moment against a contact force: a moment of ``f * MOMENT_ARM_M`` costs as
 much as a force ``f`` (about a third of a foot's half-length)."""
 
 
 class Support:
-    """Foot contacts and the ground reaction of a :class:`~zerohoi_env.sim.model.SimModel`'s body."""
+    """Foot (and seat) contacts and the ground reaction of a :class:`~zerohoi_env.sim.model.SimModel`'s body."""
 
-    def __init__(self, sim):
+    def __init__(self, sim, seat: bool = False):
         m = sim.model
         self.sim = sim
         self.floor = m.geom("floor").id
         self.bodies = [m.body(name).id for name in FOOT_BODIES]
         self.geoms = [np.flatnonzero(m.geom_bodyid == b) for b in self.bodies]
+        self.seat_bodies = [m.body(name).id for name in SEAT_BODIES] if seat and sim.has_object else []
+        self.seat_geoms = [np.flatnonzero(m.geom_bodyid == b) for b in self.seat_bodies]
+        # The object's collision hulls, not its visual mesh (which collides with nothing).
+        hulls = (m.geom_bodyid == sim.object_body) & ((m.geom_contype | m.geom_conaffinity) != 0) if self.seat_bodies else []
+        self.object_geoms = np.flatnonzero(hulls)
         self._fromto = np.zeros(6)
         self._jac = np.zeros((6, m.nv))
         self._weight = np.array([1.0, 1.0, 1.0] + [MOMENT_ARM_M**2] * 3)
 
     def contact_points(self, data: mujoco.MjData) -> list[tuple[int, np.ndarray]]:
-        """(body id, point on the floor in metres) of each foot body within
-        :data:`SUPPORT_DISTANCE_M` of the floor, at ``data``'s positions (after ``mj_kinematics``)."""
-        m = self.sim.model
-        out = []
-        for body, geoms in zip(self.bodies, self.geoms):
-            best, point = np.inf, None
-            for g in geoms:
-                dist = mujoco.mj_geomDistance(m, data, int(g), self.floor, SUPPORT_DISTANCE_M, self._fromto)
+        """(body id, point of the body's geom nearest the support, in metres) of each foot body within
+        :data:`SUPPORT_DISTANCE_M` of the floor and (with ``seat``) each seat body within it of an
+        object that stands on the floor, at ``data``'s positions (after ``mj_kinematics``)."""
+        out = [
+            (body, point) for body, geoms in zip(self.bodies, self.geoms) if (point := self._nearest(data, geoms, [self.floor])) is not None
+        ]
+        if self.seat_bodies and self._nearest(data, self.object_geoms, [self.floor]) is not None:
+            out += [
+                (body, point)
+                for body, geoms in zip(self.seat_bodies, self.seat_geoms)
+                if (point := self._nearest(data, geoms, self.object_geoms)) is not None
+            ]
+        return out
+
+    def _nearest(self, data: mujoco.MjData, geoms, others) -> np.ndarray | None:
+        """The point of ``geoms`` (geom ids) nearest to any of ``others``, None when none is within
+        :data:`SUPPORT_DISTANCE_M`."""
+        best, point = np.inf, None
+        for g in geoms:
+            for o in others:
+                dist = mujoco.mj_geomDistance(self.sim.model, data, int(g), int(o), SUPPORT_DISTANCE_M, self._fromto)
                 if dist < best:
                     best, point = dist, self._fromto[:3].copy()
-            if best < SUPPORT_DISTANCE_M:
-                out.append((body, point))
-        return out
+        return point if best < SUPPORT_DISTANCE_M else None
 
     def ground_reaction(self, data: mujoco.MjData, root_wrench: np.ndarray) -> np.ndarray:
         """``J_c^T w`` (nv,): the generalized force of the feet's contact wrenches that give the root
         ``root_wrench`` (6,) (its rows of the generalized force to be supplied), zero when no foot
-        touches the floor. ``data`` needs positions and ``xpos`` (as after ``mj_inverse``)."""
+        touches the floor (nor, with ``seat``, the body a seat). ``data`` needs positions and ``xpos`` (as after ``mj_inverse``)."""
         m = self.sim.model
         points = self.contact_points(data)
         if not points:

@@ -8,7 +8,7 @@ from zerohoi_env.envs.registration import make_env
 from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
 from zerohoi_env.sim.model import SimConfig, build_task_model
 from zerohoi_env.sim.reference import prepare_reference
-from zerohoi_env.sim.support import Support
+from zerohoi_env.sim.support import SEAT_BODIES, Support
 from zerohoi_env.tasks import TaskBundle
 
 G = 9.81
@@ -117,3 +117,54 @@ def test_support_leaves_the_arms_and_moves_the_legs(standing):
     np.testing.assert_allclose(full[:, arm], arms[:, arm], atol=1e-12)
     legs = np.array([any(k in n for k in ("Hip", "Knee", "Ankle")) for n in names])
     assert np.abs(full - arms)[:, legs].max() > 0.01
+
+
+@pytest.fixture(scope="module")
+def chair():
+    """ChairSit's body and chair (the v2 physics) with the reference's drive."""
+    bundle = TaskBundle.load("ChairSit")
+    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], SimConfig.v2())
+    return sim, prepare_reference(bundle.reference, sim, bundle.finger_targets, bundle.drive)
+
+
+def _static_root_wrench(sim, qpos) -> tuple[mujoco.MjData, np.ndarray]:
+    m = sim.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    flags = m.opt.disableflags
+    m.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT
+    try:
+        mujoco.mj_inverse(m, d)
+    finally:
+        m.opt.disableflags = flags
+    return d, d.qfrc_inverse[sim.root_dof].copy()
+
+
+def test_a_seat_carries_the_seated_body_with_its_feet_and_not_before_it_sits(chair):
+    """Seated (the last frame): the thighs rest on the chair, which stands on the floor, so they join
+    the four foot bodies as supports, and the supports together still give the root the body's
+    weight (statics: what a static body needs is its weight, upward). Standing (frame 0) the seat
+    option finds the feet alone and gives the same reaction to the last bit."""
+    sim, ref = chair
+    seated = Support(sim, seat=True)
+    d, root = _static_root_wrench(sim, ref.qpos_drive[-1])
+    names = sorted(sim.model.body(b).name for b, _ in seated.contact_points(d))
+    assert set(names) - {"L_Ankle", "L_Toe", "R_Ankle", "R_Toe"} == {"L_Hip", "R_Hip"}
+    assert set(names) <= set(SEAT_BODIES) | {"L_Ankle", "L_Toe", "R_Ankle", "R_Toe"}
+    assert root[2] == pytest.approx(_body_mass(sim) * G, rel=1e-6)
+    np.testing.assert_allclose(seated.ground_reaction(d, root)[sim.root_dof], root, atol=1e-6 * root[2])
+    # The legs' share: with the seat the foot bodies pass less of the weight down the legs.
+    feet_only = Support(sim).ground_reaction(d, root)
+    knees = [sim.model.joint(f"{side}_Knee_{axis}").dofadr[0] for side in "LR" for axis in "xyz"]
+    assert np.abs(seated.ground_reaction(d, root)[knees]).sum() < 0.5 * np.abs(feet_only[knees]).sum()
+    d0, root0 = _static_root_wrench(sim, ref.qpos_drive[0])
+    assert sorted(sim.model.body(b).name for b, _ in seated.contact_points(d0)) == ["L_Ankle", "L_Toe", "R_Ankle", "R_Toe"]
+    np.testing.assert_array_equal(seated.ground_reaction(d0, root0), Support(sim).ground_reaction(d0, root0))
+
+
+def test_a_held_object_is_no_seat(standing):
+    """WoodenBoxRaise's box is in the hands, off the floor, on its last frame: no seat there."""
+    sim, ref, _ = standing
+    d, root = _static_root_wrench(sim, ref.qpos[-1])
+    points = Support(sim, seat=True).contact_points(d)
+    assert all(sim.model.body(b).name not in SEAT_BODIES for b, _ in points)
