@@ -216,7 +216,9 @@ def base_targets(sim, ref: ReferenceArrays, bundle: TaskBundle, config: TrackerC
         return ref.hinge_target
     verts = bundle.reference.object_vertices(bundle.object_mesh.vertices)
     sides = (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right")))
-    return ref.hinge_target + feedforward_offsets(sim, ref, verts, sides, FeedforwardConfig(support=config.support, seat=config.seat_support))
+    return ref.hinge_target + feedforward_offsets(
+        sim, ref, verts, sides, FeedforwardConfig(support=config.support, seat=config.seat_support)
+    )
 
 
 def build_problem(
