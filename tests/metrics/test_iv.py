@@ -66,6 +66,23 @@ def test_solid_variant_and_exact_boolean_agree_with_analytic_overlap(depth):
     assert np.all(np.abs(solid - analytic) <= layer)
 
 
+@pytest.mark.parametrize("face_mm, voxels", [(100, 0), (101, 0), (102, 0), (103, 15 * 15), (104, 15 * 15)])
+def test_a_touching_hand_counts_the_outer_half_of_the_face_voxels(face_mm, voxels):
+    """The ObMan rule counts the object's *surface* voxel centres inside the hand, and trimesh puts
+    the centres on multiples of the pitch, so a flat 8 x 8 cm palm resting exactly on a face, with
+    no penetration at all, encloses the face's voxel layer when the face lies in the lower half of
+    its voxel (centres up to 2.5 mm outside it) and nothing when it lies in the upper half: by hand,
+    0 or (80 mm / 5 mm - 1)^2 = 225 centres strictly inside the palm, 28.1 cm^3. Why a simulated
+    hand that holds cannot have a touching reference's IV of 0 (``benchmarks/README.md``)."""
+    obj = trimesh.creation.box((0.2, 0.2, 0.2))
+    obj.apply_translation((0.0, 0.0, face_mm / 1000 - 0.1))
+    palm = trimesh.creation.box((0.08, 0.08, 0.02))
+    palm.apply_translation((0.0, 0.0, face_mm / 1000 + 0.01))
+    assert iv.intersection_volume_cm3(palm, obj) == pytest.approx(voxels * PITCH**3 * 1e6)
+    palm.apply_translation((0.0, 0.0, 0.0045))  # the shown references' 4.5 mm clearance
+    assert iv.intersection_volume_cm3(palm, obj) == 0.0
+
+
 def test_zero_when_apart():
     m, posed, analytic, _ = sunk_box(-0.02)
     assert analytic == 0.0
