@@ -88,7 +88,12 @@ class TrackerConfig:
         arm_noise_std_rad, body_noise_std_rad: std of the knot noise on the arm hinges (thorax
             to hand) and on all others; legs and trunk get less because noise there tips the
             body over. Small on purpose: with 0.15 / 0.03 rad on 69 hinges no candidate beat the
-            nominal plan once the body term had its weight.
+            nominal plan once the body term had its weight. Less is not better: on a standing
+            reference 0.003 slides the planted feet less (``cpu``, seed 0: MopFloor's FS 0.191
+            -> 0.066, GuitarPlay's 0.275 -> 0.110, the suite's mean 0.288 -> 0.263), but the legs'
+            noise is what recovers a pushed start: the perturbed BoxHold of
+            ``test_perturbed_start_keeps_the_box_with_the_cpu_preset`` ends 11.3 cm off with
+            0.003 (4.3 with 0.01; the line is 10), and 0.005 fails it too (``benchmarks/README.md``).
         squeeze_m: how far (m) the PD targets of a hand in reference contact are moved into the
             object (along the inward surface normal, by damped least squares on the arm's
             Jacobian): the reference puts palms *on* the surface, which makes no squeeze.
