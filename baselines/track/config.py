@@ -107,8 +107,8 @@ class TrackerConfig:
         seat_support: with ``support``, a seat the reference sits on (the pelvis or thighs touching
             an object that stands on the floor) carries its share too (``FeedforwardConfig.seat``);
             without it the seated body's legs are given the torques that would hold it up, and
-            push it back across the seat. ChairSit (``cpu``, seed 0): FS 0.571 -> 0.412 mm/frame,
-            MPJPE 49.1 -> 37.9 mm. Not the v2 env's residual base (which has feet alone).
+            push it back across the seat. ChairSit (``cpu``, seeds 0 and 1): FS 0.571 -> 0.559
+            mm/frame, MPJPE 49.1 -> 43.2 mm. Not the v2 env's residual base (which has feet alone).
         hand_noise_m: std (m) of extra candidate noise in hand space (x, y, z per hand), mapped to
             the arm hinges by damped least squares on the arm Jacobian at the current state (0:
             off; 0.02 with no hinge noise: 2 of 5 two-handed/holding tasks, as with hinge noise).

@@ -83,7 +83,8 @@ class Support:
     def ground_reaction(self, data: mujoco.MjData, root_wrench: np.ndarray) -> np.ndarray:
         """``J_c^T w`` (nv,): the generalized force of the feet's contact wrenches that give the root
         ``root_wrench`` (6,) (its rows of the generalized force to be supplied), zero when no foot
-        touches the floor (nor, with ``seat``, the body a seat). ``data`` needs positions and ``xpos`` (as after ``mj_inverse``)."""
+        touches the floor (nor, with ``seat``, the body a seat). ``data`` needs positions and
+        ``xpos`` (as after ``mj_inverse``)."""
         m = self.sim.model
         points = self.contact_points(data)
         if not points:

@@ -8,7 +8,7 @@ from zerohoi_env.envs.registration import make_env
 from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
 from zerohoi_env.sim.model import SimConfig, build_task_model
 from zerohoi_env.sim.reference import prepare_reference
-from zerohoi_env.sim.support import SEAT_BODIES, Support
+from zerohoi_env.sim.support import FOOT_BODIES, SEAT_BODIES, Support
 from zerohoi_env.tasks import TaskBundle
 
 G = 9.81
@@ -31,22 +31,28 @@ def _body_mass(sim) -> float:
     return float(m.body_subtreemass[sim.body_ids[0]])
 
 
+def _static_root_wrench(sim, qpos) -> tuple[mujoco.MjData, np.ndarray]:
+    """The data and root wrench of ``qpos`` held still (qvel = qacc = 0) with contacts off: what the
+    root needs against gravity alone (the object is a separate body)."""
+    m = sim.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    flags = m.opt.disableflags
+    m.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT
+    try:
+        mujoco.mj_inverse(m, d)
+    finally:
+        m.opt.disableflags = flags
+    return d, d.qfrc_inverse[sim.root_dof].copy()
+
+
 def test_both_feet_carry_a_standing_body_and_its_weight_goes_to_the_floor(standing):
     sim, _, data = standing
     support = Support(sim)
     names = sorted(sim.model.body(b).name for b, _ in support.contact_points(data))
     assert names == ["L_Ankle", "L_Toe", "R_Ankle", "R_Toe"]
     # A static body: the root needs exactly its weight, upward, and the moment of that weight.
-    m = sim.model
-    still = mujoco.MjData(m)
-    still.qpos[:] = data.qpos
-    flags = m.opt.disableflags
-    m.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT
-    try:
-        mujoco.mj_inverse(m, still)  # qvel = qacc = 0, no contacts: gravity alone (the object is a separate body)
-    finally:
-        m.opt.disableflags = flags
-    root = still.qfrc_inverse[sim.root_dof]
+    still, root = _static_root_wrench(sim, data.qpos)
     assert root[2] == pytest.approx(_body_mass(sim) * G, rel=1e-6)
     reaction = support.ground_reaction(still, root)
     # The feet's wrench gives the root what it needs: the root rows of tau = ID - J_c^T w vanish.
@@ -127,19 +133,6 @@ def chair():
     return sim, prepare_reference(bundle.reference, sim, bundle.finger_targets, bundle.drive)
 
 
-def _static_root_wrench(sim, qpos) -> tuple[mujoco.MjData, np.ndarray]:
-    m = sim.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = qpos
-    flags = m.opt.disableflags
-    m.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT
-    try:
-        mujoco.mj_inverse(m, d)
-    finally:
-        m.opt.disableflags = flags
-    return d, d.qfrc_inverse[sim.root_dof].copy()
-
-
 def test_a_seat_carries_the_seated_body_with_its_feet_and_not_before_it_sits(chair):
     """Seated (the last frame): the thighs rest on the chair, which stands on the floor, so they join
     the four foot bodies as supports, and the supports together still give the root the body's
@@ -149,8 +142,8 @@ def test_a_seat_carries_the_seated_body_with_its_feet_and_not_before_it_sits(cha
     seated = Support(sim, seat=True)
     d, root = _static_root_wrench(sim, ref.qpos_drive[-1])
     names = sorted(sim.model.body(b).name for b, _ in seated.contact_points(d))
-    assert set(names) - {"L_Ankle", "L_Toe", "R_Ankle", "R_Toe"} == {"L_Hip", "R_Hip"}
-    assert set(names) <= set(SEAT_BODIES) | {"L_Ankle", "L_Toe", "R_Ankle", "R_Toe"}
+    assert set(names) - set(FOOT_BODIES) == {"L_Hip", "R_Hip"}
+    assert set(names) <= set(SEAT_BODIES) | set(FOOT_BODIES)
     assert root[2] == pytest.approx(_body_mass(sim) * G, rel=1e-6)
     np.testing.assert_allclose(seated.ground_reaction(d, root)[sim.root_dof], root, atol=1e-6 * root[2])
     # The legs' share: with the seat the foot bodies pass less of the weight down the legs.
@@ -158,7 +151,7 @@ def test_a_seat_carries_the_seated_body_with_its_feet_and_not_before_it_sits(cha
     knees = [sim.model.joint(f"{side}_Knee_{axis}").dofadr[0] for side in "LR" for axis in "xyz"]
     assert np.abs(seated.ground_reaction(d, root)[knees]).sum() < 0.5 * np.abs(feet_only[knees]).sum()
     d0, root0 = _static_root_wrench(sim, ref.qpos_drive[0])
-    assert sorted(sim.model.body(b).name for b, _ in seated.contact_points(d0)) == ["L_Ankle", "L_Toe", "R_Ankle", "R_Toe"]
+    assert sorted(sim.model.body(b).name for b, _ in seated.contact_points(d0)) == sorted(FOOT_BODIES)
     np.testing.assert_array_equal(seated.ground_reaction(d0, root0), Support(sim).ground_reaction(d0, root0))
 
 
