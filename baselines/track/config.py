@@ -74,6 +74,7 @@ class SteppingOverrides:
     horizon_steps: int = 24
     num_knots: int = 4
     body_noise_std_rad: float = 0.03
+    body_noise_min_fraction: float = 1.0  # a walk's legs place the feet: full noise throughout
 
 
 @dataclass(frozen=True)
@@ -88,12 +89,19 @@ class TrackerConfig:
         arm_noise_std_rad, body_noise_std_rad: std of the knot noise on the arm hinges (thorax
             to hand) and on all others; legs and trunk get less because noise there tips the
             body over. Small on purpose: with 0.15 / 0.03 rad on 69 hinges no candidate beat the
-            nominal plan once the body term had its weight. Less is not better: on a standing
-            reference 0.003 slides the planted feet less (``cpu``, seed 0: MopFloor's FS 0.191
-            -> 0.066, GuitarPlay's 0.275 -> 0.110, the suite's mean 0.288 -> 0.263), but the legs'
-            noise is what recovers a pushed start: the perturbed BoxHold of
-            ``test_perturbed_start_keeps_the_box_with_the_cpu_preset`` ends 11.3 cm off with
-            0.003 (4.3 with 0.01; the line is 10), and 0.005 fails it too (``benchmarks/README.md``).
+            nominal plan once the body term had its weight. The body's noise is scaled down
+            while the body tracks (below): a constant 0.003 slides a standing reference's planted
+            feet less (``cpu``, seed 0: MopFloor's FS 0.191 -> 0.066, GuitarPlay's 0.275 -> 0.110,
+            the suite's mean 0.288 -> 0.263), but the legs' noise is what recovers a pushed start:
+            the perturbed BoxHold of ``test_perturbed_start_keeps_the_box_with_the_cpu_preset``
+            ends 11.3 cm off with 0.003 (4.3 with 0.01; the line is 10), and 0.005 fails it too.
+        body_noise_min_fraction, body_noise_full_mpjpe_m: the body's (non-arm) noise follows the
+            state: ``body_noise_std_rad`` times the last step's MPJPE over
+            ``body_noise_full_mpjpe_m``, clipped to ``[body_noise_min_fraction, 1]`` (full noise
+            after a push, 0.003 rad while the body tracks within 9 mm; 1.0: constant, as a walk
+            has it). On the suite (``cpu``, seed 0) against the constant 0.01: FS mean 0.288 ->
+            0.275, MPJPE 15.5 -> 14.7 mm, success 12 of 12 either way, the perturbed start kept
+            (``benchmarks/README.md``).
         squeeze_m: how far (m) the PD targets of a hand in reference contact are moved into the
             object (along the inward surface normal, by damped least squares on the arm's
             Jacobian): the reference puts palms *on* the surface, which makes no squeeze.
@@ -169,6 +177,8 @@ class TrackerConfig:
     iterations: int = 1
     arm_noise_std_rad: float = 0.03
     body_noise_std_rad: float = 0.01
+    body_noise_min_fraction: float = 0.3
+    body_noise_full_mpjpe_m: float = 0.03
     squeeze_m: float = 0.03
     feedforward: bool = True
     support: bool = True
@@ -195,6 +205,10 @@ class TrackerConfig:
         for name in ("lookahead_steps", "squeeze_noise"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.body_noise_min_fraction <= 1.0:
+            raise ValueError(f"body_noise_min_fraction: expected in [0, 1], got {self.body_noise_min_fraction}")
+        if self.body_noise_full_mpjpe_m <= 0.0:
+            raise ValueError(f"body_noise_full_mpjpe_m: expected > 0 (m), got {self.body_noise_full_mpjpe_m}")
         if self.lookahead_top < 1:
             raise ValueError(f"lookahead_top: expected >= 1, got {self.lookahead_top}")
         for name in ("num_samples", "horizon_steps", "num_knots", "iterations", "attempts", "checkpoint_every"):

@@ -381,6 +381,7 @@ class Planner:
         self.times = times
         self._interp = {config.horizon_steps: self.interp}
         self.noise_std = np.where(arm_masks(), config.arm_noise_std_rad, config.body_noise_std_rad)
+        self.body_cols = ~arm_masks()
         ref = problem.ref
         # The plan's last column scales the hold offsets (squeeze, hold grip): offset 0 is the
         # zero plan (scale 1), -1 the PD playback plan (the env's zero action).
@@ -388,6 +389,7 @@ class Planner:
         self.grip = None
         if problem.fingered:
             self.noise_std = np.append(self.noise_std, [config.grip_noise, config.grip_noise])
+            self.body_cols = np.append(self.body_cols, [False, False])
             self.grip = grip_directions()
             self.finger_lo, self.finger_hi = hands.DOF_LOWER_RAD, hands.DOF_UPPER_RAD
             self.finger_target = ref.finger_target
@@ -462,10 +464,20 @@ class Planner:
             out[3 * k : 3 * k + 3, self.arm_hinges[k]] = np.linalg.solve(j @ j.T + SQUEEZE_DAMPING_M**2 * np.eye(3), j)
         return out
 
+    def body_noise_scale(self, state: TrackState) -> float:
+        """The factor on the body's (non-arm) noise: the last step's MPJPE over
+        ``body_noise_full_mpjpe_m``, clipped to ``[body_noise_min_fraction, 1]`` (1 before the
+        first step). A planted foot that nothing asked to move slides under the legs' noise, but
+        that noise is also what recovers a push."""
+        if not state.mpjpe_log:
+            return 1.0
+        return float(np.clip(state.mpjpe_log[-1] / self.c.body_noise_full_mpjpe_m, self.c.body_noise_min_fraction, 1.0))
+
     def sample_noise(self, state: TrackState, num: int, data: mujoco.MjData) -> np.ndarray:
         """(num, K, ncols) knot noise; the squeeze column's is drawn last (none at std 0)."""
         knots = self.c.num_knots
-        noise = state.rng.standard_normal((num, knots, len(self.noise_std))) * self.noise_std
+        std = np.where(self.body_cols, self.body_noise_scale(state) * self.noise_std, self.noise_std)
+        noise = state.rng.standard_normal((num, knots, len(self.noise_std))) * std
         if self.c.hand_noise_m > 0.0:
             hand = state.rng.standard_normal((num, knots, 6)) * self.c.hand_noise_m
             noise = noise + hand @ self.hand_noise_map(data)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -150,6 +151,31 @@ def test_finger_targets_are_the_bundles_plus_the_grip(bundle):
     assert (grip_directions()[0, flex & left] > 0).all() and (grip_directions()[1, left] == 0).all()
 
 
+def test_the_body_noise_follows_the_tracking_error(bundle):
+    """Knot noise is the generator's standard normals times 0.03 rad on the arms and, on the other
+    hinges, 0.01 rad times the last MPJPE over 30 mm clipped to [0.3, 1]: full before the first
+    step, half at 15 mm, the 0.3 floor at 2 mm, full (not more) at 60 mm; never on the grips."""
+    config = TrackerConfig.test(fingers=True)
+    problem = build_problem(bundle, config)
+    planner = Planner(problem, config, engine=None)
+    state = initial_state(problem, config, seed=0, init_noise=0.0)
+    arm = np.zeros(69 + 2, bool)
+    for name in ("L_Thorax", "R_Thorax", "L_Shoulder", "R_Shoulder", "L_Elbow", "R_Elbow", "L_Wrist", "R_Wrist", "L_Hand", "R_Hand"):
+        arm[3 * (BODY_INDEX[name] - 1) : 3 * BODY_INDEX[name]] = True
+    grips = np.arange(69 + 2) >= 69
+    for log, body_std in (([], 0.01), ([0.02, 0.015], 0.005), ([0.002], 0.003), ([0.06], 0.01)):
+        state.mpjpe_log = list(log)
+        z = copy.deepcopy(state.rng).standard_normal((5, config.num_knots, 69 + 2))
+        noise = planner.sample_noise(state, 5, data=None)[..., :-1]  # the squeeze scale's column (std 0) is last
+        np.testing.assert_allclose(noise[..., arm], 0.03 * z[..., arm], rtol=1e-12)
+        np.testing.assert_allclose(noise[..., ~arm & ~grips], body_std * z[..., ~arm & ~grips], rtol=1e-12)
+        np.testing.assert_array_equal(noise[..., grips], 0.0)  # the grips' std is 0 by default
+    with pytest.raises(ValueError, match="^body_noise_min_fraction"):
+        TrackerConfig(body_noise_min_fraction=1.5)
+    with pytest.raises(ValueError, match="^body_noise_full_mpjpe_m"):
+        TrackerConfig(body_noise_full_mpjpe_m=0.0)
+
+
 @pytest.mark.parametrize("fingers", [False, True], ids=["rigid", "fingered"])
 def test_cost_is_the_envs_reward_on_the_same_states(bundle, fingers):
     """The env's info terms after random residual actions equal the cost's reward terms computed
@@ -259,7 +285,7 @@ def test_a_reference_that_takes_steps_gets_the_stepping_settings():
     cpu = TrackerConfig.cpu()
     assert cpu.for_reference(0.05) is cpu
     walk = cpu.for_reference(1.0)
-    assert (walk.horizon_steps, walk.num_knots, walk.body_noise_std_rad) == (24, 4, 0.03)
+    assert (walk.horizon_steps, walk.num_knots, walk.body_noise_std_rad, walk.body_noise_min_fraction) == (24, 4, 0.03, 1.0)
     assert walk.stepping is None and walk.num_samples == cpu.num_samples
     assert TrackerConfig.test().for_reference(1.0).horizon_steps == 4
     assert TrackerConfig.cpu(stepping=None).for_reference(1.0).horizon_steps == cpu.horizon_steps
