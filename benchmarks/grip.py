@@ -10,7 +10,8 @@ trunk's torques no longer depend on a ground reaction. Two bodies in the same
 run, on every paper task of the built-in suite (BoxHold, the smoke task, is left out):
 
 - ``rigid``: the v0 body, rigid hand blocks (``SimConfig()``);
-- ``fingers``: the articulated hands (``SimConfig.v1()``, or ``SimConfig.v2()`` with ``--sim v2``).
+- ``fingers``: the articulated hands (``SimConfig.v1()``, or ``SimConfig.v2()`` / ``.v3()`` and that
+  env version's grip rule with ``--sim v2`` / ``v3``).
   A bundle built with finger closure (``grip.npz``, the reference's ``hand_rot``) is played with them: the fingers start in the
   reference's finger pose and track the bundle's grip targets. For an older bundle without them, for
   each hand the task says is in contact, its fingers are closed onto the object
@@ -22,8 +23,8 @@ run, on every paper task of the built-in suite (BoxHold, the smoke task, is left
 A task is held when the object stays within 5 cm of its reference for the whole clip. Target of
 the hands issue: all 11 paper tasks held with fingers.
 
-    python benchmarks/grip.py [--tasks A,B or folders] [--sim v1|v2] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--arms-only] [--no-grip]
-        [--freeze] [--impratio X] [--solver-iterations N]
+    python benchmarks/grip.py [--tasks A,B or folders] [--sim v1|v2|v3] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--arms-only] [--no-grip]
+        [--freeze] [--impratio X] [--solver-iterations N] [--line-facing]
 
 Diagnoses: ``--freeze`` holds every task at its first frame for the clip's length (the reference,
 the drive and the finger targets), so what moves the object is creep, not the motion's loads;
@@ -47,8 +48,9 @@ import numpy as np  # noqa: E402
 from reference_builder.finger_grasp import close_hand  # noqa: E402
 from zerohoi_env import hands  # noqa: E402
 from zerohoi_env import rotations as rot  # noqa: E402
+from zerohoi_env.envs.track import version_defaults  # noqa: E402
 from zerohoi_env.sim.feedforward import ARM_GROUPS, UPPER_BODY_GROUPS, FeedforwardConfig  # noqa: E402
-from zerohoi_env.sim.grip import GripConfig, grip_frames, palm_face_centres  # noqa: E402
+from zerohoi_env.sim.grip import grip_frames, palm_face_centres  # noqa: E402
 from zerohoi_env.sim.hands import hand_rot_to_finger_hinges  # noqa: E402
 from zerohoi_env.sim.model import SimConfig  # noqa: E402
 from zerohoi_env.sim.playback import bundle_fingers, held_frames, root_held_playback  # noqa: E402
@@ -128,7 +130,12 @@ def main() -> None:
     p.add_argument("--no-inverse-dynamics", action="store_true", help="no inverse-dynamics feedforward")
     p.add_argument("--arms-only", action="store_true", help="inverse dynamics of the arms alone (the env's default), not of the trunk too")
     p.add_argument("--no-grip", action="store_true", help="no grip forces (zerohoi_env.sim.grip)")
-    p.add_argument("--sim", choices=("v1", "v2"), default="v1", help="the fingered body's physics: SimConfig.v1() or .v2()")
+    p.add_argument(
+        "--line-facing", action="store_true", help="GripConfig.line_facing: the squeeze by each palm's normal along the line between them"
+    )
+    p.add_argument(
+        "--sim", choices=("v1", "v2", "v3"), default="v1", help="the fingered body's physics and grip rule: env version v1, v2 or v3's"
+    )
     p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
     p.add_argument("--freeze", action="store_true", help="hold every task at its first frame (creep, not the motion's loads)")
     p.add_argument("--impratio", type=float, default=None, help="the fingered body's SimConfig.impratio (default: the --sim preset's)")
@@ -137,7 +144,8 @@ def main() -> None:
     names = args.tasks.split(",") if args.tasks else [n for n in sorted(list_tasks()) if n != SMOKE_TASK]
     print(f"{'task':<16} {'body':<8} {'held':>9} {'max_err_cm':>10} {'slip_held':>9} {'max_slip_cm':>11} {'s':>6}  grasp")
     groups = ARM_GROUPS if args.arms_only else UPPER_BODY_GROUPS
-    ff = FeedforwardConfig(not args.no_lead, not args.no_inverse_dynamics, GripConfig(enabled=not args.no_grip), groups)
+    grip = dataclasses.replace(version_defaults(int(args.sim[1:]))[1].grip, enabled=not args.no_grip, line_facing=args.line_facing)
+    ff = FeedforwardConfig(not args.no_lead, not args.no_inverse_dynamics, grip, groups)
     overrides = {k: v for k, v in (("impratio", args.impratio), ("solver_iterations", args.solver_iterations)) if v is not None}
     fingered_cfg = dataclasses.replace(getattr(SimConfig, args.sim)(), **overrides)
     rows = []
@@ -172,6 +180,7 @@ def main() -> None:
         f"rigid_held={sum(r[0] for r in rows)} squeeze_m={args.squeeze_m:g} sim={args.sim}"
         + "".join(f" {k}={v:g}" for k, v in overrides.items())
         + (" frozen=1" if args.freeze else "")
+        + (" line_facing=1" if args.line_facing else "")
     )
 
 

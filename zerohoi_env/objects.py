@@ -20,6 +20,13 @@ from zerohoi_env.io import atomic_write_bytes, read_npz_file, write_npz_bytes
 
 OBJECT_DENSITY_KG_M3 = 100.0
 """The source paper's object density (its physics table)."""
+FLOOR_FRICTION = {"mop": 0.2}
+"""Friction of an object category's contacts with the floor where it is not the model's 1.0 (the
+paper's, for every contact): a mop's head is a wet pad made to glide (lubricated sliding, 0.1-0.3).
+At 1.0 the hands' few centimetres of tracking error press the 0.3 kg mop into the floor with 10-50 N,
+and the drag turns it in the hands: root-held PD playback keeps it 32 of 105 frames, at 0.2 the
+whole clip (3.3 cm at most; 0.3: 81 frames, 0.1: 2.9 cm; ``benchmarks/README.md``). Used by
+``SimConfig.object_floor_friction`` (the v3 env)."""
 MAX_HULLS = 12
 DEFAULT_MAX_EDGE_M = 0.01
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")

@@ -4,7 +4,7 @@ Cost on this machine (one core of a 2-core box shared with other jobs, mujoco 4.
 step rolls out ``num_samples x horizon_steps x substeps`` physics steps (the rigid v0 body: the
 ``cpu`` preset, 64 x 8, 20-50 s of wall time per simulated second under load; ``test``, 12 x 4,
 1.5-3.7 s, ``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average). The
-default body is the v2 env's (``fingers=True``: ``SimConfig.v2()``, about half the rigid body's cost
+default body is the latest env's (``fingers=True``: ``SimConfig.v3()``, about half the rigid body's cost
 per physics step): on the 12 tasks ``cpu`` takes 37 s per simulated second on average (15-55 on
 the tasks that succeed at once; WoodenBoxRaise's 4 s clip 3.7 minutes) and ``test`` about 2-5,
 with the feedforward and the episode-level PD check; UmbrellaWalk, the walk, with the
@@ -107,7 +107,7 @@ class TrackerConfig:
             Jacobian): the reference puts palms *on* the surface, which makes no squeeze.
         feedforward: the zero action's body targets are the reference hinges plus the feedforward
             of :mod:`zerohoi_env.sim.feedforward` (velocity lead, arm inverse dynamics,
-            the grip's carry and squeeze forces: the v2 env's residual base); the sampled offsets
+            the grip's carry and squeeze forces: the latest env's residual base); the sampled offsets
             and the PD safeguard's plan are relative to it. (It replaces the earlier static
             ``grip_force_n``/``support``/``gravity_comp`` offsets, which held 4 of 12 instead of 5.)
         support: the feedforward's inverse dynamics covers every hinge, the legs' with the ground
@@ -116,11 +116,11 @@ class TrackerConfig:
             an object that stands on the floor) carries its share too (``FeedforwardConfig.seat``);
             without it the seated body's legs are given the torques that would hold it up, and
             push it back across the seat. ChairSit (``cpu``, seeds 0 and 1): FS 0.571 -> 0.559
-            mm/frame, MPJPE 49.1 -> 43.2 mm. Not the v2 env's residual base (which has feet alone).
+            mm/frame, MPJPE 49.1 -> 43.2 mm. The v3 env's residual base has it too (v2's the feet alone).
         hand_noise_m: std (m) of extra candidate noise in hand space (x, y, z per hand), mapped to
             the arm hinges by damped least squares on the arm Jacobian at the current state (0:
             off; 0.02 with no hinge noise: 2 of 5 two-handed/holding tasks, as with hinge noise).
-        fingers: simulate the articulated-hand body (``SimConfig.v2()``, the v2 env's; the
+        fingers: simulate the articulated-hand body (``SimConfig.v3()``, the latest env's; the
             default): the 42 finger PD targets are the bundle's finger targets
             (``TaskBundle.finger_targets``) plus ``grip`` times each hand's closing direction.
             ``fingers=False, feedforward=False`` is the v0 env's rigid body and residual base.

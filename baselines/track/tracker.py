@@ -23,8 +23,8 @@ Two things the plain reference cannot give, added deterministically to the PD ta
   the hand Jacobian at the reference pose;
 * *balance* is left to the cost (centre of mass over the feet, pelvis height, the env's fall rule).
 
-With ``TrackerConfig(fingers=True)`` the simulated body is the articulated-hand one (the v2 env's
-``SimConfig.v2()``): the 42 finger PD targets are the bundle's finger targets plus, per
+With ``TrackerConfig(fingers=True)`` the simulated body is the articulated-hand one (the latest env's
+``SimConfig.v3()``): the 42 finger PD targets are the bundle's finger targets plus, per
 hand, a *grip* scalar times its closing direction (every flex hinge toward its upper limit), held
 at ``grip_contact`` in the hand's reference contact frames and, with ``grip_noise``, sampled as one
 extra plan column per hand (cheap: 2 columns next to the body's 69).
@@ -56,9 +56,10 @@ from baselines.track.cost import OBJECT, Targets, entity_velocities, fallen, ste
 from baselines.track.engine import STATE_SPEC, MujocoRolloutEngine, RolloutEngine, SensorLayout, tracking_model
 from zerohoi_env import hands
 from zerohoi_env import rewards as rw
-from zerohoi_env.envs.track import TrackConfig
+from zerohoi_env.envs.registration import VERSION
+from zerohoi_env.envs.track import TrackConfig, version_defaults
 from zerohoi_env.motion import HOIMotion
-from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
+from zerohoi_env.sim.feedforward import feedforward_offsets
 from zerohoi_env.sim.model import HINGE_AXES, NUM_HINGES, SimConfig, bundle_model
 from zerohoi_env.sim.reference import ReferenceArrays, hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import BODY_INDEX, FOOT_JOINTS, L_HAND, NUM_BODIES, R_HAND
@@ -208,25 +209,24 @@ def squeeze_offsets(
 
 def base_targets(sim, ref: ReferenceArrays, bundle: TaskBundle, config: TrackerConfig) -> np.ndarray:
     """(T, 69) the body's PD targets of the zero action: the reference hinges (the bundle's drive's,
-    ``ReferenceArrays.hinge_target``), plus (with
-    ``config.feedforward``) the offsets of :mod:`zerohoi_env.sim.feedforward` (with
-    ``config.support`` the legs' too), as the v2 env's residual base has them (and with
-    ``config.seat_support`` a seat's share of the ground reaction, which the env's has not)."""
+    ``ReferenceArrays.hinge_target``), plus (with ``config.feedforward``) the offsets of
+    :mod:`zerohoi_env.sim.feedforward` as the latest env's residual base has them (its grip rule),
+    the legs' with ``config.support`` and a seat's share of the ground reaction with
+    ``config.seat_support``."""
     if not config.feedforward:
         return ref.hinge_target
     verts = bundle.reference.object_vertices(bundle.object_mesh.vertices)
     sides = (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right")))
-    return ref.hinge_target + feedforward_offsets(
-        sim, ref, verts, sides, FeedforwardConfig(support=config.support, seat=config.seat_support)
-    )
+    ff = dataclasses.replace(version_defaults(VERSION)[1], support=config.support, seat=config.seat_support)
+    return ref.hinge_target + feedforward_offsets(sim, ref, verts, sides, ff)
 
 
 def build_problem(
     bundle: TaskBundle, config: TrackerConfig, reward_weights: rw.RewardWeights | None = None, sim_config: SimConfig | None = None
 ) -> Problem:
-    """The task's models and targets; ``sim_config`` defaults to the env's body: ``SimConfig.v2()``
-    (the v2 env's) with fingers, ``SimConfig()`` (v0's) without."""
-    sim_config = sim_config or (SimConfig.v2() if config.fingers else SimConfig())
+    """The task's models and targets; ``sim_config`` defaults to the env's body: the latest env's
+    (``SimConfig.v3()``) with fingers, ``SimConfig()`` (v0's) without."""
+    sim_config = sim_config or (version_defaults(VERSION)[0] if config.fingers else SimConfig())
     if sim_config.fingers != config.fingers:
         raise ValueError(f"sim_config: fingers={sim_config.fingers} but the tracker's config has fingers={config.fingers}")
     sim = bundle_model(bundle, sim_config)

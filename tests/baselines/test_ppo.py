@@ -31,7 +31,7 @@ def test_training_writes_checkpoints_curve_and_policy_only_weights(run):
     tensors = torch.load(out / "last.pt", weights_only=True)
     assert not any(k.startswith(("mlp_extractor.value_net", "value_net")) for k in tensors)
     obs_dim = sum(size for _, size in ppo.current_obs_layout(config.env_version))
-    assert config.env_version == VERSION and obs_dim == 470  # trained on the latest env, v1
+    assert config.env_version == VERSION and obs_dim == 470  # trained on the latest env
     assert tensors["mlp_extractor.policy_net.0.weight"].shape == (64, obs_dim)
 
 

@@ -262,7 +262,7 @@ def test_safeguard_run_is_bit_identical_and_resumes(bundle, tmp_path):
 
 
 def test_on_the_latest_env_it_is_never_worse_than_pd_playback(bundle):
-    """The default (fingered, v2 base) tracker against the v2 env's zero action: the episode-level
+    """The default (fingered, latest base) tracker against the latest env's zero action: the episode-level
     safeguard returns whichever episode tracks better, so it is never worse, and it keeps the box."""
     result = track(bundle, TrackerConfig.test(), seed=0, num_frames=CLIP, progress=False)
     pd = _pd_playback(bundle, CLIP, version=VERSION)

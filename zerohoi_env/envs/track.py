@@ -1,7 +1,7 @@
 """``HOITrackEnv``: a PD-controlled MuJoCo humanoid tracks a TaskBundle's human and object reference.
 
-The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v2", task=...)``
-or ``gymnasium.make("ZeroHOI/<Name>-v2")`` after ``import zerohoi_env`` (which registers the ids;
+The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v3", task=...)``
+or ``gymnasium.make("ZeroHOI/<Name>-v3")`` after ``import zerohoi_env`` (which registers the ids;
 ``-v0`` is the rigid-hand first release, kept for the policies trained on it).
 """
 
@@ -44,6 +44,8 @@ def version_defaults(version: int) -> tuple[SimConfig, FeedforwardConfig | None]
         return SimConfig.v1(), FeedforwardConfig()
     if version == 2:
         return SimConfig.v2(), FeedforwardConfig(support=True)
+    if version == 3:
+        return SimConfig.v3(), FeedforwardConfig(support=True, seat=True)
     raise ValueError(f"version: expected one of {ENV_VERSIONS}, got {version!r}")
 
 
@@ -161,6 +163,14 @@ class HOITrackEnv(gym.Env):
       (``FeedforwardConfig(support=True)``, :mod:`zerohoi_env.sim.support`): the zero action
       stands under a heavy held object (YogaBallHold) instead of toppling. v1 stays registered for
       comparisons with results measured on it.
+    * v3: v2's body, observation, action and reward, with two physics changes
+      (:meth:`SimConfig.v3`, ``version_defaults(3)``): a mop glides on the floor (the object's floor
+      contacts at its category's friction, :data:`zerohoi_env.objects.FLOOR_FRICTION`: 0.2 for a
+      mop, the paper's 1.0 for the rest), and a seat carries its share of the seated body in the
+      residual base (``FeedforwardConfig(seat=True)``). Zero action against v2's: MopFloor's mop
+      ends 3.2 cm off its reference instead of 6.5, ChairSit's MPJPE is 43.2 mm instead of 49.1;
+      root-held PD playback keeps the mop all clip long (``benchmarks/grip.py``). v2 stays
+      registered for the PPO policies trained on it.
 
     Args:
         task: a registered task name, a bundle folder, or a loaded ``TaskBundle``.

@@ -50,6 +50,17 @@ class GripConfig:
     frame 77 of 120 with 2, 94 with 4 and holds it with 6 (``benchmarks/grip.py``)."""
     max_squeeze_n: float = 400.0
     """Cap on each palm's squeeze force (about what an adult's two-handed press gives)."""
+    line_facing: bool = False
+    """Scale the squeeze by how squarely each palm faces along the line between them,
+    ``(n_L . u)(-n_R . u)``, instead of by how squarely they face each other, ``-n_L . n_R``. Two
+    hands round a pole, one above the other, face each other (MopFloor's: 1.00) while the line
+    between them runs along the pole (0.10 x 0.10), so the default's squeeze is a shear along the
+    pole that friction has to carry: MopFloor's upper hand pushes the mop down it (2.5 N) and the
+    lower one up (5.6 N) against a 3.1 N load, GuitarPlay's hands 47 N each way along the neck. A
+    box or a ball between the palms: 1.00 either way; CameraPhoto 0.94. Off in every env version:
+    root-held PD playback (``benchmarks/grip.py --line-facing``, v2 physics) holds MopFloor 32 -> 82
+    of 105 frames but GuitarPlay 38 -> 27 of 90, and the tracked GuitarPlay (``cpu``, seed 0) ends
+    8.1 cm off instead of 5.1 (FS 0.160 -> 0.237); on v3's gliding mop MopFloor holds either way."""
 
 
 PALM_FACE_LOCAL_M = np.stack([hands.PALM_BOX_CENTER_LEFT_M, hands.PALM_BOX_CENTER_LEFT_M @ hands.MIRROR]) - np.array(
@@ -90,17 +101,23 @@ def hand_forces(palm_m: np.ndarray, normal: np.ndarray, load_n: np.ndarray, cfg:
     (3,) the carry load. The load is shared equally; two palms add an equal and opposite squeeze
     along the line between them, scaled by how squarely they face each other (``-n_L . n_R``,
     clipped at 0: two palms on top of a bar do not squeeze it), large enough that friction
-    ``cfg.friction`` carries each palm's tangential share ``cfg.safety`` times."""
+    ``cfg.friction`` carries each palm's tangential share ``cfg.safety`` times (with
+    ``cfg.line_facing``, scaled by how squarely each palm faces along that line instead)."""
     k = len(palm_m)
     share = np.broadcast_to(load_n / max(k, 1), (k, 3)).copy()
     if k != 2:
         return share
     gap = palm_m[1] - palm_m[0]
     length = np.linalg.norm(gap)
-    facing = max(0.0, -float(normal[0] @ normal[1]))
-    if length < 1e-6 or facing == 0.0:
+    if length < 1e-6:
         return share
     u = gap / length
+    if cfg.line_facing:
+        facing = max(0.0, float(normal[0] @ u)) * max(0.0, -float(normal[1] @ u))
+    else:
+        facing = max(0.0, -float(normal[0] @ normal[1]))
+    if facing == 0.0:
+        return share
     along = float(share[0] @ u)
     tangential = np.linalg.norm(share[0] - along * u)
     squeeze = min(cfg.safety * tangential / cfg.friction + abs(along), cfg.max_squeeze_n) * facing

@@ -88,7 +88,7 @@ import numpy as np
 import trimesh
 
 from zerohoi_env import body as body_geom
-from zerohoi_env.objects import OBJECT_DENSITY_KG_M3, mass_properties, mesh_texture
+from zerohoi_env.objects import FLOOR_FRICTION, OBJECT_DENSITY_KG_M3, mass_properties, mesh_texture
 from zerohoi_env.skeleton import BODY_NAMES, CHILDREN, NUM_BODIES, REST_OFFSETS, rest_joints
 
 HINGE_AXES = ("x", "y", "z")
@@ -160,6 +160,10 @@ class SimConfig:
     """MuJoCo's constraint solver (``opt.solver``): ``"Newton"`` (v0, v1) or ``"PGS"`` (:meth:`v2`)."""
     solver_iterations: int = 100
     """The most constraint-solver iterations per substep (``opt.iterations``, MuJoCo's default 100)."""
+    object_floor_friction: bool = False
+    """Whether the object's contacts with the floor and the static supports take its category's
+    friction (:data:`zerohoi_env.objects.FLOOR_FRICTION`, a mop's 0.2; :meth:`v3`) instead of
+    ``friction``; contacts with the body keep ``friction``."""
 
     @classmethod
     def v1(cls) -> SimConfig:
@@ -174,6 +178,12 @@ class SimConfig:
         substeps, the PGS solver capped at 20 iterations, the hands' palms and phalanges colliding
         with the object and the floor only (module docstring, ``benchmarks/README.md``)."""
         return replace(cls.v1(), timestep_s=1.0 / 120.0, solver="PGS", solver_iterations=20, hand_self_collision=False)
+
+    @classmethod
+    def v3(cls) -> SimConfig:
+        """:meth:`v2` with the object's contacts with the floor at its category's friction
+        (``object_floor_friction``: a mop glides)."""
+        return replace(cls.v2(), object_floor_friction=True)
 
     @property
     def substeps(self) -> int:
@@ -344,11 +354,29 @@ def support_xml(supports) -> list[str]:
     ]
 
 
+def world_friction_xml(num_hulls: int, supports, friction: float) -> list[str]:
+    """``<contact>`` lines that give the object's hulls' contacts with the world (the floor and the
+    static supports) their own ``friction``: the world-object pairs are excluded from the automatic
+    collision and added back as explicit pairs (condim 3, the geoms' solref)."""
+    world = ["floor", *(f"support_{b.name}" for b in supports)]
+    mu = f"{friction:g} {friction:g} 0.005 0.0001 0.0001"
+    return ['    <exclude body1="world" body2="object"/>'] + [
+        f'    <pair geom1="{w}" geom2="object_hull{i}" condim="3" friction="{mu}" solref="0.02 1"/>'
+        for w in world
+        for i in range(num_hulls)
+    ]
+
+
 def humanoid_xml(
-    cfg: SimConfig, object_xml: list[str] | None = None, assets_xml: list[str] | None = None, exclude: bool = True, supports=()
+    cfg: SimConfig,
+    object_xml: list[str] | None = None,
+    assets_xml: list[str] | None = None,
+    exclude: bool = True,
+    supports=(),
+    contact_xml: list[str] | None = None,
 ) -> str:
     """MJCF text of the humanoid on a floor, optionally with an object body and its mesh assets,
-    and static supports (:func:`support_xml`)."""
+    static supports (:func:`support_xml`) and extra ``<contact>`` lines."""
     if cfg.pd_damping not in PD_DAMPING:
         raise ValueError(f"pd_damping: expected one of {PD_DAMPING}, got {cfg.pd_damping!r}")
     # Humanoid geoms: contype 2, conaffinity 1|2 (self-collision when enabled); floor and object
@@ -389,6 +417,7 @@ def humanoid_xml(
         "  </actuator>",
         "  <contact>",
         *excludes,
+        *(contact_xml or []),
         "  </contact>",
         *(["  <sensor>", *_contact_sensors_xml(cfg), "  </sensor>"] if object_xml else []),
         "</mujoco>",
@@ -529,15 +558,26 @@ def build_humanoid(cfg: SimConfig = SimConfig()) -> SimModel:
 
 
 def build_task_model(
-    collision: list[trimesh.Trimesh], visual: trimesh.Trimesh, object_pos: np.ndarray, cfg: SimConfig = SimConfig(), supports=()
+    collision: list[trimesh.Trimesh],
+    visual: trimesh.Trimesh,
+    object_pos: np.ndarray,
+    cfg: SimConfig = SimConfig(),
+    supports=(),
+    category: str | None = None,
 ) -> SimModel:
     """The humanoid, the floor and the object of a task (hulls for collision, visual mesh apart),
-    and the task's static ``supports`` (``TaskBundle.supports``: a table)."""
+    and the task's static ``supports`` (``TaskBundle.supports``: a table); ``category`` picks the
+    object's floor friction where ``cfg.object_floor_friction`` asks for it."""
     body_lines, assets, files = object_xml(collision, visual, object_pos)
-    return SimModel(humanoid_xml(cfg, body_lines, assets, supports=supports), cfg, has_object=True, assets=files)
+    contact = []
+    if cfg.object_floor_friction and category in FLOOR_FRICTION:
+        contact = world_friction_xml(len(collision), supports, FLOOR_FRICTION[category])
+    return SimModel(humanoid_xml(cfg, body_lines, assets, supports=supports, contact_xml=contact), cfg, has_object=True, assets=files)
 
 
 def bundle_model(bundle, cfg: SimConfig = SimConfig()) -> SimModel:
     """The task model of a :class:`~zerohoi_env.tasks.TaskBundle`: its hulls and visual mesh, the
-    object at its reference's first position, and its supports."""
-    return build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg, bundle.supports)
+    object at its reference's first position, its supports and its category's floor friction."""
+    return build_task_model(
+        bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg, bundle.supports, bundle.object_category
+    )

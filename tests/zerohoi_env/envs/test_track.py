@@ -3,6 +3,7 @@ rollouts and the golden rollout. The generic rules run on every env version (v0:
 actions, 344 observations; v1: articulated hands and the feedforward residual base, 111 and 470);
 the golden rollout is v0's."""
 
+import functools
 import math
 import os
 from pathlib import Path
@@ -23,7 +24,7 @@ from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, forward_kinematics, res
 from zerohoi_env.tasks import TaskBundle, TaskFormatError, list_tasks, make_bundle
 
 GOLDEN = Path(__file__).parent / "golden" / "boxhold_30_steps.npz"
-SIZES = {0: (69, 344), 1: (111, 470), 2: (111, 470)}
+SIZES = {0: (69, 344), 1: (111, 470), 2: (111, 470), 3: (111, 470)}
 """(action, observation) sizes of each env version."""
 INFO_FLOATS = ("r_body", "r_obj", "r_reg", "r_contact", "mpjpe_m", "object_pos_err_m", "object_rot_err_rad", "label_match")
 
@@ -85,14 +86,14 @@ def box_env(request):
 
 def test_ids_are_registered_for_every_task_and_version():
     registry = gym.envs.registration.registry
-    assert ENV_VERSIONS == (0, 1, 2) and VERSION == 2 and TRACK_ID == track_id(VERSION) == "ZeroHOI/Track-v2"
+    assert ENV_VERSIONS == (0, 1, 2, 3) and VERSION == 3 and TRACK_ID == track_id(VERSION) == "ZeroHOI/Track-v3"
     for version in ENV_VERSIONS:
         assert registry[track_id(version)].kwargs["version"] == version
         for name, path in list_tasks().items():
             spec = registry[task_env_id(name, version)]
             assert spec.kwargs["task"] == str(path) and spec.kwargs["version"] == version
             assert spec.max_episode_steps == TaskBundle.load(path).reference.num_frames - 1
-    assert task_env_id("BoxHold") == "ZeroHOI/BoxHold-v2" and task_env_id("BoxHold", 0) == "ZeroHOI/BoxHold-v0"
+    assert task_env_id("BoxHold") == "ZeroHOI/BoxHold-v3" and task_env_id("BoxHold", 0) == "ZeroHOI/BoxHold-v0"
 
 
 @pytest.mark.parametrize("version", ENV_VERSIONS)
@@ -112,10 +113,10 @@ def test_each_versions_ids_make_its_action_and_observation_sizes(version):
 def test_an_unknown_version_is_a_value_error_naming_the_known_ones():
     from zerohoi_env.envs import make_env
 
-    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1, 2\), got 3"):
-        HOITrackEnv("BoxHold", version=3)
-    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1, 2\), got 3"):
-        make_env("BoxHold", version=3)
+    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1, 2, 3\), got 4"):
+        HOITrackEnv("BoxHold", version=4)
+    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1, 2, 3\), got 4"):
+        make_env("BoxHold", version=4)
 
 
 def _final_object_error(version: int) -> float:
@@ -150,6 +151,28 @@ def test_v2s_zero_action_stands_under_the_heavy_ball_that_v1s_drops():
     assert ends[2][0] == "" and ends[2][1] < 0.10, ends
 
 
+def _zero_action_episode(task: str, version: int) -> tuple[dict, float]:
+    env = HOITrackEnv(task, version=version)
+    env.reset(seed=0)
+    errors = []
+    while True:
+        *_, terminated, truncated, info = env.step(zeros(env))
+        errors.append(info["mpjpe_m"])
+        if terminated or truncated:
+            return info, float(np.mean(errors))
+
+
+def test_v3s_zero_action_glides_the_mop_and_sits_where_v2s_drags_and_slides_back():
+    """MopFloor: v2's mop head, dragged at friction 1.0, ends 6.5 cm off its reference; v3's,
+    gliding at 0.2, 3.2 cm. ChairSit: v2's seated legs are given the torques that hold a standing
+    body up and push it back across the seat; v3's seat carries its share, and the body tracks
+    closer (the metrics' MPJPE 49.1 -> 43.2 mm)."""
+    mop = {v: _zero_action_episode("MopFloor", v)[0]["object_pos_err_m"] for v in (2, 3)}
+    assert mop[2] > 0.05 and mop[3] < 0.04, mop
+    chair = {v: _zero_action_episode("ChairSit", v)[1] for v in (2, 3)}
+    assert chair[3] < chair[2] - 0.003, chair
+
+
 def test_importing_the_package_registers_the_ids_without_loading_the_simulator():
     import subprocess
     import sys
@@ -157,7 +180,7 @@ def test_importing_the_package_registers_the_ids_without_loading_the_simulator()
     code = (
         "import sys, gymnasium as gym, zerohoi_env, zerohoi_env.skeleton, zerohoi_env.motion, zerohoi_env.body, zerohoi_env.tasks\n"
         "gym.register_envs(zerohoi_env)\n"
-        "assert all(f'ZeroHOI/{n}-v{v}' in gym.registry for n in ('BoxHold', 'Track') for v in (0, 1, 2))\n"
+        "assert all(f'ZeroHOI/{n}-v{v}' in gym.registry for n in ('BoxHold', 'Track') for v in (0, 1, 2, 3))\n"
         "assert 'mujoco' not in sys.modules and 'zerohoi_env.envs.track' not in sys.modules, 'registration loaded the env'\n"
         "assert 'trimesh' not in sys.modules or 'zerohoi_env.tasks' in sys.modules\n"
     )
@@ -176,7 +199,7 @@ def test_make_env_takes_a_loaded_bundle_as_it_is():
             env.close()
 
 
-# v1 on every built-in task, v0 (whose physics the v1 runs cover apart from the hands) on two.
+# The latest version on every built-in task, v0 (whose physics the v1 runs cover apart from the hands) on two.
 CHECK_ENV_CASES = [(name, VERSION) for name in sorted(list_tasks())] + [("BoxHold", 0), ("MicrophoneSpeak", 0), ("BoxHold", 1)]
 
 
@@ -405,23 +428,11 @@ def test_make_vec_runs_100_steps(mode, version):
     envs.close()
 
 
-def _make_boxhold_v0():
-    return gym.make(task_env_id("BoxHold", 0))
-
-
-def _make_boxhold_v1():
-    return gym.make(task_env_id("BoxHold", 1))
-
-
-def _make_boxhold_v2():
-    return gym.make(task_env_id("BoxHold", 2))
-
-
 @pytest.mark.parametrize("version", ENV_VERSIONS)
 def test_sb3_subproc_vec_env_runs_100_steps(version):
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    make = {0: _make_boxhold_v0, 1: _make_boxhold_v1, 2: _make_boxhold_v2}[version]
+    make = functools.partial(gym.make, task_env_id("BoxHold", version))
     venv = SubprocVecEnv([make, make], start_method="fork")
     assert venv.action_space.shape == (SIZES[version][0],)
     venv.seed(0)

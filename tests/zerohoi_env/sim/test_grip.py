@@ -1,5 +1,7 @@
 """The grip controller and the feedforward PD targets: forces by hand, and what they do in simulation."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -44,6 +46,25 @@ def test_squeeze_is_capped_and_scaled_by_how_squarely_the_palms_face():
     f = hand_forces(PALMS, tilted, load, GripConfig(safety=6.0, max_squeeze_n=120.0))
     # uncapped 6 * 50 / 1 = 300 N, capped at 120 N, times 0.5 for the tilt: 60 N.
     np.testing.assert_allclose(f[0], [60.0, 0.0, 50.0], atol=1e-9)
+
+
+def test_the_line_facing_rule_squeezes_by_each_palms_normal_along_the_line_between_them():
+    load = np.array([0.0, 0.0, 100.0])
+    line = GripConfig(safety=6.0, max_squeeze_n=120.0, line_facing=True)
+    # Palms facing each other across a box: n_L . u = -n_R . u = 1, as the old rule's -n_L . n_R.
+    np.testing.assert_allclose(
+        hand_forces(PALMS, FACING, load, line), hand_forces(PALMS, FACING, load, dataclasses.replace(line, line_facing=False))
+    )
+    # Two hands round a level pole (along y), 24 cm apart, facing each other across it along x: the
+    # old rule squeezes them along the pole (facing 1: 6 * 50 N capped at 120 N along u = +y), a
+    # shear that friction has to carry; this one not at all (n . u = 0).
+    pole = np.array([[0.0, -0.12, 1.0], [0.0, 0.12, 1.0]])
+    old = hand_forces(pole, FACING, load, dataclasses.replace(line, line_facing=False))
+    np.testing.assert_allclose(old, [[0.0, 120.0, 50.0], [0.0, -120.0, 50.0]], atol=1e-9)
+    np.testing.assert_allclose(hand_forces(pole, FACING, load, line), [load / 2, load / 2])
+    # The tilted right palm of the test above (n_R = (-0.5, 0, -0.87)): n_L . u = 1, -n_R . u = 0.5, so 60 N again.
+    tilted = np.array([[1.0, 0.0, 0.0], [-0.5, 0.0, -np.sqrt(0.75)]])
+    np.testing.assert_allclose(hand_forces(PALMS, tilted, load, line)[0], [60.0, 0.0, 50.0], atol=1e-9)
 
 
 def test_carry_load_is_the_weight_plus_mass_times_acceleration():

@@ -157,6 +157,36 @@ def test_force_direction_object_resting_on_the_floor_pushes_up_on_nothing_human(
     assert set(np.flatnonzero(touching)) <= {7, 8, 10, 11} and touching[[7, 8]].all()
 
 
+@pytest.mark.parametrize(("category", "mu"), [("mop", 0.2), ("box", 1.0)])
+def test_the_floor_friction_of_an_objects_category_slows_it_at_mu_g(category, mu):
+    """A 20 cm box sliding on the floor at 1 m/s, 2 m from the humanoid: with
+    ``object_floor_friction`` a mop's decelerates at 0.2 g (v = 1 - 0.2 * 9.81 * t: 0.608 m/s
+    after 0.2 s), any other category's at the model's 1.0 g (stopped by 0.102 s). The explicit
+    pairs replace the automatic floor contacts rather than doubling them."""
+    box = trimesh.creation.box(extents=(0.2, 0.2, 0.2))
+    models = [build_task_model([box], box, np.array([2.0, 0.0, 0.1]), cfg, category=category) for cfg in (SimConfig.v2(), SimConfig.v3())]
+    floor_contacts_of = []
+    for sim in models:
+        m, d = sim.model, mujoco.MjData(sim.model)
+        mujoco.mj_step(m, d, nstep=60)  # settled on the floor (0.5 s)
+        floor = m.geom("floor").id
+        floor_contacts_of.append(
+            [
+                float(c.friction[0])
+                for c in d.contact[: d.ncon]
+                if floor in (c.geom1, c.geom2) and m.geom_bodyid[c.geom1 + c.geom2 - floor] == sim.object_body
+            ]
+        )
+        d.qvel[sim.object_dof[:3]] = [0.0, 1.0, 0.0]
+        steps = round(0.2 / m.opt.timestep)
+        mujoco.mj_step(m, d, nstep=steps)
+    assert m.npair == (1 if category == "mop" else 0)
+    assert d.qvel[sim.object_dof[1]] == pytest.approx(max(0.0, 1.0 - mu * 9.81 * steps * m.opt.timestep), abs=0.02)
+    v2_friction, v3_friction = floor_contacts_of
+    assert len(v3_friction) == len(v2_friction) > 0
+    assert v3_friction == pytest.approx([mu] * len(v3_friction)) and v2_friction == [1.0] * len(v2_friction)
+
+
 @pytest.mark.parametrize("absolute", [False, True])
 def test_random_actions_never_produce_nan(box_hold, task_model, absolute):
     m = task_model.model
