@@ -1,4 +1,4 @@
-"""Env step speed of ``ZeroHOI/BoxHold-v3`` (the latest id) against Gymnasium's Humanoid-v5, on one core.
+"""Env step speed of ``ZeroHOI/BoxHold-v4`` (the latest id) against Gymnasium's Humanoid-v5, on one core.
 
 For each env (made with ``gymnasium.make``, default wrappers) it runs random actions (seeded),
 resetting when an episode ends, and times the ``step`` calls alone. Right after each step it
@@ -11,7 +11,7 @@ is the median of ``--repeats`` repeats. Times are the CPU time of this thread
 (``time.thread_time``), so that other processes do not inflate them; the process is pinned to
 one core.
 
-The fingered body's physics (issue 18): ``SimConfig.v1()``, ``.v2()`` or ``.v3()`` (``--sim``; or
+The fingered body's physics (issue 18): ``SimConfig.v1()``, ``.v2()``, ``.v3()`` or ``.v4()`` (``--sim``; or
 ``--substeps N`` of it) against the v0 body (``SimConfig()``) in the same run. Both models step
 through the same seeded uniform random residual actions (the env's mapping: reference hinge angles of the next frame + 0.5
 rad * a, the fingers about the bundle's finger targets) in episodes of ``--physics-steps`` policy
@@ -42,7 +42,7 @@ position errors of the candidate over those of the same fingered body under v0's
   controller that the env's zero action plays the reference with; here 9 of 12 objects stay in the
   hands in both simulations, so the ratio measures the simulation rather than the roll.
 
-Run: ``python benchmarks/env_step.py [--steps 1000] [--repeats 5] [--full] [--sim v1|v2|v3] [--substeps 5]``.
+Run: ``python benchmarks/env_step.py [--steps 1000] [--repeats 5] [--full] [--sim v1|v2|v3|v4] [--substeps 5]``.
 The last line is ``RESULT steps_per_s=... overhead_us=... overhead_vs_humanoid=... physics_ratio=...
 humanoid_v5_steps_per_s=... physics_us_per_step=... physics_v0_us_per_step=... physics_vs_v0=...
 physics_hold_vs_v1=... stable=N/M`` (and with ``--full`` ``fidelity_obj=... fidelity_body=...
@@ -112,7 +112,7 @@ def measure(env_id: str, nstep: int, steps: int, repeats: int, seed: int = 0, **
     return {"step_us": statistics.median(step_us), "raw_us": statistics.median(raw_us), "overhead_us": statistics.median(overhead_us)}
 
 
-SIM_CHOICES = ("v1", "v2", "v3")
+SIM_CHOICES = ("v1", "v2", "v3", "v4")
 """``--sim``: the ``SimConfig`` classmethod of the fingered body to measure."""
 STABILITY_TASKS = ("BoxHold", "WoodenBoxRaise")
 STABILITY_STEPS = 300
@@ -328,9 +328,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--task", default="BoxHold")
-    parser.add_argument(
-        "--sim", choices=SIM_CHOICES, default="v1", help="the fingered body's physics to measure: SimConfig.v1(), .v2() or .v3()"
-    )
+    parser.add_argument("--sim", choices=SIM_CHOICES, default="v1", help="the fingered body's physics to measure: SimConfig.v1() to .v4()")
     parser.add_argument("--substeps", type=int, default=0, help="substeps of the candidate per 30 Hz step (default the --sim config's)")
     parser.add_argument("--physics-steps", type=int, default=100, help="policy steps per physics-cost episode")
     parser.add_argument("--physics-episodes", type=int, default=3)

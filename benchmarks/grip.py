@@ -10,8 +10,8 @@ trunk's torques no longer depend on a ground reaction. Two bodies in the same
 run, on every paper task of the built-in suite (BoxHold, the smoke task, is left out):
 
 - ``rigid``: the v0 body, rigid hand blocks (``SimConfig()``);
-- ``fingers``: the articulated hands (``SimConfig.v1()``, or ``SimConfig.v2()`` / ``.v3()`` and that
-  env version's grip rule with ``--sim v2`` / ``v3``).
+- ``fingers``: the articulated hands (``SimConfig.v1()``, or ``SimConfig.v2()`` to ``.v4()`` and that
+  env version's grip rule with ``--sim v2`` to ``v4``).
   A bundle built with finger closure (``grip.npz``, the reference's ``hand_rot``) is played with them: the fingers start in the
   reference's finger pose and track the bundle's grip targets. For an older bundle without them, for
   each hand the task says is in contact, its fingers are closed onto the object
@@ -23,7 +23,7 @@ run, on every paper task of the built-in suite (BoxHold, the smoke task, is left
 A task is held when the object stays within 5 cm of its reference for the whole clip. Target of
 the hands issue: all 11 paper tasks held with fingers.
 
-    python benchmarks/grip.py [--tasks A,B or folders] [--sim v1|v2|v3] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--arms-only] [--no-grip]
+    python benchmarks/grip.py [--tasks A,B or folders] [--sim v1|v2|v3|v4] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--arms-only] [--no-grip]
         [--freeze] [--impratio X] [--solver-iterations N] [--line-facing]
 
 Diagnoses: ``--freeze`` holds every task at its first frame for the clip's length (the reference,
@@ -134,7 +134,7 @@ def main() -> None:
         "--line-facing", action="store_true", help="GripConfig.line_facing: the squeeze by each palm's normal along the line between them"
     )
     p.add_argument(
-        "--sim", choices=("v1", "v2", "v3"), default="v1", help="the fingered body's physics and grip rule: env version v1, v2 or v3's"
+        "--sim", choices=("v1", "v2", "v3", "v4"), default="v1", help="the fingered body's physics and grip rule: env version v1 to v4's"
     )
     p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
     p.add_argument("--freeze", action="store_true", help="hold every task at its first frame (creep, not the motion's loads)")

@@ -4,7 +4,7 @@ Cost on this machine (one core of a 2-core box shared with other jobs, mujoco 4.
 step rolls out ``num_samples x horizon_steps x substeps`` physics steps (the rigid v0 body: the
 ``cpu`` preset, 64 x 8, 20-50 s of wall time per simulated second under load; ``test``, 12 x 4,
 1.5-3.7 s, ``benchmarks/track_suite.py --preset test``, 12 tasks: 2.3 on average). The
-default body is the latest env's (``fingers=True``: ``SimConfig.v3()``, about half the rigid body's cost
+default body is the latest env's (``fingers=True``: ``SimConfig.v4()``, about half the rigid body's cost
 per physics step): on the 12 tasks ``cpu`` takes 37 s per simulated second on average (15-55 on
 the tasks that succeed at once; WoodenBoxRaise's 4 s clip 3.7 minutes) and ``test`` about 2-5,
 with the feedforward and the episode-level PD check; UmbrellaWalk, the walk, with the
@@ -119,7 +119,7 @@ class TrackerConfig:
         hand_noise_m: std (m) of extra candidate noise in hand space (x, y, z per hand), mapped to
             the arm hinges by damped least squares on the arm Jacobian at the current state (0:
             off; 0.02 with no hinge noise: 2 of 5 two-handed/holding tasks, as with hinge noise).
-        fingers: simulate the articulated-hand body (``SimConfig.v3()``, the latest env's; the
+        fingers: simulate the articulated-hand body (``SimConfig.v4()``, the latest env's; the
             default): the 42 finger PD targets are the bundle's finger targets
             (``TaskBundle.finger_targets``) plus ``grip`` times each hand's closing direction.
             ``fingers=False, feedforward=False`` is the v0 env's rigid body and residual base.

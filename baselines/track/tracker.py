@@ -24,7 +24,7 @@ Two things the plain reference cannot give, added deterministically to the PD ta
 * *balance* is left to the cost (centre of mass over the feet, pelvis height, the env's fall rule).
 
 With ``TrackerConfig(fingers=True)`` the simulated body is the articulated-hand one (the latest env's
-``SimConfig.v3()``): the 42 finger PD targets are the bundle's finger targets plus, per
+``SimConfig.v4()``): the 42 finger PD targets are the bundle's finger targets plus, per
 hand, a *grip* scalar times its closing direction (every flex hinge toward its upper limit), held
 at ``grip_contact`` in the hand's reference contact frames and, with ``grip_noise``, sampled as one
 extra plan column per hand (cheap: 2 columns next to the body's 69).
@@ -225,7 +225,7 @@ def build_problem(
     bundle: TaskBundle, config: TrackerConfig, reward_weights: rw.RewardWeights | None = None, sim_config: SimConfig | None = None
 ) -> Problem:
     """The task's models and targets; ``sim_config`` defaults to the env's body: the latest env's
-    (``SimConfig.v3()``) with fingers, ``SimConfig()`` (v0's) without."""
+    (``SimConfig.v4()``) with fingers, ``SimConfig()`` (v0's) without."""
     sim_config = sim_config or (version_defaults(VERSION)[0] if config.fingers else SimConfig())
     if sim_config.fingers != config.fingers:
         raise ValueError(f"sim_config: fingers={sim_config.fingers} but the tracker's config has fingers={config.fingers}")

@@ -263,11 +263,18 @@ def test_safeguard_run_is_bit_identical_and_resumes(bundle, tmp_path):
 
 def test_on_the_latest_env_it_is_never_worse_than_pd_playback(bundle):
     """The default (fingered, latest base) tracker against the latest env's zero action: the episode-level
-    safeguard returns whichever episode tracks better, so it is never worse, and it keeps the box."""
+    safeguard returns whichever episode tracks better (mean object error plus MPJPE), so it is never
+    worse by the metrics' own figures, and it keeps the box. (Neither term alone is ordered: on v4,
+    3.49 mm MPJPE and 1.80 cm object error against pd-playback's 2.97 and 2.14.)"""
     result = track(bundle, TrackerConfig.test(), seed=0, num_frames=CLIP, progress=False)
     pd = _pd_playback(bundle, CLIP, version=VERSION)
-    mpjpe = lambda m: score(m, bundle.object_mesh, reference=bundle.reference)["MPJPE"]["value"]  # noqa: E731
-    assert mpjpe(result.motion) <= mpjpe(pd) + 1e-9
+
+    def error_m(motion):
+        s = score(motion, bundle.object_mesh, reference=bundle.reference)
+        return s["MPJPE"]["value"] / 1000.0 + s["object_pos_error"]["value"] / 100.0
+
+    # The metrics average over the motion's frames and the tracker over its simulated steps: 0.1 mm apart.
+    assert error_m(result.motion) <= error_m(pd) + 1e-4
     errors = result.outcome["episode_error_m"]
     assert errors[result.outcome["selected"]] == min(errors.values())
     assert result.outcome["success"]

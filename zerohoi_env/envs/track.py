@@ -1,7 +1,7 @@
 """``HOITrackEnv``: a PD-controlled MuJoCo humanoid tracks a TaskBundle's human and object reference.
 
-The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v3", task=...)``
-or ``gymnasium.make("ZeroHOI/<Name>-v3")`` after ``import zerohoi_env`` (which registers the ids;
+The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v4", task=...)``
+or ``gymnasium.make("ZeroHOI/<Name>-v4")`` after ``import zerohoi_env`` (which registers the ids;
 ``-v0`` is the rigid-hand first release, kept for the policies trained on it).
 """
 
@@ -46,6 +46,8 @@ def version_defaults(version: int) -> tuple[SimConfig, FeedforwardConfig | None]
         return SimConfig.v2(), FeedforwardConfig(support=True)
     if version == 3:
         return SimConfig.v3(), FeedforwardConfig(support=True, seat=True)
+    if version == 4:
+        return SimConfig.v4(), FeedforwardConfig(support=True, seat=True)
     raise ValueError(f"version: expected one of {ENV_VERSIONS}, got {version!r}")
 
 
@@ -171,6 +173,13 @@ class HOITrackEnv(gym.Env):
       ends 3.2 cm off its reference instead of 6.5, ChairSit's MPJPE is 43.2 mm instead of 49.1;
       root-held PD playback keeps the mop all clip long (``benchmarks/grip.py``). v2 stays
       registered for the PPO policies trained on it.
+    * v4: v3 with each task's finger gains following the load on the hand
+      (:meth:`SimConfig.v4`, :func:`zerohoi_env.sim.grip.bundle_finger_gains`): a hand's finger
+      kp is the hand table's times the gravity moment the held object puts on its grasp over
+      0.15 N m, clipped to 1-6 (FlagWave's right hand 6x, GuitarPlay's hands 3.06x, YogaBallHold's
+      6x, BoxHold's 4.6x, BarbellLift's and WoodenBoxRaise's about 1.4x, the rest 1x). The zero
+      action keeps GuitarPlay's guitar (1.5 cm off at the end instead of 7.9); root-held PD
+      playback holds the flag and the guitar all clip long (``benchmarks/grip.py``).
 
     Args:
         task: a registered task name, a bundle folder, or a loaded ``TaskBundle``.

@@ -27,6 +27,7 @@ import numpy as np
 
 from zerohoi_env import hands
 from zerohoi_env import rotations as rot
+from zerohoi_env.objects import OBJECT_DENSITY_KG_M3, mass_properties
 
 GRAVITY_M_S2 = np.array([0.0, 0.0, -9.81])
 PALM_NORMAL_LOCAL = hands.PALM_NORMAL_LOCAL
@@ -83,6 +84,65 @@ def grip_frames(palm_m: np.ndarray, object_vertices_m: np.ndarray, in_contact: t
             dist = np.linalg.norm(object_vertices_m - palm_m[:, s, None], axis=-1).min(axis=1)
             out[:, s] = dist < CONTACT_DISTANCE_M
     return out
+
+
+GRIP_MOMENT_FULL_NM = 0.15
+"""The gravity moment (N m) a grasp holds at the table's finger gains (:data:`zerohoi_env.hands.HAND_TABLE`);
+a larger one stiffens the hand's fingers in proportion (:func:`finger_gain_scales`). People do the
+same: grip force rises with the load force it must hold (Johansson and Westling, 1984). Root-held
+PD playback on v3 physics (``benchmarks/grip.py``) holds FlagWave (0.95 N m, one hand) only with
+the right hand's fingers at 6x and more (1x: 30 of 90 frames, 3x: 60, 5x: 82, 6x: 90), GuitarPlay
+(0.46 N m per hand) at 3x and more, while UmbrellaWalk (0.14 N m) lets go at 2x (54 of 120 frames)
+and VolleyballHold (0.08) at 3x (18 of 90): the ball on the open palm is pushed off. 0.15 keeps the
+umbrella and the ball at 1x; ``benchmarks/README.md`` has the sweep."""
+FINGER_GAIN_MAX = 6.0
+"""The most the load stiffens a hand's fingers (kp times this; YogaBallHold's 1.08 N m per hand
+asks for 7.2x and holds at any of them)."""
+
+
+def load_moments_nm(palm_m: np.ndarray, holding: np.ndarray, com_m: np.ndarray, mass_kg: float) -> np.ndarray:
+    """(2,) the largest gravity moment in N m the held object puts on each hand's grasp (left, right).
+
+    ``palm_m`` (T, 2, 3) the palm face centres, ``holding`` (T, 2) the grip frames
+    (:func:`grip_frames`), ``com_m`` (T, 3) the object's centre of mass. A hand holding alone
+    takes the whole moment about its palm, ``|(com - p) x m g|``. Two hands holding together carry
+    the weight with their forces, and so the moment about the palms' axis too, except the
+    component along the line between the palms, which only the grasps' torsion can take; each hand
+    takes half of it. A hand that holds nothing has 0."""
+    weight = mass_kg * GRAVITY_M_S2
+    moments = np.zeros(2)
+    both = holding[:, 0] & holding[:, 1]
+    if both.any():
+        line = palm_m[both, 1] - palm_m[both, 0]
+        line /= np.linalg.norm(line, axis=-1, keepdims=True)
+        about_line = np.abs(np.sum(np.cross(com_m[both] - palm_m[both, 0], weight) * line, axis=-1))
+        moments[:] = 0.5 * about_line.max()
+    for s in range(2):
+        alone = holding[:, s] & ~holding[:, 1 - s]
+        if alone.any():
+            moments[s] = max(moments[s], np.linalg.norm(np.cross(com_m[alone] - palm_m[alone, s], weight), axis=-1).max())
+    return moments
+
+
+def finger_gain_scales(moments_nm: np.ndarray) -> np.ndarray:
+    """(2,) each hand's finger PD-gain factor: its load moment over :data:`GRIP_MOMENT_FULL_NM`,
+    clipped to 1 .. :data:`FINGER_GAIN_MAX` (the damping follows with the square root, which keeps
+    each finger's damping ratio)."""
+    return np.clip(np.asarray(moments_nm, dtype=np.float64) / GRIP_MOMENT_FULL_NM, 1.0, FINGER_GAIN_MAX)
+
+
+def bundle_finger_gains(bundle) -> np.ndarray:
+    """(2,) the finger gain factors (:func:`finger_gain_scales`) of a
+    :class:`~zerohoi_env.tasks.TaskBundle`'s hands, from its reference's load moments
+    (:func:`load_moments_nm`; the object's mass and centre of mass at the model's density)."""
+    ref = bundle.reference
+    props = mass_properties(bundle.object_mesh, OBJECT_DENSITY_KG_M3)
+    com = ref.object_pos + rot.rotate(ref.object_rot, np.broadcast_to(props.com, ref.object_pos.shape))
+    wrists = list(hands.WRIST_BODIES)
+    palms = palm_face_centres(ref.joints[:, wrists], ref.global_rot[:, wrists])
+    in_contact = (bool(bundle.hand_contact.get("left")), bool(bundle.hand_contact.get("right")))
+    holding = grip_frames(palms, ref.object_vertices(bundle.object_mesh.vertices), in_contact)
+    return finger_gain_scales(load_moments_nm(palms, holding, com, props.mass_kg))
 
 
 def carry_load_n(mass_kg: float, object_pos_m: np.ndarray, fps: float) -> np.ndarray:

@@ -164,6 +164,10 @@ class SimConfig:
     """Whether the object's contacts with the floor and the static supports take its category's
     friction (:data:`zerohoi_env.objects.FLOOR_FRICTION`, a mop's 0.2; :meth:`v3`) instead of
     ``friction``; contacts with the body keep ``friction``."""
+    finger_gain_from_load: bool = False
+    """Whether a task's fingers are stiffened by the gravity moment its object puts on each hand
+    (:func:`zerohoi_env.sim.grip.bundle_finger_gains`: kp times 1-6, the damping by the square
+    root; :meth:`v4`); without it every task has the hand table's gains."""
 
     @classmethod
     def v1(cls) -> SimConfig:
@@ -184,6 +188,12 @@ class SimConfig:
         """:meth:`v2` with the object's contacts with the floor at its category's friction
         (``object_floor_friction``: a mop glides)."""
         return replace(cls.v2(), object_floor_friction=True)
+
+    @classmethod
+    def v4(cls) -> SimConfig:
+        """:meth:`v3` with each task's finger gains following the load on the hand
+        (``finger_gain_from_load``: a flag or a guitar neck is gripped harder than a ball on a palm)."""
+        return replace(cls.v3(), finger_gain_from_load=True)
 
     @property
     def substeps(self) -> int:
@@ -299,6 +309,26 @@ def _finger_kd_in_joints(lines: list[str]) -> list[str]:
     return out
 
 
+_GAIN_ATTR = re.compile(r' (kp|kv|damping)="([^"]*)"')
+
+
+def _scaled_finger_gains(lines: list[str], gain: tuple[float, float]) -> list[str]:
+    """MJCF lines with each finger hinge's ``kp`` times its hand's ``gain`` (left, right) and its
+    damping (``kv`` or the joint's ``damping``) times the square root."""
+    from zerohoi_env import hands
+
+    side_of = {name: hands.SIDES.index(name.split("_", 1)[0]) for name in hands.DOF_NAMES}
+    out = []
+    for line in lines:
+        match = _NAME_ATTR.search(line)
+        if match and match.group(2) in side_of:
+            k = float(gain[side_of[match.group(2)]])
+            factor = {"kp": k, "kv": np.sqrt(k), "damping": np.sqrt(k)}
+            line = _GAIN_ATTR.sub(lambda a, f=factor: f' {a.group(1)}="{float(a.group(2)) * f[a.group(1)]:.9g}"', line)
+        out.append(line)
+    return out
+
+
 def _actuators_xml(cfg: SimConfig) -> list[str]:
     lines = []
     for b in range(1, NUM_BODIES):
@@ -374,9 +404,11 @@ def humanoid_xml(
     exclude: bool = True,
     supports=(),
     contact_xml: list[str] | None = None,
+    finger_gain: tuple[float, float] = (1.0, 1.0),
 ) -> str:
     """MJCF text of the humanoid on a floor, optionally with an object body and its mesh assets,
-    static supports (:func:`support_xml`) and extra ``<contact>`` lines."""
+    static supports (:func:`support_xml`) and extra ``<contact>`` lines; a fingered body's finger
+    gains scaled per hand by ``finger_gain`` (left, right; :func:`_scaled_finger_gains`)."""
     if cfg.pd_damping not in PD_DAMPING:
         raise ValueError(f"pd_damping: expected one of {PD_DAMPING}, got {cfg.pd_damping!r}")
     # Humanoid geoms: contype 2, conaffinity 1|2 (self-collision when enabled); floor and object
@@ -422,6 +454,8 @@ def humanoid_xml(
         *(["  <sensor>", *_contact_sensors_xml(cfg), "  </sensor>"] if object_xml else []),
         "</mujoco>",
     ]
+    if cfg.fingers and tuple(finger_gain) != (1.0, 1.0):
+        lines = _scaled_finger_gains(lines, finger_gain)
     return "\n".join(lines)
 
 
@@ -564,20 +598,29 @@ def build_task_model(
     cfg: SimConfig = SimConfig(),
     supports=(),
     category: str | None = None,
+    finger_gain: tuple[float, float] = (1.0, 1.0),
 ) -> SimModel:
     """The humanoid, the floor and the object of a task (hulls for collision, visual mesh apart),
     and the task's static ``supports`` (``TaskBundle.supports``: a table); ``category`` picks the
-    object's floor friction where ``cfg.object_floor_friction`` asks for it."""
+    object's floor friction where ``cfg.object_floor_friction`` asks for it; ``finger_gain`` scales
+    each hand's finger gains (:func:`humanoid_xml`)."""
     body_lines, assets, files = object_xml(collision, visual, object_pos)
     contact = []
     if cfg.object_floor_friction and category in FLOOR_FRICTION:
         contact = world_friction_xml(len(collision), supports, FLOOR_FRICTION[category])
-    return SimModel(humanoid_xml(cfg, body_lines, assets, supports=supports, contact_xml=contact), cfg, has_object=True, assets=files)
+    xml = humanoid_xml(cfg, body_lines, assets, supports=supports, contact_xml=contact, finger_gain=finger_gain)
+    return SimModel(xml, cfg, has_object=True, assets=files)
 
 
 def bundle_model(bundle, cfg: SimConfig = SimConfig()) -> SimModel:
     """The task model of a :class:`~zerohoi_env.tasks.TaskBundle`: its hulls and visual mesh, the
-    object at its reference's first position, its supports and its category's floor friction."""
+    object at its reference's first position, its supports, its category's floor friction and
+    (``cfg.finger_gain_from_load``) its hands' load-following finger gains."""
+    gain = (1.0, 1.0)
+    if cfg.fingers and cfg.finger_gain_from_load:
+        from zerohoi_env.sim.grip import bundle_finger_gains
+
+        gain = tuple(bundle_finger_gains(bundle))
     return build_task_model(
-        bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg, bundle.supports, bundle.object_category
+        bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], cfg, bundle.supports, bundle.object_category, gain
     )

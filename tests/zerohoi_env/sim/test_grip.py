@@ -5,8 +5,19 @@ import dataclasses
 import numpy as np
 import pytest
 
-from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
-from zerohoi_env.sim.grip import GripConfig, carry_load_n, grip_frames, hand_forces
+from zerohoi_env.envs.track import version_defaults
+from zerohoi_env.sim.feedforward import UPPER_BODY_GROUPS, FeedforwardConfig, feedforward_offsets
+from zerohoi_env.sim.grip import (
+    FINGER_GAIN_MAX,
+    GRIP_MOMENT_FULL_NM,
+    GripConfig,
+    bundle_finger_gains,
+    carry_load_n,
+    finger_gain_scales,
+    grip_frames,
+    hand_forces,
+    load_moments_nm,
+)
 from zerohoi_env.sim.model import KP_KD, SimConfig, build_task_model
 from zerohoi_env.sim.playback import held_frames, root_held_playback
 from zerohoi_env.sim.reference import prepare_reference
@@ -130,3 +141,71 @@ def test_arm_inverse_dynamics_cuts_the_root_held_tracking_error(box):
     root_held_playback(box, cfg, ff=on, body_err=err_on)
     # The first 20 frames, before the box (dropped either way without grip) can hit the arms.
     assert np.nanmean(err_on[1:20]) < 0.9 * np.nanmean(err_off[1:20])
+
+
+def test_a_hand_holding_alone_takes_the_whole_gravity_moment_and_two_hands_share_the_part_along_their_line():
+    num = 4
+    palms = np.broadcast_to(PALMS, (num, 2, 3)).copy()
+    alone = np.zeros((num, 2), dtype=bool)
+    alone[:, 1] = True
+    # A 1 kg rod held in the right hand, its centre of mass 0.3 m out sideways and 0.1 m up: the
+    # weight's moment about the palm is 9.81 N x 0.3 m (the vertical offset adds nothing).
+    com = PALMS[1] + np.array([0.0, 0.3, 0.1])
+    np.testing.assert_allclose(load_moments_nm(palms, alone, np.broadcast_to(com, (num, 3)), 1.0), [0.0, G * 0.3])
+    # Both hands, the palms 0.4 m apart along x: a 2 kg box centred between them loads neither
+    # grasp; 0.1 m behind their line (along y) it has 2 x 9.81 x 0.1 = 1.962 N m about the line,
+    # half for each hand; 0.1 m along the line it has no moment about it.
+    both = np.ones((num, 2), dtype=bool)
+    middle = PALMS.mean(axis=0)
+    for offset, expected in (((0.0, 0.0, 0.0), 0.0), ((0.0, 0.1, 0.0), 0.981), ((0.1, 0.0, 0.05), 0.0)):
+        com = np.broadcast_to(middle + np.array(offset), (num, 3))
+        np.testing.assert_allclose(load_moments_nm(palms, both, com, 2.0), [expected, expected], atol=1e-12)
+    np.testing.assert_array_equal(load_moments_nm(palms, np.zeros((num, 2), dtype=bool), com, 2.0), [0.0, 0.0])
+
+
+def test_finger_gains_follow_the_load_moment_between_one_and_the_cap():
+    np.testing.assert_allclose(finger_gain_scales([0.0, 0.15, 0.45, 100.0]), [1.0, 1.0, 3.0, FINGER_GAIN_MAX])
+    assert GRIP_MOMENT_FULL_NM == 0.15
+
+
+def test_the_load_gains_use_the_simulated_objects_mass_and_centre_of_mass():
+    """:func:`bundle_finger_gains` computes the object's mass and centre of mass from its mesh;
+    the compiled model's (MuJoCo's ``body_mass`` and ``xipos`` at each reference pose) give the
+    same gains. FlagWave's flag (0.25 kg, 0.95 N m at most on the right hand) stiffens only
+    the right hand, to the cap."""
+    import mujoco
+
+    from zerohoi_env import hands
+    from zerohoi_env.sim.grip import palm_face_centres
+
+    bundle = TaskBundle.load("FlagWave")
+    sim = build_task_model(bundle.collision, bundle.object_mesh, bundle.reference.object_pos[0], SimConfig.v3())
+    m, d = sim.model, mujoco.MjData(sim.model)
+    ref = bundle.reference
+    com = np.zeros((ref.num_frames, 3))
+    for t in range(ref.num_frames):
+        d.qpos[sim.object_qpos] = np.concatenate([ref.object_pos[t], ref.object_rot[t]])
+        mujoco.mj_kinematics(m, d)
+        com[t] = d.xipos[sim.object_body]
+    wrists = list(hands.WRIST_BODIES)
+    palms = palm_face_centres(ref.joints[:, wrists], ref.global_rot[:, wrists])
+    holding = grip_frames(palms, ref.object_vertices(bundle.object_mesh.vertices), (False, True))
+    moments = load_moments_nm(palms, holding, com, float(m.body_mass[sim.object_body]))
+    np.testing.assert_allclose(bundle_finger_gains(bundle), finger_gain_scales(moments), rtol=1e-6)
+    np.testing.assert_allclose(bundle_finger_gains(bundle), [1.0, FINGER_GAIN_MAX])
+    assert 0.9 < moments[1] < 1.0 and moments[0] == 0.0
+
+
+@pytest.mark.parametrize("task", ["FlagWave", "GuitarPlay"])
+def test_load_following_finger_gains_keep_what_the_table_gains_let_go(task):
+    """Root-held PD playback (the grip target of the hands issue): with the hand table's finger
+    gains (v3) the flag turns out of the right hand and the guitar's neck out of the left, more
+    than 5 cm off by frame 40; with v4's load-following gains both stay within 5 cm all clip long."""
+    from zerohoi_env.sim.playback import bundle_fingers
+
+    bundle = TaskBundle.load(task)
+    num = bundle.reference.num_frames
+    # benchmarks/grip.py's feedforward: with the root held the trunk's inverse dynamics is exact too.
+    ff = FeedforwardConfig(grip=version_defaults(4)[1].grip, inverse_dynamics_groups=UPPER_BODY_GROUPS)
+    held = {v: held_frames(root_held_playback(bundle, version_defaults(v)[0], *bundle_fingers(bundle), ff=ff)) for v in (3, 4)}
+    assert held[3] < 40 and held[4] == num, held

@@ -340,3 +340,29 @@ def test_a_support_holds_the_object_on_its_top(box_hold):
     low = data.qpos[sim.object_qpos[2]] - half_h
     assert abs(low - table.top_m) < 0.005, low
     assert np.linalg.norm(data.qvel[sim.object_dof]) < 0.01
+
+
+def test_finger_gains_scale_each_hands_kp_and_its_damping_by_the_square_root():
+    """``build_task_model(finger_gain=(2, 4))``: the left hand's finger actuators get twice the
+    hand table's kp, the right hand's four times; the finger hinges' damping (v2's PD damping in
+    the joints) sqrt(2) and 2 times; the body's 69 hinges keep theirs."""
+    from zerohoi_env import hands
+
+    box = trimesh.creation.box(extents=(0.2, 0.2, 0.2))
+    plain, scaled = (
+        build_task_model([box], box, np.array([2.0, 0.0, 0.1]), SimConfig.v3(), finger_gain=g) for g in ((1.0, 1.0), (2.0, 4.0))
+    )
+    m0, m1 = plain.model, scaled.model
+    for d, name in enumerate(hands.DOF_NAMES):
+        k = 2.0 if d < hands.DOFS_PER_HAND else 4.0
+        a0, a1 = m0.actuator(name), m1.actuator(name)
+        assert a0.gainprm[0] == pytest.approx(hands.DOF_KP[d]) and a1.gainprm[0] == pytest.approx(k * hands.DOF_KP[d])
+        assert a1.biasprm[1] == pytest.approx(-k * hands.DOF_KP[d])
+        assert a1.forcerange[1] == pytest.approx(hands.DOF_FORCE_LIMIT_NM[d])
+        dof0, dof1 = m0.jnt_dofadr[m0.joint(name).id], m1.jnt_dofadr[m1.joint(name).id]
+        assert m0.dof_damping[dof0] == pytest.approx(hands.DOF_KD[d]) and m1.dof_damping[dof1] == pytest.approx(
+            np.sqrt(k) * hands.DOF_KD[d]
+        )
+    body = np.setdiff1d(np.arange(m0.nu), [m0.actuator(n).id for n in hands.DOF_NAMES])
+    np.testing.assert_array_equal(m0.actuator_gainprm[body], m1.actuator_gainprm[body])
+    np.testing.assert_array_equal(m0.dof_damping[plain.hinge_dof], m1.dof_damping[scaled.hinge_dof])
