@@ -23,7 +23,7 @@ Method strings (``METHODS`` lists the built-in names):
 ``module:function``  any Python callable ``obs -> action`` (residual mode unless ``action_mode``)
 =================  ==========================================================================
 
-Physics methods run one episode of ``ZeroHOI/Track-v4`` (a PPO policy: the version it was trained on) from ``reset(seed=seed)``; with
+Physics methods run one episode of ``ZeroHOI/Track-v5`` (a PPO policy: the version it was trained on) from ``reset(seed=seed)``; with
 ``init_noise`` > 0 the seed perturbs the initial state, otherwise every seed starts at the
 reference's first frame exactly (the paper's start). Tracking metrics compare the motion with the
 reference over the frames both have (a rollout that terminates early is compared on the frames it

@@ -1,4 +1,4 @@
-"""Env step speed of ``ZeroHOI/BoxHold-v4`` (the latest id) against Gymnasium's Humanoid-v5, on one core.
+"""Env step speed of ``ZeroHOI/BoxHold-v5`` (the latest id) against Gymnasium's Humanoid-v5, on one core.
 
 For each env (made with ``gymnasium.make``, default wrappers) it runs random actions (seeded),
 resetting when an episode ends, and times the ``step`` calls alone. Right after each step it

@@ -11,7 +11,7 @@ run, on every paper task of the built-in suite (BoxHold, the smoke task, is left
 
 - ``rigid``: the v0 body, rigid hand blocks (``SimConfig()``);
 - ``fingers``: the articulated hands (``SimConfig.v1()``, or ``SimConfig.v2()`` to ``.v4()`` and that
-  env version's grip rule with ``--sim v2`` to ``v4``).
+  env version's grip rule with ``--sim v2`` to ``v5``; v5 is v4's physics with its squeeze).
   A bundle built with finger closure (``grip.npz``, the reference's ``hand_rot``) is played with them: the fingers start in the
   reference's finger pose and track the bundle's grip targets. For an older bundle without them, for
   each hand the task says is in contact, its fingers are closed onto the object
@@ -23,7 +23,7 @@ run, on every paper task of the built-in suite (BoxHold, the smoke task, is left
 A task is held when the object stays within 5 cm of its reference for the whole clip. Target of
 the hands issue: all 11 paper tasks held with fingers.
 
-    python benchmarks/grip.py [--tasks A,B or folders] [--sim v1|v2|v3|v4] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--arms-only] [--no-grip]
+    python benchmarks/grip.py [--tasks A,B or folders] [--sim v1|v2|v3|v4|v5] [--squeeze-m 0.006] [--recompute] [--no-lead] [--no-inverse-dynamics] [--arms-only] [--no-grip]
         [--freeze] [--impratio X] [--solver-iterations N] [--line-facing]
 
 Diagnoses: ``--freeze`` holds every task at its first frame for the clip's length (the reference,
@@ -134,7 +134,10 @@ def main() -> None:
         "--line-facing", action="store_true", help="GripConfig.line_facing: the squeeze by each palm's normal along the line between them"
     )
     p.add_argument(
-        "--sim", choices=("v1", "v2", "v3", "v4"), default="v1", help="the fingered body's physics and grip rule: env version v1 to v4's"
+        "--sim",
+        choices=("v1", "v2", "v3", "v4", "v5"),
+        default="v1",
+        help="the fingered body's physics and grip rule: env version v1 to v5's",
     )
     p.add_argument("--recompute", action="store_true", help="close the hands here even when the bundle has a grip")
     p.add_argument("--freeze", action="store_true", help="hold every task at its first frame (creep, not the motion's loads)")
@@ -144,10 +147,11 @@ def main() -> None:
     names = args.tasks.split(",") if args.tasks else [n for n in sorted(list_tasks()) if n != SMOKE_TASK]
     print(f"{'task':<16} {'body':<8} {'held':>9} {'max_err_cm':>10} {'slip_held':>9} {'max_slip_cm':>11} {'s':>6}  grasp")
     groups = ARM_GROUPS if args.arms_only else UPPER_BODY_GROUPS
-    grip = dataclasses.replace(version_defaults(int(args.sim[1:]))[1].grip, enabled=not args.no_grip, line_facing=args.line_facing)
+    sim_defaults, ff_defaults = version_defaults(int(args.sim[1:]))
+    grip = dataclasses.replace(ff_defaults.grip, enabled=not args.no_grip, line_facing=args.line_facing or ff_defaults.grip.line_facing)
     ff = FeedforwardConfig(not args.no_lead, not args.no_inverse_dynamics, grip, groups)
     overrides = {k: v for k, v in (("impratio", args.impratio), ("solver_iterations", args.solver_iterations)) if v is not None}
-    fingered_cfg = dataclasses.replace(getattr(SimConfig, args.sim)(), **overrides)
+    fingered_cfg = dataclasses.replace(sim_defaults, **overrides)
     rows = []
     for name in names:
         bundle = TaskBundle.load(name)

@@ -19,7 +19,7 @@ reference ends) and ``baselines.track.track`` (the ``--preset``, seed 0), both s
 
 The rows ``track`` and ``pd-playback`` are the v0 env's rigid body and residual base
 (``TrackerConfig(fingers=False, feedforward=False)``, ``HOITrackEnv(version=0)``). With
-``--fingers`` each task is also run on the latest env's (v4: the articulated hands on
+``--fingers`` each task is also run on the latest env's (v5: the articulated hands on
 ``SimConfig.v4()``, the feedforward base with the ground reaction: ``TrackerConfig()``'s default,
 ``HOITrackEnv(version=3)``; methods
 ``track+fingers`` and ``pd+fingers``), in the same run;

@@ -4,7 +4,7 @@ Neither CHOIS nor HOI-Diff checks its output in a simulator. :func:`task_from_mo
 imported motion with an object into a :class:`~zerohoi_env.tasks.TaskBundle` (retargeted to
 skeleton rotations when it is joints-only, resampled to 30 fps), so that
 ``evaluate(bundle_dir, "pd-playback")``, a trained PPO policy or ``gymnasium.make(
-"ZeroHOI/Track-v4", task=bundle_dir)`` can track it; the tracked rollout is the physically
+"ZeroHOI/Track-v5", task=bundle_dir)`` can track it; the tracked rollout is the physically
 refined motion.
 """
 

@@ -92,15 +92,16 @@ class TrackerConfig:
             nominal plan once the body term had its weight. The body's noise is scaled down
             while the body tracks (below): a constant 0.003 slides a standing reference's planted
             feet less (``cpu``, seed 0: MopFloor's FS 0.191 -> 0.066, GuitarPlay's 0.275 -> 0.110,
-            the suite's mean 0.288 -> 0.263), but the legs' noise is what recovers a pushed start:
-            the perturbed BoxHold of ``test_perturbed_start_keeps_the_box_with_the_cpu_preset``
-            ends 11.3 cm off with 0.003 (4.3 with 0.01; the line is 10), and 0.005 fails it too.
+            the suite's mean 0.288 -> 0.263), and the legs' noise was kept for a pushed start:
+            BoxHold pushed by 0.1 rad (seed 1, v3) kept its box with 0.01 (4.3 cm) and lost it
+            with 0.003 (11.3) or 0.005. That was one seed's luck: on v5 seeds 1-3 all lose the
+            box with 0.01 too (12.6, 11.8, 36.8 cm), while none falls (``benchmarks/README.md``).
         body_noise_min_fraction, body_noise_full_mpjpe_m: the body's (non-arm) noise follows the
             state: ``body_noise_std_rad`` times the last step's MPJPE over
             ``body_noise_full_mpjpe_m``, clipped to ``[body_noise_min_fraction, 1]`` (full noise
             after a push, 0.003 rad while the body tracks within 9 mm; 1.0: constant, as a walk
             has it). On the suite (``cpu``, seed 0, the v4 body) FS mean 0.269 mm/frame, MPJPE
-            14.0 mm, success 12 of 12, the perturbed start kept (``benchmarks/README.md``).
+            14.0 mm, success 12 of 12 (``benchmarks/README.md``).
         squeeze_m: how far (m) the PD targets of a hand in reference contact are moved into the
             object (along the inward surface normal, by damped least squares on the arm's
             Jacobian): the reference puts palms *on* the surface, which makes no squeeze.

@@ -2,8 +2,8 @@
 and version (:data:`ENV_VERSIONS`; :data:`VERSION` is the latest).
 
 ``import zerohoi_env`` registers them (Gymnasium 1.x loads no plugin entry points by itself), so
-``gym.register_envs(zerohoi_env)`` followed by ``gym.make("ZeroHOI/BoxHold-v4")`` works, as does
-``gym.make("zerohoi_env:ZeroHOI/BoxHold-v4")``, which performs the import. Entry points are
+``gym.register_envs(zerohoi_env)`` followed by ``gym.make("ZeroHOI/BoxHold-v5")`` works, as does
+``gym.make("zerohoi_env:ZeroHOI/BoxHold-v5")``, which performs the import. Entry points are
 strings and bundles are read only as far as their header, so registering imports neither MuJoCo
 nor the env module.
 
@@ -20,12 +20,12 @@ from zerohoi_env.task_index import TaskFormatError, TaskHeader, list_tasks
 
 ENTRY_POINT = "zerohoi_env.envs.track:HOITrackEnv"
 NAMESPACE = "ZeroHOI"
-VERSION = 4
+VERSION = 5
 TRACK_ID = f"{NAMESPACE}/Track-v{VERSION}"
 """The id that takes any task: ``gym.make(TRACK_ID, task="name, bundle folder or TaskBundle")``."""
 
 
-ENV_VERSIONS = (0, 1, 2, 3, 4)
+ENV_VERSIONS = (0, 1, 2, 3, 4, 5)
 """Every registered version; ``HOITrackEnv(version=...)`` maps each to its settings."""
 
 

@@ -1,7 +1,7 @@
 """``HOITrackEnv``: a PD-controlled MuJoCo humanoid tracks a TaskBundle's human and object reference.
 
-The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v4", task=...)``
-or ``gymnasium.make("ZeroHOI/<Name>-v4")`` after ``import zerohoi_env`` (which registers the ids;
+The paper's physics stage on MuJoCo. Make it with ``gymnasium.make("ZeroHOI/Track-v5", task=...)``
+or ``gymnasium.make("ZeroHOI/<Name>-v5")`` after ``import zerohoi_env`` (which registers the ids;
 ``-v0`` is the rigid-hand first release, kept for the policies trained on it).
 """
 
@@ -30,6 +30,7 @@ from zerohoi_env.envs.registration import ENV_VERSIONS, VERSION
 from zerohoi_env.motion import HOIMotion
 from zerohoi_env.sim.contacts import object_forces
 from zerohoi_env.sim.feedforward import FeedforwardConfig, feedforward_offsets
+from zerohoi_env.sim.grip import GripConfig
 from zerohoi_env.sim.model import SimConfig, bundle_model
 from zerohoi_env.sim.reference import hinges_to_local_rot, prepare_reference
 from zerohoi_env.skeleton import NUM_BODIES
@@ -48,6 +49,8 @@ def version_defaults(version: int) -> tuple[SimConfig, FeedforwardConfig | None]
         return SimConfig.v3(), FeedforwardConfig(support=True, seat=True)
     if version == 4:
         return SimConfig.v4(), FeedforwardConfig(support=True, seat=True)
+    if version == 5:
+        return SimConfig.v4(), FeedforwardConfig(support=True, seat=True, grip=GripConfig(safety=8.0, line_facing=True))
     raise ValueError(f"version: expected one of {ENV_VERSIONS}, got {version!r}")
 
 
@@ -180,6 +183,12 @@ class HOITrackEnv(gym.Env):
       6x, BoxHold's 4.6x, BarbellLift's and WoodenBoxRaise's about 1.4x, the rest 1x). The zero
       action keeps GuitarPlay's guitar (1.5 cm off at the end instead of 7.9); root-held PD
       playback holds the flag and the guitar all clip long (``benchmarks/grip.py``).
+    * v5: v4's physics with a residual base whose two-palm squeeze pushes only as far as the
+      palms face along the line between them (``GripConfig.line_facing``) and carries the
+      tangential load 8 times over instead of 6 (``GripConfig.safety``). A pole or a guitar neck
+      held by two hands, one along from the other, is no longer sheared along its length, and
+      the 4.7 kg box of WoodenBoxRaise is squeezed harder: root-held PD playback keeps all 11
+      paper tasks' objects within 5 cm (4.4 cm at most; v4: 10, the box 5.3 cm).
 
     Args:
         task: a registered task name, a bundle folder, or a loaded ``TaskBundle``.

@@ -48,7 +48,10 @@ class GripConfig:
     along edges and fingertips, and the load has a moment about the line between them, so the
     simple share needs a large margin: root-held PD playback of WoodenBoxRaise (4.7 kg; measured on
     the fingered body under ``implicit``, with the trunk in the inverse dynamics) drops the box at
-    frame 77 of 120 with 2, 94 with 4 and holds it with 6 (``benchmarks/grip.py``)."""
+    frame 77 of 120 with 2, 94 with 4 and holds it with 6 (``benchmarks/grip.py``). The v5 env
+    takes 8: on v4 physics with ``line_facing`` the box's largest error is 5.2 cm at 6 (lost at
+    frame 96), 4.4 at 8 and 5.0 at 10 (lost at 103); without ``line_facing`` 8 drops GuitarPlay
+    (70 of 90 frames), whose squeeze is then a shear along the neck."""
     max_squeeze_n: float = 400.0
     """Cap on each palm's squeeze force (about what an adult's two-handed press gives)."""
     line_facing: bool = False
@@ -58,10 +61,12 @@ class GripConfig:
     between them runs along the pole (0.10 x 0.10), so the default's squeeze is a shear along the
     pole that friction has to carry: MopFloor's upper hand pushes the mop down it (2.5 N) and the
     lower one up (5.6 N) against a 3.1 N load, GuitarPlay's hands 47 N each way along the neck. A
-    box or a ball between the palms: 1.00 either way; CameraPhoto 0.94. Off in every env version:
+    box or a ball between the palms: 1.00 either way; CameraPhoto 0.94. Off up to the v4 env:
     root-held PD playback (``benchmarks/grip.py --line-facing``, v2 physics) holds MopFloor 32 -> 82
     of 105 frames but GuitarPlay 38 -> 27 of 90, and the tracked GuitarPlay (``cpu``, seed 0) ends
-    8.1 cm off instead of 5.1 (FS 0.160 -> 0.237); on v3's gliding mop MopFloor holds either way."""
+    8.1 cm off instead of 5.1 (FS 0.160 -> 0.237); on v3's gliding mop MopFloor holds either way.
+    On in the v5 env: with v4's load-following finger gains the fingers hold the guitar, and the
+    shear only pushes it out (root-held at ``safety`` 8: 90 of 90 frames with it, 70 without)."""
 
 
 PALM_FACE_LOCAL_M = np.stack([hands.PALM_BOX_CENTER_LEFT_M, hands.PALM_BOX_CENTER_LEFT_M @ hands.MIRROR]) - np.array(

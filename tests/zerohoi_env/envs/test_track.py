@@ -24,7 +24,7 @@ from zerohoi_env.skeleton import BODY_INDEX, NUM_BODIES, forward_kinematics, res
 from zerohoi_env.tasks import TaskBundle, TaskFormatError, list_tasks, make_bundle
 
 GOLDEN = Path(__file__).parent / "golden" / "boxhold_30_steps.npz"
-SIZES = {0: (69, 344), 1: (111, 470), 2: (111, 470), 3: (111, 470), 4: (111, 470)}
+SIZES = {0: (69, 344), 1: (111, 470), 2: (111, 470), 3: (111, 470), 4: (111, 470), 5: (111, 470)}
 """(action, observation) sizes of each env version."""
 INFO_FLOATS = ("r_body", "r_obj", "r_reg", "r_contact", "mpjpe_m", "object_pos_err_m", "object_rot_err_rad", "label_match")
 
@@ -86,14 +86,14 @@ def box_env(request):
 
 def test_ids_are_registered_for_every_task_and_version():
     registry = gym.envs.registration.registry
-    assert ENV_VERSIONS == (0, 1, 2, 3, 4) and VERSION == 4 and TRACK_ID == track_id(VERSION) == "ZeroHOI/Track-v4"
+    assert ENV_VERSIONS == (0, 1, 2, 3, 4, 5) and VERSION == 5 and TRACK_ID == track_id(VERSION) == "ZeroHOI/Track-v5"
     for version in ENV_VERSIONS:
         assert registry[track_id(version)].kwargs["version"] == version
         for name, path in list_tasks().items():
             spec = registry[task_env_id(name, version)]
             assert spec.kwargs["task"] == str(path) and spec.kwargs["version"] == version
             assert spec.max_episode_steps == TaskBundle.load(path).reference.num_frames - 1
-    assert task_env_id("BoxHold") == "ZeroHOI/BoxHold-v4" and task_env_id("BoxHold", 0) == "ZeroHOI/BoxHold-v0"
+    assert task_env_id("BoxHold") == "ZeroHOI/BoxHold-v5" and task_env_id("BoxHold", 0) == "ZeroHOI/BoxHold-v0"
 
 
 @pytest.mark.parametrize("version", ENV_VERSIONS)
@@ -113,10 +113,10 @@ def test_each_versions_ids_make_its_action_and_observation_sizes(version):
 def test_an_unknown_version_is_a_value_error_naming_the_known_ones():
     from zerohoi_env.envs import make_env
 
-    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1, 2, 3, 4\), got 5"):
-        HOITrackEnv("BoxHold", version=5)
-    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1, 2, 3, 4\), got 5"):
-        make_env("BoxHold", version=5)
+    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1, 2, 3, 4, 5\), got 6"):
+        HOITrackEnv("BoxHold", version=6)
+    with pytest.raises(ValueError, match=r"version: expected one of \(0, 1, 2, 3, 4, 5\), got 6"):
+        make_env("BoxHold", version=6)
 
 
 def _final_object_error(version: int) -> float:
@@ -188,7 +188,7 @@ def test_importing_the_package_registers_the_ids_without_loading_the_simulator()
     code = (
         "import sys, gymnasium as gym, zerohoi_env, zerohoi_env.skeleton, zerohoi_env.motion, zerohoi_env.body, zerohoi_env.tasks\n"
         "gym.register_envs(zerohoi_env)\n"
-        "assert all(f'ZeroHOI/{n}-v{v}' in gym.registry for n in ('BoxHold', 'Track') for v in (0, 1, 2, 3, 4))\n"
+        "assert all(f'ZeroHOI/{n}-v{v}' in gym.registry for n in ('BoxHold', 'Track') for v in (0, 1, 2, 3, 4, 5))\n"
         "assert 'mujoco' not in sys.modules and 'zerohoi_env.envs.track' not in sys.modules, 'registration loaded the env'\n"
         "assert 'trimesh' not in sys.modules or 'zerohoi_env.tasks' in sys.modules\n"
     )

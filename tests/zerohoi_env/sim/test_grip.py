@@ -209,3 +209,18 @@ def test_load_following_finger_gains_keep_what_the_table_gains_let_go(task):
     ff = FeedforwardConfig(grip=version_defaults(4)[1].grip, inverse_dynamics_groups=UPPER_BODY_GROUPS)
     held = {v: held_frames(root_held_playback(bundle, version_defaults(v)[0], *bundle_fingers(bundle), ff=ff)) for v in (3, 4)}
     assert held[3] < 40 and held[4] == num, held
+
+
+def test_v5s_squeeze_keeps_the_heavy_box_that_v4s_lets_sag_past_5_cm():
+    """Root-held PD playback of WoodenBoxRaise (4.7 kg between two flat palms): v4's squeeze
+    (``safety`` 6) lets the box sag 5.3 cm off its reference, past the grip target's 5 cm, while
+    v5's (``safety`` 8, pushed along the line between the palms) keeps it within 4.4 cm."""
+    from zerohoi_env.sim.playback import bundle_fingers
+
+    bundle = TaskBundle.load("WoodenBoxRaise")
+    err = {}
+    for v in (4, 5):
+        ff = FeedforwardConfig(grip=version_defaults(v)[1].grip, inverse_dynamics_groups=UPPER_BODY_GROUPS)
+        err[v] = root_held_playback(bundle, version_defaults(v)[0], *bundle_fingers(bundle), ff=ff)
+    assert held_frames(err[5]) == bundle.reference.num_frames and np.nanmax(err[5]) < 0.047
+    assert np.nanmax(err[4]) > np.nanmax(err[5]) + 0.005
