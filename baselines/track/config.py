@@ -100,8 +100,8 @@ class TrackerConfig:
             state: ``body_noise_std_rad`` times the last step's MPJPE over
             ``body_noise_full_mpjpe_m``, clipped to ``[body_noise_min_fraction, 1]`` (full noise
             after a push, 0.003 rad while the body tracks within 9 mm; 1.0: constant, as a walk
-            has it). On the suite (``cpu``, seed 0, the v4 body) FS mean 0.269 mm/frame, MPJPE
-            14.0 mm, success 12 of 12 (``benchmarks/README.md``).
+            has it). On the suite (``cpu``, seed 0, the v5 env) FS mean 0.264 mm/frame, MPJPE
+            13.7 mm, success 12 of 12 (``benchmarks/README.md``).
         squeeze_m: how far (m) the PD targets of a hand in reference contact are moved into the
             object (along the inward surface normal, by damped least squares on the arm's
             Jacobian): the reference puts palms *on* the surface, which makes no squeeze.
