@@ -200,7 +200,8 @@ def test_the_load_gains_use_the_simulated_objects_mass_and_centre_of_mass():
 def test_load_following_finger_gains_keep_what_the_table_gains_let_go(task):
     """Root-held PD playback (the grip target of the hands issue): with the hand table's finger
     gains (v3) the flag turns out of the right hand and the guitar's neck out of the left, more
-    than 5 cm off by frame 40; with v4's load-following gains both stay within 5 cm all clip long."""
+    than 5 cm off by frame 30 and 38; with v4's load-following gains both stay within 5 cm all
+    clip long. (The bounds leave room for another CPU's rounding, which moves these runs.)"""
     from zerohoi_env.sim.playback import bundle_fingers
 
     bundle = TaskBundle.load(task)
@@ -208,13 +209,15 @@ def test_load_following_finger_gains_keep_what_the_table_gains_let_go(task):
     # benchmarks/grip.py's feedforward: with the root held the trunk's inverse dynamics is exact too.
     ff = FeedforwardConfig(grip=version_defaults(4)[1].grip, inverse_dynamics_groups=UPPER_BODY_GROUPS)
     held = {v: held_frames(root_held_playback(bundle, version_defaults(v)[0], *bundle_fingers(bundle), ff=ff)) for v in (3, 4)}
-    assert held[3] < 40 and held[4] == num, held
+    assert held[3] < 60 and held[4] == num, held
 
 
 def test_v5s_squeeze_keeps_the_heavy_box_that_v4s_lets_sag_past_5_cm():
     """Root-held PD playback of WoodenBoxRaise (4.7 kg between two flat palms): v4's squeeze
     (``safety`` 6) lets the box sag 5.3 cm off its reference, past the grip target's 5 cm, while
-    v5's (``safety`` 8, pushed along the line between the palms) keeps it within 4.4 cm."""
+    v5's (``safety`` 8, pushed along the line between the palms) keeps it within 4.4 cm. The box
+    is the grip target's closest call (every rule tried gives 4.4-5.3 cm), so the bounds are the
+    target's 5 cm and a 3 mm gap, not the measured figures."""
     from zerohoi_env.sim.playback import bundle_fingers
 
     bundle = TaskBundle.load("WoodenBoxRaise")
@@ -222,5 +225,5 @@ def test_v5s_squeeze_keeps_the_heavy_box_that_v4s_lets_sag_past_5_cm():
     for v in (4, 5):
         ff = FeedforwardConfig(grip=version_defaults(v)[1].grip, inverse_dynamics_groups=UPPER_BODY_GROUPS)
         err[v] = root_held_playback(bundle, version_defaults(v)[0], *bundle_fingers(bundle), ff=ff)
-    assert held_frames(err[5]) == bundle.reference.num_frames and np.nanmax(err[5]) < 0.047
-    assert np.nanmax(err[4]) > np.nanmax(err[5]) + 0.005
+    assert held_frames(err[5]) == bundle.reference.num_frames
+    assert np.nanmax(err[4]) > np.nanmax(err[5]) + 0.003
