@@ -21,7 +21,7 @@ The rows ``track`` and ``pd-playback`` are the v0 env's rigid body and residual 
 (``TrackerConfig(fingers=False, feedforward=False)``, ``HOITrackEnv(version=0)``). With
 ``--fingers`` each task is also run on the latest env's (v5: the articulated hands on
 ``SimConfig.v4()``, the feedforward base with the ground reaction: ``TrackerConfig()``'s default,
-``HOITrackEnv(version=3)``; methods
+``HOITrackEnv(version=VERSION)``; methods
 ``track+fingers`` and ``pd+fingers``), in the same run;
 ``--grip-contact``/``--grip-noise`` set the fingered tracker's grip (``TrackerConfig``), and
 ``--skip-rigid`` leaves the rigid rows out. ``--lookahead N`` sets the tracker's PD safeguard on

@@ -191,9 +191,20 @@ def test_the_load_gains_use_the_simulated_objects_mass_and_centre_of_mass():
     palms = palm_face_centres(ref.joints[:, wrists], ref.global_rot[:, wrists])
     holding = grip_frames(palms, ref.object_vertices(bundle.object_mesh.vertices), (False, True))
     moments = load_moments_nm(palms, holding, com, float(m.body_mass[sim.object_body]))
-    np.testing.assert_allclose(bundle_finger_gains(bundle), finger_gain_scales(moments), rtol=1e-6)
-    np.testing.assert_allclose(bundle_finger_gains(bundle), [1.0, FINGER_GAIN_MAX])
+    gains = bundle_finger_gains(bundle)
+    np.testing.assert_allclose(gains, finger_gain_scales(moments), rtol=1e-6)
+    np.testing.assert_allclose(gains, [1.0, FINGER_GAIN_MAX])
     assert 0.9 < moments[1] < 1.0 and moments[0] == 0.0
+
+
+def _root_held_error(bundle: TaskBundle, version: int) -> np.ndarray:
+    """Object error (T,) of root-held PD playback on env ``version``'s physics and grip rule, with
+    ``benchmarks/grip.py``'s feedforward: with the root held the trunk's inverse dynamics is exact too."""
+    from zerohoi_env.sim.playback import bundle_fingers
+
+    sim_config, ff = version_defaults(version)
+    grip_ff = FeedforwardConfig(grip=ff.grip, inverse_dynamics_groups=UPPER_BODY_GROUPS)
+    return root_held_playback(bundle, sim_config, *bundle_fingers(bundle), ff=grip_ff)
 
 
 @pytest.mark.parametrize("task", ["FlagWave", "GuitarPlay"])
@@ -202,14 +213,9 @@ def test_load_following_finger_gains_keep_what_the_table_gains_let_go(task):
     gains (v3) the flag turns out of the right hand and the guitar's neck out of the left, more
     than 5 cm off by frame 30 and 38; with v4's load-following gains both stay within 5 cm all
     clip long. (The bounds leave room for another CPU's rounding, which moves these runs.)"""
-    from zerohoi_env.sim.playback import bundle_fingers
-
     bundle = TaskBundle.load(task)
-    num = bundle.reference.num_frames
-    # benchmarks/grip.py's feedforward: with the root held the trunk's inverse dynamics is exact too.
-    ff = FeedforwardConfig(grip=version_defaults(4)[1].grip, inverse_dynamics_groups=UPPER_BODY_GROUPS)
-    held = {v: held_frames(root_held_playback(bundle, version_defaults(v)[0], *bundle_fingers(bundle), ff=ff)) for v in (3, 4)}
-    assert held[3] < 60 and held[4] == num, held
+    held = {v: held_frames(_root_held_error(bundle, v)) for v in (3, 4)}
+    assert held[3] < 60 and held[4] == bundle.reference.num_frames, held
 
 
 def test_v5s_squeeze_keeps_the_heavy_box_within_the_grip_target():
@@ -218,9 +224,5 @@ def test_v5s_squeeze_keeps_the_heavy_box_within_the_grip_target():
     clip long: 4.4 cm at most, at frame 24, and 4.1 after frame 35. v4's squeeze lets it sag to
     5.3 cm at frame 97 (``benchmarks/README.md``). That late sag is where runs diverge, and another
     CPU's rounding moves it, so v4 is not asserted here."""
-    from zerohoi_env.sim.playback import bundle_fingers
-
     bundle = TaskBundle.load("WoodenBoxRaise")
-    ff = FeedforwardConfig(grip=version_defaults(5)[1].grip, inverse_dynamics_groups=UPPER_BODY_GROUPS)
-    err = root_held_playback(bundle, version_defaults(5)[0], *bundle_fingers(bundle), ff=ff)
-    assert held_frames(err) == bundle.reference.num_frames
+    assert held_frames(_root_held_error(bundle, 5)) == bundle.reference.num_frames
